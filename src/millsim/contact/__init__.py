@@ -1,0 +1,1 @@
+"""Contact detection, contact laws and the force loop."""

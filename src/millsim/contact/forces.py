@@ -1,0 +1,210 @@
+"""The force loop: every contact force and moment at one evaluation state.
+
+Both integrators call ``evaluate_forces``; the contact laws come from
+``millsim.contact.models``.  Inputs are the state at which forces are evaluated
+(x, v, ω), the displacement (dx, dθ) of every particle since the last committed
+state (it drives the tangential and rolling springs), and the committed contact
+history; the trial history is written to ``hist_t``/``whist_t`` and committed by
+the integrator once per step.
+"""
+
+from __future__ import annotations
+
+import math
+
+from millsim.config import jit
+from millsim.contact.models import (
+    H_DMAX,
+    H_MR,
+    H_UT,
+    H_VIMP,
+    hertz_energy,
+    normal_hertz,
+    rolling_moment,
+    tangential_force,
+)
+from millsim.contact.walls import contact_point, place_segments, wall_angle, wall_omega
+from millsim.materials import P_BETA, P_ESTAR, P_GSTAR, P_MD, P_MU_R, P_MU_S
+
+# Indices of the per-evaluation diagnostics returned in ``diag``.
+D_CONTACTS = 0  # number of contacts (pairs + walls)
+D_OVERLAP = 1  # largest overlap / smaller radius
+D_PAIR_I = 2  # particles of the largest overlap (j = -1 - wall segment index)
+D_PAIR_J = 3
+N_DIAG = 4
+
+
+@jit
+def evaluate_forces(
+    t_eval, t0, x, v, w, dx, dth,
+    radius, mass, inertia, mat, pair, gravity,
+    nb_start, nb_j, hist, hist_t,
+    wnb_start, wnb_s, whist, whist_t,
+    seg_local, seg_wall, seg_next, seg_world,
+    wall_center, wall_w, wall_ramp, wall_mat,
+    model_t, model_r, v_reg, eta_r, dt,
+    force, torque, wall_torque, diag,
+):  # fmt: skip
+    """Fill ``force`` (N,2) [N], ``torque`` (N,) [N m] and ``wall_torque`` (W,) [N m].
+
+    ``wall_torque[w]`` is the moment about the wall's centre of the forces the
+    particles exert on wall w.  Wall positions are those at ``t_eval``; the wall
+    rotation since ``t0`` drives the springs of wall contacts.
+    """
+    n = x.shape[0]
+    for i in range(n):
+        force[i, 0] = mass[i] * gravity[0]
+        force[i, 1] = mass[i] * gravity[1]
+        torque[i] = 0.0
+    wall_torque[:] = 0.0
+    ncont = 0
+    worst = 0.0
+    wi = -1
+    wj = -1
+    # ---------------------------------------------------------------- pairs
+    for i in range(n):
+        ri, mi, mati = radius[i], mass[i], mat[i]
+        for k in range(nb_start[i], nb_start[i + 1]):
+            j = nb_j[k]
+            ex = x[j, 0] - x[i, 0]
+            ey = x[j, 1] - x[i, 1]
+            rsum = ri + radius[j]
+            d2 = ex * ex + ey * ey
+            if d2 >= rsum * rsum:
+                hist_t[k, :] = 0.0
+                continue
+            d = math.sqrt(d2)
+            delta = rsum - d
+            nx, ny = ex / d, ey / d
+            tx, ty = -ny, nx
+            rj, mj = radius[j], mass[j]
+            rstar = ri * rj / rsum
+            mstar = mi * mj / (mi + mj)
+            p = pair[mati, mat[j]]
+            rvx = v[i, 0] - v[j, 0]
+            rvy = v[i, 1] - v[j, 1]
+            vn = rvx * nx + rvy * ny
+            vt = rvx * tx + rvy * ty + w[i] * ri + w[j] * rj
+            fn, _, sn = normal_hertz(delta, vn, rstar, mstar, p[P_ESTAR], p[P_BETA])
+            dut = (dx[i, 0] - dx[j, 0]) * tx + (dx[i, 1] - dx[j, 1]) * ty
+            dut += dth[i] * ri + dth[j] * rj
+            ft, ut = tangential_force(
+                model_t, hist[k, H_UT], dut, vt, fn, delta, rstar, mstar,
+                p[P_GSTAR], p[P_BETA], p[P_MU_S], p[P_MD], v_reg,
+                1.0 / (1.0 / mi + 1.0 / mj + ri * ri / inertia[i] + rj * rj / inertia[j]), dt,
+            )  # fmt: skip
+            ii, ij = inertia[i], inertia[j]
+            ieff = ii * ij / (ii + ij)
+            ai, aj = ii + mi * ri * ri, ij + mj * rj * rj
+            irol = ai * aj / (ai + aj)
+            mr, mk = rolling_moment(
+                model_r, hist[k, H_MR], dth[i] - dth[j], w[i] - w[j], fn, sn,
+                p[P_MU_R], ieff, irol, eta_r, dt,
+            )  # fmt: skip
+            hist_t[k, H_UT] = ut
+            hist_t[k, H_MR] = mk
+            if hist[k, H_DMAX] > 0.0:
+                hist_t[k, H_DMAX] = max(hist[k, H_DMAX], delta)
+                hist_t[k, H_VIMP] = hist[k, H_VIMP]
+            else:
+                hist_t[k, H_DMAX] = delta
+                hist_t[k, H_VIMP] = vn
+            fx = -fn * nx + ft * tx
+            fy = -fn * ny + ft * ty
+            force[i, 0] += fx
+            force[i, 1] += fy
+            force[j, 0] -= fx
+            force[j, 1] -= fy
+            torque[i] += ri * ft + mr
+            torque[j] += rj * ft - mr
+            ncont += 1
+            ratio = delta / min(ri, rj)
+            if ratio > worst:
+                worst, wi, wj = ratio, i, j
+    # ---------------------------------------------------------------- walls
+    if seg_local.shape[0] > 0:
+        place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
+    for i in range(n):
+        ri, mi = radius[i], mass[i]
+        px, py = x[i, 0], x[i, 1]
+        for k in range(wnb_start[i], wnb_start[i + 1]):
+            s = wnb_s[k]
+            ok, qx, qy = contact_point(px, py, seg_world, s, seg_next)
+            ex = qx - px
+            ey = qy - py
+            d2 = ex * ex + ey * ey
+            if not ok or d2 >= ri * ri or d2 == 0.0:
+                whist_t[k, :] = 0.0
+                continue
+            wl = seg_wall[s]
+            d = math.sqrt(d2)
+            delta = ri - d
+            nx, ny = ex / d, ey / d
+            tx, ty = -ny, nx
+            p = pair[mat[i], wall_mat[wl]]
+            om = wall_omega(t_eval, wall_w[wl], wall_ramp[wl])
+            dphi = wall_angle(t_eval, wall_w[wl], wall_ramp[wl])
+            dphi -= wall_angle(t0, wall_w[wl], wall_ramp[wl])
+            lx = qx - wall_center[wl, 0]
+            ly = qy - wall_center[wl, 1]
+            rvx = v[i, 0] + om * ly  # v_i - Ω ẑ×(q - c)
+            rvy = v[i, 1] - om * lx
+            vn = rvx * nx + rvy * ny
+            vt = rvx * tx + rvy * ty + w[i] * ri
+            fn, _, sn = normal_hertz(delta, vn, ri, mi, p[P_ESTAR], p[P_BETA])
+            dut = (dx[i, 0] + dphi * ly) * tx + (dx[i, 1] - dphi * lx) * ty + dth[i] * ri
+            ft, ut = tangential_force(
+                model_t, whist[k, H_UT], dut, vt, fn, delta, ri, mi,
+                p[P_GSTAR], p[P_BETA], p[P_MU_S], p[P_MD], v_reg,
+                1.0 / (1.0 / mi + ri * ri / inertia[i]), dt,
+            )  # fmt: skip
+            mr, mk = rolling_moment(
+                model_r, whist[k, H_MR], dth[i] - dphi, w[i] - om, fn, sn,
+                p[P_MU_R], inertia[i], inertia[i] + mi * ri * ri, eta_r, dt,
+            )  # fmt: skip
+            whist_t[k, H_UT] = ut
+            whist_t[k, H_MR] = mk
+            if whist[k, H_DMAX] > 0.0:
+                whist_t[k, H_DMAX] = max(whist[k, H_DMAX], delta)
+                whist_t[k, H_VIMP] = whist[k, H_VIMP]
+            else:
+                whist_t[k, H_DMAX] = delta
+                whist_t[k, H_VIMP] = vn
+            fx = -fn * nx + ft * tx
+            fy = -fn * ny + ft * ty
+            force[i, 0] += fx
+            force[i, 1] += fy
+            torque[i] += ri * ft + mr
+            wall_torque[wl] -= lx * fy - ly * fx
+            ncont += 1
+            ratio = delta / ri
+            if ratio > worst:
+                worst, wi, wj = ratio, i, -1 - s
+    diag[0] = ncont
+    diag[1] = worst
+    diag[2] = wi
+    diag[3] = wj
+
+
+@jit
+def elastic_energy(x, radius, mat, pair, nb_start, nb_j, wnb_start, wnb_s, seg_world, seg_next,
+                   wall_mat, seg_wall):  # fmt: skip
+    """Σ 8/15 E* sqrt(R*) δ^{5/2} over all current contacts [J] (normal springs only)."""
+    e = 0.0
+    for i in range(x.shape[0]):
+        for k in range(nb_start[i], nb_start[i + 1]):
+            j = nb_j[k]
+            d = math.hypot(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1])
+            rsum = radius[i] + radius[j]
+            if d < rsum:
+                rstar = radius[i] * radius[j] / rsum
+                e += hertz_energy(rsum - d, rstar, pair[mat[i], mat[j], P_ESTAR])
+        for k in range(wnb_start[i], wnb_start[i + 1]):
+            s = wnb_s[k]
+            ok, qx, qy = contact_point(x[i, 0], x[i, 1], seg_world, s, seg_next)
+            if ok:
+                d = math.hypot(qx - x[i, 0], qy - x[i, 1])
+                if d < radius[i]:
+                    p = pair[mat[i], wall_mat[seg_wall[s]]]
+                    e += hertz_energy(radius[i] - d, radius[i], p[P_ESTAR])
+    return e

@@ -1,0 +1,184 @@
+"""Contact laws: one small pure function per model, one registry row per name.
+
+Every law takes scalars in the contact's local frame (n from particle i towards
+j or the wall, t = ẑ × n) and returns scalars; the compiled force loop, the slow
+reference loop in ``tests/naive.py`` and the tests call the same functions.
+Sign conventions (MODEL.md §2): ``vn > 0`` approaching; ``vt`` is the tangential
+velocity of i's surface against j's; ``fn > 0`` is repulsive; ``ft`` is the
+tangential force on i along t; ``m`` is the rolling moment on i (about ẑ).
+
+To add a model: write its kernel here, add a branch to the slot's dispatcher
+(``tangential_force`` or ``rolling_moment``), one row to the slot's registry
+(``TANGENTIAL`` or ``ROLLING``) and its analytic test (docs/adding_a_model.md).
+"""
+
+from __future__ import annotations
+
+import math
+
+from millsim.config import jit
+
+SQRT_5_6 = math.sqrt(5.0 / 6.0)
+
+# History columns kept per contact (committed once per step).
+H_UT = 0  # tangential spring elongation [m]
+H_MR = 1  # rolling spring moment [N m] (epsd)
+H_DMAX = 2  # largest overlap reached in this contact [m] (0: not in contact)
+H_VIMP = 3  # normal approach speed when the contact began [m/s]
+N_HIST = 4
+
+
+# ----------------------------------------------------------------- damping slot
+@jit
+def dashpot(beta: float, stiffness: float, mstar: float) -> float:
+    """Dashpot coefficient c = -2 sqrt(5/6) β sqrt(S m*) [N s/m] (Tsuji et al. 1992).
+
+    ``beta`` = ln e / sqrt(ln² e + π²) ≤ 0, ``stiffness`` S the contact's tangent
+    stiffness [N/m], ``mstar`` m* [kg]. The damping force is -c v.
+    """
+    return -2.0 * SQRT_5_6 * beta * math.sqrt(stiffness * mstar)
+
+
+# ------------------------------------------------------------------ normal slot
+@jit
+def normal_hertz(delta, vn, rstar, mstar, estar, beta):
+    """Hertz spring with the Tsuji dashpot (MODEL.md §2).
+
+    F_el = 4/3 E* sqrt(R*) δ^{3/2}, S_n = 2 E* sqrt(R* δ),
+    F_n  = F_el + c(S_n) v_n (repulsive > 0; not clamped, so the contact ends at
+    δ = 0 and the restitution equals e at any impact speed; Antypov & Elliott 2011).
+    δ [m], v_n [m/s], R* [m], m* [kg], E* [Pa]. Returns (F_n, F_el, S_n).
+    """
+    sr = math.sqrt(rstar * delta)
+    sn = 2.0 * estar * sr
+    fel = (4.0 / 3.0) * estar * sr * delta
+    return fel + dashpot(beta, sn, mstar) * vn, fel, sn
+
+
+@jit
+def hertz_energy(delta, rstar, estar):
+    """Elastic energy stored in a Hertz contact, 8/15 E* sqrt(R*) δ^{5/2} [J]."""
+    return (8.0 / 15.0) * estar * math.sqrt(rstar) * delta**2.5
+
+
+# -------------------------------------------------------------- tangential slot
+@jit
+def tangential_mindlin(ut, dut, vt, fn, delta, rstar, mstar, gstar, beta, mu):
+    """Mindlin spring with history, dashpot and Coulomb cap (MODEL.md §2).
+
+    S_t = 8 G* sqrt(R* δ); u = u_old + Δu; F_t = -S_t u - c(S_t) v_t;
+    |F_t| ≤ μ max(F_n, 0), and when capped u is rescaled so that the spring
+    carries the capped force (as LAMMPS ``tangential mindlin``).
+    Returns (F_t [N], new u [m]).
+    """
+    st = 8.0 * gstar * math.sqrt(rstar * delta)
+    u = ut + dut
+    fd = -dashpot(beta, st, mstar) * vt
+    ft = -st * u + fd
+    cap = mu * max(fn, 0.0)
+    if abs(ft) > cap:
+        ft = math.copysign(cap, ft)
+        u = -(ft - fd) / st if st > 0.0 else 0.0
+    return ft, u
+
+
+@jit
+def tangential_coulomb(vt, fn, mu, v_reg, mt, dt):
+    """Kinetic Coulomb friction, F_t = -μ max(F_n,0) v_t / max(|v_t|, v_0) (the seed's law).
+
+    Regularised below v_0 = max(v_reg, 5 μ F_n dt / m_t) [m/s]: a viscous zone no
+    stiffer than one step can follow (the Newmark iteration contracts by ≤ 0.1 and
+    Verlet stays stable).  m_t [kg] is the contact's tangential mass,
+    1/m_t = 1/m_i + 1/m_j + r_i²/I_i + r_j²/I_j.  Returns (F_t [N], 0): no history.
+    """
+    fnp = max(fn, 0.0)
+    v0 = max(v_reg, 5.0 * mu * fnp * dt / mt)
+    return -mu * fnp * vt / max(abs(vt), v0), 0.0
+
+
+@jit
+def tangential_mindlin_deresiewicz(ut, dut, vt, fn, delta, mstar, beta, mu, md):
+    """Mindlin–Deresiewicz as simplified by Zhou et al. (1999), Zhu et al. (2007) table 1.
+
+    δ_t,max = μ E*/(4G*) δ_n (equal to μ (2-ν)/(2(1-ν)) δ_n for one material),
+    F_t = -μ F_n (1 - (1 - |u|/δ_t,max)^{3/2}) sign(u) - c(S_t) v_t with
+    S_t = 3/2 μ F_n sqrt(1 - |u|/δ_t,max) / δ_t,max the tangent stiffness, which
+    equals the Mindlin stiffness 8 G* sqrt(R* δ) at u = 0.  |u| ≤ δ_t,max.
+    Returns (F_t [N], new u [m]).
+    """
+    fnp = max(fn, 0.0)
+    dmax = mu * md * delta
+    if dmax <= 0.0 or fnp <= 0.0:
+        return 0.0, 0.0
+    u = ut + dut
+    ua = min(abs(u), dmax)
+    ratio = 1.0 - ua / dmax
+    fel = -math.copysign(mu * fnp * (1.0 - ratio**1.5), u)
+    st = 1.5 * mu * fnp * math.sqrt(ratio) / dmax
+    ft = fel - dashpot(beta, st, mstar) * vt
+    cap = mu * fnp
+    if abs(ft) > cap:
+        ft = math.copysign(cap, ft)
+    return ft, math.copysign(ua, u)
+
+
+TANGENTIAL = {"mindlin": 0, "coulomb": 1, "mindlin-deresiewicz": 2}
+
+
+@jit
+def tangential_force(model, ut, dut, vt, fn, delta, rstar, mstar, gstar, beta, mu, md, v_reg,
+                     mt, dt):  # fmt: skip
+    """Dispatch on the tangential model code of ``TANGENTIAL``."""
+    if model == 0:
+        return tangential_mindlin(ut, dut, vt, fn, delta, rstar, mstar, gstar, beta, mu)
+    if model == 1:
+        return tangential_coulomb(vt, fn, mu, v_reg, mt, dt)
+    return tangential_mindlin_deresiewicz(ut, dut, vt, fn, delta, mstar, beta, mu, md)
+
+
+# ----------------------------------------------------------------- rolling slot
+@jit
+def rolling_constant(wr, fn, mu_r, ieff, dt):
+    """Constant rolling resistance, M = -μ_r max(F_n,0) ω_rel / max(|ω_rel|, ω_0).
+
+    Zhou et al. (1999): a moment μ_r F_n against the relative rolling ω_rel =
+    ω_i - ω_j (ω_i - Ω for a wall) [rad/s]; μ_r [m] is a length.  Below
+    ω_0 = 5 μ_r F_n dt / I_eff the law is viscous, no stiffer than one step can
+    follow, so that a particle at rest does not chatter; I_eff [kg m²] is
+    (1/I_i + 1/I_j)⁻¹ (I_i for a wall).  Returns (M [N m], 0).
+    """
+    mmax = mu_r * max(fn, 0.0)
+    w0 = 5.0 * mmax * dt / ieff
+    if w0 <= 0.0:
+        return 0.0, 0.0
+    return -mmax * wr / max(abs(wr), w0), 0.0
+
+
+@jit
+def rolling_epsd(mr, dthr, wr, fn, sn, mu_r, irol, eta_r):
+    """Elastic–plastic spring–dashpot rolling resistance (Ai et al. 2011, model C).
+
+    k_r = 2.25 S_n μ_r² [N m/rad]; M_k = M_k,old - k_r Δθ_rel, |M_k| ≤ μ_r F_n;
+    M_d = -2 η_r sqrt(I_r k_r) ω_rel while the spring is below its limit, else 0.
+    I_r = (1/(I_i + m_i r_i²) + 1/(I_j + m_j r_j²))⁻¹ [kg m²].
+    Returns (M [N m], new M_k [N m]).
+    """
+    kr = 2.25 * sn * mu_r * mu_r
+    mmax = mu_r * max(fn, 0.0)
+    mk = mr - kr * dthr
+    if abs(mk) >= mmax:
+        return math.copysign(mmax, mk), math.copysign(mmax, mk)
+    return mk - 2.0 * eta_r * math.sqrt(irol * kr) * wr, mk
+
+
+ROLLING = {"none": 0, "constant": 1, "epsd": 2}
+
+
+@jit
+def rolling_moment(model, mr, dthr, wr, fn, sn, mu_r, ieff, irol, eta_r, dt):
+    """Dispatch on the rolling model code of ``ROLLING``."""
+    if model == 1:
+        return rolling_constant(wr, fn, mu_r, ieff, dt)
+    if model == 2:
+        return rolling_epsd(mr, dthr, wr, fn, sn, mu_r, irol, eta_r)
+    return 0.0, 0.0

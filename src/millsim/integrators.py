@@ -1,0 +1,210 @@
+"""Time integration: compiled loops that advance the state by many steps.
+
+Two integrators share the force code (``evaluate_forces``):
+
+* ``newmark-iterative`` — the seed's iterative refinement with jerk (MODEL.md §4):
+  Newmark linear acceleration (β = 1/6, γ = 1/2) solved by fixed-point iteration
+  on the end-of-step acceleration, warm-started from the last step's value,
+      x⁽ᵏ⁾ = x_n + v_n dt + dt² (a_n/3 + a⁽ᵏ⁾/6),  v⁽ᵏ⁾ = v_n + dt (a_n + a⁽ᵏ⁾)/2,
+  until every particle meets |a⁽ᵏ⁺¹⁾ - a⁽ᵏ⁾| ≤ atol + rtol max(|a⁽ᵏ⁺¹⁾|, |g|)
+  (translation plus r × angular), at most ``max_iterations`` force evaluations a step.  With
+  jerk b = (a_{n+1} - a_n)/dt this is x_{n+1} = x_n + v_n dt + a_n dt²/2 + b dt³/6.
+* ``velocity-verlet`` — the standard explicit reference (forces at x_{n+1} with
+  the half-step velocity in the dashpots).
+
+Contact history is committed once per step.  The loop returns to Python only at
+output times, on a full buffer (status OVERFLOW_*: Python grows it and calls
+again) or on a failure (NaN, escape, an overlap the step cannot resolve).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from millsim.config import jit
+from millsim.contact.cells import build_pair_list, build_wall_list
+from millsim.contact.forces import evaluate_forces
+from millsim.contact.walls import place_segments, wall_angle
+
+INTEGRATORS = {"newmark-iterative": 0, "velocity-verlet": 1}
+
+OK = 0
+OVERFLOW_PAIRS = 1
+OVERFLOW_WALLS = 2
+NOT_FINITE = 3
+ESCAPED = 4
+OVERLAP = 5
+
+# Indices into the ``stats`` array (accumulated over the run).
+S_EVALS = 0  # force evaluations
+S_MAX_EVALS = 1  # most force evaluations in one step
+S_UNCONVERGED = 2  # steps that hit max_iterations
+S_REBUILDS = 3  # neighbour-list rebuilds
+S_PAIRS_NEEDED = 4  # pair-list entries asked for by the last build
+S_WALLS_NEEDED = 5  # wall-list entries asked for by the last build
+S_BAD = 6  # particle index of the last failure
+N_STATS = 7
+
+
+@jit
+def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
+                  nb_start, nb_j, hist, s_start, s_j, s_hist,
+                  wnb_start, wnb_s, whist, ws_start, ws_s, ws_hist,
+                  seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wall_rmax,
+                  stats, force_build):  # fmt: skip
+    """Check positions and rebuild the lists if anything may have moved ``skin``.
+
+    Returns a status code; on OK the lists are valid for the step from t to t+dt.
+    """
+    n = x.shape[0]
+    dp = 0.0
+    for i in range(n):
+        xi, yi = x[i, 0], x[i, 1]
+        if not (math.isfinite(xi) and math.isfinite(yi)):
+            stats[S_BAD] = i
+            return NOT_FINITE
+        if xi < bounds[0] or xi > bounds[1] or yi < bounds[2] or yi > bounds[3]:
+            stats[S_BAD] = i
+            return ESCAPED
+        ddx = xi - x_build[i, 0]
+        ddy = yi - x_build[i, 1]
+        vi = math.hypot(v[i, 0], v[i, 1])
+        ai = math.hypot(a[i, 0], a[i, 1])
+        di = math.sqrt(ddx * ddx + ddy * ddy) + vi * dt + ai * dt * dt
+        if di > dp:
+            dp = di
+    dw = 0.0
+    for wl in range(wall_center.shape[0]):
+        dw = max(dw, abs(wall_angle(t + dt, wall_w[wl], wall_ramp[wl]) - phi_build[wl])
+                 * wall_rmax[wl])  # fmt: skip
+    if not force_build and 2.0 * dp < skin and dp + dw < skin:
+        return OK
+    ok, k = build_pair_list(x, radius, skin, nb_start, nb_j, hist, s_start, s_j, s_hist)
+    stats[S_PAIRS_NEEDED] = k
+    if not ok:
+        return OVERFLOW_PAIRS
+    if seg_local.shape[0] > 0:
+        place_segments(t, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
+    ok, k = build_wall_list(x, radius, skin, seg_world, wnb_start, wnb_s, whist,
+                            ws_start, ws_s, ws_hist)  # fmt: skip
+    stats[S_WALLS_NEEDED] = k
+    if not ok:
+        return OVERFLOW_WALLS
+    x_build[:, :] = x
+    for wl in range(wall_center.shape[0]):
+        phi_build[wl] = wall_angle(t, wall_w[wl], wall_ramp[wl])
+    stats[S_REBUILDS] += 1
+    return OK
+
+
+@jit
+def advance(integrator, nsteps, step0, dt, x, v, a, th, w, al,
+            radius, mass, inertia, mat, pair, gravity,
+            nb_start, nb_j, hist, hist_t, s_start, s_j, s_hist,
+            wnb_start, wnb_s, whist, whist_t, ws_start, ws_s, ws_hist,
+            seg_local, seg_wall, seg_next, seg_world,
+            wall_center, wall_w, wall_ramp, wall_mat, wall_rmax,
+            model_t, model_r, v_reg, eta_r,
+            skin, x_build, phi_build, bounds, max_overlap,
+            rtol, atol, max_iter,
+            force, torque, wall_torque, diag, stats):  # fmt: skip
+    """Advance the state (x, v, a, θ, ω, α; all (N,2) or (N,)) by ``nsteps`` steps.
+
+    Time is ``(step0 + k) * dt`` [s].  Returns (status, steps done).
+    """
+    n = x.shape[0]
+    xp = np.empty_like(x)
+    vp = np.empty_like(v)
+    dx = np.empty_like(x)
+    g = np.empty_like(a)
+    wp = np.empty_like(w)
+    dth = np.empty_like(w)
+    ga = np.empty_like(al)
+    for step in range(nsteps):
+        t = (step0 + step) * dt
+        status = maybe_rebuild(
+            t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
+            nb_start, nb_j, hist, s_start, s_j, s_hist,
+            wnb_start, wnb_s, whist, ws_start, ws_s, ws_hist,
+            seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wall_rmax,
+            stats, False,
+        )  # fmt: skip
+        if status != OK:
+            return status, step
+        t1 = t + dt
+        if integrator == 1:  # velocity Verlet
+            for i in range(n):
+                for c in range(2):
+                    vp[i, c] = v[i, c] + 0.5 * dt * a[i, c]
+                    dx[i, c] = dt * vp[i, c]
+                    x[i, c] += dx[i, c]
+                wp[i] = w[i] + 0.5 * dt * al[i]
+                dth[i] = dt * wp[i]
+                th[i] += dth[i]
+            evaluate_forces(
+                t1, t, x, vp, wp, dx, dth, radius, mass, inertia, mat, pair, gravity,
+                nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
+                seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
+                wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
+            )  # fmt: skip
+            for i in range(n):
+                for c in range(2):
+                    a[i, c] = force[i, c] / mass[i]
+                    v[i, c] = vp[i, c] + 0.5 * dt * a[i, c]
+                al[i] = torque[i] / inertia[i]
+                w[i] = wp[i] + 0.5 * dt * al[i]
+            evals = 1
+        else:  # Newmark linear acceleration by fixed-point iteration
+            g[:, :] = a
+            ga[:] = al
+            gmag = math.hypot(gravity[0], gravity[1])
+            evals = 0
+            converged = False
+            while evals < max_iter and not converged:
+                for i in range(n):
+                    for c in range(2):
+                        dx[i, c] = dt * v[i, c] + dt * dt * (a[i, c] / 3.0 + g[i, c] / 6.0)
+                        xp[i, c] = x[i, c] + dx[i, c]
+                        vp[i, c] = v[i, c] + 0.5 * dt * (a[i, c] + g[i, c])
+                    dth[i] = dt * w[i] + dt * dt * (al[i] / 3.0 + ga[i] / 6.0)
+                    wp[i] = w[i] + 0.5 * dt * (al[i] + ga[i])
+                evaluate_forces(
+                    t1, t, xp, vp, wp, dx, dth, radius, mass, inertia, mat, pair, gravity,
+                    nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
+                    seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
+                    wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque,
+                    diag,
+                )  # fmt: skip
+                evals += 1
+                converged = True
+                for i in range(n):
+                    ax = force[i, 0] / mass[i]
+                    ay = force[i, 1] / mass[i]
+                    aa = torque[i] / inertia[i]
+                    err = math.hypot(ax - g[i, 0], ay - g[i, 1]) + abs(aa - ga[i]) * radius[i]
+                    scale = max(math.hypot(ax, ay), gmag) + abs(aa) * radius[i]
+                    if err > atol + rtol * scale:
+                        converged = False
+                    g[i, 0] = ax
+                    g[i, 1] = ay
+                    ga[i] = aa
+            if not converged:
+                stats[S_UNCONVERGED] += 1
+            for i in range(n):
+                for c in range(2):
+                    x[i, c] += dt * v[i, c] + dt * dt * (a[i, c] / 3.0 + g[i, c] / 6.0)
+                    v[i, c] += 0.5 * dt * (a[i, c] + g[i, c])
+                    a[i, c] = g[i, c]
+                th[i] += dt * w[i] + dt * dt * (al[i] / 3.0 + ga[i] / 6.0)
+                w[i] += 0.5 * dt * (al[i] + ga[i])
+                al[i] = ga[i]
+        hist[: nb_start[n]] = hist_t[: nb_start[n]]
+        whist[: wnb_start[n]] = whist_t[: wnb_start[n]]
+        stats[S_EVALS] += evals
+        if evals > stats[S_MAX_EVALS]:
+            stats[S_MAX_EVALS] = evals
+        if diag[1] > max_overlap:
+            return OVERLAP, step + 1
+    return OK, nsteps

@@ -1,0 +1,158 @@
+"""The results file ``results.h5`` and the run files beside it (docs/file_formats.md).
+
+Layout:
+    /            attrs: format, millsim_version, dt, integrator, material_names (JSON)
+    /walls       seg_local (S,4), seg_wall (S,), center (W,2), angular_velocity (W,),
+                 ramp_time (W,)
+    /series/<k>  one 1-D dataset per observed quantity, "time" included
+    /frames      time (F,), step (F,), offset (F+1,): particles of frame f are rows
+                 offset[f]:offset[f+1] of id, position (·,2), velocity (·,2), spin,
+                 angle, radius, material; wall_angle (F,W)
+Every dataset is chunked and extendable; the file is flushed after each write so
+that a run stopped at any point leaves a readable file.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import subprocess
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import h5py
+import numpy as np
+
+from millsim.contact.walls import wall_angle
+from millsim.io.tomlw import dumps
+
+if TYPE_CHECKING:
+    from millsim.simulation import Simulation
+
+FORMAT = "millsim-results-1"
+
+_FRAME_FIELDS = {
+    "id": ((), np.int64),
+    "position": ((2,), np.float64),
+    "velocity": ((2,), np.float64),
+    "spin": ((), np.float64),
+    "angle": ((), np.float64),
+    "radius": ((), np.float64),
+    "material": ((), np.int32),
+}
+
+
+def _git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                             cwd=Path(__file__).parent, timeout=5, check=False)  # fmt: skip
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def provenance(sim: Simulation) -> dict:
+    import numba
+
+    from millsim import __version__
+
+    return {
+        "millsim_version": __version__,
+        "git_commit": _git_commit(),
+        "seed": sim.scenario.simulation.seed,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "machine": platform.platform(),
+        "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
+
+
+def write_run_files(out: Path, sim: Simulation) -> None:
+    """``scenario.toml`` (fully resolved, dt included) and ``provenance.json``."""
+    resolved = sim.scenario.to_dict()
+    resolved["simulation"]["dt"] = sim.dt
+    resolved["simulation"]["skin"] = sim.skin
+    resolved["simulation"]["max_speed"] = sim.expected_speed
+    (out / "scenario.toml").write_text(dumps(resolved))
+    (out / "provenance.json").write_text(json.dumps(provenance(sim), indent=2) + "\n")
+
+
+class ResultsWriter:
+    """Appends series samples and frames to ``results.h5``."""
+
+    def __init__(self, path: Path, sim: Simulation):
+        from millsim import __version__
+
+        tmp = path.with_suffix(".h5.part")
+        self.path = path
+        self.f = h5py.File(tmp, "w")
+        self._tmp = tmp
+        f, m = self.f, sim.model
+        f.attrs["format"] = FORMAT
+        f.attrs["millsim_version"] = __version__
+        f.attrs["dt"] = sim.dt
+        f.attrs["integrator"] = sim.integrator
+        f.attrs["material_names"] = json.dumps(m.material_names)
+        f.attrs["scenario"] = json.dumps(sim.scenario.to_dict())
+        w = f.create_group("walls")
+        w["seg_local"] = m.seg_local
+        w["seg_wall"] = m.seg_wall
+        w["center"] = m.wall_center
+        w["angular_velocity"] = m.wall_w
+        w["ramp_time"] = m.wall_ramp
+        self.model = m
+        self._buffer: dict[str, list[float]] = {}
+        self.series = f.create_group("series")
+        fr = f.create_group("frames")
+        nw = len(m.wall_w)
+        fr.create_dataset("time", (0,), np.float64, maxshape=(None,), chunks=(256,))
+        fr.create_dataset("step", (0,), np.int64, maxshape=(None,), chunks=(256,))
+        fr.create_dataset("offset", data=np.zeros(1, np.int64), maxshape=(None,), chunks=(256,))
+        fr.create_dataset("wall_angle", (0, nw), np.float64, maxshape=(None, nw),
+                          chunks=(256, max(nw, 1)))  # fmt: skip
+        for name, (shape, dt) in _FRAME_FIELDS.items():
+            fr.create_dataset(name, (0,) + shape, dt, maxshape=(None,) + shape,
+                              chunks=(4096,) + shape)  # fmt: skip
+        self.frames = fr
+        # The file is moved into place at once so that the final name is always readable.
+        self.f.flush()
+        self._tmp.replace(self.path)
+
+    @staticmethod
+    def _append(ds: h5py.Dataset, values: np.ndarray) -> None:
+        n = ds.shape[0]
+        ds.resize(n + len(values), axis=0)
+        ds[n:] = values
+
+    def write_series(self, sample: dict[str, float]) -> None:
+        """Buffer one sample of every series; buffers go to the file with each frame."""
+        for key, val in sample.items():
+            self._buffer.setdefault(key, []).append(float(val))
+
+    def _flush_series(self) -> None:
+        for key, vals in self._buffer.items():
+            if key not in self.series:
+                self.series.create_dataset(key, (0,), np.float64, maxshape=(None,), chunks=(1024,))
+            self._append(self.series[key], np.asarray(vals, float))
+        self._buffer = {}
+
+    def write_frame(self, sim: Simulation) -> None:
+        s, m, fr = sim.state, self.model, self.frames
+        self._append(fr["time"], np.array([sim.time]))
+        self._append(fr["step"], np.array([s.step]))
+        angles = [wall_angle(sim.time, m.wall_w[k], m.wall_ramp[k]) for k in range(len(m.wall_w))]
+        self._append(fr["wall_angle"], np.array([angles], float).reshape(1, -1))
+        data = {"id": s.ids, "position": s.x, "velocity": s.v, "spin": s.w, "angle": s.th,
+                "radius": s.radius, "material": s.mat}  # fmt: skip
+        for name, arr in data.items():
+            self._append(fr[name], arr)
+        self._append(fr["offset"], np.array([fr["offset"][-1] + len(s.ids)]))
+        self._flush_series()
+        self.f.flush()
+
+    def close(self) -> None:
+        if self.f.id.valid:
+            self._flush_series()
+            self.f.close()

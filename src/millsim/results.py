@@ -1,0 +1,108 @@
+"""Reading a run directory: ``load(DIR)`` → ``Results``.
+
+    res = millsim.results.load("results/two_balls")
+    res.summary["dt"]; res.series["time"]; res.frames[-1].positions
+
+Frames carry particle ids, so runs whose particles appear and disappear read the
+same way.  A file cut short by a kill is read up to its last complete frame.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One saved frame; arrays have one row per particle present."""
+
+    time: float  # s
+    ids: np.ndarray  # (n,) int64
+    positions: np.ndarray  # (n, 2) m
+    velocities: np.ndarray  # (n, 2) m/s
+    spins: np.ndarray  # (n,) rad/s
+    angles: np.ndarray  # (n,) rad
+    radii: np.ndarray  # (n,) m
+    materials: np.ndarray  # (n,) material names
+    wall_angles: np.ndarray  # (W,) rad
+
+
+class Frames(Sequence):
+    """Lazy sequence of frames read from ``results.h5``."""
+
+    def __init__(self, path: Path, material_names: list[str]):
+        self.path = path
+        self.names = np.asarray(material_names, dtype=object)
+        with h5py.File(path, "r") as f:
+            fr = f["frames"]
+            offset = fr["offset"][:]
+            n = min(len(fr["time"]), len(offset) - 1, len(fr["wall_angle"]))
+            rows = min(len(fr[k]) for k in ("id", "position", "velocity", "spin", "radius"))
+            while n > 0 and offset[n] > rows:  # drop a frame cut short by a kill
+                n -= 1
+            self.times = fr["time"][:n]
+            self._offset = offset[: n + 1]
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    def __getitem__(self, k):  # type: ignore[override]
+        if isinstance(k, slice):
+            return [self[i] for i in range(*k.indices(len(self)))]
+        if k < 0:
+            k += len(self)
+        if not 0 <= k < len(self):
+            raise IndexError(k)
+        a, b = int(self._offset[k]), int(self._offset[k + 1])
+        with h5py.File(self.path, "r") as f:
+            fr = f["frames"]
+            return Frame(
+                time=float(self.times[k]),
+                ids=fr["id"][a:b],
+                positions=fr["position"][a:b],
+                velocities=fr["velocity"][a:b],
+                spins=fr["spin"][a:b],
+                angles=fr["angle"][a:b],
+                radii=fr["radius"][a:b],
+                materials=self.names[fr["material"][a:b]],
+                wall_angles=fr["wall_angle"][k],
+            )
+
+    def __iter__(self) -> Iterator[Frame]:
+        for k in range(len(self)):
+            yield self[k]
+
+
+@dataclass
+class Results:
+    """A run directory: ``summary`` (dict), ``series`` (dict of arrays), ``frames``."""
+
+    path: Path
+    summary: dict
+    series: dict[str, np.ndarray]
+    frames: Frames
+    material_names: list[str]
+    walls: dict[str, np.ndarray]
+    scenario: dict
+
+
+def load(directory: str | Path) -> Results:
+    """Read ``summary.json`` and ``results.h5`` of a run directory."""
+    d = Path(directory)
+    summary_path = d / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    path = d / "results.h5"
+    with h5py.File(path, "r") as f:
+        names = json.loads(f.attrs["material_names"])
+        scenario = json.loads(f.attrs["scenario"])
+        raw = {k: f["series"][k][:] for k in f["series"]}
+        walls = {k: f["walls"][k][:] for k in f["walls"]}
+    n = min((len(v) for v in raw.values()), default=0)
+    series = {k: v[:n] for k, v in raw.items()}
+    return Results(d, summary, series, Frames(path, names), names, walls, scenario)

@@ -1,0 +1,155 @@
+"""Model (what does not change in a run) and State (what does), as arrays.
+
+``build(scenario)`` turns a validated scenario into a ``Model`` and a ``State``:
+struct-of-arrays particle data, the pair-parameter table, and the walls' segments
+in their body frames.  Sphere mass m = 4/3 π ρ r³, moment of inertia I = 2/5 m r²
+(MODEL.md §1).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from millsim.contact.models import N_HIST, ROLLING, TANGENTIAL
+from millsim.materials import pair_table
+from millsim.scenario import Scenario
+
+
+@dataclass
+class Model:
+    """Static data: materials, walls and model choices."""
+
+    material_names: list[str]
+    pair: np.ndarray  # (nm, nm, N_PAIR)
+    gravity: np.ndarray  # (2,) m/s²
+    seg_local: np.ndarray  # (S, 4) segment endpoints relative to the wall centre, body frame [m]
+    seg_wall: np.ndarray  # (S,) wall index of each segment
+    seg_next: np.ndarray  # (S,) index of the next segment of the same polygon
+    wall_center: np.ndarray  # (W, 2) m
+    wall_w: np.ndarray  # (W,) target angular velocity [rad/s]
+    wall_ramp: np.ndarray  # (W,) ramp time [s]
+    wall_mat: np.ndarray  # (W,) material index
+    wall_rmax: np.ndarray  # (W,) farthest vertex from the centre [m]
+    model_t: int
+    model_r: int
+    v_reg: float
+    eta_r: float
+
+
+@dataclass
+class State:
+    """Changing data: particles (SoA) and contact lists with their history."""
+
+    ids: np.ndarray  # (N,) int64, stable particle identifiers
+    x: np.ndarray  # (N, 2) position [m]
+    v: np.ndarray  # (N, 2) velocity [m/s]
+    a: np.ndarray  # (N, 2) acceleration [m/s²]
+    th: np.ndarray  # (N,) rotation angle [rad]
+    w: np.ndarray  # (N,) spin [rad/s]
+    al: np.ndarray  # (N,) angular acceleration [rad/s²]
+    radius: np.ndarray  # (N,) m
+    mass: np.ndarray  # (N,) kg
+    inertia: np.ndarray  # (N,) kg m²
+    mat: np.ndarray  # (N,) material index
+    step: int = 0
+
+
+def build(scn: Scenario) -> tuple[Model, State]:
+    """Arrays of a validated scenario."""
+    index = scn.material_index()
+    segs, seg_wall, seg_next, rmax = [], [], [], []
+    for w, wall in enumerate(scn.walls):
+        c = np.asarray(wall.center, float)
+        p = np.asarray(wall.vertices, float) - c
+        q = np.roll(p, -1, axis=0)
+        first = len(segs)
+        nseg = len(p)
+        for k in range(nseg):
+            segs.append([p[k, 0], p[k, 1], q[k, 0], q[k, 1]])
+            seg_wall.append(w)
+            seg_next.append(first + (k + 1) % nseg)
+        rmax.append(float(np.linalg.norm(p, axis=1).max()))
+    model = Model(
+        material_names=[m.name for m in scn.materials],
+        pair=pair_table(scn.materials, scn.interactions),
+        gravity=np.asarray(scn.simulation.gravity, float),
+        seg_local=np.asarray(segs, float).reshape(-1, 4),
+        seg_wall=np.asarray(seg_wall, np.int64),
+        seg_next=np.asarray(seg_next, np.int64),
+        wall_center=np.asarray([w.center for w in scn.walls], float).reshape(-1, 2),
+        wall_w=np.asarray([w.angular_velocity for w in scn.walls], float),
+        wall_ramp=np.asarray([w.ramp_time for w in scn.walls], float),
+        wall_mat=np.asarray([index[w.material] for w in scn.walls], np.int64),
+        wall_rmax=np.asarray(rmax, float),
+        model_t=TANGENTIAL[scn.contact.tangential],
+        model_r=ROLLING[scn.contact.rolling],
+        v_reg=scn.contact.coulomb_regularization,
+        eta_r=scn.contact.rolling_damping,
+    )
+    n = len(scn.particles)
+    ps = scn.particles
+    radius = np.asarray([p.radius for p in ps], float)
+    mat = np.asarray([index[p.material] for p in ps], np.int64)
+    rho = np.asarray([scn.materials[k].density for k in mat], float)
+    mass = 4.0 / 3.0 * math.pi * rho * radius**3
+    state = State(
+        ids=np.arange(n, dtype=np.int64),
+        x=np.asarray([p.position for p in ps], float).reshape(n, 2),
+        v=np.asarray([p.velocity for p in ps], float).reshape(n, 2),
+        a=np.zeros((n, 2)),
+        th=np.zeros(n),
+        w=np.asarray([p.spin for p in ps], float),
+        al=np.zeros(n),
+        radius=radius,
+        mass=mass,
+        inertia=0.4 * mass * radius**2,
+        mat=mat,
+    )
+    return model, state
+
+
+@dataclass
+class ContactLists:
+    """Verlet lists (CSR) of pairs and particle–segment candidates, with history and scratch."""
+
+    nb_start: np.ndarray
+    nb_j: np.ndarray
+    hist: np.ndarray
+    hist_t: np.ndarray
+    s_start: np.ndarray
+    s_j: np.ndarray
+    s_hist: np.ndarray
+    wnb_start: np.ndarray
+    wnb_s: np.ndarray
+    whist: np.ndarray
+    whist_t: np.ndarray
+    ws_start: np.ndarray
+    ws_s: np.ndarray
+    ws_hist: np.ndarray
+
+    @classmethod
+    def empty(cls, n: int, pair_cap: int, wall_cap: int) -> ContactLists:
+        z = np.zeros
+        return cls(z(n + 1, np.int64), z(pair_cap, np.int64), z((pair_cap, N_HIST)),
+                   z((pair_cap, N_HIST)), z(n + 1, np.int64), z(pair_cap, np.int64),
+                   z((pair_cap, N_HIST)), z(n + 1, np.int64), z(wall_cap, np.int64),
+                   z((wall_cap, N_HIST)), z((wall_cap, N_HIST)), z(n + 1, np.int64),
+                   z(wall_cap, np.int64), z((wall_cap, N_HIST)))  # fmt: skip
+
+    def grow(self, pair_cap: int | None = None, wall_cap: int | None = None) -> None:
+        """Enlarge the capacities, keeping the current lists and their history."""
+
+        def bigger(a: np.ndarray, cap: int) -> np.ndarray:
+            b = np.zeros((cap,) + a.shape[1:], a.dtype)
+            b[: len(a)] = a
+            return b
+
+        if pair_cap is not None:
+            for name in ("nb_j", "hist", "hist_t", "s_j", "s_hist"):
+                setattr(self, name, bigger(getattr(self, name), pair_cap))
+        if wall_cap is not None:
+            for name in ("wnb_s", "whist", "whist_t", "ws_s", "ws_hist"):
+                setattr(self, name, bigger(getattr(self, name), wall_cap))

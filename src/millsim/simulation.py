@@ -1,0 +1,298 @@
+"""Simulation: owns the model, the state, the integrator and the observers.
+
+    sim = Simulation(Scenario.from_toml("examples/two_balls.toml"))
+    summary = sim.run(out="results/two_balls")
+
+``advance(nsteps)`` runs the compiled loop; ``run`` adds output, observers and
+the summary.  A failed run raises ``SimulationError`` after writing what it has.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time as _time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from millsim import integrators as integ
+from millsim.contact.forces import N_DIAG, evaluate_forces
+from millsim.errors import SimulationError
+from millsim.observers import ContactObserver, EnergyObserver, Observer, elastic_energy_of
+from millsim.scenario import Scenario
+from millsim.scene import ContactLists, build
+from millsim.timestep import choose_dt, shortest_contact
+
+MAX_OVERLAP_RATIO = 0.5  # an overlap beyond half the smaller radius means dt is unresolved
+
+
+class Simulation:
+    """A run of one scenario."""
+
+    def __init__(self, scenario: Scenario, observers: list[Observer] | None = None):
+        self.scenario = scenario.validate()
+        scn = self.scenario
+        self.model, self.state = build(scn)
+        m, s = self.model, self.state
+        n = len(s.radius)
+        self.integrator = scn.simulation.integrator
+        self.expected_speed = self._expected_speed()
+        smallest: dict[int, float] = {}
+        for k, r in zip(s.mat.tolist(), s.radius.tolist(), strict=True):
+            smallest[k] = min(r, smallest.get(k, math.inf))
+        self.shortest = shortest_contact(scn.materials, smallest, set(m.wall_mat.tolist()),
+                                         self.expected_speed)  # fmt: skip
+        self.dt = choose_dt(scn.simulation.dt, self.shortest, scn.simulation.steps_per_contact)
+        sk = scn.simulation.skin
+        self.skin = 0.5 * float(s.radius.mean()) if sk == "auto" and n else float(
+            sk if sk != "auto" else 1e-3)  # fmt: skip
+        self.bounds = self._bounds()
+        self.lists = ContactLists.empty(n, 6 * n + 16, 2 * n + 16)
+        self.seg_world = np.zeros_like(m.seg_local)
+        self.force = np.zeros((n, 2))
+        self.torque = np.zeros(n)
+        self.wall_torque = np.zeros(len(m.wall_w))
+        self.diag = np.zeros(N_DIAG)
+        self.stats = np.zeros(integ.N_STATS, np.int64)
+        self.x_build = s.x.copy()
+        self.phi_build = np.zeros(len(m.wall_w))
+        self.observers: list[Observer] = observers if observers is not None else [
+            EnergyObserver(), ContactObserver()]  # fmt: skip
+        self._started = False
+
+    # ------------------------------------------------------------ helpers
+    def _expected_speed(self) -> float:
+        """Highest speed a contact may meet [m/s]: given, or from the scene."""
+        scn, s, m = self.scenario, self.state, self.model
+        if scn.simulation.max_speed != "auto":
+            return float(scn.simulation.max_speed)
+        v = 0.01
+        if len(s.radius):
+            v = max(v, float(np.max(np.hypot(s.v[:, 0], s.v[:, 1]) + np.abs(s.w) * s.radius)))
+        pts = [s.x] + [np.asarray(w.vertices, float) for w in scn.walls]
+        allp = np.concatenate([p.reshape(-1, 2) for p in pts])
+        g = float(np.hypot(*m.gravity))
+        if len(allp):
+            height = float(np.ptp(allp, axis=0).max())
+            v = max(v, math.sqrt(2.0 * g * height))
+        for k, w in enumerate(scn.walls):
+            v = max(v, abs(w.angular_velocity) * float(m.wall_rmax[k]) * 2.0)
+        return v
+
+    def _bounds(self) -> np.ndarray:
+        """Domain a particle may not leave: the walls' box grown by its size on every side."""
+        if not self.scenario.walls:
+            return np.array([-np.inf, np.inf, -np.inf, np.inf])
+        m = self.model
+        r = m.wall_rmax
+        lo = (m.wall_center - r[:, None]).min(axis=0)
+        hi = (m.wall_center + r[:, None]).max(axis=0)
+        size = float((hi - lo).max())
+        return np.array([lo[0] - size, hi[0] + size, lo[1] - size, hi[1] + size])
+
+    @property
+    def time(self) -> float:
+        """Simulated time [s]."""
+        return self.state.step * self.dt
+
+    @property
+    def n_particles(self) -> int:
+        return len(self.state.radius)
+
+    def _kernel(self, nsteps: int, force_build: bool = False) -> tuple[int, int]:
+        s, m, c = self.state, self.model, self.lists
+        if force_build:
+            return integ.maybe_rebuild(
+                self.time, self.dt, s.x, s.v, s.a, s.radius, self.skin, self.x_build,
+                self.phi_build, self.bounds, c.nb_start, c.nb_j, c.hist, c.s_start, c.s_j,
+                c.s_hist, c.wnb_start, c.wnb_s, c.whist, c.ws_start, c.ws_s, c.ws_hist,
+                m.seg_local, m.seg_wall, self.seg_world, m.wall_center, m.wall_w, m.wall_ramp,
+                m.wall_rmax, self.stats, True), 0  # fmt: skip
+        sim = self.scenario.simulation
+        return integ.advance(
+            integ.INTEGRATORS[self.integrator], nsteps, s.step, self.dt,
+            s.x, s.v, s.a, s.th, s.w, s.al, s.radius, s.mass, s.inertia, s.mat, m.pair,
+            m.gravity, c.nb_start, c.nb_j, c.hist, c.hist_t, c.s_start, c.s_j, c.s_hist,
+            c.wnb_start, c.wnb_s, c.whist, c.whist_t, c.ws_start, c.ws_s, c.ws_hist,
+            m.seg_local, m.seg_wall, m.seg_next, self.seg_world, m.wall_center, m.wall_w,
+            m.wall_ramp, m.wall_mat, m.wall_rmax, m.model_t, m.model_r, m.v_reg, m.eta_r,
+            self.skin, self.x_build, self.phi_build, self.bounds, MAX_OVERLAP_RATIO,
+            sim.rtol, sim.atol, sim.max_iterations,
+            self.force, self.torque, self.wall_torque, self.diag, self.stats,
+        )  # fmt: skip
+
+    def _grow(self, status: int) -> None:
+        c = self.lists
+        if status == integ.OVERFLOW_PAIRS:
+            c.grow(pair_cap=int(max(2 * len(c.nb_j), 1.25 * self.stats[integ.S_PAIRS_NEEDED])))
+        else:
+            c.grow(wall_cap=int(max(2 * len(c.wnb_s), 1.25 * self.stats[integ.S_WALLS_NEEDED])))
+
+    def _fail(self, status: int) -> None:
+        s = self.state
+        i = int(self.stats[integ.S_BAD])
+        t = self.time
+        if status == integ.NOT_FINITE:
+            msg = (f"particle {s.ids[i]} has a non-finite position at t = {t:.6g} s "
+                   f"(dt = {self.dt:.3g} s)")  # fmt: skip
+        elif status == integ.ESCAPED:
+            b = self.bounds
+            msg = (f"particle {s.ids[i]} at ({s.x[i, 0]:.4g}, {s.x[i, 1]:.4g}) m left the domain "
+                   f"x in [{b[0]:.4g}, {b[1]:.4g}], y in [{b[2]:.4g}, {b[3]:.4g}] m around the "
+                   f"walls at t = {t:.6g} s")  # fmt: skip
+        else:
+            i, j = int(self.diag[2]), int(self.diag[3])
+            other = f"particle {s.ids[j]}" if j >= 0 else f"wall segment {-1 - j}"
+            msg = (f"overlap of {self.diag[1]:.0%} of the radius between particle {s.ids[i]} "
+                   f"and {other} at t = {t:.6g} s: dt = {self.dt:.3g} s cannot resolve this "
+                   f"impact (expected speeds up to {self.expected_speed:.3g} m/s; set "
+                   "simulation.max_speed higher or dt smaller)")  # fmt: skip
+        raise SimulationError(msg)
+
+    def _start(self) -> None:
+        """Build the lists and the initial accelerations a_0 = F(x_0)/m."""
+        while True:
+            status, _ = self._kernel(0, force_build=True)
+            if status in (integ.OVERFLOW_PAIRS, integ.OVERFLOW_WALLS):
+                self._grow(status)
+                continue
+            if status != integ.OK:
+                self._fail(status)
+            break
+        s, m, c = self.state, self.model, self.lists
+        zeros2, zeros1 = np.zeros_like(s.x), np.zeros_like(s.w)
+        evaluate_forces(
+            self.time, self.time, s.x, s.v, s.w, zeros2, zeros1, s.radius, s.mass, s.inertia,
+            s.mat, m.pair, m.gravity, c.nb_start, c.nb_j, c.hist, c.hist_t, c.wnb_start,
+            c.wnb_s, c.whist, c.whist_t, m.seg_local, m.seg_wall, m.seg_next, self.seg_world,
+            m.wall_center, m.wall_w, m.wall_ramp, m.wall_mat, m.model_t, m.model_r, m.v_reg,
+            m.eta_r, self.dt, self.force, self.torque, self.wall_torque, self.diag,
+        )  # fmt: skip
+        if self.n_particles:
+            s.a[:] = self.force / s.mass[:, None]
+            s.al[:] = self.torque / s.inertia
+        self._started = True
+
+    # ------------------------------------------------------------ public API
+    def advance(self, nsteps: int) -> None:
+        """Advance by ``nsteps`` time steps (compiled loop; grows buffers as needed)."""
+        if not self._started:
+            self._start()
+        left = int(nsteps)
+        while left > 0:
+            status, done = self._kernel(left)
+            self.state.step += done
+            left -= done
+            if status in (integ.OVERFLOW_PAIRS, integ.OVERFLOW_WALLS):
+                self._grow(status)
+            elif status != integ.OK:
+                self._fail(status)
+
+    def elastic_energy(self) -> float:
+        """Normal elastic energy stored in the contacts [J]."""
+        return elastic_energy_of(self)
+
+    def sample(self) -> dict[str, float]:
+        """All observers' values now, with ``time``."""
+        if not self._started:
+            self._start()
+        out = {"time": self.time}
+        for obs in self.observers:
+            out.update(obs.sample(self))
+        return out
+
+    def iteration_stats(self) -> dict[str, float]:
+        steps = max(self.state.step, 1)
+        st = self.stats
+        return {
+            "mean_iterations": float(st[integ.S_EVALS]) / steps,
+            "max_iterations": int(st[integ.S_MAX_EVALS]),
+            "unconverged_steps": int(st[integ.S_UNCONVERGED]),
+            "rebuilds": int(st[integ.S_REBUILDS]),
+        }
+
+    def run(self, out: str | Path | None = None, duration: float | None = None,
+            progress: Callable[[float, float, float], None] | None = None) -> dict:  # fmt: skip
+        """Run for ``duration`` [s] (default: the scenario's), writing into ``out`` if given.
+
+        Returns the summary (also written to ``out/summary.json``).  ``progress(t, t_end,
+        steps_per_s)`` is called at every sample.
+        """
+        from millsim.io.hdf5 import ResultsWriter, write_run_files
+
+        scn = self.scenario
+        duration = scn.simulation.duration if duration is None else duration
+        total = max(1, math.ceil(duration / self.dt - 1e-9))
+        frame_dt = scn.output.frame_interval
+        frame_dt = duration / 100.0 if frame_dt == "auto" else frame_dt
+        series_dt = scn.output.series_interval
+        series_dt = frame_dt / 10.0 if series_dt == "auto" else series_dt
+        fsteps = max(1, round(frame_dt / self.dt))
+        ssteps = max(1, round(series_dt / self.dt))
+        writer = None
+        if out is not None:
+            out = Path(out)
+            out.mkdir(parents=True, exist_ok=True)
+            write_run_files(out, self)
+            writer = ResultsWriter(out / "results.h5", self)
+        t_wall = _time.perf_counter()
+        step0 = self.state.step
+        end = step0 + total
+        status, error = "ok", None
+        try:
+            while True:
+                k = self.state.step - step0
+                if writer is not None:
+                    if k % ssteps == 0 or self.state.step == end:
+                        writer.write_series(self.sample())
+                    if k % fsteps == 0 or self.state.step == end:
+                        writer.write_frame(self)
+                if self.state.step >= end:
+                    break
+                nxt = min(end, step0 + (k // ssteps + 1) * ssteps, step0 + (k // fsteps + 1) * fsteps)
+                self.advance(nxt - self.state.step)
+                if progress is not None:
+                    el = _time.perf_counter() - t_wall
+                    progress(self.time, end * self.dt, (self.state.step - step0) / max(el, 1e-9))
+        except SimulationError as exc:
+            status, error = "failed", str(exc)
+            if writer is not None:
+                writer.write_series(self.sample())
+                writer.write_frame(self)
+        finally:
+            if writer is not None:
+                writer.close()
+        wall = _time.perf_counter() - t_wall
+        steps = self.state.step - step0
+        energy = self.sample() if self._started else {}
+        summary = {
+            "status": status,
+            "error": error,
+            "integrator": self.integrator,
+            "dt": self.dt,
+            "steps": steps,
+            "time_s": self.time,
+            "n_particles": self.n_particles,
+            **self.iteration_stats(),
+            "wall_time_s": wall,
+            "particle_steps_per_s": self.n_particles * steps / max(wall, 1e-12),
+            "kinetic_energy_J": energy.get("kinetic_energy_J", 0.0),
+            "contact_time_s": self.shortest.t_c,
+            "shortest_contact": self.shortest.what,
+            "expected_speed_m_s": self.expected_speed,
+            "skin_m": self.skin,
+        }
+        if out is not None:
+            (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        if error is not None:
+            raise SimulationError(error)
+        return summary
+
+
+def run(scenario: Scenario | str | Path, out: str | Path | None = None, **kw) -> dict:
+    """Run a scenario (object or TOML path); returns the summary."""
+    if not isinstance(scenario, Scenario):
+        scenario = Scenario.from_toml(scenario)
+    return Simulation(scenario).run(out=out, **kw)

@@ -1,0 +1,78 @@
+"""The time step from the Hertz contact time (MODEL.md §4).
+
+t_c = 2.87 (m*² / (R* E*² v))^{1/5} is the duration of a Hertz impact at speed v
+(Johnson 1985, §11.4).  The automatic step is t_c / ``steps_per_contact`` for the
+shortest contact the scene can meet: the smallest particle of each material
+against the smallest of every other and against every wall material, at the
+highest expected speed.  A given dt above t_c/10 cannot resolve contacts and is
+refused.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from millsim.errors import ScenarioError
+from millsim.materials import Material, effective_young
+
+MIN_STEPS_PER_CONTACT = 10.0
+
+
+def hertz_contact_time(mstar: float, rstar: float, estar: float, v: float) -> float:
+    """t_c = 2.87 (m*²/(R* E*² v))^{1/5} [s]; m* [kg], R* [m], E* [Pa], v [m/s]."""
+    return 2.87 * (mstar**2 / (rstar * estar**2 * v)) ** 0.2
+
+
+def hertz_max_overlap(mstar: float, rstar: float, estar: float, v: float) -> float:
+    """δ_max = (15 m* v² / (16 E* sqrt(R*)))^{2/5} [m] of an undamped Hertz impact."""
+    return (15.0 * mstar * v**2 / (16.0 * estar * math.sqrt(rstar))) ** 0.4
+
+
+@dataclass(frozen=True)
+class ShortestContact:
+    """The contact that sets the time step."""
+
+    t_c: float  # s
+    what: str  # e.g. "steel (r = 0.01 m) against steel (r = 0.01 m)"
+    speed: float  # m/s
+
+
+def shortest_contact(materials: list[Material], smallest: dict[int, float],
+                     wall_materials: set[int], speed: float) -> ShortestContact:  # fmt: skip
+    """Shortest Hertz contact among particle materials (index → smallest radius) and walls."""
+    best = ShortestContact(math.inf, "no contact", speed)
+    for a, ra in smallest.items():
+        ma = 4.0 / 3.0 * math.pi * materials[a].density * ra**3
+        for b, rb in smallest.items():
+            mb = 4.0 / 3.0 * math.pi * materials[b].density * rb**3
+            es = effective_young(materials[a], materials[b])
+            tc = hertz_contact_time(ma * mb / (ma + mb), ra * rb / (ra + rb), es, speed)
+            if tc < best.t_c:
+                what = f"{materials[a].name} (r = {ra:g} m) against {materials[b].name} (r = {rb:g} m)"
+                best = ShortestContact(tc, what, speed)
+        for w in wall_materials:
+            tc = hertz_contact_time(ma, ra, effective_young(materials[a], materials[w]), speed)
+            if tc < best.t_c:
+                best = ShortestContact(tc, f"{materials[a].name} (r = {ra:g} m) against wall "
+                                           f"{materials[w].name}", speed)  # fmt: skip
+    return best
+
+
+def choose_dt(requested: float | str, shortest: ShortestContact, steps_per_contact: float) -> float:
+    """The step [s]: t_c/steps_per_contact for "auto"; a given step is checked against t_c/10."""
+    if requested == "auto":
+        if not math.isfinite(shortest.t_c):
+            raise ScenarioError("simulation.dt", "auto",
+                                "no particles to choose a step from; give dt in s")  # fmt: skip
+        return shortest.t_c / steps_per_contact
+    dt = float(requested)
+    if dt > shortest.t_c / MIN_STEPS_PER_CONTACT:
+        raise ScenarioError(
+            "simulation.dt", dt,
+            f"cannot resolve contacts: the shortest contact, {shortest.what} at "
+            f"{shortest.speed:.3g} m/s, lasts t_c = {shortest.t_c:.3g} s, so dt must be at most "
+            f"t_c/{MIN_STEPS_PER_CONTACT:g} = {shortest.t_c / MIN_STEPS_PER_CONTACT:.3g} s "
+            f"(use dt = \"auto\" for t_c/{steps_per_contact:g})",
+        )  # fmt: skip
+    return dt
