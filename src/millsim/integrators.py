@@ -9,8 +9,9 @@ Two integrators share the force code (``evaluate_forces``):
   until every particle meets |a⁽ᵏ⁺¹⁾ - a⁽ᵏ⁾| ≤ atol + rtol max(|a⁽ᵏ⁺¹⁾|, |g|)
   (translation plus r × angular), at most ``max_iterations`` force evaluations a step.  With
   jerk b = (a_{n+1} - a_n)/dt this is x_{n+1} = x_n + v_n dt + a_n dt²/2 + b dt³/6.
-* ``velocity-verlet`` — the standard explicit reference (forces at x_{n+1} with
-  the half-step velocity in the dashpots).
+* ``velocity-verlet`` — the standard explicit reference: forces at x_{n+1}, the
+  dashpots fed the predicted velocity v_n + a_n dt (not the half-step velocity,
+  whose lag of dt/2 shifts the restitution by several per cent at t_c/20).
 
 Contact history is committed once per step.  The loop returns to Python only at
 output times, on a full buffer (status OVERFLOW_*: Python grows it and calls
@@ -137,12 +138,14 @@ def advance(integrator, nsteps, step0, dt, x, v, a, th, w, al,
         if integrator == 1:  # velocity Verlet
             for i in range(n):
                 for c in range(2):
-                    vp[i, c] = v[i, c] + 0.5 * dt * a[i, c]
-                    dx[i, c] = dt * vp[i, c]
+                    v[i, c] += 0.5 * dt * a[i, c]
+                    dx[i, c] = dt * v[i, c]
                     x[i, c] += dx[i, c]
-                wp[i] = w[i] + 0.5 * dt * al[i]
-                dth[i] = dt * wp[i]
+                    vp[i, c] = v[i, c] + 0.5 * dt * a[i, c]  # predicted v_{n+1}
+                w[i] += 0.5 * dt * al[i]
+                dth[i] = dt * w[i]
                 th[i] += dth[i]
+                wp[i] = w[i] + 0.5 * dt * al[i]
             evaluate_forces(
                 t1, t, x, vp, wp, dx, dth, radius, mass, inertia, mat, pair, gravity,
                 nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
@@ -152,9 +155,9 @@ def advance(integrator, nsteps, step0, dt, x, v, a, th, w, al,
             for i in range(n):
                 for c in range(2):
                     a[i, c] = force[i, c] / mass[i]
-                    v[i, c] = vp[i, c] + 0.5 * dt * a[i, c]
+                    v[i, c] += 0.5 * dt * a[i, c]
                 al[i] = torque[i] / inertia[i]
-                w[i] = wp[i] + 0.5 * dt * al[i]
+                w[i] += 0.5 * dt * al[i]
             evals = 1
         else:  # Newmark linear acceleration by fixed-point iteration
             g[:, :] = a

@@ -6,6 +6,10 @@ Both integrators call ``evaluate_forces``; the contact laws come from
 state (it drives the tangential and rolling springs), and the committed contact
 history; the trial history is written to ``hist_t``/``whist_t`` and committed by
 the integrator once per step.
+
+Tangential forces act at the contact point: lever arms r_i - δ/2 for a pair
+(they add up to the centre distance) and r_i - δ for a wall (as LAMMPS), so a
+charge rotating rigidly with the drum has exactly zero tangential velocity.
 """
 
 from __future__ import annotations
@@ -84,10 +88,13 @@ def evaluate_forces(
             rvx = v[i, 0] - v[j, 0]
             rvy = v[i, 1] - v[j, 1]
             vn = rvx * nx + rvy * ny
-            vt = rvx * tx + rvy * ty + w[i] * ri + w[j] * rj
+            # lever arms to the contact point: rigid co-rotation gives v_t = 0 exactly
+            li = ri - 0.5 * delta
+            lj = rj - 0.5 * delta
+            vt = rvx * tx + rvy * ty + w[i] * li + w[j] * lj
             fn, _, sn = normal_hertz(delta, vn, rstar, mstar, p[P_ESTAR], p[P_BETA])
             dut = (dx[i, 0] - dx[j, 0]) * tx + (dx[i, 1] - dx[j, 1]) * ty
-            dut += dth[i] * ri + dth[j] * rj
+            dut += dth[i] * li + dth[j] * lj
             ft, ut = tangential_force(
                 model_t, hist[k, H_UT], dut, vt, fn, delta, rstar, mstar,
                 p[P_GSTAR], p[P_BETA], p[P_MU_S], p[P_MD], v_reg,
@@ -115,8 +122,8 @@ def evaluate_forces(
             force[i, 1] += fy
             force[j, 0] -= fx
             force[j, 1] -= fy
-            torque[i] += ri * ft + mr
-            torque[j] += rj * ft - mr
+            torque[i] += li * ft + mr
+            torque[j] += lj * ft - mr
             ncont += 1
             ratio = delta / min(ri, rj)
             if ratio > worst:
@@ -150,9 +157,9 @@ def evaluate_forces(
             rvx = v[i, 0] + om * ly  # v_i - Ω ẑ×(q - c)
             rvy = v[i, 1] - om * lx
             vn = rvx * nx + rvy * ny
-            vt = rvx * tx + rvy * ty + w[i] * ri
+            vt = rvx * tx + rvy * ty + w[i] * d
             fn, _, sn = normal_hertz(delta, vn, ri, mi, p[P_ESTAR], p[P_BETA])
-            dut = (dx[i, 0] + dphi * ly) * tx + (dx[i, 1] - dphi * lx) * ty + dth[i] * ri
+            dut = (dx[i, 0] + dphi * ly) * tx + (dx[i, 1] - dphi * lx) * ty + dth[i] * d
             ft, ut = tangential_force(
                 model_t, whist[k, H_UT], dut, vt, fn, delta, ri, mi,
                 p[P_GSTAR], p[P_BETA], p[P_MU_S], p[P_MD], v_reg,
@@ -174,7 +181,7 @@ def evaluate_forces(
             fy = -fn * ny + ft * ty
             force[i, 0] += fx
             force[i, 1] += fy
-            torque[i] += ri * ft + mr
+            torque[i] += d * ft + mr
             wall_torque[wl] -= lx * fy - ly * fx
             ncont += 1
             ratio = delta / ri
