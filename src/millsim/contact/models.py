@@ -67,8 +67,10 @@ def tangential_mindlin(ut, dut, vt, fn, delta, rstar, mstar, gstar, beta, mu):
     """Mindlin spring with history, dashpot and Coulomb cap (MODEL.md §2).
 
     S_t = 8 G* sqrt(R* δ); u = u_old + Δu; F_t = -S_t u - c(S_t) v_t;
-    |F_t| ≤ μ max(F_n, 0), and when capped u is rescaled so that the spring
-    carries the capped force (as LAMMPS ``tangential mindlin``).
+    |F_t| ≤ μ max(F_n, 0); while sliding the spring alone carries the capped force,
+    u = -F_t/S_t (as MercuryDPM).  Rescaling so that spring plus dashpot carry it
+    (LAMMPS) makes u grow like δ^{-1/4} at the start of a contact, where the
+    dashpot exceeds the cap, and the result then depends on dt.
     Returns (F_t [N], new u [m]).
     """
     st = 8.0 * gstar * math.sqrt(rstar * delta)
@@ -78,7 +80,7 @@ def tangential_mindlin(ut, dut, vt, fn, delta, rstar, mstar, gstar, beta, mu):
     cap = mu * max(fn, 0.0)
     if abs(ft) > cap:
         ft = math.copysign(cap, ft)
-        u = -(ft - fd) / st if st > 0.0 else 0.0
+        u = -ft / st if st > 0.0 else 0.0
     return ft, u
 
 
