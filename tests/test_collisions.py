@@ -1,8 +1,8 @@
 """Two-body impacts against Hertz theory (issue 2, checks 1 and 2)."""
 
 import pytest
-
 from helpers import collide, contact_duration, head_on, mass, on_wall, overlap_pair, steel
+
 from millsim.materials import effective_young
 from millsim.timestep import hertz_contact_time, hertz_max_overlap
 

@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from helpers import box, scenario, steel
+
 from millsim import Particle, Simulation
 
 
@@ -14,7 +14,8 @@ def gas(integrator, steps_per_contact, walls=True, gravity=(0.0, -9.81), seed=1)
         for iy in range(5):
             r = 0.01 * (0.8 + 0.4 * rng.random())
             ps.append(Particle("steel", r, (-0.15 + ix * 0.06, -0.15 + iy * 0.06),
-                               tuple(rng.normal(0.0, 0.5, 2)), float(rng.normal(0, 10))))  # fmt: skip
+                               tuple(rng.normal(0.0, 0.5, 2)),
+                               float(rng.normal(0, 10))))  # fmt: skip
     mats = [steel(e=1.0, mu=0.0), steel("wall", e=1.0, mu=0.0)]
     return Simulation(scenario(mats, ps, [box()] if walls else [], gravity=gravity,
                                integrator=integrator, rolling="none",

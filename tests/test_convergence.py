@@ -13,10 +13,10 @@ import math
 
 import numpy as np
 import pytest
-
 from helpers import box, on_wall, scenario, steel
-from millsim import Particle, Simulation
 from test_friction import R, resting_height
+
+from millsim import Particle, Simulation
 
 
 def pressed_ball(integrator, dt, T=0.02):

@@ -4,8 +4,8 @@ import math
 
 import numpy as np
 import pytest
-
 from helpers import box, scenario, steel
+
 from millsim import Particle, Simulation, Wall
 from millsim.materials import effective_young
 
@@ -21,7 +21,8 @@ def resting_height(E_mat):
     return R - delta
 
 
-def floor_sim(v0, w0, mu, mu_r, tangential="mindlin", rolling="none", integrator="newmark-iterative"):
+def floor_sim(v0, w0, mu, mu_r, tangential="mindlin", rolling="none",
+              integrator="newmark-iterative"):
     mat = steel(e=0.5, mu=mu, mu_r=mu_r)
     wall = box("wall", half=2.0, center=(0.0, 2.0))
     ps = [Particle("steel", R, (-1.0, resting_height(mat)), (v0, 0.0), w0)]

@@ -61,6 +61,7 @@ def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
     """
     n = x.shape[0]
     dp = 0.0
+    step_max = 0.0
     for i in range(n):
         xi, yi = x[i, 0], x[i, 1]
         if not (math.isfinite(xi) and math.isfinite(yi)):
@@ -73,15 +74,22 @@ def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
         ddy = yi - x_build[i, 1]
         vi = math.hypot(v[i, 0], v[i, 1])
         ai = math.hypot(a[i, 0], a[i, 1])
-        di = math.sqrt(ddx * ddx + ddy * ddy) + vi * dt + ai * dt * dt
+        di = vi * dt + ai * dt * dt
+        step_max = max(step_max, di)
+        di += math.sqrt(ddx * ddx + ddy * ddy)
         if di > dp:
             dp = di
     dw = 0.0
+    wstep = 0.0
     for wl in range(wall_center.shape[0]):
-        dw = max(dw, abs(wall_angle(t + dt, wall_w[wl], wall_ramp[wl]) - phi_build[wl])
-                 * wall_rmax[wl])  # fmt: skip
+        phi1 = wall_angle(t + dt, wall_w[wl], wall_ramp[wl])
+        dw = max(dw, abs(phi1 - phi_build[wl]) * wall_rmax[wl])
+        wstep = max(wstep, abs(phi1 - wall_angle(t, wall_w[wl], wall_ramp[wl])) * wall_rmax[wl])
     if not force_build and 2.0 * dp < skin and dp + dw < skin:
         return OK
+    # A particle that moves more than skin/2 in one step would be missed: widen the
+    # skin of this build (such a list is rebuilt at every step).
+    skin = max(skin, 2.5 * (step_max + wstep))
     ok, k = build_pair_list(x, radius, skin, nb_start, nb_j, hist, s_start, s_j, s_hist)
     stats[S_PAIRS_NEEDED] = k
     if not ok:

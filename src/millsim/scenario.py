@@ -252,7 +252,8 @@ def _integer(d: dict, key: str, path: str, default: int, lo: int) -> int:
 def _choice(d: dict, key: str, path: str, choices: Any, default: str) -> str:
     val = d.get(key, default)
     if val not in choices:
-        raise ScenarioError(_join(path, key), val, "must be one of " + ", ".join(map(repr, choices)))
+        allowed = ", ".join(map(repr, choices))
+        raise ScenarioError(_join(path, key), val, "must be one of " + allowed)
     return val
 
 
@@ -342,18 +343,17 @@ def _wall(d: dict, path: str, names: list[str]) -> Wall:
 def check_polygon(verts: list[tuple[float, float]], name: str) -> None:
     """Reject a polygon with < 3 vertices, a zero-length edge, no area, or crossing edges."""
     n = len(verts)
+    shown = [list(v) for v in verts]
     if n < 3:
-        raise ScenarioError(name, verts, "a closed polygon needs at least 3 distinct vertices")
+        raise ScenarioError(name, shown, "a closed polygon needs at least 3 distinct vertices")
     p = np.asarray(verts, float)
     q = np.roll(p, -1, axis=0)
     edge = np.linalg.norm(q - p, axis=1)
     scale = float(np.ptp(p, axis=0).max())
     if scale == 0.0 or np.any(edge <= 1e-12 * scale):
         k = int(np.argmin(edge))
-        raise ScenarioError(name, verts, f"edge {k} has zero length (repeated vertex {p[k].tolist()})")
-    area = 0.5 * float(np.sum(p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1]))
-    if abs(area) <= 1e-12 * scale * scale:
-        raise ScenarioError(name, verts, "the polygon has no area (all vertices on a line)")
+        raise ScenarioError(name, shown,
+                            f"edge {k} has zero length (repeated vertex {p[k].tolist()})")
     # Proper or touching crossings of non-adjacent edges.
     a, b = p[:, None, :], q[:, None, :]
     c, d = p[None, :, :], q[None, :, :]
@@ -375,7 +375,10 @@ def check_polygon(verts: list[tuple[float, float]], name: str) -> None:
     bad = cross & boxes & ~adjacent
     if np.any(bad):
         i, j = (int(v) for v in np.argwhere(bad)[0])
-        raise ScenarioError(name, verts, f"self-intersecting polygon: edge {i} crosses edge {j}")
+        raise ScenarioError(name, shown, f"self-intersecting polygon: edge {i} crosses edge {j}")
+    area = 0.5 * float(np.sum(p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1]))
+    if abs(area) <= 1e-12 * scale * scale:
+        raise ScenarioError(name, shown, "the polygon has no area (all vertices on a line)")
 
 
 def _particle(d: dict, path: str, names: list[str]) -> Particle:
@@ -405,7 +408,7 @@ def _check_overlaps(particles: list[Particle]) -> None:
     # Pairs with a gap below -1e-9 r_min overlap (touching is allowed).
     ok, _ = build_pair_list(x, r, -1e-9 * r.min(), start, nbr, hist, s_start, s_nbr, s_hist)
     if not ok or start[-1] > 0:
-        i = int(np.searchsorted(start, 1, side="right") - 1)
+        i = int(np.searchsorted(start, 1, side="left") - 1)
         j = int(nbr[0])
         gap = float(np.linalg.norm(x[i] - x[j]) - r[i] - r[j])
         raise ScenarioError(f"particles[{j}].position", list(particles[j].position),

@@ -251,7 +251,8 @@ class Simulation:
                         writer.write_frame(self)
                 if self.state.step >= end:
                     break
-                nxt = min(end, step0 + (k // ssteps + 1) * ssteps, step0 + (k // fsteps + 1) * fsteps)
+                nxt = min(end, step0 + (k // ssteps + 1) * ssteps,
+                          step0 + (k // fsteps + 1) * fsteps)
                 self.advance(nxt - self.state.step)
                 if progress is not None:
                     el = _time.perf_counter() - t_wall

@@ -49,7 +49,8 @@ def shortest_contact(materials: list[Material], smallest: dict[int, float],
             es = effective_young(materials[a], materials[b])
             tc = hertz_contact_time(ma * mb / (ma + mb), ra * rb / (ra + rb), es, speed)
             if tc < best.t_c:
-                what = f"{materials[a].name} (r = {ra:g} m) against {materials[b].name} (r = {rb:g} m)"
+                what = (f"{materials[a].name} (r = {ra:g} m) against "
+                        f"{materials[b].name} (r = {rb:g} m)")
                 best = ShortestContact(tc, what, speed)
         for w in wall_materials:
             tc = hertz_contact_time(ma, ra, effective_young(materials[a], materials[w]), speed)

@@ -1,0 +1,110 @@
+"""Fast against naive: contact detection and the force loop (hypothesis property tests)."""
+
+import math
+
+import naive
+import numpy as np
+from helpers import scenario, steel
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from millsim import Particle, Simulation, Wall
+from millsim.contact.cells import build_pair_list
+from millsim.contact.models import N_HIST
+
+SETTINGS = settings(max_examples=25, deadline=None,
+                    suppress_health_check=[HealthCheck.too_slow])  # fmt: skip
+
+
+def random_scene(seed, n, size_ratio, density=0.6):
+    """Random polydisperse disc positions (overlaps allowed) in a unit-ish square."""
+    rng = np.random.default_rng(seed)
+    rmax = 0.01
+    r = rmax * np.exp(rng.uniform(math.log(1 / size_ratio), 0.0, n))
+    side = math.sqrt(np.sum(math.pi * r**2) / density)
+    x = rng.uniform(0, side, (n, 2))
+    return x, r
+
+
+def pair_set(x, r, skin, cap=None):
+    n = len(r)
+    cap = cap or 40 * n + 16
+    start, s_start = np.zeros(n + 1, np.int64), np.zeros(n + 1, np.int64)
+    nbr, s_nbr = np.zeros(cap, np.int64), np.zeros(cap, np.int64)
+    hist, s_hist = np.zeros((cap, N_HIST)), np.zeros((cap, N_HIST))
+    ok, k = build_pair_list(x, r, skin, start, nbr, hist, s_start, s_nbr, s_hist)
+    if not ok:
+        return None, k
+    return {(i, int(nbr[m])) for i in range(n) for m in range(start[i], start[i + 1])}, k
+
+
+@SETTINGS
+@given(seed=st.integers(0, 2**31), n=st.integers(2, 120), ratio=st.sampled_from([1.0, 3.0, 10.0]),
+       skin=st.floats(0.0, 0.01))  # fmt: skip
+def test_cell_list_equals_all_pairs(seed, n, ratio, skin):
+    x, r = random_scene(seed, n, ratio)
+    fast, _ = pair_set(x, r, skin)
+    assert fast == naive.all_pairs_within(x, r, skin)
+
+
+def test_pair_list_overflow_writes_nothing_and_reports_need():
+    x, r = random_scene(3, 200, 3.0)
+    full, need = pair_set(x, r, 0.005)
+    small, asked = pair_set(x, r, 0.005, cap=need - 1)
+    assert small is None and asked == need
+
+
+def scene_sim(seed, n, tangential, rolling, with_wall, omega=0.0):
+    rng = np.random.default_rng(seed)
+    x, r = random_scene(seed, n, 3.0, density=0.9)
+    x -= x.mean(axis=0)
+    mats = [steel(e=0.6, mu=0.4, mu_r=1e-3), steel("wall", e=0.5, mu=0.3, mu_r=5e-4)]
+    ps = [Particle("steel", float(r[k]), (float(k), 0.0), tuple(rng.normal(0, 0.5, 2)),
+                   float(rng.normal(0, 20))) for k in range(n)]  # fmt: skip
+    walls = []
+    if with_wall:
+        half = float(np.abs(x).max()) * 0.9  # particles poke through the walls
+        walls = [Wall("wall", [(-half, -half), (half, -half * 0.8), (half, half), (0.0, half * 0.5),
+                               (-half, half)], (0.1 * half, 0.0), omega)]  # fmt: skip
+    sim = Simulation(scenario(mats, ps, walls, gravity=(0.3, -9.81), tangential=tangential,
+                              rolling=rolling))  # fmt: skip
+    sim.state.x[:] = x  # overlapping on purpose: explicit particles may not overlap
+    return sim
+
+
+@SETTINGS
+@given(seed=st.integers(0, 2**31), n=st.integers(2, 40),
+       tangential=st.sampled_from(["mindlin", "coulomb", "mindlin-deresiewicz"]),
+       rolling=st.sampled_from(["none", "constant", "epsd"]), with_wall=st.booleans(),
+       omega=st.floats(-5, 5))  # fmt: skip
+def test_force_loop_equals_naive(seed, n, tangential, rolling, with_wall, omega):
+    sim = scene_sim(seed, n, tangential, rolling, with_wall, omega)
+    sim.sample()  # builds lists, evaluates forces at t = 0 with fresh history
+    f, tq, wt = naive.forces(sim)
+    scale = float(np.abs(f).max()) + 1e-30
+    np.testing.assert_allclose(sim.force, f, rtol=1e-9, atol=1e-11 * scale)
+    np.testing.assert_allclose(sim.torque, tq, rtol=1e-9, atol=1e-11 * scale * 0.01)
+    np.testing.assert_allclose(sim.wall_torque, wt, rtol=1e-9, atol=1e-11 * scale * 0.1)
+
+
+@SETTINGS
+@given(seed=st.integers(0, 2**31), n=st.integers(2, 40), angle=st.floats(0, 2 * math.pi))
+def test_newton_third_law_and_rotation_invariance(seed, n, angle):
+    sim = scene_sim(seed, n, "mindlin", "constant", False)
+    sim.model.gravity[:] = 0.0
+    sim.sample()
+    f, tq = sim.force.copy(), sim.torque.copy()
+    s = sim.state
+    scale = float(np.abs(f).max()) + 1e-30
+    assert np.abs(f.sum(axis=0)).max() < 1e-10 * scale
+    moment = np.sum(s.x[:, 0] * f[:, 1] - s.x[:, 1] * f[:, 0]) + tq.sum()
+    assert abs(moment) < 1e-10 * scale * 0.1
+    # rotate the whole scene: forces rotate with it, torques stay
+    rot = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
+    sim2 = scene_sim(seed, n, "mindlin", "constant", False)
+    sim2.model.gravity[:] = 0.0
+    sim2.state.x[:] = s.x @ rot.T
+    sim2.state.v[:] = s.v @ rot.T
+    sim2.sample()
+    np.testing.assert_allclose(sim2.force, f @ rot.T, atol=1e-9 * scale)
+    np.testing.assert_allclose(sim2.torque, tq, atol=1e-9 * scale * 0.01)

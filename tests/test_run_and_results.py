@@ -1,0 +1,138 @@
+"""Runs, results files, failures, reproducibility and the overflow path."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from helpers import box, scenario, steel
+
+import millsim
+from millsim import Particle, Scenario, Simulation, SimulationError
+from millsim.scene import ContactLists
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
+SUMMARY_KEYS = {"dt", "steps", "integrator", "mean_iterations", "max_iterations", "wall_time_s",
+                "particle_steps_per_s", "kinetic_energy_J"}  # fmt: skip
+
+
+def small_box(duration=0.05, integrator="newmark-iterative", n=12, seed=0):
+    rng = np.random.default_rng(seed)
+    ps = [Particle("steel", 0.01, (-0.188 + 0.022 * (k % 6), -0.188 + 0.022 * (k // 6)),
+                   tuple(rng.normal(0, 0.3, 2))) for k in range(n)]  # fmt: skip
+    return scenario([steel(), steel("wall")], ps, [box(omega=2.0)], gravity=(0, -9.81),
+                    integrator=integrator, duration=duration)  # fmt: skip
+
+
+def test_run_writes_results_that_load(tmp_path):
+    scn = small_box()
+    scn.output.frame_interval = 0.01
+    summary = Simulation(scn).run(out=tmp_path)
+    assert SUMMARY_KEYS <= summary.keys()
+    res = millsim.results.load(tmp_path)
+    assert res.summary == json.loads((tmp_path / "summary.json").read_text())
+    assert res.summary["steps"] == summary["steps"] == int(np.ceil(0.05 / summary["dt"] - 1e-9))
+    assert len(res.frames) == 6  # t = 0, 0.01, ..., 0.05
+    np.testing.assert_allclose(res.frames.times, np.arange(6) * 0.01, atol=summary["dt"])
+    last = res.frames[-1]
+    assert last.positions.shape == (12, 2) and list(last.ids) == list(range(12))
+    assert set(last.materials) == {"steel"}
+    ssteps = round(0.001 / summary["dt"])  # series every frame_interval / 10
+    expected = len(range(0, summary["steps"], ssteps)) + 1  # and the final state
+    assert res.series["time"][0] == 0.0 and len(res.series["time"]) == expected
+    assert res.series["time"][-1] == pytest.approx(summary["time_s"])
+    # the summary's kinetic energy is that of the final state, as saved in the last frame
+    m = 4 / 3 * np.pi * 7800 * 0.01**3
+    ekin = 0.5 * m * np.sum(last.velocities**2) + 0.5 * 0.4 * m * 0.01**2 * np.sum(last.spins**2)
+    assert summary["kinetic_energy_J"] == pytest.approx(ekin, rel=1e-12)
+    # resolved scenario and provenance beside the results
+    again = Scenario.from_toml(tmp_path / "scenario.toml")
+    assert again.simulation.dt == summary["dt"]
+    assert json.loads((tmp_path / "provenance.json").read_text())["seed"] == 0
+
+
+@pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
+def test_runs_are_reproducible_bit_for_bit(integrator, tmp_path):
+    a = Simulation(small_box(0.03, integrator))
+    b = Simulation(small_box(0.03, integrator))
+    a.run()
+    b.run()
+    assert np.array_equal(a.state.x, b.state.x) and np.array_equal(a.state.w, b.state.w)
+
+
+def test_overflow_path_grows_buffers_and_changes_nothing():
+    big = Simulation(small_box(0.03))
+    tiny = Simulation(small_box(0.03))
+    tiny.lists = ContactLists.empty(tiny.n_particles, 1, 1)
+    big.run()
+    tiny.run()
+    assert len(tiny.lists.nb_j) > 1 and len(tiny.lists.wnb_s) > 1
+    assert np.array_equal(big.state.x, tiny.state.x)
+    assert np.array_equal(big.state.v, tiny.state.v)
+
+
+def test_escaping_particle_stops_run_and_keeps_results(tmp_path):
+    ps = [Particle("steel", 0.01, (0.0, 0.0)), Particle("steel", 0.01, (0.5, 0.0), (50.0, 0.0))]
+    scn = scenario([steel(), steel("wall")], ps, [box(half=0.2)], max_speed=50.0, duration=0.1)
+    scn.output.frame_interval = 0.002
+    with pytest.raises(SimulationError, match=r"particle 1 at .* left the domain"):
+        Simulation(scn).run(out=tmp_path)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["status"] == "failed" and "left the domain" in summary["error"]
+    res = millsim.results.load(tmp_path)
+    assert len(res.frames) >= 5
+    assert res.frames[-1].positions[1, 0] > 0.6  # the frame at the failure is kept
+
+
+def test_unresolved_impact_is_reported():
+    ps = [Particle("steel", 0.01, (0.0, -0.185), (0.0, -40.0))]
+    scn = scenario([steel(E=1e6), steel("wall", E=1e6)], ps, [box(half=0.2)], max_speed=0.5)
+    with pytest.raises(SimulationError, match="cannot resolve this impact"):
+        Simulation(scn).run()
+
+
+def test_file_cut_short_by_a_kill_is_read(tmp_path):
+    scn = small_box()
+    scn.output.frame_interval = 0.01
+    Simulation(scn).run(out=tmp_path)
+    with h5py.File(tmp_path / "results.h5", "a") as f:  # as if killed inside a frame write
+        fr = f["frames"]
+        n = fr["id"].shape[0]
+        for k in ("id", "position", "velocity"):
+            fr[k].resize(n - 5, axis=0)
+        f["series"]["time"].resize(20, axis=0)
+    (tmp_path / "summary.json").unlink()
+    res = millsim.results.load(tmp_path)
+    assert len(res.frames) == 5 and res.frames[-1].positions.shape == (12, 2)
+    assert all(len(v) == 20 for v in res.series.values())
+    assert res.summary == {}
+
+
+def test_python_api_is_as_simple_as_the_file():
+    scn = Scenario(materials=[millsim.Material("steel", youngs_modulus=1e8)],
+                   particles=[Particle("steel", 0.01, (0.0, 0.0), (0.0, 1.0))])  # fmt: skip
+    scn.simulation.duration = 0.1
+    summary = millsim.run(scn)
+    # free flight under gravity: v(t) = v0 - g t
+    assert summary["kinetic_energy_J"] == pytest.approx(
+        0.5 * 4 / 3 * np.pi * 7800 * 1e-6 * (1.0 - 9.81 * summary["time_s"]) ** 2, rel=1e-9)
+
+
+@pytest.mark.parametrize("example", sorted(p.name for p in EXAMPLES.glob("*.toml")))
+def test_examples_run_headless(example, tmp_path):
+    scn = Scenario.from_toml(EXAMPLES / example)
+    sim = Simulation(scn)
+    sim.run(out=tmp_path, duration=min(scn.simulation.duration, 200 * sim.dt))
+    assert millsim.results.load(tmp_path).summary["status"] == "ok"
+
+
+def test_cli_run(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "millsim.cli", "run", str(EXAMPLES / "box.toml"),
+                           "--out", str(tmp_path), "--quiet"], capture_output=True, text=True,
+                          timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "particle-steps/s" in proc.stdout
+    assert millsim.results.load(tmp_path).summary["steps"] > 0
