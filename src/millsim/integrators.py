@@ -109,7 +109,7 @@ def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
 
 
 @jit
-def advance(integrator, nsteps, step0, dt, x, v, a, th, w, al,
+def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
             radius, mass, inertia, mat, pair, gravity,
             nb_start, nb_j, hist, hist_t, s_start, s_j, s_hist,
             wnb_start, wnb_s, whist, whist_t, ws_start, ws_s, ws_hist,
@@ -119,7 +119,10 @@ def advance(integrator, nsteps, step0, dt, x, v, a, th, w, al,
             skin, x_build, phi_build, bounds, max_overlap,
             rtol, atol, max_iter,
             force, torque, wall_torque, diag, stats):  # fmt: skip
-    """Advance the state (x, v, a, θ, ω, α; all (N,2) or (N,)) by ``nsteps`` steps.
+    """Advance the state (x, v, a, jerk b, θ, ω, α, angular jerk; (N,2) or (N,)) by ``nsteps``.
+
+    The newmark iteration starts from the guess a⁽⁰⁾ = a_n + b_n dt, the last
+    step's jerk carried forward, which saves about one force evaluation a step.
 
     Time is ``(step0 + k) * dt`` [s].  Returns (status, steps done).
     """
@@ -162,14 +165,20 @@ def advance(integrator, nsteps, step0, dt, x, v, a, th, w, al,
             )  # fmt: skip
             for i in range(n):
                 for c in range(2):
-                    a[i, c] = force[i, c] / mass[i]
-                    v[i, c] += 0.5 * dt * a[i, c]
-                al[i] = torque[i] / inertia[i]
-                w[i] += 0.5 * dt * al[i]
+                    an = force[i, c] / mass[i]
+                    b[i, c] = (an - a[i, c]) / dt
+                    a[i, c] = an
+                    v[i, c] += 0.5 * dt * an
+                aa = torque[i] / inertia[i]
+                bb[i] = (aa - al[i]) / dt
+                al[i] = aa
+                w[i] += 0.5 * dt * aa
             evals = 1
         else:  # Newmark linear acceleration by fixed-point iteration
-            g[:, :] = a
-            ga[:] = al
+            for i in range(n):
+                g[i, 0] = a[i, 0] + dt * b[i, 0]
+                g[i, 1] = a[i, 1] + dt * b[i, 1]
+                ga[i] = al[i] + dt * bb[i]
             gmag = math.hypot(gravity[0], gravity[1])
             evals = 0
             converged = False
@@ -207,9 +216,11 @@ def advance(integrator, nsteps, step0, dt, x, v, a, th, w, al,
                 for c in range(2):
                     x[i, c] += dt * v[i, c] + dt * dt * (a[i, c] / 3.0 + g[i, c] / 6.0)
                     v[i, c] += 0.5 * dt * (a[i, c] + g[i, c])
+                    b[i, c] = (g[i, c] - a[i, c]) / dt
                     a[i, c] = g[i, c]
                 th[i] += dt * w[i] + dt * dt * (al[i] / 3.0 + ga[i] / 6.0)
                 w[i] += 0.5 * dt * (al[i] + ga[i])
+                bb[i] = (ga[i] - al[i]) / dt
                 al[i] = ga[i]
         hist[: nb_start[n]] = hist_t[: nb_start[n]]
         whist[: wnb_start[n]] = whist_t[: wnb_start[n]]

@@ -47,9 +47,11 @@ class State:
     x: np.ndarray  # (N, 2) position [m]
     v: np.ndarray  # (N, 2) velocity [m/s]
     a: np.ndarray  # (N, 2) acceleration [m/s²]
+    b: np.ndarray  # (N, 2) jerk of the last step [m/s³]
     th: np.ndarray  # (N,) rotation angle [rad]
     w: np.ndarray  # (N,) spin [rad/s]
     al: np.ndarray  # (N,) angular acceleration [rad/s²]
+    bb: np.ndarray  # (N,) angular jerk of the last step [rad/s³]
     radius: np.ndarray  # (N,) m
     mass: np.ndarray  # (N,) kg
     inertia: np.ndarray  # (N,) kg m²
@@ -100,9 +102,11 @@ def build(scn: Scenario) -> tuple[Model, State]:
         x=np.asarray([p.position for p in ps], float).reshape(n, 2),
         v=np.asarray([p.velocity for p in ps], float).reshape(n, 2),
         a=np.zeros((n, 2)),
+        b=np.zeros((n, 2)),
         th=np.zeros(n),
         w=np.asarray([p.spin for p in ps], float),
         al=np.zeros(n),
+        bb=np.zeros(n),
         radius=radius,
         mass=mass,
         inertia=0.4 * mass * radius**2,

@@ -113,7 +113,7 @@ class Simulation:
         sim = self.scenario.simulation
         return integ.advance(
             integ.INTEGRATORS[self.integrator], nsteps, s.step, self.dt,
-            s.x, s.v, s.a, s.th, s.w, s.al, s.radius, s.mass, s.inertia, s.mat, m.pair,
+            s.x, s.v, s.a, s.b, s.th, s.w, s.al, s.bb, s.radius, s.mass, s.inertia, s.mat, m.pair,
             m.gravity, c.nb_start, c.nb_j, c.hist, c.hist_t, c.s_start, c.s_j, c.s_hist,
             c.wnb_start, c.wnb_s, c.whist, c.whist_t, c.ws_start, c.ws_s, c.ws_hist,
             m.seg_local, m.seg_wall, m.seg_next, self.seg_world, m.wall_center, m.wall_w,

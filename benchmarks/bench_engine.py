@@ -1,0 +1,103 @@
+"""Engine throughput: particle-steps per second of a settled dense packing.
+
+    python benchmarks/bench_engine.py [--sizes 1000 10000 100000] [--repeats 5]
+
+A box of polydisperse steel spheres (radii 4–5 mm) on a triangular lattice under
+gravity, Hertz + Mindlin + constant rolling friction, settled for ``--settle``
+seconds, then timed over ``--steps`` steps; medians of ``--repeats`` runs, both
+integrators alternating in the same run.  Prints a Markdown table for
+docs/benchmarks.md with bytes per particle and the machine's load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import math
+import os
+import platform
+import statistics
+import time
+
+import numpy as np
+
+from millsim import Material, Particle, Scenario, Simulation, SimulationSettings, Wall
+from millsim.scenario import ContactSettings
+
+
+def packing(n: int, integrator: str, seed: int = 1) -> Simulation:
+    rng = np.random.default_rng(seed)
+    r0 = 0.005
+    cols = int(math.sqrt(n * 2.0))  # a bed about twice as wide as high
+    rows = math.ceil(n / cols)
+    pitch = 2.0 * r0 * 1.001
+    ps = []
+    for k in range(n):
+        i, j = k % cols, k // cols
+        x = (i + 0.5 * (j % 2)) * pitch + r0
+        y = j * pitch * math.sqrt(3) / 2 + r0
+        ps.append(Particle("steel", float(r0 * rng.uniform(0.8, 1.0)), (x, y)))
+    w = (cols + 1) * pitch + 2 * r0
+    h = (rows + 2) * pitch
+    box = Wall("steel", [(-r0 * 0.01, -r0 * 0.01), (w, -r0 * 0.01), (w, h), (-r0 * 0.01, h)])
+    # Softened steel (E = 1e8 Pa) so that the bed settles in a few thousand steps; the
+    # cost of a step does not depend on the stiffness.
+    steel = Material("steel", 7800.0, 1.0e8, 0.3, 0.5, 0.3, 5e-4)
+    scn = Scenario(materials=[steel], particles=ps, walls=[box],
+                   simulation=SimulationSettings(integrator=integrator, max_speed=1.0),
+                   contact=ContactSettings(tangential="mindlin", rolling="constant"))  # fmt: skip
+    return Simulation(scn)
+
+
+def bytes_per_particle(sim: Simulation) -> float:
+    arrays = [v for v in vars(sim.state).values() if isinstance(v, np.ndarray)]
+    arrays += [v for v in vars(sim.lists).values() if isinstance(v, np.ndarray)]
+    arrays += [sim.force, sim.torque, sim.x_build]
+    return sum(a.nbytes for a in arrays) / sim.n_particles
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--settle", type=float, default=0.25, help="settling time [s]")
+    ap.add_argument("--steps", type=int, default=200)
+    args = ap.parse_args()
+    integrators = ["velocity-verlet", "newmark-iterative"]
+    packing(50, integrators[0]).advance(5)  # compile (or load the cache) outside the timing
+    packing(50, integrators[1]).advance(5)
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"load average {os.getloadavg()[0]:.2f} (1 min); python {platform.python_version()}")
+    print()
+    print("| N | integrator | particle-steps/s (median) | min–max | force evals/step | "
+          "contacts/particle | bytes/particle | settled mean KE [J] |")
+    print("|---|---|---|---|---|---|---|---|")
+    for n in args.sizes:
+        settled = packing(n, integrators[0])
+        settled.advance(round(args.settle / settled.dt))
+        sims = {}
+        for k in integrators:  # every integrator starts from the same settled bed
+            sims[k] = copy.deepcopy(settled)
+            sims[k].integrator = k
+        ekin = settled.sample()["kinetic_energy_J"] / n
+        rates: dict[str, list[float]] = {k: [] for k in integrators}
+        evals: dict[str, float] = {}
+        for _ in range(args.repeats):
+            for k, sim in sims.items():  # alternate the integrators
+                e0, s0 = sim.stats[0], sim.state.step
+                t = time.perf_counter()
+                sim.advance(args.steps)
+                el = time.perf_counter() - t
+                rates[k].append(n * args.steps / el)
+                evals[k] = (sim.stats[0] - e0) / (sim.state.step - s0)
+        for k, sim in sims.items():
+            r = rates[k]
+            print(f"| {n:,} | {k} | {statistics.median(r) / 1e6:.2f} M | "
+                  f"{min(r) / 1e6:.2f}–{max(r) / 1e6:.2f} M | {evals[k]:.2f} | "
+                  f"{2 * sim.diag[0] / n:.2f} | {bytes_per_particle(sim):.0f} | "
+                  f"{ekin:.1e} |")  # fmt: skip
+    print(f"\nload average after: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
