@@ -121,5 +121,5 @@ def forces(sim, t=0.0):
                 fi = -fn * nn + ft * tt
                 f[i] += fi
                 tq[i] += d * ft + mr
-                wt[w] -= lv[0] * fi[1] - lv[1] * fi[0]
+                wt[w] -= lv[0] * fi[1] - lv[1] * fi[0] + mr
     return f, tq, wt

@@ -118,13 +118,19 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
             model_t, model_r, v_reg, eta_r,
             skin, x_build, phi_build, bounds, max_overlap,
             rtol, atol, max_iter,
-            force, torque, wall_torque, diag, stats):  # fmt: skip
+            force, torque, wall_torque, diag, stats,
+            rates, acc, ncp, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear):  # fmt: skip
     """Advance the state (x, v, a, jerk b, θ, ω, α, angular jerk; (N,2) or (N,)) by ``nsteps``.
 
     The newmark iteration starts from the guess a⁽⁰⁾ = a_n + b_n dt, the last
     step's jerk carried forward, which saves about one force evaluation a step.
 
-    Time is ``(step0 + k) * dt`` [s].  Returns (status, steps done).
+    Time is ``(step0 + k) * dt`` [s].  After every step the rates of the last force
+    evaluation are integrated: ``acc += rates dt`` (dissipation, wall work and
+    wall moment; see forces.R_*), ``imp_hist += imp_pend`` (collision spectrum),
+    ``seg_wear[:, 0] += seg_rate dt`` (abrasive wear work [J]) and
+    ``seg_wear[:, 1] += seg_imp`` (impact energy [J]) per wall segment.
+    Returns (status, steps done).
     """
     n = x.shape[0]
     xp = np.empty_like(x)
@@ -162,6 +168,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                 nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
                 seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
                 wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
+                rates, ncp, imp_pend, seg_rate, seg_imp,
             )  # fmt: skip
             for i in range(n):
                 for c in range(2):
@@ -195,7 +202,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                     nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
                     seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
                     wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque,
-                    diag,
+                    diag, rates, ncp, imp_pend, seg_rate, seg_imp,
                 )  # fmt: skip
                 evals += 1
                 converged = True
@@ -224,6 +231,12 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                 al[i] = ga[i]
         hist[: nb_start[n]] = hist_t[: nb_start[n]]
         whist[: wnb_start[n]] = whist_t[: wnb_start[n]]
+        for k in range(rates.shape[0]):
+            acc[k] += rates[k] * dt
+        imp_hist += imp_pend
+        for s in range(seg_rate.shape[0]):
+            seg_wear[s, 0] += seg_rate[s] * dt
+            seg_wear[s, 1] += seg_imp[s]
         stats[S_EVALS] += evals
         if evals > stats[S_MAX_EVALS]:
             stats[S_MAX_EVALS] = evals

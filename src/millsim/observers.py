@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from millsim.contact.forces import elastic_energy
+from millsim.contact.forces import R_DAMP_N, R_ROLL, R_TANG, R_WALL, elastic_energy
 from millsim.contact.walls import place_segments
 
 if TYPE_CHECKING:
@@ -25,7 +25,11 @@ class EnergyObserver:
     """Kinetic (translation + rotation), gravitational and elastic energy [J], momentum [kg m/s].
 
     E_kin = Σ ½ m v² + ½ I ω²;  E_pot = -Σ m g·x;  E_el = Σ 8/15 E* sqrt(R*) δ^{5/2}
-    over the normal springs; E_total = E_kin + E_pot + E_el.
+    over the normal springs; E_total = E_kin + E_pot + E_el.  Since t = 0: the work
+    the walls did on the particles and the energy taken by the normal dashpots, the
+    tangential forces (sliding, tangential dashpot and spring) and the rolling moments;
+    the balance is  wall_work = ΔE_total + dissipated (tangential spring energy, tiny,
+    counted as dissipated).
     """
 
     def sample(self, sim: Simulation) -> dict[str, float]:
@@ -34,6 +38,8 @@ class EnergyObserver:
         epot = -float(np.sum(s.mass * (s.x @ m.gravity)))
         eel = sim.elastic_energy()
         p = (s.mass[:, None] * s.v).sum(axis=0) if len(s.mass) else np.zeros(2)
+        acc = sim.acc
+        work = float(sum(acc[R_WALL + 2 * w] for w in range(len(m.wall_w))))
         return {
             "kinetic_energy_J": ekin,
             "potential_energy_J": epot,
@@ -41,6 +47,10 @@ class EnergyObserver:
             "total_energy_J": ekin + epot + eel,
             "momentum_x": float(p[0]),
             "momentum_y": float(p[1]),
+            "wall_work_J": work,
+            "dissipated_normal_J": float(acc[R_DAMP_N]),
+            "dissipated_tangential_J": float(acc[R_TANG]),
+            "dissipated_rolling_J": float(acc[R_ROLL]),
         }
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from millsim import integrators as integ
-from millsim.contact.forces import N_DIAG, evaluate_forces
+from millsim.contact.forces import IMP_BINS, N_DIAG, evaluate_forces, n_rates
 from millsim.errors import SimulationError
 from millsim.observers import ContactObserver, EnergyObserver, Observer, elastic_energy_of
 from millsim.scenario import Scenario
@@ -55,6 +55,15 @@ class Simulation:
         self.torque = np.zeros(n)
         self.wall_torque = np.zeros(len(m.wall_w))
         self.diag = np.zeros(N_DIAG)
+        nw, nseg = len(m.wall_w), len(m.seg_local)
+        self.rates = np.zeros(n_rates(nw))
+        self.acc = np.zeros(n_rates(nw))  # time integrals of the rates since t = 0
+        self.ncp = np.zeros(n, np.int64)
+        self.imp_pend = np.zeros((2, IMP_BINS))
+        self.imp_hist = np.zeros((2, IMP_BINS))  # collisions by impact energy since t = 0
+        self.seg_rate = np.zeros(nseg)
+        self.seg_imp = np.zeros(nseg)
+        self.seg_wear = np.zeros((nseg, 2))  # abrasive work, impact energy per segment [J]
         self.stats = np.zeros(integ.N_STATS, np.int64)
         self.x_build = s.x.copy()
         self.phi_build = np.zeros(len(m.wall_w))
@@ -121,6 +130,8 @@ class Simulation:
             self.skin, self.x_build, self.phi_build, self.bounds, MAX_OVERLAP_RATIO,
             sim.rtol, sim.atol, sim.max_iterations,
             self.force, self.torque, self.wall_torque, self.diag, self.stats,
+            self.rates, self.acc, self.ncp, self.imp_pend, self.imp_hist, self.seg_rate,
+            self.seg_imp, self.seg_wear,
         )  # fmt: skip
 
     def _grow(self, status: int) -> None:
@@ -169,6 +180,7 @@ class Simulation:
             c.wnb_s, c.whist, c.whist_t, m.seg_local, m.seg_wall, m.seg_next, self.seg_world,
             m.wall_center, m.wall_w, m.wall_ramp, m.wall_mat, m.model_t, m.model_r, m.v_reg,
             m.eta_r, self.dt, self.force, self.torque, self.wall_torque, self.diag,
+            self.rates, self.ncp, self.imp_pend, self.seg_rate, self.seg_imp,
         )  # fmt: skip
         if self.n_particles:
             s.a[:] = self.force / s.mass[:, None]

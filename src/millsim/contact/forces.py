@@ -30,6 +30,33 @@ from millsim.contact.models import (
 from millsim.contact.walls import contact_point, place_segments, wall_angle, wall_omega
 from millsim.materials import P_BETA, P_ESTAR, P_GSTAR, P_MD, P_MU_R, P_MU_S
 
+# Rates written by every evaluation (``rates``); the integrator integrates them over
+# the step into its accumulators.
+R_DAMP_N = 0  # power dissipated by the normal dashpots [W]
+R_TANG = 1  # power taken by the tangential forces from the relative sliding [W]
+R_ROLL = 2  # power taken by the rolling moments [W]
+R_WALL = 3  # from here, per wall w: R_WALL + 2w power delivered by wall w [W],
+#             R_WALL + 2w + 1 moment of the particles' forces on wall w [N m]
+
+# Collision-energy histogram: bins of log10(E / J), 10 per decade, from 1e-12 J.
+IMP_LOG_MIN = -12.0
+IMP_PER_DECADE = 10.0
+IMP_BINS = 140
+
+
+def n_rates(n_walls: int) -> int:
+    return R_WALL + 2 * n_walls
+
+
+@jit
+def impact_bin(e):
+    """Histogram bin of an impact energy e [J]."""
+    if e <= 0.0:
+        return 0
+    b = int(math.floor((math.log10(e) - IMP_LOG_MIN) * IMP_PER_DECADE))
+    return min(max(b, 0), IMP_BINS - 1)
+
+
 # Indices of the per-evaluation diagnostics returned in ``diag``.
 D_CONTACTS = 0  # number of contacts (pairs + walls)
 D_OVERLAP = 1  # largest overlap / smaller radius
@@ -47,13 +74,18 @@ def evaluate_forces(
     seg_local, seg_wall, seg_next, seg_world,
     wall_center, wall_w, wall_ramp, wall_mat,
     model_t, model_r, v_reg, eta_r, dt,
-    force, torque, wall_torque, diag,
+    force, torque, wall_torque, diag, rates, ncp, imp_pend, seg_rate, seg_imp,
 ):  # fmt: skip
     """Fill ``force`` (N,2) [N], ``torque`` (N,) [N m] and ``wall_torque`` (W,) [N m].
 
-    ``wall_torque[w]`` is the moment about the wall's centre of the forces the
-    particles exert on wall w.  Wall positions are those at ``t_eval``; the wall
-    rotation since ``t0`` drives the springs of wall contacts.
+    ``wall_torque[w]`` is the moment about the wall's centre of the forces and
+    rolling moments the particles exert on wall w.  Wall positions are those at
+    ``t_eval``; the wall rotation since ``t0`` drives the springs of wall contacts.
+    Also written, for this evaluation only: ``rates`` (R_* above), ``ncp`` (N,)
+    contacts of each particle, ``imp_pend`` (2, IMP_BINS) contacts that begin now by
+    impact energy ½ m* v_n² (row 0 particle–particle, row 1 particle–wall),
+    ``seg_rate`` (S,) abrasive wear rate μ F_n abs(v_t) [W] and ``seg_imp`` (S,)
+    impact energy [J] of the contacts beginning now, per wall segment.
     """
     n = x.shape[0]
     for i in range(n):
@@ -61,6 +93,11 @@ def evaluate_forces(
         force[i, 1] = mass[i] * gravity[1]
         torque[i] = 0.0
     wall_torque[:] = 0.0
+    rates[:] = 0.0
+    ncp[:] = 0
+    imp_pend[:, :] = 0.0
+    seg_rate[:] = 0.0
+    seg_imp[:] = 0.0
     ncont = 0
     worst = 0.0
     wi = -1
@@ -92,7 +129,7 @@ def evaluate_forces(
             li = ri - 0.5 * delta
             lj = rj - 0.5 * delta
             vt = rvx * tx + rvy * ty + w[i] * li + w[j] * lj
-            fn, _, sn = normal_hertz(delta, vn, rstar, mstar, p[P_ESTAR], p[P_BETA])
+            fn, fel, sn = normal_hertz(delta, vn, rstar, mstar, p[P_ESTAR], p[P_BETA])
             dut = (dx[i, 0] - dx[j, 0]) * tx + (dx[i, 1] - dx[j, 1]) * ty
             dut += dth[i] * li + dth[j] * lj
             ft, ut = tangential_force(
@@ -116,6 +153,7 @@ def evaluate_forces(
             else:
                 hist_t[k, H_DMAX] = delta
                 hist_t[k, H_VIMP] = vn
+                imp_pend[0, impact_bin(0.5 * mstar * vn * vn)] += 1.0
             fx = -fn * nx + ft * tx
             fy = -fn * ny + ft * ty
             force[i, 0] += fx
@@ -124,6 +162,11 @@ def evaluate_forces(
             force[j, 1] -= fy
             torque[i] += li * ft + mr
             torque[j] += lj * ft - mr
+            rates[R_DAMP_N] += (fn - fel) * vn
+            rates[R_TANG] -= ft * vt
+            rates[R_ROLL] -= mr * (w[i] - w[j])
+            ncp[i] += 1
+            ncp[j] += 1
             ncont += 1
             ratio = delta / min(ri, rj)
             if ratio > worst:
@@ -158,7 +201,7 @@ def evaluate_forces(
             rvy = v[i, 1] - om * lx
             vn = rvx * nx + rvy * ny
             vt = rvx * tx + rvy * ty + w[i] * d
-            fn, _, sn = normal_hertz(delta, vn, ri, mi, p[P_ESTAR], p[P_BETA])
+            fn, fel, sn = normal_hertz(delta, vn, ri, mi, p[P_ESTAR], p[P_BETA])
             dut = (dx[i, 0] + dphi * ly) * tx + (dx[i, 1] - dphi * lx) * ty + dth[i] * d
             ft, ut = tangential_force(
                 model_t, whist[k, H_UT], dut, vt, fn, delta, ri, mi,
@@ -177,16 +220,29 @@ def evaluate_forces(
             else:
                 whist_t[k, H_DMAX] = delta
                 whist_t[k, H_VIMP] = vn
+                eimp = 0.5 * mi * vn * vn
+                imp_pend[1, impact_bin(eimp)] += 1.0
+                seg_imp[s] += eimp
             fx = -fn * nx + ft * tx
             fy = -fn * ny + ft * ty
             force[i, 0] += fx
             force[i, 1] += fy
             torque[i] += d * ft + mr
-            wall_torque[wl] -= lx * fy - ly * fx
+            wall_torque[wl] -= lx * fy - ly * fx + mr
+            rates[R_DAMP_N] += (fn - fel) * vn
+            rates[R_TANG] -= ft * vt
+            rates[R_ROLL] -= mr * (w[i] - om)
+            # power of the wall on the particle: force times wall velocity, plus the
+            # rolling moment's reaction turning with the wall
+            rates[R_WALL + 2 * wl] += -fx * om * ly + fy * om * lx + mr * om
+            seg_rate[s] += p[P_MU_S] * max(fn, 0.0) * abs(vt)
+            ncp[i] += 1
             ncont += 1
             ratio = delta / ri
             if ratio > worst:
                 worst, wi, wj = ratio, i, -1 - s
+    for wl in range(wall_torque.shape[0]):
+        rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
     diag[0] = ncont
     diag[1] = worst
     diag[2] = wi
