@@ -71,7 +71,7 @@ BAD = [
     ("particles.0.position", [0.03, 0.05], "particles[1].position", "overlaps particles[0]"),
     ("particles.0.material", "gold", "particles[0].material", "unknown material"),
     ("output.frame_interval", 0.0, "output.frame_interval", "(0.0, inf]"),
-    ("mill", {"diameter": 1.0}, "mill", "unknown key"),
+    ("mil", {"diameter": 1.0}, "mil", "unknown key"),
 ]
 
 

@@ -21,6 +21,7 @@ from millsim.contact.models import ROLLING, TANGENTIAL
 from millsim.errors import ScenarioError
 from millsim.integrators import INTEGRATORS
 from millsim.materials import Interaction, Material
+from millsim.mill import Charge, Lifters, MillSpec, check_lifters
 
 _REQUIRED = object()
 
@@ -99,6 +100,8 @@ class Scenario:
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
     contact: ContactSettings = field(default_factory=ContactSettings)
     output: OutputSettings = field(default_factory=OutputSettings)
+    mill: MillSpec | None = None
+    charge: list[Charge] = field(default_factory=list)
 
     # -------------------------------------------------------------- loading
     @classmethod
@@ -135,7 +138,12 @@ class Scenario:
             simulation=_simulation(_table(data, "simulation")),
             contact=_contact(_table(data, "contact")),
             output=_output(_table(data, "output")),
+            mill=_mill(data["mill"], names) if "mill" in data else None,
+            charge=[_charge(d, f"charge[{k}]", names) for k, d in
+                    enumerate(_list_of_tables(data, "charge"))],  # fmt: skip
         )
+        if scn.charge and scn.mill is None:
+            raise ScenarioError("charge", data["charge"], "a [[charge]] needs a [mill]")
         _check_overlaps(scn.particles)
         return scn
 
@@ -155,7 +163,7 @@ class Scenario:
                 return obj.item()
             return obj
 
-        return clean(
+        out = clean(
             {
                 "simulation": asdict(self.simulation),
                 "contact": asdict(self.contact),
@@ -166,12 +174,17 @@ class Scenario:
                 "particles": [asdict(p) for p in self.particles],
             }
         )
+        if self.mill is not None:
+            out["mill"] = clean(asdict(self.mill))
+            out["charge"] = [clean(asdict(c)) for c in self.charge]
+        return out
 
     def material_index(self) -> dict[str, int]:
         return {m.name: k for k, m in enumerate(self.materials)}
 
 
-_TOP_KEYS = ("simulation", "contact", "materials", "interactions", "walls", "particles", "output")
+_TOP_KEYS = ("simulation", "contact", "materials", "interactions", "walls", "particles", "output",
+             "mill", "charge")
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -456,4 +469,105 @@ def _output(d: dict) -> OutputSettings:
                                allow=("auto",)),  # fmt: skip
         series_interval=_number(d, "series_interval", path, "auto", lo=0.0, lo_open=True,
                                 allow=("auto",)),  # fmt: skip
+    )
+
+
+_MILL_KEYS = tuple(f.name for f in fields(MillSpec))
+
+
+def _mill(d: dict, names: list[str]) -> MillSpec:
+    path = "mill"
+    _check_keys(d, path, _MILL_KEYS)
+    diameter = _number(d, "diameter", path, lo=0.0, lo_open=True)
+    if ("speed_fraction" in d) == ("rpm" in d):
+        raise ScenarioError(path, {k: d.get(k) for k in ("speed_fraction", "rpm")},
+                            "give exactly one of speed_fraction (of critical) or rpm")  # fmt: skip
+    lifters = None
+    if "lifters" in d:
+        lp = "mill.lifters"
+        ld = d["lifters"]
+        _check_keys(ld, lp, tuple(f.name for f in fields(Lifters)))
+        lifters = Lifters(
+            count=_integer(ld, "count", lp, 8, 1),
+            height=_number(ld, "height", lp, lo=0.0, lo_open=True),
+            width=_number(ld, "width", lp, lo=0.0, lo_open=True),
+            face_angle=_number(ld, "face_angle", lp, 0.0, lo=0.0, hi=80.0),
+        )
+    liner = None
+    if "liner" in d:
+        lp = "mill.liner"
+        _check_keys(d["liner"], lp, ("vertices",))
+        raw = d["liner"].get("vertices")
+        if not isinstance(raw, list):
+            raise ScenarioError(f"{lp}.vertices", raw, "must be a list of [x, y] vertices")
+        liner = [_pair(v, f"{lp}.vertices[{k}]") for k, v in enumerate(raw)]
+        if len(liner) > 1 and liner[0] == liner[-1]:
+            liner = liner[:-1]
+        check_polygon(liner, f"{lp}.vertices")
+        far = max(math.hypot(*v) for v in liner)
+        if far > 0.5 * diameter * (1 + 1e-9):
+            raise ScenarioError(f"{lp}.vertices", [list(v) for v in liner],
+                                f"the liner reaches {far:g} m from the axis, outside the shell "
+                                f"radius {0.5 * diameter:g} m")  # fmt: skip
+    if lifters is not None and liner is not None:
+        raise ScenarioError("mill.liner", d["liner"], "give [mill.lifters] or [mill.liner], not both")
+    spec = MillSpec(
+        diameter=diameter,
+        material=_name(d, "material", path, names),
+        speed_fraction=_number(d, "speed_fraction", path, None, lo=0.0),
+        rpm=_number(d, "rpm", path, None, lo=0.0),
+        ramp_time=_number(d, "ramp_time", path, 0.0, lo=0.0),
+        segments="auto" if d.get("segments", "auto") == "auto" else _integer(d, "segments", path,
+                                                                             0, 8),  # fmt: skip
+        length=_number(d, "length", path, "auto", lo=0.0, lo_open=True, allow=("auto",)),
+        center=_vec2(d, "center", path, (0.0, 0.0)),
+        lifters=lifters,
+        liner=liner,
+        settle_time=_number(d, "settle_time", path, 2.0, lo=0.0, lo_open=True),
+        average_after=_number(d, "average_after", path, "auto", lo=0.0, allow=("auto",)),
+    )
+    check_lifters(spec, "mill.lifters")
+    return spec
+
+
+def _charge(d: dict, path: str, names: list[str]) -> Charge:
+    _check_keys(d, path, tuple(f.name for f in fields(Charge)))
+    if ("fill_fraction" in d) == ("count" in d):
+        raise ScenarioError(path, {k: d.get(k) for k in ("fill_fraction", "count")},
+                            "give exactly one of fill_fraction or count")  # fmt: skip
+    if ("diameters" in d) == ("diameter_range" in d):
+        raise ScenarioError(path, {k: d.get(k) for k in ("diameters", "diameter_range")},
+                            "give exactly one of diameters or diameter_range")  # fmt: skip
+    diameters = fractions = drange = None
+    if "diameters" in d:
+        raw = d["diameters"]
+        if (not isinstance(raw, list) or not raw or
+                any(isinstance(x, bool) or not isinstance(x, int | float) or not x > 0
+                    for x in raw)):  # fmt: skip
+            raise ScenarioError(f"{path}.diameters", raw, "must be a list of diameters > 0 in m")
+        diameters = [float(x) for x in raw]
+        if "mass_fractions" in d:
+            fr = d["mass_fractions"]
+            if (not isinstance(fr, list) or len(fr) != len(raw) or
+                    any(isinstance(x, bool) or not isinstance(x, int | float) or not x > 0
+                        for x in fr) or abs(sum(fr) - 1.0) > 1e-6):  # fmt: skip
+                raise ScenarioError(f"{path}.mass_fractions", fr,
+                                    f"must be {len(raw)} positive numbers adding up to 1, one "
+                                    "per diameter")  # fmt: skip
+            fractions = [float(x) for x in fr]
+    else:
+        if "mass_fractions" in d:
+            raise ScenarioError(f"{path}.mass_fractions", d["mass_fractions"],
+                                "only with a list of diameters")  # fmt: skip
+        drange = _pair(d["diameter_range"], f"{path}.diameter_range")
+        if not 0 < drange[0] <= drange[1]:
+            raise ScenarioError(f"{path}.diameter_range", list(drange),
+                                "must be [smallest, largest] with 0 < smallest <= largest")  # fmt: skip
+    return Charge(
+        material=_name(d, "material", path, names),
+        fill_fraction=_number(d, "fill_fraction", path, None, lo=0.0, hi=1.0, lo_open=True),
+        count=_integer(d, "count", path, 1, 1) if "count" in d else None,
+        diameters=diameters,
+        mass_fractions=fractions,
+        diameter_range=drange,
     )

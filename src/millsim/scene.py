@@ -15,7 +15,8 @@ import numpy as np
 
 from millsim.contact.models import N_HIST, ROLLING, TANGENTIAL
 from millsim.materials import pair_table
-from millsim.scenario import Scenario
+from millsim.mill import MillRun
+from millsim.scenario import Scenario, Wall
 
 
 @dataclass
@@ -59,11 +60,16 @@ class State:
     step: int = 0
 
 
-def build(scn: Scenario) -> tuple[Model, State]:
-    """Arrays of a validated scenario."""
+def build(scn: Scenario, mill: MillRun | None = None) -> tuple[Model, State]:
+    """Arrays of a validated scenario; a mill adds its shell (last wall) and its charge
+    (the first particles, ids from 0)."""
     index = scn.material_index()
+    walls = list(scn.walls)
+    if mill is not None:
+        walls.append(Wall(scn.mill.material, mill.wall_vertices, scn.mill.center, mill.omega,
+                          scn.mill.ramp_time))  # fmt: skip
     segs, seg_wall, seg_next, rmax = [], [], [], []
-    for w, wall in enumerate(scn.walls):
+    for w, wall in enumerate(walls):
         c = np.asarray(wall.center, float)
         p = np.asarray(wall.vertices, float) - c
         q = np.roll(p, -1, axis=0)
@@ -81,30 +87,38 @@ def build(scn: Scenario) -> tuple[Model, State]:
         seg_local=np.asarray(segs, float).reshape(-1, 4),
         seg_wall=np.asarray(seg_wall, np.int64),
         seg_next=np.asarray(seg_next, np.int64),
-        wall_center=np.asarray([w.center for w in scn.walls], float).reshape(-1, 2),
-        wall_w=np.asarray([w.angular_velocity for w in scn.walls], float),
-        wall_ramp=np.asarray([w.ramp_time for w in scn.walls], float),
-        wall_mat=np.asarray([index[w.material] for w in scn.walls], np.int64),
+        wall_center=np.asarray([w.center for w in walls], float).reshape(-1, 2),
+        wall_w=np.asarray([w.angular_velocity for w in walls], float),
+        wall_ramp=np.asarray([w.ramp_time for w in walls], float),
+        wall_mat=np.asarray([index[w.material] for w in walls], np.int64),
         wall_rmax=np.asarray(rmax, float),
         model_t=TANGENTIAL[scn.contact.tangential],
         model_r=ROLLING[scn.contact.rolling],
         v_reg=scn.contact.coulomb_regularization,
         eta_r=scn.contact.rolling_damping,
     )
-    n = len(scn.particles)
     ps = scn.particles
-    radius = np.asarray([p.radius for p in ps], float)
-    mat = np.asarray([index[p.material] for p in ps], np.int64)
+    ch = mill.charge if mill is not None else None
+    nc = len(ch.radius) if ch is not None else 0
+    n = nc + len(ps)
+    radius = np.concatenate([ch.radius if nc else [], [p.radius for p in ps]]).astype(float)
+    mat = np.asarray([index[m] for m in (ch.material if nc else [])] +
+                     [index[p.material] for p in ps], np.int64)  # fmt: skip
     rho = np.asarray([scn.materials[k].density for k in mat], float)
     mass = 4.0 / 3.0 * math.pi * rho * radius**3
+    x = np.concatenate([ch.x if nc else np.zeros((0, 2)),
+                        np.asarray([p.position for p in ps], float).reshape(-1, 2)])  # fmt: skip
+    v = np.concatenate([ch.v if nc else np.zeros((0, 2)),
+                        np.asarray([p.velocity for p in ps], float).reshape(-1, 2)])  # fmt: skip
+    w = np.concatenate([ch.w if nc else [], [p.spin for p in ps]]).astype(float)
     state = State(
         ids=np.arange(n, dtype=np.int64),
-        x=np.asarray([p.position for p in ps], float).reshape(n, 2),
-        v=np.asarray([p.velocity for p in ps], float).reshape(n, 2),
+        x=x,
+        v=v,
         a=np.zeros((n, 2)),
         b=np.zeros((n, 2)),
         th=np.zeros(n),
-        w=np.asarray([p.spin for p in ps], float),
+        w=w,
         al=np.zeros(n),
         bb=np.zeros(n),
         radius=radius,

@@ -20,6 +20,7 @@ import numpy as np
 from millsim import integrators as integ
 from millsim.contact.forces import IMP_BINS, N_DIAG, evaluate_forces, n_rates
 from millsim.errors import SimulationError
+from millsim.mill import MillRun
 from millsim.observers import ContactObserver, EnergyObserver, Observer, elastic_energy_of
 from millsim.scenario import Scenario
 from millsim.scene import ContactLists, build
@@ -34,7 +35,8 @@ class Simulation:
     def __init__(self, scenario: Scenario, observers: list[Observer] | None = None):
         self.scenario = scenario.validate()
         scn = self.scenario
-        self.model, self.state = build(scn)
+        self.mill = MillRun.from_scenario(scn) if scn.mill is not None else None
+        self.model, self.state = build(scn, self.mill)
         m, s = self.model, self.state
         n = len(s.radius)
         self.integrator = scn.simulation.integrator
@@ -69,6 +71,12 @@ class Simulation:
         self.phi_build = np.zeros(len(m.wall_w))
         self.observers: list[Observer] = observers if observers is not None else [
             EnergyObserver(), ContactObserver()]  # fmt: skip
+        self.mill_observer = None
+        if self.mill is not None and observers is None:
+            from millsim.observers_mill import MillObserver
+
+            self.mill_observer = MillObserver(self)
+            self.observers.append(self.mill_observer)
         self._started = False
 
     # ------------------------------------------------------------ helpers
@@ -80,19 +88,20 @@ class Simulation:
         v = 0.01
         if len(s.radius):
             v = max(v, float(np.max(np.hypot(s.v[:, 0], s.v[:, 1]) + np.abs(s.w) * s.radius)))
-        pts = [s.x] + [np.asarray(w.vertices, float) for w in scn.walls]
+        pts = [s.x] + [m.wall_center + m.seg_local[m.seg_wall == k, :2] for k in
+                       range(len(m.wall_w))]  # fmt: skip
         allp = np.concatenate([p.reshape(-1, 2) for p in pts])
         g = float(np.hypot(*m.gravity))
         if len(allp):
             height = float(np.ptp(allp, axis=0).max())
             v = max(v, math.sqrt(2.0 * g * height))
-        for k, w in enumerate(scn.walls):
-            v = max(v, abs(w.angular_velocity) * float(m.wall_rmax[k]) * 2.0)
+        for k in range(len(m.wall_w)):
+            v = max(v, abs(m.wall_w[k]) * float(m.wall_rmax[k]) * 2.0)
         return v
 
     def _bounds(self) -> np.ndarray:
         """Domain a particle may not leave: the walls' box grown by its size on every side."""
-        if not self.scenario.walls:
+        if not len(self.model.wall_w):
             return np.array([-np.inf, np.inf, -np.inf, np.inf])
         m = self.model
         r = m.wall_rmax
@@ -297,6 +306,8 @@ class Simulation:
             "expected_speed_m_s": self.expected_speed,
             "skin_m": self.skin,
         }
+        if self.mill_observer is not None:
+            summary.update(self.mill_observer.summary(self))
         if out is not None:
             (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         if error is not None:

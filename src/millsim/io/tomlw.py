@@ -23,19 +23,27 @@ def _value(v: Any) -> str:
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
 
+def _is_table_list(v: Any) -> bool:
+    return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
+
+
+def _table(prefix: str, data: dict[str, Any], header: str | None, lines: list[str]) -> None:
+    if header is not None:
+        lines.append(f"\n{header}")
+    for key, val in data.items():
+        if not isinstance(val, dict) and not _is_table_list(val):
+            lines.append(f"{key} = {_value(val)}")
+    for key, val in data.items():
+        name = f"{prefix}{key}"
+        if isinstance(val, dict):
+            _table(name + ".", val, f"[{name}]", lines)
+        elif _is_table_list(val):
+            for item in val:
+                _table(name + ".", item, f"[[{name}]]", lines)
+
+
 def dumps(data: dict[str, Any]) -> str:
     """TOML text of a dict whose values are scalars, lists, tables or lists of tables."""
     lines: list[str] = []
-    for key, val in data.items():
-        if not isinstance(val, dict | list) or (
-                isinstance(val, list) and not all(isinstance(x, dict) for x in val)):  # fmt: skip
-            lines.append(f"{key} = {_value(val)}")
-    for key, val in data.items():
-        if isinstance(val, dict):
-            lines.append(f"\n[{key}]")
-            lines.extend(f"{k} = {_value(v)}" for k, v in val.items())
-        elif isinstance(val, list) and val and all(isinstance(x, dict) for x in val):
-            for item in val:
-                lines.append(f"\n[[{key}]]")
-                lines.extend(f"{k} = {_value(v)}" for k, v in item.items())
+    _table("", data, None, lines)
     return "\n".join(lines).lstrip("\n") + "\n"

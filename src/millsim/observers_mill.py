@@ -1,0 +1,195 @@
+"""Mill measurements: shell torque and power, charge shape, flight, regime, energy balance.
+
+Conventions (MODEL.md §5): the mill turns counter-clockwise; angles are in degrees
+counter-clockwise from the horizontal through the axis on the side where the shell
+rises (+x), so the bottom is -90° and the top +90°.
+
+* **Torque** T [N m] is the moment the drive applies to the shell: minus the moment
+  of the particles' forces and rolling moments on it, integrated over every step.
+  **Power** P = T Ω [W] is the work the shell does on the charge per second, also
+  integrated over every step; ``power_W_per_m`` = P / slice length.
+* **Shoulder and toe**: particles are binned by angle (2° bins) in the band between
+  the shell and 2 mean diameters inside the lifter tops (or the shell without
+  lifters); the occupancy (area of discs / area of the bin) is averaged over the
+  window.  The bins at or above half the largest occupancy that join the bottom bin
+  form the charge's contact arc on the shell; its end on the rising side is the
+  shoulder (in (-90°, 90°]), its other end the toe (in [90°, 270°)).
+* **In flight**: a particle with no contact at the sample.
+* **Regime** (documented rule): *centrifuging* when the occupancy of the top 20° of
+  the band reaches half that of the bottom 20° (the charge lines the whole shell);
+  else *cataracting* when more than ``CATARACT_FLIGHT`` of the particles are in flight
+  on average; else *cascading*.
+* **Energy balance**: shell work = Δ(kinetic + potential + elastic) + dissipated in
+  the normal dashpots, the tangential forces and the rolling moments, since t = 0;
+  ``energy_balance_error`` = (work - Δenergy - dissipated) / work.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from millsim.contact.forces import IMP_BINS, IMP_LOG_MIN, IMP_PER_DECADE, R_DAMP_N, R_ROLL, R_TANG
+from millsim.contact.forces import R_WALL
+
+if TYPE_CHECKING:
+    from millsim.simulation import Simulation
+
+BIN_DEG = 2.0
+CATARACT_FLIGHT = 0.05
+
+
+def impact_bin_edges() -> np.ndarray:
+    """Edges [J] of the collision-energy histogram bins."""
+    return 10.0 ** (IMP_LOG_MIN + np.arange(IMP_BINS + 1) / IMP_PER_DECADE)
+
+
+class MillObserver:
+    """Samples the mill measurements; ``summary()`` averages them over the window."""
+
+    def __init__(self, sim: Simulation):
+        mill = sim.mill
+        self.wall = len(sim.model.wall_w) - 1  # the shell is the last wall
+        self.center = np.asarray(sim.scenario.mill.center, float)
+        self.omega = mill.omega
+        spec = sim.scenario.mill
+        rev = 2 * math.pi / mill.omega if mill.omega > 0 else math.inf
+        dur = sim.scenario.simulation.duration
+        if spec.average_after == "auto":
+            self.t_avg = min(spec.ramp_time + rev, 0.5 * dur) + sim.time
+        else:
+            self.t_avg = float(spec.average_after) + sim.time
+        d_mean = 2 * float(np.mean(sim.state.radius)) if sim.n_particles else 0.0
+        self.r_band = max(mill.geometry.inner_radius - 2 * d_mean, 0.0)
+        self.r_shell = mill.geometry.radius
+        self.nbins = int(round(360 / BIN_DEG))
+        self.occ = np.zeros(self.nbins)
+        self.n_occ = 0
+        self.prev_t: float | None = None
+        self.prev_acc: np.ndarray | None = None
+        self.acc0: np.ndarray | None = None
+        self.t0 = math.nan
+        self.energy0: float | None = None
+        self.window: dict[str, list[float]] = {"flight": [], "mgx": []}
+        self.last: dict[str, float] = {}
+
+    def _energy(self, sim: Simulation) -> float:
+        s, m = sim.state, sim.model
+        ekin = 0.5 * float(np.sum(s.mass * np.sum(s.v**2, axis=1)) + np.sum(s.inertia * s.w**2))
+        return ekin - float(np.sum(s.mass * (s.x @ m.gravity))) + sim.elastic_energy()
+
+    def sample(self, sim: Simulation) -> dict[str, float]:
+        s, acc, t = sim.state, sim.acc, sim.time
+        iw, it = R_WALL + 2 * self.wall, R_WALL + 2 * self.wall + 1
+        if self.prev_t is None:
+            self.energy0 = self._energy(sim)
+            self.acc_start = acc.copy()
+        if self.prev_t is None or t <= self.prev_t:
+            torque = -float(sim.wall_torque[self.wall])
+            power = torque * sim.model.wall_w[self.wall]
+        else:
+            span = t - self.prev_t
+            torque = -(acc[it] - self.prev_acc[it]) / span
+            power = (acc[iw] - self.prev_acc[iw]) / span
+        self.prev_t, self.prev_acc = t, acc.copy()
+        rel = s.x - self.center
+        mass = float(s.mass.sum())
+        g = float(np.linalg.norm(sim.model.gravity))
+        xbar = float(np.sum(s.mass * rel[:, 0]) / mass) if mass else 0.0
+        flight = float(np.mean(sim.ncp == 0)) if sim.n_particles else 0.0
+        if t >= self.t_avg:
+            if self.acc0 is None:
+                self.acc0, self.t0 = acc.copy(), t
+            self.window["flight"].append(flight)
+            self.window["mgx"].append(mass * g * xbar)
+            self._bin(rel, s.radius)
+        self.last = {"torque_Nm": torque, "power_W": power, "fraction_in_flight": flight,
+                     "charge_com_x_m": xbar, "mgx_Nm": mass * g * xbar}  # fmt: skip
+        return dict(self.last)
+
+    def _bin(self, rel: np.ndarray, radius: np.ndarray) -> None:
+        r = np.hypot(rel[:, 0], rel[:, 1])
+        band = (r >= self.r_band) & (r <= self.r_shell)
+        ang = np.degrees(np.arctan2(rel[band, 1], rel[band, 0])) % 360.0
+        k = np.minimum((ang / BIN_DEG).astype(int), self.nbins - 1)
+        area = np.bincount(k, weights=np.pi * radius[band] ** 2, minlength=self.nbins)
+        bin_area = 0.5 * math.radians(BIN_DEG) * (self.r_shell**2 - self.r_band**2)
+        self.occ += area / bin_area
+        self.n_occ += 1
+
+    def shape(self) -> tuple[float, float, float]:
+        """(shoulder, toe, top/bottom occupancy ratio) from the averaged occupancy."""
+        if self.n_occ == 0:
+            return math.nan, math.nan, math.nan
+        occ = self.occ / self.n_occ
+        nb = self.nbins
+        bottom = int(270 / BIN_DEG)
+        top = int(90 / BIN_DEG)
+        span = int(10 / BIN_DEG)
+        idx = np.arange(-span, span + 1)
+        ratio = float(occ[(top + idx) % nb].mean() / max(occ[(bottom + idx) % nb].mean(), 1e-12))
+        dense = occ >= 0.5 * occ.max()
+        if not dense[bottom] or dense.all():
+            return math.nan, math.nan, ratio
+        k = bottom
+        while dense[(k + 1) % nb]:
+            k += 1
+        shoulder = ((k + 1) * BIN_DEG) % 360.0
+        shoulder = shoulder - 360.0 if shoulder > 270.0 else shoulder
+        k = bottom
+        while dense[(k - 1) % nb]:
+            k -= 1
+        toe = (k * BIN_DEG) % 360.0
+        return shoulder, toe, ratio
+
+    def summary(self, sim: Simulation) -> dict:
+        acc = sim.acc
+        iw, it = R_WALL + 2 * self.wall, R_WALL + 2 * self.wall + 1
+        mill = sim.mill
+        if self.acc0 is not None and sim.time > self.t0:
+            span = sim.time - self.t0
+            torque = -(acc[it] - self.acc0[it]) / span
+            power = (acc[iw] - self.acc0[iw]) / span
+        else:
+            torque = power = math.nan
+        flight = float(np.mean(self.window["flight"])) if self.window["flight"] else math.nan
+        mgx = float(np.mean(self.window["mgx"])) if self.window["mgx"] else math.nan
+        shoulder, toe, ratio = self.shape()
+        if ratio >= 0.5:
+            regime = "centrifuging"
+        elif flight > CATARACT_FLIGHT:
+            regime = "cataracting"
+        else:
+            regime = "cascading"
+        work = float(acc[iw] - self.acc_start[iw])
+        diss = float(sum(acc[k] - self.acc_start[k] for k in (R_DAMP_N, R_TANG, R_ROLL)))
+        de = self._energy(sim) - self.energy0
+        err = (work - de - diss) / work if work != 0 else math.nan
+        wc = mill.critical_omega
+        return {
+            "speed_fraction": mill.omega / wc if math.isfinite(wc) else math.nan,
+            "omega_rad_s": mill.omega,
+            "rpm": mill.omega * 60 / (2 * math.pi),
+            "critical_rpm": wc * 60 / (2 * math.pi),
+            "charge_mass_kg": float(sim.state.mass.sum()),
+            "slice_length_m": mill.length,
+            "average_from_s": self.t0,
+            "torque_Nm": torque,
+            "power_W": power,
+            "power_W_per_m": power / mill.length,
+            "mgx_Nm": mgx,
+            "shoulder_angle_deg": shoulder,
+            "toe_angle_deg": toe,
+            "top_to_bottom_occupancy": ratio,
+            "fraction_in_flight": flight,
+            "regime": regime,
+            "collisions_particle_particle": int(sim.imp_hist[0].sum()),
+            "collisions_particle_wall": int(sim.imp_hist[1].sum()),
+            "shell_work_J": work,
+            "energy_change_J": de,
+            "dissipated_J": diss,
+            "energy_balance_error": err,
+            "settled_charge": mill.charge.path,
+        }
