@@ -151,7 +151,7 @@ def check_lifters(spec: MillSpec, path: str) -> None:
     radius = 0.5 * spec.diameter
     if lf.height >= radius:
         raise ScenarioError(f"{path}.height", lf.height,
-                            f"lifters must be lower than the shell radius {radius:g} m")  # fmt: skip
+                            f"lifters must be lower than the shell radius {radius:g} m")
     base = lf.width + 2 * lf.height * math.tan(math.radians(lf.face_angle))
     if lf.width >= 2 * (radius - lf.height) or base * lf.count >= 2 * math.pi * radius * 0.95:
         raise ScenarioError(f"{path}.width", lf.width,
@@ -383,7 +383,7 @@ class MillRun:
         g = float(np.linalg.norm(scn.simulation.gravity))
         if d_max >= spec.diameter:
             raise ScenarioError("mill.diameter", spec.diameter,
-                                f"must exceed the largest particle diameter {d_max:g} m")  # fmt: skip
+                                f"must exceed the largest particle diameter {d_max:g} m")
         wc = critical_omega(spec.diameter, d_max, g) if g > 0 else math.inf
         omega = mill_omega(scn, d_max) if g > 0 or spec.rpm is not None else 0.0
         if scn.charge:

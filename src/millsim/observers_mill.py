@@ -14,11 +14,16 @@ rises (+x), so the bottom is -90° and the top +90°.
   window.  The bins at or above half the largest occupancy that join the bottom bin
   form the charge's contact arc on the shell; its end on the rising side is the
   shoulder (in (-90°, 90°]), its other end the toe (in [90°, 270°)).
-* **In flight**: a particle with no contact at the sample.
+* **In flight**: a particle farther than half the mean radius from every other
+  particle and from the shell at the sample (a rattler inside the bed, briefly out
+  of contact, is not in flight).
 * **Regime** (documented rule): *centrifuging* when the occupancy of the top 20° of
-  the band reaches half that of the bottom 20° (the charge lines the whole shell);
-  else *cataracting* when more than ``CATARACT_FLIGHT`` of the particles are in flight
-  on average; else *cascading*.
+  the band reaches ``CENTRIFUGE_OCCUPANCY`` (0.8) of that of the bottom 20° (the
+  charge lines the whole shell); else *cataracting* when more than
+  ``CATARACT_FLIGHT`` (5 %) of the particles are in flight on average; else
+  *cascading*.  Lab mill (D = 0.5 m, 8 lifters, J = 0.3): top/bottom occupancy 0.0,
+  0.24, 0.60, 0.72, 0.82, 0.98 and flight 2 %, 11 %, 7 %, 5 %, 8 %, 5 % at 0.3, 0.75,
+  0.9, 1.0, 1.2, 1.5 of critical.
 * **Energy balance**: shell work = Δ(kinetic + potential + elastic) + dissipated in
   the normal dashpots, the tangential forces and the rolling moments, since t = 0;
   ``energy_balance_error`` = (work - Δenergy - dissipated) / work.
@@ -31,14 +36,24 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from millsim.contact.forces import IMP_BINS, IMP_LOG_MIN, IMP_PER_DECADE, R_DAMP_N, R_ROLL, R_TANG
-from millsim.contact.forces import R_WALL
+from millsim.contact.forces import (
+    IMP_BINS,
+    IMP_LOG_MIN,
+    IMP_PER_DECADE,
+    R_DAMP_N,
+    R_ROLL,
+    R_TANG,
+    R_WALL,
+    isolated,
+)
+from millsim.contact.walls import place_segments
 
 if TYPE_CHECKING:
     from millsim.simulation import Simulation
 
 BIN_DEG = 2.0
 CATARACT_FLIGHT = 0.05
+CENTRIFUGE_OCCUPANCY = 0.8
 
 
 def impact_bin_edges() -> np.ndarray:
@@ -72,7 +87,11 @@ class MillObserver:
         self.acc0: np.ndarray | None = None
         self.t0 = math.nan
         self.energy0: float | None = None
-        self.window: dict[str, list[float]] = {"flight": [], "mgx": []}
+        self.window: dict[str, list[float]] = {"flight": [], "mgx": [], "com_r": []}
+        rel0 = sim.state.x - self.center
+        m0 = float(sim.state.mass.sum())
+        self.com_r0 = float(np.hypot(*(sim.state.mass @ rel0))) / m0 if m0 else 0.0
+        self.l0 = self.l1 = 0.0
         self.last: dict[str, float] = {}
 
     def _energy(self, sim: Simulation) -> float:
@@ -98,16 +117,30 @@ class MillObserver:
         mass = float(s.mass.sum())
         g = float(np.linalg.norm(sim.model.gravity))
         xbar = float(np.sum(s.mass * rel[:, 0]) / mass) if mass else 0.0
-        flight = float(np.mean(sim.ncp == 0)) if sim.n_particles else 0.0
+        flight = self.flight_fraction(sim)
+        lz = float(np.sum(s.mass * (rel[:, 0] * s.v[:, 1] - rel[:, 1] * s.v[:, 0]))
+                   + np.sum(s.inertia * s.w))  # fmt: skip
+        com_r = float(np.hypot(*(s.mass @ rel))) / mass if mass else 0.0
         if t >= self.t_avg:
             if self.acc0 is None:
-                self.acc0, self.t0 = acc.copy(), t
+                self.acc0, self.t0, self.l0 = acc.copy(), t, lz
+            self.l1 = lz
             self.window["flight"].append(flight)
+            self.window["com_r"].append(com_r)
             self.window["mgx"].append(mass * g * xbar)
             self._bin(rel, s.radius)
         self.last = {"torque_Nm": torque, "power_W": power, "fraction_in_flight": flight,
                      "charge_com_x_m": xbar, "mgx_Nm": mass * g * xbar}  # fmt: skip
         return dict(self.last)
+
+    def flight_fraction(self, sim: Simulation) -> float:
+        s, m = sim.state, sim.model
+        if not sim.n_particles:
+            return 0.0
+        place_segments(sim.time, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp,
+                       sim.seg_world)  # fmt: skip
+        gap = 0.5 * float(np.mean(s.radius))
+        return float(np.mean(isolated(s.x, s.radius, gap, sim.seg_world, m.seg_next)))
 
     def _bin(self, rel: np.ndarray, radius: np.ndarray) -> None:
         r = np.hypot(rel[:, 0], rel[:, 1])
@@ -156,8 +189,10 @@ class MillObserver:
             torque = power = math.nan
         flight = float(np.mean(self.window["flight"])) if self.window["flight"] else math.nan
         mgx = float(np.mean(self.window["mgx"])) if self.window["mgx"] else math.nan
+        com = float(np.mean(self.window["com_r"])) if self.window["com_r"] else math.nan
+        dl = (self.l1 - self.l0) / (sim.time - self.t0) if self.acc0 is not None else math.nan
         shoulder, toe, ratio = self.shape()
-        if ratio >= 0.5:
+        if ratio >= CENTRIFUGE_OCCUPANCY:
             regime = "centrifuging"
         elif flight > CATARACT_FLIGHT:
             regime = "cataracting"
@@ -180,6 +215,8 @@ class MillObserver:
             "power_W": power,
             "power_W_per_m": power / mill.length,
             "mgx_Nm": mgx,
+            "angular_momentum_rate_Nm": dl,
+            "com_offset_ratio": com / self.com_r0 if self.com_r0 else math.nan,
             "shoulder_angle_deg": shoulder,
             "toe_angle_deg": toe,
             "top_to_bottom_occupancy": ratio,

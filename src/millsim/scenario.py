@@ -510,7 +510,8 @@ def _mill(d: dict, names: list[str]) -> MillSpec:
                                 f"the liner reaches {far:g} m from the axis, outside the shell "
                                 f"radius {0.5 * diameter:g} m")  # fmt: skip
     if lifters is not None and liner is not None:
-        raise ScenarioError("mill.liner", d["liner"], "give [mill.lifters] or [mill.liner], not both")
+        raise ScenarioError("mill.liner", d["liner"],
+                            "give [mill.lifters] or [mill.liner], not both")
     spec = MillSpec(
         diameter=diameter,
         material=_name(d, "material", path, names),
@@ -562,7 +563,7 @@ def _charge(d: dict, path: str, names: list[str]) -> Charge:
         drange = _pair(d["diameter_range"], f"{path}.diameter_range")
         if not 0 < drange[0] <= drange[1]:
             raise ScenarioError(f"{path}.diameter_range", list(drange),
-                                "must be [smallest, largest] with 0 < smallest <= largest")  # fmt: skip
+                                "must be [smallest, largest] with 0 < smallest <= largest")
     return Charge(
         material=_name(d, "material", path, names),
         fill_fraction=_number(d, "fill_fraction", path, None, lo=0.0, hi=1.0, lo_open=True),

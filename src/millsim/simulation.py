@@ -262,14 +262,16 @@ class Simulation:
         step0 = self.state.step
         end = step0 + total
         status, error = "ok", None
+        values: dict[str, float] = {}
         try:
             while True:
                 k = self.state.step - step0
-                if writer is not None:
-                    if k % ssteps == 0 or self.state.step == end:
-                        writer.write_series(self.sample())
-                    if k % fsteps == 0 or self.state.step == end:
-                        writer.write_frame(self)
+                if k % ssteps == 0 or self.state.step == end:
+                    values = self.sample()  # observers sample with or without output
+                    if writer is not None:
+                        writer.write_series(values)
+                if writer is not None and (k % fsteps == 0 or self.state.step == end):
+                    writer.write_frame(self)
                 if self.state.step >= end:
                     break
                 nxt = min(end, step0 + (k // ssteps + 1) * ssteps,
@@ -280,15 +282,16 @@ class Simulation:
                     progress(self.time, end * self.dt, (self.state.step - step0) / max(el, 1e-9))
         except SimulationError as exc:
             status, error = "failed", str(exc)
+            values = self.sample()
             if writer is not None:
-                writer.write_series(self.sample())
+                writer.write_series(values)
                 writer.write_frame(self)
         finally:
             if writer is not None:
                 writer.close()
         wall = _time.perf_counter() - t_wall
         steps = self.state.step - step0
-        energy = self.sample() if self._started else {}
+        energy = values if self._started else {}
         summary = {
             "status": status,
             "error": error,

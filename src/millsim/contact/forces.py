@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from millsim.config import jit
 from millsim.contact.models import (
     H_DMAX,
@@ -27,7 +29,13 @@ from millsim.contact.models import (
     rolling_moment,
     tangential_force,
 )
-from millsim.contact.walls import contact_point, place_segments, wall_angle, wall_omega
+from millsim.contact.walls import (
+    contact_point,
+    place_segments,
+    segment_distance2,
+    wall_angle,
+    wall_omega,
+)
 from millsim.materials import P_BETA, P_ESTAR, P_GSTAR, P_MD, P_MU_R, P_MU_S
 
 # Rates written by every evaluation (``rates``); the integrator integrates them over
@@ -271,3 +279,47 @@ def elastic_energy(x, radius, mat, pair, nb_start, nb_j, wnb_start, wnb_s, seg_w
                     p = pair[mat[i], wall_mat[seg_wall[s]]]
                     e += hertz_energy(radius[i] - d, radius[i], p[P_ESTAR])
     return e
+
+
+@jit
+def isolated(x, radius, gap, seg_world, seg_next):
+    """True for particles farther than ``gap`` [m] from every other particle and segment.
+
+    All pairs via a cell grid (cells at least 2 r_max + gap wide); segments all tested.
+    """
+    n = x.shape[0]
+    out = np.ones(n, np.bool_)
+    if n == 0:
+        return out
+    rmax = radius.max()
+    xmin, xmax = x[:, 0].min(), x[:, 0].max()
+    ymin, ymax = x[:, 1].min(), x[:, 1].max()
+    h = 2.0 * rmax + gap
+    area = (xmax - xmin + h) * (ymax - ymin + h)
+    h = max(h, math.sqrt(area / (4.0 * n + 16.0)))
+    nx = int((xmax - xmin) / h) + 1
+    ny = int((ymax - ymin) / h) + 1
+    head = np.full(nx * ny, -1, np.int64)
+    nxt = np.empty(n, np.int64)
+    for i in range(n):
+        c = min(int((x[i, 1] - ymin) / h), ny - 1) * nx + min(int((x[i, 0] - xmin) / h), nx - 1)
+        nxt[i] = head[c]
+        head[c] = i
+    for i in range(n):
+        cx = min(int((x[i, 0] - xmin) / h), nx - 1)
+        cy = min(int((x[i, 1] - ymin) / h), ny - 1)
+        for jy in range(max(cy - 1, 0), min(cy + 2, ny)):
+            for jx in range(max(cx - 1, 0), min(cx + 2, nx)):
+                j = head[jy * nx + jx]
+                while j >= 0:
+                    if j != i:
+                        cut = radius[i] + radius[j] + gap
+                        if (x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2 < cut * cut:
+                            out[i] = False
+                    j = nxt[j]
+        if out[i]:
+            for sgm in range(seg_world.shape[0]):
+                if segment_distance2(x[i, 0], x[i, 1], seg_world, sgm) < (radius[i] + gap) ** 2:
+                    out[i] = False
+                    break
+    return out
