@@ -2,7 +2,7 @@
 
     python benchmarks/bench_engine.py [--sizes 1000 10000 100000] [--repeats 5]
 
-A box of polydisperse steel spheres (radii 4–5 mm) on a triangular lattice under
+A box of polydisperse steel spheres (radii 4.75–5 mm) on a triangular lattice under
 gravity, Hertz + Mindlin + constant rolling friction, settled for ``--settle``
 seconds, then timed over ``--steps`` steps; medians of ``--repeats`` runs, both
 integrators alternating in the same run.  Prints a Markdown table for
@@ -36,7 +36,7 @@ def packing(n: int, integrator: str, seed: int = 1) -> Simulation:
         i, j = k % cols, k // cols
         x = (i + 0.5 * (j % 2)) * pitch + r0
         y = j * pitch * math.sqrt(3) / 2 + r0
-        ps.append(Particle("steel", float(r0 * rng.uniform(0.8, 1.0)), (x, y)))
+        ps.append(Particle("steel", float(r0 * rng.uniform(0.95, 1.0)), (x, y)))
     w = (cols + 1) * pitch + 2 * r0
     h = (rows + 2) * pitch
     box = Wall("steel", [(-r0 * 0.01, -r0 * 0.01), (w, -r0 * 0.01), (w, h), (-r0 * 0.01, h)])
@@ -60,7 +60,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--settle", type=float, default=0.25, help="settling time [s]")
+    ap.add_argument("--settle", type=float, default=0.1, help="settling time [s]")
     ap.add_argument("--steps", type=int, default=200)
     args = ap.parse_args()
     integrators = ["velocity-verlet", "newmark-iterative"]

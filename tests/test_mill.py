@@ -251,3 +251,34 @@ def test_charge_that_does_not_fit_is_rejected():
 def test_mill_example_file_loads():
     scn = millsim.load_scenario("examples/lab_mill.toml")
     assert scn.mill.lifters.count == 8 and scn.charge[0].fill_fraction == 0.3
+
+
+def test_scan_command_writes_table_and_plot(tmp_path):
+    import csv
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "millsim.cli", "scan", "examples/lab_mill.toml",
+                           "--speeds", "0.4,1.4", "--duration", "0.4", "--out", str(tmp_path),
+                           "--quiet"], capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    rows = list(csv.DictReader((tmp_path / "scan.csv").open()))
+    assert [float(r["speed_fraction"]) for r in rows] == pytest.approx([0.4, 1.4])
+    assert all(float(r["power_W"]) > 0 for r in rows)
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(tmp_path / "scan.png")
+    assert img.shape[0] > 300 and img.shape[1] > 300
+    res = millsim.results.load(tmp_path / "speed_0.400")
+    assert res.summary["speed_fraction"] == pytest.approx(0.4)
+    assert res.mill["diameter"] == 0.5 and len(res.wear["abrasive_J"]) == len(res.walls["seg_wall"])
+    assert res.collisions["particle_wall"].sum() == res.summary["collisions_particle_wall"]
+
+
+def test_speeds_parser():
+    from millsim.cli import parse_speeds
+
+    assert parse_speeds("0.3:1.3:0.1") == pytest.approx([0.3 + 0.1 * k for k in range(11)])
+    assert parse_speeds("0.3,0.8") == [0.3, 0.8]
+    with pytest.raises(ScenarioError, match="--speeds"):
+        parse_speeds("fast")

@@ -1,13 +1,14 @@
-"""Command line: ``millsim run SCENARIO.toml [--out DIR]``."""
+"""Command line: ``millsim run | regimes | scan | plot``."""
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
 
-from millsim.errors import MillsimError
+from millsim.errors import MillsimError, ScenarioError
 
 
 class ProgressBar:
@@ -57,6 +58,110 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def parse_speeds(text: str) -> list[float]:
+    """"0.3:1.3:0.1" (inclusive range) or "0.3,0.8,1.5" → fractions of critical."""
+    try:
+        if ":" in text:
+            a, b, step = (float(v) for v in text.split(":"))
+            if step <= 0 or b < a:
+                raise ValueError
+            n = int(math.floor((b - a) / step + 1e-9)) + 1
+            return [round(a + k * step, 10) for k in range(n)]
+        vals = [float(v) for v in text.split(",") if v.strip()]
+        if not vals:
+            raise ValueError
+        return vals
+    except ValueError:
+        raise ScenarioError("--speeds", text, "must be start:stop:step or a comma list of "
+                            "fractions of critical speed, e.g. 0.3:1.3:0.1") from None
+
+
+def _speed_runs(scenario: str | None, speeds: list[float], out: Path, quiet: bool,
+                duration: float | None) -> list[dict]:  # fmt: skip
+    from millsim.scenario import Scenario
+    from millsim.simulation import Simulation
+
+    path = Path(scenario) if scenario else Path(__file__).parent / "data" / "regimes.toml"
+    base = Scenario.from_toml(path)
+    if base.mill is None:
+        raise ScenarioError("mill", None, f"{path} has no [mill]: a speed scan needs a mill")
+    for phi in speeds:
+        if phi < 0:
+            raise ScenarioError("--speeds", phi, "speeds must be ≥ 0")
+    rows = []
+    for phi in speeds:
+        scn = Scenario.from_dict(base.to_dict())
+        scn.mill.speed_fraction, scn.mill.rpm = phi, None
+        if duration is not None:
+            scn.simulation.duration = duration
+        sim = Simulation(scn)
+        run_dir = out / f"speed_{phi:.3f}"
+        print(f"millsim: {100 * phi:.0f} % of critical → {run_dir}", file=sys.stderr)
+        bar = None if quiet else ProgressBar()
+        try:
+            s = sim.run(out=run_dir, progress=bar)
+        finally:
+            if bar is not None:
+                bar.close()
+        rows.append({**{k: s[k] for k in SCAN_KEYS}, "dir": str(run_dir)})
+    return rows
+
+
+SCAN_KEYS = ("speed_fraction", "rpm", "power_W", "power_W_per_m", "torque_Nm",
+             "shoulder_angle_deg", "toe_angle_deg", "fraction_in_flight", "regime",
+             "energy_balance_error")  # fmt: skip
+
+
+def _table(rows: list[dict]) -> str:
+    head = "| " + " | ".join(SCAN_KEYS) + " |\n|" + "---|" * len(SCAN_KEYS) + "\n"
+    body = ""
+    for r in rows:
+        cells = [f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in SCAN_KEYS]
+        body += "| " + " | ".join(cells) + " |\n"
+    return head + body
+
+
+def _write_table(rows: list[dict], out: Path) -> None:
+    import csv
+
+    with (out / "scan.csv").open("w", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=[*SCAN_KEYS, "dir"])
+        wr.writeheader()
+        wr.writerows(rows)
+    (out / "scan.md").write_text(_table(rows))
+
+
+def _regimes(args: argparse.Namespace) -> int:
+    from millsim.viz.plot import regimes_figure
+
+    out = Path(args.out or "results/regimes")
+    speeds = parse_speeds(args.speeds)
+    rows = _speed_runs(args.scenario, speeds, out, args.quiet, args.duration)
+    _write_table(rows, out)
+    fig = regimes_figure([r["dir"] for r in rows], out / "regimes.png")
+    print(_table(rows) + f"\nfigure: {fig}")
+    return 0
+
+
+def _scan(args: argparse.Namespace) -> int:
+    from millsim.viz.plot import scan_plot
+
+    out = Path(args.out or Path("results") / (Path(args.scenario).stem + "_scan"))
+    rows = _speed_runs(args.scenario, parse_speeds(args.speeds), out, args.quiet, args.duration)
+    _write_table(rows, out)
+    fig = scan_plot(rows, out / "scan.png")
+    print(_table(rows) + f"\ntable: {out / 'scan.csv'}, figure: {fig}")
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from millsim.viz.plot import snapshot
+
+    out = Path(args.out or Path(args.dir) / "snapshot.png")
+    print(snapshot(args.dir, out, args.frame, args.color))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="millsim", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -65,6 +170,26 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", help="output directory (default results/<scenario name>)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
+    p = sub.add_parser("regimes", help="the same mill at three speeds, one picture")
+    p.add_argument("scenario", nargs="?", help="mill scenario (default: the built-in lab mill)")
+    p.add_argument("--speeds", default="0.3,0.8,1.5", help="fractions of critical")
+    p.add_argument("--duration", type=float, help="simulated seconds per speed")
+    p.add_argument("--out", help="output directory (default results/regimes)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_regimes)
+    p = sub.add_parser("scan", help="run a mill scenario over speeds; table and plot")
+    p.add_argument("scenario")
+    p.add_argument("--speeds", default="0.3:1.3:0.1", help="start:stop:step or a list")
+    p.add_argument("--duration", type=float, help="simulated seconds per speed")
+    p.add_argument("--out", help="output directory (default results/<name>_scan)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_scan)
+    p = sub.add_parser("plot", help="picture of one frame of a run")
+    p.add_argument("dir")
+    p.add_argument("--frame", type=int, default=-1)
+    p.add_argument("--color", choices=("speed", "material", "size"), default="speed")
+    p.add_argument("--out", help="PNG file (default DIR/snapshot.png)")
+    p.set_defaults(func=_plot)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

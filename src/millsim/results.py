@@ -90,6 +90,17 @@ class Results:
     material_names: list[str]
     walls: dict[str, np.ndarray]
     scenario: dict
+    collisions: dict[str, np.ndarray]
+    wear: dict[str, np.ndarray]
+    mill: dict
+
+    def wall_vertices(self, frame: Frame, wall: int) -> np.ndarray:
+        """(V, 2) vertices [m] of wall ``wall`` at the frame's time (closed polygon)."""
+        sel = self.walls["seg_wall"] == wall
+        local = self.walls["seg_local"][sel][:, :2]
+        phi = float(frame.wall_angles[wall])
+        rot = np.array([[np.cos(phi), -np.sin(phi)], [np.sin(phi), np.cos(phi)]])
+        return self.walls["center"][wall] + local @ rot.T
 
 
 def load(directory: str | Path) -> Results:
@@ -103,6 +114,13 @@ def load(directory: str | Path) -> Results:
         scenario = json.loads(f.attrs["scenario"])
         raw = {k: f["series"][k][:] for k in f["series"]}
         walls = {k: f["walls"][k][:] for k in f["walls"]}
+        collisions = {k: v[:] for k, v in f["collisions"].items()} if "collisions" in f else {}
+        wear = {k: v[:] for k, v in f["wear"].items()} if "wear" in f else {}
+        mill = {}
+        if "mill" in f:
+            mill = dict(f["mill"].attrs)
+            mill.update({k: f["mill"][k][()] for k in f["mill"]})
     n = min((len(v) for v in raw.values()), default=0)
     series = {k: v[:n] for k, v in raw.items()}
-    return Results(d, summary, series, Frames(path, names), names, walls, scenario)
+    return Results(d, summary, series, Frames(path, names), names, walls, scenario, collisions,
+                   wear, mill)

@@ -288,6 +288,7 @@ class Simulation:
                 writer.write_frame(self)
         finally:
             if writer is not None:
+                writer.write_totals(self)
                 writer.close()
         wall = _time.perf_counter() - t_wall
         steps = self.state.step - step0

@@ -152,6 +152,32 @@ class ResultsWriter:
         self._flush_series()
         self.f.flush()
 
+    def write_totals(self, sim: Simulation) -> None:
+        """Collision spectra, wear per segment and the mill's description (end of run)."""
+        from millsim.observers_mill import impact_bin_edges
+
+        f = self.f
+        for name in ("collisions", "wear", "mill"):
+            if name in f:
+                del f[name]
+        c = f.create_group("collisions")
+        c["bin_edges_J"] = impact_bin_edges()
+        c["particle_particle"] = sim.imp_hist[0]
+        c["particle_wall"] = sim.imp_hist[1]
+        w = f.create_group("wear")
+        w["abrasive_J"] = sim.seg_wear[:, 0]
+        w["impact_J"] = sim.seg_wear[:, 1]
+        if sim.mill is not None:
+            g = f.create_group("mill")
+            nshell = len(sim.mill.geometry.kinds)
+            g["segment_kind"] = sim.mill.geometry.kinds
+            g["first_segment"] = len(sim.model.seg_local) - nshell
+            g.attrs["diameter"] = sim.scenario.mill.diameter
+            g.attrs["omega"] = sim.mill.omega
+            g.attrs["critical_omega"] = sim.mill.critical_omega
+            g.attrs["wall"] = len(sim.model.wall_w) - 1
+        f.flush()
+
     def close(self) -> None:
         if self.f.id.valid:
             self._flush_series()

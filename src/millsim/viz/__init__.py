@@ -1,0 +1,1 @@
+"""Figures from results (they read results files, never the running state)."""
