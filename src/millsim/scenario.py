@@ -38,7 +38,7 @@ class SimulationSettings:
     gravity: tuple[float, float] = (0.0, -9.81)
     steps_per_contact: float = 20.0
     max_speed: float | str = "auto"
-    rtol: float = 1e-6
+    rtol: float = 1e-4
     atol: float = 1e-6
     max_iterations: int = 20
     skin: float | str = "auto"
