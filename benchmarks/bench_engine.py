@@ -2,8 +2,9 @@
 
     python benchmarks/bench_engine.py [--sizes 1000 10000 100000] [--repeats 5]
 
-A box of polydisperse steel spheres (radii 4.75–5 mm) on a triangular lattice under
-gravity, Hertz + Mindlin + constant rolling friction, settled for ``--settle``
+A box of polydisperse steel spheres (radii 4–5 mm), placed row by row on those
+below, under gravity, Hertz + Mindlin + constant rolling
+friction, settled for ``--settle``
 seconds, then timed over ``--steps`` steps; medians of ``--repeats`` runs, both
 integrators alternating in the same run.  Prints a Markdown table for
 docs/benchmarks.md with bytes per particle and the machine's load.
@@ -22,24 +23,39 @@ import time
 import numpy as np
 
 from millsim import Material, Particle, Scenario, Simulation, SimulationSettings, Wall
+from millsim.mill import cache_dir
 from millsim.scenario import ContactSettings
 
 
 def packing(n: int, integrator: str, seed: int = 1) -> Simulation:
+    """A bed built row by row: each sphere touches the highest of those below it."""
     rng = np.random.default_rng(seed)
     r0 = 0.005
     cols = int(math.sqrt(n * 2.0))  # a bed about twice as wide as high
     rows = math.ceil(n / cols)
-    pitch = 2.0 * r0 * 1.001
-    ps = []
-    for k in range(n):
+    radius = r0 * rng.uniform(0.8, 1.0, rows * cols)
+    pos = np.zeros((rows * cols, 2))
+    for k in range(rows * cols):
         i, j = k % cols, k // cols
-        x = (i + 0.5 * (j % 2)) * pitch + r0
-        y = j * pitch * math.sqrt(3) / 2 + r0
-        ps.append(Particle("steel", float(r0 * rng.uniform(0.95, 1.0)), (x, y)))
-    w = (cols + 1) * pitch + 2 * r0
-    h = (rows + 2) * pitch
-    box = Wall("steel", [(-r0 * 0.01, -r0 * 0.01), (w, -r0 * 0.01), (w, h), (-r0 * 0.01, h)])
+        r = radius[k]
+        if j == 0:
+            pos[k] = (2 * r0 * i + r0, r)
+            continue
+        lo = i + (j % 2) - 1  # the two below are lo and lo + 1
+        x = 2 * r0 * i + r0 + (r0 if j % 2 else 0.0)
+        y = r
+        for m in range(max(lo - 1, 0), min(lo + 3, cols)):  # rest on the highest contact
+            a = (j - 1) * cols + m
+            dx = x - pos[a, 0]
+            reach = radius[a] + r
+            if abs(dx) < reach:
+                y = max(y, pos[a, 1] + math.sqrt(reach * reach - dx * dx))
+        pos[k] = (x, y)
+    w = 2 * r0 * cols + 2 * r0
+    h = float(pos[:n, 1].max()) + 4 * r0
+    box = Wall("steel", [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)])
+    ps = [Particle("steel", float(radius[k]), (float(pos[k, 0]), float(pos[k, 1])))
+          for k in range(n)]  # fmt: skip
     # Softened steel (E = 1e8 Pa) so that the bed settles in a few thousand steps; the
     # cost of a step does not depend on the stiffness.
     steel = Material("steel", 7800.0, 1.0e8, 0.3, 0.5, 0.3, 5e-4)
@@ -60,7 +76,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--settle", type=float, default=0.1, help="settling time [s]")
+    ap.add_argument("--settle", type=float, default=0.4,
+                    help="settling time [s]; the settled bed is cached in $MILLSIM_CACHE")
     ap.add_argument("--steps", type=int, default=200)
     args = ap.parse_args()
     integrators = ["velocity-verlet", "newmark-iterative"]
@@ -74,7 +91,20 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|")
     for n in args.sizes:
         settled = packing(n, integrators[0])
-        settled.advance(round(args.settle / settled.dt))
+        cache = cache_dir() / f"bench-bed-{n}-{args.settle:g}.npz"
+        if cache.exists():  # the settled bed of an earlier run
+            z = np.load(cache)
+            for k in ("x", "v", "w"):
+                getattr(settled.state, k)[:] = z[k]
+        else:
+            settled.advance(round(args.settle / settled.dt))
+            cache.parent.mkdir(parents=True, exist_ok=True)
+            np.savez(cache, x=settled.state.x, v=settled.state.v, w=settled.state.w)
+            settled = packing(n, integrators[0])  # restart from the saved state, as above
+            z = np.load(cache)
+            for k in ("x", "v", "w"):
+                getattr(settled.state, k)[:] = z[k]
+        settled.advance(200)  # the contact springs build up again
         sims = {}
         for k in integrators:  # every integrator starts from the same settled bed
             sims[k] = copy.deepcopy(settled)

@@ -41,14 +41,22 @@ def _run(args: argparse.Namespace) -> int:
     from millsim.scenario import Scenario
     from millsim.simulation import Simulation
 
-    scn = Scenario.from_toml(args.scenario)
-    out = Path(args.out) if args.out else Path("results") / Path(args.scenario).stem
+    if args.resume:
+        out = Path(args.resume)
+        if not (out / "checkpoint.pkl").exists():
+            raise ScenarioError("--resume", str(out), "no checkpoint.pkl in that directory")
+        scn = Scenario.from_toml(out / "scenario.toml")
+    else:
+        if args.scenario is None:
+            raise ScenarioError("scenario", None, "give a scenario file (or --resume DIR)")
+        scn = Scenario.from_toml(args.scenario)
+        out = Path(args.out) if args.out else Path("results") / Path(args.scenario).stem
     sim = Simulation(scn)
     print(f"millsim: {sim.n_particles} particles, dt = {sim.dt:.3g} s "
           f"({sim.integrator}), writing to {out}", file=sys.stderr)  # fmt: skip
     bar = ProgressBar() if not args.quiet else None
     try:
-        summary = sim.run(out=out, progress=bar)
+        summary = sim.run(out=out, progress=bar, resume=bool(args.resume))
     finally:
         if bar is not None:
             bar.close()
@@ -166,8 +174,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="millsim", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("run", help="run a scenario file")
-    p.add_argument("scenario", help="scenario TOML file")
+    p.add_argument("scenario", nargs="?", help="scenario TOML file")
     p.add_argument("--out", help="output directory (default results/<scenario name>)")
+    p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
     p = sub.add_parser("regimes", help="the same mill at three speeds, one picture")

@@ -83,10 +83,11 @@ class Particle:
 
 @dataclass
 class OutputSettings:
-    """[output]: frame_interval [s] between saved frames, series_interval [s]."""
+    """[output]: frame_interval, series_interval and checkpoint_interval [s]."""
 
     frame_interval: float | str = "auto"
     series_interval: float | str = "auto"
+    checkpoint_interval: float | str = "auto"
 
 
 @dataclass
@@ -469,6 +470,8 @@ def _output(d: dict) -> OutputSettings:
                                allow=("auto",)),  # fmt: skip
         series_interval=_number(d, "series_interval", path, "auto", lo=0.0, lo_open=True,
                                 allow=("auto",)),  # fmt: skip
+        checkpoint_interval=_number(d, "checkpoint_interval", path, "auto", lo=0.0,
+                                    lo_open=True, allow=("auto",)),  # fmt: skip
     )
 
 

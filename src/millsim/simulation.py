@@ -234,65 +234,111 @@ class Simulation:
             "rebuilds": int(st[integ.S_REBUILDS]),
         }
 
+    def _schedule(self, duration: float) -> tuple[int, int, int, int]:
+        """Steps of the run and between series samples, frames and checkpoints."""
+        out = self.scenario.output
+        total = max(1, math.ceil(duration / self.dt - 1e-9))
+        frame_dt = duration / 100.0 if out.frame_interval == "auto" else out.frame_interval
+        series_dt = frame_dt / 10.0 if out.series_interval == "auto" else out.series_interval
+        fsteps = max(1, round(frame_dt / self.dt))
+        ssteps = max(1, round(series_dt / self.dt))
+        ck = out.checkpoint_interval
+        ck = max(frame_dt, duration / 10.0) if ck == "auto" else ck
+        csteps = fsteps * max(1, round(ck / (fsteps * self.dt)))  # at frames only
+        return total, ssteps, fsteps, csteps
+
     def run(self, out: str | Path | None = None, duration: float | None = None,
-            progress: Callable[[float, float, float], None] | None = None) -> dict:  # fmt: skip
+            progress: Callable[[float, float, float], None] | None = None,
+            resume: bool = False) -> dict:  # fmt: skip
         """Run for ``duration`` [s] (default: the scenario's), writing into ``out`` if given.
 
         Returns the summary (also written to ``out/summary.json``).  ``progress(t, t_end,
-        steps_per_s)`` is called at every sample.
+        steps_per_s)`` is called after every stretch of steps.  With ``out``, checkpoints
+        are written to ``out/checkpoint.pkl`` at ``[output] checkpoint_interval``;
+        ``resume=True`` continues the run of ``out`` from its last checkpoint, giving
+        the same results bit for bit as a run that never stopped.
         """
+        from millsim.io import checkpoint
         from millsim.io.hdf5 import ResultsWriter, write_run_files
 
         scn = self.scenario
         duration = scn.simulation.duration if duration is None else duration
-        total = max(1, math.ceil(duration / self.dt - 1e-9))
-        frame_dt = scn.output.frame_interval
-        frame_dt = duration / 100.0 if frame_dt == "auto" else frame_dt
-        series_dt = scn.output.series_interval
-        series_dt = frame_dt / 10.0 if series_dt == "auto" else series_dt
-        fsteps = max(1, round(frame_dt / self.dt))
-        ssteps = max(1, round(series_dt / self.dt))
+        total, ssteps, fsteps, csteps = self._schedule(duration)
         writer = None
-        if out is not None:
+        wall_before = 0.0
+        start = self.state.step
+        if resume:
+            if out is None:
+                raise SimulationError("resume needs the run directory")
+            out = Path(out)
+            extra = checkpoint.restore(self, out / "checkpoint.pkl")
+            start, total, wall_before = extra["start"], extra["total"], extra["wall"]
+            writer = ResultsWriter.reopen(out / "results.h5", self, extra["counts"])
+        elif out is not None:
             out = Path(out)
             out.mkdir(parents=True, exist_ok=True)
             write_run_files(out, self)
             writer = ResultsWriter(out / "results.h5", self)
+            stale = out / "checkpoint.pkl"
+            if stale.exists():
+                stale.unlink()
         t_wall = _time.perf_counter()
-        step0 = self.state.step
-        end = step0 + total
+        step_in = self.state.step
+        end = start + total
         status, error = "ok", None
         values: dict[str, float] = {}
+        skip = resume  # the checkpoint's own step was sampled and written before it
         try:
             while True:
-                k = self.state.step - step0
-                if k % ssteps == 0 or self.state.step == end:
-                    values = self.sample()  # observers sample with or without output
-                    if writer is not None:
-                        writer.write_series(values)
-                if writer is not None and (k % fsteps == 0 or self.state.step == end):
-                    writer.write_frame(self)
+                k = self.state.step - start
+                if not skip:
+                    if k % ssteps == 0 or self.state.step == end:
+                        values = self.sample()  # observers sample with or without output
+                        if writer is not None:
+                            writer.write_series(values)
+                    if writer is not None and (k % fsteps == 0 or self.state.step == end):
+                        writer.write_frame(self)
+                        if k % csteps == 0 and self.state.step < end:
+                            wall = wall_before + _time.perf_counter() - t_wall
+                            checkpoint.save(self, out / "checkpoint.pkl", {
+                                "start": start, "total": total, "wall": wall,
+                                "counts": writer.counts()})  # fmt: skip
+                skip = False
                 if self.state.step >= end:
                     break
-                nxt = min(end, step0 + (k // ssteps + 1) * ssteps,
-                          step0 + (k // fsteps + 1) * fsteps)
+                nxt = min(end, start + (k // ssteps + 1) * ssteps,
+                          start + (k // fsteps + 1) * fsteps)  # fmt: skip
                 self.advance(nxt - self.state.step)
                 if progress is not None:
                     el = _time.perf_counter() - t_wall
-                    progress(self.time, end * self.dt, (self.state.step - step0) / max(el, 1e-9))
+                    progress(self.time, end * self.dt, (self.state.step - step_in) / max(el, 1e-9))
         except SimulationError as exc:
             status, error = "failed", str(exc)
             values = self.sample()
             if writer is not None:
                 writer.write_series(values)
                 writer.write_frame(self)
+        except KeyboardInterrupt:
+            status, error = "interrupted", "interrupted; resume with millsim run --resume DIR"
+            raise
         finally:
             if writer is not None:
                 writer.write_totals(self)
                 writer.close()
-        wall = _time.perf_counter() - t_wall
-        steps = self.state.step - step0
-        energy = values if self._started else {}
+            if status == "interrupted" and out is not None:
+                summary = self._summary(status, error, values, start, wall_before, t_wall)
+                (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        summary = self._summary(status, error, values, start, wall_before, t_wall)
+        if out is not None:
+            (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        if error is not None:
+            raise SimulationError(error)
+        return summary
+
+    def _summary(self, status: str, error: str | None, values: dict, start: int,
+                 wall_before: float, t_wall: float) -> dict:  # fmt: skip
+        wall = wall_before + _time.perf_counter() - t_wall
+        steps = self.state.step - start
         summary = {
             "status": status,
             "error": error,
@@ -304,18 +350,14 @@ class Simulation:
             **self.iteration_stats(),
             "wall_time_s": wall,
             "particle_steps_per_s": self.n_particles * steps / max(wall, 1e-12),
-            "kinetic_energy_J": energy.get("kinetic_energy_J", 0.0),
+            "kinetic_energy_J": values.get("kinetic_energy_J", 0.0),
             "contact_time_s": self.shortest.t_c,
             "shortest_contact": self.shortest.what,
             "expected_speed_m_s": self.expected_speed,
             "skin_m": self.skin,
         }
-        if self.mill_observer is not None:
+        if self.mill_observer is not None and status != "interrupted":
             summary.update(self.mill_observer.summary(self))
-        if out is not None:
-            (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        if error is not None:
-            raise SimulationError(error)
         return summary
 
 

@@ -120,6 +120,35 @@ class ResultsWriter:
         self.f.flush()
         self._tmp.replace(self.path)
 
+    @classmethod
+    def reopen(cls, path: Path, sim: Simulation, counts: dict[str, int]) -> ResultsWriter:
+        """Open an existing results file to continue it; everything written after the
+        checkpoint whose ``counts`` are given is cut off."""
+        self = cls.__new__(cls)
+        self.path = path
+        self.f = h5py.File(path, "a")
+        self.model = sim.model
+        self._buffer = {}
+        self.series = self.f["series"]
+        self.frames = self.f["frames"]
+        for ds in self.series.values():
+            ds.resize(counts["series"], axis=0)
+        fr = self.frames
+        for name in ("time", "step", "wall_angle"):
+            fr[name].resize(counts["frames"], axis=0)
+        fr["offset"].resize(counts["frames"] + 1, axis=0)
+        for name in _FRAME_FIELDS:
+            fr[name].resize(counts["rows"], axis=0)
+        self.f.flush()
+        return self
+
+    def counts(self) -> dict[str, int]:
+        """How much the file holds (after a frame, when the series buffers are empty)."""
+        n_series = {ds.shape[0] for ds in self.series.values()}
+        return {"frames": int(self.frames["time"].shape[0]),
+                "rows": int(self.frames["id"].shape[0]),
+                "series": n_series.pop() if n_series else 0}  # fmt: skip
+
     @staticmethod
     def _append(ds: h5py.Dataset, values: np.ndarray) -> None:
         n = ds.shape[0]

@@ -1,0 +1,58 @@
+"""Checkpoints: everything a run needs to continue bit for bit.
+
+A checkpoint holds the state arrays, the contact lists with their history, the
+integrator's counters and accumulators, the observers and how much of
+``results.h5`` belonged to the run at that moment.  It is written to a temporary
+file and moved into place, so a kill never leaves a broken checkpoint.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from millsim.simulation import Simulation
+
+FORMAT = "millsim-checkpoint-1"
+_SIM_ARRAYS = ("force", "torque", "wall_torque", "diag", "stats", "x_build", "phi_build",
+               "rates", "acc", "ncp", "imp_pend", "imp_hist", "seg_rate", "seg_imp",
+               "seg_wear", "seg_world")  # fmt: skip
+
+
+def save(sim: Simulation, path: Path, extra: dict) -> None:
+    """Write the checkpoint of ``sim`` (and ``extra``: run bookkeeping) atomically."""
+    data = {
+        "format": FORMAT,
+        "state": sim.state,
+        "lists": sim.lists,
+        "arrays": {k: getattr(sim, k) for k in _SIM_ARRAYS},
+        "observers": sim.observers,
+        "extra": extra,
+    }
+    tmp = path.with_suffix(".tmp")
+    with tmp.open("wb") as fh:
+        pickle.dump(data, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def restore(sim: Simulation, path: Path) -> dict:
+    """Put a checkpoint's state into ``sim`` (built from the same scenario); returns extra."""
+    with path.open("rb") as fh:
+        data = pickle.load(fh)  # noqa: S301 - our own file, in the run's directory
+    if data.get("format") != FORMAT:
+        raise ValueError(f"{path} is not a millsim checkpoint")
+    sim.state = data["state"]
+    sim.lists = data["lists"]
+    for k, v in data["arrays"].items():
+        setattr(sim, k, v)
+    sim.observers = data["observers"]
+    from millsim.observers_mill import MillObserver
+
+    sim.mill_observer = next((o for o in sim.observers if isinstance(o, MillObserver)), None)
+    sim._started = True
+    return data["extra"]

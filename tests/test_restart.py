@@ -1,0 +1,84 @@
+"""Checkpoints: a run stopped and resumed equals, bit for bit, the run never stopped."""
+
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+import millsim
+from millsim import Material, Scenario, Simulation, SimulationSettings
+from millsim.mill import Charge, Lifters, MillSpec
+
+
+@pytest.fixture(autouse=True)
+def _cache(tmp_path_factory, monkeypatch):
+    monkeypatch.setenv("MILLSIM_CACHE", str(tmp_path_factory.getbasetemp() / "millsim-cache"))
+
+
+def small_mill(integrator):
+    scn = Scenario(
+        materials=[Material("steel", 7800.0, 1e8, 0.3, 0.5, 0.3, 5e-4)],
+        simulation=SimulationSettings(duration=0.6, integrator=integrator),
+        mill=MillSpec(0.3, "steel", 0.8, ramp_time=0.1, lifters=Lifters(6, 0.02, 0.02, 5.0)),
+        charge=[Charge("steel", fill_fraction=0.2, diameters=[0.02])],
+    )
+    scn.output.frame_interval = 0.05
+    scn.output.checkpoint_interval = 0.2
+    return scn
+
+
+def read_frames(path):
+    with h5py.File(path) as f:
+        return {k: f["frames"][k][:] for k in f["frames"]}, {k: f["series"][k][:]
+                                                               for k in f["series"]}
+
+
+@pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
+def test_stopped_and_resumed_run_is_identical(tmp_path, integrator):
+    full = Simulation(small_mill(integrator))
+    s_full = full.run(out=tmp_path / "full")
+
+    def stop(t, t_end, rate):
+        if t > 0.45:
+            raise KeyboardInterrupt
+
+    part = Simulation(small_mill(integrator))
+    with pytest.raises(KeyboardInterrupt):
+        part.run(out=tmp_path / "part", progress=stop)
+    # the interrupted run left a readable file and a valid checkpoint
+    assert len(millsim.results.load(tmp_path / "part").frames) >= 9
+    assert millsim.results.load(tmp_path / "part").summary["status"] == "interrupted"
+    again = Simulation(Scenario.from_toml(tmp_path / "part" / "scenario.toml"))
+    s_part = again.run(out=tmp_path / "part", resume=True)
+    assert again.state.step == full.state.step
+    for k in ("x", "v", "a", "w", "th"):
+        assert np.array_equal(getattr(again.state, k), getattr(full.state, k)), k
+    fa, sa = read_frames(tmp_path / "full" / "results.h5")
+    fb, sb = read_frames(tmp_path / "part" / "results.h5")
+    assert fa.keys() == fb.keys() and sa.keys() == sb.keys()
+    for k in fa:
+        assert np.array_equal(fa[k], fb[k]), k
+    for k in sa:
+        assert np.array_equal(sa[k], sb[k]), k
+    for k, v in s_full.items():
+        if k not in ("wall_time_s", "particle_steps_per_s", "steps"):
+            assert s_part[k] == v or (v != v and s_part[k] != s_part[k]), k
+
+
+def test_cli_resume(tmp_path):
+    scn = small_mill("velocity-verlet")
+    from millsim.io.tomlw import dumps
+
+    path = tmp_path / "mill.toml"
+    path.write_text(dumps(scn.to_dict()))
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "millsim.cli", "run", str(path), "--out",
+                           str(out), "--quiet"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert (out / "checkpoint.pkl").exists()
+    proc = subprocess.run([sys.executable, "-m", "millsim.cli", "run", "--resume", str(out),
+                           "--quiet"], capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr  # resuming a finished run changes nothing
+    assert millsim.results.load(out).summary["status"] == "ok"
