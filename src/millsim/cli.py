@@ -1,4 +1,4 @@
-"""Command line: ``millsim run | regimes | scan | plot``."""
+"""Command line: ``millsim run | regimes | scan | plot | animate | export-vtk | report``."""
 
 from __future__ import annotations
 
@@ -170,6 +170,42 @@ def _plot(args: argparse.Namespace) -> int:
     return 0
 
 
+class Counter:
+    """Progress of a job of n items on stderr."""
+
+    def __init__(self, what: str):
+        self.what = what
+
+    def __call__(self, k: int, n: int) -> None:
+        sys.stderr.write(f"\r{self.what}: {k}/{n}")
+        if k == n:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _animate(args: argparse.Namespace) -> int:
+    from millsim.viz.animate import animate
+
+    out = animate(args.dir, args.out, fps=args.fps, stride=args.stride, size_px=args.size,
+                  progress=None if args.quiet else Counter("rendering frames"))  # fmt: skip
+    print(out)
+    return 0
+
+
+def _export_vtk(args: argparse.Namespace) -> int:
+    from millsim.io.vtk import export
+
+    print(export(args.dir, args.out, None if args.quiet else Counter("writing VTK frames")))
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from millsim.viz.report import report
+
+    print(report(args.dir, args.out, animation=not args.no_animation))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="millsim", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -199,6 +235,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--color", choices=("speed", "material", "size"), default="speed")
     p.add_argument("--out", help="PNG file (default DIR/snapshot.png)")
     p.set_defaults(func=_plot)
+    p = sub.add_parser("animate", help="MP4 (or GIF) of a run's frames")
+    p.add_argument("dir")
+    p.add_argument("--out", help="FILE.mp4 or FILE.gif (default DIR/animation.mp4)")
+    p.add_argument("--fps", type=int, default=20)
+    p.add_argument("--stride", type=int, default=1, help="use every n-th frame")
+    p.add_argument("--size", type=int, default=480, help="picture size in pixels")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_animate)
+    p = sub.add_parser("export-vtk", help="ParaView files of a run (one per frame, run.pvd)")
+    p.add_argument("dir")
+    p.add_argument("--out", help="folder (default DIR/vtk)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_export_vtk)
+    p = sub.add_parser("report", help="self-contained report.html of a run")
+    p.add_argument("dir")
+    p.add_argument("--out", help="HTML file (default DIR/report.html)")
+    p.add_argument("--no-animation", action="store_true")
+    p.set_defaults(func=_report)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

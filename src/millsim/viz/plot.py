@@ -121,3 +121,142 @@ def scan_plot(rows: list[dict], out: str | Path) -> Path:
     fig.savefig(out, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return out
+
+
+def _save(fig, out: str | Path) -> Path:
+    out = Path(out)
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return out
+
+
+def time_series(res: Results, out: str | Path) -> Path:
+    """Power and torque (mill), kinetic energy, fraction in flight against time."""
+    s = res.series
+    t = s["time"]
+    panels = [k for k in ("power_W", "torque_Nm", "kinetic_energy_J", "fraction_in_flight")
+              if k in s]  # fmt: skip
+    fig, axes = plt.subplots(len(panels), 1, figsize=(7, 2.0 * len(panels)), sharex=True)
+    axes = np.atleast_1d(axes)
+    labels = {"power_W": "power [W]", "torque_Nm": "torque [N m]",
+              "kinetic_energy_J": "kinetic energy [J]", "fraction_in_flight": "in flight [-]"}
+    for ax, k in zip(axes, panels, strict=True):
+        ax.plot(t, s[k], lw=0.8)
+        if k == "torque_Nm" and "mgx_Nm" in s:
+            ax.plot(t, s["mgx_Nm"], lw=0.8, label="M g x̄")
+            ax.legend(fontsize=7)
+        ax.set_ylabel(labels[k], fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    return _save(fig, out)
+
+
+def energy_balance(res: Results, out: str | Path) -> Path:
+    """Work done by the walls against the change of energy plus the dissipated parts."""
+    s = res.series
+    t = s["time"]
+    de = s["total_energy_J"] - s["total_energy_J"][0]
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ax.plot(t, s["wall_work_J"], "k", lw=1.5, label="work of the walls")
+    parts = [de, s["dissipated_normal_J"], s["dissipated_tangential_J"], s["dissipated_rolling_J"]]
+    ax.stackplot(t, *parts, alpha=0.6, labels=["Δ(kinetic+potential+elastic)", "normal damping",
+                                               "tangential", "rolling"])  # fmt: skip
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("energy [J]")
+    ax.legend(fontsize=7, loc="upper left")
+    ax.grid(alpha=0.3)
+    return _save(fig, out)
+
+
+def collision_spectrum(res: Results, out: str | Path) -> Path:
+    """Number of collisions per impact-energy decade, log–log, per contact type."""
+    c = res.collisions
+    edges = c["bin_edges_J"]
+    mid = np.sqrt(edges[1:] * edges[:-1])
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for key, label in (("particle_particle", "particle–particle"),
+                       ("particle_wall", "particle–wall")):  # fmt: skip
+        dens = c[key] / np.log10(edges[1:] / edges[:-1])
+        ok = dens > 0
+        ax.loglog(mid[ok], dens[ok], "o-", ms=3, label=label)
+    ax.set_xlabel("impact energy ½ m* v_n² [J]")
+    ax.set_ylabel("collisions per decade")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    return _save(fig, out)
+
+
+def wear_profile(res: Results, out: str | Path) -> Path:
+    """Abrasive work and impact energy per shell segment against its angle on the liner."""
+    w = res.wear
+    local = res.walls["seg_local"]
+    mid = 0.5 * (local[:, :2] + local[:, 2:])
+    ang = np.degrees(np.arctan2(mid[:, 1], mid[:, 0])) % 360
+    sel = np.arange(len(ang))
+    if res.mill:
+        first = int(res.mill["first_segment"])
+        sel = sel[first:]
+    order = sel[np.argsort(ang[sel])]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
+    a1.plot(ang[order], w["abrasive_J"][order], lw=0.8)
+    a1.set_ylabel("abrasive Σ μ F_n |v_t| dt [J]", fontsize=8)
+    a2.plot(ang[order], w["impact_J"][order], lw=0.8, color="C3")
+    a2.set_ylabel("impact energy [J]", fontsize=8)
+    a2.set_xlabel("position on the liner [deg, body frame]")
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+    return _save(fig, out)
+
+
+def average_field(res: Results, out: str | Path, start: float | None = None,
+                  cells: int = 20) -> Path:  # fmt: skip
+    """Time-averaged occupancy (area fraction) and mean velocity of the charge on a grid
+    fixed in the mill's (lab) frame, over the frames from ``start`` [s]."""
+    start = res.summary.get("average_from_s", 0.0) if start is None else start
+    if start is None or start != start:
+        start = 0.0
+    frames = [f for f in res.frames if f.time >= start] or [res.frames[-1]]
+    f0 = frames[0]
+    allv = np.vstack([res.wall_vertices(f0, w) for w in range(len(res.walls["center"]))])
+    lo, hi = allv.min(axis=0), allv.max(axis=0)
+    h = float((hi - lo).max()) / cells
+    nx, ny = int((hi[0] - lo[0]) / h) + 1, int((hi[1] - lo[1]) / h) + 1
+    occ = np.zeros((ny, nx))
+    vx = np.zeros((ny, nx))
+    vy = np.zeros((ny, nx))
+    cnt = np.zeros((ny, nx))
+    for f in frames:
+        ix = np.clip(((f.positions[:, 0] - lo[0]) / h).astype(int), 0, nx - 1)
+        iy = np.clip(((f.positions[:, 1] - lo[1]) / h).astype(int), 0, ny - 1)
+        np.add.at(occ, (iy, ix), np.pi * f.radii**2 / (h * h))
+        np.add.at(vx, (iy, ix), f.velocities[:, 0])
+        np.add.at(vy, (iy, ix), f.velocities[:, 1])
+        np.add.at(cnt, (iy, ix), 1)
+    occ /= len(frames)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        vx, vy = vx / cnt, vy / cnt
+    fig, ax = plt.subplots(figsize=(5.5, 5))
+    im = ax.imshow(occ, origin="lower", extent=(lo[0], lo[0] + nx * h, lo[1], lo[1] + ny * h),
+                   cmap="Greys", vmin=0, vmax=max(float(occ.max()), 1e-9))  # fmt: skip
+    xs = lo[0] + (np.arange(nx) + 0.5) * h
+    ys = lo[1] + (np.arange(ny) + 0.5) * h
+    xx, yy = np.meshgrid(xs, ys)
+    ok = cnt > 0
+    ax.quiver(xx[ok], yy[ok], vx[ok], vy[ok], color="C0", scale_units="xy", angles="xy",
+              scale=max(float(np.nanmax(np.hypot(vx, vy))), 1e-9) / h, width=0.003)  # fmt: skip
+    v = np.vstack([allv, allv[:1]])
+    ax.plot(v[:, 0], v[:, 1], color="0.3", lw=0.8)
+    for key, col in (("shoulder_angle_deg", "C3"), ("toe_angle_deg", "C2")):
+        a = res.summary.get(key)
+        if a is not None and a == a and res.mill:
+            r = 0.5 * float(res.mill["diameter"])
+            c = res.walls["center"][-1]
+            tip = c + r * np.array([np.cos(np.radians(a)), np.sin(np.radians(a))])
+            ax.plot([c[0], tip[0]], [c[1], tip[1]], color=col, lw=1.2, label=key.split("_")[0])
+    if res.summary.get("shoulder_angle_deg") is not None:
+        ax.legend(fontsize=7, loc="upper left")
+    ax.set_aspect("equal")
+    ax.set_title(f"occupancy and mean velocity, {len(frames)} frames from t = {start:.2f} s",
+                 fontsize=8)  # fmt: skip
+    fig.colorbar(im, ax=ax, shrink=0.7, label="area fraction")
+    return _save(fig, out)
