@@ -63,7 +63,7 @@ def scene_sim(seed, n, tangential, rolling, with_wall, omega=0.0):
                    float(rng.normal(0, 20))) for k in range(n)]  # fmt: skip
     walls = []
     if with_wall:
-        half = float(np.abs(x).max()) * 0.9  # particles poke through the walls
+        half = max(float(np.abs(x).max()) * 0.9, 0.03)  # particles poke through the walls
         walls = [Wall("wall", [(-half, -half), (half, -half * 0.8), (half, half), (0.0, half * 0.5),
                                (-half, half)], (0.1 * half, 0.0), omega)]  # fmt: skip
     sim = Simulation(scenario(mats, ps, walls, gravity=(0.3, -9.81), tangential=tangential,
@@ -108,3 +108,32 @@ def test_newton_third_law_and_rotation_invariance(seed, n, angle):
     sim2.sample()
     np.testing.assert_allclose(sim2.force, f @ rot.T, atol=1e-9 * scale)
     np.testing.assert_allclose(sim2.torque, tq, atol=1e-9 * scale * 0.01)
+
+
+@SETTINGS
+@given(seed=st.integers(0, 2**31), n=st.integers(1, 60), skin=st.floats(0.0, 0.02),
+       t=st.floats(0.0, 10.0), omega=st.floats(-5, 5))  # fmt: skip
+def test_wall_candidates_equal_brute_force(seed, n, skin, t, omega):
+    """Segments binned in the wall's body frame give the same candidates as all segments."""
+    from millsim.contact.cells import build_wall_list, wall_segment_grid
+    from millsim.contact.walls import place_segments, segment_distance2
+
+    sim = scene_sim(seed, n, "mindlin", "constant", True, omega)
+    s, m = sim.state, sim.model
+    rng = np.random.default_rng(seed)
+    s.x[:] += rng.normal(0, 0.02, s.x.shape)
+    world = np.zeros_like(m.seg_local)
+    place_segments(t, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp, world)
+    grid = wall_segment_grid(m.seg_local, m.seg_wall, len(m.wall_w), 2 * s.radius.max() + skin)
+    cap = n * len(m.seg_local) + 1
+    z = [np.zeros(n + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, N_HIST))]
+    zs = [np.zeros(n + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, N_HIST))]
+    ok, k = build_wall_list(s.x, s.radius, skin, world, *z, *zs, t, m.wall_center, m.wall_w,
+                            m.wall_ramp, *grid)  # fmt: skip
+    assert ok
+    start, segs = z[0], z[1]
+    fast = {(i, int(segs[q])) for i in range(n) for q in range(start[i], start[i + 1])}
+    slow = {(i, sg) for i in range(n) for sg in range(len(world))
+            if segment_distance2.py_func(s.x[i, 0], s.x[i, 1], world, sg)
+            < (s.radius[i] + skin) ** 2}  # fmt: skip
+    assert fast == slow

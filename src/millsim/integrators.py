@@ -54,14 +54,16 @@ def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
                   nb_start, nb_j, hist, s_start, s_j, s_hist,
                   wnb_start, wnb_s, whist, ws_start, ws_s, ws_hist,
                   seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wall_rmax,
-                  stats, force_build):  # fmt: skip
+                  wgrid_f, wgrid_i, cell_start, cell_seg, stats, force_build):  # fmt: skip
     """Check positions and rebuild the lists if anything may have moved ``skin``.
 
     Returns a status code; on OK the lists are valid for the step from t to t+dt.
     """
     n = x.shape[0]
-    dp = 0.0
-    step_max = 0.0
+    # bounds from the largest displacement, speed and acceleration (one sqrt each)
+    d2max = 0.0
+    v2max = 0.0
+    a2max = 0.0
     for i in range(n):
         xi, yi = x[i, 0], x[i, 1]
         if not (math.isfinite(xi) and math.isfinite(yi)):
@@ -72,13 +74,11 @@ def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
             return ESCAPED
         ddx = xi - x_build[i, 0]
         ddy = yi - x_build[i, 1]
-        vi = math.hypot(v[i, 0], v[i, 1])
-        ai = math.hypot(a[i, 0], a[i, 1])
-        di = vi * dt + ai * dt * dt
-        step_max = max(step_max, di)
-        di += math.sqrt(ddx * ddx + ddy * ddy)
-        if di > dp:
-            dp = di
+        d2max = max(d2max, ddx * ddx + ddy * ddy)
+        v2max = max(v2max, v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1])
+        a2max = max(a2max, a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1])
+    step_max = math.sqrt(v2max) * dt + math.sqrt(a2max) * dt * dt
+    dp = math.sqrt(d2max) + step_max
     dw = 0.0
     wstep = 0.0
     for wl in range(wall_center.shape[0]):
@@ -97,7 +97,8 @@ def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
     if seg_local.shape[0] > 0:
         place_segments(t, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
     ok, k = build_wall_list(x, radius, skin, seg_world, wnb_start, wnb_s, whist,
-                            ws_start, ws_s, ws_hist)  # fmt: skip
+                            ws_start, ws_s, ws_hist, t, wall_center, wall_w, wall_ramp,
+                            wgrid_f, wgrid_i, cell_start, cell_seg)  # fmt: skip
     stats[S_WALLS_NEEDED] = k
     if not ok:
         return OVERFLOW_WALLS
@@ -115,6 +116,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
             wnb_start, wnb_s, whist, whist_t, ws_start, ws_s, ws_hist,
             seg_local, seg_wall, seg_next, seg_world,
             wall_center, wall_w, wall_ramp, wall_mat, wall_rmax,
+            wgrid_f, wgrid_i, cell_start, cell_seg,
             model_t, model_r, v_reg, eta_r,
             skin, x_build, phi_build, bounds, max_overlap,
             rtol, atol, max_iter,
@@ -140,16 +142,21 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
     wp = np.empty_like(w)
     dth = np.empty_like(w)
     ga = np.empty_like(al)
+    # The committed and the trial history swap roles after every step instead of being
+    # copied; ``swapped`` says whether the committed one is in the caller's trial array.
+    hc, ht, whc, wht = hist, hist_t, whist, whist_t
+    swapped = False
     for step in range(nsteps):
         t = (step0 + step) * dt
         status = maybe_rebuild(
             t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
-            nb_start, nb_j, hist, s_start, s_j, s_hist,
-            wnb_start, wnb_s, whist, ws_start, ws_s, ws_hist,
+            nb_start, nb_j, hc, s_start, s_j, s_hist,
+            wnb_start, wnb_s, whc, ws_start, ws_s, ws_hist,
             seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wall_rmax,
-            stats, False,
+            wgrid_f, wgrid_i, cell_start, cell_seg, stats, False,
         )  # fmt: skip
         if status != OK:
+            _settle_history(swapped, hist, hc, whist, whc, nb_start, wnb_start)
             return status, step
         t1 = t + dt
         if integrator == 1:  # velocity Verlet
@@ -165,7 +172,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                 wp[i] = w[i] + 0.5 * dt * al[i]
             evaluate_forces(
                 t1, t, x, vp, wp, dx, dth, radius, mass, inertia, mat, pair, gravity,
-                nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
+                nb_start, nb_j, hc, ht, wnb_start, wnb_s, whc, wht,
                 seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
                 wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
                 rates, ncp, imp_pend, seg_rate, seg_imp,
@@ -199,7 +206,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                     wp[i] = w[i] + 0.5 * dt * (al[i] + ga[i])
                 evaluate_forces(
                     t1, t, xp, vp, wp, dx, dth, radius, mass, inertia, mat, pair, gravity,
-                    nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
+                    nb_start, nb_j, hc, ht, wnb_start, wnb_s, whc, wht,
                     seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
                     wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque,
                     diag, rates, ncp, imp_pend, seg_rate, seg_imp,
@@ -229,8 +236,9 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                 w[i] += 0.5 * dt * (al[i] + ga[i])
                 bb[i] = (ga[i] - al[i]) / dt
                 al[i] = ga[i]
-        hist[: nb_start[n]] = hist_t[: nb_start[n]]
-        whist[: wnb_start[n]] = whist_t[: wnb_start[n]]
+        hc, ht = ht, hc  # commit the trial history
+        whc, wht = wht, whc
+        swapped = not swapped
         for k in range(rates.shape[0]):
             acc[k] += rates[k] * dt
         imp_hist += imp_pend
@@ -241,5 +249,16 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
         if evals > stats[S_MAX_EVALS]:
             stats[S_MAX_EVALS] = evals
         if diag[1] > max_overlap:
+            _settle_history(swapped, hist, hc, whist, whc, nb_start, wnb_start)
             return OVERLAP, step + 1
+    _settle_history(swapped, hist, hc, whist, whc, nb_start, wnb_start)
     return OK, nsteps
+
+
+@jit
+def _settle_history(swapped, hist, hc, whist, whc, nb_start, wnb_start):
+    """Leave the committed history in the caller's ``hist``/``whist`` arrays."""
+    if swapped:
+        n = nb_start.shape[0] - 1
+        hist[: nb_start[n]] = hc[: nb_start[n]]
+        whist[: wnb_start[n]] = whc[: wnb_start[n]]

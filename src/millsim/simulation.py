@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from millsim import integrators as integ
+from millsim.contact.cells import wall_segment_grid
 from millsim.contact.forces import IMP_BINS, N_DIAG, evaluate_forces, n_rates
 from millsim.errors import SimulationError
 from millsim.mill import MillRun
@@ -51,6 +52,9 @@ class Simulation:
         self.skin = 0.5 * float(s.radius.mean()) if sk == "auto" and n else float(
             sk if sk != "auto" else 1e-3)  # fmt: skip
         self.bounds = self._bounds()
+        rmax = float(s.radius.max()) if n else 0.0
+        self.wall_grid = wall_segment_grid(m.seg_local, m.seg_wall, len(m.wall_w),
+                                           2.0 * rmax + self.skin)  # fmt: skip
         self.lists = ContactLists.empty(n, 6 * n + 16, 2 * n + 16)
         self.seg_world = np.zeros_like(m.seg_local)
         self.force = np.zeros((n, 2))
@@ -127,7 +131,7 @@ class Simulation:
                 self.phi_build, self.bounds, c.nb_start, c.nb_j, c.hist, c.s_start, c.s_j,
                 c.s_hist, c.wnb_start, c.wnb_s, c.whist, c.ws_start, c.ws_s, c.ws_hist,
                 m.seg_local, m.seg_wall, self.seg_world, m.wall_center, m.wall_w, m.wall_ramp,
-                m.wall_rmax, self.stats, True), 0  # fmt: skip
+                m.wall_rmax, *self.wall_grid, self.stats, True), 0  # fmt: skip
         sim = self.scenario.simulation
         return integ.advance(
             integ.INTEGRATORS[self.integrator], nsteps, s.step, self.dt,
@@ -135,7 +139,8 @@ class Simulation:
             m.gravity, c.nb_start, c.nb_j, c.hist, c.hist_t, c.s_start, c.s_j, c.s_hist,
             c.wnb_start, c.wnb_s, c.whist, c.whist_t, c.ws_start, c.ws_s, c.ws_hist,
             m.seg_local, m.seg_wall, m.seg_next, self.seg_world, m.wall_center, m.wall_w,
-            m.wall_ramp, m.wall_mat, m.wall_rmax, m.model_t, m.model_r, m.v_reg, m.eta_r,
+            m.wall_ramp, m.wall_mat, m.wall_rmax, *self.wall_grid, m.model_t, m.model_r, m.v_reg,
+            m.eta_r,
             self.skin, self.x_build, self.phi_build, self.bounds, MAX_OVERLAP_RATIO,
             sim.rtol, sim.atol, sim.max_iterations,
             self.force, self.torque, self.wall_torque, self.diag, self.stats,

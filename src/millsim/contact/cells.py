@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from millsim.config import jit
-from millsim.contact.walls import segment_distance2
+from millsim.contact.walls import segment_distance2, wall_angle
 
 
 @jit
@@ -91,24 +91,54 @@ def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
 
 
 @jit
-def build_wall_list(x, radius, skin, seg_world, start, seg, hist, s_start, s_seg, s_hist):
+def build_wall_list(x, radius, skin, seg_world, start, seg, hist, s_start, s_seg, s_hist,
+                    t, wall_center, wall_w, wall_ramp, wgrid_f, wgrid_i, cell_start,
+                    cell_seg):  # fmt: skip
     """Rebuild the particle–segment candidate list (gap below ``skin``).
 
-    Every particle is tested against every segment; see docs for the planned
-    binning of segments in the grid.  Same conventions as ``build_pair_list``.
+    Segments are binned once in a grid fixed in each wall's body frame
+    (``wall_segment_grid``); a particle is moved into that frame and tested only
+    against the segments of the cells within r + skin.  Same conventions as
+    ``build_pair_list``.
     """
     n = x.shape[0]
     cap = seg.shape[0]
+    nseg = seg_world.shape[0]
+    seen = np.full(nseg, -1, np.int64)
+    nw = wall_center.shape[0]
+    cs = np.empty(nw)
+    sns = np.empty(nw)
+    for w in range(nw):
+        phi = wall_angle(t, wall_w[w], wall_ramp[w])
+        cs[w], sns[w] = math.cos(phi), math.sin(phi)
     k = 0
     s_start[0] = 0
     for i in range(n):
         cut = radius[i] + skin
-        for s in range(seg_world.shape[0]):
-            if segment_distance2(x[i, 0], x[i, 1], seg_world, s) < cut * cut:
-                if k < cap:
-                    s_seg[k] = s
-                    _copy_history(i, s, start, seg, hist, s_hist, k)
-                k += 1
+        for w in range(nw):
+            c, sn = cs[w], sns[w]
+            rx = x[i, 0] - wall_center[w, 0]
+            ry = x[i, 1] - wall_center[w, 1]
+            bx = c * rx + sn * ry  # rotate by -phi into the body frame
+            by = -sn * rx + c * ry
+            h = wgrid_f[w, 2]
+            nx, ny, off = wgrid_i[w, 0], wgrid_i[w, 1], wgrid_i[w, 2]
+            m = int(math.ceil(cut / h))
+            cx = int(math.floor((bx - wgrid_f[w, 0]) / h))
+            cy = int(math.floor((by - wgrid_f[w, 1]) / h))
+            for jy in range(max(cy - m, 0), min(cy + m + 1, ny)):
+                for jx in range(max(cx - m, 0), min(cx + m + 1, nx)):
+                    cell = off + jy * nx + jx
+                    for q in range(cell_start[cell], cell_start[cell + 1]):
+                        sg = cell_seg[q]
+                        if seen[sg] == i:
+                            continue
+                        seen[sg] = i
+                        if segment_distance2(x[i, 0], x[i, 1], seg_world, sg) < cut * cut:
+                            if k < cap:
+                                s_seg[k] = sg
+                                _copy_history(i, sg, start, seg, hist, s_hist, k)
+                            k += 1
         s_start[i + 1] = k
     if k > cap:
         return False, k
@@ -116,3 +146,47 @@ def build_wall_list(x, radius, skin, seg_world, start, seg, hist, s_start, s_seg
     seg[:k] = s_seg[:k]
     hist[:k] = s_hist[:k]
     return True, k
+
+
+def wall_segment_grid(seg_local: np.ndarray, seg_wall: np.ndarray, n_walls: int,
+                      h_min: float) -> tuple[np.ndarray, ...]:  # fmt: skip
+    """Bin every wall's segments in a grid fixed in its body frame (done once).
+
+    Cells are at least ``h_min`` wide (and at most ~64 per side); a segment is
+    registered in every cell whose centre lies within half a cell diagonal of it,
+    which includes every cell it passes through.  Returns (wgrid_f (W,3): origin x,
+    origin y, cell size; wgrid_i (W,3): nx, ny, first cell; cell_start; cell_seg).
+    """
+    wf = np.zeros((n_walls, 3))
+    wi = np.zeros((n_walls, 3), np.int64)
+    starts: list[np.ndarray] = []
+    entries: list[np.ndarray] = []
+    total = 0
+    for w in range(n_walls):
+        idx = np.nonzero(seg_wall == w)[0]
+        pts = np.vstack([seg_local[idx, :2], seg_local[idx, 2:]])
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        size = float((hi - lo).max())
+        h = max(h_min, size / 64.0, 1e-12)
+        nx = int((hi[0] - lo[0]) / h) + 1
+        ny = int((hi[1] - lo[1]) / h) + 1
+        wf[w] = (lo[0], lo[1], h)
+        wi[w] = (nx, ny, total)
+        centres = np.stack(np.meshgrid(lo[0] + (np.arange(nx) + 0.5) * h,
+                                       lo[1] + (np.arange(ny) + 0.5) * h), axis=-1).reshape(-1, 2)
+        p0 = seg_local[idx, :2]
+        e = seg_local[idx, 2:] - p0
+        d = centres[:, None, :] - p0[None, :, :]
+        u = np.clip(np.sum(d * e, axis=2) / np.sum(e * e, axis=1), 0.0, 1.0)
+        dist = np.linalg.norm(d - u[..., None] * e[None, :, :], axis=2)
+        hit = dist <= 0.5 * math.sqrt(2.0) * h * (1 + 1e-9)
+        counts = hit.sum(axis=1)
+        starts.append(counts)
+        entries.append(np.concatenate([idx[np.nonzero(row)[0]] for row in hit]) if len(hit)
+                       else np.zeros(0, np.int64))  # fmt: skip
+        total += nx * ny
+    counts = np.concatenate(starts) if starts else np.zeros(0, np.int64)
+    cell_start = np.zeros(len(counts) + 1, np.int64)
+    cell_start[1:] = np.cumsum(counts)
+    cell_seg = np.concatenate(entries).astype(np.int64) if entries else np.zeros(0, np.int64)
+    return wf, wi, cell_start, cell_seg

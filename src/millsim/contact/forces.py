@@ -65,6 +65,10 @@ def impact_bin(e):
     return min(max(b, 0), IMP_BINS - 1)
 
 
+# Tangential mass of a contact between spheres (I = 2/5 m r²):
+# 1/m_t = 1/m_i + 1/m_j + r_i²/I_i + r_j²/I_j = 3.5/m*, and m_t = 2/7 m for a wall.
+TANGENTIAL_MASS = 1.0 / 3.5
+
 # Indices of the per-evaluation diagnostics returned in ``diag``.
 D_CONTACTS = 0  # number of contacts (pairs + walls)
 D_OVERLAP = 1  # largest overlap / smaller radius
@@ -124,12 +128,14 @@ def evaluate_forces(
                 continue
             d = math.sqrt(d2)
             delta = rsum - d
-            nx, ny = ex / d, ey / d
+            inv_d = 1.0 / d
+            nx, ny = ex * inv_d, ey * inv_d
             tx, ty = -ny, nx
             rj, mj = radius[j], mass[j]
             rstar = ri * rj / rsum
             mstar = mi * mj / (mi + mj)
-            p = pair[mati, mat[j]]
+            mj_ = mat[j]
+            estar, beta = pair[mati, mj_, P_ESTAR], pair[mati, mj_, P_BETA]
             rvx = v[i, 0] - v[j, 0]
             rvy = v[i, 1] - v[j, 1]
             vn = rvx * nx + rvy * ny
@@ -137,21 +143,24 @@ def evaluate_forces(
             li = ri - 0.5 * delta
             lj = rj - 0.5 * delta
             vt = rvx * tx + rvy * ty + w[i] * li + w[j] * lj
-            fn, fel, sn = normal_hertz(delta, vn, rstar, mstar, p[P_ESTAR], p[P_BETA])
+            fn, fel, sn = normal_hertz(delta, vn, rstar, mstar, estar, beta)
             dut = (dx[i, 0] - dx[j, 0]) * tx + (dx[i, 1] - dx[j, 1]) * ty
             dut += dth[i] * li + dth[j] * lj
             ft, ut = tangential_force(
                 model_t, hist[k, H_UT], dut, vt, fn, delta, rstar, mstar,
-                p[P_GSTAR], p[P_BETA], p[P_MU_S], p[P_MD], v_reg,
-                1.0 / (1.0 / mi + 1.0 / mj + ri * ri / inertia[i] + rj * rj / inertia[j]), dt,
+                pair[mati, mj_, P_GSTAR], beta, pair[mati, mj_, P_MU_S], pair[mati, mj_, P_MD],
+                v_reg, mstar * TANGENTIAL_MASS, dt,
             )  # fmt: skip
-            ii, ij = inertia[i], inertia[j]
-            ieff = ii * ij / (ii + ij)
-            ai, aj = ii + mi * ri * ri, ij + mj * rj * rj
-            irol = ai * aj / (ai + aj)
+            ieff = irol = 0.0
+            if model_r == 1:
+                ii, ij = inertia[i], inertia[j]
+                ieff = ii * ij / (ii + ij)
+            elif model_r == 2:
+                ai, aj = inertia[i] + mi * ri * ri, inertia[j] + mj * rj * rj
+                irol = ai * aj / (ai + aj)
             mr, mk = rolling_moment(
                 model_r, hist[k, H_MR], dth[i] - dth[j], w[i] - w[j], fn, sn,
-                p[P_MU_R], ieff, irol, eta_r, dt,
+                pair[mati, mj_, P_MU_R], ieff, irol, eta_r, dt,
             )  # fmt: skip
             hist_t[k, H_UT] = ut
             hist_t[k, H_MR] = mk
@@ -214,7 +223,7 @@ def evaluate_forces(
             ft, ut = tangential_force(
                 model_t, whist[k, H_UT], dut, vt, fn, delta, ri, mi,
                 p[P_GSTAR], p[P_BETA], p[P_MU_S], p[P_MD], v_reg,
-                1.0 / (1.0 / mi + ri * ri / inertia[i]), dt,
+                mi * 2.0 / 7.0, dt,
             )  # fmt: skip
             mr, mk = rolling_moment(
                 model_r, whist[k, H_MR], dth[i] - dphi, w[i] - om, fn, sn,
