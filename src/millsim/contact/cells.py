@@ -30,23 +30,16 @@ def _copy_history(i, key, old_start, old_key, old_hist, new_hist, k):
 
 
 @jit
-def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
-    """Rebuild the pair list into the scratch arrays, then copy it back.
-
-    x (N,2) [m], radius (N,) [m], skin [m]; start (N+1,), nbr (cap,), hist (cap,H)
-    hold the current list and are replaced; s_* are scratch of the same shapes.
-    Returns (ok, number of pairs needed so far).
-    """
+def cell_grid(x, radius, gap):
+    """Linked-cell grid over the particles' bounding box: cells at least 2 r_max + gap
+    wide and at most ~4N of them (memory linear in N).  Returns (nx, ny, head, next,
+    cell x index, cell y index): head[c] is the first particle of cell c, next[i] the
+    one after i (-1 ends a cell)."""
     n = x.shape[0]
-    cap = nbr.shape[0]
-    if n == 0:
-        start[:] = 0
-        return True, 0
     rmax = radius.max()
     xmin, xmax = x[:, 0].min(), x[:, 0].max()
     ymin, ymax = x[:, 1].min(), x[:, 1].max()
-    h = 2.0 * rmax + skin
-    # Bound the number of cells by ~4N so that memory stays linear in N.
+    h = 2.0 * rmax + gap
     area = (xmax - xmin + h) * (ymax - ymin + h)
     h = max(h, math.sqrt(area / (4.0 * n + 16.0)))
     nx = int((xmax - xmin) / h) + 1
@@ -63,6 +56,23 @@ def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
         c = iy * nx + ix
         nxt[i] = head[c]
         head[c] = i
+    return nx, ny, head, nxt, cx, cy
+
+
+@jit
+def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
+    """Rebuild the pair list into the scratch arrays, then copy it back.
+
+    x (N,2) [m], radius (N,) [m], skin [m]; start (N+1,), nbr (cap,), hist (cap,H)
+    hold the current list and are replaced; s_* are scratch of the same shapes.
+    Returns (ok, number of pairs needed so far).
+    """
+    n = x.shape[0]
+    cap = nbr.shape[0]
+    if n == 0:
+        start[:] = 0
+        return True, 0
+    nx, ny, head, nxt, cx, cy = cell_grid(x, radius, skin)
     k = 0
     s_start[0] = 0
     for i in range(n):

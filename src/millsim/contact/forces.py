@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from millsim.config import jit
+from millsim.contact.cells import cell_grid
 from millsim.contact.models import (
     H_DMAX,
     H_MR,
@@ -68,6 +69,21 @@ def impact_bin(e):
 # Tangential mass of a contact between spheres (I = 2/5 m r²):
 # 1/m_t = 1/m_i + 1/m_j + r_i²/I_i + r_j²/I_j = 3.5/m*, and m_t = 2/7 m for a wall.
 TANGENTIAL_MASS = 1.0 / 3.5
+
+@jit
+def trial_history(hist, hist_t, k, ut, mk, delta, vn):
+    """Write contact k's trial history (springs, largest overlap, impact speed);
+    True when the contact begins in this step."""
+    hist_t[k, H_UT] = ut
+    hist_t[k, H_MR] = mk
+    if hist[k, H_DMAX] > 0.0:
+        hist_t[k, H_DMAX] = max(hist[k, H_DMAX], delta)
+        hist_t[k, H_VIMP] = hist[k, H_VIMP]
+        return False
+    hist_t[k, H_DMAX] = delta
+    hist_t[k, H_VIMP] = vn
+    return True
+
 
 # Indices of the per-evaluation diagnostics returned in ``diag``.
 D_CONTACTS = 0  # number of contacts (pairs + walls)
@@ -162,14 +178,7 @@ def evaluate_forces(
                 model_r, hist[k, H_MR], dth[i] - dth[j], w[i] - w[j], fn, sn,
                 pair[mati, mj_, P_MU_R], ieff, irol, eta_r, dt,
             )  # fmt: skip
-            hist_t[k, H_UT] = ut
-            hist_t[k, H_MR] = mk
-            if hist[k, H_DMAX] > 0.0:
-                hist_t[k, H_DMAX] = max(hist[k, H_DMAX], delta)
-                hist_t[k, H_VIMP] = hist[k, H_VIMP]
-            else:
-                hist_t[k, H_DMAX] = delta
-                hist_t[k, H_VIMP] = vn
+            if trial_history(hist, hist_t, k, ut, mk, delta, vn):
                 imp_pend[0, impact_bin(0.5 * mstar * vn * vn)] += 1.0
             fx = -fn * nx + ft * tx
             fy = -fn * ny + ft * ty
@@ -229,14 +238,7 @@ def evaluate_forces(
                 model_r, whist[k, H_MR], dth[i] - dphi, w[i] - om, fn, sn,
                 p[P_MU_R], inertia[i], inertia[i] + mi * ri * ri, eta_r, dt,
             )  # fmt: skip
-            whist_t[k, H_UT] = ut
-            whist_t[k, H_MR] = mk
-            if whist[k, H_DMAX] > 0.0:
-                whist_t[k, H_DMAX] = max(whist[k, H_DMAX], delta)
-                whist_t[k, H_VIMP] = whist[k, H_VIMP]
-            else:
-                whist_t[k, H_DMAX] = delta
-                whist_t[k, H_VIMP] = vn
+            if trial_history(whist, whist_t, k, ut, mk, delta, vn):
                 eimp = 0.5 * mi * vn * vn
                 imp_pend[1, impact_bin(eimp)] += 1.0
                 seg_imp[s] += eimp
@@ -300,23 +302,9 @@ def isolated(x, radius, gap, seg_world, seg_next):
     out = np.ones(n, np.bool_)
     if n == 0:
         return out
-    rmax = radius.max()
-    xmin, xmax = x[:, 0].min(), x[:, 0].max()
-    ymin, ymax = x[:, 1].min(), x[:, 1].max()
-    h = 2.0 * rmax + gap
-    area = (xmax - xmin + h) * (ymax - ymin + h)
-    h = max(h, math.sqrt(area / (4.0 * n + 16.0)))
-    nx = int((xmax - xmin) / h) + 1
-    ny = int((ymax - ymin) / h) + 1
-    head = np.full(nx * ny, -1, np.int64)
-    nxt = np.empty(n, np.int64)
+    nx, ny, head, nxt, cxs, cys = cell_grid(x, radius, gap)
     for i in range(n):
-        c = min(int((x[i, 1] - ymin) / h), ny - 1) * nx + min(int((x[i, 0] - xmin) / h), nx - 1)
-        nxt[i] = head[c]
-        head[c] = i
-    for i in range(n):
-        cx = min(int((x[i, 0] - xmin) / h), nx - 1)
-        cy = min(int((x[i, 1] - ymin) / h), ny - 1)
+        cx, cy = cxs[i], cys[i]
         for jy in range(max(cy - 1, 0), min(cy + 2, ny)):
             for jx in range(max(cx - 1, 0), min(cx + 2, nx)):
                 j = head[jy * nx + jx]
