@@ -96,3 +96,46 @@ def test_report_is_self_contained_with_all_figures(run_dir):
     summary = millsim.results.load(run_dir).summary
     assert text.count("<tr>") == len(summary)
     assert "[mill]" in text  # the resolved scenario
+
+
+def test_readers_cope_with_particles_that_appear_and_disappear(tmp_path):
+    """Frames are ragged and carry ids (as breakage will make them): load, VTK, animation."""
+    import copy
+    import dataclasses
+
+    import meshio
+
+    from millsim import Particle
+    from millsim.io.hdf5 import ResultsWriter
+
+    mats = [Material("steel", 7800.0, 1e8, 0.3, 0.5, 0.3, 0.0)]
+    ps = [Particle("steel", 0.01, (0.03 * k, 0.0)) for k in range(5)]
+    sim = Simulation(Scenario(materials=mats, particles=ps,
+                              walls=[millsim.Wall("steel", [(-1, -1), (1, -1), (1, 1), (-1, 1)])]))
+    sim.sample()
+    (tmp_path / "summary.json").write_text("{}")
+    writer = ResultsWriter(tmp_path / "results.h5", sim)
+    writer.write_frame(sim)
+    full = sim.state
+    keep = np.array([0, 2, 3])  # particles 1 and 4 broke away
+    sub = dataclasses.replace(full, **{f.name: getattr(full, f.name)[keep] for f in
+                                       dataclasses.fields(full) if f.name != "step"})  # fmt: skip
+    sim.state = sub
+    writer.write_frame(sim)
+    grown = copy.deepcopy(sub)  # a fragment with a new id appears
+    for f in dataclasses.fields(grown):
+        if f.name != "step":
+            arr = getattr(grown, f.name)
+            setattr(grown, f.name, np.concatenate([arr, arr[-1:]]))
+    grown.ids[-1] = 7
+    sim.state = grown
+    writer.write_frame(sim)
+    writer.close()
+    res = millsim.results.load(tmp_path)
+    assert [list(f.ids) for f in res.frames] == [[0, 1, 2, 3, 4], [0, 2, 3], [0, 2, 3, 7]]
+    export(tmp_path, tmp_path / "vtk")
+    counts = [len(meshio.read(tmp_path / "vtk" / f"particles_{k:05d}.vtu").points)
+              for k in range(3)]  # fmt: skip
+    assert counts == [5, 3, 4]
+    gif = animate(tmp_path, tmp_path / "a.gif", size_px=120)
+    assert len(imageio.mimread(gif)) == 3
