@@ -136,3 +136,17 @@ def test_cli_run(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "particle-steps/s" in proc.stdout
     assert millsim.results.load(tmp_path).summary["steps"] > 0
+
+
+@pytest.mark.parametrize("command", ["plot", "animate", "export-vtk", "report"])
+def test_commands_on_a_folder_without_results_say_so(command, tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "millsim.cli", command, str(tmp_path)],
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 1
+    assert "Traceback" not in proc.stderr and "no results.h5 here" in proc.stderr
+
+
+def test_resume_without_checkpoint_is_refused(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "millsim.cli", "run", "--resume", str(tmp_path)],
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 2 and "no checkpoint.pkl" in proc.stderr

@@ -106,6 +106,10 @@ class Results:
 def load(directory: str | Path) -> Results:
     """Read ``summary.json`` and ``results.h5`` of a run directory."""
     d = Path(directory)
+    if not (d / "results.h5").is_file():
+        from millsim.errors import MillsimError
+
+        raise MillsimError(f"{d}: no results.h5 here; give the --out directory of a run")
     summary_path = d / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     path = d / "results.h5"
