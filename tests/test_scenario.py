@@ -133,3 +133,10 @@ def test_cli_reports_missing_file(tmp_path):
                           capture_output=True, text=True, timeout=120)  # fmt: skip
     assert proc.returncode == 2 and "file not found" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_coarse_dt_is_accepted_with_a_warning():
+    d = edit("simulation.dt", 2e-5)  # between t_c/20 and t_c/10 for the box example
+    sim = Simulation(Scenario.from_dict(d))
+    assert len(sim.warnings) == 1 and "steps; 20 are usual" in sim.warnings[0]
+    assert not Simulation(Scenario.from_dict(base())).warnings

@@ -54,6 +54,8 @@ def _run(args: argparse.Namespace) -> int:
     sim = Simulation(scn)
     print(f"millsim: {sim.n_particles} particles, dt = {sim.dt:.3g} s "
           f"({sim.integrator}), writing to {out}", file=sys.stderr)  # fmt: skip
+    for w in sim.warnings:
+        print(f"millsim: warning: {w}", file=sys.stderr)
     bar = ProgressBar() if not args.quiet else None
     try:
         summary = sim.run(out=out, progress=bar, resume=bool(args.resume))

@@ -48,6 +48,13 @@ class Simulation:
         self.shortest = shortest_contact(scn.materials, smallest, set(m.wall_mat.tolist()),
                                          self.expected_speed)  # fmt: skip
         self.dt = choose_dt(scn.simulation.dt, self.shortest, scn.simulation.steps_per_contact)
+        self.warnings: list[str] = []
+        if scn.simulation.dt != "auto" and self.dt > self.shortest.t_c / 20.0:
+            self.warnings.append(
+                f"simulation.dt = {self.dt:.3g} s resolves the shortest contact "
+                f"({self.shortest.what}, t_c = {self.shortest.t_c:.3g} s) with only "
+                f"{self.shortest.t_c / self.dt:.1f} steps; 20 are usual (restitution and "
+                "contact times lose accuracy, docs/integrators.md)")  # fmt: skip
         sk = scn.simulation.skin
         self.skin = 0.5 * float(s.radius.mean()) if sk == "auto" and n else float(
             sk if sk != "auto" else 1e-3)  # fmt: skip
@@ -360,6 +367,7 @@ class Simulation:
             "shortest_contact": self.shortest.what,
             "expected_speed_m_s": self.expected_speed,
             "skin_m": self.skin,
+            "warnings": list(self.warnings),
         }
         if self.mill_observer is not None and status != "interrupted":
             summary.update(self.mill_observer.summary(self))
