@@ -215,6 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("scenario", nargs="?", help="scenario TOML file")
     p.add_argument("--out", help="output directory (default results/<scenario name>)")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its checkpoint")
+    p.add_argument("--threads", type=int, help="threads for the force loop (default: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
     p = sub.add_parser("regimes", help="the same mill at three speeds, one picture")

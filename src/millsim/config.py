@@ -2,14 +2,35 @@
 
 ``cache=True`` keeps compiled kernels on disk so that a second run starts fast.
 ``fastmath`` stays off: the physics tests compare against analytic values and
-runs must be reproducible bit for bit.
+runs must be reproducible bit for bit.  Parallel kernels use the OpenMP threading
+layer where it is available (its parallel regions cost a few µs here, against
+50–100 µs for TBB; PERFORMANCE.md), else Numba's own workqueue.
 """
 
+import os
+
+import numba
 from numba import njit as _njit
 
 NUMBA_OPTIONS = {"cache": True, "fastmath": False, "nogil": True}
+
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    try:
+        from numba.np.ufunc import omppool  # noqa: F401
+
+        numba.config.THREADING_LAYER = "omp"
+    except ImportError:
+        numba.config.THREADING_LAYER = "workqueue"
+
+# Below this many particles one thread is faster than two (parallel-region overhead).
+PARALLEL_MIN_PARTICLES = 2000
 
 
 def jit(func):
     """Compile ``func`` with the project's Numba options."""
     return _njit(**NUMBA_OPTIONS)(func)
+
+
+def jit_parallel(func):
+    """Compile ``func`` with the project's options and ``parallel=True`` (prange)."""
+    return _njit(parallel=True, **NUMBA_OPTIONS)(func)

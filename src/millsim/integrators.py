@@ -26,7 +26,7 @@ import numpy as np
 
 from millsim.config import jit
 from millsim.contact.cells import build_pair_list, build_wall_list
-from millsim.contact.forces import evaluate_forces
+from millsim.contact.forces import evaluate_forces, evaluate_forces_parallel
 from millsim.contact.walls import place_segments, wall_angle
 
 INTEGRATORS = {"newmark-iterative": 0, "velocity-verlet": 1}
@@ -121,7 +121,8 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
             skin, x_build, phi_build, bounds, max_overlap,
             rtol, atol, max_iter,
             force, torque, wall_torque, diag, stats,
-            rates, acc, ncp, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear):  # fmt: skip
+            rates, acc, ncp, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
+            nthreads):  # fmt: skip
     """Advance the state (x, v, a, jerk b, θ, ω, α, angular jerk; (N,2) or (N,)) by ``nsteps``.
 
     The newmark iteration starts from the guess a⁽⁰⁾ = a_n + b_n dt, the last
@@ -132,9 +133,12 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
     wall moment; see forces.R_*), ``imp_hist += imp_pend`` (collision spectrum),
     ``seg_wear[:, 0] += seg_rate dt`` (abrasive wear work [J]) and
     ``seg_wear[:, 1] += seg_imp`` (impact energy [J]) per wall segment.
+    With ``nthreads`` > 1 the forces are computed on that many threads.
     Returns (status, steps done).
     """
     n = x.shape[0]
+    bufs = thread_buffers(nthreads, n, wall_torque.shape[0], rates.shape[0],
+                          imp_pend.shape[1], seg_rate.shape[0])  # fmt: skip
     xp = np.empty_like(x)
     vp = np.empty_like(v)
     dx = np.empty_like(x)
@@ -170,12 +174,12 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                 dth[i] = dt * w[i]
                 th[i] += dth[i]
                 wp[i] = w[i] + 0.5 * dt * al[i]
-            evaluate_forces(
+            forces_at(
                 t1, t, x, vp, wp, dx, dth, radius, mass, inertia, mat, pair, gravity,
                 nb_start, nb_j, hc, ht, wnb_start, wnb_s, whc, wht,
                 seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
                 wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
-                rates, ncp, imp_pend, seg_rate, seg_imp,
+                rates, ncp, imp_pend, seg_rate, seg_imp, bufs,
             )  # fmt: skip
             for i in range(n):
                 for c in range(2):
@@ -204,12 +208,12 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                         vp[i, c] = v[i, c] + 0.5 * dt * (a[i, c] + g[i, c])
                     dth[i] = dt * w[i] + dt * dt * (al[i] / 3.0 + ga[i] / 6.0)
                     wp[i] = w[i] + 0.5 * dt * (al[i] + ga[i])
-                evaluate_forces(
+                forces_at(
                     t1, t, xp, vp, wp, dx, dth, radius, mass, inertia, mat, pair, gravity,
                     nb_start, nb_j, hc, ht, wnb_start, wnb_s, whc, wht,
                     seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
                     wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque,
-                    diag, rates, ncp, imp_pend, seg_rate, seg_imp,
+                    diag, rates, ncp, imp_pend, seg_rate, seg_imp, bufs,
                 )  # fmt: skip
                 evals += 1
                 converged = True
@@ -253,6 +257,41 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
             return OVERLAP, step + 1
     _settle_history(swapped, hist, hc, whist, whc, nb_start, wnb_start)
     return OK, nsteps
+
+
+@jit
+def thread_buffers(nt, n, nw, nr, nb, ns):
+    """Per-thread output buffers of ``evaluate_forces_parallel`` (empty for one thread)."""
+    m = nt if nt > 1 else 0
+    return (np.zeros((m, n, 2)), np.zeros((m, n)), np.zeros((m, nw)), np.zeros((m, 4)),
+            np.zeros((m, nr)), np.zeros((m, n), np.int64), np.zeros((m, 2, nb)),
+            np.zeros((m, ns)), np.zeros((m, ns)))  # fmt: skip
+
+
+@jit
+def forces_at(t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gravity,
+              nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
+              seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
+              wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
+              rates, ncp, imp_pend, seg_rate, seg_imp, bufs):  # fmt: skip
+    """One force evaluation, on the threads ``bufs`` were made for (serial if none)."""
+    if bufs[0].shape[0] > 1:
+        evaluate_forces_parallel(
+            t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gravity,
+            nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
+            seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
+            wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
+            rates, ncp, imp_pend, seg_rate, seg_imp, bufs[0], bufs[1], bufs[2], bufs[3],
+            bufs[4], bufs[5], bufs[6], bufs[7], bufs[8],
+        )  # fmt: skip
+    else:
+        evaluate_forces(
+            t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gravity,
+            nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
+            seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
+            wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
+            rates, ncp, imp_pend, seg_rate, seg_imp,
+        )  # fmt: skip
 
 
 @jit

@@ -42,6 +42,7 @@ class SimulationSettings:
     atol: float = 1e-6
     max_iterations: int = 20
     skin: float | str = "auto"
+    threads: int | str = "auto"
 
 
 @dataclass
@@ -446,6 +447,8 @@ def _simulation(d: dict) -> SimulationSettings:
         atol=_number(d, "atol", path, dflt.atol, lo=0.0),
         max_iterations=_integer(d, "max_iterations", path, dflt.max_iterations, 1),
         skin=_number(d, "skin", path, "auto", lo=0.0, lo_open=True, allow=("auto",)),
+        threads="auto" if d.get("threads", "auto") == "auto" else _integer(d, "threads", path,
+                                                                            1, 1),  # fmt: skip
     )
 
 

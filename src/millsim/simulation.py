@@ -11,13 +11,16 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time as _time
 from collections.abc import Callable
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from millsim import integrators as integ
+from millsim.config import PARALLEL_MIN_PARTICLES
 from millsim.contact.cells import wall_segment_grid
 from millsim.contact.forces import IMP_BINS, N_DIAG, evaluate_forces, n_rates
 from millsim.errors import SimulationError
@@ -41,6 +44,9 @@ class Simulation:
         m, s = self.model, self.state
         n = len(s.radius)
         self.integrator = scn.simulation.integrator
+        th = scn.simulation.threads
+        self.threads = min(numba.config.NUMBA_NUM_THREADS, os.cpu_count() or 1) \
+            if th == "auto" else min(int(th), numba.config.NUMBA_NUM_THREADS)  # fmt: skip
         self.expected_speed = self._expected_speed()
         smallest: dict[int, float] = {}
         for k, r in zip(s.mat.tolist(), s.radius.tolist(), strict=True):
@@ -152,8 +158,15 @@ class Simulation:
             sim.rtol, sim.atol, sim.max_iterations,
             self.force, self.torque, self.wall_torque, self.diag, self.stats,
             self.rates, self.acc, self.ncp, self.imp_pend, self.imp_hist, self.seg_rate,
-            self.seg_imp, self.seg_wear,
+            self.seg_imp, self.seg_wear, self.kernel_threads(),
         )  # fmt: skip
+
+    def kernel_threads(self) -> int:
+        """Threads the force loop uses: the setting, or 1 below PARALLEL_MIN_PARTICLES."""
+        if self.threads <= 1 or self.n_particles < PARALLEL_MIN_PARTICLES:
+            return 1
+        numba.set_num_threads(self.threads)
+        return self.threads
 
     def _grow(self, status: int) -> None:
         c = self.lists

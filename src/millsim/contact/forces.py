@@ -17,8 +17,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import prange
 
-from millsim.config import jit
+from millsim.config import jit, jit_parallel
 from millsim.contact.cells import cell_grid
 from millsim.contact.models import (
     H_DMAX,
@@ -119,19 +120,116 @@ def evaluate_forces(
     for i in range(n):
         force[i, 0] = mass[i] * gravity[0]
         force[i, 1] = mass[i] * gravity[1]
-        torque[i] = 0.0
+    torque[:] = 0.0
+    _clear(wall_torque, rates, ncp, imp_pend, seg_rate, seg_imp)
+    if seg_local.shape[0] > 0:
+        place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
+    contact_range(
+        0, n, t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair,
+        nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
+        seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
+        model_t, model_r, v_reg, eta_r, dt,
+        force, torque, wall_torque, diag, rates, ncp, imp_pend, seg_rate, seg_imp,
+    )  # fmt: skip
+    for wl in range(wall_torque.shape[0]):
+        rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
+
+
+@jit
+def _clear(wall_torque, rates, ncp, imp_pend, seg_rate, seg_imp):
     wall_torque[:] = 0.0
     rates[:] = 0.0
     ncp[:] = 0
     imp_pend[:, :] = 0.0
     seg_rate[:] = 0.0
     seg_imp[:] = 0.0
+
+
+@jit_parallel
+def evaluate_forces_parallel(
+    t_eval, t0, x, v, w, dx, dth,
+    radius, mass, inertia, mat, pair, gravity,
+    nb_start, nb_j, hist, hist_t,
+    wnb_start, wnb_s, whist, whist_t,
+    seg_local, seg_wall, seg_next, seg_world,
+    wall_center, wall_w, wall_ramp, wall_mat,
+    model_t, model_r, v_reg, eta_r, dt,
+    force, torque, wall_torque, diag, rates, ncp, imp_pend, seg_rate, seg_imp,
+    fb, tb, wtb, db, rb, cb, ib, srb, sib,
+):  # fmt: skip
+    """``evaluate_forces`` on ``fb.shape[0]`` threads, race free: each thread takes a
+    contiguous range of particles i (with their pairs i < j and their wall contacts)
+    and adds into buffers of its own (fb (T,N,2), tb (T,N), wtb (T,W), db (T,4),
+    rb (T,R), cb (T,N), ib (T,2,B), srb (T,S), sib (T,S)); the buffers are then
+    summed in a fixed order.  Results equal the serial ones to round-off."""
+    n = x.shape[0]
+    nt = fb.shape[0]
+    if seg_local.shape[0] > 0:
+        place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
+    chunk = (n + nt - 1) // nt
+    for c in prange(nt):
+        fb[c, :, :] = 0.0
+        tb[c, :] = 0.0
+        _clear(wtb[c], rb[c], cb[c], ib[c], srb[c], sib[c])
+        contact_range(
+            c * chunk, min(n, (c + 1) * chunk), t_eval, t0, x, v, w, dx, dth, radius, mass,
+            inertia, mat, pair, nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
+            seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
+            model_t, model_r, v_reg, eta_r, dt,
+            fb[c], tb[c], wtb[c], db[c], rb[c], cb[c], ib[c], srb[c], sib[c],
+        )  # fmt: skip
+    for i in prange(n):
+        fx = mass[i] * gravity[0]
+        fy = mass[i] * gravity[1]
+        tq = 0.0
+        nc = 0
+        for c in range(nt):
+            fx += fb[c, i, 0]
+            fy += fb[c, i, 1]
+            tq += tb[c, i]
+            nc += cb[c, i]
+        force[i, 0] = fx
+        force[i, 1] = fy
+        torque[i] = tq
+        ncp[i] = nc
+    wall_torque[:] = 0.0
+    rates[:] = 0.0
+    imp_pend[:, :] = 0.0
+    seg_rate[:] = 0.0
+    seg_imp[:] = 0.0
+    diag[0] = 0.0
+    diag[1] = 0.0
+    diag[2] = -1.0
+    diag[3] = -1.0
+    for c in range(nt):
+        wall_torque += wtb[c]
+        rates += rb[c]
+        imp_pend += ib[c]
+        seg_rate += srb[c]
+        seg_imp += sib[c]
+        diag[0] += db[c, 0]
+        if db[c, 1] > diag[1]:
+            diag[1], diag[2], diag[3] = db[c, 1], db[c, 2], db[c, 3]
+    for wl in range(wall_torque.shape[0]):
+        rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
+
+
+@jit
+def contact_range(
+    i0, i1, t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair,
+    nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
+    seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
+    model_t, model_r, v_reg, eta_r, dt,
+    force, torque, wall_torque, diag, rates, ncp, imp_pend, seg_rate, seg_imp,
+):  # fmt: skip
+    """Add the contacts of particles i0 ≤ i < i1 (their pairs with j > i and their wall
+    contacts) into the output arrays; ``seg_world`` holds the walls at ``t_eval``."""
     ncont = 0
     worst = 0.0
     wi = -1
     wj = -1
     # ---------------------------------------------------------------- pairs
-    for i in range(n):
+    for i in range(i0, i1):
         ri, mi, mati = radius[i], mass[i], mat[i]
         for k in range(nb_start[i], nb_start[i + 1]):
             j = nb_j[k]
@@ -198,9 +296,7 @@ def evaluate_forces(
             if ratio > worst:
                 worst, wi, wj = ratio, i, j
     # ---------------------------------------------------------------- walls
-    if seg_local.shape[0] > 0:
-        place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
-    for i in range(n):
+    for i in range(i0, i1):
         ri, mi = radius[i], mass[i]
         px, py = x[i, 0], x[i, 1]
         for k in range(wnb_start[i], wnb_start[i + 1]):
@@ -260,8 +356,6 @@ def evaluate_forces(
             ratio = delta / ri
             if ratio > worst:
                 worst, wi, wj = ratio, i, -1 - s
-    for wl in range(wall_torque.shape[0]):
-        rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
     diag[0] = ncont
     diag[1] = worst
     diag[2] = wi

@@ -1,0 +1,43 @@
+"""Two threads give the single-thread results to round-off (issue 5)."""
+
+import copy
+
+import numpy as np
+import pytest
+from helpers import box, scenario, steel
+
+from millsim import Particle, Simulation
+from millsim.config import PARALLEL_MIN_PARTICLES
+
+
+def crowd(integrator, n=2500, seed=3):
+    rng = np.random.default_rng(seed)
+    side = int(np.ceil(np.sqrt(n)))
+    ps = [Particle("steel", 0.004 * rng.uniform(0.8, 1.0),
+                   (-0.25 + 0.0081 * (k % side), -0.25 + 0.0081 * (k // side)),
+                   tuple(rng.normal(0, 1.0, 2)), float(rng.normal(0, 5))) for k in range(n)]
+    mats = [steel(e=0.5, mu=0.3, mu_r=5e-4), steel("wall", e=0.5, mu=0.3, mu_r=5e-4)]
+    return Simulation(scenario(mats, ps, [box(half=0.27)], gravity=(0.0, -9.81),
+                               integrator=integrator, max_speed=2.0))  # fmt: skip
+
+
+@pytest.mark.parametrize("integrator", ["velocity-verlet", "newmark-iterative"])
+def test_two_threads_equal_one_to_round_off(integrator):
+    base = crowd(integrator)
+    assert base.n_particles >= PARALLEL_MIN_PARTICLES
+    base.advance(round(0.01 / base.dt))  # let a crowd of contacts form
+    one, two = copy.deepcopy(base), copy.deepcopy(base)
+    one.threads, two.threads = 1, 2
+    assert one.kernel_threads() == 1 and two.kernel_threads() == 2
+    one.advance(1)
+    two.advance(1)
+    scale = float(np.abs(one.force).max())
+    assert one.diag[0] > 300  # many contacts
+    np.testing.assert_allclose(two.force, one.force, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(two.torque, one.torque, rtol=0, atol=1e-12 * scale * 0.004)
+    np.testing.assert_array_equal(two.ncp, one.ncp)
+    np.testing.assert_allclose(two.acc, one.acc, rtol=1e-12, atol=1e-18)
+    np.testing.assert_array_equal(two.imp_hist, one.imp_hist)
+    one.advance(50)
+    two.advance(50)
+    np.testing.assert_allclose(two.state.x, one.state.x, rtol=0, atol=1e-12)
