@@ -76,6 +76,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--settle", type=float, default=0.4,
                     help="settling time [s]; the settled bed is cached in $MILLSIM_CACHE")
     ap.add_argument("--steps", type=int, default=200)
@@ -86,9 +87,9 @@ def main() -> None:
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"load average {os.getloadavg()[0]:.2f} (1 min); python {platform.python_version()}")
     print()
-    print("| N | integrator | particle-steps/s (median) | min–max | force evals/step | "
+    print("| N | integrator | threads | particle-steps/s (median) | min–max | force evals/step | "
           "contacts/particle | bytes/particle | settled mean KE [J] |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     for n in args.sizes:
         settled = packing(n, integrators[0])
         cache = cache_dir() / f"bench-bed-{n}-{args.settle:g}.npz"
@@ -107,13 +108,15 @@ def main() -> None:
         settled.advance(200)  # the contact springs build up again
         sims = {}
         for k in integrators:  # every integrator starts from the same settled bed
-            sims[k] = copy.deepcopy(settled)
-            sims[k].integrator = k
+            for th in args.threads:
+                sims[(k, th)] = copy.deepcopy(settled)
+                sims[(k, th)].integrator = k
+                sims[(k, th)].threads = th
         ekin = settled.sample()["kinetic_energy_J"] / n
-        rates: dict[str, list[float]] = {k: [] for k in integrators}
-        evals: dict[str, float] = {}
+        rates: dict[tuple, list[float]] = {k: [] for k in sims}
+        evals: dict[tuple, float] = {}
         for _ in range(args.repeats):
-            for k, sim in sims.items():  # alternate the integrators
+            for k, sim in sims.items():  # alternate the integrators and thread counts
                 e0, s0 = sim.stats[0], sim.state.step
                 t = time.perf_counter()
                 sim.advance(args.steps)
@@ -122,7 +125,8 @@ def main() -> None:
                 evals[k] = (sim.stats[0] - e0) / (sim.state.step - s0)
         for k, sim in sims.items():
             r = rates[k]
-            print(f"| {n:,} | {k} | {statistics.median(r) / 1e6:.2f} M | "
+            med = statistics.median(r)
+            print(f"| {n:,} | {k[0]} | {sim.kernel_threads()} | {med / 1e6:.2f} M | "
                   f"{min(r) / 1e6:.2f}–{max(r) / 1e6:.2f} M | {evals[k]:.2f} | "
                   f"{2 * sim.diag[0] / n:.2f} | {bytes_per_particle(sim):.0f} | "
                   f"{ekin:.1e} |")  # fmt: skip
