@@ -244,6 +244,17 @@ def cache_dir() -> Path:
     return Path(os.environ.get("MILLSIM_CACHE", Path.home() / ".cache" / "millsim"))
 
 
+def _code_fingerprint() -> str:
+    """Hash of the sources that shape a settled charge, so that a cache made by other
+    physics code is never reused."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for rel in ("mill.py", "integrators.py", "scene.py", "materials.py", "contact/models.py",
+                "contact/forces.py", "contact/cells.py", "contact/walls.py"):  # fmt: skip
+        h.update((root / rel).read_bytes())
+    return h.hexdigest()[:16]
+
+
 def settle_key(scn: Scenario) -> str:
     """Hash of everything that shapes the settled charge (not the speed)."""
     from millsim import __version__
@@ -253,6 +264,7 @@ def settle_key(scn: Scenario) -> str:
         m.pop(k)
     d = {
         "version": __version__,
+        "code": _code_fingerprint(),
         "mill": m,
         "charge": [asdict(c) for c in scn.charge],
         "materials": [asdict(x) for x in scn.materials],
