@@ -65,6 +65,16 @@ def _run(args: argparse.Namespace) -> int:
     print(f"done: {summary['steps']} steps in {summary['wall_time_s']:.2f} s, "
           f"{summary['particle_steps_per_s']:.3g} particle-steps/s, "
           f"mean iterations {summary['mean_iterations']:.2f}; results in {out}")  # fmt: skip
+    if "power_W" in summary:
+        def deg(v):
+            return "–" if v is None or v != v else f"{v:.0f}°"
+
+        print(f"mill: {100 * summary['speed_fraction']:.0f} % of critical "
+              f"({summary['rpm']:.1f} rpm), power {summary['power_W']:.2f} W "
+              f"({summary['power_W_per_m']:.0f} W/m), torque {summary['torque_Nm']:.3f} N m, "
+              f"shoulder {deg(summary['shoulder_angle_deg'])}, "
+              f"toe {deg(summary['toe_angle_deg'])}, {summary['regime']}, energy balance "
+              f"error {100 * summary['energy_balance_error']:.2f} %")  # fmt: skip
     return 0
 
 
