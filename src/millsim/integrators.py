@@ -6,8 +6,10 @@ Two integrators share the force code (``evaluate_forces``):
   Newmark linear acceleration (β = 1/6, γ = 1/2) solved by fixed-point iteration
   on the end-of-step acceleration, warm-started from the last step's value,
       x⁽ᵏ⁾ = x_n + v_n dt + dt² (a_n/3 + a⁽ᵏ⁾/6),  v⁽ᵏ⁾ = v_n + dt (a_n + a⁽ᵏ⁾)/2,
-  until every particle meets |a⁽ᵏ⁺¹⁾ - a⁽ᵏ⁾| ≤ atol + rtol max(|a⁽ᵏ⁺¹⁾|, |g|)
-  (translation plus r × angular), at most ``max_iterations`` force evaluations a step.  With
+  until every particle meets |a⁽ᵏ⁺¹⁾ - a⁽ᵏ⁾| ≤ atol + rtol max(|a⁽ᵏ⁺¹⁾|, |g|, Σ|F_c|/m)
+  (translation plus r × angular; Σ|F_c| the magnitudes of its contact forces, so a
+  particle deep in a bed is held to the same relative precision as one on top), at
+  most ``max_iterations`` force evaluations a step.  With
   jerk b = (a_{n+1} - a_n)/dt this is x_{n+1} = x_n + v_n dt + a_n dt²/2 + b dt³/6.
 * ``velocity-verlet`` — the standard explicit reference: forces at x_{n+1}, the
   dashpots fed the predicted velocity v_n + a_n dt (not the half-step velocity,
@@ -121,7 +123,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
             skin, x_build, phi_build, bounds, max_overlap,
             rtol, atol, max_iter,
             force, torque, wall_torque, diag, stats,
-            rates, acc, ncp, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
+            rates, acc, pstat, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
             nthreads):  # fmt: skip
     """Advance the state (x, v, a, jerk b, θ, ω, α, angular jerk; (N,2) or (N,)) by ``nsteps``.
 
@@ -179,7 +181,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                 nb_start, nb_j, hc, ht, wnb_start, wnb_s, whc, wht,
                 seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
                 wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
-                rates, ncp, imp_pend, seg_rate, seg_imp, bufs,
+                rates, pstat, imp_pend, seg_rate, seg_imp, bufs,
             )  # fmt: skip
             for i in range(n):
                 for c in range(2):
@@ -213,7 +215,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                     nb_start, nb_j, hc, ht, wnb_start, wnb_s, whc, wht,
                     seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
                     wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque,
-                    diag, rates, ncp, imp_pend, seg_rate, seg_imp, bufs,
+                    diag, rates, pstat, imp_pend, seg_rate, seg_imp, bufs,
                 )  # fmt: skip
                 evals += 1
                 converged = True
@@ -222,7 +224,9 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                     ay = force[i, 1] / mass[i]
                     aa = torque[i] / inertia[i]
                     err = math.hypot(ax - g[i, 0], ay - g[i, 1]) + abs(aa - ga[i]) * radius[i]
-                    scale = max(math.hypot(ax, ay), gmag) + abs(aa) * radius[i]
+                    # relative to the larger of g and the contact forces the particle feels
+                    scale = max(math.hypot(ax, ay), gmag, pstat[i, 1] / mass[i])
+                    scale += abs(aa) * radius[i]
                     if err > atol + rtol * scale:
                         converged = False
                     g[i, 0] = ax
@@ -264,7 +268,7 @@ def thread_buffers(nt, n, nw, nr, nb, ns):
     """Per-thread output buffers of ``evaluate_forces_parallel`` (empty for one thread)."""
     m = nt if nt > 1 else 0
     return (np.zeros((m, n, 2)), np.zeros((m, n)), np.zeros((m, nw)), np.zeros((m, 4)),
-            np.zeros((m, nr)), np.zeros((m, n), np.int64), np.zeros((m, 2, nb)),
+            np.zeros((m, nr)), np.zeros((m, n, 2)), np.zeros((m, 2, nb)),
             np.zeros((m, ns)), np.zeros((m, ns)))  # fmt: skip
 
 
@@ -273,7 +277,7 @@ def forces_at(t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gr
               nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
               seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
               wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
-              rates, ncp, imp_pend, seg_rate, seg_imp, bufs):  # fmt: skip
+              rates, pstat, imp_pend, seg_rate, seg_imp, bufs):  # fmt: skip
     """One force evaluation, on the threads ``bufs`` were made for (serial if none)."""
     if bufs[0].shape[0] > 1:
         evaluate_forces_parallel(
@@ -281,7 +285,7 @@ def forces_at(t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gr
             nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
             seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
             wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
-            rates, ncp, imp_pend, seg_rate, seg_imp, bufs[0], bufs[1], bufs[2], bufs[3],
+            rates, pstat, imp_pend, seg_rate, seg_imp, bufs[0], bufs[1], bufs[2], bufs[3],
             bufs[4], bufs[5], bufs[6], bufs[7], bufs[8],
         )  # fmt: skip
     else:
@@ -290,7 +294,7 @@ def forces_at(t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gr
             nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
             seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
             wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
-            rates, ncp, imp_pend, seg_rate, seg_imp,
+            rates, pstat, imp_pend, seg_rate, seg_imp,
         )  # fmt: skip
 
 

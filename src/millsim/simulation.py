@@ -77,7 +77,7 @@ class Simulation:
         nw, nseg = len(m.wall_w), len(m.seg_local)
         self.rates = np.zeros(n_rates(nw))
         self.acc = np.zeros(n_rates(nw))  # time integrals of the rates since t = 0
-        self.ncp = np.zeros(n, np.int64)
+        self.pstat = np.zeros((n, 2))  # contacts and Σ|F| [N] per particle
         self.imp_pend = np.zeros((2, IMP_BINS))
         self.imp_hist = np.zeros((2, IMP_BINS))  # collisions by impact energy since t = 0
         self.seg_rate = np.zeros(nseg)
@@ -157,7 +157,7 @@ class Simulation:
             self.skin, self.x_build, self.phi_build, self.bounds, MAX_OVERLAP_RATIO,
             sim.rtol, sim.atol, sim.max_iterations,
             self.force, self.torque, self.wall_torque, self.diag, self.stats,
-            self.rates, self.acc, self.ncp, self.imp_pend, self.imp_hist, self.seg_rate,
+            self.rates, self.acc, self.pstat, self.imp_pend, self.imp_hist, self.seg_rate,
             self.seg_imp, self.seg_wear, self.kernel_threads(),
         )  # fmt: skip
 
@@ -214,7 +214,7 @@ class Simulation:
             c.wnb_s, c.whist, c.whist_t, m.seg_local, m.seg_wall, m.seg_next, self.seg_world,
             m.wall_center, m.wall_w, m.wall_ramp, m.wall_mat, m.model_t, m.model_r, m.v_reg,
             m.eta_r, self.dt, self.force, self.torque, self.wall_torque, self.diag,
-            self.rates, self.ncp, self.imp_pend, self.seg_rate, self.seg_imp,
+            self.rates, self.pstat, self.imp_pend, self.seg_rate, self.seg_imp,
         )  # fmt: skip
         if self.n_particles:
             s.a[:] = self.force / s.mass[:, None]

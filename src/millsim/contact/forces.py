@@ -103,15 +103,16 @@ def evaluate_forces(
     seg_local, seg_wall, seg_next, seg_world,
     wall_center, wall_w, wall_ramp, wall_mat,
     model_t, model_r, v_reg, eta_r, dt,
-    force, torque, wall_torque, diag, rates, ncp, imp_pend, seg_rate, seg_imp,
+    force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
 ):  # fmt: skip
     """Fill ``force`` (N,2) [N], ``torque`` (N,) [N m] and ``wall_torque`` (W,) [N m].
 
     ``wall_torque[w]`` is the moment about the wall's centre of the forces and
     rolling moments the particles exert on wall w.  Wall positions are those at
     ``t_eval``; the wall rotation since ``t0`` drives the springs of wall contacts.
-    Also written, for this evaluation only: ``rates`` (R_* above), ``ncp`` (N,)
-    contacts of each particle, ``imp_pend`` (2, IMP_BINS) contacts that begin now by
+    Also written, for this evaluation only: ``rates`` (R_* above), ``pstat`` (N, 2)
+    per particle: number of contacts and Σ (abs(F_n) + abs(F_t)) [N] over them,
+    ``imp_pend`` (2, IMP_BINS) contacts that begin now by
     impact energy ½ m* v_n² (row 0 particle–particle, row 1 particle–wall),
     ``seg_rate`` (S,) abrasive wear rate μ F_n abs(v_t) [W] and ``seg_imp`` (S,)
     impact energy [J] of the contacts beginning now, per wall segment.
@@ -121,7 +122,7 @@ def evaluate_forces(
         force[i, 0] = mass[i] * gravity[0]
         force[i, 1] = mass[i] * gravity[1]
     torque[:] = 0.0
-    _clear(wall_torque, rates, ncp, imp_pend, seg_rate, seg_imp)
+    _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp)
     if seg_local.shape[0] > 0:
         place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
     contact_range(
@@ -129,17 +130,17 @@ def evaluate_forces(
         nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
         seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
         model_t, model_r, v_reg, eta_r, dt,
-        force, torque, wall_torque, diag, rates, ncp, imp_pend, seg_rate, seg_imp,
+        force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
     )  # fmt: skip
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
 
 
 @jit
-def _clear(wall_torque, rates, ncp, imp_pend, seg_rate, seg_imp):
+def _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp):
     wall_torque[:] = 0.0
     rates[:] = 0.0
-    ncp[:] = 0
+    pstat[:, :] = 0.0
     imp_pend[:, :] = 0.0
     seg_rate[:] = 0.0
     seg_imp[:] = 0.0
@@ -154,13 +155,13 @@ def evaluate_forces_parallel(
     seg_local, seg_wall, seg_next, seg_world,
     wall_center, wall_w, wall_ramp, wall_mat,
     model_t, model_r, v_reg, eta_r, dt,
-    force, torque, wall_torque, diag, rates, ncp, imp_pend, seg_rate, seg_imp,
+    force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
     fb, tb, wtb, db, rb, cb, ib, srb, sib,
 ):  # fmt: skip
     """``evaluate_forces`` on ``fb.shape[0]`` threads, race free: each thread takes a
     contiguous range of particles i (with their pairs i < j and their wall contacts)
     and adds into buffers of its own (fb (T,N,2), tb (T,N), wtb (T,W), db (T,4),
-    rb (T,R), cb (T,N), ib (T,2,B), srb (T,S), sib (T,S)); the buffers are then
+    rb (T,R), cb (T,N,2), ib (T,2,B), srb (T,S), sib (T,S)); the buffers are then
     summed in a fixed order.  Results equal the serial ones to round-off."""
     n = x.shape[0]
     nt = fb.shape[0]
@@ -182,16 +183,19 @@ def evaluate_forces_parallel(
         fx = mass[i] * gravity[0]
         fy = mass[i] * gravity[1]
         tq = 0.0
-        nc = 0
+        nc = 0.0
+        fs = 0.0
         for c in range(nt):
             fx += fb[c, i, 0]
             fy += fb[c, i, 1]
             tq += tb[c, i]
-            nc += cb[c, i]
+            nc += cb[c, i, 0]
+            fs += cb[c, i, 1]
         force[i, 0] = fx
         force[i, 1] = fy
         torque[i] = tq
-        ncp[i] = nc
+        pstat[i, 0] = nc
+        pstat[i, 1] = fs
     wall_torque[:] = 0.0
     rates[:] = 0.0
     imp_pend[:, :] = 0.0
@@ -220,7 +224,7 @@ def contact_range(
     nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
     seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
     model_t, model_r, v_reg, eta_r, dt,
-    force, torque, wall_torque, diag, rates, ncp, imp_pend, seg_rate, seg_imp,
+    force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
 ):  # fmt: skip
     """Add the contacts of particles i0 ≤ i < i1 (their pairs with j > i and their wall
     contacts) into the output arrays; ``seg_world`` holds the walls at ``t_eval``."""
@@ -289,8 +293,11 @@ def contact_range(
             rates[R_DAMP_N] += (fn - fel) * vn
             rates[R_TANG] -= ft * vt
             rates[R_ROLL] -= mr * (w[i] - w[j])
-            ncp[i] += 1
-            ncp[j] += 1
+            fmag = abs(fn) + abs(ft)
+            pstat[i, 0] += 1.0
+            pstat[j, 0] += 1.0
+            pstat[i, 1] += fmag
+            pstat[j, 1] += fmag
             ncont += 1
             ratio = delta / min(ri, rj)
             if ratio > worst:
@@ -351,7 +358,8 @@ def contact_range(
             # rolling moment's reaction turning with the wall
             rates[R_WALL + 2 * wl] += -fx * om * ly + fy * om * lx + mr * om
             seg_rate[s] += p[P_MU_S] * max(fn, 0.0) * abs(vt)
-            ncp[i] += 1
+            pstat[i, 0] += 1.0
+            pstat[i, 1] += abs(fn) + abs(ft)
             ncont += 1
             ratio = delta / ri
             if ratio > worst:

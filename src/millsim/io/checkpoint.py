@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 
 FORMAT = "millsim-checkpoint-1"
 _SIM_ARRAYS = ("force", "torque", "wall_torque", "diag", "stats", "x_build", "phi_build",
-               "rates", "acc", "ncp", "imp_pend", "imp_hist", "seg_rate", "seg_imp",
+               "rates", "acc", "pstat", "imp_pend", "imp_hist", "seg_rate", "seg_imp",
                "seg_wear", "seg_world")  # fmt: skip
 
 
