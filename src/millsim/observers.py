@@ -21,6 +21,14 @@ class Observer(Protocol):
     def sample(self, sim: Simulation) -> dict[str, float]: ...
 
 
+def energies(sim: Simulation) -> tuple[float, float, float]:
+    """(kinetic incl. rotation, gravitational -Σ m g·x, Hertz elastic) energy [J] now."""
+    s = sim.state
+    ekin = 0.5 * float(np.sum(s.mass * np.sum(s.v**2, axis=1)) + np.sum(s.inertia * s.w**2))
+    epot = -float(np.sum(s.mass * (s.x @ sim.model.gravity)))
+    return ekin, epot, sim.elastic_energy()
+
+
 class EnergyObserver:
     """Kinetic (translation + rotation), gravitational and elastic energy [J], momentum [kg m/s].
 
@@ -34,9 +42,7 @@ class EnergyObserver:
 
     def sample(self, sim: Simulation) -> dict[str, float]:
         s, m = sim.state, sim.model
-        ekin = 0.5 * float(np.sum(s.mass * np.sum(s.v**2, axis=1)) + np.sum(s.inertia * s.w**2))
-        epot = -float(np.sum(s.mass * (s.x @ m.gravity)))
-        eel = sim.elastic_energy()
+        ekin, epot, eel = energies(sim)
         p = (s.mass[:, None] * s.v).sum(axis=0) if len(s.mass) else np.zeros(2)
         acc = sim.acc
         work = float(sum(acc[R_WALL + 2 * w] for w in range(len(m.wall_w))))

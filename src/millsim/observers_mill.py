@@ -47,6 +47,7 @@ from millsim.contact.forces import (
     isolated,
 )
 from millsim.contact.walls import place_segments
+from millsim.observers import energies
 
 if TYPE_CHECKING:
     from millsim.simulation import Simulation
@@ -94,16 +95,11 @@ class MillObserver:
         self.l0 = self.l1 = 0.0
         self.last: dict[str, float] = {}
 
-    def _energy(self, sim: Simulation) -> float:
-        s, m = sim.state, sim.model
-        ekin = 0.5 * float(np.sum(s.mass * np.sum(s.v**2, axis=1)) + np.sum(s.inertia * s.w**2))
-        return ekin - float(np.sum(s.mass * (s.x @ m.gravity))) + sim.elastic_energy()
-
     def sample(self, sim: Simulation) -> dict[str, float]:
         s, acc, t = sim.state, sim.acc, sim.time
         iw, it = R_WALL + 2 * self.wall, R_WALL + 2 * self.wall + 1
         if self.prev_t is None:
-            self.energy0 = self._energy(sim)
+            self.energy0 = sum(energies(sim))
             self.acc_start = acc.copy()
         if self.prev_t is None or t <= self.prev_t:
             torque = -float(sim.wall_torque[self.wall])
@@ -200,7 +196,7 @@ class MillObserver:
             regime = "cascading"
         work = float(acc[iw] - self.acc_start[iw])
         diss = float(sum(acc[k] - self.acc_start[k] for k in (R_DAMP_N, R_TANG, R_ROLL)))
-        de = self._energy(sim) - self.energy0
+        de = sum(energies(sim)) - self.energy0
         err = (work - de - diss) / work if work != 0 else math.nan
         wc = mill.critical_omega
         return {
