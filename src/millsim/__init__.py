@@ -5,6 +5,7 @@ __version__ = "0.1.0"
 from millsim import results  # noqa: E402
 from millsim.errors import MillsimError, ScenarioError, SimulationError  # noqa: E402
 from millsim.materials import Interaction, Material  # noqa: E402
+from millsim.mill import Charge, Lifters, MillSpec  # noqa: E402
 from millsim.scenario import (  # noqa: E402
     ContactSettings,
     OutputSettings,
@@ -17,7 +18,8 @@ from millsim.scenario import (  # noqa: E402
 from millsim.simulation import Simulation, run  # noqa: E402
 
 __all__ = [
-    "ContactSettings", "Interaction", "Material", "MillsimError", "OutputSettings", "Particle",
+    "Charge", "ContactSettings", "Interaction", "Lifters", "Material", "MillSpec", "MillsimError",
+    "OutputSettings", "Particle",
     "Scenario", "ScenarioError", "Simulation", "SimulationError", "SimulationSettings", "Wall",
     "load_scenario", "results", "run",
 ]
