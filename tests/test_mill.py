@@ -282,3 +282,21 @@ def test_speeds_parser():
     assert parse_speeds("0.3,0.8") == [0.3, 0.8]
     with pytest.raises(ScenarioError, match="--speeds"):
         parse_speeds("fast")
+
+
+def test_mill_scenarios_round_trip_through_the_resolved_file():
+    """A liner given as vertices and lifters survive scenario → TOML → scenario."""
+    import tomllib
+
+    from millsim.io.tomlw import dumps
+
+    for name in ("smooth_liner", "mixed_charge", "lab_mill"):
+        scn = millsim.load_scenario(f"examples/{name}.toml")
+        again = Scenario.from_dict(tomllib.loads(dumps(scn.to_dict())))
+        assert again == scn, name
+
+
+def test_long_values_are_cut_in_messages():
+    with pytest.raises(ScenarioError) as err:
+        Scenario.from_dict(edit("mill.liner", {"vertices": [[0.0, 0.0]] * 200}))
+    assert len(str(err.value)) < 300 and "…" in str(err.value)

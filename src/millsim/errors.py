@@ -16,7 +16,10 @@ class ScenarioError(MillsimError, ValueError):
         self.key = key
         self.value = value
         self.allowed = allowed
-        super().__init__(f"{key} = {value!r}: {allowed}")
+        shown = repr(value)
+        if len(shown) > 160:  # long lists (polygons) are cut in the message, kept in .value
+            shown = shown[:150] + " …" + shown[-8:]
+        super().__init__(f"{key} = {shown}: {allowed}")
 
 
 class SimulationError(MillsimError, RuntimeError):

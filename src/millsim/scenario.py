@@ -178,6 +178,8 @@ class Scenario:
         )
         if self.mill is not None:
             out["mill"] = clean(asdict(self.mill))
+            if self.mill.liner is not None:  # the file's layout: [mill.liner] vertices = [...]
+                out["mill"]["liner"] = {"vertices": clean(self.mill.liner)}
             out["charge"] = [clean(asdict(c)) for c in self.charge]
         return out
 
