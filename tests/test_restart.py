@@ -82,3 +82,48 @@ def test_cli_resume(tmp_path):
                            "--quiet"], capture_output=True, text=True, timeout=600)  # fmt: skip
     assert proc.returncode == 0, proc.stderr  # resuming a finished run changes nothing
     assert millsim.results.load(out).summary["status"] == "ok"
+
+
+def test_killed_run_is_readable_and_resumes_to_the_same_result(tmp_path):
+    """SIGKILL in the middle of a run: the results file reads, --resume finishes the run
+    and gives the summary of a run that was never killed."""
+    import os
+    import signal
+    import time
+
+    from millsim.io.tomlw import dumps
+
+    scn = small_mill("velocity-verlet")
+    scn.simulation.duration = 1.5
+    scn.output.checkpoint_interval = 0.1
+    path = tmp_path / "mill.toml"
+    path.write_text(dumps(scn.to_dict()))
+    ref = Simulation(Scenario.from_toml(path)).run(out=tmp_path / "ref")
+    out = tmp_path / "killed"
+    env = {**os.environ, "MILLSIM_CACHE": os.environ["MILLSIM_CACHE"]}
+    proc = subprocess.Popen([sys.executable, "-m", "millsim.cli", "run", str(path), "--out",
+                             str(out), "--quiet"], env=env)  # fmt: skip
+    ck = out / "checkpoint.pkl"
+    deadline = time.time() + 120
+    first = None
+    while time.time() < deadline and proc.poll() is None:  # wait for the third checkpoint
+        if ck.exists():
+            m = ck.stat().st_mtime_ns
+            first = first or [m]
+            if m not in first:
+                first.append(m)
+            if len(first) >= 3:
+                break
+        time.sleep(0.02)
+    assert proc.poll() is None, "the run ended before it could be killed"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    res = millsim.results.load(out)  # readable after the kill
+    assert 0 < len(res.frames) < 31 and res.summary == {}
+    again = subprocess.run([sys.executable, "-m", "millsim.cli", "run", "--resume", str(out),
+                            "--quiet"], capture_output=True, text=True, env=env, timeout=600)
+    assert again.returncode == 0, again.stderr
+    s = millsim.results.load(out).summary
+    for k in ("torque_Nm", "power_W", "toe_angle_deg", "energy_balance_error", "time_s",
+              "collisions_particle_particle"):  # fmt: skip
+        assert s[k] == ref[k] or (s[k] != s[k] and ref[k] != ref[k]), k
