@@ -11,9 +11,10 @@ rises (+x), so the bottom is -90° and the top +90°.
 * **Shoulder and toe**: particles are binned by angle (2° bins) in the band between
   the shell and 2 mean diameters inside the lifter tops (or the shell without
   lifters); the occupancy (area of discs / area of the bin) is averaged over the
-  window.  The bins at or above half the largest occupancy that join the bottom bin
-  form the charge's contact arc on the shell; its end on the rising side is the
-  shoulder (in (-90°, 90°]), its other end the toe (in [90°, 270°)).
+  window.  The bins at or above half the largest occupancy that join the bottom
+  bin (or, if the bottom is not dense, the densest bin of the lower half) form the
+  charge's contact arc on the shell; its end on the rising side is the shoulder
+  (in (-90°, 90°]), its other end the toe (in [90°, 270°)).
 * **In flight**: a particle farther than half the mean radius from every other
   particle and from the shell at the sample (a rattler inside the bed, briefly out
   of contact, is not in flight).
@@ -160,14 +161,18 @@ class MillObserver:
         idx = np.arange(-span, span + 1)
         ratio = float(occ[(top + idx) % nb].mean() / max(occ[(bottom + idx) % nb].mean(), 1e-12))
         dense = occ >= 0.5 * occ.max()
-        if not dense[bottom] or dense.all():
+        if dense.all():
             return math.nan, math.nan, ratio
-        k = bottom
+        seed = bottom
+        if not dense[bottom]:  # a charge carried off the bottom: start from its densest bin
+            lower = np.arange(int(180 / BIN_DEG), nb)
+            seed = int(lower[np.argmax(occ[lower])])
+        k = seed
         while dense[(k + 1) % nb]:
             k += 1
         shoulder = ((k + 1) * BIN_DEG) % 360.0
         shoulder = shoulder - 360.0 if shoulder > 270.0 else shoulder
-        k = bottom
+        k = seed
         while dense[(k - 1) % nb]:
             k -= 1
         toe = (k * BIN_DEG) % 360.0
