@@ -300,3 +300,21 @@ def test_long_values_are_cut_in_messages():
     with pytest.raises(ScenarioError) as err:
         Scenario.from_dict(edit("mill.liner", {"vertices": [[0.0, 0.0]] * 200}))
     assert len(str(err.value)) < 300 and "…" in str(err.value)
+
+
+@pytest.mark.parametrize(("arc", "expected"), [
+    ((230, 400), (40.0, 230.0)),     # through the bottom, up to 40° on the rising side
+    ((280, 330), (-30.0, 280.0)),    # a thin charge carried off the bottom
+    ((0, 360), (math.nan, math.nan)),  # the whole shell lined: centrifuging
+])  # fmt: skip
+def test_shoulder_and_toe_from_band_occupancy(arc, expected):
+    from millsim.observers_mill import BIN_DEG, MillObserver
+
+    obs = MillObserver.__new__(MillObserver)
+    obs.nbins = int(360 / BIN_DEG)
+    ang = (np.arange(obs.nbins) + 0.5) * BIN_DEG
+    inside = ((ang - arc[0]) % 360) < (arc[1] - arc[0])
+    obs.occ = np.where(inside, 0.8, 0.05) * 10
+    obs.n_occ = 10
+    shoulder, toe, _ = obs.shape()
+    np.testing.assert_allclose([shoulder, toe], expected, atol=BIN_DEG)
