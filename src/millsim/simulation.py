@@ -68,7 +68,8 @@ class Simulation:
         rmax = float(s.radius.max()) if n else 0.0
         self.wall_grid = wall_segment_grid(m.seg_local, m.seg_wall, len(m.wall_w),
                                            2.0 * rmax + self.skin)  # fmt: skip
-        self.lists = ContactLists.empty(n, 6 * n + 16, 2 * n + 16)
+        # start small (a dense 2D bed lists ~3 pairs per particle); overflow grows them
+        self.lists = ContactLists.empty(n, 4 * n + 16, n // 4 + 16)
         self.seg_world = np.zeros_like(m.seg_local)
         self.force = np.zeros((n, 2))
         self.torque = np.zeros(n)
