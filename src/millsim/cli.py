@@ -66,8 +66,7 @@ def _run(args: argparse.Namespace) -> int:
           f"{summary['particle_steps_per_s']:.3g} particle-steps/s, "
           f"mean iterations {summary['mean_iterations']:.2f}; results in {out}")  # fmt: skip
     if "power_W" in summary:
-        def deg(v):
-            return "–" if v is None or v != v else f"{v:.0f}°"
+        from millsim.observers_mill import format_angle as deg
 
         print(f"mill: {100 * summary['speed_fraction']:.0f} % of critical "
               f"({summary['rpm']:.1f} rpm), power {summary['power_W']:.2f} W "
@@ -218,6 +217,15 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _speed_run_args(p: argparse.ArgumentParser, speeds: str, out: str) -> None:
+    """Options shared by the commands that run one mill at several speeds."""
+    p.add_argument("--speeds", default=speeds,
+                   help="fractions of critical: start:stop:step or a comma list")  # fmt: skip
+    p.add_argument("--duration", type=float, help="simulated seconds per speed")
+    p.add_argument("--out", help=f"output directory (default {out})")
+    p.add_argument("--quiet", action="store_true")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="millsim", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -230,17 +238,11 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(func=_run)
     p = sub.add_parser("regimes", help="the same mill at three speeds, one picture")
     p.add_argument("scenario", nargs="?", help="mill scenario (default: the built-in lab mill)")
-    p.add_argument("--speeds", default="0.3,0.8,1.5", help="fractions of critical")
-    p.add_argument("--duration", type=float, help="simulated seconds per speed")
-    p.add_argument("--out", help="output directory (default results/regimes)")
-    p.add_argument("--quiet", action="store_true")
+    _speed_run_args(p, "0.3,0.8,1.5", "results/regimes")
     p.set_defaults(func=_regimes)
     p = sub.add_parser("scan", help="run a mill scenario over speeds; table and plot")
     p.add_argument("scenario")
-    p.add_argument("--speeds", default="0.3:1.3:0.1", help="start:stop:step or a list")
-    p.add_argument("--duration", type=float, help="simulated seconds per speed")
-    p.add_argument("--out", help="output directory (default results/<name>_scan)")
-    p.add_argument("--quiet", action="store_true")
+    _speed_run_args(p, "0.3:1.3:0.1", "results/<name>_scan")
     p.set_defaults(func=_scan)
     p = sub.add_parser("plot", help="picture of one frame of a run")
     p.add_argument("dir")

@@ -58,6 +58,11 @@ CATARACT_FLIGHT = 0.05
 CENTRIFUGE_OCCUPANCY = 0.8
 
 
+def format_angle(v: float | None) -> str:
+    """An angle [deg] for people: "54°", or "–" when undefined (NaN or None)."""
+    return "–" if v is None or not math.isfinite(v) else f"{v:.0f}°"
+
+
 def impact_bin_edges() -> np.ndarray:
     """Edges [J] of the collision-energy histogram bins."""
     return 10.0 ** (IMP_LOG_MIN + np.arange(IMP_BINS + 1) / IMP_PER_DECADE)

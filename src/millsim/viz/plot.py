@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import matplotlib
@@ -12,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import EllipseCollection  # noqa: E402
 
+from millsim.observers_mill import format_angle  # noqa: E402
 from millsim.results import Frame, Results, load  # noqa: E402
 
 
@@ -36,14 +36,13 @@ def draw_frame(ax, res: Results, frame: Frame, color_by: str = "speed", vmax: fl
     if vmax is not None:
         coll.set_clim(0.0, vmax)
     ax.add_collection(coll)
-    nw = len(res.walls["center"])
-    for w in range(nw):
-        v = res.wall_vertices(frame, w)
+    polygons = [res.wall_vertices(frame, w) for w in range(len(res.walls["center"]))]
+    for w, v in enumerate(polygons):
         v = np.vstack([v, v[:1]])
         ax.fill(v[:, 0], v[:, 1], facecolor="none", edgecolor="0.2", linewidth=1.0)
         c = res.walls["center"][w]
         ax.plot(c[0], c[1], "+", color="0.3", markersize=6)
-    allv = np.vstack([res.wall_vertices(frame, w) for w in range(nw)] + [frame.positions])
+    allv = np.vstack([*polygons, frame.positions])
     lo, hi = allv.min(axis=0), allv.max(axis=0)
     pad = 0.03 * float((hi - lo).max())
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
@@ -73,10 +72,6 @@ def snapshot(directory: str | Path, out: str | Path, frame: int = -1,
     return out
 
 
-def _fmt_angle(v) -> str:
-    return "–" if v is None or not math.isfinite(v) else f"{v:.0f}°"
-
-
 def regimes_figure(directories: list[str | Path], out: str | Path) -> Path:
     """The same mill at several speeds side by side, last frame of each, with the measured
     power, shoulder, toe and regime under each panel."""
@@ -91,8 +86,8 @@ def regimes_figure(directories: list[str | Path], out: str | Path) -> Path:
         ax.set_title(f"{100 * s['speed_fraction']:.0f} % of critical — {s['regime']}",
                      fontsize=10)  # fmt: skip
         ax.set_xlabel(f"P = {s['power_W']:.1f} W ({s['power_W_per_m']:.0f} W/m), "
-                      f"shoulder {_fmt_angle(s['shoulder_angle_deg'])}, "
-                      f"toe {_fmt_angle(s['toe_angle_deg'])}\n"
+                      f"shoulder {format_angle(s['shoulder_angle_deg'])}, "
+                      f"toe {format_angle(s['toe_angle_deg'])}\n"
                       f"in flight {100 * s['fraction_in_flight']:.0f} %", fontsize=8)  # fmt: skip
     fig.colorbar(coll, ax=list(axes), shrink=0.6, label="speed [m/s]")
     out = Path(out)
