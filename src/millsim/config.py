@@ -2,8 +2,10 @@
 
 ``cache=True`` keeps compiled kernels on disk so that a second run starts fast.
 ``fastmath`` stays off: the physics tests compare against analytic values and
-runs must be reproducible bit for bit.  Parallel kernels use the OpenMP threading
-layer where it is available (its parallel regions cost a few µs here, against
+runs must be reproducible bit for bit.  ``error_model="numpy"``: a float division by
+zero gives inf/nan (caught by the integrators' finiteness checks) instead of a
+per-division test that raises ZeroDivisionError (7 % of the force loop).
+Parallel kernels use the OpenMP threading layer where it is available (its parallel regions cost a few µs here, against
 50–100 µs for TBB; PERFORMANCE.md), else Numba's own workqueue.
 """
 
@@ -12,7 +14,7 @@ import os
 import numba
 from numba import njit as _njit
 
-NUMBA_OPTIONS = {"cache": True, "fastmath": False, "nogil": True}
+NUMBA_OPTIONS = {"cache": True, "fastmath": False, "nogil": True, "error_model": "numpy"}
 
 if "NUMBA_THREADING_LAYER" not in os.environ:
     try:
@@ -34,3 +36,9 @@ def jit(func):
 def jit_parallel(func):
     """Compile ``func`` with the project's options and ``parallel=True`` (prange)."""
     return _njit(parallel=True, **NUMBA_OPTIONS)(func)
+
+
+def jit_inline(func):
+    """``jit`` with Numba-level inlining into every caller (``inline="always"``): for the
+    model dispatchers, which LLVM would otherwise leave as a call per contact."""
+    return _njit(inline="always", **NUMBA_OPTIONS)(func)

@@ -135,12 +135,13 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
     wall moment; see forces.R_*), ``imp_hist += imp_pend`` (collision spectrum),
     ``seg_wear[:, 0] += seg_rate dt`` (abrasive wear work [J]) and
     ``seg_wear[:, 1] += seg_imp`` (impact energy [J]) per wall segment.
-    With ``nthreads`` > 1 the forces are computed on that many threads.
+    With ``nthreads`` > 1 the forces are computed on that many threads.  ``pstat`` (N, 2)
+    is needed by newmark only; Verlet may pass an empty (0, 2) one (saves 10 %).
     Returns (status, steps done).
     """
     n = x.shape[0]
     bufs = thread_buffers(nthreads, n, wall_torque.shape[0], rates.shape[0],
-                          imp_pend.shape[1], seg_rate.shape[0])  # fmt: skip
+                          imp_pend.shape[1], seg_rate.shape[0], pstat.shape[0])  # fmt: skip
     xp = np.empty_like(x)
     vp = np.empty_like(v)
     dx = np.empty_like(x)
@@ -264,11 +265,11 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
 
 
 @jit
-def thread_buffers(nt, n, nw, nr, nb, ns):
+def thread_buffers(nt, n, nw, nr, nb, ns, nstat):
     """Per-thread output buffers of ``evaluate_forces_parallel`` (empty for one thread)."""
     m = nt if nt > 1 else 0
     return (np.zeros((m, n, 2)), np.zeros((m, n)), np.zeros((m, nw)), np.zeros((m, 4)),
-            np.zeros((m, nr)), np.zeros((m, n, 2)), np.zeros((m, 2, nb)),
+            np.zeros((m, nr)), np.zeros((m, nstat, 2)), np.zeros((m, 2, nb)),
             np.zeros((m, ns)), np.zeros((m, ns)))  # fmt: skip
 
 

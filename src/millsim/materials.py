@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from millsim.contact.models import dashpot_factor
+
 # Columns of the pair-parameter table ``pair[mi, mj, :]``.
 P_ESTAR = 0  # effective Young's modulus E* [Pa]
 P_GSTAR = 1  # effective shear modulus G* [Pa]
@@ -27,7 +29,9 @@ P_MU_S = 3  # sliding friction coefficient μ_s [-]
 P_MU_R = 4  # rolling friction length μ_r [m]
 P_MD = 5  # E*/(4 G*): δ_t,max = μ_s E*/(4G*) δ_n (Mindlin–Deresiewicz) [-]
 P_REST = 6  # restitution e [-]
-N_PAIR = 7
+P_CN = 7  # normal dashpot factor -2 sqrt(5/6) β sqrt(2E*): c_n = P_CN sqrt(a m*) [Pa^½]
+P_CT = 8  # tangential dashpot factor -2 sqrt(5/6) β sqrt(8G*) [Pa^½]
+N_PAIR = 9
 
 
 @dataclass(frozen=True)
@@ -108,4 +112,6 @@ def pair_table(materials: list[Material], interactions: list[Interaction]) -> np
             table[i, j, P_MU_R] = mu_r
             table[i, j, P_MD] = es / (4.0 * gs)
             table[i, j, P_REST] = e
+            table[i, j, P_CN] = dashpot_factor.py_func(damping_ratio(e), 2.0 * es)
+            table[i, j, P_CT] = dashpot_factor.py_func(damping_ratio(e), 8.0 * gs)
     return table

@@ -158,9 +158,13 @@ class Simulation:
             self.skin, self.x_build, self.phi_build, self.bounds, MAX_OVERLAP_RATIO,
             sim.rtol, sim.atol, sim.max_iterations,
             self.force, self.torque, self.wall_torque, self.diag, self.stats,
-            self.rates, self.acc, self.pstat, self.imp_pend, self.imp_hist, self.seg_rate,
+            self.rates, self.acc, self._pstat(), self.imp_pend, self.imp_hist, self.seg_rate,
             self.seg_imp, self.seg_wear, self.kernel_threads(),
         )  # fmt: skip
+
+    def _pstat(self) -> np.ndarray:
+        """The per-particle contact statistics, empty unless the integrator needs them."""
+        return self.pstat if self.integrator == "newmark-iterative" else self.pstat[:0]
 
     def kernel_threads(self) -> int:
         """Threads the force loop uses: the setting, or 1 below PARALLEL_MIN_PARTICLES."""

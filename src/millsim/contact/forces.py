@@ -38,7 +38,7 @@ from millsim.contact.walls import (
     wall_angle,
     wall_omega,
 )
-from millsim.materials import P_BETA, P_ESTAR, P_GSTAR, P_MD, P_MU_R, P_MU_S
+from millsim.materials import P_BETA, P_CN, P_CT, P_ESTAR, P_GSTAR, P_MD, P_MU_R, P_MU_S
 
 # Rates written by every evaluation (``rates``); the integrator integrates them over
 # the step into its accumulators.
@@ -111,7 +111,8 @@ def evaluate_forces(
     rolling moments the particles exert on wall w.  Wall positions are those at
     ``t_eval``; the wall rotation since ``t0`` drives the springs of wall contacts.
     Also written, for this evaluation only: ``rates`` (R_* above), ``pstat`` (N, 2)
-    per particle: number of contacts and Σ (abs(F_n) + abs(F_t)) [N] over them,
+    per particle: number of contacts and Σ (abs(F_n) + abs(F_t)) [N] over them (only
+    if it has rows: the Verlet loop passes an empty one),
     ``imp_pend`` (2, IMP_BINS) contacts that begin now by
     impact energy ½ m* v_n² (row 0 particle–particle, row 1 particle–wall),
     ``seg_rate`` (S,) abrasive wear rate μ F_n abs(v_t) [W] and ``seg_imp`` (S,)
@@ -161,8 +162,8 @@ def evaluate_forces_parallel(
     """``evaluate_forces`` on ``fb.shape[0]`` threads, race free: each thread takes a
     contiguous range of particles i (with their pairs i < j and their wall contacts)
     and adds into buffers of its own (fb (T,N,2), tb (T,N), wtb (T,W), db (T,4),
-    rb (T,R), cb (T,N,2), ib (T,2,B), srb (T,S), sib (T,S)); the buffers are then
-    summed in a fixed order.  Results equal the serial ones to round-off."""
+    rb (T,R), cb (T,N,2) or (T,0,2) as ``pstat``, ib (T,2,B), srb (T,S), sib (T,S));
+    the buffers are then summed in a fixed order.  Results equal the serial ones to round-off."""
     n = x.shape[0]
     nt = fb.shape[0]
     if seg_local.shape[0] > 0:
@@ -179,23 +180,26 @@ def evaluate_forces_parallel(
             model_t, model_r, v_reg, eta_r, dt,
             fb[c], tb[c], wtb[c], db[c], rb[c], cb[c], ib[c], srb[c], sib[c],
         )  # fmt: skip
+    stat = pstat.shape[0] > 0
     for i in prange(n):
         fx = mass[i] * gravity[0]
         fy = mass[i] * gravity[1]
         tq = 0.0
-        nc = 0.0
-        fs = 0.0
         for c in range(nt):
             fx += fb[c, i, 0]
             fy += fb[c, i, 1]
             tq += tb[c, i]
-            nc += cb[c, i, 0]
-            fs += cb[c, i, 1]
         force[i, 0] = fx
         force[i, 1] = fy
         torque[i] = tq
-        pstat[i, 0] = nc
-        pstat[i, 1] = fs
+        if stat:
+            nc = 0.0
+            fs = 0.0
+            for c in range(nt):
+                nc += cb[c, i, 0]
+                fs += cb[c, i, 1]
+            pstat[i, 0] = nc
+            pstat[i, 1] = fs
     wall_torque[:] = 0.0
     rates[:] = 0.0
     imp_pend[:, :] = 0.0
@@ -227,81 +231,118 @@ def contact_range(
     force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
 ):  # fmt: skip
     """Add the contacts of particles i0 ≤ i < i1 (their pairs with j > i and their wall
-    contacts) into the output arrays; ``seg_world`` holds the walls at ``t_eval``."""
+    contacts) into the output arrays; ``seg_world`` holds the walls at ``t_eval``.
+    ``pstat`` is filled only when it has rows (the newmark tolerance needs it)."""
+    stat = pstat.shape[0] > 0
     ncont = 0
     worst = 0.0
     wi = -1
     wj = -1
+    r_damp = 0.0  # the rates, summed in registers
+    r_tang = 0.0
+    r_roll = 0.0
     # ---------------------------------------------------------------- pairs
     for i in range(i0, i1):
-        ri, mi, mati = radius[i], mass[i], mat[i]
-        for k in range(nb_start[i], nb_start[i + 1]):
-            j = nb_j[k]
-            ex = x[j, 0] - x[i, 0]
-            ey = x[j, 1] - x[i, 1]
-            rsum = ri + radius[j]
+        ri, mi, mati, ii = radius[i], mass[i], mat[i], inertia[i]
+        xi, yi, vxi, vyi, wri = x[i, 0], x[i, 1], v[i, 0], v[i, 1], w[i]
+        dxi, dyi, dthi = dx[i, 0], dx[i, 1], dth[i]
+        # particle i's sums stay in registers; j > i gets its share at once
+        fxi = 0.0
+        fyi = 0.0
+        tqi = 0.0
+        nci = 0.0
+        fsi = 0.0
+        # unsigned indices: Numba then skips the negative-index wraparound (-8 %)
+        for k in range(np.uint64(nb_start[i]), np.uint64(nb_start[i + 1])):
+            j = np.uint64(nb_j[k])
+            ex = x[j, 0] - xi
+            ey = x[j, 1] - yi
+            rj = radius[j]
+            rsum = ri + rj
             d2 = ex * ex + ey * ey
             if d2 >= rsum * rsum:
-                hist_t[k, :] = 0.0
+                hist_t[k, 0] = 0.0
+                hist_t[k, 1] = 0.0
+                hist_t[k, 2] = 0.0
+                hist_t[k, 3] = 0.0
                 continue
             d = math.sqrt(d2)
             delta = rsum - d
-            inv_d = 1.0 / d
+            mj, ij, mj_ = mass[j], inertia[j], mat[j]
+            msum = mi + mj
+            if model_r == 1:
+                isum = ii + ij
+            elif model_r == 2:
+                isum = (ii + mi * ri * ri) + (ij + mj * rj * rj)
+            else:
+                isum = 1.0
+            # one division for 1/d, R* = r_i r_j/Σr, m* = m_i m_j/Σm and the rolling inertia
+            dr = d * rsum
+            mis = msum * isum
+            inv = 1.0 / (dr * mis)
+            inv_d = rsum * mis * inv
+            rstar = ri * rj * d * mis * inv
+            mstar = mi * mj * dr * isum * inv
+            irot = dr * msum * inv  # 1/Σ of the rolling inertias
             nx, ny = ex * inv_d, ey * inv_d
             tx, ty = -ny, nx
-            rj, mj = radius[j], mass[j]
-            rstar = ri * rj / rsum
-            mstar = mi * mj / (mi + mj)
-            mj_ = mat[j]
-            estar, beta = pair[mati, mj_, P_ESTAR], pair[mati, mj_, P_BETA]
-            rvx = v[i, 0] - v[j, 0]
-            rvy = v[i, 1] - v[j, 1]
+            rvx = vxi - v[j, 0]
+            rvy = vyi - v[j, 1]
             vn = rvx * nx + rvy * ny
             # lever arms to the contact point: rigid co-rotation gives v_t = 0 exactly
             li = ri - 0.5 * delta
             lj = rj - 0.5 * delta
-            vt = rvx * tx + rvy * ty + w[i] * li + w[j] * lj
-            fn, fel, sn = normal_hertz(delta, vn, rstar, mstar, estar, beta)
-            dut = (dx[i, 0] - dx[j, 0]) * tx + (dx[i, 1] - dx[j, 1]) * ty
-            dut += dth[i] * li + dth[j] * lj
+            wrj = w[j]
+            vt = rvx * tx + rvy * ty + wri * li + wrj * lj
+            ca = math.sqrt(rstar * delta)  # Hertz contact radius a
+            sam = math.sqrt(ca * mstar)  # both dashpots are proportional to sqrt(a m*)
+            fn, fel, sn = normal_hertz(delta, vn, ca, sam, pair[mati, mj_, P_ESTAR],
+                                       pair[mati, mj_, P_CN])  # fmt: skip
+            dut = (dxi - dx[j, 0]) * tx + (dyi - dx[j, 1]) * ty
+            dut += dthi * li + dth[j] * lj
             ft, ut = tangential_force(
-                model_t, hist[k, H_UT], dut, vt, fn, delta, rstar, mstar,
-                pair[mati, mj_, P_GSTAR], beta, pair[mati, mj_, P_MU_S], pair[mati, mj_, P_MD],
-                v_reg, mstar * TANGENTIAL_MASS, dt,
+                model_t, hist[k, H_UT], dut, vt, fn, delta, ca, sam, mstar,
+                pair[mati, mj_, P_GSTAR], pair[mati, mj_, P_CT], pair[mati, mj_, P_BETA],
+                pair[mati, mj_, P_MU_S], pair[mati, mj_, P_MD], v_reg, mstar * TANGENTIAL_MASS,
+                dt,
             )  # fmt: skip
             ieff = irol = 0.0
             if model_r == 1:
-                ii, ij = inertia[i], inertia[j]
-                ieff = ii * ij / (ii + ij)
+                ieff = ii * ij * irot
             elif model_r == 2:
-                ai, aj = inertia[i] + mi * ri * ri, inertia[j] + mj * rj * rj
-                irol = ai * aj / (ai + aj)
+                irol = (ii + mi * ri * ri) * (ij + mj * rj * rj) * irot
             mr, mk = rolling_moment(
-                model_r, hist[k, H_MR], dth[i] - dth[j], w[i] - w[j], fn, sn,
+                model_r, hist[k, H_MR], dthi - dth[j], wri - wrj, fn, sn,
                 pair[mati, mj_, P_MU_R], ieff, irol, eta_r, dt,
             )  # fmt: skip
             if trial_history(hist, hist_t, k, ut, mk, delta, vn):
                 imp_pend[0, impact_bin(0.5 * mstar * vn * vn)] += 1.0
             fx = -fn * nx + ft * tx
             fy = -fn * ny + ft * ty
-            force[i, 0] += fx
-            force[i, 1] += fy
+            fxi += fx
+            fyi += fy
             force[j, 0] -= fx
             force[j, 1] -= fy
-            torque[i] += li * ft + mr
+            tqi += li * ft + mr
             torque[j] += lj * ft - mr
-            rates[R_DAMP_N] += (fn - fel) * vn
-            rates[R_TANG] -= ft * vt
-            rates[R_ROLL] -= mr * (w[i] - w[j])
-            fmag = abs(fn) + abs(ft)
-            pstat[i, 0] += 1.0
-            pstat[j, 0] += 1.0
-            pstat[i, 1] += fmag
-            pstat[j, 1] += fmag
+            r_damp += (fn - fel) * vn
+            r_tang -= ft * vt
+            r_roll -= mr * (wri - wrj)
+            if stat:
+                fmag = abs(fn) + abs(ft)
+                nci += 1.0
+                fsi += fmag
+                pstat[j, 0] += 1.0
+                pstat[j, 1] += fmag
             ncont += 1
-            ratio = delta / min(ri, rj)
-            if ratio > worst:
-                worst, wi, wj = ratio, i, j
+            if delta > worst * min(ri, rj):  # no division unless it is the largest
+                worst, wi, wj = delta / min(ri, rj), i, np.int64(j)
+        force[i, 0] += fxi
+        force[i, 1] += fyi
+        torque[i] += tqi
+        if stat:
+            pstat[i, 0] += nci
+            pstat[i, 1] += fsi
     # ---------------------------------------------------------------- walls
     for i in range(i0, i1):
         ri, mi = radius[i], mass[i]
@@ -313,7 +354,10 @@ def contact_range(
             ey = qy - py
             d2 = ex * ex + ey * ey
             if not ok or d2 >= ri * ri or d2 == 0.0:
-                whist_t[k, :] = 0.0
+                whist_t[k, 0] = 0.0
+                whist_t[k, 1] = 0.0
+                whist_t[k, 2] = 0.0
+                whist_t[k, 3] = 0.0
                 continue
             wl = seg_wall[s]
             d = math.sqrt(d2)
@@ -330,11 +374,13 @@ def contact_range(
             rvy = v[i, 1] - om * lx
             vn = rvx * nx + rvy * ny
             vt = rvx * tx + rvy * ty + w[i] * d
-            fn, fel, sn = normal_hertz(delta, vn, ri, mi, p[P_ESTAR], p[P_BETA])
+            ca = math.sqrt(ri * delta)
+            sam = math.sqrt(ca * mi)
+            fn, fel, sn = normal_hertz(delta, vn, ca, sam, p[P_ESTAR], p[P_CN])
             dut = (dx[i, 0] + dphi * ly) * tx + (dx[i, 1] - dphi * lx) * ty + dth[i] * d
             ft, ut = tangential_force(
-                model_t, whist[k, H_UT], dut, vt, fn, delta, ri, mi,
-                p[P_GSTAR], p[P_BETA], p[P_MU_S], p[P_MD], v_reg,
+                model_t, whist[k, H_UT], dut, vt, fn, delta, ca, sam, mi,
+                p[P_GSTAR], p[P_CT], p[P_BETA], p[P_MU_S], p[P_MD], v_reg,
                 mi * 2.0 / 7.0, dt,
             )  # fmt: skip
             mr, mk = rolling_moment(
@@ -351,19 +397,22 @@ def contact_range(
             force[i, 1] += fy
             torque[i] += d * ft + mr
             wall_torque[wl] -= lx * fy - ly * fx + mr
-            rates[R_DAMP_N] += (fn - fel) * vn
-            rates[R_TANG] -= ft * vt
-            rates[R_ROLL] -= mr * (w[i] - om)
+            r_damp += (fn - fel) * vn
+            r_tang -= ft * vt
+            r_roll -= mr * (w[i] - om)
             # power of the wall on the particle: force times wall velocity, plus the
             # rolling moment's reaction turning with the wall
             rates[R_WALL + 2 * wl] += -fx * om * ly + fy * om * lx + mr * om
             seg_rate[s] += p[P_MU_S] * max(fn, 0.0) * abs(vt)
-            pstat[i, 0] += 1.0
-            pstat[i, 1] += abs(fn) + abs(ft)
+            if stat:
+                pstat[i, 0] += 1.0
+                pstat[i, 1] += abs(fn) + abs(ft)
             ncont += 1
-            ratio = delta / ri
-            if ratio > worst:
-                worst, wi, wj = ratio, i, -1 - s
+            if delta > worst * ri:
+                worst, wi, wj = delta / ri, i, -1 - s
+    rates[R_DAMP_N] += r_damp
+    rates[R_TANG] += r_tang
+    rates[R_ROLL] += r_roll
     diag[0] = ncont
     diag[1] = worst
     diag[2] = wi

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 
-from millsim.config import jit
+from millsim.config import jit, jit_inline
 
 SQRT_5_6 = math.sqrt(5.0 / 6.0)
 
@@ -39,20 +39,29 @@ def dashpot(beta: float, stiffness: float, mstar: float) -> float:
     return -2.0 * SQRT_5_6 * beta * math.sqrt(stiffness * mstar)
 
 
+@jit
+def dashpot_factor(beta: float, modulus: float) -> float:
+    """-2 sqrt(5/6) β sqrt(k) [Pa^½]: with a stiffness S = k a that grows with the contact
+    radius a = sqrt(R* δ) (Hertz k = 2E*, Mindlin k = 8G*), ``dashpot`` is
+    c = factor sqrt(a m*).  Precomputed per material pair (``P_CN``, ``P_CT``) so that the
+    force loop takes one square root for both dashpots."""
+    return -2.0 * SQRT_5_6 * beta * math.sqrt(modulus)
+
+
 # ------------------------------------------------------------------ normal slot
 @jit
-def normal_hertz(delta, vn, rstar, mstar, estar, beta):
+def normal_hertz(delta, vn, a, sam, estar, cn):
     """Hertz spring with the Tsuji dashpot (MODEL.md §2).
 
-    F_el = 4/3 E* sqrt(R*) δ^{3/2}, S_n = 2 E* sqrt(R* δ),
+    F_el = 4/3 E* sqrt(R*) δ^{3/2} = 4/3 E* a δ, S_n = 2 E* sqrt(R* δ) = 2 E* a,
     F_n  = F_el + c(S_n) v_n (repulsive > 0; not clamped, so the contact ends at
     δ = 0 and the restitution equals e at any impact speed; Antypov & Elliott 2011).
-    δ [m], v_n [m/s], R* [m], m* [kg], E* [Pa]. Returns (F_n, F_el, S_n).
+    δ [m], v_n [m/s], a = sqrt(R* δ) [m], sam = sqrt(a m*) [(m kg)^½], E* [Pa],
+    cn = ``dashpot_factor``(β, 2E*), so that c(S_n) = cn sam.  Returns (F_n, F_el, S_n).
     """
-    sr = math.sqrt(rstar * delta)
-    sn = 2.0 * estar * sr
-    fel = (4.0 / 3.0) * estar * sr * delta
-    return fel + dashpot(beta, sn, mstar) * vn, fel, sn
+    sn = 2.0 * estar * a
+    fel = (4.0 / 3.0) * estar * a * delta
+    return fel + cn * sam * vn, fel, sn
 
 
 @jit
@@ -63,20 +72,20 @@ def hertz_energy(delta, rstar, estar):
 
 # -------------------------------------------------------------- tangential slot
 @jit
-def tangential_mindlin(ut, dut, vt, fn, delta, rstar, mstar, gstar, beta, mu):
+def tangential_mindlin(ut, dut, vt, fn, a, sam, gstar, ct, mu):
     """Mindlin spring with history, dashpot and Coulomb cap (MODEL.md §2).
 
-    S_t = 8 G* sqrt(R* δ); u = u_old + Δu; F_t = -S_t u - c(S_t) v_t;
+    S_t = 8 G* sqrt(R* δ) = 8 G* a; u = u_old + Δu; F_t = -S_t u - c(S_t) v_t with
+    c(S_t) = ct sam (ct = ``dashpot_factor``(β, 8G*), sam = sqrt(a m*));
     |F_t| ≤ μ max(F_n, 0); while sliding the spring alone carries the capped force,
     u = -F_t/S_t (as MercuryDPM).  Rescaling so that spring plus dashpot carry it
     (LAMMPS) makes u grow like δ^{-1/4} at the start of a contact, where the
     dashpot exceeds the cap, and the result then depends on dt.
     Returns (F_t [N], new u [m]).
     """
-    st = 8.0 * gstar * math.sqrt(rstar * delta)
+    st = 8.0 * gstar * a
     u = ut + dut
-    fd = -dashpot(beta, st, mstar) * vt
-    ft = -st * u + fd
+    ft = -st * u - ct * sam * vt
     cap = mu * max(fn, 0.0)
     if abs(ft) > cap:
         ft = math.copysign(cap, ft)
@@ -127,12 +136,12 @@ def tangential_mindlin_deresiewicz(ut, dut, vt, fn, delta, mstar, beta, mu, md):
 TANGENTIAL = {"mindlin": 0, "coulomb": 1, "mindlin-deresiewicz": 2}
 
 
-@jit
-def tangential_force(model, ut, dut, vt, fn, delta, rstar, mstar, gstar, beta, mu, md, v_reg,
-                     mt, dt):  # fmt: skip
-    """Dispatch on the tangential model code of ``TANGENTIAL``."""
+@jit_inline
+def tangential_force(model, ut, dut, vt, fn, delta, a, sam, mstar, gstar, ct, beta, mu, md,
+                     v_reg, mt, dt):  # fmt: skip
+    """Dispatch on the tangential model code of ``TANGENTIAL`` (inlined into the loop)."""
     if model == 0:
-        return tangential_mindlin(ut, dut, vt, fn, delta, rstar, mstar, gstar, beta, mu)
+        return tangential_mindlin(ut, dut, vt, fn, a, sam, gstar, ct, mu)
     if model == 1:
         return tangential_coulomb(vt, fn, mu, v_reg, mt, dt)
     return tangential_mindlin_deresiewicz(ut, dut, vt, fn, delta, mstar, beta, mu, md)
@@ -147,13 +156,12 @@ def rolling_constant(wr, fn, mu_r, ieff, dt):
     ω_i - ω_j (ω_i - Ω for a wall) [rad/s]; μ_r [m] is a length.  Below
     ω_0 = 5 μ_r F_n dt / I_eff the law is viscous, no stiffer than one step can
     follow, so that a particle at rest does not chatter; I_eff [kg m²] is
-    (1/I_i + 1/I_j)⁻¹ (I_i for a wall).  Returns (M [N m], 0).
+    (1/I_i + 1/I_j)⁻¹ (I_i for a wall).  Written without a division: the viscous
+    moment -I_eff ω_rel/(5 dt) clamped to ±μ_r F_n.  Returns (M [N m], 0).
     """
     mmax = mu_r * max(fn, 0.0)
-    w0 = 5.0 * mmax * dt / ieff
-    if w0 <= 0.0:
-        return 0.0, 0.0
-    return -mmax * wr / max(abs(wr), w0), 0.0
+    mv = -wr * ieff * (0.2 / dt)
+    return min(max(mv, -mmax), mmax), 0.0
 
 
 @jit
@@ -176,9 +184,9 @@ def rolling_epsd(mr, dthr, wr, fn, sn, mu_r, irol, eta_r):
 ROLLING = {"none": 0, "constant": 1, "epsd": 2}
 
 
-@jit
+@jit_inline
 def rolling_moment(model, mr, dthr, wr, fn, sn, mu_r, ieff, irol, eta_r, dt):
-    """Dispatch on the rolling model code of ``ROLLING``."""
+    """Dispatch on the rolling model code of ``ROLLING`` (inlined into the loop)."""
     if model == 1:
         return rolling_constant(wr, fn, mu_r, ieff, dt)
     if model == 2:

@@ -1,0 +1,109 @@
+"""Where a time step goes: the kernels of one Verlet step timed one by one.
+
+    python benchmarks/profile_step.py [--n 10000] [--repeats 200]
+
+Uses the settled bed of ``bench_engine.py`` (cached in $MILLSIM_CACHE; run that
+first or pass --settle to build it).  Prints microseconds per call (medians) for
+the force evaluation, the rebuild check, a forced rebuild of the pair and wall
+lists, and a whole step, with ns per listed pair and per contact.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numba
+import numpy as np
+from bench_engine import packing
+
+import millsim.integrators as integ
+from millsim.contact.forces import evaluate_forces
+from millsim.mill import cache_dir
+
+
+@numba.njit(cache=True)
+def repeat_forces(reps, t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gravity,
+                  nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
+                  seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
+                  wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque,
+                  diag, rates, pstat, imp_pend, seg_rate, seg_imp):  # fmt: skip
+    """``reps`` force evaluations in compiled code (no Python call overhead)."""
+    for _ in range(reps):
+        evaluate_forces(
+            t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gravity,
+            nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
+            seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
+            wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque,
+            diag, rates, pstat, imp_pend, seg_rate, seg_imp,
+        )  # fmt: skip
+
+
+def timed(fn, repeats: int) -> float:
+    out = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t)
+    return min(out) * 1e6  # the least disturbed run (the machine is shared)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=10000)
+    ap.add_argument("--repeats", type=int, default=200)
+    ap.add_argument("--settle", type=float, default=0.4)
+    args = ap.parse_args()
+    sim = packing(args.n, "velocity-verlet")
+    cache = cache_dir() / f"bench-bed-{args.n}-{args.settle:g}.npz"
+    if cache.exists():
+        z = np.load(cache)
+        for k in ("x", "v", "w"):
+            getattr(sim.state, k)[:] = z[k]
+    else:
+        sim.advance(round(args.settle / sim.dt))
+    sim.advance(200)
+    s, m, c = sim.state, sim.model, sim.lists
+    n = sim.n_particles
+    dx, dth = s.v * sim.dt, s.w * sim.dt  # as in a step
+
+    def force(reps=1):
+        repeat_forces(
+            reps, sim.time, sim.time, s.x, s.v, s.w, dx, dth, s.radius, s.mass, s.inertia,
+            s.mat, m.pair, m.gravity, c.nb_start, c.nb_j, c.hist, c.hist_t, c.wnb_start,
+            c.wnb_s, c.whist, c.whist_t, m.seg_local, m.seg_wall, m.seg_next, sim.seg_world,
+            m.wall_center, m.wall_w, m.wall_ramp, m.wall_mat, m.model_t, m.model_r, m.v_reg,
+            m.eta_r, sim.dt, sim.force, sim.torque, sim.wall_torque, sim.diag,
+            sim.rates, sim.pstat, sim.imp_pend, sim.seg_rate, sim.seg_imp,
+        )  # fmt: skip
+
+    def check():
+        integ.maybe_rebuild(
+            sim.time, sim.dt, s.x, s.v, s.a, s.radius, sim.skin, sim.x_build,
+            sim.phi_build, sim.bounds, c.nb_start, c.nb_j, c.hist, c.s_start, c.s_j,
+            c.s_hist, c.wnb_start, c.wnb_s, c.whist, c.ws_start, c.ws_s, c.ws_hist,
+            m.seg_local, m.seg_wall, sim.seg_world, m.wall_center, m.wall_w, m.wall_ramp,
+            m.wall_rmax, *sim.wall_grid, sim.stats, False)  # fmt: skip
+
+    def rebuild():
+        sim._kernel(0, force_build=True)
+
+    force()
+    npairs = int(c.nb_start[n])
+    ncont = int(sim.diag[0])
+    t_force = timed(lambda: force(10), max(args.repeats // 10, 5)) / 10
+    t_check = timed(check, args.repeats)
+    t_build = timed(rebuild, max(args.repeats // 10, 5))
+    t_step = timed(lambda: sim.advance(20), max(args.repeats // 10, 5)) / 20
+    print(f"N = {n}, listed pairs {npairs} ({npairs / n:.2f}/particle), "
+          f"wall candidates {int(c.wnb_start[n])}, contacts {ncont}")
+    print(f"force evaluation  {t_force:9.1f} us  ({t_force * 1e3 / npairs:.1f} ns per listed "
+          f"pair, {t_force * 1e3 / ncont:.1f} ns per contact)")
+    print(f"rebuild check     {t_check:9.1f} us")
+    print(f"forced rebuild    {t_build:9.1f} us")
+    print(f"whole step        {t_step:9.1f} us  ({n / t_step:.2f} M particle-steps/s; "
+          f"{sim.stats[integ.S_REBUILDS]:.0f} rebuilds so far)")
+
+
+if __name__ == "__main__":
+    main()
