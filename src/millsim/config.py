@@ -5,8 +5,9 @@
 runs must be reproducible bit for bit.  ``error_model="numpy"``: a float division by
 zero gives inf/nan (caught by the integrators' finiteness checks) instead of a
 per-division test that raises ZeroDivisionError (7 % of the force loop).
-Parallel kernels use the OpenMP threading layer where it is available (its parallel regions cost a few µs here, against
-50–100 µs for TBB; PERFORMANCE.md), else Numba's own workqueue.
+Parallel kernels use the OpenMP threading layer where it is available (its parallel
+regions cost a few µs here, against 50–100 µs for TBB; PERFORMANCE.md), else Numba's
+own workqueue.
 """
 
 import os

@@ -51,34 +51,68 @@ S_BAD = 6  # particle index of the last failure
 N_STATS = 7
 
 
-@jit
-def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
-                  nb_start, nb_j, hist, s_start, s_j, s_hist,
-                  wnb_start, wnb_s, whist, ws_start, ws_s, ws_hist,
-                  seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wall_rmax,
-                  wgrid_f, wgrid_i, cell_start, cell_seg, stats, force_build):  # fmt: skip
-    """Check positions and rebuild the lists if anything may have moved ``skin``.
+# The ``watch`` array: what the rebuild check needs to know of the state, filled by the
+# update loop of the step before (W_VALID = 1) or by ``scan_state``.
+W_VALID = 0  # 1: filled for the current state
+W_BAD = 1  # first particle outside ``bounds`` or not finite (-1: none)
+W_D2 = 2  # largest squared displacement since the last build [m²]
+W_V2 = 3  # largest squared speed [m²/s²]
+W_A2 = 4  # largest squared acceleration [m²/s⁴]
+N_WATCH = 5
 
-    Returns a status code; on OK the lists are valid for the step from t to t+dt.
-    """
-    n = x.shape[0]
-    # bounds from the largest displacement, speed and acceleration (one sqrt each)
+
+@jit
+def scan_state(x, v, a, x_build, bounds, watch):
+    """Fill ``watch`` for the current state (one pass over x, v, a)."""
     d2max = 0.0
     v2max = 0.0
     a2max = 0.0
-    for i in range(n):
+    bad = -1
+    for i in range(x.shape[0]):
         xi, yi = x[i, 0], x[i, 1]
-        if not (math.isfinite(xi) and math.isfinite(yi)):
-            stats[S_BAD] = i
-            return NOT_FINITE
-        if xi < bounds[0] or xi > bounds[1] or yi < bounds[2] or yi > bounds[3]:
-            stats[S_BAD] = i
-            return ESCAPED
+        # written so that NaN fails it too
+        if bad < 0 and not (bounds[0] <= xi <= bounds[1] and bounds[2] <= yi <= bounds[3]):
+            bad = i
         ddx = xi - x_build[i, 0]
         ddy = yi - x_build[i, 1]
         d2max = max(d2max, ddx * ddx + ddy * ddy)
         v2max = max(v2max, v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1])
         a2max = max(a2max, a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1])
+    _set_watch(watch, bad, d2max, v2max, a2max)
+
+
+@jit
+def _set_watch(watch, bad, d2max, v2max, a2max):
+    watch[W_VALID] = 1.0
+    watch[W_BAD] = bad
+    watch[W_D2] = d2max
+    watch[W_V2] = v2max
+    watch[W_A2] = a2max
+
+
+@jit
+def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
+                  nb_start, nb_j, hist, s_start, s_j, s_hist,
+                  wnb_start, wnb_s, whist, ws_start, ws_s, ws_hist,
+                  seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wall_rmax,
+                  wgrid_f, wgrid_i, cell_start, cell_seg, stats, force_build, watch):  # fmt: skip
+    """Check positions and rebuild the lists if anything may have moved ``skin``.
+
+    ``watch`` (N_WATCH,) holds the state's largest displacement, speed and acceleration
+    (and any particle out of bounds) if W_VALID is set, else it is filled here.
+    Returns a status code; on OK the lists are valid for the step from t to t+dt.
+    """
+    if watch[W_VALID] == 0.0:
+        scan_state(x, v, a, x_build, bounds, watch)
+    watch[W_VALID] = 0.0
+    bad = int(watch[W_BAD])
+    if bad >= 0:
+        stats[S_BAD] = bad
+        if not (math.isfinite(x[bad, 0]) and math.isfinite(x[bad, 1])):
+            return NOT_FINITE
+        return ESCAPED
+    d2max, v2max, a2max = watch[W_D2], watch[W_V2], watch[W_A2]
+    # bounds from the largest displacement, speed and acceleration (one sqrt each)
     step_max = math.sqrt(v2max) * dt + math.sqrt(a2max) * dt * dt
     dp = math.sqrt(d2max) + step_max
     dw = 0.0
@@ -142,6 +176,13 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
     n = x.shape[0]
     bufs = thread_buffers(nthreads, n, wall_torque.shape[0], rates.shape[0],
                           imp_pend.shape[1], seg_rate.shape[0], pstat.shape[0])  # fmt: skip
+    # reciprocals once per call: the update loops multiply instead of dividing
+    inv_m = 1.0 / mass
+    inv_i = 1.0 / inertia
+    inv_dt = 1.0 / dt
+    h3 = dt * dt / 3.0  # x = x_n + v_n dt + h3 a_n + h6 a_{n+1}
+    h6 = dt * dt / 6.0
+    watch = np.zeros(N_WATCH)  # filled by each step's last update loop
     xp = np.empty_like(x)
     vp = np.empty_like(v)
     dx = np.empty_like(x)
@@ -160,7 +201,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
             nb_start, nb_j, hc, s_start, s_j, s_hist,
             wnb_start, wnb_s, whc, ws_start, ws_s, ws_hist,
             seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wall_rmax,
-            wgrid_f, wgrid_i, cell_start, cell_seg, stats, False,
+            wgrid_f, wgrid_i, cell_start, cell_seg, stats, False, watch,
         )  # fmt: skip
         if status != OK:
             _settle_history(swapped, hist, hc, whist, whc, nb_start, wnb_start)
@@ -184,16 +225,28 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                 wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
                 rates, pstat, imp_pend, seg_rate, seg_imp, bufs,
             )  # fmt: skip
+            d2max = v2max = a2max = 0.0
+            bad = -1
             for i in range(n):
                 for c in range(2):
-                    an = force[i, c] / mass[i]
-                    b[i, c] = (an - a[i, c]) / dt
+                    an = force[i, c] * inv_m[i]
+                    b[i, c] = (an - a[i, c]) * inv_dt
                     a[i, c] = an
                     v[i, c] += 0.5 * dt * an
-                aa = torque[i] / inertia[i]
-                bb[i] = (aa - al[i]) / dt
+                aa = torque[i] * inv_i[i]
+                bb[i] = (aa - al[i]) * inv_dt
                 al[i] = aa
                 w[i] += 0.5 * dt * aa
+                # what the next step's rebuild check needs, while the values are at hand
+                xi, yi = x[i, 0], x[i, 1]
+                if bad < 0 and not (bounds[0] <= xi <= bounds[1] and bounds[2] <= yi <= bounds[3]):
+                    bad = i
+                ddx = xi - x_build[i, 0]
+                ddy = yi - x_build[i, 1]
+                d2max = max(d2max, ddx * ddx + ddy * ddy)
+                v2max = max(v2max, v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1])
+                a2max = max(a2max, a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1])
+            _set_watch(watch, bad, d2max, v2max, a2max)
             evals = 1
         else:  # Newmark linear acceleration by fixed-point iteration
             for i in range(n):
@@ -206,10 +259,10 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
             while evals < max_iter and not converged:
                 for i in range(n):
                     for c in range(2):
-                        dx[i, c] = dt * v[i, c] + dt * dt * (a[i, c] / 3.0 + g[i, c] / 6.0)
+                        dx[i, c] = dt * v[i, c] + h3 * a[i, c] + h6 * g[i, c]
                         xp[i, c] = x[i, c] + dx[i, c]
                         vp[i, c] = v[i, c] + 0.5 * dt * (a[i, c] + g[i, c])
-                    dth[i] = dt * w[i] + dt * dt * (al[i] / 3.0 + ga[i] / 6.0)
+                    dth[i] = dt * w[i] + h3 * al[i] + h6 * ga[i]
                     wp[i] = w[i] + 0.5 * dt * (al[i] + ga[i])
                 forces_at(
                     t1, t, xp, vp, wp, dx, dth, radius, mass, inertia, mat, pair, gravity,
@@ -221,12 +274,12 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                 evals += 1
                 converged = True
                 for i in range(n):
-                    ax = force[i, 0] / mass[i]
-                    ay = force[i, 1] / mass[i]
-                    aa = torque[i] / inertia[i]
+                    ax = force[i, 0] * inv_m[i]
+                    ay = force[i, 1] * inv_m[i]
+                    aa = torque[i] * inv_i[i]
                     err = math.hypot(ax - g[i, 0], ay - g[i, 1]) + abs(aa - ga[i]) * radius[i]
                     # relative to the larger of g and the contact forces the particle feels
-                    scale = max(math.hypot(ax, ay), gmag, pstat[i, 1] / mass[i])
+                    scale = max(math.hypot(ax, ay), gmag, pstat[i, 1] * inv_m[i])
                     scale += abs(aa) * radius[i]
                     if err > atol + rtol * scale:
                         converged = False
@@ -235,16 +288,27 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                     ga[i] = aa
             if not converged:
                 stats[S_UNCONVERGED] += 1
+            d2max = v2max = a2max = 0.0
+            bad = -1
             for i in range(n):
                 for c in range(2):
-                    x[i, c] += dt * v[i, c] + dt * dt * (a[i, c] / 3.0 + g[i, c] / 6.0)
+                    x[i, c] += dt * v[i, c] + h3 * a[i, c] + h6 * g[i, c]
                     v[i, c] += 0.5 * dt * (a[i, c] + g[i, c])
-                    b[i, c] = (g[i, c] - a[i, c]) / dt
+                    b[i, c] = (g[i, c] - a[i, c]) * inv_dt
                     a[i, c] = g[i, c]
-                th[i] += dt * w[i] + dt * dt * (al[i] / 3.0 + ga[i] / 6.0)
+                th[i] += dt * w[i] + h3 * al[i] + h6 * ga[i]
                 w[i] += 0.5 * dt * (al[i] + ga[i])
-                bb[i] = (ga[i] - al[i]) / dt
+                bb[i] = (ga[i] - al[i]) * inv_dt
                 al[i] = ga[i]
+                xi, yi = x[i, 0], x[i, 1]
+                if bad < 0 and not (bounds[0] <= xi <= bounds[1] and bounds[2] <= yi <= bounds[3]):
+                    bad = i
+                ddx = xi - x_build[i, 0]
+                ddy = yi - x_build[i, 1]
+                d2max = max(d2max, ddx * ddx + ddy * ddy)
+                v2max = max(v2max, v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1])
+                a2max = max(a2max, a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1])
+            _set_watch(watch, bad, d2max, v2max, a2max)
         hc, ht = ht, hc  # commit the trial history
         whc, wht = wht, whc
         swapped = not swapped

@@ -145,7 +145,8 @@ class Simulation:
                 self.phi_build, self.bounds, c.nb_start, c.nb_j, c.hist, c.s_start, c.s_j,
                 c.s_hist, c.wnb_start, c.wnb_s, c.whist, c.ws_start, c.ws_s, c.ws_hist,
                 m.seg_local, m.seg_wall, self.seg_world, m.wall_center, m.wall_w, m.wall_ramp,
-                m.wall_rmax, *self.wall_grid, self.stats, True), 0  # fmt: skip
+                m.wall_rmax, *self.wall_grid, self.stats, True,
+                np.zeros(integ.N_WATCH)), 0  # fmt: skip
         sim = self.scenario.simulation
         return integ.advance(
             integ.INTEGRATORS[self.integrator], nsteps, s.step, self.dt,
