@@ -1,8 +1,10 @@
 """Numba flags, set in one place.
 
 ``cache=True`` keeps compiled kernels on disk so that a second run starts fast.
-``fastmath`` stays off: the physics tests compare against analytic values and
-runs must be reproducible bit for bit.  ``error_model="numpy"``: a float division by
+``fastmath`` allows only ``contract`` (a*b + c as one fused multiply-add, rounded
+once: as accurate or more, −8 % in the force loop); no reassociation, no
+finite-math or approximate-function flags, so a run is reproducible bit for bit on
+the same machine and NaN checks keep working.  ``error_model="numpy"``: a float division by
 zero gives inf/nan (caught by the integrators' finiteness checks) instead of a
 per-division test that raises ZeroDivisionError (7 % of the force loop).
 Parallel kernels use the OpenMP threading layer where it is available (its parallel
@@ -15,7 +17,12 @@ import os
 import numba
 from numba import njit as _njit
 
-NUMBA_OPTIONS = {"cache": True, "fastmath": False, "nogil": True, "error_model": "numpy"}
+NUMBA_OPTIONS = {
+    "cache": True,
+    "fastmath": {"contract"},
+    "nogil": True,
+    "error_model": "numpy",
+}
 
 if "NUMBA_THREADING_LAYER" not in os.environ:
     try:
