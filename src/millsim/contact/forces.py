@@ -126,12 +126,14 @@ def evaluate_forces(
     _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp)
     if seg_local.shape[0] > 0:
         place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
+    none2 = np.zeros((0, 2))
     contact_range(
         0, n, t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair,
         nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
         seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
         model_t, model_r, v_reg, eta_r, dt,
         force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
+        n, none2, np.zeros(0), none2, np.zeros(2, np.int64),
     )  # fmt: skip
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
@@ -159,47 +161,64 @@ def evaluate_forces_parallel(
     force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
     fb, tb, wtb, db, rb, cb, ib, srb, sib,
 ):  # fmt: skip
-    """``evaluate_forces`` on ``fb.shape[0]`` threads, race free: each thread takes a
+    """``evaluate_forces`` on ``fb.shape[0]`` threads, race free: thread c takes a
     contiguous range of particles i (with their pairs i < j and their wall contacts)
-    and adds into buffers of its own (fb (T,N,2), tb (T,N), wtb (T,W), db (T,4),
-    rb (T,R), cb (T,N,2) or (T,0,2) as ``pstat``, ib (T,2,B), srb (T,S), sib (T,S));
-    the buffers are then summed in a fixed order.  Results equal the serial ones to round-off."""
+    and writes the forces on its own particles directly; a pair's share for a j
+    beyond its range goes to its spill buffers (fb (T,N,2), tb (T,N), cb (T,N,2) or
+    (T,0,2) as ``pstat``; zero outside the range ``span[c]`` it touched, which is
+    added in and zeroed again afterwards: with particles stored in spatial order only
+    the rows near the range boundaries).  The small per-thread outputs (wtb (T,W),
+    db (T,4), rb (T,R), ib (T,2,B), srb (T,S), sib (T,S)) are summed in a fixed order.
+    Results equal the serial ones to round-off."""
     n = x.shape[0]
     nt = fb.shape[0]
     if seg_local.shape[0] > 0:
         place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
     chunk = (n + nt - 1) // nt
+    span = np.empty((nt, 2), np.int64)
+    stat = pstat.shape[0] > 0
     for c in prange(nt):
-        fb[c, :, :] = 0.0
-        tb[c, :] = 0.0
-        _clear(wtb[c], rb[c], cb[c], ib[c], srb[c], sib[c])
+        i0, i1 = c * chunk, min(n, (c + 1) * chunk)
+        for i in range(i0, i1):
+            force[i, 0] = mass[i] * gravity[0]
+            force[i, 1] = mass[i] * gravity[1]
+            torque[i] = 0.0
+            if stat:
+                pstat[i, 0] = 0.0
+                pstat[i, 1] = 0.0
+        _clear(wtb[c], rb[c], cb[c, :0], ib[c], srb[c], sib[c])
         contact_range(
-            c * chunk, min(n, (c + 1) * chunk), t_eval, t0, x, v, w, dx, dth, radius, mass,
+            i0, i1, t_eval, t0, x, v, w, dx, dth, radius, mass,
             inertia, mat, pair, nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
             seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
             model_t, model_r, v_reg, eta_r, dt,
-            fb[c], tb[c], wtb[c], db[c], rb[c], cb[c], ib[c], srb[c], sib[c],
+            force, torque, wtb[c], db[c], rb[c], pstat, ib[c], srb[c], sib[c],
+            i1, fb[c], tb[c], cb[c], span[c],
         )  # fmt: skip
-    stat = pstat.shape[0] > 0
-    for i in prange(n):
-        fx = mass[i] * gravity[0]
-        fy = mass[i] * gravity[1]
+    lo, hi = n, 0
+    for c in range(nt):
+        lo = min(lo, span[c, 0])
+        hi = max(hi, span[c, 1])
+    for j in prange(lo, hi):
+        fx = 0.0
+        fy = 0.0
         tq = 0.0
-        for c in range(nt):
-            fx += fb[c, i, 0]
-            fy += fb[c, i, 1]
-            tq += tb[c, i]
-        force[i, 0] = fx
-        force[i, 1] = fy
-        torque[i] = tq
+        for c in range(nt):  # in a fixed order
+            fx += fb[c, j, 0]
+            fy += fb[c, j, 1]
+            tq += tb[c, j]
+            fb[c, j, 0] = 0.0
+            fb[c, j, 1] = 0.0
+            tb[c, j] = 0.0
+        force[j, 0] += fx
+        force[j, 1] += fy
+        torque[j] += tq
         if stat:
-            nc = 0.0
-            fs = 0.0
             for c in range(nt):
-                nc += cb[c, i, 0]
-                fs += cb[c, i, 1]
-            pstat[i, 0] = nc
-            pstat[i, 1] = fs
+                pstat[j, 0] += cb[c, j, 0]
+                pstat[j, 1] += cb[c, j, 1]
+                cb[c, j, 0] = 0.0
+                cb[c, j, 1] = 0.0
     wall_torque[:] = 0.0
     rates[:] = 0.0
     imp_pend[:, :] = 0.0
@@ -229,11 +248,17 @@ def contact_range(
     seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
     model_t, model_r, v_reg, eta_r, dt,
     force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
+    split, sf, st, sc, span,
 ):  # fmt: skip
     """Add the contacts of particles i0 ≤ i < i1 (their pairs with j > i and their wall
     contacts) into the output arrays; ``seg_world`` holds the walls at ``t_eval``.
-    ``pstat`` is filled only when it has rows (the newmark tolerance needs it)."""
+    ``pstat`` is filled only when it has rows (the newmark tolerance needs it).
+    The share of a particle j ≥ ``split`` goes to the spill arrays sf (N,2), st (N,),
+    sc (as pstat) instead of force, torque, pstat; ``span`` gets the range [lo, hi)
+    of the j spilled to (lo = hi = split if none)."""
     stat = pstat.shape[0] > 0
+    slo = split
+    shi = split
     ncont = 0
     worst = 0.0
     wi = -1
@@ -321,19 +346,30 @@ def contact_range(
             fy = -fn * ny + ft * ty
             fxi += fx
             fyi += fy
-            force[j, 0] -= fx
-            force[j, 1] -= fy
             tqi += li * ft + mr
-            torque[j] += lj * ft - mr
+            fmag = abs(fn) + abs(ft)
+            if j < split:
+                force[j, 0] -= fx
+                force[j, 1] -= fy
+                torque[j] += lj * ft - mr
+                if stat:
+                    pstat[j, 0] += 1.0
+                    pstat[j, 1] += fmag
+            else:  # another thread's particle
+                sf[j, 0] -= fx
+                sf[j, 1] -= fy
+                st[j] += lj * ft - mr
+                if stat:
+                    sc[j, 0] += 1.0
+                    sc[j, 1] += fmag
+                slo = min(slo, np.int64(j))
+                shi = max(shi, np.int64(j) + 1)
+            if stat:
+                nci += 1.0
+                fsi += fmag
             r_damp += (fn - fel) * vn
             r_tang -= ft * vt
             r_roll -= mr * (wri - wrj)
-            if stat:
-                fmag = abs(fn) + abs(ft)
-                nci += 1.0
-                fsi += fmag
-                pstat[j, 0] += 1.0
-                pstat[j, 1] += fmag
             ncont += 1
             if delta > worst * min(ri, rj):  # no division unless it is the largest
                 worst, wi, wj = delta / min(ri, rj), i, np.int64(j)
@@ -413,6 +449,8 @@ def contact_range(
     rates[R_DAMP_N] += r_damp
     rates[R_TANG] += r_tang
     rates[R_ROLL] += r_roll
+    span[0] = slo
+    span[1] = shi
     diag[0] = ncont
     diag[1] = worst
     diag[2] = wi
