@@ -25,8 +25,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import prange
 
-from millsim.config import jit
+from millsim.config import jit, jit_parallel
 from millsim.contact.cells import build_pair_list, build_wall_list
 from millsim.contact.forces import evaluate_forces, evaluate_forces_parallel
 from millsim.contact.walls import place_segments, wall_angle
@@ -64,21 +65,9 @@ N_WATCH = 5
 @jit
 def scan_state(x, v, a, x_build, bounds, watch):
     """Fill ``watch`` for the current state (one pass over x, v, a)."""
-    d2max = 0.0
-    v2max = 0.0
-    a2max = 0.0
-    bad = -1
-    for i in range(x.shape[0]):
-        xi, yi = x[i, 0], x[i, 1]
-        # written so that NaN fails it too
-        if bad < 0 and not (bounds[0] <= xi <= bounds[1] and bounds[2] <= yi <= bounds[3]):
-            bad = i
-        ddx = xi - x_build[i, 0]
-        ddy = yi - x_build[i, 1]
-        d2max = max(d2max, ddx * ddx + ddy * ddy)
-        v2max = max(v2max, v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1])
-        a2max = max(a2max, a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1])
-    _set_watch(watch, bad, d2max, v2max, a2max)
+    out = np.empty((1, 4))
+    _watch_range(0, x.shape[0], x, v, a, x_build, bounds, out[0])
+    _merge_watch(watch, out, 1)
 
 
 @jit
@@ -183,6 +172,10 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
     h3 = dt * dt / 3.0  # x = x_n + v_n dt + h3 a_n + h6 a_{n+1}
     h6 = dt * dt / 6.0
     watch = np.zeros(N_WATCH)  # filled by each step's last update loop
+    nt = max(nthreads, 1) if n >= 2 * nthreads else 1  # threads of the update loops
+    wout = np.zeros((nt, 4))  # per chunk: first bad particle, d² v² a² maxima
+    conv = np.zeros(nt, np.bool_)
+    gmag = math.hypot(gravity[0], gravity[1])
     xp = np.empty_like(x)
     vp = np.empty_like(v)
     dx = np.empty_like(x)
@@ -194,6 +187,11 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
     # copied; ``swapped`` says whether the committed one is in the caller's trial array.
     hc, ht, whc, wht = hist, hist_t, whist, whist_t
     swapped = False
+    if integrator == 0:  # the first guess; ``_commit`` makes the next ones
+        for i in range(n):
+            g[i, 0] = a[i, 0] + dt * b[i, 0]
+            g[i, 1] = a[i, 1] + dt * b[i, 1]
+            ga[i] = al[i] + dt * bb[i]
     for step in range(nsteps):
         t = (step0 + step) * dt
         status = maybe_rebuild(
@@ -208,16 +206,10 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
             return status, step
         t1 = t + dt
         if integrator == 1:  # velocity Verlet
-            for i in range(n):
-                for c in range(2):
-                    v[i, c] += 0.5 * dt * a[i, c]
-                    dx[i, c] = dt * v[i, c]
-                    x[i, c] += dx[i, c]
-                    vp[i, c] = v[i, c] + 0.5 * dt * a[i, c]  # predicted v_{n+1}
-                w[i] += 0.5 * dt * al[i]
-                dth[i] = dt * w[i]
-                th[i] += dth[i]
-                wp[i] = w[i] + 0.5 * dt * al[i]
+            if nt > 1:
+                _drift_par(nt, dt, x, v, a, w, al, dx, vp, th, dth, wp)
+            else:
+                _drift(0, n, dt, x, v, a, w, al, dx, vp, th, dth, wp)
             forces_at(
                 t1, t, x, vp, wp, dx, dth, radius, mass, inertia, mat, pair, gravity,
                 nb_start, nb_j, hc, ht, wnb_start, wnb_s, whc, wht,
@@ -225,45 +217,22 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                 wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
                 rates, pstat, imp_pend, seg_rate, seg_imp, bufs,
             )  # fmt: skip
-            d2max = v2max = a2max = 0.0
-            bad = -1
-            for i in range(n):
-                for c in range(2):
-                    an = force[i, c] * inv_m[i]
-                    b[i, c] = (an - a[i, c]) * inv_dt
-                    a[i, c] = an
-                    v[i, c] += 0.5 * dt * an
-                aa = torque[i] * inv_i[i]
-                bb[i] = (aa - al[i]) * inv_dt
-                al[i] = aa
-                w[i] += 0.5 * dt * aa
-                # what the next step's rebuild check needs, while the values are at hand
-                xi, yi = x[i, 0], x[i, 1]
-                if bad < 0 and not (bounds[0] <= xi <= bounds[1] and bounds[2] <= yi <= bounds[3]):
-                    bad = i
-                ddx = xi - x_build[i, 0]
-                ddy = yi - x_build[i, 1]
-                d2max = max(d2max, ddx * ddx + ddy * ddy)
-                v2max = max(v2max, v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1])
-                a2max = max(a2max, a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1])
-            _set_watch(watch, bad, d2max, v2max, a2max)
+            if nt > 1:
+                _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
+                          x_build, bounds, wout)  # fmt: skip
+            else:
+                _kick(0, n, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
+                      x_build, bounds, wout[0])  # fmt: skip
+            _merge_watch(watch, wout, nt)
             evals = 1
         else:  # Newmark linear acceleration by fixed-point iteration
-            for i in range(n):
-                g[i, 0] = a[i, 0] + dt * b[i, 0]
-                g[i, 1] = a[i, 1] + dt * b[i, 1]
-                ga[i] = al[i] + dt * bb[i]
-            gmag = math.hypot(gravity[0], gravity[1])
             evals = 0
             converged = False
             while evals < max_iter and not converged:
-                for i in range(n):
-                    for c in range(2):
-                        dx[i, c] = dt * v[i, c] + h3 * a[i, c] + h6 * g[i, c]
-                        xp[i, c] = x[i, c] + dx[i, c]
-                        vp[i, c] = v[i, c] + 0.5 * dt * (a[i, c] + g[i, c])
-                    dth[i] = dt * w[i] + h3 * al[i] + h6 * ga[i]
-                    wp[i] = w[i] + 0.5 * dt * (al[i] + ga[i])
+                if nt > 1:
+                    _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
+                else:
+                    _predict(0, n, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
                 forces_at(
                     t1, t, xp, vp, wp, dx, dth, radius, mass, inertia, mat, pair, gravity,
                     nb_start, nb_j, hc, ht, wnb_start, wnb_s, whc, wht,
@@ -272,43 +241,21 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                     diag, rates, pstat, imp_pend, seg_rate, seg_imp, bufs,
                 )  # fmt: skip
                 evals += 1
-                converged = True
-                for i in range(n):
-                    ax = force[i, 0] * inv_m[i]
-                    ay = force[i, 1] * inv_m[i]
-                    aa = torque[i] * inv_i[i]
-                    err = math.hypot(ax - g[i, 0], ay - g[i, 1]) + abs(aa - ga[i]) * radius[i]
-                    # relative to the larger of g and the contact forces the particle feels
-                    scale = max(math.hypot(ax, ay), gmag, pstat[i, 1] * inv_m[i])
-                    scale += abs(aa) * radius[i]
-                    if err > atol + rtol * scale:
-                        converged = False
-                    g[i, 0] = ax
-                    g[i, 1] = ay
-                    ga[i] = aa
+                if nt > 1:
+                    converged = _correct_par(nt, force, torque, pstat, inv_m, inv_i, radius,
+                                             g, ga, gmag, atol, rtol, conv)  # fmt: skip
+                else:
+                    converged = _correct(0, n, force, torque, pstat, inv_m, inv_i, radius,
+                                         g, ga, gmag, atol, rtol)  # fmt: skip
             if not converged:
                 stats[S_UNCONVERGED] += 1
-            d2max = v2max = a2max = 0.0
-            bad = -1
-            for i in range(n):
-                for c in range(2):
-                    x[i, c] += dt * v[i, c] + h3 * a[i, c] + h6 * g[i, c]
-                    v[i, c] += 0.5 * dt * (a[i, c] + g[i, c])
-                    b[i, c] = (g[i, c] - a[i, c]) * inv_dt
-                    a[i, c] = g[i, c]
-                th[i] += dt * w[i] + h3 * al[i] + h6 * ga[i]
-                w[i] += 0.5 * dt * (al[i] + ga[i])
-                bb[i] = (ga[i] - al[i]) * inv_dt
-                al[i] = ga[i]
-                xi, yi = x[i, 0], x[i, 1]
-                if bad < 0 and not (bounds[0] <= xi <= bounds[1] and bounds[2] <= yi <= bounds[3]):
-                    bad = i
-                ddx = xi - x_build[i, 0]
-                ddy = yi - x_build[i, 1]
-                d2max = max(d2max, ddx * ddx + ddy * ddy)
-                v2max = max(v2max, v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1])
-                a2max = max(a2max, a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1])
-            _set_watch(watch, bad, d2max, v2max, a2max)
+            if nt > 1:
+                _commit_par(nt, dt, inv_dt, h3, h6, x, v, a, b, g, th, w, al, bb, ga,
+                            x_build, bounds, wout)  # fmt: skip
+            else:
+                _commit(0, n, dt, inv_dt, h3, h6, x, v, a, b, g, th, w, al, bb, ga,
+                        x_build, bounds, wout[0])  # fmt: skip
+            _merge_watch(watch, wout, nt)
         hc, ht = ht, hc  # commit the trial history
         whc, wht = wht, whc
         swapped = not swapped
@@ -326,6 +273,181 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
             return OVERLAP, step + 1
     _settle_history(swapped, hist, hc, whist, whc, nb_start, wnb_start)
     return OK, nsteps
+
+
+# ------------------------------------------------------------------ update loops
+# Each works on particles i0 ≤ i < i1; the *_par forms split 0..N into ``nt`` chunks
+# on as many threads (the loops are independent per particle, so race free and equal
+# to the serial ones exactly).
+
+
+@jit
+def _chunk(c, nt, n):
+    size = (n + nt - 1) // nt
+    return c * size, min(n, (c + 1) * size)
+
+
+@jit
+def _drift(i0, i1, dt, x, v, a, w, al, dx, vp, th, dth, wp):
+    """Verlet: half kick and drift, and the predicted v_{n+1} = v_n + a_n dt for the dashpots."""
+    for i in range(i0, i1):
+        for c in range(2):
+            v[i, c] += 0.5 * dt * a[i, c]
+            dx[i, c] = dt * v[i, c]
+            x[i, c] += dx[i, c]
+            vp[i, c] = v[i, c] + 0.5 * dt * a[i, c]
+        w[i] += 0.5 * dt * al[i]
+        dth[i] = dt * w[i]
+        th[i] += dth[i]
+        wp[i] = w[i] + 0.5 * dt * al[i]
+
+
+@jit_parallel
+def _drift_par(nt, dt, x, v, a, w, al, dx, vp, th, dth, wp):
+    for c in prange(nt):
+        i0, i1 = _chunk(c, nt, x.shape[0])
+        _drift(i0, i1, dt, x, v, a, w, al, dx, vp, th, dth, wp)
+
+
+@jit
+def _watch_range(i0, i1, x, v, a, x_build, bounds, out):
+    """out = (first particle out of bounds or not finite (-1: none), largest squared
+    displacement since the build, speed², acceleration²) over i0 ≤ i < i1."""
+    d2max = v2max = a2max = 0.0
+    bad = -1
+    for i in range(i0, i1):
+        xi, yi = x[i, 0], x[i, 1]
+        # written so that NaN fails it too
+        if bad < 0 and not (bounds[0] <= xi <= bounds[1] and bounds[2] <= yi <= bounds[3]):
+            bad = i
+        ddx = xi - x_build[i, 0]
+        ddy = yi - x_build[i, 1]
+        d2max = max(d2max, ddx * ddx + ddy * ddy)
+        v2max = max(v2max, v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1])
+        a2max = max(a2max, a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1])
+    out[0] = bad
+    out[1] = d2max
+    out[2] = v2max
+    out[3] = a2max
+
+
+@jit
+def _merge_watch(watch, wout, nt):
+    bad = -1
+    d2max = v2max = a2max = 0.0
+    for c in range(nt):
+        if bad < 0 and wout[c, 0] >= 0:
+            bad = int(wout[c, 0])
+        d2max = max(d2max, wout[c, 1])
+        v2max = max(v2max, wout[c, 2])
+        a2max = max(a2max, wout[c, 3])
+    _set_watch(watch, bad, d2max, v2max, a2max)
+
+
+@jit
+def _kick(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
+          x_build, bounds, out):  # fmt: skip
+    """Verlet: new accelerations and jerks, second half kick; ``out`` as ``_watch_range``
+    (what the next step's rebuild check needs, while the values are at hand)."""
+    for i in range(i0, i1):
+        for c in range(2):
+            an = force[i, c] * inv_m[i]
+            b[i, c] = (an - a[i, c]) * inv_dt
+            a[i, c] = an
+            v[i, c] += 0.5 * dt * an
+        aa = torque[i] * inv_i[i]
+        bb[i] = (aa - al[i]) * inv_dt
+        al[i] = aa
+        w[i] += 0.5 * dt * aa
+    _watch_range(i0, i1, x, v, a, x_build, bounds, out)
+
+
+@jit_parallel
+def _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
+              x_build, bounds, wout):  # fmt: skip
+    for c in prange(nt):
+        i0, i1 = _chunk(c, nt, x.shape[0])
+        _kick(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
+              x_build, bounds, wout[c])  # fmt: skip
+
+
+@jit
+def _predict(i0, i1, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp):
+    """Newmark: the state at t + dt for the guess g (translation) and ga (rotation)."""
+    for i in range(i0, i1):
+        for c in range(2):
+            dx[i, c] = dt * v[i, c] + h3 * a[i, c] + h6 * g[i, c]
+            xp[i, c] = x[i, c] + dx[i, c]
+            vp[i, c] = v[i, c] + 0.5 * dt * (a[i, c] + g[i, c])
+        dth[i] = dt * w[i] + h3 * al[i] + h6 * ga[i]
+        wp[i] = w[i] + 0.5 * dt * (al[i] + ga[i])
+
+
+@jit_parallel
+def _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp):
+    for c in prange(nt):
+        i0, i1 = _chunk(c, nt, x.shape[0])
+        _predict(i0, i1, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
+
+
+@jit
+def _correct(i0, i1, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol, rtol):
+    """Newmark: replace the guess by F/m; True if every particle met its tolerance
+    |Δa| + |Δα| r ≤ atol + rtol (max(|a|, |g|, Σ|F_c|/m) + |α| r)."""
+    converged = True
+    for i in range(i0, i1):
+        ax = force[i, 0] * inv_m[i]
+        ay = force[i, 1] * inv_m[i]
+        aa = torque[i] * inv_i[i]
+        err = math.hypot(ax - g[i, 0], ay - g[i, 1]) + abs(aa - ga[i]) * radius[i]
+        # relative to the larger of g and the contact forces the particle feels
+        scale = max(math.hypot(ax, ay), gmag, pstat[i, 1] * inv_m[i])
+        scale += abs(aa) * radius[i]
+        if err > atol + rtol * scale:
+            converged = False
+        g[i, 0] = ax
+        g[i, 1] = ay
+        ga[i] = aa
+    return converged
+
+
+@jit_parallel
+def _correct_par(nt, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol, rtol,
+                 conv):  # fmt: skip
+    for c in prange(nt):
+        i0, i1 = _chunk(c, nt, g.shape[0])
+        conv[c] = _correct(i0, i1, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag,
+                           atol, rtol)  # fmt: skip
+    return conv.all()
+
+
+@jit
+def _commit(i0, i1, dt, inv_dt, h3, h6, x, v, a, b, g, th, w, al, bb, ga, x_build, bounds,
+            out):  # fmt: skip
+    """Newmark: take the step with the converged a_{n+1} = g, set the jerk, and make the
+    next step's first guess a_{n+1} + b dt; ``out`` as ``_watch_range``."""
+    for i in range(i0, i1):
+        for c in range(2):
+            x[i, c] += dt * v[i, c] + h3 * a[i, c] + h6 * g[i, c]
+            v[i, c] += 0.5 * dt * (a[i, c] + g[i, c])
+            b[i, c] = (g[i, c] - a[i, c]) * inv_dt
+            a[i, c] = g[i, c]
+            g[i, c] = a[i, c] + dt * b[i, c]
+        th[i] += dt * w[i] + h3 * al[i] + h6 * ga[i]
+        w[i] += 0.5 * dt * (al[i] + ga[i])
+        bb[i] = (ga[i] - al[i]) * inv_dt
+        al[i] = ga[i]
+        ga[i] = al[i] + dt * bb[i]
+    _watch_range(i0, i1, x, v, a, x_build, bounds, out)
+
+
+@jit_parallel
+def _commit_par(nt, dt, inv_dt, h3, h6, x, v, a, b, g, th, w, al, bb, ga, x_build, bounds,
+                wout):  # fmt: skip
+    for c in prange(nt):
+        i0, i1 = _chunk(c, nt, x.shape[0])
+        _commit(i0, i1, dt, inv_dt, h3, h6, x, v, a, b, g, th, w, al, bb, ga, x_build,
+                bounds, wout[c])  # fmt: skip
 
 
 @jit
