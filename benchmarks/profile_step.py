@@ -27,7 +27,8 @@ def repeat_forces(reps, t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat
                   nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
                   seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
                   wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque,
-                  diag, rates, pstat, imp_pend, seg_rate, seg_imp):  # fmt: skip
+                  diag, rates, pstat, imp_pend, seg_rate, seg_imp, moved, rd, cache,
+                  wcache):  # fmt: skip
     """``reps`` force evaluations in compiled code (no Python call overhead)."""
     for _ in range(reps):
         evaluate_forces(
@@ -35,7 +36,7 @@ def repeat_forces(reps, t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat
             nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
             seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
             wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque,
-            diag, rates, pstat, imp_pend, seg_rate, seg_imp,
+            diag, rates, pstat, imp_pend, seg_rate, seg_imp, moved, rd, cache, wcache,
         )  # fmt: skip
 
 
@@ -74,7 +75,8 @@ def main() -> None:
             c.wnb_s, c.whist, c.whist_t, m.seg_local, m.seg_wall, m.seg_next, sim.seg_world,
             m.wall_center, m.wall_w, m.wall_ramp, m.wall_mat, m.model_t, m.model_r, m.v_reg,
             m.eta_r, sim.dt, sim.force, sim.torque, sim.wall_torque, sim.diag,
-            sim.rates, sim.pstat, sim.imp_pend, sim.seg_rate, sim.seg_imp,
+            sim.rates, sim.pstat[:0], sim.imp_pend, sim.seg_rate, sim.seg_imp,
+            np.ones(n, np.bool_), False, np.empty((0, 10)), np.empty((0, 13)),
         )  # fmt: skip
 
     def check():

@@ -29,7 +29,12 @@ from numba import prange
 
 from millsim.config import jit, jit_parallel
 from millsim.contact.cells import build_pair_list, build_wall_list
-from millsim.contact.forces import evaluate_forces, evaluate_forces_parallel
+from millsim.contact.forces import (
+    N_CACHE_PAIR,
+    N_CACHE_WALL,
+    evaluate_forces,
+    evaluate_forces_parallel,
+)
 from millsim.contact.walls import place_segments, wall_angle
 
 INTEGRATORS = {"newmark-iterative": 0, "velocity-verlet": 1}
@@ -147,7 +152,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
             rtol, atol, max_iter,
             force, torque, wall_torque, diag, stats,
             rates, acc, pstat, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
-            nthreads):  # fmt: skip
+            nthreads, active_set):  # fmt: skip
     """Advance the state (x, v, a, jerk b, θ, ω, α, angular jerk; (N,2) or (N,)) by ``nsteps``.
 
     The newmark iteration starts from the guess a⁽⁰⁾ = a_n + b_n dt, the last
@@ -158,7 +163,10 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
     wall moment; see forces.R_*), ``imp_hist += imp_pend`` (collision spectrum),
     ``seg_wear[:, 0] += seg_rate dt`` (abrasive wear work [J]) and
     ``seg_wear[:, 1] += seg_imp`` (impact energy [J]) per wall segment.
-    With ``nthreads`` > 1 the forces are computed on that many threads.  ``pstat`` (N, 2)
+    With ``nthreads`` > 1 the forces and updates are computed on that many threads.
+    ``active_set`` (newmark): after a step's first force evaluation, a particle within
+    its tolerance keeps its guess and only the contacts of the others are evaluated
+    again (incremental evaluation; docs/integrators.md).  ``pstat`` (N, 2)
     is needed by newmark only; Verlet may pass an empty (0, 2) one (saves 10 %).
     Returns (status, steps done).
     """
@@ -175,6 +183,12 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
     nt = max(nthreads, 1) if n >= 2 * nthreads else 1  # threads of the update loops
     wout = np.zeros((nt, 4))  # per chunk: first bad particle, d² v² a² maxima
     conv = np.zeros(nt, np.bool_)
+    moved = np.ones(n, np.bool_)
+    # newmark's later iterations evaluate only the contacts of particles not yet
+    # within their tolerance; the caches hold every contact's last contribution
+    active = active_set and integrator == 0
+    cache = np.empty((nb_j.shape[0] if active else 0, N_CACHE_PAIR))
+    wcache = np.empty((wnb_s.shape[0] if active else 0, N_CACHE_WALL))
     gmag = math.hypot(gravity[0], gravity[1])
     xp = np.empty_like(x)
     vp = np.empty_like(v)
@@ -215,7 +229,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                 nb_start, nb_j, hc, ht, wnb_start, wnb_s, whc, wht,
                 seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
                 wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
-                rates, pstat, imp_pend, seg_rate, seg_imp, bufs,
+                rates, pstat, imp_pend, seg_rate, seg_imp, bufs, moved, False, cache, wcache,
             )  # fmt: skip
             if nt > 1:
                 _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
@@ -228,6 +242,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
         else:  # Newmark linear acceleration by fixed-point iteration
             evals = 0
             converged = False
+            rd = False  # the first evaluation of a step is a full one
             while evals < max_iter and not converged:
                 if nt > 1:
                     _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
@@ -238,23 +253,26 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                     nb_start, nb_j, hc, ht, wnb_start, wnb_s, whc, wht,
                     seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
                     wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque,
-                    diag, rates, pstat, imp_pend, seg_rate, seg_imp, bufs,
+                    diag, rates, pstat, imp_pend, seg_rate, seg_imp, bufs, moved, rd, cache,
+                    wcache,
                 )  # fmt: skip
                 evals += 1
+                rd = active
                 if nt > 1:
                     converged = _correct_par(nt, force, torque, pstat, inv_m, inv_i, radius,
-                                             g, ga, gmag, atol, rtol, conv)  # fmt: skip
+                                             g, ga, gmag, atol, rtol, moved, active,
+                                             conv)  # fmt: skip
                 else:
                     converged = _correct(0, n, force, torque, pstat, inv_m, inv_i, radius,
-                                         g, ga, gmag, atol, rtol)  # fmt: skip
+                                         g, ga, gmag, atol, rtol, moved, active)  # fmt: skip
             if not converged:
                 stats[S_UNCONVERGED] += 1
             if nt > 1:
-                _commit_par(nt, dt, inv_dt, h3, h6, x, v, a, b, g, th, w, al, bb, ga,
-                            x_build, bounds, wout)  # fmt: skip
+                _commit_par(nt, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b,
+                            g, th, w, al, bb, ga, x_build, bounds, wout)  # fmt: skip
             else:
-                _commit(0, n, dt, inv_dt, h3, h6, x, v, a, b, g, th, w, al, bb, ga,
-                        x_build, bounds, wout[0])  # fmt: skip
+                _commit(0, n, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b,
+                        g, th, w, al, bb, ga, x_build, bounds, wout[0])  # fmt: skip
             _merge_watch(watch, wout, nt)
         hc, ht = ht, hc  # commit the trial history
         whc, wht = wht, whc
@@ -391,9 +409,13 @@ def _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp):
 
 
 @jit
-def _correct(i0, i1, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol, rtol):
-    """Newmark: replace the guess by F/m; True if every particle met its tolerance
-    |Δa| + |Δα| r ≤ atol + rtol (max(|a|, |g|, Σ|F_c|/m) + |α| r)."""
+def _correct(i0, i1, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol, rtol,
+             moved, active):  # fmt: skip
+    """Newmark: compare the guess with F/m; True if every particle met its tolerance
+    |Δa| + |Δα| r ≤ atol + rtol (max(|a|, |g|, Σ|F_c|/m) + |α| r).  ``moved[i]`` says
+    whether particle i's guess was replaced by F/m: always, unless ``active``, where a
+    particle within its tolerance keeps its guess (and so its trial position) and only
+    the contacts of the others are evaluated again."""
     converged = True
     for i in range(i0, i1):
         ax = force[i, 0] * inv_m[i]
@@ -403,30 +425,38 @@ def _correct(i0, i1, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, at
         # relative to the larger of g and the contact forces the particle feels
         scale = max(math.hypot(ax, ay), gmag, pstat[i, 1] * inv_m[i])
         scale += abs(aa) * radius[i]
-        if err > atol + rtol * scale:
+        out = err > atol + rtol * scale
+        if out:
             converged = False
-        g[i, 0] = ax
-        g[i, 1] = ay
-        ga[i] = aa
+        moved[i] = out or not active
+        if moved[i]:
+            g[i, 0] = ax
+            g[i, 1] = ay
+            ga[i] = aa
     return converged
 
 
 @jit_parallel
 def _correct_par(nt, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol, rtol,
-                 conv):  # fmt: skip
+                 moved, active, conv):  # fmt: skip
     for c in prange(nt):
         i0, i1 = _chunk(c, nt, g.shape[0])
         conv[c] = _correct(i0, i1, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag,
-                           atol, rtol)  # fmt: skip
+                           atol, rtol, moved, active)  # fmt: skip
     return conv.all()
 
 
 @jit
-def _commit(i0, i1, dt, inv_dt, h3, h6, x, v, a, b, g, th, w, al, bb, ga, x_build, bounds,
-            out):  # fmt: skip
-    """Newmark: take the step with the converged a_{n+1} = g, set the jerk, and make the
-    next step's first guess a_{n+1} + b dt; ``out`` as ``_watch_range``."""
+def _commit(i0, i1, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b, g, th, w,
+            al, bb, ga, x_build, bounds, out):  # fmt: skip
+    """Newmark: take the step with a_{n+1} = F/m of the last evaluation (for a particle
+    frozen by the active set too, so that pair forces still cancel: momentum is kept to
+    round-off), set the jerk, and make the next step's first guess a_{n+1} + b dt;
+    ``out`` as ``_watch_range``."""
     for i in range(i0, i1):
+        g[i, 0] = force[i, 0] * inv_m[i]
+        g[i, 1] = force[i, 1] * inv_m[i]
+        ga[i] = torque[i] * inv_i[i]
         for c in range(2):
             x[i, c] += dt * v[i, c] + h3 * a[i, c] + h6 * g[i, c]
             v[i, c] += 0.5 * dt * (a[i, c] + g[i, c])
@@ -442,12 +472,12 @@ def _commit(i0, i1, dt, inv_dt, h3, h6, x, v, a, b, g, th, w, al, bb, ga, x_buil
 
 
 @jit_parallel
-def _commit_par(nt, dt, inv_dt, h3, h6, x, v, a, b, g, th, w, al, bb, ga, x_build, bounds,
-                wout):  # fmt: skip
+def _commit_par(nt, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b, g, th, w,
+                al, bb, ga, x_build, bounds, wout):  # fmt: skip
     for c in prange(nt):
         i0, i1 = _chunk(c, nt, x.shape[0])
-        _commit(i0, i1, dt, inv_dt, h3, h6, x, v, a, b, g, th, w, al, bb, ga, x_build,
-                bounds, wout[c])  # fmt: skip
+        _commit(i0, i1, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b, g, th,
+                w, al, bb, ga, x_build, bounds, wout[c])  # fmt: skip
 
 
 @jit
@@ -464,16 +494,18 @@ def forces_at(t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gr
               nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
               seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
               wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
-              rates, pstat, imp_pend, seg_rate, seg_imp, bufs):  # fmt: skip
-    """One force evaluation, on the threads ``bufs`` were made for (serial if none)."""
+              rates, pstat, imp_pend, seg_rate, seg_imp, bufs, moved, rd, cache,
+              wcache):  # fmt: skip
+    """One force evaluation, on the threads ``bufs`` were made for (serial if none);
+    incremental (``moved``, ``rd``, ``cache``, ``wcache``) as ``evaluate_forces``."""
     if bufs[0].shape[0] > 1:
         evaluate_forces_parallel(
             t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gravity,
             nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
             seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
             wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
-            rates, pstat, imp_pend, seg_rate, seg_imp, bufs[0], bufs[1], bufs[2], bufs[3],
-            bufs[4], bufs[5], bufs[6], bufs[7], bufs[8],
+            rates, pstat, imp_pend, seg_rate, seg_imp, moved, rd, cache, wcache,
+            bufs[0], bufs[1], bufs[2], bufs[3], bufs[4], bufs[5], bufs[6], bufs[7], bufs[8],
         )  # fmt: skip
     else:
         evaluate_forces(
@@ -481,7 +513,7 @@ def forces_at(t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gr
             nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
             seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
             wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
-            rates, pstat, imp_pend, seg_rate, seg_imp,
+            rates, pstat, imp_pend, seg_rate, seg_imp, moved, rd, cache, wcache,
         )  # fmt: skip
 
 

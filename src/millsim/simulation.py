@@ -22,7 +22,14 @@ import numpy as np
 from millsim import integrators as integ
 from millsim.config import PARALLEL_MIN_PARTICLES
 from millsim.contact.cells import wall_segment_grid
-from millsim.contact.forces import IMP_BINS, N_DIAG, evaluate_forces, n_rates
+from millsim.contact.forces import (
+    IMP_BINS,
+    N_CACHE_PAIR,
+    N_CACHE_WALL,
+    N_DIAG,
+    evaluate_forces,
+    n_rates,
+)
 from millsim.errors import SimulationError
 from millsim.mill import MillRun
 from millsim.observers import ContactObserver, EnergyObserver, Observer, elastic_energy_of
@@ -44,6 +51,8 @@ class Simulation:
         m, s = self.model, self.state
         n = len(s.radius)
         self.integrator = scn.simulation.integrator
+        # newmark: later iterations evaluate only the contacts of unconverged particles
+        self.active_set = True
         th = scn.simulation.threads
         self.threads = min(numba.config.NUMBA_NUM_THREADS, os.cpu_count() or 1) \
             if th == "auto" else min(int(th), numba.config.NUMBA_NUM_THREADS)  # fmt: skip
@@ -160,7 +169,7 @@ class Simulation:
             sim.rtol, sim.atol, sim.max_iterations,
             self.force, self.torque, self.wall_torque, self.diag, self.stats,
             self.rates, self.acc, self._pstat(), self.imp_pend, self.imp_hist, self.seg_rate,
-            self.seg_imp, self.seg_wear, self.kernel_threads(),
+            self.seg_imp, self.seg_wear, self.kernel_threads(), self.active_set,
         )  # fmt: skip
 
     def _pstat(self) -> np.ndarray:
@@ -221,6 +230,8 @@ class Simulation:
             m.wall_center, m.wall_w, m.wall_ramp, m.wall_mat, m.model_t, m.model_r, m.v_reg,
             m.eta_r, self.dt, self.force, self.torque, self.wall_torque, self.diag,
             self.rates, self.pstat, self.imp_pend, self.seg_rate, self.seg_imp,
+            np.ones(self.n_particles, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
+            np.empty((0, N_CACHE_WALL)),
         )  # fmt: skip
         if self.n_particles:
             s.a[:] = self.force / s.mass[:, None]

@@ -86,6 +86,25 @@ def trial_history(hist, hist_t, k, ut, mk, delta, vn):
     return True
 
 
+# Columns of the per-contact caches of an incremental evaluation (newmark's later
+# iterations): what each contact added to the outputs the last time it was evaluated.
+C_FX = 0  # force on i [N]
+C_FY = 1
+C_TI = 2  # moment on i [N m]
+C_TJ = 3  # moment on j [N m] (walls: moment on the wall about its centre)
+C_DAMP = 4  # the rates R_DAMP_N, R_TANG, R_ROLL [W]
+C_TANG = 5
+C_ROLL = 6
+C_FMAG = 7  # abs(F_n) + abs(F_t) [N]
+C_BIN = 8  # impact-energy bin of a contact beginning now, -1 if none
+C_ON = 9  # 1 if in contact
+C_WPOW = 10  # walls: power of the wall on the particle [W]
+C_WEAR = 11  # walls: abrasive wear rate [W]
+C_EIMP = 12  # walls: impact energy of a contact beginning now [J]
+N_CACHE_PAIR = 10
+N_CACHE_WALL = 13
+
+
 # Indices of the per-evaluation diagnostics returned in ``diag``.
 D_CONTACTS = 0  # number of contacts (pairs + walls)
 D_OVERLAP = 1  # largest overlap / smaller radius
@@ -104,6 +123,7 @@ def evaluate_forces(
     wall_center, wall_w, wall_ramp, wall_mat,
     model_t, model_r, v_reg, eta_r, dt,
     force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
+    moved, rd, cache, wcache,
 ):  # fmt: skip
     """Fill ``force`` (N,2) [N], ``torque`` (N,) [N m] and ``wall_torque`` (W,) [N m].
 
@@ -117,13 +137,21 @@ def evaluate_forces(
     impact energy ½ m* v_n² (row 0 particle–particle, row 1 particle–wall),
     ``seg_rate`` (S,) abrasive wear rate μ F_n abs(v_t) [W] and ``seg_imp`` (S,)
     impact energy [J] of the contacts beginning now, per wall segment.
+
+    Incremental evaluation: with caches ``cache`` (K, N_CACHE_PAIR) and ``wcache``
+    (KW, N_CACHE_WALL) every contact's contribution is stored; with ``rd`` set the
+    outputs are not cleared and only the contacts of particles flagged in ``moved``
+    (N,) bool are evaluated again, their change added (the others' inputs are the
+    same as at the last evaluation).  Empty caches: a plain full evaluation.
     """
     n = x.shape[0]
-    for i in range(n):
-        force[i, 0] = mass[i] * gravity[0]
-        force[i, 1] = mass[i] * gravity[1]
-    torque[:] = 0.0
-    _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp)
+    if not rd:
+        for i in range(n):
+            force[i, 0] = mass[i] * gravity[0]
+            force[i, 1] = mass[i] * gravity[1]
+        torque[:] = 0.0
+        _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp)
+        _clear_diag(diag)
     if seg_local.shape[0] > 0:
         place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
     none2 = np.zeros((0, 2))
@@ -133,10 +161,18 @@ def evaluate_forces(
         seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
         model_t, model_r, v_reg, eta_r, dt,
         force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
-        n, none2, np.zeros(0), none2, np.zeros(2, np.int64),
+        n, none2, np.zeros(0), none2, np.zeros(2, np.int64), moved, rd, cache, wcache,
     )  # fmt: skip
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
+
+
+@jit
+def _clear_diag(diag):
+    diag[0] = 0.0
+    diag[1] = 0.0
+    diag[2] = -1.0
+    diag[3] = -1.0
 
 
 @jit
@@ -159,6 +195,7 @@ def evaluate_forces_parallel(
     wall_center, wall_w, wall_ramp, wall_mat,
     model_t, model_r, v_reg, eta_r, dt,
     force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
+    moved, rd, cache, wcache,
     fb, tb, wtb, db, rb, cb, ib, srb, sib,
 ):  # fmt: skip
     """``evaluate_forces`` on ``fb.shape[0]`` threads, race free: thread c takes a
@@ -169,7 +206,8 @@ def evaluate_forces_parallel(
     added in and zeroed again afterwards: with particles stored in spatial order only
     the rows near the range boundaries).  The small per-thread outputs (wtb (T,W),
     db (T,4), rb (T,R), ib (T,2,B), srb (T,S), sib (T,S)) are summed in a fixed order.
-    Results equal the serial ones to round-off."""
+    Results equal the serial ones to round-off.  ``moved``, ``rd``, ``cache`` and
+    ``wcache``: an incremental evaluation as in ``evaluate_forces``."""
     n = x.shape[0]
     nt = fb.shape[0]
     if seg_local.shape[0] > 0:
@@ -179,21 +217,23 @@ def evaluate_forces_parallel(
     stat = pstat.shape[0] > 0
     for c in prange(nt):
         i0, i1 = c * chunk, min(n, (c + 1) * chunk)
-        for i in range(i0, i1):
-            force[i, 0] = mass[i] * gravity[0]
-            force[i, 1] = mass[i] * gravity[1]
-            torque[i] = 0.0
-            if stat:
-                pstat[i, 0] = 0.0
-                pstat[i, 1] = 0.0
+        if not rd:
+            for i in range(i0, i1):
+                force[i, 0] = mass[i] * gravity[0]
+                force[i, 1] = mass[i] * gravity[1]
+                torque[i] = 0.0
+                if stat:
+                    pstat[i, 0] = 0.0
+                    pstat[i, 1] = 0.0
         _clear(wtb[c], rb[c], cb[c, :0], ib[c], srb[c], sib[c])
+        _clear_diag(db[c])
         contact_range(
             i0, i1, t_eval, t0, x, v, w, dx, dth, radius, mass,
             inertia, mat, pair, nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
             seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
             model_t, model_r, v_reg, eta_r, dt,
             force, torque, wtb[c], db[c], rb[c], pstat, ib[c], srb[c], sib[c],
-            i1, fb[c], tb[c], cb[c], span[c],
+            i1, fb[c], tb[c], cb[c], span[c], moved, rd, cache, wcache,
         )  # fmt: skip
     lo, hi = n, 0
     for c in range(nt):
@@ -219,15 +259,9 @@ def evaluate_forces_parallel(
                 pstat[j, 1] += cb[c, j, 1]
                 cb[c, j, 0] = 0.0
                 cb[c, j, 1] = 0.0
-    wall_torque[:] = 0.0
-    rates[:] = 0.0
-    imp_pend[:, :] = 0.0
-    seg_rate[:] = 0.0
-    seg_imp[:] = 0.0
-    diag[0] = 0.0
-    diag[1] = 0.0
-    diag[2] = -1.0
-    diag[3] = -1.0
+    if not rd:
+        _clear(wall_torque, rates, pstat[:0], imp_pend, seg_rate, seg_imp)
+        _clear_diag(diag)
     for c in range(nt):
         wall_torque += wtb[c]
         rates += rb[c]
@@ -248,18 +282,23 @@ def contact_range(
     seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
     model_t, model_r, v_reg, eta_r, dt,
     force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
-    split, sf, st, sc, span,
+    split, sf, st, sc, span, moved, rd, cache, wcache,
 ):  # fmt: skip
     """Add the contacts of particles i0 ≤ i < i1 (their pairs with j > i and their wall
     contacts) into the output arrays; ``seg_world`` holds the walls at ``t_eval``.
     ``pstat`` is filled only when it has rows (the newmark tolerance needs it).
     The share of a particle j ≥ ``split`` goes to the spill arrays sf (N,2), st (N,),
     sc (as pstat) instead of force, torque, pstat; ``span`` gets the range [lo, hi)
-    of the j spilled to (lo = hi = split if none)."""
+    of the j spilled to (lo = hi = split if none).  Incremental evaluation (``moved``,
+    ``rd``, ``cache``, ``wcache``) as in ``evaluate_forces``: every output gets the
+    change of a contact's contribution, ``diag`` the change of the count and the
+    largest overlap seen."""
     stat = pstat.shape[0] > 0
+    wr = cache.shape[0] > 0  # store every contact's contribution
+    rd = rd and wr  # and evaluate only what moved
     slo = split
     shi = split
-    ncont = 0
+    ncont = 0.0
     worst = 0.0
     wi = -1
     wj = -1
@@ -271,6 +310,7 @@ def contact_range(
         ri, mi, mati, ii = radius[i], mass[i], mat[i], inertia[i]
         xi, yi, vxi, vyi, wri = x[i, 0], x[i, 1], v[i, 0], v[i, 1], w[i]
         dxi, dyi, dthi = dx[i, 0], dx[i, 1], dth[i]
+        still_i = rd and not moved[i]
         # particle i's sums stay in registers; j > i gets its share at once
         fxi = 0.0
         fyi = 0.0
@@ -280,6 +320,8 @@ def contact_range(
         # unsigned indices: Numba then skips the negative-index wraparound (-8 %)
         for k in range(np.uint64(nb_start[i]), np.uint64(nb_start[i + 1])):
             j = np.uint64(nb_j[k])
+            if still_i and not moved[j]:
+                continue  # same inputs as at the last evaluation
             ex = x[j, 0] - xi
             ey = x[j, 1] - yi
             rj = radius[j]
@@ -290,89 +332,121 @@ def contact_range(
                 hist_t[k, 1] = 0.0
                 hist_t[k, 2] = 0.0
                 hist_t[k, 3] = 0.0
-                continue
-            d = math.sqrt(d2)
-            delta = rsum - d
-            mj, ij, mj_ = mass[j], inertia[j], mat[j]
-            msum = mi + mj
-            if model_r == 1:
-                isum = ii + ij
-            elif model_r == 2:
-                isum = (ii + mi * ri * ri) + (ij + mj * rj * rj)
+                if not wr or (rd and cache[k, C_ON] == 0.0):
+                    continue
+                if not rd:
+                    for q in range(N_CACHE_PAIR):
+                        cache[k, q] = 0.0
+                    cache[k, C_BIN] = -1.0
+                    continue
+                # in contact at the last evaluation, no longer: take its share back
+                fx = fy = ti = tj = pd = pt = pr = fmag = on = 0.0
+                b = -1
             else:
-                isum = 1.0
-            # one division for 1/d, R* = r_i r_j/Σr, m* = m_i m_j/Σm and the rolling inertia
-            dr = d * rsum
-            mis = msum * isum
-            inv = 1.0 / (dr * mis)
-            inv_d = rsum * mis * inv
-            rstar = ri * rj * d * mis * inv
-            mstar = mi * mj * dr * isum * inv
-            irot = dr * msum * inv  # 1/Σ of the rolling inertias
-            nx, ny = ex * inv_d, ey * inv_d
-            tx, ty = -ny, nx
-            rvx = vxi - v[j, 0]
-            rvy = vyi - v[j, 1]
-            vn = rvx * nx + rvy * ny
-            # lever arms to the contact point: rigid co-rotation gives v_t = 0 exactly
-            li = ri - 0.5 * delta
-            lj = rj - 0.5 * delta
-            wrj = w[j]
-            vt = rvx * tx + rvy * ty + wri * li + wrj * lj
-            ca = math.sqrt(rstar * delta)  # Hertz contact radius a
-            sam = math.sqrt(ca * mstar)  # both dashpots are proportional to sqrt(a m*)
-            fn, fel, sn = normal_hertz(delta, vn, ca, sam, pair[mati, mj_, P_ESTAR],
-                                       pair[mati, mj_, P_CN])  # fmt: skip
-            dut = (dxi - dx[j, 0]) * tx + (dyi - dx[j, 1]) * ty
-            dut += dthi * li + dth[j] * lj
-            ft, ut = tangential_force(
-                model_t, hist[k, H_UT], dut, vt, fn, delta, ca, sam, mstar,
-                pair[mati, mj_, P_GSTAR], pair[mati, mj_, P_CT], pair[mati, mj_, P_BETA],
-                pair[mati, mj_, P_MU_S], pair[mati, mj_, P_MD], v_reg, mstar * TANGENTIAL_MASS,
-                dt,
-            )  # fmt: skip
-            ieff = irol = 0.0
-            if model_r == 1:
-                ieff = ii * ij * irot
-            elif model_r == 2:
-                irol = (ii + mi * ri * ri) * (ij + mj * rj * rj) * irot
-            mr, mk = rolling_moment(
-                model_r, hist[k, H_MR], dthi - dth[j], wri - wrj, fn, sn,
-                pair[mati, mj_, P_MU_R], ieff, irol, eta_r, dt,
-            )  # fmt: skip
-            if trial_history(hist, hist_t, k, ut, mk, delta, vn):
-                imp_pend[0, impact_bin(0.5 * mstar * vn * vn)] += 1.0
-            fx = -fn * nx + ft * tx
-            fy = -fn * ny + ft * ty
+                d = math.sqrt(d2)
+                delta = rsum - d
+                mj, ij, mj_ = mass[j], inertia[j], mat[j]
+                msum = mi + mj
+                if model_r == 1:
+                    isum = ii + ij
+                elif model_r == 2:
+                    isum = (ii + mi * ri * ri) + (ij + mj * rj * rj)
+                else:
+                    isum = 1.0
+                # one division for 1/d, R* = r_i r_j/Σr, m* = m_i m_j/Σm, rolling inertia
+                dr = d * rsum
+                mis = msum * isum
+                inv = 1.0 / (dr * mis)
+                inv_d = rsum * mis * inv
+                rstar = ri * rj * d * mis * inv
+                mstar = mi * mj * dr * isum * inv
+                irot = dr * msum * inv  # 1/Σ of the rolling inertias
+                nx, ny = ex * inv_d, ey * inv_d
+                tx, ty = -ny, nx
+                rvx = vxi - v[j, 0]
+                rvy = vyi - v[j, 1]
+                vn = rvx * nx + rvy * ny
+                # lever arms to the contact point: rigid co-rotation gives v_t = 0 exactly
+                li = ri - 0.5 * delta
+                lj = rj - 0.5 * delta
+                wrj = w[j]
+                vt = rvx * tx + rvy * ty + wri * li + wrj * lj
+                ca = math.sqrt(rstar * delta)  # Hertz contact radius a
+                sam = math.sqrt(ca * mstar)  # both dashpots are proportional to sqrt(a m*)
+                fn, fel, sn = normal_hertz(delta, vn, ca, sam, pair[mati, mj_, P_ESTAR],
+                                           pair[mati, mj_, P_CN])  # fmt: skip
+                dut = (dxi - dx[j, 0]) * tx + (dyi - dx[j, 1]) * ty
+                dut += dthi * li + dth[j] * lj
+                ft, ut = tangential_force(
+                    model_t, hist[k, H_UT], dut, vt, fn, delta, ca, sam, mstar,
+                    pair[mati, mj_, P_GSTAR], pair[mati, mj_, P_CT], pair[mati, mj_, P_BETA],
+                    pair[mati, mj_, P_MU_S], pair[mati, mj_, P_MD], v_reg,
+                    mstar * TANGENTIAL_MASS, dt,
+                )  # fmt: skip
+                ieff = irol = 0.0
+                if model_r == 1:
+                    ieff = ii * ij * irot
+                elif model_r == 2:
+                    irol = (ii + mi * ri * ri) * (ij + mj * rj * rj) * irot
+                mr, mk = rolling_moment(
+                    model_r, hist[k, H_MR], dthi - dth[j], wri - wrj, fn, sn,
+                    pair[mati, mj_, P_MU_R], ieff, irol, eta_r, dt,
+                )  # fmt: skip
+                b = -1
+                if trial_history(hist, hist_t, k, ut, mk, delta, vn):
+                    b = impact_bin(0.5 * mstar * vn * vn)
+                fx = -fn * nx + ft * tx
+                fy = -fn * ny + ft * ty
+                ti = li * ft + mr
+                tj = lj * ft - mr
+                pd = (fn - fel) * vn
+                pt = -ft * vt
+                pr = -mr * (wri - wrj)
+                fmag = abs(fn) + abs(ft)
+                on = 1.0
+                if delta > worst * min(ri, rj):  # no division unless it is the largest
+                    worst, wi, wj = delta / min(ri, rj), i, np.int64(j)
+            if b >= 0:
+                imp_pend[0, b] += 1.0
+            if wr:  # keep this contribution; add only its change
+                if rd:
+                    ob = cache[k, C_BIN]
+                    if ob >= 0.0:
+                        imp_pend[0, int(ob)] -= 1.0
+                    on_old = cache[k, C_ON]
+                else:
+                    on_old = 0.0
+                cache[k, C_BIN] = b
+                cache[k, C_ON] = on
+                fx, fy, ti, tj, pd, pt, pr, fmag = _store8(
+                    cache, k, rd, fx, fy, ti, tj, pd, pt, pr, fmag)  # fmt: skip
+                on -= on_old
             fxi += fx
             fyi += fy
-            tqi += li * ft + mr
-            fmag = abs(fn) + abs(ft)
+            tqi += ti
             if j < split:
                 force[j, 0] -= fx
                 force[j, 1] -= fy
-                torque[j] += lj * ft - mr
+                torque[j] += tj
                 if stat:
-                    pstat[j, 0] += 1.0
+                    pstat[j, 0] += on
                     pstat[j, 1] += fmag
             else:  # another thread's particle
                 sf[j, 0] -= fx
                 sf[j, 1] -= fy
-                st[j] += lj * ft - mr
+                st[j] += tj
                 if stat:
-                    sc[j, 0] += 1.0
+                    sc[j, 0] += on
                     sc[j, 1] += fmag
                 slo = min(slo, np.int64(j))
                 shi = max(shi, np.int64(j) + 1)
             if stat:
-                nci += 1.0
+                nci += on
                 fsi += fmag
-            r_damp += (fn - fel) * vn
-            r_tang -= ft * vt
-            r_roll -= mr * (wri - wrj)
-            ncont += 1
-            if delta > worst * min(ri, rj):  # no division unless it is the largest
-                worst, wi, wj = delta / min(ri, rj), i, np.int64(j)
+            r_damp += pd
+            r_tang += pt
+            r_roll += pr
+            ncont += on
         force[i, 0] += fxi
         force[i, 1] += fyi
         torque[i] += tqi
@@ -381,10 +455,13 @@ def contact_range(
             pstat[i, 1] += fsi
     # ---------------------------------------------------------------- walls
     for i in range(i0, i1):
+        if rd and not moved[i]:
+            continue
         ri, mi = radius[i], mass[i]
         px, py = x[i, 0], x[i, 1]
         for k in range(wnb_start[i], wnb_start[i + 1]):
             s = wnb_s[k]
+            wl = seg_wall[s]
             ok, qx, qy = contact_point(px, py, seg_world, s, seg_next)
             ex = qx - px
             ey = qy - py
@@ -394,67 +471,130 @@ def contact_range(
                 whist_t[k, 1] = 0.0
                 whist_t[k, 2] = 0.0
                 whist_t[k, 3] = 0.0
-                continue
-            wl = seg_wall[s]
-            d = math.sqrt(d2)
-            delta = ri - d
-            nx, ny = ex / d, ey / d
-            tx, ty = -ny, nx
-            p = pair[mat[i], wall_mat[wl]]
-            om = wall_omega(t_eval, wall_w[wl], wall_ramp[wl])
-            dphi = wall_angle(t_eval, wall_w[wl], wall_ramp[wl])
-            dphi -= wall_angle(t0, wall_w[wl], wall_ramp[wl])
-            lx = qx - wall_center[wl, 0]
-            ly = qy - wall_center[wl, 1]
-            rvx = v[i, 0] + om * ly  # v_i - Ω ẑ×(q - c)
-            rvy = v[i, 1] - om * lx
-            vn = rvx * nx + rvy * ny
-            vt = rvx * tx + rvy * ty + w[i] * d
-            ca = math.sqrt(ri * delta)
-            sam = math.sqrt(ca * mi)
-            fn, fel, sn = normal_hertz(delta, vn, ca, sam, p[P_ESTAR], p[P_CN])
-            dut = (dx[i, 0] + dphi * ly) * tx + (dx[i, 1] - dphi * lx) * ty + dth[i] * d
-            ft, ut = tangential_force(
-                model_t, whist[k, H_UT], dut, vt, fn, delta, ca, sam, mi,
-                p[P_GSTAR], p[P_CT], p[P_BETA], p[P_MU_S], p[P_MD], v_reg,
-                mi * 2.0 / 7.0, dt,
-            )  # fmt: skip
-            mr, mk = rolling_moment(
-                model_r, whist[k, H_MR], dth[i] - dphi, w[i] - om, fn, sn,
-                p[P_MU_R], inertia[i], inertia[i] + mi * ri * ri, eta_r, dt,
-            )  # fmt: skip
-            if trial_history(whist, whist_t, k, ut, mk, delta, vn):
-                eimp = 0.5 * mi * vn * vn
-                imp_pend[1, impact_bin(eimp)] += 1.0
-                seg_imp[s] += eimp
-            fx = -fn * nx + ft * tx
-            fy = -fn * ny + ft * ty
+                if not wr or (rd and wcache[k, C_ON] == 0.0):
+                    continue
+                if not rd:
+                    for q in range(N_CACHE_WALL):
+                        wcache[k, q] = 0.0
+                    wcache[k, C_BIN] = -1.0
+                    continue
+                fx = fy = ti = tw = pd = pt = pr = fmag = on = pw = wear = eimp = 0.0
+                b = -1
+            else:
+                d = math.sqrt(d2)
+                delta = ri - d
+                nx, ny = ex / d, ey / d
+                tx, ty = -ny, nx
+                p = pair[mat[i], wall_mat[wl]]
+                om = wall_omega(t_eval, wall_w[wl], wall_ramp[wl])
+                dphi = wall_angle(t_eval, wall_w[wl], wall_ramp[wl])
+                dphi -= wall_angle(t0, wall_w[wl], wall_ramp[wl])
+                lx = qx - wall_center[wl, 0]
+                ly = qy - wall_center[wl, 1]
+                rvx = v[i, 0] + om * ly  # v_i - Ω ẑ×(q - c)
+                rvy = v[i, 1] - om * lx
+                vn = rvx * nx + rvy * ny
+                vt = rvx * tx + rvy * ty + w[i] * d
+                ca = math.sqrt(ri * delta)
+                sam = math.sqrt(ca * mi)
+                fn, fel, sn = normal_hertz(delta, vn, ca, sam, p[P_ESTAR], p[P_CN])
+                dut = (dx[i, 0] + dphi * ly) * tx + (dx[i, 1] - dphi * lx) * ty + dth[i] * d
+                ft, ut = tangential_force(
+                    model_t, whist[k, H_UT], dut, vt, fn, delta, ca, sam, mi,
+                    p[P_GSTAR], p[P_CT], p[P_BETA], p[P_MU_S], p[P_MD], v_reg,
+                    mi * 2.0 / 7.0, dt,
+                )  # fmt: skip
+                mr, mk = rolling_moment(
+                    model_r, whist[k, H_MR], dth[i] - dphi, w[i] - om, fn, sn,
+                    p[P_MU_R], inertia[i], inertia[i] + mi * ri * ri, eta_r, dt,
+                )  # fmt: skip
+                b = -1
+                eimp = 0.0
+                if trial_history(whist, whist_t, k, ut, mk, delta, vn):
+                    eimp = 0.5 * mi * vn * vn
+                    b = impact_bin(eimp)
+                fx = -fn * nx + ft * tx
+                fy = -fn * ny + ft * ty
+                ti = d * ft + mr
+                tw = -(lx * fy - ly * fx + mr)
+                pd = (fn - fel) * vn
+                pt = -ft * vt
+                pr = -mr * (w[i] - om)
+                # power of the wall on the particle: force times wall velocity, plus the
+                # rolling moment's reaction turning with the wall
+                pw = -fx * om * ly + fy * om * lx + mr * om
+                wear = p[P_MU_S] * max(fn, 0.0) * abs(vt)
+                fmag = abs(fn) + abs(ft)
+                on = 1.0
+                if delta > worst * ri:
+                    worst, wi, wj = delta / ri, i, -1 - s
+            if b >= 0:
+                imp_pend[1, b] += 1.0
+            if wr:
+                if rd:
+                    ob = wcache[k, C_BIN]
+                    if ob >= 0.0:
+                        imp_pend[1, int(ob)] -= 1.0
+                    on_old = wcache[k, C_ON]
+                    pw_old, wear_old = wcache[k, C_WPOW], wcache[k, C_WEAR]
+                    e_old = wcache[k, C_EIMP]
+                else:
+                    on_old = pw_old = wear_old = e_old = 0.0
+                wcache[k, C_BIN] = b
+                wcache[k, C_ON] = on
+                wcache[k, C_WPOW] = pw
+                wcache[k, C_WEAR] = wear
+                wcache[k, C_EIMP] = eimp
+                fx, fy, ti, tw, pd, pt, pr, fmag = _store8(
+                    wcache, k, rd, fx, fy, ti, tw, pd, pt, pr, fmag)  # fmt: skip
+                on -= on_old
+                pw -= pw_old
+                wear -= wear_old
+                eimp -= e_old
+            seg_imp[s] += eimp
             force[i, 0] += fx
             force[i, 1] += fy
-            torque[i] += d * ft + mr
-            wall_torque[wl] -= lx * fy - ly * fx + mr
-            r_damp += (fn - fel) * vn
-            r_tang -= ft * vt
-            r_roll -= mr * (w[i] - om)
-            # power of the wall on the particle: force times wall velocity, plus the
-            # rolling moment's reaction turning with the wall
-            rates[R_WALL + 2 * wl] += -fx * om * ly + fy * om * lx + mr * om
-            seg_rate[s] += p[P_MU_S] * max(fn, 0.0) * abs(vt)
+            torque[i] += ti
+            wall_torque[wl] += tw
+            r_damp += pd
+            r_tang += pt
+            r_roll += pr
+            rates[R_WALL + 2 * wl] += pw
+            seg_rate[s] += wear
             if stat:
-                pstat[i, 0] += 1.0
-                pstat[i, 1] += abs(fn) + abs(ft)
-            ncont += 1
-            if delta > worst * ri:
-                worst, wi, wj = delta / ri, i, -1 - s
+                pstat[i, 0] += on
+                pstat[i, 1] += fmag
+            ncont += on
     rates[R_DAMP_N] += r_damp
     rates[R_TANG] += r_tang
     rates[R_ROLL] += r_roll
     span[0] = slo
     span[1] = shi
-    diag[0] = ncont
-    diag[1] = worst
-    diag[2] = wi
-    diag[3] = wj
+    diag[0] += ncont
+    if worst > diag[1]:
+        diag[1] = worst
+        diag[2] = wi
+        diag[3] = wj
+
+
+@jit
+def _store8(cache, k, rd, a0, a1, a2, a3, a4, a5, a6, a7):
+    """Store a contact's contributions in columns 0-7 of ``cache[k]``; return them less
+    the values stored there before if ``rd`` (else as they are)."""
+    if rd:
+        o0, o1, o2, o3 = cache[k, 0], cache[k, 1], cache[k, 2], cache[k, 3]
+        o4, o5, o6, o7 = cache[k, 4], cache[k, 5], cache[k, 6], cache[k, 7]
+    else:
+        o0 = o1 = o2 = o3 = o4 = o5 = o6 = o7 = 0.0
+    cache[k, 0] = a0
+    cache[k, 1] = a1
+    cache[k, 2] = a2
+    cache[k, 3] = a3
+    cache[k, 4] = a4
+    cache[k, 5] = a5
+    cache[k, 6] = a6
+    cache[k, 7] = a7
+    return a0 - o0, a1 - o1, a2 - o2, a3 - o3, a4 - o4, a5 - o5, a6 - o6, a7 - o7
 
 
 @jit

@@ -1,0 +1,101 @@
+"""Newmark's active set (issue 5): the incremental force evaluation equals a full one,
+and iterating only the unconverged particles gives the full iteration's answer."""
+
+import copy
+import dataclasses
+
+import numpy as np
+from test_threads import crowd
+
+from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL, evaluate_forces
+
+
+def evaluate(sim, x, v, w, dx, dth, moved, rd, cache, wcache):
+    """One evaluation at (x, v, w) into fresh copies of the simulation's outputs."""
+    s, m, c = sim.state, sim.model, sim.lists
+    out = {k: np.array(getattr(sim, k)) for k in
+           ("force", "torque", "wall_torque", "diag", "rates", "pstat", "imp_pend",
+            "seg_rate", "seg_imp")}  # fmt: skip
+    return out, (sim.time, sim.time, x, v, w, dx, dth, s.radius, s.mass, s.inertia, s.mat,
+                 m.pair, m.gravity, c.nb_start, c.nb_j, c.hist, c.hist_t, c.wnb_start,
+                 c.wnb_s, c.whist, c.whist_t, m.seg_local, m.seg_wall, m.seg_next,
+                 sim.seg_world, m.wall_center, m.wall_w, m.wall_ramp, m.wall_mat, m.model_t,
+                 m.model_r, m.v_reg, m.eta_r, sim.dt, *out.values(), moved, rd, cache,
+                 wcache)  # fmt: skip
+
+
+def test_incremental_evaluation_equals_full_one():
+    """Move a third of the particles (some out of contact, some into new contacts with
+    each other and the walls); the incremental update of the outputs from the cached
+    contributions equals a full evaluation at the new state to round-off."""
+    sim = crowd("newmark-iterative", n=2500)
+    sim.advance(round(0.01 / sim.dt))
+    s, c = sim.state, sim.lists
+    n = sim.n_particles
+    rng = np.random.default_rng(5)
+    dx = rng.normal(0.0, 1e-5, s.x.shape)
+    dth = rng.normal(0.0, 1e-3, s.w.shape)
+    cache = np.zeros((len(c.nb_j), N_CACHE_PAIR))
+    wcache = np.zeros((len(c.wnb_s), N_CACHE_WALL))
+    moved = np.ones(n, np.bool_)
+    first, args = evaluate(sim, s.x, s.v, s.w, dx, dth, moved, False, cache, wcache)
+    evaluate_forces(*args)
+    # move a third of them by up to 0.4 mm (radius 3.2-4 mm): contacts open and close
+    moved = rng.random(n) < 1 / 3
+    x2, v2, w2 = s.x.copy(), s.v.copy(), s.w.copy()
+    x2[moved] += rng.normal(0.0, 4e-4, (moved.sum(), 2))
+    v2[moved] += rng.normal(0.0, 0.5, (moved.sum(), 2))
+    w2[moved] += rng.normal(0.0, 50.0, moved.sum())
+    dx2 = dx.copy()
+    dx2[moved] += x2[moved] - s.x[moved]
+    inc, args = evaluate(sim, x2, v2, w2, dx2, dth, moved, True, cache, wcache)
+    for k, val in first.items():  # the incremental call starts from the first's outputs
+        inc[k][...] = val
+    evaluate_forces(*args)
+    full, args = evaluate(sim, x2, v2, w2, dx2, dth, moved, False, np.zeros((0, N_CACHE_PAIR)),
+                          np.zeros((0, N_CACHE_WALL)))  # fmt: skip
+    evaluate_forces(*args)
+    assert abs(full["diag"][0] - first["diag"][0]) > 10  # contacts did open or close
+    assert full["imp_pend"].sum() > 0  # and new ones began
+    fscale = float(np.abs(full["force"]).max())
+    for k in ("force", "torque", "wall_torque", "pstat"):
+        np.testing.assert_allclose(inc[k], full[k], rtol=0, atol=1e-11 * fscale, err_msg=k)
+    pscale = float(np.abs(full["rates"]).max())
+    np.testing.assert_allclose(inc["rates"], full["rates"], rtol=0, atol=1e-11 * pscale)
+    np.testing.assert_allclose(inc["seg_rate"], full["seg_rate"], rtol=0, atol=1e-11 * pscale)
+    np.testing.assert_allclose(inc["seg_imp"], full["seg_imp"], rtol=1e-12, atol=1e-20)
+    np.testing.assert_array_equal(inc["imp_pend"], full["imp_pend"])
+    assert inc["diag"][0] == full["diag"][0]
+
+
+def with_rtol(sim, rtol):
+    sim.scenario = dataclasses.replace(
+        sim.scenario, simulation=dataclasses.replace(sim.scenario.simulation, rtol=rtol,
+                                                     max_iterations=50))  # fmt: skip
+    return sim
+
+
+def test_active_set_converges_to_the_full_iteration():
+    """A colliding crowd under gravity, 300 steps.  Against a tight solution (rtol 1e-10):
+    at the default rtol 1e-4 the active set's error is within 5x the full iteration's
+    (measured 3x: a frozen particle stops at its tolerance, where the full iteration
+    gives every particle one more update), both are below 2e-6 of a radius, and the
+    active set's error falls with rtol (1e-6: over 10x smaller), taking no more force
+    evaluations than the full iteration."""
+    base = crowd("newmark-iterative", n=2500)
+    base.advance(round(0.01 / base.dt))
+    full, act = copy.deepcopy(base), copy.deepcopy(base)
+    tight, act6 = with_rtol(copy.deepcopy(base), 1e-10), with_rtol(copy.deepcopy(base), 1e-6)
+    full.active_set = tight.active_set = False
+    e0 = base.stats[0]
+    for sim in (full, act, tight, act6):
+        sim.advance(300)
+    assert act.stats[0] - e0 <= 1.05 * (full.stats[0] - e0)
+    r = float(base.state.radius.min())
+
+    def err(sim):
+        return float(np.abs(sim.state.x - tight.state.x).max())
+
+    assert 0.0 < err(full) < 2e-6 * r and err(act) < 2e-6 * r
+    assert err(act) <= 5.0 * err(full), (err(act), err(full))
+    assert err(act6) < 0.1 * err(act), (err(act6), err(act))
