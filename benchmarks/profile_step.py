@@ -82,8 +82,8 @@ def main() -> None:
     def check():
         integ.maybe_rebuild(
             sim.time, sim.dt, s.x, s.v, s.a, s.radius, sim.skin, sim.x_build,
-            sim.phi_build, sim.bounds, c.nb_start, c.nb_j, c.hist, c.s_start, c.s_j,
-            c.s_hist, c.wnb_start, c.wnb_s, c.whist, c.ws_start, c.ws_s, c.ws_hist,
+            sim.phi_build, sim.bounds, c.nb_start, c.nb_j, c.hist,
+            c.wnb_start, c.wnb_s, c.whist,
             m.seg_local, m.seg_wall, sim.seg_world, m.wall_center, m.wall_w, m.wall_ramp,
             m.wall_rmax, *sim.wall_grid, sim.stats, False, np.zeros(integ.N_WATCH))  # fmt: skip
 

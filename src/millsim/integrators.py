@@ -86,8 +86,8 @@ def _set_watch(watch, bad, d2max, v2max, a2max):
 
 @jit
 def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
-                  nb_start, nb_j, hist, s_start, s_j, s_hist,
-                  wnb_start, wnb_s, whist, ws_start, ws_s, ws_hist,
+                  nb_start, nb_j, hist,
+                  wnb_start, wnb_s, whist,
                   seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wall_rmax,
                   wgrid_f, wgrid_i, cell_start, cell_seg, stats, force_build, watch):  # fmt: skip
     """Check positions and rebuild the lists if anything may have moved ``skin``.
@@ -120,14 +120,17 @@ def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
     # A particle that moves more than skin/2 in one step would be missed: widen the
     # skin of this build (such a list is rebuilt at every step).
     skin = max(skin, 2.5 * (step_max + wstep))
-    ok, k = build_pair_list(x, radius, skin, nb_start, nb_j, hist, s_start, s_j, s_hist)
+    # scratch for the new lists, only while building (not kept: memory per particle)
+    ok, k = build_pair_list(x, radius, skin, nb_start, nb_j, hist, np.empty_like(nb_start),
+                            np.empty_like(nb_j), np.empty_like(hist))  # fmt: skip
     stats[S_PAIRS_NEEDED] = k
     if not ok:
         return OVERFLOW_PAIRS
     if seg_local.shape[0] > 0:
         place_segments(t, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
     ok, k = build_wall_list(x, radius, skin, seg_world, wnb_start, wnb_s, whist,
-                            ws_start, ws_s, ws_hist, t, wall_center, wall_w, wall_ramp,
+                            np.empty_like(wnb_start), np.empty_like(wnb_s), np.empty_like(whist),
+                            t, wall_center, wall_w, wall_ramp,
                             wgrid_f, wgrid_i, cell_start, cell_seg)  # fmt: skip
     stats[S_WALLS_NEEDED] = k
     if not ok:
@@ -142,8 +145,8 @@ def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
 @jit
 def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
             radius, mass, inertia, mat, pair, gravity,
-            nb_start, nb_j, hist, hist_t, s_start, s_j, s_hist,
-            wnb_start, wnb_s, whist, whist_t, ws_start, ws_s, ws_hist,
+            nb_start, nb_j, hist, hist_t,
+            wnb_start, wnb_s, whist, whist_t,
             seg_local, seg_wall, seg_next, seg_world,
             wall_center, wall_w, wall_ramp, wall_mat, wall_rmax,
             wgrid_f, wgrid_i, cell_start, cell_seg,
@@ -210,8 +213,8 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
         t = (step0 + step) * dt
         status = maybe_rebuild(
             t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
-            nb_start, nb_j, hc, s_start, s_j, s_hist,
-            wnb_start, wnb_s, whc, ws_start, ws_s, ws_hist,
+            nb_start, nb_j, hc,
+            wnb_start, wnb_s, whc,
             seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wall_rmax,
             wgrid_f, wgrid_i, cell_start, cell_seg, stats, False, watch,
         )  # fmt: skip

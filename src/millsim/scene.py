@@ -131,31 +131,23 @@ def build(scn: Scenario, mill: MillRun | None = None) -> tuple[Model, State]:
 
 @dataclass
 class ContactLists:
-    """Verlet lists (CSR) of pairs and particle–segment candidates, with history and scratch."""
+    """Verlet lists (CSR) of pairs and particle–segment candidates, with their history."""
 
     nb_start: np.ndarray
     nb_j: np.ndarray
     hist: np.ndarray
     hist_t: np.ndarray
-    s_start: np.ndarray
-    s_j: np.ndarray
-    s_hist: np.ndarray
     wnb_start: np.ndarray
     wnb_s: np.ndarray
     whist: np.ndarray
     whist_t: np.ndarray
-    ws_start: np.ndarray
-    ws_s: np.ndarray
-    ws_hist: np.ndarray
 
     @classmethod
     def empty(cls, n: int, pair_cap: int, wall_cap: int) -> ContactLists:
         z = np.zeros
         return cls(z(n + 1, np.int64), z(pair_cap, np.int64), z((pair_cap, N_HIST)),
-                   z((pair_cap, N_HIST)), z(n + 1, np.int64), z(pair_cap, np.int64),
                    z((pair_cap, N_HIST)), z(n + 1, np.int64), z(wall_cap, np.int64),
-                   z((wall_cap, N_HIST)), z((wall_cap, N_HIST)), z(n + 1, np.int64),
-                   z(wall_cap, np.int64), z((wall_cap, N_HIST)))  # fmt: skip
+                   z((wall_cap, N_HIST)), z((wall_cap, N_HIST)))  # fmt: skip
 
     def grow(self, pair_cap: int | None = None, wall_cap: int | None = None) -> None:
         """Enlarge the capacities, keeping the current lists and their history."""
@@ -166,8 +158,8 @@ class ContactLists:
             return b
 
         if pair_cap is not None:
-            for name in ("nb_j", "hist", "hist_t", "s_j", "s_hist"):
+            for name in ("nb_j", "hist", "hist_t"):
                 setattr(self, name, bigger(getattr(self, name), pair_cap))
         if wall_cap is not None:
-            for name in ("wnb_s", "whist", "whist_t", "ws_s", "ws_hist"):
+            for name in ("wnb_s", "whist", "whist_t"):
                 setattr(self, name, bigger(getattr(self, name), wall_cap))

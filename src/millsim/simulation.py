@@ -151,8 +151,8 @@ class Simulation:
         if force_build:
             return integ.maybe_rebuild(
                 self.time, self.dt, s.x, s.v, s.a, s.radius, self.skin, self.x_build,
-                self.phi_build, self.bounds, c.nb_start, c.nb_j, c.hist, c.s_start, c.s_j,
-                c.s_hist, c.wnb_start, c.wnb_s, c.whist, c.ws_start, c.ws_s, c.ws_hist,
+                self.phi_build, self.bounds, c.nb_start, c.nb_j, c.hist,
+                c.wnb_start, c.wnb_s, c.whist,
                 m.seg_local, m.seg_wall, self.seg_world, m.wall_center, m.wall_w, m.wall_ramp,
                 m.wall_rmax, *self.wall_grid, self.stats, True,
                 np.zeros(integ.N_WATCH)), 0  # fmt: skip
@@ -160,8 +160,8 @@ class Simulation:
         return integ.advance(
             integ.INTEGRATORS[self.integrator], nsteps, s.step, self.dt,
             s.x, s.v, s.a, s.b, s.th, s.w, s.al, s.bb, s.radius, s.mass, s.inertia, s.mat, m.pair,
-            m.gravity, c.nb_start, c.nb_j, c.hist, c.hist_t, c.s_start, c.s_j, c.s_hist,
-            c.wnb_start, c.wnb_s, c.whist, c.whist_t, c.ws_start, c.ws_s, c.ws_hist,
+            m.gravity, c.nb_start, c.nb_j, c.hist, c.hist_t,
+            c.wnb_start, c.wnb_s, c.whist, c.whist_t,
             m.seg_local, m.seg_wall, m.seg_next, self.seg_world, m.wall_center, m.wall_w,
             m.wall_ramp, m.wall_mat, m.wall_rmax, *self.wall_grid, m.model_t, m.model_r, m.v_reg,
             m.eta_r,
