@@ -23,15 +23,19 @@ import time
 import numpy as np
 
 from millsim import Material, Particle, Scenario, Simulation, SimulationSettings, Wall
+from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL
 from millsim.mill import cache_dir
 from millsim.scenario import ContactSettings
+
+ROWS_MAX = 100
 
 
 def packing(n: int, integrator: str, seed: int = 1) -> Simulation:
     """A bed built row by row: each sphere touches the highest of those below it."""
     rng = np.random.default_rng(seed)
     r0 = 0.005
-    cols = int(math.sqrt(n * 2.0))  # a bed about twice as wide as high
+    # a bed about twice as wide as high, at most ROWS_MAX rows (a 1e6 bed is 10 000 wide)
+    cols = max(int(math.sqrt(n * 2.0)), math.ceil(n / ROWS_MAX))
     rows = math.ceil(n / cols)
     radius = r0 * rng.uniform(0.8, 1.0, rows * cols)
     pos = np.zeros((rows * cols, 2))
@@ -66,20 +70,33 @@ def packing(n: int, integrator: str, seed: int = 1) -> Simulation:
 
 
 def bytes_per_particle(sim: Simulation) -> float:
+    """Memory held during a run: state, lists with history, outputs, plus what
+    ``integrators.advance`` allocates while it runs (per-particle scratch, the
+    per-thread force buffers, newmark's per-contact caches); a rebuild adds a
+    transient copy of the lists."""
     arrays = [v for v in vars(sim.state).values() if isinstance(v, np.ndarray)]
     arrays += [v for v in vars(sim.lists).values() if isinstance(v, np.ndarray)]
-    arrays += [sim.force, sim.torque, sim.x_build]
-    return sum(a.nbytes for a in arrays) / sim.n_particles
+    arrays += [sim.force, sim.torque, sim.x_build, sim.pstat]
+    n = sim.n_particles
+    held = sum(a.nbytes for a in arrays)
+    held += n * 8 * (4 * 2 + 3 + 2) + n  # xp vp dx g, wp dth ga, 1/m 1/I, moved
+    if sim.kernel_threads() > 1:
+        held += sim.kernel_threads() * n * 8 * (3 + (2 if sim.integrator[0] == "n" else 0))
+    if sim.integrator == "newmark-iterative" and sim.active_set:
+        held += 8 * (len(sim.lists.nb_j) * N_CACHE_PAIR + len(sim.lists.wnb_s) * N_CACHE_WALL)
+    return held / n
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000, 1000000])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--settle", type=float, default=0.4,
-                    help="settling time [s]; the settled bed is cached in $MILLSIM_CACHE")
-    ap.add_argument("--steps", type=int, default=200)
+                    help="settling time [s] (a quarter of it from 1e6 particles); the settled "
+                         "bed is cached in $MILLSIM_CACHE")
+    ap.add_argument("--steps", type=float, default=2e6,
+                    help="particle-steps per timed run (steps = this / N, at least 20)")
     args = ap.parse_args()
     integrators = ["velocity-verlet", "newmark-iterative"]
     packing(50, integrators[0]).advance(5)  # compile (or load the cache) outside the timing
@@ -87,18 +104,20 @@ def main() -> None:
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"load average {os.getloadavg()[0]:.2f} (1 min); python {platform.python_version()}")
     print()
-    print("| N | integrator | threads | particle-steps/s (median) | min–max | force evals/step | "
-          "contacts/particle | bytes/particle | settled mean KE [J] |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| N | integrator | threads | particle-steps/s (median) | min–max | vs Verlet | "
+          "force evals/step | contacts/particle | bytes/particle | settled mean KE [J] |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for n in args.sizes:
+        settle = args.settle if n < 1000000 else args.settle / 4
+        steps = max(20, round(args.steps / n))
         settled = packing(n, integrators[0])
-        cache = cache_dir() / f"bench-bed-{n}-{args.settle:g}.npz"
+        cache = cache_dir() / f"bench-bed-{n}-{settle:g}-rows{ROWS_MAX}.npz"
         if cache.exists():  # the settled bed of an earlier run
             z = np.load(cache)
             for k in ("x", "v", "w"):
                 getattr(settled.state, k)[:] = z[k]
         else:
-            settled.advance(round(args.settle / settled.dt))
+            settled.advance(round(settle / settled.dt))
             cache.parent.mkdir(parents=True, exist_ok=True)
             np.savez(cache, x=settled.state.x, v=settled.state.v, w=settled.state.w)
             settled = packing(n, integrators[0])  # restart from the saved state, as above
@@ -119,17 +138,18 @@ def main() -> None:
             for k, sim in sims.items():  # alternate the integrators and thread counts
                 e0, s0 = sim.stats[0], sim.state.step
                 t = time.perf_counter()
-                sim.advance(args.steps)
+                sim.advance(steps)
                 el = time.perf_counter() - t
-                rates[k].append(n * args.steps / el)
+                rates[k].append(n * steps / el)
                 evals[k] = (sim.stats[0] - e0) / (sim.state.step - s0)
         for k, sim in sims.items():
             r = rates[k]
             med = statistics.median(r)
+            ver = statistics.median(rates[(integrators[0], k[1])])
             print(f"| {n:,} | {k[0]} | {sim.kernel_threads()} | {med / 1e6:.2f} M | "
-                  f"{min(r) / 1e6:.2f}–{max(r) / 1e6:.2f} M | {evals[k]:.2f} | "
+                  f"{min(r) / 1e6:.2f}–{max(r) / 1e6:.2f} M | {med / ver:.2f} | {evals[k]:.2f} | "
                   f"{2 * sim.diag[0] / n:.2f} | {bytes_per_particle(sim):.0f} | "
-                  f"{ekin:.1e} |")  # fmt: skip
+                  f"{ekin:.1e} |", flush=True)  # fmt: skip
     print(f"\nload average after: {os.getloadavg()[0]:.2f}")
 
 

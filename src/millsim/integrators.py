@@ -46,6 +46,11 @@ NOT_FINITE = 3
 ESCAPED = 4
 OVERLAP = 5
 
+# Newmark's active set: the contacts between particles whose acceleration changed by
+# less than this fraction of their tolerance in the last iteration are not evaluated
+# again.
+FREEZE = 0.1
+
 # Indices into the ``stats`` array (accumulated over the run).
 S_EVALS = 0  # force evaluations
 S_MAX_EVALS = 1  # most force evaluations in one step
@@ -187,6 +192,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
     wout = np.zeros((nt, 4))  # per chunk: first bad particle, d² v² a² maxima
     conv = np.zeros(nt, np.bool_)
     moved = np.ones(n, np.bool_)
+    last_evals = max_iter
     # newmark's later iterations evaluate only the contacts of particles not yet
     # within their tolerance; the caches hold every contact's last contribution
     active = active_set and integrator == 0
@@ -246,6 +252,11 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
             evals = 0
             converged = False
             rd = False  # the first evaluation of a step is a full one
+            # the active set pays for its caches only where steps take several
+            # evaluations (a bed at rest converges in one or two)
+            use = active and last_evals > 2
+            cp = cache if use else cache[:0]
+            cw = wcache if use else wcache[:0]
             while evals < max_iter and not converged:
                 if nt > 1:
                     _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
@@ -256,18 +267,18 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                     nb_start, nb_j, hc, ht, wnb_start, wnb_s, whc, wht,
                     seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
                     wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque,
-                    diag, rates, pstat, imp_pend, seg_rate, seg_imp, bufs, moved, rd, cache,
-                    wcache,
+                    diag, rates, pstat, imp_pend, seg_rate, seg_imp, bufs, moved, rd, cp, cw,
                 )  # fmt: skip
                 evals += 1
-                rd = active
+                rd = use
                 if nt > 1:
                     converged = _correct_par(nt, force, torque, pstat, inv_m, inv_i, radius,
-                                             g, ga, gmag, atol, rtol, moved, active,
+                                             g, ga, gmag, atol, rtol, moved, use,
                                              conv)  # fmt: skip
                 else:
                     converged = _correct(0, n, force, torque, pstat, inv_m, inv_i, radius,
-                                         g, ga, gmag, atol, rtol, moved, active)  # fmt: skip
+                                         g, ga, gmag, atol, rtol, moved, use)  # fmt: skip
+            last_evals = evals
             if not converged:
                 stats[S_UNCONVERGED] += 1
             if nt > 1:
@@ -416,9 +427,9 @@ def _correct(i0, i1, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, at
              moved, active):  # fmt: skip
     """Newmark: compare the guess with F/m; True if every particle met its tolerance
     |Δa| + |Δα| r ≤ atol + rtol (max(|a|, |g|, Σ|F_c|/m) + |α| r).  ``moved[i]`` says
-    whether particle i's guess was replaced by F/m: always, unless ``active``, where a
-    particle within its tolerance keeps its guess (and so its trial position) and only
-    the contacts of the others are evaluated again."""
+    whether the contacts of particle i must be evaluated again: always, unless
+    ``active``, where a particle whose guess moved by less than FREEZE of its tolerance
+    keeps the forces of its contacts with other such particles."""
     converged = True
     for i in range(i0, i1):
         ax = force[i, 0] * inv_m[i]
@@ -428,14 +439,19 @@ def _correct(i0, i1, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, at
         # relative to the larger of g and the contact forces the particle feels
         scale = max(math.hypot(ax, ay), gmag, pstat[i, 1] * inv_m[i])
         scale += abs(aa) * radius[i]
-        out = err > atol + rtol * scale
-        if out:
+        tol = atol + rtol * scale
+        if err > tol:
             converged = False
-        moved[i] = out or not active
-        if moved[i]:
-            g[i, 0] = ax
-            g[i, 1] = ay
-            ga[i] = aa
+        # Every guess takes the new value, but the contacts of a particle whose guess
+        # changed by less than FREEZE of its tolerance are not evaluated again: their
+        # forces are those at its position of the iteration before, off by
+        # k dt²/6 Δa m ≈ (ω dt)²/6 FREEZE tol m, some 1e-4 of the tolerance at t_c/20.
+        # (Keeping such guesses unchanged instead made the next step's warm start worse:
+        # 1 000 bed at rest, 3.2 evaluations a step against 1.4 without an active set.)
+        moved[i] = err > FREEZE * tol or not active
+        g[i, 0] = ax
+        g[i, 1] = ay
+        ga[i] = aa
     return converged
 
 
