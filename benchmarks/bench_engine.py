@@ -81,7 +81,7 @@ def bytes_per_particle(sim: Simulation) -> float:
     held = sum(a.nbytes for a in arrays)
     held += n * 8 * (4 * 2 + 3 + 2) + n  # xp vp dx g, wp dth ga, 1/m 1/I, moved
     if sim.kernel_threads() > 1:
-        held += sim.kernel_threads() * n * 8 * (3 + (2 if sim.integrator[0] == "n" else 0))
+        held += (sim.kernel_threads() - 1) * n * 8 * (3 + (2 if sim.integrator[0] == "n" else 0))
     if sim.integrator == "newmark-iterative" and sim.active_set:
         held += 8 * (len(sim.lists.nb_j) * N_CACHE_PAIR + len(sim.lists.wnb_s) * N_CACHE_WALL)
     return held / n

@@ -3,14 +3,17 @@
     python benchmarks/bench_mill.py [--repeats 5] [--seconds 1.0]
 
 examples/lab_mill.toml (D = 0.5 m, 8 lifters, J = 0.3, 157 balls of 20 mm, softened
-steel E = 2 GPa): settle (cached), run the start-up ramp, then time ``--seconds`` of
-rotation; the integrators alternate, medians of ``--repeats``.
+steel E = 2 GPa, dt = 1.54e-5 s), and the same mill with E = 0.35 GPa so that the
+automatic step is dt ≈ 3e-5 s (issue 5's case): settle (cached), run the start-up
+ramp, then time ``--seconds`` of rotation; cases and integrators alternate, medians
+of ``--repeats``.
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
 import os
 import statistics
 import time
@@ -27,19 +30,22 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=1.0)
     args = ap.parse_args()
     sims = {}
-    for integ in ("velocity-verlet", "newmark-iterative"):
-        scn = millsim.load_scenario(EXAMPLE)
-        scn.simulation.integrator = integ
-        sim = millsim.Simulation(scn, observers=[])
-        sim.advance(round(0.3 / sim.dt))  # start-up ramp (0.2 s) and compilation
-        sims[integ] = sim
-    print(f"load average {os.getloadavg()[0]:.2f}; {sims['velocity-verlet'].n_particles} balls, "
-          f"dt = {sims['velocity-verlet'].dt:.3g} s")
-    print("\n| case | integrator | wall s per simulated s (median) | min–max | "
+    for case, scale in (("lab mill, 75 % critical", 1.0), ("same, E = 0.35 GPa", 0.35 / 2.0)):
+        for integ in ("velocity-verlet", "newmark-iterative"):
+            scn = millsim.load_scenario(EXAMPLE)
+            scn.simulation.integrator = integ
+            scn.materials = [dataclasses.replace(m, youngs_modulus=m.youngs_modulus * scale)
+                             for m in scn.materials]  # fmt: skip
+            sim = millsim.Simulation(scn, observers=[])
+            sim.advance(round(0.3 / sim.dt))  # start-up ramp (0.2 s) and compilation
+            sims[(case, integ)] = sim
+    print(f"load average {os.getloadavg()[0]:.2f}; "
+          f"{next(iter(sims.values())).n_particles} balls")
+    print("\n| case | integrator | dt [s] | wall s per simulated s (median) | min–max | "
           "particle-steps/s | force evals/step |")
-    print("|---|---|---|---|---|---|")
-    times: dict[str, list[float]] = {k: [] for k in sims}
-    evals: dict[str, float] = {}
+    print("|---|---|---|---|---|---|---|")
+    times: dict[tuple, list[float]] = {k: [] for k in sims}
+    evals: dict[tuple, float] = {}
     for _ in range(args.repeats):
         for k, base in sims.items():
             sim = copy.deepcopy(base)
@@ -52,8 +58,8 @@ def main() -> None:
     for k, ts in times.items():
         sim = sims[k]
         med = statistics.median(ts)
-        rate = sim.n_particles * args.seconds / sim.dt / med / args.seconds
-        print(f"| lab mill, 75 % critical | {k} | {med:.2f} | {min(ts):.2f}–{max(ts):.2f} | "
+        rate = sim.n_particles / sim.dt / med
+        print(f"| {k[0]} | {k[1]} | {sim.dt:.3g} | {med:.3f} | {min(ts):.3f}–{max(ts):.3f} | "
               f"{rate / 1e6:.2f} M | {evals[k]:.2f} |")
     print(f"\nload average after: {os.getloadavg()[0]:.2f}")
 

@@ -503,8 +503,9 @@ def _commit_par(nt, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b,
 def thread_buffers(nt, n, nw, nr, nb, ns, nstat):
     """Per-thread output buffers of ``evaluate_forces_parallel`` (empty for one thread)."""
     m = nt if nt > 1 else 0
-    return (np.zeros((m, n, 2)), np.zeros((m, n)), np.zeros((m, nw)), np.zeros((m, 4)),
-            np.zeros((m, nr)), np.zeros((m, nstat, 2)), np.zeros((m, 2, nb)),
+    ms = max(m - 1, 0)  # spill buffers: none for the last range
+    return (np.zeros((ms, n, 2)), np.zeros((ms, n)), np.zeros((m, nw)), np.zeros((m, 4)),
+            np.zeros((m, nr)), np.zeros((ms, nstat, 2)), np.zeros((m, 2, nb)),
             np.zeros((m, ns)), np.zeros((m, ns)))  # fmt: skip
 
 
@@ -517,7 +518,7 @@ def forces_at(t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gr
               wcache):  # fmt: skip
     """One force evaluation, on the threads ``bufs`` were made for (serial if none);
     incremental (``moved``, ``rd``, ``cache``, ``wcache``) as ``evaluate_forces``."""
-    if bufs[0].shape[0] > 1:
+    if bufs[2].shape[0] > 1:
         evaluate_forces_parallel(
             t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gravity,
             nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,

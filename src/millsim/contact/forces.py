@@ -96,13 +96,12 @@ C_DAMP = 4  # the rates R_DAMP_N, R_TANG, R_ROLL [W]
 C_TANG = 5
 C_ROLL = 6
 C_FMAG = 7  # abs(F_n) + abs(F_t) [N]
-C_BIN = 8  # impact-energy bin of a contact beginning now, -1 if none
-C_ON = 9  # 1 if in contact
-C_WPOW = 10  # walls: power of the wall on the particle [W]
-C_WEAR = 11  # walls: abrasive wear rate [W]
-C_EIMP = 12  # walls: impact energy of a contact beginning now [J]
-N_CACHE_PAIR = 10
-N_CACHE_WALL = 13
+C_BIN = 8  # in contact: impact-energy bin if it began now, else -1; -2: not in contact
+C_WPOW = 9  # walls: power of the wall on the particle [W]
+C_WEAR = 10  # walls: abrasive wear rate [W]
+C_EIMP = 11  # walls: impact energy of a contact beginning now [J]
+N_CACHE_PAIR = 9
+N_CACHE_WALL = 12
 
 
 # Indices of the per-evaluation diagnostics returned in ``diag``.
@@ -198,18 +197,19 @@ def evaluate_forces_parallel(
     moved, rd, cache, wcache,
     fb, tb, wtb, db, rb, cb, ib, srb, sib,
 ):  # fmt: skip
-    """``evaluate_forces`` on ``fb.shape[0]`` threads, race free: thread c takes a
+    """``evaluate_forces`` on ``wtb.shape[0]`` threads, race free: thread c takes a
     contiguous range of particles i (with their pairs i < j and their wall contacts)
     and writes the forces on its own particles directly; a pair's share for a j
-    beyond its range goes to its spill buffers (fb (T,N,2), tb (T,N), cb (T,N,2) or
-    (T,0,2) as ``pstat``; zero outside the range ``span[c]`` it touched, which is
-    added in and zeroed again afterwards: with particles stored in spatial order only
-    the rows near the range boundaries).  The small per-thread outputs (wtb (T,W),
-    db (T,4), rb (T,R), ib (T,2,B), srb (T,S), sib (T,S)) are summed in a fixed order.
+    beyond its range goes to its spill buffers (fb (T-1,N,2), tb (T-1,N), cb (T-1,N,2)
+    or (T-1,0,2) as ``pstat``: the last range has none; zero outside the range
+    ``span[c]`` it touched, which is added in and zeroed again afterwards: with
+    particles stored in spatial order only the rows near the range boundaries).  The
+    small per-thread outputs (wtb (T,W), db (T,4), rb (T,R), ib (T,2,B), srb (T,S),
+    sib (T,S)) are summed in a fixed order.
     Results equal the serial ones to round-off.  ``moved``, ``rd``, ``cache`` and
     ``wcache``: an incremental evaluation as in ``evaluate_forces``."""
     n = x.shape[0]
-    nt = fb.shape[0]
+    nt = wtb.shape[0]
     if seg_local.shape[0] > 0:
         place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
     chunk = (n + nt - 1) // nt
@@ -225,7 +225,9 @@ def evaluate_forces_parallel(
                 if stat:
                     pstat[i, 0] = 0.0
                     pstat[i, 1] = 0.0
-        _clear(wtb[c], rb[c], cb[c, :0], ib[c], srb[c], sib[c])
+        _clear(wtb[c], rb[c], cb[0, :0], ib[c], srb[c], sib[c])
+        # spill buffers: the last range spills nowhere (j > i), it is given the first's
+        cs = min(np.int64(c), np.int64(nt - 2))
         _clear_diag(db[c])
         contact_range(
             i0, i1, t_eval, t0, x, v, w, dx, dth, radius, mass,
@@ -233,7 +235,7 @@ def evaluate_forces_parallel(
             seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
             model_t, model_r, v_reg, eta_r, dt,
             force, torque, wtb[c], db[c], rb[c], pstat, ib[c], srb[c], sib[c],
-            i1, fb[c], tb[c], cb[c], span[c], moved, rd, cache, wcache,
+            i1, fb[cs], tb[cs], cb[cs], span[c], moved, rd, cache, wcache,
         )  # fmt: skip
     lo, hi = n, 0
     for c in range(nt):
@@ -243,7 +245,7 @@ def evaluate_forces_parallel(
         fx = 0.0
         fy = 0.0
         tq = 0.0
-        for c in range(nt):  # in a fixed order
+        for c in range(nt - 1):  # in a fixed order
             fx += fb[c, j, 0]
             fy += fb[c, j, 1]
             tq += tb[c, j]
@@ -254,7 +256,7 @@ def evaluate_forces_parallel(
         force[j, 1] += fy
         torque[j] += tq
         if stat:
-            for c in range(nt):
+            for c in range(nt - 1):
                 pstat[j, 0] += cb[c, j, 0]
                 pstat[j, 1] += cb[c, j, 1]
                 cb[c, j, 0] = 0.0
@@ -332,12 +334,12 @@ def contact_range(
                 hist_t[k, 1] = 0.0
                 hist_t[k, 2] = 0.0
                 hist_t[k, 3] = 0.0
-                if not wr or (rd and cache[k, C_ON] == 0.0):
+                if not wr or (rd and cache[k, C_BIN] == -2.0):
                     continue
                 if not rd:
                     for q in range(N_CACHE_PAIR):
                         cache[k, q] = 0.0
-                    cache[k, C_BIN] = -1.0
+                    cache[k, C_BIN] = -2.0
                     continue
                 # in contact at the last evaluation, no longer: take its share back
                 fx = fy = ti = tj = pd = pt = pr = fmag = on = 0.0
@@ -413,11 +415,10 @@ def contact_range(
                     ob = cache[k, C_BIN]
                     if ob >= 0.0:
                         imp_pend[0, int(ob)] -= 1.0
-                    on_old = cache[k, C_ON]
+                    on_old = 1.0 if ob > -2.0 else 0.0
                 else:
                     on_old = 0.0
-                cache[k, C_BIN] = b
-                cache[k, C_ON] = on
+                cache[k, C_BIN] = b if on > 0.0 else -2.0
                 fx, fy, ti, tj, pd, pt, pr, fmag = _store8(
                     cache, k, rd, fx, fy, ti, tj, pd, pt, pr, fmag)  # fmt: skip
                 on -= on_old
@@ -471,12 +472,12 @@ def contact_range(
                 whist_t[k, 1] = 0.0
                 whist_t[k, 2] = 0.0
                 whist_t[k, 3] = 0.0
-                if not wr or (rd and wcache[k, C_ON] == 0.0):
+                if not wr or (rd and wcache[k, C_BIN] == -2.0):
                     continue
                 if not rd:
                     for q in range(N_CACHE_WALL):
                         wcache[k, q] = 0.0
-                    wcache[k, C_BIN] = -1.0
+                    wcache[k, C_BIN] = -2.0
                     continue
                 fx = fy = ti = tw = pd = pt = pr = fmag = on = pw = wear = eimp = 0.0
                 b = -1
@@ -535,13 +536,12 @@ def contact_range(
                     ob = wcache[k, C_BIN]
                     if ob >= 0.0:
                         imp_pend[1, int(ob)] -= 1.0
-                    on_old = wcache[k, C_ON]
+                    on_old = 1.0 if ob > -2.0 else 0.0
                     pw_old, wear_old = wcache[k, C_WPOW], wcache[k, C_WEAR]
                     e_old = wcache[k, C_EIMP]
                 else:
                     on_old = pw_old = wear_old = e_old = 0.0
-                wcache[k, C_BIN] = b
-                wcache[k, C_ON] = on
+                wcache[k, C_BIN] = b if on > 0.0 else -2.0
                 wcache[k, C_WPOW] = pw
                 wcache[k, C_WEAR] = wear
                 wcache[k, C_EIMP] = eimp
