@@ -1,13 +1,13 @@
 """Engine throughput: particle-steps per second of a settled dense packing.
 
-    python benchmarks/bench_engine.py [--sizes 1000 10000 100000] [--repeats 5]
+    python benchmarks/bench_engine.py [--sizes 1000 10000 100000 1000000] [--repeats 5]
 
 A box of polydisperse steel spheres (radii 4–5 mm), placed row by row on those
-below, under gravity, Hertz + Mindlin + constant rolling
-friction, settled for ``--settle``
-seconds, then timed over ``--steps`` steps; medians of ``--repeats`` runs, both
-integrators alternating in the same run.  Prints a Markdown table for
-docs/benchmarks.md with bytes per particle and the machine's load.
+below (at most 100 rows), under gravity, Hertz + Mindlin + constant rolling
+friction, settled for ``--settle`` seconds (cached), then timed over ``--steps``
+particle-steps per run; medians of ``--repeats`` runs, integrators and thread counts
+alternating in the same run.  Prints a Markdown table for docs/benchmarks.md with
+the ratio to Verlet, bytes per particle and the machine's load.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import os
 import platform
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -69,6 +70,20 @@ def packing(n: int, integrator: str, seed: int = 1) -> Simulation:
     return Simulation(scn)
 
 
+def settled_bed(n: int, settle: float = 0.4) -> Path:
+    """The file of the settled bed of n particles (settled for ``settle`` seconds, a
+    quarter of that from 1e6 particles), made on first use and kept in $MILLSIM_CACHE."""
+    if n >= 1000000:
+        settle /= 4
+    cache = cache_dir() / f"bench-bed-{n}-{settle:g}-rows{ROWS_MAX}.npz"
+    if not cache.exists():
+        sim = packing(n, "velocity-verlet")
+        sim.advance(round(settle / sim.dt))
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(cache, x=sim.state.x, v=sim.state.v, w=sim.state.w)
+    return cache
+
+
 def bytes_per_particle(sim: Simulation) -> float:
     """Memory held during a run: state, lists with history, outputs, plus what
     ``integrators.advance`` allocates while it runs (per-particle scratch, the
@@ -108,22 +123,11 @@ def main() -> None:
           "force evals/step | contacts/particle | bytes/particle | settled mean KE [J] |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for n in args.sizes:
-        settle = args.settle if n < 1000000 else args.settle / 4
         steps = max(20, round(args.steps / n))
         settled = packing(n, integrators[0])
-        cache = cache_dir() / f"bench-bed-{n}-{settle:g}-rows{ROWS_MAX}.npz"
-        if cache.exists():  # the settled bed of an earlier run
-            z = np.load(cache)
-            for k in ("x", "v", "w"):
-                getattr(settled.state, k)[:] = z[k]
-        else:
-            settled.advance(round(settle / settled.dt))
-            cache.parent.mkdir(parents=True, exist_ok=True)
-            np.savez(cache, x=settled.state.x, v=settled.state.v, w=settled.state.w)
-            settled = packing(n, integrators[0])  # restart from the saved state, as above
-            z = np.load(cache)
-            for k in ("x", "v", "w"):
-                getattr(settled.state, k)[:] = z[k]
+        z = np.load(settled_bed(n, args.settle))
+        for k in ("x", "v", "w"):
+            getattr(settled.state, k)[:] = z[k]
         settled.advance(200)  # the contact springs build up again
         sims = {}
         for k in integrators:  # every integrator starts from the same settled bed

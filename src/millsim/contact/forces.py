@@ -153,14 +153,13 @@ def evaluate_forces(
         _clear_diag(diag)
     if seg_local.shape[0] > 0:
         place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
-    none2 = np.zeros((0, 2))
     contact_range(
         0, n, t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair,
         nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
         seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
         model_t, model_r, v_reg, eta_r, dt,
         force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
-        n, none2, np.zeros(0), none2, np.zeros(2, np.int64), moved, rd, cache, wcache,
+        n, force[:0], torque[:0], pstat[:0], np.empty(2, np.int64), moved, rd, cache, wcache,
     )  # fmt: skip
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
@@ -455,9 +454,17 @@ def contact_range(
             pstat[i, 0] += nci
             pstat[i, 1] += fsi
     # ---------------------------------------------------------------- walls
+    nw = wall_center.shape[0]
+    wom = np.empty(nw)  # Ω(t_eval) and the rotation since t0 of each wall
+    wdphi = np.empty(nw)
+    for wl in range(nw):
+        wom[wl] = wall_omega(t_eval, wall_w[wl], wall_ramp[wl])
+        wdphi[wl] = (wall_angle(t_eval, wall_w[wl], wall_ramp[wl])
+                     - wall_angle(t0, wall_w[wl], wall_ramp[wl]))  # fmt: skip
     for i in range(i0, i1):
         if rd and not moved[i]:
             continue
+        mati = mat[i]
         ri, mi = radius[i], mass[i]
         px, py = x[i, 0], x[i, 1]
         for k in range(wnb_start[i], wnb_start[i + 1]):
@@ -484,12 +491,12 @@ def contact_range(
             else:
                 d = math.sqrt(d2)
                 delta = ri - d
-                nx, ny = ex / d, ey / d
+                inv_d = 1.0 / d
+                nx, ny = ex * inv_d, ey * inv_d
                 tx, ty = -ny, nx
-                p = pair[mat[i], wall_mat[wl]]
-                om = wall_omega(t_eval, wall_w[wl], wall_ramp[wl])
-                dphi = wall_angle(t_eval, wall_w[wl], wall_ramp[wl])
-                dphi -= wall_angle(t0, wall_w[wl], wall_ramp[wl])
+                wm = wall_mat[wl]
+                om = wom[wl]
+                dphi = wdphi[wl]
                 lx = qx - wall_center[wl, 0]
                 ly = qy - wall_center[wl, 1]
                 rvx = v[i, 0] + om * ly  # v_i - Ω ẑ×(q - c)
@@ -498,16 +505,18 @@ def contact_range(
                 vt = rvx * tx + rvy * ty + w[i] * d
                 ca = math.sqrt(ri * delta)
                 sam = math.sqrt(ca * mi)
-                fn, fel, sn = normal_hertz(delta, vn, ca, sam, p[P_ESTAR], p[P_CN])
+                fn, fel, sn = normal_hertz(delta, vn, ca, sam, pair[mati, wm, P_ESTAR],
+                                           pair[mati, wm, P_CN])  # fmt: skip
                 dut = (dx[i, 0] + dphi * ly) * tx + (dx[i, 1] - dphi * lx) * ty + dth[i] * d
                 ft, ut = tangential_force(
                     model_t, whist[k, H_UT], dut, vt, fn, delta, ca, sam, mi,
-                    p[P_GSTAR], p[P_CT], p[P_BETA], p[P_MU_S], p[P_MD], v_reg,
+                    pair[mati, wm, P_GSTAR], pair[mati, wm, P_CT], pair[mati, wm, P_BETA],
+                    pair[mati, wm, P_MU_S], pair[mati, wm, P_MD], v_reg,
                     mi * 2.0 / 7.0, dt,
                 )  # fmt: skip
                 mr, mk = rolling_moment(
                     model_r, whist[k, H_MR], dth[i] - dphi, w[i] - om, fn, sn,
-                    p[P_MU_R], inertia[i], inertia[i] + mi * ri * ri, eta_r, dt,
+                    pair[mati, wm, P_MU_R], inertia[i], inertia[i] + mi * ri * ri, eta_r, dt,
                 )  # fmt: skip
                 b = -1
                 eimp = 0.0
@@ -524,7 +533,7 @@ def contact_range(
                 # power of the wall on the particle: force times wall velocity, plus the
                 # rolling moment's reaction turning with the wall
                 pw = -fx * om * ly + fy * om * lx + mr * om
-                wear = p[P_MU_S] * max(fn, 0.0) * abs(vt)
+                wear = pair[mati, wm, P_MU_S] * max(fn, 0.0) * abs(vt)
                 fmag = abs(fn) + abs(ft)
                 on = 1.0
                 if delta > worst * ri:

@@ -1,0 +1,94 @@
+"""Throughput of the working tree against a git revision, interleaved in one process.
+
+    python benchmarks/ab_compare.py REV [--n 10000] [--rounds 16] [--threads 1]
+                                        [--integrator velocity-verlet]
+
+The machine is shared and its speed drifts by up to 2x over tens of seconds, so two
+separate benchmark runs cannot resolve a 10 % change.  This script copies
+``src/millsim`` of REV (``git archive``) and of the working tree into a temporary
+directory as two renamed packages, builds the settled bed of ``bench_engine.py`` with
+each, and alternates short timed runs of the two; the median of the paired ratios is
+robust to the drift.  Each package compiles its own kernels (a minute or two).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import bench_engine
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def snapshot(dest: Path, name: str, rev: str | None) -> None:
+    """Copy millsim (of ``rev``, or the working tree) to ``dest/name`` with its imports renamed."""
+    src = ROOT / "src" / "millsim"
+    if rev is not None:
+        tmp = Path(tempfile.mkdtemp())
+        tar = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "src/millsim"],
+                             check=True, capture_output=True).stdout  # fmt: skip
+        subprocess.run(["tar", "-x", "-C", str(tmp)], input=tar, check=True)
+        src = tmp / "src" / "millsim"
+    shutil.copytree(src, dest / name, ignore=shutil.ignore_patterns("__pycache__"))
+    for p in (dest / name).rglob("*.py"):
+        p.write_text(re.sub(r"\bmillsim\b", name, p.read_text()))
+
+
+def bed(pkg_name: str, n: int, integrator: str, threads: int):
+    pkg = importlib.import_module(pkg_name)
+    g = dict(vars(bench_engine))
+    for k in ("Material", "Particle", "Scenario", "Simulation", "SimulationSettings", "Wall"):
+        g[k] = getattr(pkg, k)
+    g["ContactSettings"] = importlib.import_module(f"{pkg_name}.scenario").ContactSettings
+    make = type(bench_engine.packing)(bench_engine.packing.__code__, g)
+    sim = make(n, "velocity-verlet", 1)
+    z = np.load(bench_engine.settled_bed(n))
+    for k in ("x", "v", "w"):
+        getattr(sim.state, k)[:] = z[k]
+    sim.integrator = integrator
+    sim.threads = threads
+    sim.advance(200)
+    return sim
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("rev")
+    ap.add_argument("--n", type=int, default=10000)
+    ap.add_argument("--rounds", type=int, default=16)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--integrator", default="velocity-verlet")
+    args = ap.parse_args()
+    dest = Path(tempfile.mkdtemp())
+    snapshot(dest, "millsim_ref", args.rev)
+    snapshot(dest, "millsim_new", None)
+    sys.path.insert(0, str(dest))
+    sims = [bed(k, args.n, args.integrator, args.threads) for k in ("millsim_ref", "millsim_new")]
+    steps = max(20, round(3e6 / args.n))
+    rates: list[list[float]] = [[], []]
+    for _ in range(args.rounds):
+        for s, sim in enumerate(sims):
+            t = time.perf_counter()
+            sim.advance(steps)
+            rates[s].append(args.n * steps / (time.perf_counter() - t))
+    ratios = [b / a for a, b in zip(*rates, strict=True)]
+    for name, r in zip((args.rev, "working tree"), rates, strict=True):
+        print(f"{name}: median {statistics.median(r) / 1e6:.2f} M, best {max(r) / 1e6:.2f} M "
+              "particle-steps/s")
+    print(f"working tree / {args.rev}: median ratio {statistics.median(ratios):.3f} "
+          f"(range {min(ratios):.2f}-{max(ratios):.2f}); N = {args.n}, {args.integrator}, "
+          f"{args.threads} thread(s)")
+
+
+if __name__ == "__main__":
+    main()
