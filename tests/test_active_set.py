@@ -3,11 +3,15 @@ and iterating only the unconverged particles gives the full iteration's answer."
 
 import copy
 import dataclasses
+import math
 
 import numpy as np
+from helpers import box, scenario, steel
 from test_threads import crowd
 
+from millsim import Particle, Simulation
 from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL, evaluate_forces
+from millsim.integrators import S_EVALS, S_MAX_EVALS
 
 
 def evaluate(sim, x, v, w, dx, dth, moved, rd, cache, wcache):
@@ -99,3 +103,33 @@ def test_active_set_converges_to_the_full_iteration():
     assert 0.0 < err(full) < 2e-6 * r and err(act) < 2e-6 * r
     assert err(act) <= 5.0 * err(full), (err(act), err(full))
     assert err(act6) < 0.1 * err(act), (err(act6), err(act))
+
+
+def resting_layers(rows=6, cols=30, r=0.004):
+    """Hexagonally stacked layers of touching spheres on the floor of a box, at rest."""
+    ps = []
+    for j in range(rows):
+        for i in range(cols - (j % 2)):
+            x = -0.19 + r + 2 * r * i + (r if j % 2 else 0.0)
+            ps.append(Particle("steel", r, (x, -0.2 + r + j * r * math.sqrt(3.0))))
+    mats = [steel(e=0.5, mu=0.3, mu_r=5e-4), steel("wall", e=0.5, mu=0.3, mu_r=5e-4)]
+    return Simulation(scenario(mats, ps, [box(half=0.2)], gravity=(0.0, -9.81),
+                               integrator="newmark-iterative"))  # fmt: skip
+
+
+def test_run_does_not_depend_on_where_it_returns_to_python():
+    """Whether a step uses the active set depends on the last step's number of force
+    evaluations, kept in ``stats``: settling layers (steps of 1 to 7 evaluations, 2.2 on
+    average, so both kinds of step occur) run 300 steps in one call or in 300 calls bit
+    for bit."""
+    base = resting_layers()
+    base.advance(1200)  # by now 2.2 evaluations a step on average
+    one, many = copy.deepcopy(base), copy.deepcopy(base)
+    one.advance(300)
+    for _ in range(300):
+        many.advance(1)
+    assert one.stats[S_MAX_EVALS] > 2  # the active set was used in some steps
+    assert (one.stats[S_EVALS] - base.stats[S_EVALS]) < 2.7 * 300  # and not in others
+    np.testing.assert_array_equal(many.state.x, one.state.x)
+    np.testing.assert_array_equal(many.state.w, one.state.w)
+    assert many.stats[S_EVALS] == one.stats[S_EVALS]

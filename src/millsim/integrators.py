@@ -59,7 +59,8 @@ S_REBUILDS = 3  # neighbour-list rebuilds
 S_PAIRS_NEEDED = 4  # pair-list entries asked for by the last build
 S_WALLS_NEEDED = 5  # wall-list entries asked for by the last build
 S_BAD = 6  # particle index of the last failure
-N_STATS = 7
+S_LAST_EVALS = 7  # force evaluations of the last step (0: none yet); picks the active set
+N_STATS = 8
 
 
 # The ``watch`` array: what the rebuild check needs to know of the state, filled by the
@@ -192,7 +193,8 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
     wout = np.zeros((nt, 4))  # per chunk: first bad particle, d² v² a² maxima
     conv = np.zeros(nt, np.bool_)
     moved = np.ones(n, np.bool_)
-    last_evals = max_iter
+    # kept in ``stats`` so that a run does not depend on where it returns to Python
+    last_evals = stats[S_LAST_EVALS] if stats[S_LAST_EVALS] > 0 else max_iter
     # newmark's later iterations evaluate only the contacts of particles not yet
     # within their tolerance; the caches hold every contact's last contribution
     active = active_set and integrator == 0
@@ -279,6 +281,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                     converged = _correct(0, n, force, torque, pstat, inv_m, inv_i, radius,
                                          g, ga, gmag, atol, rtol, moved, use)  # fmt: skip
             last_evals = evals
+            stats[S_LAST_EVALS] = evals
             if not converged:
                 stats[S_UNCONVERGED] += 1
             if nt > 1:
