@@ -82,6 +82,19 @@ def test_cli_resume(tmp_path):
                            "--quiet"], capture_output=True, text=True, timeout=600)  # fmt: skip
     assert proc.returncode == 0, proc.stderr  # resuming a finished run changes nothing
     assert millsim.results.load(out).summary["status"] == "ok"
+    # a checkpoint of another format: one clear message, exit 2, nothing touched
+    import pickle
+
+    data = pickle.loads((out / "checkpoint.pkl").read_bytes())
+    data["format"] = "millsim-checkpoint-1"
+    (out / "checkpoint.pkl").write_bytes(pickle.dumps(data))
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    proc = subprocess.run([sys.executable, "-m", "millsim.cli", "run", "--resume", str(out),
+                           "--quiet"], capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert "millsim-checkpoint-1" in proc.stderr and "rerun it from the start" in proc.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
 
 
 def test_killed_run_is_readable_and_resumes_to_the_same_result(tmp_path):

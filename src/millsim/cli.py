@@ -45,6 +45,15 @@ def _run(args: argparse.Namespace) -> int:
         out = Path(args.resume)
         if not (out / "checkpoint.pkl").exists():
             raise ScenarioError("--resume", str(out), "no checkpoint.pkl in that directory")
+        from millsim.io import checkpoint
+
+        found = checkpoint.format_of(out / "checkpoint.pkl")
+        if found != checkpoint.FORMAT:
+            raise ScenarioError(
+                "--resume", str(out),
+                f"its checkpoint.pkl has format {found!r}, this millsim reads "
+                f"{checkpoint.FORMAT!r} (written by another version: rerun it from the "
+                "start)")  # fmt: skip
         scn = Scenario.from_toml(out / "scenario.toml")
     else:
         if args.scenario is None:

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from millsim.simulation import Simulation
 
-FORMAT = "millsim-checkpoint-1"
+FORMAT = "millsim-checkpoint-2"  # 2: lists without scratch, stats with S_LAST_EVALS
 _SIM_ARRAYS = ("force", "torque", "wall_torque", "diag", "stats", "x_build", "phi_build",
                "rates", "acc", "pstat", "imp_pend", "imp_hist", "seg_rate", "seg_imp",
                "seg_wear", "seg_world")  # fmt: skip
@@ -40,11 +40,26 @@ def save(sim: Simulation, path: Path, extra: dict) -> None:
     os.replace(tmp, path)
 
 
+def format_of(path: Path) -> str | None:
+    """The format tag of a checkpoint file (None if it is not one)."""
+    try:
+        with path.open("rb") as fh:
+            data = pickle.load(fh)  # noqa: S301 - our own file, in the run's directory
+    except Exception:  # noqa: BLE001 - anything unreadable is "not a checkpoint"
+        return None
+    found = data.get("format") if isinstance(data, dict) else None
+    return found if isinstance(found, str) else None
+
+
 def restore(sim: Simulation, path: Path) -> dict:
     """Put a checkpoint's state into ``sim`` (built from the same scenario); returns extra."""
     with path.open("rb") as fh:
         data = pickle.load(fh)  # noqa: S301 - our own file, in the run's directory
-    if data.get("format") != FORMAT:
+    found = data.get("format") if isinstance(data, dict) else None
+    if found != FORMAT:
+        if isinstance(found, str) and found.startswith("millsim-checkpoint-"):
+            raise ValueError(f"{path} was written by another version of millsim ({found}; "
+                             f"this one reads {FORMAT}): rerun from the start")
         raise ValueError(f"{path} is not a millsim checkpoint")
     sim.state = data["state"]
     sim.lists = data["lists"]
