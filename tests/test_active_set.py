@@ -82,10 +82,9 @@ def with_rtol(sim, rtol):
 def test_active_set_converges_to_the_full_iteration():
     """A colliding crowd under gravity, 300 steps.  Against a tight solution (rtol 1e-10):
     at the default rtol 1e-4 the active set's error is within 5x the full iteration's
-    (measured 3x: a frozen particle stops at its tolerance, where the full iteration
-    gives every particle one more update), both are below 2e-6 of a radius, and the
-    active set's error falls with rtol (1e-6: over 10x smaller), taking no more force
-    evaluations than the full iteration."""
+    (measured 0.99x, 3e-7 of a radius), both are below 2e-6 of a radius, and the active
+    set's error falls with rtol (1e-6: 100x smaller, asserted 10x), taking no more force
+    evaluations than the full iteration (measured: the same)."""
     base = crowd("newmark-iterative", n=2500)
     base.advance(round(0.01 / base.dt))
     full, act = copy.deepcopy(base), copy.deepcopy(base)
