@@ -62,8 +62,14 @@ def test_incremental_evaluation_equals_full_one():
     assert abs(full["diag"][0] - first["diag"][0]) > 10  # contacts did open or close
     assert full["imp_pend"].sum() > 0  # and new ones began
     fscale = float(np.abs(full["force"]).max())
-    for k in ("force", "torque", "wall_torque", "pstat"):
+    for k in ("force", "torque", "wall_torque"):
         np.testing.assert_allclose(inc[k], full[k], rtol=0, atol=1e-11 * fscale, err_msg=k)
+    np.testing.assert_allclose(inc["pstat"][:, 1], full["pstat"][:, 1], rtol=0,
+                               atol=1e-11 * fscale)  # Σ|F|  # fmt: skip
+    wscale = float(full["pstat"][:, 0].max())  # Σ coupling S_n dt²/6 + c_n dt/2 [kg]
+    assert wscale > 0.0
+    np.testing.assert_allclose(inc["pstat"][:, 0], full["pstat"][:, 0], rtol=0,
+                               atol=1e-11 * wscale)  # fmt: skip
     pscale = float(np.abs(full["rates"]).max())
     np.testing.assert_allclose(inc["rates"], full["rates"], rtol=0, atol=1e-11 * pscale)
     np.testing.assert_allclose(inc["seg_rate"], full["seg_rate"], rtol=0, atol=1e-11 * pscale)

@@ -35,8 +35,7 @@ def test_two_threads_equal_one_to_round_off(integrator):
     assert one.diag[0] > 300  # many contacts
     np.testing.assert_allclose(two.force, one.force, rtol=0, atol=1e-12 * scale)
     np.testing.assert_allclose(two.torque, one.torque, rtol=0, atol=1e-12 * scale * 0.004)
-    np.testing.assert_array_equal(two.pstat[:, 0], one.pstat[:, 0])  # contacts per particle
-    np.testing.assert_allclose(two.pstat[:, 1], one.pstat[:, 1], rtol=1e-12)  # Σ|F|
+    np.testing.assert_allclose(two.pstat, one.pstat, rtol=1e-12)  # Σ coupling, Σ|F|
     np.testing.assert_allclose(two.acc, one.acc, rtol=1e-12, atol=1e-18)
     np.testing.assert_array_equal(two.imp_hist, one.imp_hist)
     one.advance(50)

@@ -452,9 +452,14 @@ def _correct(i0, i1, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, at
         # (Keeping such guesses unchanged instead made the next step's warm start worse:
         # 1 000 bed at rest, 3.2 evaluations a step against 1.4 without an active set.)
         moved[i] = err > FREEZE * tol or not active
-        g[i, 0] = ax
-        g[i, 1] = ay
-        ga[i] = aa
+        # Jacobi-relaxed update: a particle's own guess moves its contact forces by
+        # about -D Δg (D = pstat[i, 0] = Σ S_n dt²/6 + c_n dt/2 over its contacts), so
+        # the fixed point of g = F(g)/m is approached by Δg = (F/m - g)/(1 + D/m): the
+        # contraction factor of a dense bed drops from ~2D/m to ~D/(m + D).
+        relax = 1.0 / (1.0 + pstat[i, 0] * inv_m[i])
+        g[i, 0] += (ax - g[i, 0]) * relax
+        g[i, 1] += (ay - g[i, 1]) * relax
+        ga[i] += (aa - ga[i]) * relax
     return converged
 
 

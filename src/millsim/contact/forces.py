@@ -97,11 +97,12 @@ C_TANG = 5
 C_ROLL = 6
 C_FMAG = 7  # abs(F_n) + abs(F_t) [N]
 C_BIN = 8  # in contact: impact-energy bin if it began now, else -1; -2: not in contact
-C_WPOW = 9  # walls: power of the wall on the particle [W]
-C_WEAR = 10  # walls: abrasive wear rate [W]
-C_EIMP = 11  # walls: impact energy of a contact beginning now [J]
-N_CACHE_PAIR = 9
-N_CACHE_WALL = 12
+C_WGT = 9  # S_n dt²/6 + c_n dt/2 [kg] (pstat column 0)
+C_WPOW = 10  # walls: power of the wall on the particle [W]
+C_WEAR = 11  # walls: abrasive wear rate [W]
+C_EIMP = 12  # walls: impact energy of a contact beginning now [J]
+N_CACHE_PAIR = 10
+N_CACHE_WALL = 13
 
 
 # Indices of the per-evaluation diagnostics returned in ``diag``.
@@ -130,8 +131,10 @@ def evaluate_forces(
     rolling moments the particles exert on wall w.  Wall positions are those at
     ``t_eval``; the wall rotation since ``t0`` drives the springs of wall contacts.
     Also written, for this evaluation only: ``rates`` (R_* above), ``pstat`` (N, 2)
-    per particle: number of contacts and Σ (abs(F_n) + abs(F_t)) [N] over them (only
-    if it has rows: the Verlet loop passes an empty one),
+    per particle: Σ (S_n dt²/6 + c_n dt/2) [kg] (how much its acceleration moves its
+    contact forces within newmark's step, for the Jacobi-relaxed update) and
+    Σ (abs(F_n) + abs(F_t)) [N] over its contacts (only if it has rows: the Verlet loop
+    passes an empty one),
     ``imp_pend`` (2, IMP_BINS) contacts that begin now by
     impact energy ½ m* v_n² (row 0 particle–particle, row 1 particle–wall),
     ``seg_rate`` (S,) abrasive wear rate μ F_n abs(v_t) [W] and ``seg_imp`` (S,)
@@ -341,7 +344,7 @@ def contact_range(
                     cache[k, C_BIN] = -2.0
                     continue
                 # in contact at the last evaluation, no longer: take its share back
-                fx = fy = ti = tj = pd = pt = pr = fmag = on = 0.0
+                fx = fy = ti = tj = pd = pt = pr = fmag = on = wgt = 0.0
                 b = -1
             else:
                 d = math.sqrt(d2)
@@ -405,6 +408,10 @@ def contact_range(
                 pr = -mr * (wri - wrj)
                 fmag = abs(fn) + abs(ft)
                 on = 1.0
+                wgt = 0.0
+                if stat:  # how strongly the contact ties the particles' accelerations
+                    wgt = (sn + 8.0 * pair[mati, mj_, P_GSTAR] * ca) * (dt * dt / 6.0) + (
+                        pair[mati, mj_, P_CN] + pair[mati, mj_, P_CT]) * sam * (0.5 * dt)
                 if delta > worst * min(ri, rj):  # no division unless it is the largest
                     worst, wi, wj = delta / min(ri, rj), i, np.int64(j)
             if b >= 0:
@@ -415,12 +422,15 @@ def contact_range(
                     if ob >= 0.0:
                         imp_pend[0, int(ob)] -= 1.0
                     on_old = 1.0 if ob > -2.0 else 0.0
+                    wgt_old = cache[k, C_WGT]
                 else:
-                    on_old = 0.0
+                    on_old = wgt_old = 0.0
                 cache[k, C_BIN] = b if on > 0.0 else -2.0
+                cache[k, C_WGT] = wgt
                 fx, fy, ti, tj, pd, pt, pr, fmag = _store8(
                     cache, k, rd, fx, fy, ti, tj, pd, pt, pr, fmag)  # fmt: skip
                 on -= on_old
+                wgt -= wgt_old
             fxi += fx
             fyi += fy
             tqi += ti
@@ -429,19 +439,19 @@ def contact_range(
                 force[j, 1] -= fy
                 torque[j] += tj
                 if stat:
-                    pstat[j, 0] += on
+                    pstat[j, 0] += wgt
                     pstat[j, 1] += fmag
             else:  # another thread's particle
                 sf[j, 0] -= fx
                 sf[j, 1] -= fy
                 st[j] += tj
                 if stat:
-                    sc[j, 0] += on
+                    sc[j, 0] += wgt
                     sc[j, 1] += fmag
                 slo = min(slo, np.int64(j))
                 shi = max(shi, np.int64(j) + 1)
             if stat:
-                nci += on
+                nci += wgt
                 fsi += fmag
             r_damp += pd
             r_tang += pt
@@ -486,7 +496,7 @@ def contact_range(
                         wcache[k, q] = 0.0
                     wcache[k, C_BIN] = -2.0
                     continue
-                fx = fy = ti = tw = pd = pt = pr = fmag = on = pw = wear = eimp = 0.0
+                fx = fy = ti = tw = pd = pt = pr = fmag = on = pw = wear = eimp = wgt = 0.0
                 b = -1
             else:
                 d = math.sqrt(d2)
@@ -536,6 +546,10 @@ def contact_range(
                 wear = pair[mati, wm, P_MU_S] * max(fn, 0.0) * abs(vt)
                 fmag = abs(fn) + abs(ft)
                 on = 1.0
+                wgt = 0.0
+                if stat:
+                    wgt = (sn + 8.0 * pair[mati, wm, P_GSTAR] * ca) * (dt * dt / 6.0) + (
+                        pair[mati, wm, P_CN] + pair[mati, wm, P_CT]) * sam * (0.5 * dt)
                 if delta > worst * ri:
                     worst, wi, wj = delta / ri, i, -1 - s
             if b >= 0:
@@ -547,16 +561,18 @@ def contact_range(
                         imp_pend[1, int(ob)] -= 1.0
                     on_old = 1.0 if ob > -2.0 else 0.0
                     pw_old, wear_old = wcache[k, C_WPOW], wcache[k, C_WEAR]
-                    e_old = wcache[k, C_EIMP]
+                    e_old, wgt_old = wcache[k, C_EIMP], wcache[k, C_WGT]
                 else:
-                    on_old = pw_old = wear_old = e_old = 0.0
+                    on_old = pw_old = wear_old = e_old = wgt_old = 0.0
                 wcache[k, C_BIN] = b if on > 0.0 else -2.0
+                wcache[k, C_WGT] = wgt
                 wcache[k, C_WPOW] = pw
                 wcache[k, C_WEAR] = wear
                 wcache[k, C_EIMP] = eimp
                 fx, fy, ti, tw, pd, pt, pr, fmag = _store8(
                     wcache, k, rd, fx, fy, ti, tw, pd, pt, pr, fmag)  # fmt: skip
                 on -= on_old
+                wgt -= wgt_old
                 pw -= pw_old
                 wear -= wear_old
                 eimp -= e_old
@@ -571,7 +587,7 @@ def contact_range(
             rates[R_WALL + 2 * wl] += pw
             seg_rate[s] += wear
             if stat:
-                pstat[i, 0] += on
+                pstat[i, 0] += wgt
                 pstat[i, 1] += fmag
             ncont += on
     rates[R_DAMP_N] += r_damp
