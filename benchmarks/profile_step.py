@@ -2,8 +2,8 @@
 
     python benchmarks/profile_step.py [--n 10000] [--repeats 200]
 
-Uses the settled bed of ``bench_engine.py`` (cached in $MILLSIM_CACHE; run that
-first or pass --settle to build it).  Prints microseconds per call (medians) for
+Uses the settled bed of ``bench_engine.py`` (made on first use and cached in
+$MILLSIM_CACHE).  Prints microseconds per call (the least disturbed of the runs) for
 the force evaluation, the rebuild check, a forced rebuild of the pair and wall
 lists, and a whole step, with ns per listed pair and per contact.
 """
@@ -15,11 +15,10 @@ import time
 
 import numba
 import numpy as np
-from bench_engine import packing
+from bench_engine import packing, settled_bed
 
 import millsim.integrators as integ
-from millsim.contact.forces import evaluate_forces
-from millsim.mill import cache_dir
+from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL, evaluate_forces
 
 
 @numba.njit(cache=True)
@@ -56,13 +55,9 @@ def main() -> None:
     ap.add_argument("--settle", type=float, default=0.4)
     args = ap.parse_args()
     sim = packing(args.n, "velocity-verlet")
-    cache = cache_dir() / f"bench-bed-{args.n}-{args.settle:g}.npz"
-    if cache.exists():
-        z = np.load(cache)
-        for k in ("x", "v", "w"):
-            getattr(sim.state, k)[:] = z[k]
-    else:
-        sim.advance(round(args.settle / sim.dt))
+    z = np.load(settled_bed(args.n, args.settle))
+    for k in ("x", "v", "w"):
+        getattr(sim.state, k)[:] = z[k]
     sim.advance(200)
     s, m, c = sim.state, sim.model, sim.lists
     n = sim.n_particles
@@ -76,7 +71,7 @@ def main() -> None:
             m.wall_center, m.wall_w, m.wall_ramp, m.wall_mat, m.model_t, m.model_r, m.v_reg,
             m.eta_r, sim.dt, sim.force, sim.torque, sim.wall_torque, sim.diag,
             sim.rates, sim.pstat[:0], sim.imp_pend, sim.seg_rate, sim.seg_imp,
-            np.ones(n, np.bool_), False, np.empty((0, 10)), np.empty((0, 13)),
+            np.ones(n, np.bool_), False, np.empty((0, N_CACHE_PAIR)), np.empty((0, N_CACHE_WALL)),
         )  # fmt: skip
 
     def check():
