@@ -1,7 +1,7 @@
 """Throughput of the working tree against a git revision, interleaved in one process.
 
     python benchmarks/ab_compare.py REV [--n 10000] [--rounds 16] [--threads 1]
-                                        [--integrator velocity-verlet]
+                                        [--integrator velocity-verlet] [--mill]
 
 The machine is shared and its speed drifts by up to 2x over tens of seconds, so two
 separate benchmark runs cannot resolve a 10 % change.  This script copies
@@ -9,6 +9,7 @@ separate benchmark runs cannot resolve a 10 % change.  This script copies
 directory as two renamed packages, builds the settled bed of ``bench_engine.py`` with
 each, and alternates short timed runs of the two; the median of the paired ratios is
 robust to the drift.  Each package compiles its own kernels (a minute or two).
+``--mill``: the lab mill of ``bench_mill.py`` at dt ≈ 3e-5 s instead of the bed.
 """
 
 from __future__ import annotations
@@ -61,6 +62,22 @@ def bed(pkg_name: str, n: int, integrator: str, threads: int):
     return sim
 
 
+def mill(pkg_name: str, integrator: str):
+    """The lab mill with E = 0.35 GPa (``bench_mill.py``), past its start-up ramp."""
+    import dataclasses
+
+    import bench_mill
+
+    pkg = importlib.import_module(pkg_name)
+    scn = pkg.load_scenario(bench_mill.EXAMPLE)
+    scn.simulation.integrator = integrator
+    scn.materials = [dataclasses.replace(m, youngs_modulus=m.youngs_modulus * 0.35 / 2.0)
+                     for m in scn.materials]  # fmt: skip
+    sim = pkg.Simulation(scn, observers=[])
+    sim.advance(round(0.3 / sim.dt))
+    return sim
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("rev")
@@ -68,12 +85,18 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=16)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--integrator", default="velocity-verlet")
+    ap.add_argument("--mill", action="store_true", help="the lab mill instead of the bed")
     args = ap.parse_args()
     dest = Path(tempfile.mkdtemp())
     snapshot(dest, "millsim_ref", args.rev)
     snapshot(dest, "millsim_new", None)
     sys.path.insert(0, str(dest))
-    sims = [bed(k, args.n, args.integrator, args.threads) for k in ("millsim_ref", "millsim_new")]
+    if args.mill:
+        sims = [mill(k, args.integrator) for k in ("millsim_ref", "millsim_new")]
+        args.n = sims[0].n_particles
+    else:
+        sims = [bed(k, args.n, args.integrator, args.threads)
+                for k in ("millsim_ref", "millsim_new")]  # fmt: skip
     steps = max(20, round(3e6 / args.n))
     rates: list[list[float]] = [[], []]
     for _ in range(args.rounds):
@@ -84,9 +107,11 @@ def main() -> None:
     ratios = [b / a for a, b in zip(*rates, strict=True)]
     for name, r in zip((args.rev, "working tree"), rates, strict=True):
         print(f"{name}: median {statistics.median(r) / 1e6:.2f} M, best {max(r) / 1e6:.2f} M "
-              "particle-steps/s")
+              "particle-steps/s" + (f"; {args.n / sims[0].dt / statistics.median(r):.3f} wall s "
+                                    "per simulated s" if args.mill else ""))
     print(f"working tree / {args.rev}: median ratio {statistics.median(ratios):.3f} "
-          f"(range {min(ratios):.2f}-{max(ratios):.2f}); N = {args.n}, {args.integrator}, "
+          f"(range {min(ratios):.2f}-{max(ratios):.2f}); {'lab mill' if args.mill else 'bed'}, "
+          f"N = {args.n}, {args.integrator}, "
           f"{args.threads} thread(s)")
 
 

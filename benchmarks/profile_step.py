@@ -1,6 +1,6 @@
 """Where a time step goes: the kernels of one Verlet step timed one by one.
 
-    python benchmarks/profile_step.py [--n 10000] [--repeats 200]
+    python benchmarks/profile_step.py [--n 10000] [--repeats 200] [--threads 1]
 
 Uses the settled bed of ``bench_engine.py`` (made on first use and cached in
 $MILLSIM_CACHE).  Prints microseconds per call (the least disturbed of the runs) for
@@ -53,11 +53,13 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=10000)
     ap.add_argument("--repeats", type=int, default=200)
     ap.add_argument("--settle", type=float, default=0.4)
+    ap.add_argument("--threads", type=int, default=1, help="threads of the whole step")
     args = ap.parse_args()
     sim = packing(args.n, "velocity-verlet")
     z = np.load(settled_bed(args.n, args.settle))
     for k in ("x", "v", "w"):
         getattr(sim.state, k)[:] = z[k]
+    sim.threads = args.threads
     sim.advance(200)
     s, m, c = sim.state, sim.model, sim.lists
     n = sim.n_particles
@@ -98,7 +100,8 @@ def main() -> None:
           f"pair, {t_force * 1e3 / ncont:.1f} ns per contact)")
     print(f"rebuild check     {t_check:9.1f} us")
     print(f"forced rebuild    {t_build:9.1f} us")
-    print(f"whole step        {t_step:9.1f} us  ({n / t_step:.2f} M particle-steps/s; "
+    print(f"whole step        {t_step:9.1f} us  ({n / t_step:.2f} M particle-steps/s, "
+          f"{sim.kernel_threads()} thread(s); "
           f"{sim.stats[integ.S_REBUILDS]:.0f} rebuilds so far)")
 
 

@@ -46,6 +46,15 @@ def jit_parallel(func):
     return _njit(parallel=True, **NUMBA_OPTIONS)(func)
 
 
+def jit_kernel(func):
+    """``jit`` without Numba's reference counting (``_nrt=False``): for the per-step
+    kernels, which allocate nothing.  With it every array argument is incremented on
+    entry and decremented on exit (two atomic calls each); with ~50 arrays per kernel
+    that was 16 % of a lab-mill step (perf, 150 balls).  Such a function cannot
+    create arrays; it may take views and call any other compiled function."""
+    return _njit(_nrt=False, **NUMBA_OPTIONS)(func)
+
+
 def jit_inline(func):
     """``jit`` with Numba-level inlining into every caller (``inline="always"``): for the
     model dispatchers, which LLVM would otherwise leave as a call per contact."""

@@ -27,7 +27,7 @@ import math
 import numpy as np
 from numba import prange
 
-from millsim.config import jit, jit_parallel
+from millsim.config import jit, jit_kernel, jit_parallel
 from millsim.contact.cells import build_pair_list, build_wall_list
 from millsim.contact.forces import (
     N_CACHE_PAIR,
@@ -70,18 +70,18 @@ W_BAD = 1  # first particle outside ``bounds`` or not finite (-1: none)
 W_D2 = 2  # largest squared displacement since the last build [m²]
 W_V2 = 3  # largest squared speed [m²/s²]
 W_A2 = 4  # largest squared acceleration [m²/s⁴]
-N_WATCH = 5
+W_SKIN = 5  # written by ``check_lists``: the skin a build now needs [m]
+N_WATCH = 6
 
 
-@jit
+@jit_kernel
 def scan_state(x, v, a, x_build, bounds, watch):
     """Fill ``watch`` for the current state (one pass over x, v, a)."""
-    out = np.empty((1, 4))
-    _watch_range(0, x.shape[0], x, v, a, x_build, bounds, out[0])
-    _merge_watch(watch, out, 1)
+    _watch_range(0, x.shape[0], x, v, a, x_build, bounds, watch[W_BAD:])
+    watch[W_VALID] = 1.0
 
 
-@jit
+@jit_kernel
 def _set_watch(watch, bad, d2max, v2max, a2max):
     watch[W_VALID] = 1.0
     watch[W_BAD] = bad
@@ -90,17 +90,18 @@ def _set_watch(watch, bad, d2max, v2max, a2max):
     watch[W_A2] = a2max
 
 
-@jit
-def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
-                  nb_start, nb_j, hist,
-                  wnb_start, wnb_s, whist,
-                  seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wall_rmax,
-                  wgrid_f, wgrid_i, cell_start, cell_seg, stats, force_build, watch):  # fmt: skip
-    """Check positions and rebuild the lists if anything may have moved ``skin``.
+REBUILD = -1  # ``check_lists``: the lists must be rebuilt
+
+
+@jit_kernel
+def check_lists(t, dt, x, v, a, x_build, phi_build, bounds, skin, wall_w, wall_ramp,
+                wall_rmax, stats, watch):  # fmt: skip
+    """Whether the lists are still valid for the step from t to t+dt: OK, REBUILD, or a
+    failure (NOT_FINITE, ESCAPED; the particle in ``stats[S_BAD]``).
 
     ``watch`` (N_WATCH,) holds the state's largest displacement, speed and acceleration
-    (and any particle out of bounds) if W_VALID is set, else it is filled here.
-    Returns a status code; on OK the lists are valid for the step from t to t+dt.
+    (and any particle out of bounds) if W_VALID is set, else it is filled here;
+    ``watch[W_SKIN]`` gets the skin a build needs now.
     """
     if watch[W_VALID] == 0.0:
         scan_state(x, v, a, x_build, bounds, watch)
@@ -117,15 +118,25 @@ def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
     dp = math.sqrt(d2max) + step_max
     dw = 0.0
     wstep = 0.0
-    for wl in range(wall_center.shape[0]):
+    for wl in range(wall_w.shape[0]):
         phi1 = wall_angle(t + dt, wall_w[wl], wall_ramp[wl])
         dw = max(dw, abs(phi1 - phi_build[wl]) * wall_rmax[wl])
         wstep = max(wstep, abs(phi1 - wall_angle(t, wall_w[wl], wall_ramp[wl])) * wall_rmax[wl])
-    if not force_build and 2.0 * dp < skin and dp + dw < skin:
-        return OK
     # A particle that moves more than skin/2 in one step would be missed: widen the
-    # skin of this build (such a list is rebuilt at every step).
-    skin = max(skin, 2.5 * (step_max + wstep))
+    # skin of a build now (such a list is rebuilt at every step).
+    watch[W_SKIN] = max(skin, 2.5 * (step_max + wstep))
+    if 2.0 * dp < skin and dp + dw < skin:
+        return OK
+    return REBUILD
+
+
+@jit
+def build_lists(t, x, radius, skin, x_build, phi_build, nb_start, nb_j, hist,
+                wnb_start, wnb_s, whist,
+                seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp,
+                wgrid_f, wgrid_i, cell_start, cell_seg, stats):  # fmt: skip
+    """Rebuild the pair and wall lists with ``skin`` [m] (history carried over); OK or
+    OVERFLOW_* (the sizes needed in ``stats``)."""
     # scratch for the new lists, only while building (not kept: memory per particle)
     ok, k = build_pair_list(x, radius, skin, nb_start, nb_j, hist, np.empty_like(nb_start),
                             np.empty_like(nb_j), np.empty_like(hist))  # fmt: skip
@@ -146,6 +157,28 @@ def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
         phi_build[wl] = wall_angle(t, wall_w[wl], wall_ramp[wl])
     stats[S_REBUILDS] += 1
     return OK
+
+
+@jit
+def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
+                  nb_start, nb_j, hist,
+                  wnb_start, wnb_s, whist,
+                  seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wall_rmax,
+                  wgrid_f, wgrid_i, cell_start, cell_seg, stats, force_build, watch):  # fmt: skip
+    """Check positions and rebuild the lists if anything may have moved ``skin``
+    (``check_lists`` then ``build_lists``; always with ``force_build``).
+    Returns a status code; on OK the lists are valid for the step from t to t+dt.
+    """
+    status = check_lists(t, dt, x, v, a, x_build, phi_build, bounds, skin, wall_w, wall_ramp,
+                         wall_rmax, stats, watch)  # fmt: skip
+    if status == OK and not force_build:
+        return OK
+    if status != OK and status != REBUILD:
+        return status
+    return build_lists(t, x, radius, watch[W_SKIN], x_build,
+                       phi_build, nb_start, nb_j, hist, wnb_start, wnb_s, whist,
+                       seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp,
+                       wgrid_f, wgrid_i, cell_start, cell_seg, stats)  # fmt: skip
 
 
 @jit
@@ -219,13 +252,14 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
             ga[i] = al[i] + dt * bb[i]
     for step in range(nsteps):
         t = (step0 + step) * dt
-        status = maybe_rebuild(
-            t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
-            nb_start, nb_j, hc,
-            wnb_start, wnb_s, whc,
-            seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wall_rmax,
-            wgrid_f, wgrid_i, cell_start, cell_seg, stats, False, watch,
-        )  # fmt: skip
+        status = check_lists(t, dt, x, v, a, x_build, phi_build, bounds, skin, wall_w,
+                             wall_ramp, wall_rmax, stats, watch)  # fmt: skip
+        if status == REBUILD:  # (build_lists allocates: kept out of the per-step kernels)
+            status = build_lists(
+                t, x, radius, watch[W_SKIN], x_build, phi_build, nb_start, nb_j, hc,
+                wnb_start, wnb_s, whc, seg_local, seg_wall, seg_world, wall_center, wall_w,
+                wall_ramp, wgrid_f, wgrid_i, cell_start, cell_seg, stats,
+            )  # fmt: skip
         if status != OK:
             _settle_history(swapped, hist, hc, whist, whc, nb_start, wnb_start)
             return status, step
@@ -316,13 +350,13 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
 # to the serial ones exactly).
 
 
-@jit
+@jit_kernel
 def _chunk(c, nt, n):
     size = (n + nt - 1) // nt
     return c * size, min(n, (c + 1) * size)
 
 
-@jit
+@jit_kernel
 def _drift(i0, i1, dt, x, v, a, w, al, dx, vp, th, dth, wp):
     """Verlet: half kick and drift, and the predicted v_{n+1} = v_n + a_n dt for the dashpots."""
     for i in range(i0, i1):
@@ -344,7 +378,7 @@ def _drift_par(nt, dt, x, v, a, w, al, dx, vp, th, dth, wp):
         _drift(i0, i1, dt, x, v, a, w, al, dx, vp, th, dth, wp)
 
 
-@jit
+@jit_kernel
 def _watch_range(i0, i1, x, v, a, x_build, bounds, out):
     """out = (first particle out of bounds or not finite (-1: none), largest squared
     displacement since the build, speed², acceleration²) over i0 ≤ i < i1."""
@@ -366,7 +400,7 @@ def _watch_range(i0, i1, x, v, a, x_build, bounds, out):
     out[3] = a2max
 
 
-@jit
+@jit_kernel
 def _merge_watch(watch, wout, nt):
     bad = -1
     d2max = v2max = a2max = 0.0
@@ -379,7 +413,7 @@ def _merge_watch(watch, wout, nt):
     _set_watch(watch, bad, d2max, v2max, a2max)
 
 
-@jit
+@jit_kernel
 def _kick(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
           x_build, bounds, out):  # fmt: skip
     """Verlet: new accelerations and jerks, second half kick; ``out`` as ``_watch_range``
@@ -406,7 +440,7 @@ def _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb
               x_build, bounds, wout[c])  # fmt: skip
 
 
-@jit
+@jit_kernel
 def _predict(i0, i1, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp):
     """Newmark: the state at t + dt for the guess g (translation) and ga (rotation)."""
     for i in range(i0, i1):
@@ -425,7 +459,7 @@ def _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp):
         _predict(i0, i1, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
 
 
-@jit
+@jit_kernel
 def _correct(i0, i1, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol, rtol,
              moved, active):  # fmt: skip
     """Newmark: compare the guess with F/m; True if every particle met its tolerance
@@ -473,7 +507,7 @@ def _correct_par(nt, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, at
     return conv.all()
 
 
-@jit
+@jit_kernel
 def _commit(i0, i1, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b, g, th, w,
             al, bb, ga, x_build, bounds, out):  # fmt: skip
     """Newmark: take the step with a_{n+1} = F/m of the last evaluation (for a particle
@@ -514,10 +548,10 @@ def thread_buffers(nt, n, nw, nr, nb, ns, nstat):
     ms = max(m - 1, 0)  # spill buffers: none for the last range
     return (np.zeros((ms, n, 2)), np.zeros((ms, n)), np.zeros((m, nw)), np.zeros((m, 4)),
             np.zeros((m, nr)), np.zeros((ms, nstat, 2)), np.zeros((m, 2, nb)),
-            np.zeros((m, ns)), np.zeros((m, ns)))  # fmt: skip
+            np.zeros((m, ns)), np.zeros((m, ns)), np.zeros((m, 2), np.int64))  # fmt: skip
 
 
-@jit
+@jit_kernel
 def forces_at(t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gravity,
               nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
               seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
@@ -534,6 +568,7 @@ def forces_at(t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gr
             wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
             rates, pstat, imp_pend, seg_rate, seg_imp, moved, rd, cache, wcache,
             bufs[0], bufs[1], bufs[2], bufs[3], bufs[4], bufs[5], bufs[6], bufs[7], bufs[8],
+            bufs[9],
         )  # fmt: skip
     else:
         evaluate_forces(

@@ -19,7 +19,7 @@ import math
 import numpy as np
 from numba import prange
 
-from millsim.config import jit, jit_parallel
+from millsim.config import jit, jit_kernel, jit_parallel
 from millsim.contact.cells import cell_grid
 from millsim.contact.models import (
     H_DMAX,
@@ -58,7 +58,7 @@ def n_rates(n_walls: int) -> int:
     return R_WALL + 2 * n_walls
 
 
-@jit
+@jit_kernel
 def impact_bin(e):
     """Histogram bin of an impact energy e [J]."""
     if e <= 0.0:
@@ -71,7 +71,7 @@ def impact_bin(e):
 # 1/m_t = 1/m_i + 1/m_j + r_i²/I_i + r_j²/I_j = 3.5/m*, and m_t = 2/7 m for a wall.
 TANGENTIAL_MASS = 1.0 / 3.5
 
-@jit
+@jit_kernel
 def trial_history(hist, hist_t, k, ut, mk, delta, vn):
     """Write contact k's trial history (springs, largest overlap, impact speed);
     True when the contact begins in this step."""
@@ -113,7 +113,7 @@ D_PAIR_J = 3
 N_DIAG = 4
 
 
-@jit
+@jit_kernel
 def evaluate_forces(
     t_eval, t0, x, v, w, dx, dth,
     radius, mass, inertia, mat, pair, gravity,
@@ -162,13 +162,13 @@ def evaluate_forces(
         seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
         model_t, model_r, v_reg, eta_r, dt,
         force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
-        n, force[:0], torque[:0], pstat[:0], np.empty(2, np.int64), moved, rd, cache, wcache,
+        n, force[:0], torque[:0], pstat[:0], moved, rd, cache, wcache,
     )  # fmt: skip
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
 
 
-@jit
+@jit_kernel
 def _clear_diag(diag):
     diag[0] = 0.0
     diag[1] = 0.0
@@ -176,7 +176,7 @@ def _clear_diag(diag):
     diag[3] = -1.0
 
 
-@jit
+@jit_kernel
 def _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp):
     wall_torque[:] = 0.0
     rates[:] = 0.0
@@ -197,7 +197,7 @@ def evaluate_forces_parallel(
     model_t, model_r, v_reg, eta_r, dt,
     force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
     moved, rd, cache, wcache,
-    fb, tb, wtb, db, rb, cb, ib, srb, sib,
+    fb, tb, wtb, db, rb, cb, ib, srb, sib, span,
 ):  # fmt: skip
     """``evaluate_forces`` on ``wtb.shape[0]`` threads, race free: thread c takes a
     contiguous range of particles i (with their pairs i < j and their wall contacts)
@@ -207,7 +207,8 @@ def evaluate_forces_parallel(
     ``span[c]`` it touched, which is added in and zeroed again afterwards: with
     particles stored in spatial order only the rows near the range boundaries).  The
     small per-thread outputs (wtb (T,W), db (T,4), rb (T,R), ib (T,2,B), srb (T,S),
-    sib (T,S)) are summed in a fixed order.
+    sib (T,S)) are summed in a fixed order; ``span`` (T,2) int64 is scratch.  Allocates
+    nothing (the per-step kernels are compiled without reference counting).
     Results equal the serial ones to round-off.  ``moved``, ``rd``, ``cache`` and
     ``wcache``: an incremental evaluation as in ``evaluate_forces``."""
     n = x.shape[0]
@@ -215,7 +216,6 @@ def evaluate_forces_parallel(
     if seg_local.shape[0] > 0:
         place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
     chunk = (n + nt - 1) // nt
-    span = np.empty((nt, 2), np.int64)
     stat = pstat.shape[0] > 0
     for c in prange(nt):
         i0, i1 = c * chunk, min(n, (c + 1) * chunk)
@@ -231,13 +231,13 @@ def evaluate_forces_parallel(
         # spill buffers: the last range spills nowhere (j > i), it is given the first's
         cs = min(np.int64(c), np.int64(nt - 2))
         _clear_diag(db[c])
-        contact_range(
+        span[c, 0], span[c, 1] = contact_range(
             i0, i1, t_eval, t0, x, v, w, dx, dth, radius, mass,
             inertia, mat, pair, nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
             seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
             model_t, model_r, v_reg, eta_r, dt,
             force, torque, wtb[c], db[c], rb[c], pstat, ib[c], srb[c], sib[c],
-            i1, fb[cs], tb[cs], cb[cs], span[c], moved, rd, cache, wcache,
+            i1, fb[cs], tb[cs], cb[cs], moved, rd, cache, wcache,
         )  # fmt: skip
     lo, hi = n, 0
     for c in range(nt):
@@ -279,21 +279,21 @@ def evaluate_forces_parallel(
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
 
 
-@jit
+@jit_kernel
 def contact_range(
     i0, i1, t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair,
     nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
     seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
     model_t, model_r, v_reg, eta_r, dt,
     force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
-    split, sf, st, sc, span, moved, rd, cache, wcache,
+    split, sf, st, sc, moved, rd, cache, wcache,
 ):  # fmt: skip
     """Add the contacts of particles i0 ≤ i < i1 (their pairs with j > i and their wall
     contacts) into the output arrays; ``seg_world`` holds the walls at ``t_eval``.
     ``pstat`` is filled only when it has rows (the newmark tolerance needs it).
     The share of a particle j ≥ ``split`` goes to the spill arrays sf (N,2), st (N,),
-    sc (as pstat) instead of force, torque, pstat; ``span`` gets the range [lo, hi)
-    of the j spilled to (lo = hi = split if none).  Incremental evaluation (``moved``,
+    sc (as pstat) instead of force, torque, pstat.  Returns the range [lo, hi) of the
+    j spilled to (lo = hi = split if none).  Incremental evaluation (``moved``,
     ``rd``, ``cache``, ``wcache``) as in ``evaluate_forces``: every output gets the
     change of a contact's contribution, ``diag`` the change of the count and the
     largest overlap seen."""
@@ -464,13 +464,6 @@ def contact_range(
             pstat[i, 0] += nci
             pstat[i, 1] += fsi
     # ---------------------------------------------------------------- walls
-    nw = wall_center.shape[0]
-    wom = np.empty(nw)  # Ω(t_eval) and the rotation since t0 of each wall
-    wdphi = np.empty(nw)
-    for wl in range(nw):
-        wom[wl] = wall_omega(t_eval, wall_w[wl], wall_ramp[wl])
-        wdphi[wl] = (wall_angle(t_eval, wall_w[wl], wall_ramp[wl])
-                     - wall_angle(t0, wall_w[wl], wall_ramp[wl]))  # fmt: skip
     for i in range(i0, i1):
         if rd and not moved[i]:
             continue
@@ -505,8 +498,9 @@ def contact_range(
                 nx, ny = ex * inv_d, ey * inv_d
                 tx, ty = -ny, nx
                 wm = wall_mat[wl]
-                om = wom[wl]
-                dphi = wdphi[wl]
+                om = wall_omega(t_eval, wall_w[wl], wall_ramp[wl])  # Ω(t_eval), rotation since t0
+                dphi = (wall_angle(t_eval, wall_w[wl], wall_ramp[wl])
+                        - wall_angle(t0, wall_w[wl], wall_ramp[wl]))  # fmt: skip
                 lx = qx - wall_center[wl, 0]
                 ly = qy - wall_center[wl, 1]
                 rvx = v[i, 0] + om * ly  # v_i - Ω ẑ×(q - c)
@@ -593,16 +587,15 @@ def contact_range(
     rates[R_DAMP_N] += r_damp
     rates[R_TANG] += r_tang
     rates[R_ROLL] += r_roll
-    span[0] = slo
-    span[1] = shi
     diag[0] += ncont
     if worst > diag[1]:
         diag[1] = worst
         diag[2] = wi
         diag[3] = wj
+    return slo, shi
 
 
-@jit
+@jit_kernel
 def _store8(cache, k, rd, a0, a1, a2, a3, a4, a5, a6, a7):
     """Store a contact's contributions in columns 0-7 of ``cache[k]``; return them less
     the values stored there before if ``rd`` (else as they are)."""

@@ -10,12 +10,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
-from millsim.config import jit
+from millsim.config import jit_kernel
 
 
-@jit
+@jit_kernel
 def wall_angle(t, omega, ramp):
     """Rotation angle φ(t) [rad] of a wall whose speed ramps linearly to ``omega``."""
     if ramp <= 0.0:
@@ -25,7 +23,7 @@ def wall_angle(t, omega, ramp):
     return omega * (t - 0.5 * ramp)
 
 
-@jit
+@jit_kernel
 def wall_omega(t, omega, ramp):
     """Angular velocity Ω(t) [rad/s] of a ramped wall."""
     if ramp <= 0.0 or t >= ramp:
@@ -33,27 +31,26 @@ def wall_omega(t, omega, ramp):
     return omega * t / ramp
 
 
-@jit
+@jit_kernel
 def place_segments(t, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world):
     """World coordinates of every segment at time t into ``seg_world[s] = (x0,y0,x1,y1)``."""
-    nw = wall_center.shape[0]
-    cs = np.empty(nw)
-    sn = np.empty(nw)
-    for w in range(nw):
-        phi = wall_angle(t, wall_w[w], wall_ramp[w])
-        cs[w] = math.cos(phi)
-        sn[w] = math.sin(phi)
+    prev = -1
+    c = si = cx = cy = 0.0
     for s in range(seg_local.shape[0]):
         w = seg_wall[s]
-        c, si = cs[w], sn[w]
-        cx, cy = wall_center[w, 0], wall_center[w, 1]
+        if w != prev:  # one cos/sin per run of a wall's (contiguous) segments
+            phi = wall_angle(t, wall_w[w], wall_ramp[w])
+            c = math.cos(phi)
+            si = math.sin(phi)
+            cx, cy = wall_center[w, 0], wall_center[w, 1]
+            prev = w
         for e in range(2):
             lx, ly = seg_local[s, 2 * e], seg_local[s, 2 * e + 1]
             seg_world[s, 2 * e] = cx + c * lx - si * ly
             seg_world[s, 2 * e + 1] = cy + si * lx + c * ly
 
 
-@jit
+@jit_kernel
 def segment_parameter(px, py, seg_world, s):
     """Projection parameter of point p on segment s (0 at its start, 1 at its end)."""
     x0, y0 = seg_world[s, 0], seg_world[s, 1]
@@ -61,7 +58,7 @@ def segment_parameter(px, py, seg_world, s):
     return ((px - x0) * ex + (py - y0) * ey) / (ex * ex + ey * ey)
 
 
-@jit
+@jit_kernel
 def contact_point(px, py, seg_world, s, seg_next):
     """Contact point of a particle at p with segment s, or ok=False.
 
@@ -82,7 +79,7 @@ def contact_point(px, py, seg_world, s, seg_next):
     return True, seg_world[s, 2], seg_world[s, 3]
 
 
-@jit
+@jit_kernel
 def segment_distance2(px, py, seg_world, s):
     """Squared distance from p to segment s (endpoints included) [m²]."""
     u = min(max(segment_parameter(px, py, seg_world, s), 0.0), 1.0)
