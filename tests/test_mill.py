@@ -193,7 +193,9 @@ def test_mean_torque_equals_charge_weight_times_offset():
 
 
 def test_regimes_and_shoulder_rise_with_speed():
-    res = {phi: Simulation(mill_scenario(phi, 2.5)).run() for phi in (0.3, 0.6, 0.85, 1.5)}
+    # 4 s (averaged over the last ~2): with 2.5 s the shoulder at 0.6 of critical
+    # fluctuated by ±3° with round-off, as much as its rise from 0.3
+    res = {phi: Simulation(mill_scenario(phi, 4.0)).run() for phi in (0.3, 0.6, 0.85, 1.5)}
     assert res[0.3]["regime"] == "cascading"
     assert res[0.85]["regime"] == "cataracting"
     assert res[1.5]["regime"] == "centrifuging"

@@ -233,6 +233,8 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
     active = active_set and integrator == 0
     cache = np.empty((nb_j.shape[0] if active else 0, N_CACHE_PAIR))
     wcache = np.empty((wnb_s.shape[0] if active else 0, N_CACHE_WALL))
+    # views made once (each view made in the loop costs a reference count pair a step)
+    cache0, wcache0, wout0 = cache[:0], wcache[:0], wout[0]
     gmag = math.hypot(gravity[0], gravity[1])
     xp = np.empty_like(x)
     vp = np.empty_like(v)
@@ -281,7 +283,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                           x_build, bounds, wout)  # fmt: skip
             else:
                 _kick(0, n, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
-                      x_build, bounds, wout[0])  # fmt: skip
+                      x_build, bounds, wout0)  # fmt: skip
             _merge_watch(watch, wout, nt)
             evals = 1
         else:  # Newmark linear acceleration by fixed-point iteration
@@ -291,8 +293,8 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
             # the active set pays for its caches only where steps take several
             # evaluations (a bed at rest converges in one or two)
             use = active and last_evals > 2
-            cp = cache if use else cache[:0]
-            cw = wcache if use else wcache[:0]
+            cp = cache if use else cache0
+            cw = wcache if use else wcache0
             while evals < max_iter and not converged:
                 if nt > 1:
                     _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
@@ -323,7 +325,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                             g, th, w, al, bb, ga, x_build, bounds, wout)  # fmt: skip
             else:
                 _commit(0, n, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b,
-                        g, th, w, al, bb, ga, x_build, bounds, wout[0])  # fmt: skip
+                        g, th, w, al, bb, ga, x_build, bounds, wout0)  # fmt: skip
             _merge_watch(watch, wout, nt)
         hc, ht = ht, hc  # commit the trial history
         whc, wht = wht, whc

@@ -464,6 +464,8 @@ def contact_range(
             pstat[i, 0] += nci
             pstat[i, 1] += fsi
     # ---------------------------------------------------------------- walls
+    wl_last = -1
+    om = dphi = 0.0
     for i in range(i0, i1):
         if rd and not moved[i]:
             continue
@@ -498,9 +500,11 @@ def contact_range(
                 nx, ny = ex * inv_d, ey * inv_d
                 tx, ty = -ny, nx
                 wm = wall_mat[wl]
-                om = wall_omega(t_eval, wall_w[wl], wall_ramp[wl])  # Ω(t_eval), rotation since t0
-                dphi = (wall_angle(t_eval, wall_w[wl], wall_ramp[wl])
-                        - wall_angle(t0, wall_w[wl], wall_ramp[wl]))  # fmt: skip
+                if wl != wl_last:  # Ω(t_eval) and the rotation since t0, once per wall run
+                    om = wall_omega(t_eval, wall_w[wl], wall_ramp[wl])
+                    dphi = (wall_angle(t_eval, wall_w[wl], wall_ramp[wl])
+                            - wall_angle(t0, wall_w[wl], wall_ramp[wl]))  # fmt: skip
+                    wl_last = wl
                 lx = qx - wall_center[wl, 0]
                 ly = qy - wall_center[wl, 1]
                 rvx = v[i, 0] + om * ly  # v_i - Ω ẑ×(q - c)
