@@ -1,0 +1,85 @@
+"""Force evaluation on one thread against two, interleaved, on the settled bed.
+
+    python benchmarks/thread_scaling.py [--n 10000] [--pairs 8] [--reps 20]
+
+Times ``integrators.forces_at`` (the serial loop for one thread, the race-free
+parallel one for two) on the bed of ``bench_engine.py``, alternating, and prints
+each pair and the median speed-up: how well the force loop alone scales, apart
+from the update loops and the parallel regions of a whole step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+
+import numba
+import numpy as np
+from bench_engine import packing, settled_bed
+from profile_step import timed
+
+import millsim.integrators as integ
+from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL
+
+
+@numba.njit(cache=True)
+def repeat_forces_at(reps, t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair,
+                     gravity, nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
+                     seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
+                     wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque,
+                     diag, rates, pstat, imp_pend, seg_rate, seg_imp, bufs, moved, rd, cache,
+                     wcache):  # fmt: skip
+    """``reps`` force evaluations in compiled code."""
+    for _ in range(reps):
+        integ.forces_at(
+            t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gravity,
+            nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
+            seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
+            wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
+            rates, pstat, imp_pend, seg_rate, seg_imp, bufs, moved, rd, cache, wcache,
+        )  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=10000)
+    ap.add_argument("--pairs", type=int, default=8)
+    ap.add_argument("--reps", type=int, default=20)
+    args = ap.parse_args()
+    sim = packing(args.n, "velocity-verlet")
+    z = np.load(settled_bed(args.n))
+    for k in ("x", "v", "w"):
+        getattr(sim.state, k)[:] = z[k]
+    sim.advance(200)
+    s, m, c = sim.state, sim.model, sim.lists
+    n = sim.n_particles
+    dx, dth = s.v * sim.dt, s.w * sim.dt
+
+    def run(nt: int) -> float:
+        numba.set_num_threads(nt)
+        bufs = integ.thread_buffers(nt, n, sim.wall_torque.shape[0], sim.rates.shape[0],
+                                    sim.imp_pend.shape[1], sim.seg_rate.shape[0], 0)  # fmt: skip
+        a = (sim.time, sim.time, s.x, s.v, s.w, dx, dth, s.radius, s.mass, s.inertia,
+             s.mat, m.pair, m.gravity, c.nb_start, c.nb_j, c.hist, c.hist_t, c.wnb_start,
+             c.wnb_s, c.whist, c.whist_t, m.seg_local, m.seg_wall, m.seg_next, sim.seg_world,
+             m.wall_center, m.wall_w, m.wall_ramp, m.wall_mat, m.model_t, m.model_r, m.v_reg,
+             m.eta_r, sim.dt, sim.force, sim.torque, sim.wall_torque, sim.diag,
+             sim.rates, sim.pstat[:0], sim.imp_pend, sim.seg_rate, sim.seg_imp, bufs,
+             np.ones(n, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
+             np.empty((0, N_CACHE_WALL)))  # fmt: skip
+        return timed(lambda: repeat_forces_at(args.reps, *a), 5) / args.reps
+
+    run(1)
+    run(2)
+    ratios = []
+    for _ in range(args.pairs):
+        one, two = run(1), run(2)
+        ratios.append(one / two)
+        print(f"force evaluation: 1 thread {one:.0f} us, 2 threads {two:.0f} us, "
+              f"speed-up {one / two:.2f}")
+    print(f"median speed-up {statistics.median(ratios):.2f} "
+          f"(range {min(ratios):.2f}-{max(ratios):.2f}); N = {n}")
+
+
+if __name__ == "__main__":
+    main()
