@@ -94,7 +94,9 @@ def bytes_per_particle(sim: Simulation) -> float:
     arrays += [sim.force, sim.torque, sim.x_build, sim.pstat]
     n = sim.n_particles
     held = sum(a.nbytes for a in arrays)
-    held += n * 8 * (4 * 2 + 3 + 2) + n  # xp vp dx g, wp dth ga, 1/m 1/I, moved
+    held += n * 8 * (2 * 2 + 2 + 2) + n  # vp dx, wp dth, 1/m 1/I, moved
+    if sim.integrator[0] == "n":
+        held += n * 8 * (2 * 2 + 1)  # newmark's xp g, ga
     if sim.kernel_threads() > 1:
         held += (sim.kernel_threads() - 1) * n * 8 * (3 + (2 if sim.integrator[0] == "n" else 0))
     if sim.integrator == "newmark-iterative" and sim.active_set:

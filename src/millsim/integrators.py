@@ -236,13 +236,14 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
     # views made once (each view made in the loop costs a reference count pair a step)
     cache0, wcache0, wout0 = cache[:0], wcache[:0], wout[0]
     gmag = math.hypot(gravity[0], gravity[1])
-    xp = np.empty_like(x)
     vp = np.empty_like(v)
     dx = np.empty_like(x)
-    g = np.empty_like(a)
     wp = np.empty_like(w)
     dth = np.empty_like(w)
-    ga = np.empty_like(al)
+    nm = n if integrator == 0 else 0  # newmark's positions and guesses (none for Verlet)
+    xp = np.empty((nm, 2))
+    g = np.empty((nm, 2))
+    ga = np.empty(nm)
     # The committed and the trial history swap roles after every step instead of being
     # copied; ``swapped`` says whether the committed one is in the caller's trial array.
     hc, ht, whc, wht = hist, hist_t, whist, whist_t
