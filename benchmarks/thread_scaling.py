@@ -16,28 +16,10 @@ import statistics
 import numba
 import numpy as np
 from bench_engine import packing, settled_bed
-from profile_step import timed
+from profile_step import repeat_forces_at, timed
 
 import millsim.integrators as integ
 from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL
-
-
-@numba.njit(cache=True)
-def repeat_forces_at(reps, t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair,
-                     gravity, nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
-                     seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
-                     wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque,
-                     diag, rates, pstat, imp_pend, seg_rate, seg_imp, bufs, moved, rd, cache,
-                     wcache):  # fmt: skip
-    """``reps`` force evaluations in compiled code."""
-    for _ in range(reps):
-        integ.forces_at(
-            t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gravity,
-            nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
-            seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
-            wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
-            rates, pstat, imp_pend, seg_rate, seg_imp, bufs, moved, rd, cache, wcache,
-        )  # fmt: skip
 
 
 def main() -> None:

@@ -15,7 +15,9 @@ Two integrators share the force code (``evaluate_forces``):
   dashpots fed the predicted velocity v_n + a_n dt (not the half-step velocity,
   whose lag of dt/2 shifts the restitution by several per cent at t_c/20).
 
-Contact history is committed once per step.  The loop returns to Python only at
+Contact history is committed once per step (newmark keeps a trial copy through its
+iterations; Verlet, with one evaluation a step, updates it in place: half the
+history traffic).  The loop returns to Python only at
 output times, on a full buffer (status OVERFLOW_*: Python grows it and calls
 again) or on a failure (NaN, escape, an overlap the step cannot resolve).
 """
@@ -274,7 +276,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                 _drift(0, n, dt, x, v, a, w, al, dx, vp, th, dth, wp)
             forces_at(
                 t1, t, x, vp, wp, dx, dth, radius, mass, inertia, mat, pair, gravity,
-                nb_start, nb_j, hc, ht, wnb_start, wnb_s, whc, wht,
+                nb_start, nb_j, hc, hc, wnb_start, wnb_s, whc, whc,  # history in place
                 seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
                 wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
                 rates, pstat, imp_pend, seg_rate, seg_imp, bufs, moved, False, cache, wcache,
@@ -328,9 +330,10 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                 _commit(0, n, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b,
                         g, th, w, al, bb, ga, x_build, bounds, wout0)  # fmt: skip
             _merge_watch(watch, wout, nt)
-        hc, ht = ht, hc  # commit the trial history
-        whc, wht = wht, whc
-        swapped = not swapped
+        if integrator == 0:  # commit the trial history (Verlet updated it in place)
+            hc, ht = ht, hc
+            whc, wht = wht, whc
+            swapped = not swapped
         for k in range(rates.shape[0]):
             acc[k] += rates[k] * dt
         imp_hist += imp_pend

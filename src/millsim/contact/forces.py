@@ -5,7 +5,8 @@ Both integrators call ``evaluate_forces``; the contact laws come from
 (x, v, ω), the displacement (dx, dθ) of every particle since the last committed
 state (it drives the tangential and rolling springs), and the committed contact
 history; the trial history is written to ``hist_t``/``whist_t`` and committed by
-the integrator once per step.
+the integrator once per step (velocity Verlet, one evaluation a step, passes the
+same arrays for both: every contact reads its history before writing it).
 
 Tangential forces act at the contact point: lever arms r_i - δ/2 for a pair
 (they add up to the centre distance) and r_i - δ for a wall (as LAMMPS), so a
