@@ -22,22 +22,11 @@ from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL
 
 
 @numba.njit(cache=True)
-def repeat_forces_at(reps, t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair,
-                     gravity, nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
-                     seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
-                     wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque,
-                     diag, rates, pstat, imp_pend, seg_rate, seg_imp, bufs, moved, rd, cache,
-                     wcache):  # fmt: skip
+def repeat_forces_at(reps, t_eval, t0, p, lists, model, out, bufs, moved, rd, cache, wcache):
     """``reps`` force evaluations in compiled code (no Python call overhead), on the
     threads ``bufs`` were made for (``integrators.thread_buffers``; serial for one)."""
     for _ in range(reps):
-        integ.forces_at(
-            t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gravity,
-            nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
-            seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
-            wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
-            rates, pstat, imp_pend, seg_rate, seg_imp, bufs, moved, rd, cache, wcache,
-        )  # fmt: skip
+        integ.forces_at(t_eval, t0, p, lists, model, out, bufs, moved, rd, cache, wcache)
 
 
 def timed(fn, repeats: int) -> float:
@@ -69,15 +58,10 @@ def main() -> None:
                                   sim.imp_pend.shape[1], sim.seg_rate.shape[0], 0)  # fmt: skip
 
     def force(reps=1):
-        repeat_forces_at(
-            reps, sim.time, sim.time, s.x, s.v, s.w, dx, dth, s.radius, s.mass, s.inertia,
-            s.mat, m.pair, m.gravity, c.nb_start, c.nb_j, c.hist, c.hist_t, c.wnb_start,
-            c.wnb_s, c.whist, c.whist_t, m.seg_local, m.seg_wall, m.seg_next, sim.seg_world,
-            m.wall_center, m.wall_w, m.wall_ramp, m.wall_mat, m.model_t, m.model_r, m.v_reg,
-            m.eta_r, sim.dt, sim.force, sim.torque, sim.wall_torque, sim.diag,
-            sim.rates, sim.pstat[:0], sim.imp_pend, sim.seg_rate, sim.seg_imp, serial,
-            np.ones(n, np.bool_), False, np.empty((0, N_CACHE_PAIR)), np.empty((0, N_CACHE_WALL)),
-        )  # fmt: skip
+        repeat_forces_at(reps, sim.time, sim.time, *sim.force_args(s.x, s.v, s.w, dx, dth,
+                                                                    sim.pstat[:0]),
+                         serial, np.ones(n, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
+                         np.empty((0, N_CACHE_WALL)))  # fmt: skip
 
     def check():
         integ.maybe_rebuild(

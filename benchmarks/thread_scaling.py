@@ -33,7 +33,7 @@ def main() -> None:
     for k in ("x", "v", "w"):
         getattr(sim.state, k)[:] = z[k]
     sim.advance(200)
-    s, m, c = sim.state, sim.model, sim.lists
+    s = sim.state
     n = sim.n_particles
     dx, dth = s.v * sim.dt, s.w * sim.dt
 
@@ -41,13 +41,8 @@ def main() -> None:
         numba.set_num_threads(nt)
         bufs = integ.thread_buffers(nt, n, sim.wall_torque.shape[0], sim.rates.shape[0],
                                     sim.imp_pend.shape[1], sim.seg_rate.shape[0], 0)  # fmt: skip
-        a = (sim.time, sim.time, s.x, s.v, s.w, dx, dth, s.radius, s.mass, s.inertia,
-             s.mat, m.pair, m.gravity, c.nb_start, c.nb_j, c.hist, c.hist_t, c.wnb_start,
-             c.wnb_s, c.whist, c.whist_t, m.seg_local, m.seg_wall, m.seg_next, sim.seg_world,
-             m.wall_center, m.wall_w, m.wall_ramp, m.wall_mat, m.model_t, m.model_r, m.v_reg,
-             m.eta_r, sim.dt, sim.force, sim.torque, sim.wall_torque, sim.diag,
-             sim.rates, sim.pstat[:0], sim.imp_pend, sim.seg_rate, sim.seg_imp, bufs,
-             np.ones(n, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
+        a = (sim.time, sim.time, *sim.force_args(s.x, s.v, s.w, dx, dth, sim.pstat[:0]),
+             bufs, np.ones(n, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
              np.empty((0, N_CACHE_WALL)))  # fmt: skip
         return timed(lambda: repeat_forces_at(args.reps, *a), 5) / args.reps
 

@@ -16,15 +16,11 @@ from millsim.integrators import S_EVALS, S_MAX_EVALS
 
 def evaluate(sim, x, v, w, dx, dth, moved, rd, cache, wcache):
     """One evaluation at (x, v, w) into fresh copies of the simulation's outputs."""
-    s, m, c = sim.state, sim.model, sim.lists
     out = {k: np.array(getattr(sim, k)) for k in
            ("force", "torque", "wall_torque", "diag", "rates", "pstat", "imp_pend",
             "seg_rate", "seg_imp")}  # fmt: skip
-    return out, (sim.time, sim.time, x, v, w, dx, dth, s.radius, s.mass, s.inertia, s.mat,
-                 m.pair, m.gravity, c.nb_start, c.nb_j, c.hist, c.hist_t, c.wnb_start,
-                 c.wnb_s, c.whist, c.whist_t, m.seg_local, m.seg_wall, m.seg_next,
-                 sim.seg_world, m.wall_center, m.wall_w, m.wall_ramp, m.wall_mat, m.model_t,
-                 m.model_r, m.v_reg, m.eta_r, sim.dt, *out.values(), moved, rd, cache,
+    p, lists, model, _ = sim.force_args(x, v, w, dx, dth)
+    return out, (sim.time, sim.time, p, lists, model, tuple(out.values()), moved, rd, cache,
                  wcache)  # fmt: skip
 
 

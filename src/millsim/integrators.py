@@ -246,6 +246,12 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
     xp = np.empty((nm, 2))
     g = np.empty((nm, 2))
     ga = np.empty(nm)
+    # the force loop's tuples (forces.evaluate_forces): the state it sees, the model, outputs
+    p_verlet = (x, vp, wp, dx, dth, radius, mass, inertia, mat)
+    p_newmark = (xp, vp, wp, dx, dth, radius, mass, inertia, mat)
+    model = (pair, gravity, seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w,
+             wall_ramp, wall_mat, model_t, model_r, v_reg, eta_r, dt)  # fmt: skip
+    out = (force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp)
     # The committed and the trial history swap roles after every step instead of being
     # copied; ``swapped`` says whether the committed one is in the caller's trial array.
     hc, ht, whc, wht = hist, hist_t, whist, whist_t
@@ -274,13 +280,8 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                 _drift_par(nt, dt, x, v, a, w, al, dx, vp, th, dth, wp)
             else:
                 _drift(0, n, dt, x, v, a, w, al, dx, vp, th, dth, wp)
-            forces_at(
-                t1, t, x, vp, wp, dx, dth, radius, mass, inertia, mat, pair, gravity,
-                nb_start, nb_j, hc, hc, wnb_start, wnb_s, whc, whc,  # history in place
-                seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
-                wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
-                rates, pstat, imp_pend, seg_rate, seg_imp, bufs, moved, False, cache, wcache,
-            )  # fmt: skip
+            lists = (nb_start, nb_j, hc, hc, wnb_start, wnb_s, whc, whc)  # history in place
+            forces_at(t1, t, p_verlet, lists, model, out, bufs, moved, False, cache, wcache)
             if nt > 1:
                 _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
                           x_build, bounds, wout)  # fmt: skip
@@ -303,13 +304,8 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                     _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
                 else:
                     _predict(0, n, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
-                forces_at(
-                    t1, t, xp, vp, wp, dx, dth, radius, mass, inertia, mat, pair, gravity,
-                    nb_start, nb_j, hc, ht, wnb_start, wnb_s, whc, wht,
-                    seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
-                    wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque,
-                    diag, rates, pstat, imp_pend, seg_rate, seg_imp, bufs, moved, rd, cp, cw,
-                )  # fmt: skip
+                lists = (nb_start, nb_j, hc, ht, wnb_start, wnb_s, whc, wht)
+                forces_at(t1, t, p_newmark, lists, model, out, bufs, moved, rd, cp, cw)
                 evals += 1
                 rd = use
                 if nt > 1:
@@ -558,32 +554,14 @@ def thread_buffers(nt, n, nw, nr, nb, ns, nstat):
 
 
 @jit_kernel
-def forces_at(t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gravity,
-              nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
-              seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
-              wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
-              rates, pstat, imp_pend, seg_rate, seg_imp, bufs, moved, rd, cache,
-              wcache):  # fmt: skip
-    """One force evaluation, on the threads ``bufs`` were made for (serial if none);
-    incremental (``moved``, ``rd``, ``cache``, ``wcache``) as ``evaluate_forces``."""
+def forces_at(t_eval, t0, P, L, M, O, bufs, moved, rd, cache, wcache):
+    """One force evaluation (the tuples of ``forces.evaluate_forces``), on the threads
+    ``bufs`` were made for (serial if none); incremental (``moved``, ``rd``, ``cache``,
+    ``wcache``) as ``evaluate_forces``."""
     if bufs[2].shape[0] > 1:
-        evaluate_forces_parallel(
-            t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gravity,
-            nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
-            seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
-            wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
-            rates, pstat, imp_pend, seg_rate, seg_imp, moved, rd, cache, wcache,
-            bufs[0], bufs[1], bufs[2], bufs[3], bufs[4], bufs[5], bufs[6], bufs[7], bufs[8],
-            bufs[9],
-        )  # fmt: skip
+        evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, bufs)
     else:
-        evaluate_forces(
-            t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair, gravity,
-            nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
-            seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
-            wall_mat, model_t, model_r, v_reg, eta_r, dt, force, torque, wall_torque, diag,
-            rates, pstat, imp_pend, seg_rate, seg_imp, moved, rd, cache, wcache,
-        )  # fmt: skip
+        evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache)
 
 
 @jit

@@ -146,6 +146,23 @@ class Simulation:
     def n_particles(self) -> int:
         return len(self.state.radius)
 
+    def force_args(self, x: np.ndarray, v: np.ndarray, w: np.ndarray, dx: np.ndarray,
+                   dth: np.ndarray, pstat: np.ndarray | None = None) -> tuple:
+        """The tuples (P, L, M, O) of ``forces.evaluate_forces`` for a state (x, v, ω) and
+        the displacement (dx, dθ) since the committed one, with this simulation's lists,
+        model and output arrays (``pstat`` defaults to the simulation's own)."""
+        s, m, c = self.state, self.model, self.lists
+        return (
+            (x, v, w, dx, dth, s.radius, s.mass, s.inertia, s.mat),
+            (c.nb_start, c.nb_j, c.hist, c.hist_t, c.wnb_start, c.wnb_s, c.whist, c.whist_t),
+            (m.pair, m.gravity, m.seg_local, m.seg_wall, m.seg_next, self.seg_world,
+             m.wall_center, m.wall_w, m.wall_ramp, m.wall_mat, m.model_t, m.model_r,
+             float(m.v_reg), float(m.eta_r), float(self.dt)),
+            (self.force, self.torque, self.wall_torque, self.diag, self.rates,
+             self.pstat if pstat is None else pstat, self.imp_pend, self.seg_rate,
+             self.seg_imp),
+        )  # fmt: skip
+
     def _kernel(self, nsteps: int, force_build: bool = False) -> tuple[int, int]:
         s, m, c = self.state, self.model, self.lists
         if force_build:
@@ -221,18 +238,11 @@ class Simulation:
             if status != integ.OK:
                 self._fail(status)
             break
-        s, m, c = self.state, self.model, self.lists
+        s = self.state
         zeros2, zeros1 = np.zeros_like(s.x), np.zeros_like(s.w)
-        evaluate_forces(
-            self.time, self.time, s.x, s.v, s.w, zeros2, zeros1, s.radius, s.mass, s.inertia,
-            s.mat, m.pair, m.gravity, c.nb_start, c.nb_j, c.hist, c.hist_t, c.wnb_start,
-            c.wnb_s, c.whist, c.whist_t, m.seg_local, m.seg_wall, m.seg_next, self.seg_world,
-            m.wall_center, m.wall_w, m.wall_ramp, m.wall_mat, m.model_t, m.model_r, m.v_reg,
-            m.eta_r, self.dt, self.force, self.torque, self.wall_torque, self.diag,
-            self.rates, self.pstat, self.imp_pend, self.seg_rate, self.seg_imp,
-            np.ones(self.n_particles, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
-            np.empty((0, N_CACHE_WALL)),
-        )  # fmt: skip
+        evaluate_forces(self.time, self.time, *self.force_args(s.x, s.v, s.w, zeros2, zeros1),
+                        np.ones(self.n_particles, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
+                        np.empty((0, N_CACHE_WALL)))  # fmt: skip
         if self.n_particles:
             s.a[:] = self.force / s.mass[:, None]
             s.al[:] = self.torque / s.inertia

@@ -114,18 +114,18 @@ D_PAIR_J = 3
 N_DIAG = 4
 
 
+# The force loop's arguments travel in four tuples (free to pass: the kernels are
+# compiled without reference counting; each takes them apart on entry):
+#   particles P = (x, v, w, dx, dth, radius, mass, inertia, mat)
+#   lists     L = (nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t)
+#   model     M = (pair, gravity, seg_local, seg_wall, seg_next, seg_world, wall_center,
+#                  wall_w, wall_ramp, wall_mat, model_t, model_r, v_reg, eta_r, dt)
+#   outputs   O = (force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate,
+#                  seg_imp)
+
+
 @jit_kernel
-def evaluate_forces(
-    t_eval, t0, x, v, w, dx, dth,
-    radius, mass, inertia, mat, pair, gravity,
-    nb_start, nb_j, hist, hist_t,
-    wnb_start, wnb_s, whist, whist_t,
-    seg_local, seg_wall, seg_next, seg_world,
-    wall_center, wall_w, wall_ramp, wall_mat,
-    model_t, model_r, v_reg, eta_r, dt,
-    force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
-    moved, rd, cache, wcache,
-):  # fmt: skip
+def evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache):
     """Fill ``force`` (N,2) [N], ``torque`` (N,) [N m] and ``wall_torque`` (W,) [N m].
 
     ``wall_torque[w]`` is the moment about the wall's centre of the forces and
@@ -146,7 +146,12 @@ def evaluate_forces(
     outputs are not cleared and only the contacts of particles flagged in ``moved``
     (N,) bool are evaluated again, their change added (the others' inputs are the
     same as at the last evaluation).  Empty caches: a plain full evaluation.
+    The arguments P, L, M, O are the tuples above.
     """
+    x, mass = P[0], P[6]
+    gravity, seg_local, seg_wall, seg_world = M[1], M[2], M[3], M[5]
+    wall_center, wall_w, wall_ramp = M[6], M[7], M[8]
+    force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp = O
     n = x.shape[0]
     if not rd:
         for i in range(n):
@@ -157,14 +162,8 @@ def evaluate_forces(
         _clear_diag(diag)
     if seg_local.shape[0] > 0:
         place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
-    contact_range(
-        0, n, t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair,
-        nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
-        seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
-        model_t, model_r, v_reg, eta_r, dt,
-        force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
-        n, force[:0], torque[:0], pstat[:0], moved, rd, cache, wcache,
-    )  # fmt: skip
+    contact_range(0, n, t_eval, t0, P, L, M, O, n, force[:0], torque[:0], pstat[:0], moved, rd,
+                  cache, wcache)  # fmt: skip
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
 
@@ -188,18 +187,7 @@ def _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp):
 
 
 @jit_parallel
-def evaluate_forces_parallel(
-    t_eval, t0, x, v, w, dx, dth,
-    radius, mass, inertia, mat, pair, gravity,
-    nb_start, nb_j, hist, hist_t,
-    wnb_start, wnb_s, whist, whist_t,
-    seg_local, seg_wall, seg_next, seg_world,
-    wall_center, wall_w, wall_ramp, wall_mat,
-    model_t, model_r, v_reg, eta_r, dt,
-    force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
-    moved, rd, cache, wcache,
-    fb, tb, wtb, db, rb, cb, ib, srb, sib, span,
-):  # fmt: skip
+def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, bufs):
     """``evaluate_forces`` on ``wtb.shape[0]`` threads, race free: thread c takes a
     contiguous range of particles i (with their pairs i < j and their wall contacts)
     and writes the forces on its own particles directly; a pair's share for a j
@@ -211,7 +199,13 @@ def evaluate_forces_parallel(
     sib (T,S)) are summed in a fixed order; ``span`` (T,2) int64 is scratch.  Allocates
     nothing (the per-step kernels are compiled without reference counting).
     Results equal the serial ones to round-off.  ``moved``, ``rd``, ``cache`` and
-    ``wcache``: an incremental evaluation as in ``evaluate_forces``."""
+    ``wcache``: an incremental evaluation as in ``evaluate_forces``; ``bufs`` =
+    (fb, tb, wtb, db, rb, cb, ib, srb, sib, span) from ``integrators.thread_buffers``."""
+    x, mass = P[0], P[6]
+    gravity, seg_local, seg_wall, seg_world = M[1], M[2], M[3], M[5]
+    wall_center, wall_w, wall_ramp = M[6], M[7], M[8]
+    force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp = O
+    fb, tb, wtb, db, rb, cb, ib, srb, sib, span = bufs
     n = x.shape[0]
     nt = wtb.shape[0]
     if seg_local.shape[0] > 0:
@@ -232,14 +226,9 @@ def evaluate_forces_parallel(
         # spill buffers: the last range spills nowhere (j > i), it is given the first's
         cs = min(np.int64(c), np.int64(nt - 2))
         _clear_diag(db[c])
-        span[c, 0], span[c, 1] = contact_range(
-            i0, i1, t_eval, t0, x, v, w, dx, dth, radius, mass,
-            inertia, mat, pair, nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
-            seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
-            model_t, model_r, v_reg, eta_r, dt,
-            force, torque, wtb[c], db[c], rb[c], pstat, ib[c], srb[c], sib[c],
-            i1, fb[cs], tb[cs], cb[cs], moved, rd, cache, wcache,
-        )  # fmt: skip
+        oc = (force, torque, wtb[c], db[c], rb[c], pstat, ib[c], srb[c], sib[c])  # its own
+        span[c, 0], span[c, 1] = contact_range(i0, i1, t_eval, t0, P, L, M, oc, i1, fb[cs],
+                                               tb[cs], cb[cs], moved, rd, cache, wcache)
     lo, hi = n, 0
     for c in range(nt):
         lo = min(lo, span[c, 0])
@@ -281,14 +270,7 @@ def evaluate_forces_parallel(
 
 
 @jit_kernel
-def contact_range(
-    i0, i1, t_eval, t0, x, v, w, dx, dth, radius, mass, inertia, mat, pair,
-    nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t,
-    seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat,
-    model_t, model_r, v_reg, eta_r, dt,
-    force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp,
-    split, sf, st, sc, moved, rd, cache, wcache,
-):  # fmt: skip
+def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, cache, wcache):
     """Add the contacts of particles i0 ≤ i < i1 (their pairs with j > i and their wall
     contacts) into the output arrays; ``seg_world`` holds the walls at ``t_eval``.
     ``pstat`` is filled only when it has rows (the newmark tolerance needs it).
@@ -298,6 +280,12 @@ def contact_range(
     ``rd``, ``cache``, ``wcache``) as in ``evaluate_forces``: every output gets the
     change of a contact's contribution, ``diag`` the change of the count and the
     largest overlap seen."""
+    x, v, w, dx, dth, radius, mass, inertia, mat = P
+    nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t = L
+    pair = M[0]
+    seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat = M[3:10]
+    model_t, model_r, v_reg, eta_r, dt = M[10:]
+    force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp = O
     stat = pstat.shape[0] > 0
     wr = cache.shape[0] > 0  # store every contact's contribution
     rd = rd and wr  # and evaluate only what moved
