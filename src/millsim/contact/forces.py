@@ -20,7 +20,7 @@ import math
 import numpy as np
 from numba import prange
 
-from millsim.config import jit, jit_kernel, jit_parallel
+from millsim.config import jit, jit_inline, jit_kernel, jit_parallel
 from millsim.contact.cells import cell_grid
 from millsim.contact.models import (
     H_DMAX,
@@ -321,16 +321,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
             rsum = ri + rj
             d2 = ex * ex + ey * ey
             if d2 >= rsum * rsum:
-                hist_t[k, 0] = 0.0
-                hist_t[k, 1] = 0.0
-                hist_t[k, 2] = 0.0
-                hist_t[k, 3] = 0.0
-                if not wr or (rd and cache[k, C_BIN] == -2.0):
-                    continue
-                if not rd:
-                    for q in range(N_CACHE_PAIR):
-                        cache[k, q] = 0.0
-                    cache[k, C_BIN] = -2.0
+                if _out_of_contact(hist_t, cache, k, wr, rd, N_CACHE_PAIR):
                     continue
                 # in contact at the last evaluation, no longer: take its share back
                 fx = fy = ti = tj = pd = pt = pr = fmag = on = wgt = 0.0
@@ -406,20 +397,9 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
             if b >= 0:
                 imp_pend[0, b] += 1.0
             if wr:  # keep this contribution; add only its change
-                if rd:
-                    ob = cache[k, C_BIN]
-                    if ob >= 0.0:
-                        imp_pend[0, int(ob)] -= 1.0
-                    on_old = 1.0 if ob > -2.0 else 0.0
-                    wgt_old = cache[k, C_WGT]
-                else:
-                    on_old = wgt_old = 0.0
-                cache[k, C_BIN] = b if on > 0.0 else -2.0
-                cache[k, C_WGT] = wgt
+                on, wgt = _store_bin_weight(cache, k, rd, b, on, wgt, imp_pend[0])
                 fx, fy, ti, tj, pd, pt, pr, fmag = _store8(
                     cache, k, rd, fx, fy, ti, tj, pd, pt, pr, fmag)  # fmt: skip
-                on -= on_old
-                wgt -= wgt_old
             fxi += fx
             fyi += fy
             tqi += ti
@@ -469,16 +449,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
             ey = qy - py
             d2 = ex * ex + ey * ey
             if not ok or d2 >= ri * ri or d2 == 0.0:
-                whist_t[k, 0] = 0.0
-                whist_t[k, 1] = 0.0
-                whist_t[k, 2] = 0.0
-                whist_t[k, 3] = 0.0
-                if not wr or (rd and wcache[k, C_BIN] == -2.0):
-                    continue
-                if not rd:
-                    for q in range(N_CACHE_WALL):
-                        wcache[k, q] = 0.0
-                    wcache[k, C_BIN] = -2.0
+                if _out_of_contact(whist_t, wcache, k, wr, rd, N_CACHE_WALL):
                     continue
                 fx = fy = ti = tw = pd = pt = pr = fmag = on = pw = wear = eimp = wgt = 0.0
                 b = -1
@@ -543,23 +514,16 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                 imp_pend[1, b] += 1.0
             if wr:
                 if rd:
-                    ob = wcache[k, C_BIN]
-                    if ob >= 0.0:
-                        imp_pend[1, int(ob)] -= 1.0
-                    on_old = 1.0 if ob > -2.0 else 0.0
-                    pw_old, wear_old = wcache[k, C_WPOW], wcache[k, C_WEAR]
-                    e_old, wgt_old = wcache[k, C_EIMP], wcache[k, C_WGT]
+                    pw_old, wear_old, e_old = wcache[k, C_WPOW], wcache[k, C_WEAR], \
+                        wcache[k, C_EIMP]  # fmt: skip
                 else:
-                    on_old = pw_old = wear_old = e_old = wgt_old = 0.0
-                wcache[k, C_BIN] = b if on > 0.0 else -2.0
-                wcache[k, C_WGT] = wgt
+                    pw_old = wear_old = e_old = 0.0
+                on, wgt = _store_bin_weight(wcache, k, rd, b, on, wgt, imp_pend[1])
                 wcache[k, C_WPOW] = pw
                 wcache[k, C_WEAR] = wear
                 wcache[k, C_EIMP] = eimp
                 fx, fy, ti, tw, pd, pt, pr, fmag = _store8(
                     wcache, k, rd, fx, fy, ti, tw, pd, pt, pr, fmag)  # fmt: skip
-                on -= on_old
-                wgt -= wgt_old
                 pw -= pw_old
                 wear -= wear_old
                 eimp -= e_old
@@ -586,6 +550,46 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
         diag[2] = wi
         diag[3] = wj
     return slo, shi
+
+
+@jit_inline
+def _out_of_contact(hist_t, cache, k, wr, rd, ncols):
+    """Listed entry k is not in contact: clear its trial history and, when contributions
+    are cached (``wr``), mark it so.  True when nothing more is to be done: no cache,
+    not in contact at the last evaluation either, or a full evaluation (its cache row,
+    ``ncols`` wide, is cleared); False when an incremental evaluation must take its old
+    share back.  Inlined, with constant widths: a loop over the arrays' widths instead
+    cost newmark 3-5 %."""
+    hist_t[k, H_UT] = 0.0
+    hist_t[k, H_MR] = 0.0
+    hist_t[k, H_DMAX] = 0.0
+    hist_t[k, H_VIMP] = 0.0
+    if not wr or (rd and cache[k, C_BIN] == -2.0):
+        return True
+    if not rd:
+        for q in range(ncols):
+            cache[k, q] = 0.0
+        cache[k, C_BIN] = -2.0
+        return True
+    return False
+
+
+@jit_inline
+def _store_bin_weight(cache, k, rd, b, on, wgt, imp_row):
+    """Store a contact's impact bin (-2 when not in contact) and coupling weight in
+    ``cache[k]``; with ``rd`` take back the impact counted in ``imp_row`` at the last
+    evaluation and return the changes of the contact count ``on`` and of ``wgt``."""
+    if rd:
+        ob = cache[k, C_BIN]
+        if ob >= 0.0:
+            imp_row[int(ob)] -= 1.0
+        on_old = 1.0 if ob > -2.0 else 0.0
+        wgt_old = cache[k, C_WGT]
+    else:
+        on_old = wgt_old = 0.0
+    cache[k, C_BIN] = b if on > 0.0 else -2.0
+    cache[k, C_WGT] = wgt
+    return on - on_old, wgt - wgt_old
 
 
 @jit_kernel
