@@ -252,9 +252,12 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
     model = (pair, gravity, seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w,
              wall_ramp, wall_mat, model_t, model_r, v_reg, eta_r, dt)  # fmt: skip
     out = (force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp)
-    # The committed and the trial history swap roles after every step instead of being
-    # copied; ``swapped`` says whether the committed one is in the caller's trial array.
-    hc, ht, whc, wht = hist, hist_t, whist, whist_t
+    # the lists with (committed, trial) history.  Newmark's committed and trial history
+    # swap roles after every step instead of being copied; ``swapped`` says whether the
+    # committed one is in the caller's trial array.  Verlet updates it in place.
+    l_inplace = (nb_start, nb_j, hist, hist, wnb_start, wnb_s, whist, whist)
+    l_caller = (nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t)
+    l_swapped = (nb_start, nb_j, hist_t, hist, wnb_start, wnb_s, whist_t, whist)
     swapped = False
     if integrator == 0:  # the first guess; ``_commit`` makes the next ones
         for i in range(n):
@@ -263,16 +266,17 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
             ga[i] = al[i] + dt * bb[i]
     for step in range(nsteps):
         t = (step0 + step) * dt
+        lc = l_swapped if swapped else l_caller
         status = check_lists(t, dt, x, v, a, x_build, phi_build, bounds, skin, wall_w,
                              wall_ramp, wall_rmax, stats, watch)  # fmt: skip
         if status == REBUILD:  # (build_lists allocates: kept out of the per-step kernels)
             status = build_lists(
-                t, x, radius, watch[W_SKIN], x_build, phi_build, nb_start, nb_j, hc,
-                wnb_start, wnb_s, whc, seg_local, seg_wall, seg_world, wall_center, wall_w,
+                t, x, radius, watch[W_SKIN], x_build, phi_build, nb_start, nb_j, lc[2],
+                wnb_start, wnb_s, lc[6], seg_local, seg_wall, seg_world, wall_center, wall_w,
                 wall_ramp, wgrid_f, wgrid_i, cell_start, cell_seg, stats,
             )  # fmt: skip
         if status != OK:
-            _settle_history(swapped, hist, hc, whist, whc, nb_start, wnb_start)
+            _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
             return status, step
         t1 = t + dt
         if integrator == 1:  # velocity Verlet
@@ -280,8 +284,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                 _drift_par(nt, dt, x, v, a, w, al, dx, vp, th, dth, wp)
             else:
                 _drift(0, n, dt, x, v, a, w, al, dx, vp, th, dth, wp)
-            lists = (nb_start, nb_j, hc, hc, wnb_start, wnb_s, whc, whc)  # history in place
-            forces_at(t1, t, p_verlet, lists, model, out, bufs, moved, False, cache, wcache)
+            forces_at(t1, t, p_verlet, l_inplace, model, out, bufs, moved, False, cache, wcache)
             if nt > 1:
                 _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
                           x_build, bounds, wout)  # fmt: skip
@@ -304,8 +307,7 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                     _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
                 else:
                     _predict(0, n, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
-                lists = (nb_start, nb_j, hc, ht, wnb_start, wnb_s, whc, wht)
-                forces_at(t1, t, p_newmark, lists, model, out, bufs, moved, rd, cp, cw)
+                forces_at(t1, t, p_newmark, lc, model, out, bufs, moved, rd, cp, cw)
                 evals += 1
                 rd = use
                 if nt > 1:
@@ -327,8 +329,6 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                         g, th, w, al, bb, ga, x_build, bounds, wout0)  # fmt: skip
             _merge_watch(watch, wout, nt)
         if integrator == 0:  # commit the trial history (Verlet updated it in place)
-            hc, ht = ht, hc
-            whc, wht = wht, whc
             swapped = not swapped
         for k in range(rates.shape[0]):
             acc[k] += rates[k] * dt
@@ -340,9 +340,9 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
         if evals > stats[S_MAX_EVALS]:
             stats[S_MAX_EVALS] = evals
         if diag[1] > max_overlap:
-            _settle_history(swapped, hist, hc, whist, whc, nb_start, wnb_start)
+            _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
             return OVERLAP, step + 1
-    _settle_history(swapped, hist, hc, whist, whc, nb_start, wnb_start)
+    _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
     return OK, nsteps
 
 
@@ -565,9 +565,10 @@ def forces_at(t_eval, t0, P, L, M, O, bufs, moved, rd, cache, wcache):
 
 
 @jit
-def _settle_history(swapped, hist, hc, whist, whc, nb_start, wnb_start):
-    """Leave the committed history in the caller's ``hist``/``whist`` arrays."""
+def _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start):
+    """Leave the committed history in the caller's ``hist``/``whist`` arrays (it is in
+    ``hist_t``/``whist_t`` when ``swapped``)."""
     if swapped:
         n = nb_start.shape[0] - 1
-        hist[: nb_start[n]] = hc[: nb_start[n]]
-        whist[: wnb_start[n]] = whc[: wnb_start[n]]
+        hist[: nb_start[n]] = hist_t[: nb_start[n]]
+        whist[: wnb_start[n]] = whist_t[: wnb_start[n]]
