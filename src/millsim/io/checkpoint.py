@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from millsim.simulation import Simulation
 
-FORMAT = "millsim-checkpoint-2"  # 2: lists without scratch, stats with S_LAST_EVALS
+FORMAT = "millsim-checkpoint-3"  # 2: lists without scratch, stats with S_LAST_EVALS;
+#   3: a small header pickled before the body, so the format is read without the body
 _SIM_ARRAYS = ("force", "torque", "wall_torque", "diag", "stats", "x_build", "phi_build",
                "rates", "acc", "pstat", "imp_pend", "imp_hist", "seg_rate", "seg_imp",
                "seg_wear", "seg_world")  # fmt: skip
@@ -25,7 +26,6 @@ _SIM_ARRAYS = ("force", "torque", "wall_torque", "diag", "stats", "x_build", "ph
 def save(sim: Simulation, path: Path, extra: dict) -> None:
     """Write the checkpoint of ``sim`` (and ``extra``: run bookkeeping) atomically."""
     data = {
-        "format": FORMAT,
         "state": sim.state,
         "lists": sim.lists,
         "arrays": {k: getattr(sim, k) for k in _SIM_ARRAYS},
@@ -34,33 +34,38 @@ def save(sim: Simulation, path: Path, extra: dict) -> None:
     }
     tmp = path.with_suffix(".tmp")
     with tmp.open("wb") as fh:
+        pickle.dump({"format": FORMAT}, fh, protocol=pickle.HIGHEST_PROTOCOL)  # header
         pickle.dump(data, fh, protocol=pickle.HIGHEST_PROTOCOL)
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(tmp, path)
 
 
+def _format_tag(header: object) -> str | None:
+    found = header.get("format") if isinstance(header, dict) else None
+    return found if isinstance(found, str) else None
+
+
 def format_of(path: Path) -> str | None:
-    """The format tag of a checkpoint file (None if it is not one)."""
+    """The format tag of a checkpoint file (None if it is not one); reads the header
+    only (a file of format 1 or 2 was one dict with the tag in it: read whole)."""
     try:
         with path.open("rb") as fh:
-            data = pickle.load(fh)  # noqa: S301 - our own file, in the run's directory
+            return _format_tag(pickle.load(fh))  # noqa: S301 - our own file, in the run's directory
     except Exception:  # noqa: BLE001 - anything unreadable is "not a checkpoint"
         return None
-    found = data.get("format") if isinstance(data, dict) else None
-    return found if isinstance(found, str) else None
 
 
 def restore(sim: Simulation, path: Path) -> dict:
     """Put a checkpoint's state into ``sim`` (built from the same scenario); returns extra."""
     with path.open("rb") as fh:
-        data = pickle.load(fh)  # noqa: S301 - our own file, in the run's directory
-    found = data.get("format") if isinstance(data, dict) else None
-    if found != FORMAT:
-        if isinstance(found, str) and found.startswith("millsim-checkpoint-"):
-            raise ValueError(f"{path} was written by another version of millsim ({found}; "
-                             f"this one reads {FORMAT}): rerun from the start")
-        raise ValueError(f"{path} is not a millsim checkpoint")
+        found = _format_tag(pickle.load(fh))  # noqa: S301 - our own file, in the run's directory
+        if found != FORMAT:
+            if found is not None and found.startswith("millsim-checkpoint-"):
+                raise ValueError(f"{path} was written by another version of millsim ({found}; "
+                                 f"this one reads {FORMAT}): rerun from the start")
+            raise ValueError(f"{path} is not a millsim checkpoint")
+        data = pickle.load(fh)  # noqa: S301
     sim.state = data["state"]
     sim.lists = data["lists"]
     for k, v in data["arrays"].items():
