@@ -64,18 +64,9 @@ def bed(pkg_name: str, n: int, integrator: str, threads: int):
 
 def mill(pkg_name: str, integrator: str):
     """The lab mill with E = 0.35 GPa (``bench_mill.py``), past its start-up ramp."""
-    import dataclasses
-
     import bench_mill
 
-    pkg = importlib.import_module(pkg_name)
-    scn = pkg.load_scenario(bench_mill.EXAMPLE)
-    scn.simulation.integrator = integrator
-    scn.materials = [dataclasses.replace(m, youngs_modulus=m.youngs_modulus * 0.35 / 2.0)
-                     for m in scn.materials]  # fmt: skip
-    sim = pkg.Simulation(scn, observers=[])
-    sim.advance(round(0.3 / sim.dt))
-    return sim
+    return bench_mill.lab_mill(integrator, bench_mill.SOFT, importlib.import_module(pkg_name))
 
 
 def main() -> None:

@@ -24,21 +24,31 @@ import millsim
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "lab_mill.toml"
 
 
+SOFT = 0.35 / 2.0  # the E = 0.35 GPa case: Young's moduli scaled by this (dt ≈ 3e-5 s)
+
+
+def lab_mill(integrator: str, scale: float = 1.0, pkg=millsim):
+    """The example mill with every Young's modulus times ``scale``, past its start-up
+    ramp (0.2 s; compiles too); ``pkg`` the package to build it with (``ab_compare.py``
+    passes a renamed copy)."""
+    scn = pkg.load_scenario(EXAMPLE)
+    scn.simulation.integrator = integrator
+    scn.materials = [dataclasses.replace(m, youngs_modulus=m.youngs_modulus * scale)
+                     for m in scn.materials]  # fmt: skip
+    sim = pkg.Simulation(scn, observers=[])
+    sim.advance(round(0.3 / sim.dt))
+    return sim
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=1.0)
     args = ap.parse_args()
     sims = {}
-    for case, scale in (("lab mill, 75 % critical", 1.0), ("same, E = 0.35 GPa", 0.35 / 2.0)):
+    for case, scale in (("lab mill, 75 % critical", 1.0), ("same, E = 0.35 GPa", SOFT)):
         for integ in ("velocity-verlet", "newmark-iterative"):
-            scn = millsim.load_scenario(EXAMPLE)
-            scn.simulation.integrator = integ
-            scn.materials = [dataclasses.replace(m, youngs_modulus=m.youngs_modulus * scale)
-                             for m in scn.materials]  # fmt: skip
-            sim = millsim.Simulation(scn, observers=[])
-            sim.advance(round(0.3 / sim.dt))  # start-up ramp (0.2 s) and compilation
-            sims[(case, integ)] = sim
+            sims[(case, integ)] = lab_mill(integ, scale)
     print(f"load average {os.getloadavg()[0]:.2f}; "
           f"{next(iter(sims.values())).n_particles} balls")
     print("\n| case | integrator | dt [s] | wall s per simulated s (median) | min–max | "
