@@ -11,6 +11,7 @@ lists, and a whole step, with ns per listed pair and per contact.
 from __future__ import annotations
 
 import argparse
+import functools
 import time
 
 import numba
@@ -18,15 +19,27 @@ import numpy as np
 from bench_engine import packing, settled_bed
 
 import millsim.integrators as integ
-from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL
+from millsim.contact.forces import MODE_PLAIN, N_CACHE_PAIR, N_CACHE_WALL, SPECIALISED
 
 
-@numba.njit(cache=True)
+@functools.cache
+def _repeat(mt: int, mr: int):
+    def run(reps, t_eval, t0, p, lists, model, out, bufs, moved, rd, cache, wcache):
+        for _ in range(reps):
+            integ.forces_at(t_eval, t0, p, lists, model, out, bufs, moved, rd, cache, wcache,
+                            mt, mr, MODE_PLAIN)  # fmt: skip
+
+    return numba.njit(cache=True)(run)
+
+
 def repeat_forces_at(reps, t_eval, t0, p, lists, model, out, bufs, moved, rd, cache, wcache):
     """``reps`` force evaluations in compiled code (no Python call overhead), on the
-    threads ``bufs`` were made for (``integrators.thread_buffers``; serial for one)."""
-    for _ in range(reps):
-        integ.forces_at(t_eval, t0, p, lists, model, out, bufs, moved, rd, cache, wcache)
+    threads ``bufs`` were made for (``integrators.thread_buffers``; serial for one), as
+    velocity Verlet calls them: its mode, and the models as constants (the bed's pair is
+    in ``forces.SPECIALISED``)."""
+    mt, mr = int(model[10]), int(model[11])
+    assert (mt, mr) in SPECIALISED, "the generic loop is not what a run of this bed uses"
+    _repeat(mt, mr)(reps, t_eval, t0, p, lists, model, out, bufs, moved, rd, cache, wcache)
 
 
 def timed(fn, repeats: int) -> float:

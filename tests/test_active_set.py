@@ -10,7 +10,7 @@ from helpers import box, scenario, steel
 from test_threads import crowd
 
 from millsim import Particle, Simulation
-from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL, evaluate_forces
+from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL, compute_forces
 from millsim.integrators import S_EVALS, S_MAX_EVALS
 
 
@@ -39,7 +39,7 @@ def test_incremental_evaluation_equals_full_one():
     wcache = np.zeros((len(c.wnb_s), N_CACHE_WALL))
     moved = np.ones(n, np.bool_)
     first, args = evaluate(sim, s.x, s.v, s.w, dx, dth, moved, False, cache, wcache)
-    evaluate_forces(*args)
+    compute_forces(*args)
     # move a third of them by up to 0.4 mm (radius 3.2-4 mm): contacts open and close
     moved = rng.random(n) < 1 / 3
     x2, v2, w2 = s.x.copy(), s.v.copy(), s.w.copy()
@@ -51,10 +51,10 @@ def test_incremental_evaluation_equals_full_one():
     inc, args = evaluate(sim, x2, v2, w2, dx2, dth, moved, True, cache, wcache)
     for k, val in first.items():  # the incremental call starts from the first's outputs
         inc[k][...] = val
-    evaluate_forces(*args)
+    compute_forces(*args)
     full, args = evaluate(sim, x2, v2, w2, dx2, dth, moved, False, np.zeros((0, N_CACHE_PAIR)),
                           np.zeros((0, N_CACHE_WALL)))  # fmt: skip
-    evaluate_forces(*args)
+    compute_forces(*args)
     assert abs(full["diag"][0] - first["diag"][0]) > 10  # contacts did open or close
     assert full["imp_pend"].sum() > 0  # and new ones began
     fscale = float(np.abs(full["force"]).max())

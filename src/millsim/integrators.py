@@ -24,6 +24,7 @@ again) or on a failure (NaN, escape, an overlap the step cannot resolve).
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -32,8 +33,12 @@ from numba import prange
 from millsim.config import jit, jit_kernel, jit_parallel
 from millsim.contact.cells import build_pair_list, build_wall_list
 from millsim.contact.forces import (
+    MODE_CACHED,
+    MODE_PLAIN,
+    MODE_STAT,
     N_CACHE_PAIR,
     N_CACHE_WALL,
+    SPECIALISED,
     evaluate_forces,
     evaluate_forces_parallel,
 )
@@ -183,21 +188,45 @@ def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
                        wgrid_f, wgrid_i, cell_start, cell_seg, stats)  # fmt: skip
 
 
+@functools.cache
+def advance_kernel(model_t: int, model_r: int):
+    """``advance`` for one pair of contact models (codes of ``models.TANGENTIAL``,
+    ``ROLLING``): a pair in ``forces.SPECIALISED`` reaches the force loop as compile-time
+    constants (its own compiled loops), any other runs the generic loop, which reads
+    them at run time.  Call the result with ``advance``'s arguments."""
+    if (model_t, model_r) in SPECIALISED:
+        return _advance_specialised(model_t, model_r)
+    return _advance_generic
+
+
+def _advance_specialised(mt: int, mr: int):
+    def run(*args):  # mt, mr: constants of the closure, kept in Numba's disk cache
+        return advance(mt, mr, args)
+
+    return jit(run)
+
+
 @jit
-def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
-            radius, mass, inertia, mat, pair, gravity,
-            nb_start, nb_j, hist, hist_t,
-            wnb_start, wnb_s, whist, whist_t,
-            seg_local, seg_wall, seg_next, seg_world,
-            wall_center, wall_w, wall_ramp, wall_mat, wall_rmax,
-            wgrid_f, wgrid_i, cell_start, cell_seg,
-            model_t, model_r, v_reg, eta_r,
-            skin, x_build, phi_build, bounds, max_overlap,
-            rtol, atol, max_iter,
-            force, torque, wall_torque, diag, stats,
-            rates, acc, pstat, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
-            nthreads, active_set):  # fmt: skip
-    """Advance the state (x, v, a, jerk b, θ, ω, α, angular jerk; (N,2) or (N,)) by ``nsteps``.
+def _advance_generic(*args):
+    return advance(args[A_MODEL_T], args[A_MODEL_R], args)
+
+
+A_MODEL_T = 39  # where model_t and model_r are in advance's ``args``
+A_MODEL_R = 40
+
+
+@jit
+def advance(mt, mr, args):
+    """``args`` = (integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb, radius, mass,
+    inertia, mat, pair, gravity, nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist,
+    whist_t, seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
+    wall_mat, wall_rmax, wgrid_f, wgrid_i, cell_start, cell_seg, model_t, model_r, v_reg,
+    eta_r, skin, x_build, phi_build, bounds, max_overlap, rtol, atol, max_iter, force,
+    torque, wall_torque, diag, stats, rates, acc, pstat, imp_pend, imp_hist, seg_rate,
+    seg_imp, seg_wear, nthreads, active_set); ``mt``, ``mr``: the model codes as
+    compile-time constants (``advance_kernel``).
+
+    Advance the state (x, v, a, jerk b, θ, ω, α, angular jerk; (N,2) or (N,)) by ``nsteps``.
 
     The newmark iteration starts from the guess a⁽⁰⁾ = a_n + b_n dt, the last
     step's jerk carried forward, which saves about one force evaluation a step.
@@ -214,6 +243,19 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
     is needed by newmark only; Verlet may pass an empty (0, 2) one (saves 10 %).
     Returns (status, steps done).
     """
+    (integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
+     radius, mass, inertia, mat, pair, gravity,
+     nb_start, nb_j, hist, hist_t,
+     wnb_start, wnb_s, whist, whist_t,
+     seg_local, seg_wall, seg_next, seg_world,
+     wall_center, wall_w, wall_ramp, wall_mat, wall_rmax,
+     wgrid_f, wgrid_i, cell_start, cell_seg,
+     model_t, model_r, v_reg, eta_r,
+     skin, x_build, phi_build, bounds, max_overlap,
+     rtol, atol, max_iter,
+     force, torque, wall_torque, diag, stats,
+     rates, acc, pstat, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
+     nthreads, active_set) = args  # fmt: skip
     n = x.shape[0]
     bufs = thread_buffers(nthreads, n, wall_torque.shape[0], rates.shape[0],
                           imp_pend.shape[1], seg_rate.shape[0], pstat.shape[0])  # fmt: skip
@@ -284,7 +326,9 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
                 _drift_par(nt, dt, x, v, a, w, al, dx, vp, th, dth, wp)
             else:
                 _drift(0, n, dt, x, v, a, w, al, dx, vp, th, dth, wp)
-            forces_at(t1, t, p_verlet, l_inplace, model, out, bufs, moved, False, cache, wcache)
+            # (np.bool_: a literal False would compile the force loop once more)
+            forces_at(t1, t, p_verlet, l_inplace, model, out, bufs, moved, np.bool_(False),
+                      cache0, wcache0, mt, mr, MODE_PLAIN)  # fmt: skip
             if nt > 1:
                 _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
                           x_build, bounds, wout)  # fmt: skip
@@ -296,18 +340,22 @@ def advance(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
         else:  # Newmark linear acceleration by fixed-point iteration
             evals = 0
             converged = False
-            rd = False  # the first evaluation of a step is a full one
+            rd = np.bool_(False)  # the first evaluation of a step is a full one (np.bool_:
+            # as above)
             # the active set pays for its caches only where steps take several
             # evaluations (a bed at rest converges in one or two)
             use = active and last_evals > 2
-            cp = cache if use else cache0
-            cw = wcache if use else wcache0
             while evals < max_iter and not converged:
                 if nt > 1:
                     _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
                 else:
                     _predict(0, n, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
-                forces_at(t1, t, p_newmark, lc, model, out, bufs, moved, rd, cp, cw)
+                if use:
+                    forces_at(t1, t, p_newmark, lc, model, out, bufs, moved, rd, cache, wcache,
+                              mt, mr, MODE_CACHED)  # fmt: skip
+                else:
+                    forces_at(t1, t, p_newmark, lc, model, out, bufs, moved, rd, cache0,
+                              wcache0, mt, mr, MODE_STAT)  # fmt: skip
                 evals += 1
                 rd = use
                 if nt > 1:
@@ -554,14 +602,15 @@ def thread_buffers(nt, n, nw, nr, nb, ns, nstat):
 
 
 @jit_kernel
-def forces_at(t_eval, t0, P, L, M, O, bufs, moved, rd, cache, wcache):
+def forces_at(t_eval, t0, P, L, M, O, bufs, moved, rd, cache, wcache, mt, mr, mode):
     """One force evaluation (the tuples of ``forces.evaluate_forces``), on the threads
     ``bufs`` were made for (serial if none); incremental (``moved``, ``rd``, ``cache``,
-    ``wcache``) as ``evaluate_forces``."""
+    ``wcache``), models and mode (compile-time constants) as ``evaluate_forces``."""
     if bufs[2].shape[0] > 1:
-        evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, bufs)
+        evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, bufs, mt,
+                                 mr, mode)  # fmt: skip
     else:
-        evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache)
+        evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mode)
 
 
 @jit

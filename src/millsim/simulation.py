@@ -27,7 +27,7 @@ from millsim.contact.forces import (
     N_CACHE_PAIR,
     N_CACHE_WALL,
     N_DIAG,
-    evaluate_forces,
+    compute_forces,
     n_rates,
 )
 from millsim.errors import SimulationError
@@ -174,7 +174,7 @@ class Simulation:
                 m.wall_rmax, *self.wall_grid, self.stats, True,
                 np.zeros(integ.N_WATCH)), 0  # fmt: skip
         sim = self.scenario.simulation
-        return integ.advance(
+        return integ.advance_kernel(int(m.model_t), int(m.model_r))(
             integ.INTEGRATORS[self.integrator], nsteps, s.step, self.dt,
             s.x, s.v, s.a, s.b, s.th, s.w, s.al, s.bb, s.radius, s.mass, s.inertia, s.mat, m.pair,
             m.gravity, c.nb_start, c.nb_j, c.hist, c.hist_t,
@@ -240,9 +240,10 @@ class Simulation:
             break
         s = self.state
         zeros2, zeros1 = np.zeros_like(s.x), np.zeros_like(s.w)
-        evaluate_forces(self.time, self.time, *self.force_args(s.x, s.v, s.w, zeros2, zeros1),
-                        np.ones(self.n_particles, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
-                        np.empty((0, N_CACHE_WALL)))  # fmt: skip
+        compute_forces(self.time, self.time,
+                       *self.force_args(s.x, s.v, s.w, zeros2, zeros1, self.pstat[:0]),
+                       np.ones(self.n_particles, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
+                       np.empty((0, N_CACHE_WALL)))  # fmt: skip
         if self.n_particles:
             s.a[:] = self.force / s.mass[:, None]
             s.al[:] = self.torque / s.inertia

@@ -15,6 +15,7 @@ charge rotating rigidly with the drum has exactly zero tangential velocity.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -27,6 +28,8 @@ from millsim.contact.models import (
     H_MR,
     H_UT,
     H_VIMP,
+    ROLLING,
+    TANGENTIAL,
     hertz_energy,
     normal_hertz,
     rolling_moment,
@@ -113,6 +116,19 @@ D_PAIR_I = 2  # particles of the largest overlap (j = -1 - wall segment index)
 D_PAIR_J = 3
 N_DIAG = 4
 
+# What an evaluation computes besides forces and moments (the ``mode`` argument of the
+# force loop, a compile-time constant like the model codes: each combination is its own
+# compiled loop, with no branches for what it does not need).
+MODE_PLAIN = 0  # velocity Verlet: no per-particle sums, no caches (pstat may be empty)
+MODE_STAT = 1  # newmark: also ``pstat``
+MODE_CACHED = 2  # newmark's active set: also every contact's contribution in the caches
+
+# The (tangential, rolling) model pairs whose codes the force loop gets as compile-time
+# constants: its own compiled loops, 1.2x faster than the generic loop that reads the
+# codes at run time (which every other pair runs).  Each pair listed costs a run that
+# uses it about 50 s more compilation the first time (cached after).
+SPECIALISED = frozenset({(TANGENTIAL["mindlin"], ROLLING["constant"])})
+
 
 # The force loop's arguments travel in four tuples (free to pass: the kernels are
 # compiled without reference counting; each takes them apart on entry):
@@ -125,7 +141,7 @@ N_DIAG = 4
 
 
 @jit_kernel
-def evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache):
+def evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mode):
     """Fill ``force`` (N,2) [N], ``torque`` (N,) [N m] and ``wall_torque`` (W,) [N m].
 
     ``wall_torque[w]`` is the moment about the wall's centre of the forces and
@@ -141,12 +157,15 @@ def evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache):
     ``seg_rate`` (S,) abrasive wear rate μ F_n abs(v_t) [W] and ``seg_imp`` (S,)
     impact energy [J] of the contacts beginning now, per wall segment.
 
-    Incremental evaluation: with caches ``cache`` (K, N_CACHE_PAIR) and ``wcache``
-    (KW, N_CACHE_WALL) every contact's contribution is stored; with ``rd`` set the
-    outputs are not cleared and only the contacts of particles flagged in ``moved``
-    (N,) bool are evaluated again, their change added (the others' inputs are the
-    same as at the last evaluation).  Empty caches: a plain full evaluation.
-    The arguments P, L, M, O are the tuples above.
+    Incremental evaluation (``mode`` MODE_CACHED): with caches ``cache``
+    (K, N_CACHE_PAIR) and ``wcache`` (KW, N_CACHE_WALL) every contact's contribution
+    is stored; with ``rd`` set the outputs are not cleared and only the contacts of
+    particles flagged in ``moved`` (N,) bool are evaluated again, their change added
+    (the others' inputs are the same as at the last evaluation).
+    The arguments P, L, M, O are the tuples above.  ``mt``, ``mr``: the tangential and
+    rolling model codes (``models.TANGENTIAL``, ``ROLLING``; M[10], M[11]) and ``mode``
+    (MODE_*): passed as literals they are compile-time constants, each combination its
+    own compiled loop (see SPECIALISED); from Python call ``compute_forces``.
     """
     x, mass = P[0], P[6]
     gravity, seg_local, seg_wall, seg_world = M[1], M[2], M[3], M[5]
@@ -162,8 +181,8 @@ def evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache):
         _clear_diag(diag)
     if seg_local.shape[0] > 0:
         place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
-    contact_range(0, n, t_eval, t0, P, L, M, O, n, force[:0], torque[:0], pstat[:0], moved, rd,
-                  cache, wcache)  # fmt: skip
+    contact_range(np.int64(0), n, t_eval, t0, P, L, M, O, n, force[:0], torque[:0], pstat[:0],
+                  moved, rd, cache, wcache, mt, mr, mode)  # fmt: skip
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
 
@@ -187,7 +206,8 @@ def _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp):
 
 
 @jit_parallel
-def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, bufs):
+def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, bufs, mt, mr,
+                             mode):  # fmt: skip
     """``evaluate_forces`` on ``wtb.shape[0]`` threads, race free: thread c takes a
     contiguous range of particles i (with their pairs i < j and their wall contacts)
     and writes the forces on its own particles directly; a pair's share for a j
@@ -198,8 +218,8 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
     small per-thread outputs (wtb (T,W), db (T,4), rb (T,R), ib (T,2,B), srb (T,S),
     sib (T,S)) are summed in a fixed order; ``span`` (T,2) int64 is scratch.  Allocates
     nothing (the per-step kernels are compiled without reference counting).
-    Results equal the serial ones to round-off.  ``moved``, ``rd``, ``cache`` and
-    ``wcache``: an incremental evaluation as in ``evaluate_forces``; ``bufs`` =
+    Results equal the serial ones to round-off.  ``moved``, ``rd``, ``cache``,
+    ``wcache``, ``mt``, ``mr``, ``mode`` as in ``evaluate_forces``; ``bufs`` =
     (fb, tb, wtb, db, rb, cb, ib, srb, sib, span) from ``integrators.thread_buffers``."""
     x, mass = P[0], P[6]
     gravity, seg_local, seg_wall, seg_world = M[1], M[2], M[3], M[5]
@@ -228,7 +248,8 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
         _clear_diag(db[c])
         oc = (force, torque, wtb[c], db[c], rb[c], pstat, ib[c], srb[c], sib[c])  # its own
         span[c, 0], span[c, 1] = contact_range(i0, i1, t_eval, t0, P, L, M, oc, i1, fb[cs],
-                                               tb[cs], cb[cs], moved, rd, cache, wcache)
+                                               tb[cs], cb[cs], moved, rd, cache, wcache, mt,
+                                               mr, mode)  # fmt: skip
     lo, hi = n, 0
     for c in range(nt):
         lo = min(lo, span[c, 0])
@@ -270,7 +291,8 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
 
 
 @jit_kernel
-def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, cache, wcache):
+def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, cache, wcache,
+                  t_code, r_code, mode):  # fmt: skip
     """Add the contacts of particles i0 ≤ i < i1 (their pairs with j > i and their wall
     contacts) into the output arrays; ``seg_world`` holds the walls at ``t_eval``.
     ``pstat`` is filled only when it has rows (the newmark tolerance needs it).
@@ -279,15 +301,20 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     j spilled to (lo = hi = split if none).  Incremental evaluation (``moved``,
     ``rd``, ``cache``, ``wcache``) as in ``evaluate_forces``: every output gets the
     change of a contact's contribution, ``diag`` the change of the count and the
-    largest overlap seen."""
+    largest overlap seen.  ``t_code``, ``r_code``, ``mode``: ``mt``, ``mr``, ``mode`` of
+    ``evaluate_forces``; as compile-time constants LLVM drops every branch of the other
+    models and modes from the loop (the generic loop, with the codes read at run time,
+    was 1.2x slower on a settled bed)."""
     x, v, w, dx, dth, radius, mass, inertia, mat = P
     nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t = L
     pair = M[0]
     seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat = M[3:10]
-    model_t, model_r, v_reg, eta_r, dt = M[10:]
+    v_reg, eta_r, dt = M[12:]
     force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp = O
-    stat = pstat.shape[0] > 0
-    wr = cache.shape[0] > 0  # store every contact's contribution
+    model_t = t_code
+    model_r = r_code
+    stat = mode >= MODE_STAT  # the per-particle sums in pstat
+    wr = mode == MODE_CACHED  # store every contact's contribution
     rd = rd and wr  # and evaluate only what moved
     slo = split
     shi = split
@@ -610,6 +637,43 @@ def _store8(cache, k, rd, a0, a1, a2, a3, a4, a5, a6, a7):
     cache[k, 6] = a6
     cache[k, 7] = a7
     return a0 - o0, a1 - o1, a2 - o2, a3 - o3, a4 - o4, a5 - o5, a6 - o6, a7 - o7
+
+
+@functools.cache
+def _forces_kernel(mt: int, mr: int, mode: int):
+    """``evaluate_forces`` for one pair of models (constants if in SPECIALISED, else read
+    at run time) and mode, callable from Python; kept in Numba's disk cache."""
+    if (mt, mr) in SPECIALISED:
+        return _forces_specialised(mt, mr, mode)
+    return _forces_generic(mode)
+
+
+def _forces_specialised(mt: int, mr: int, mode: int):
+    def run(t_eval, t0, P, L, M, O, moved, rd, cache, wcache):
+        evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mode)
+
+    return jit_kernel(run)
+
+
+def _forces_generic(mode: int):
+    def run(t_eval, t0, P, L, M, O, moved, rd, cache, wcache):
+        evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, M[10], M[11], mode)
+
+    return jit_kernel(run)
+
+
+def compute_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache) -> None:
+    """``evaluate_forces`` from Python, in the mode the arrays ask for: caches with rows
+    (an incremental evaluation; ``pstat`` must have rows too), else ``pstat`` with rows
+    (its sums), else neither."""
+    stat, cached = O[5].shape[0] > 0, cache.shape[0] > 0 or wcache.shape[0] > 0
+    if cached and not (stat and cache.shape[0] == L[1].shape[0]
+                       and wcache.shape[0] == L[5].shape[0]):  # fmt: skip
+        raise ValueError("an incremental evaluation needs pstat rows and a cache row for "
+                         "every listed pair and wall candidate")
+    mode = MODE_CACHED if cached else (MODE_STAT if stat else MODE_PLAIN)
+    _forces_kernel(int(M[10]), int(M[11]), mode)(t_eval, t0, P, L, M, O, moved, rd, cache,
+                                                  wcache)  # fmt: skip
 
 
 @jit
