@@ -191,40 +191,58 @@ def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
 @functools.cache
 def advance_kernel(model_t: int, model_r: int):
     """``advance`` for one pair of contact models (codes of ``models.TANGENTIAL``,
-    ``ROLLING``): a pair in ``forces.SPECIALISED`` reaches the force loop as compile-time
-    constants (its own compiled loops), any other runs the generic loop, which reads
-    them at run time.  Call the result with ``advance``'s arguments."""
-    if (model_t, model_r) in SPECIALISED:
-        return _advance_specialised(model_t, model_r)
-    return _advance_generic
+    ``ROLLING``), called with its arguments after ``mt, mr``: a pair in
+    ``forces.SPECIALISED`` reaches the force loop as compile-time constants (its own
+    compiled loops), any other as -1, the generic loop that reads the codes at run
+    time.  The constants are a closure's (so kept in Numba's disk cache, one entry per
+    pair; Numba cannot forward ``*args`` to a compiled function, hence the list)."""
+    mt, mr = (model_t, model_r) if (model_t, model_r) in SPECIALISED else (-1, -1)
 
-
-def _advance_specialised(mt: int, mr: int):
-    def run(*args):  # mt, mr: constants of the closure, kept in Numba's disk cache
-        return advance(mt, mr, args)
+    def run(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
+            radius, mass, inertia, mat, pair, gravity,
+            nb_start, nb_j, hist, hist_t,
+            wnb_start, wnb_s, whist, whist_t,
+            seg_local, seg_wall, seg_next, seg_world,
+            wall_center, wall_w, wall_ramp, wall_mat, wall_rmax,
+            wgrid_f, wgrid_i, cell_start, cell_seg,
+            model_t, model_r, v_reg, eta_r,
+            skin, x_build, phi_build, bounds, max_overlap,
+            rtol, atol, max_iter,
+            force, torque, wall_torque, diag, stats,
+            rates, acc, pstat, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
+            nthreads, active_set):  # fmt: skip
+        return advance(mt, mr, integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
+                       radius, mass, inertia, mat, pair, gravity,
+                       nb_start, nb_j, hist, hist_t,
+                       wnb_start, wnb_s, whist, whist_t,
+                       seg_local, seg_wall, seg_next, seg_world,
+                       wall_center, wall_w, wall_ramp, wall_mat, wall_rmax,
+                       wgrid_f, wgrid_i, cell_start, cell_seg,
+                       model_t, model_r, v_reg, eta_r,
+                       skin, x_build, phi_build, bounds, max_overlap,
+                       rtol, atol, max_iter,
+                       force, torque, wall_torque, diag, stats,
+                       rates, acc, pstat, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
+                       nthreads, active_set)  # fmt: skip
 
     return jit(run)
 
 
 @jit
-def _advance_generic(*args):
-    return advance(args[A_MODEL_T], args[A_MODEL_R], args)
-
-
-A_MODEL_T = 39  # where model_t and model_r are in advance's ``args``
-A_MODEL_R = 40
-
-
-@jit
-def advance(mt, mr, args):
-    """``args`` = (integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb, radius, mass,
-    inertia, mat, pair, gravity, nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist,
-    whist_t, seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp,
-    wall_mat, wall_rmax, wgrid_f, wgrid_i, cell_start, cell_seg, model_t, model_r, v_reg,
-    eta_r, skin, x_build, phi_build, bounds, max_overlap, rtol, atol, max_iter, force,
-    torque, wall_torque, diag, stats, rates, acc, pstat, imp_pend, imp_hist, seg_rate,
-    seg_imp, seg_wear, nthreads, active_set); ``mt``, ``mr``: the model codes as
-    compile-time constants (``advance_kernel``).
+def advance(mt, mr, integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
+            radius, mass, inertia, mat, pair, gravity,
+            nb_start, nb_j, hist, hist_t,
+            wnb_start, wnb_s, whist, whist_t,
+            seg_local, seg_wall, seg_next, seg_world,
+            wall_center, wall_w, wall_ramp, wall_mat, wall_rmax,
+            wgrid_f, wgrid_i, cell_start, cell_seg,
+            model_t, model_r, v_reg, eta_r,
+            skin, x_build, phi_build, bounds, max_overlap,
+            rtol, atol, max_iter,
+            force, torque, wall_torque, diag, stats,
+            rates, acc, pstat, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
+            nthreads, active_set):  # fmt: skip
+    """``mt``, ``mr``: the model codes as compile-time constants, or -1 (``advance_kernel``).
 
     Advance the state (x, v, a, jerk b, θ, ω, α, angular jerk; (N,2) or (N,)) by ``nsteps``.
 
@@ -243,19 +261,6 @@ def advance(mt, mr, args):
     is needed by newmark only; Verlet may pass an empty (0, 2) one (saves 10 %).
     Returns (status, steps done).
     """
-    (integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
-     radius, mass, inertia, mat, pair, gravity,
-     nb_start, nb_j, hist, hist_t,
-     wnb_start, wnb_s, whist, whist_t,
-     seg_local, seg_wall, seg_next, seg_world,
-     wall_center, wall_w, wall_ramp, wall_mat, wall_rmax,
-     wgrid_f, wgrid_i, cell_start, cell_seg,
-     model_t, model_r, v_reg, eta_r,
-     skin, x_build, phi_build, bounds, max_overlap,
-     rtol, atol, max_iter,
-     force, torque, wall_torque, diag, stats,
-     rates, acc, pstat, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
-     nthreads, active_set) = args  # fmt: skip
     n = x.shape[0]
     bufs = thread_buffers(nthreads, n, wall_torque.shape[0], rates.shape[0],
                           imp_pend.shape[1], seg_rate.shape[0], pstat.shape[0])  # fmt: skip
@@ -327,7 +332,7 @@ def advance(mt, mr, args):
             else:
                 _drift(0, n, dt, x, v, a, w, al, dx, vp, th, dth, wp)
             # (np.bool_: a literal False would compile the force loop once more)
-            forces_at(t1, t, p_verlet, l_inplace, model, out, bufs, moved, np.bool_(False),
+            forces_at(t1, t, p_verlet, l_inplace, model, out, bufs, moved, False,
                       cache0, wcache0, mt, mr, MODE_PLAIN)  # fmt: skip
             if nt > 1:
                 _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,

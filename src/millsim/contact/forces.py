@@ -163,9 +163,10 @@ def evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mo
     particles flagged in ``moved`` (N,) bool are evaluated again, their change added
     (the others' inputs are the same as at the last evaluation).
     The arguments P, L, M, O are the tuples above.  ``mt``, ``mr``: the tangential and
-    rolling model codes (``models.TANGENTIAL``, ``ROLLING``; M[10], M[11]) and ``mode``
-    (MODE_*): passed as literals they are compile-time constants, each combination its
-    own compiled loop (see SPECIALISED); from Python call ``compute_forces``.
+    rolling model codes (``models.TANGENTIAL``, ``ROLLING``; -1: read M[10], M[11] at
+    run time) and ``mode`` (MODE_*): passed as literals they are compile-time constants,
+    each combination its own compiled loop (see SPECIALISED); from Python call
+    ``compute_forces``.
     """
     x, mass = P[0], P[6]
     gravity, seg_local, seg_wall, seg_world = M[1], M[2], M[3], M[5]
@@ -311,8 +312,8 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat = M[3:10]
     v_reg, eta_r, dt = M[12:]
     force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp = O
-    model_t = t_code
-    model_r = r_code
+    model_t = M[10] if t_code < 0 else t_code  # (a constant: LLVM keeps one)
+    model_r = M[11] if r_code < 0 else r_code
     stat = mode >= MODE_STAT  # the per-particle sums in pstat
     wr = mode == MODE_CACHED  # store every contact's contribution
     rd = rd and wr  # and evaluate only what moved
@@ -641,23 +642,13 @@ def _store8(cache, k, rd, a0, a1, a2, a3, a4, a5, a6, a7):
 
 @functools.cache
 def _forces_kernel(mt: int, mr: int, mode: int):
-    """``evaluate_forces`` for one pair of models (constants if in SPECIALISED, else read
-    at run time) and mode, callable from Python; kept in Numba's disk cache."""
-    if (mt, mr) in SPECIALISED:
-        return _forces_specialised(mt, mr, mode)
-    return _forces_generic(mode)
+    """``evaluate_forces`` for one pair of models (constants if in SPECIALISED, else -1:
+    read at run time) and mode, callable from Python; kept in Numba's disk cache."""
+    if (mt, mr) not in SPECIALISED:
+        mt = mr = -1
 
-
-def _forces_specialised(mt: int, mr: int, mode: int):
     def run(t_eval, t0, P, L, M, O, moved, rd, cache, wcache):
         evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mode)
-
-    return jit_kernel(run)
-
-
-def _forces_generic(mode: int):
-    def run(t_eval, t0, P, L, M, O, moved, rd, cache, wcache):
-        evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, M[10], M[11], mode)
 
     return jit_kernel(run)
 
