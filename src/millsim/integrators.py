@@ -38,9 +38,9 @@ from millsim.contact.forces import (
     MODE_STAT,
     N_CACHE_PAIR,
     N_CACHE_WALL,
-    SPECIALISED,
     evaluate_forces,
     evaluate_forces_parallel,
+    loop_codes,
 )
 from millsim.contact.walls import place_segments, wall_angle
 
@@ -191,58 +191,21 @@ def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
 @functools.cache
 def advance_kernel(model_t: int, model_r: int):
     """``advance`` for one pair of contact models (codes of ``models.TANGENTIAL``,
-    ``ROLLING``), called with its arguments after ``mt, mr``: a pair in
-    ``forces.SPECIALISED`` reaches the force loop as compile-time constants (its own
-    compiled loops), any other as -1, the generic loop that reads the codes at run
-    time.  The constants are a closure's (so kept in Numba's disk cache, one entry per
-    pair; Numba cannot forward ``*args`` to a compiled function, hence the list)."""
-    mt, mr = (model_t, model_r) if (model_t, model_r) in SPECIALISED else (-1, -1)
+    ``ROLLING``), called with ``advance``'s ``args`` spread out: the codes of
+    ``forces.loop_codes`` reach the force loop as compile-time constants (a closure's,
+    so kept in Numba's disk cache, one entry per pair)."""
+    mt, mr = loop_codes(model_t, model_r)
 
-    def run(integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
-            radius, mass, inertia, mat, pair, gravity,
-            nb_start, nb_j, hist, hist_t,
-            wnb_start, wnb_s, whist, whist_t,
-            seg_local, seg_wall, seg_next, seg_world,
-            wall_center, wall_w, wall_ramp, wall_mat, wall_rmax,
-            wgrid_f, wgrid_i, cell_start, cell_seg,
-            model_t, model_r, v_reg, eta_r,
-            skin, x_build, phi_build, bounds, max_overlap,
-            rtol, atol, max_iter,
-            force, torque, wall_torque, diag, stats,
-            rates, acc, pstat, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
-            nthreads, active_set):  # fmt: skip
-        return advance(mt, mr, integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
-                       radius, mass, inertia, mat, pair, gravity,
-                       nb_start, nb_j, hist, hist_t,
-                       wnb_start, wnb_s, whist, whist_t,
-                       seg_local, seg_wall, seg_next, seg_world,
-                       wall_center, wall_w, wall_ramp, wall_mat, wall_rmax,
-                       wgrid_f, wgrid_i, cell_start, cell_seg,
-                       model_t, model_r, v_reg, eta_r,
-                       skin, x_build, phi_build, bounds, max_overlap,
-                       rtol, atol, max_iter,
-                       force, torque, wall_torque, diag, stats,
-                       rates, acc, pstat, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
-                       nthreads, active_set)  # fmt: skip
+    def run(*args):  # (Numba cannot spread *args into a compiled call: one tuple)
+        return advance(mt, mr, args)
 
     return jit(run)
 
 
 @jit
-def advance(mt, mr, integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
-            radius, mass, inertia, mat, pair, gravity,
-            nb_start, nb_j, hist, hist_t,
-            wnb_start, wnb_s, whist, whist_t,
-            seg_local, seg_wall, seg_next, seg_world,
-            wall_center, wall_w, wall_ramp, wall_mat, wall_rmax,
-            wgrid_f, wgrid_i, cell_start, cell_seg,
-            model_t, model_r, v_reg, eta_r,
-            skin, x_build, phi_build, bounds, max_overlap,
-            rtol, atol, max_iter,
-            force, torque, wall_torque, diag, stats,
-            rates, acc, pstat, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
-            nthreads, active_set):  # fmt: skip
-    """``mt``, ``mr``: the model codes as compile-time constants, or -1 (``advance_kernel``).
+def advance(mt, mr, args):
+    """``args``: the tuple unpacked on the first line (``Simulation._kernel`` passes it);
+    ``mt``, ``mr``: the model codes as compile-time constants, or -1 (``advance_kernel``).
 
     Advance the state (x, v, a, jerk b, θ, ω, α, angular jerk; (N,2) or (N,)) by ``nsteps``.
 
@@ -261,6 +224,19 @@ def advance(mt, mr, integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
     is needed by newmark only; Verlet may pass an empty (0, 2) one (saves 10 %).
     Returns (status, steps done).
     """
+    (integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
+     radius, mass, inertia, mat, pair, gravity,
+     nb_start, nb_j, hist, hist_t,
+     wnb_start, wnb_s, whist, whist_t,
+     seg_local, seg_wall, seg_next, seg_world,
+     wall_center, wall_w, wall_ramp, wall_mat, wall_rmax,
+     wgrid_f, wgrid_i, cell_start, cell_seg,
+     model_t, model_r, v_reg, eta_r,
+     skin, x_build, phi_build, bounds, max_overlap,
+     rtol, atol, max_iter,
+     force, torque, wall_torque, diag, stats,
+     rates, acc, pstat, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
+     nthreads, active_set) = args  # fmt: skip
     n = x.shape[0]
     bufs = thread_buffers(nthreads, n, wall_torque.shape[0], rates.shape[0],
                           imp_pend.shape[1], seg_rate.shape[0], pstat.shape[0])  # fmt: skip
@@ -332,7 +308,7 @@ def advance(mt, mr, integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
             else:
                 _drift(0, n, dt, x, v, a, w, al, dx, vp, th, dth, wp)
             # (np.bool_: a literal False would compile the force loop once more)
-            forces_at(t1, t, p_verlet, l_inplace, model, out, bufs, moved, False,
+            forces_at(t1, t, p_verlet, l_inplace, model, out, bufs, moved, np.bool_(False),
                       cache0, wcache0, mt, mr, MODE_PLAIN)  # fmt: skip
             if nt > 1:
                 _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,

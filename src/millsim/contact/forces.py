@@ -124,10 +124,17 @@ MODE_STAT = 1  # newmark: also ``pstat``
 MODE_CACHED = 2  # newmark's active set: also every contact's contribution in the caches
 
 # The (tangential, rolling) model pairs whose codes the force loop gets as compile-time
-# constants: its own compiled loops, 1.2x faster than the generic loop that reads the
-# codes at run time (which every other pair runs).  Each pair listed costs a run that
-# uses it about 50 s more compilation the first time (cached after).
+# constants: its own compiled loops (settled bed 1.26x faster than the generic loop that
+# reads the codes at run time and that every other pair runs; the lab mill 0.92x,
+# docs/benchmarks.md).  Each pair listed costs a run that uses it about 50 s more
+# compilation the first time (cached after).
 SPECIALISED = frozenset({(TANGENTIAL["mindlin"], ROLLING["constant"])})
+
+
+def loop_codes(model_t: int, model_r: int) -> tuple[int, int]:
+    """The model codes the force loop is compiled for: the pair itself if it is in
+    SPECIALISED, else (-1, -1), the generic loop."""
+    return (model_t, model_r) if (model_t, model_r) in SPECIALISED else (-1, -1)
 
 
 # The force loop's arguments travel in four tuples (free to pass: the kernels are
@@ -150,8 +157,8 @@ def evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mo
     Also written, for this evaluation only: ``rates`` (R_* above), ``pstat`` (N, 2)
     per particle: Σ (S_n dt²/6 + c_n dt/2) [kg] (how much its acceleration moves its
     contact forces within newmark's step, for the Jacobi-relaxed update) and
-    Σ (abs(F_n) + abs(F_t)) [N] over its contacts (only if it has rows: the Verlet loop
-    passes an empty one),
+    Σ (abs(F_n) + abs(F_t)) [N] over its contacts (in MODE_STAT and MODE_CACHED only: the
+    Verlet loop passes an empty one),
     ``imp_pend`` (2, IMP_BINS) contacts that begin now by
     impact energy ½ m* v_n² (row 0 particle–particle, row 1 particle–wall),
     ``seg_rate`` (S,) abrasive wear rate μ F_n abs(v_t) [W] and ``seg_imp`` (S,)
@@ -296,7 +303,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                   t_code, r_code, mode):  # fmt: skip
     """Add the contacts of particles i0 ≤ i < i1 (their pairs with j > i and their wall
     contacts) into the output arrays; ``seg_world`` holds the walls at ``t_eval``.
-    ``pstat`` is filled only when it has rows (the newmark tolerance needs it).
+    ``pstat`` is filled in MODE_STAT and MODE_CACHED only (the newmark tolerance needs it).
     The share of a particle j ≥ ``split`` goes to the spill arrays sf (N,2), st (N,),
     sc (as pstat) instead of force, torque, pstat.  Returns the range [lo, hi) of the
     j spilled to (lo = hi = split if none).  Incremental evaluation (``moved``,
@@ -644,8 +651,7 @@ def _store8(cache, k, rd, a0, a1, a2, a3, a4, a5, a6, a7):
 def _forces_kernel(mt: int, mr: int, mode: int):
     """``evaluate_forces`` for one pair of models (constants if in SPECIALISED, else -1:
     read at run time) and mode, callable from Python; kept in Numba's disk cache."""
-    if (mt, mr) not in SPECIALISED:
-        mt = mr = -1
+    mt, mr = loop_codes(mt, mr)
 
     def run(t_eval, t0, P, L, M, O, moved, rd, cache, wcache):
         evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mode)
