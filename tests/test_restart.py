@@ -140,3 +140,34 @@ def test_killed_run_is_readable_and_resumes_to_the_same_result(tmp_path):
     for k in ("torque_Nm", "power_W", "toe_angle_deg", "energy_balance_error", "time_s",
               "collisions_particle_particle"):  # fmt: skip
         assert s[k] == ref[k] or (s[k] != s[k] and ref[k] != ref[k]), k
+
+
+def test_format_3_checkpoint_resumes_to_the_same_result(tmp_path):
+    """A checkpoint of format 3 (diag without D_IMPACTS) is read: the run resumed from it
+    counts the same collisions and wear as the run never stopped."""
+    import pickle
+
+    from millsim.contact.forces import D_IMPACTS
+    from millsim.io import checkpoint
+
+    full = Simulation(small_mill("velocity-verlet"))
+    full.advance(3000)
+    while not full.imp_pend.any():  # stop right after a step in which contacts began
+        full.advance(1)
+    path = tmp_path / "checkpoint.pkl"
+    checkpoint.save(full, path, {})
+    with path.open("rb") as fh:
+        pickle.load(fh)
+        body = pickle.load(fh)
+    body["arrays"]["diag"] = body["arrays"]["diag"][:D_IMPACTS]
+    with path.open("wb") as fh:
+        pickle.dump({"format": "millsim-checkpoint-3"}, fh)
+        pickle.dump(body, fh)
+    again = Simulation(small_mill("velocity-verlet"))
+    checkpoint.restore(again, path)
+    full.advance(3000)
+    again.advance(3000)
+    assert full.imp_hist.sum() > 0
+    for k in ("imp_hist", "seg_wear", "acc"):
+        assert np.array_equal(getattr(again, k), getattr(full, k)), k
+    assert np.array_equal(again.state.x, full.state.x)

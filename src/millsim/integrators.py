@@ -33,11 +33,13 @@ from numba import prange
 from millsim.config import jit, jit_kernel, jit_parallel
 from millsim.contact.cells import build_pair_list, build_wall_list
 from millsim.contact.forces import (
+    D_IMPACTS,
     MODE_CACHED,
     MODE_PLAIN,
     MODE_STAT,
     N_CACHE_PAIR,
     N_CACHE_WALL,
+    N_DIAG,
     evaluate_forces,
     evaluate_forces_parallel,
     loop_codes,
@@ -361,10 +363,14 @@ def advance(mt, mr, args):
             swapped = not swapped
         for k in range(rates.shape[0]):
             acc[k] += rates[k] * dt
-        imp_hist += imp_pend
         for s in range(seg_rate.shape[0]):
             seg_wear[s, 0] += seg_rate[s] * dt
-            seg_wear[s, 1] += seg_imp[s]
+        if diag[D_IMPACTS] != 0.0:  # (else both are zero)
+            for r in range(imp_pend.shape[0]):
+                for bn in range(imp_pend.shape[1]):
+                    imp_hist[r, bn] += imp_pend[r, bn]
+            for s in range(seg_imp.shape[0]):
+                seg_wear[s, 1] += seg_imp[s]
         stats[S_EVALS] += evals
         if evals > stats[S_MAX_EVALS]:
             stats[S_MAX_EVALS] = evals
@@ -577,7 +583,7 @@ def thread_buffers(nt, n, nw, nr, nb, ns, nstat):
     """Per-thread output buffers of ``evaluate_forces_parallel`` (empty for one thread)."""
     m = nt if nt > 1 else 0
     ms = max(m - 1, 0)  # spill buffers: none for the last range
-    return (np.zeros((ms, n, 2)), np.zeros((ms, n)), np.zeros((m, nw)), np.zeros((m, 4)),
+    return (np.zeros((ms, n, 2)), np.zeros((ms, n)), np.zeros((m, nw)), np.zeros((m, N_DIAG)),
             np.zeros((m, nr)), np.zeros((ms, nstat, 2)), np.zeros((m, 2, nb)),
             np.zeros((m, ns)), np.zeros((m, ns)), np.zeros((m, 2), np.int64))  # fmt: skip
 

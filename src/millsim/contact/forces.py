@@ -114,7 +114,8 @@ D_CONTACTS = 0  # number of contacts (pairs + walls)
 D_OVERLAP = 1  # largest overlap / smaller radius
 D_PAIR_I = 2  # particles of the largest overlap (j = -1 - wall segment index)
 D_PAIR_J = 3
-N_DIAG = 4
+D_IMPACTS = 4  # writes into imp_pend and seg_imp (contacts that began; none: both are zero)
+N_DIAG = 5
 
 # What an evaluation computes besides forces and moments (the ``mode`` argument of the
 # force loop, a compile-time constant like the model codes: each combination is its own
@@ -185,7 +186,7 @@ def evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mo
             force[i, 0] = mass[i] * gravity[0]
             force[i, 1] = mass[i] * gravity[1]
         torque[:] = 0.0
-        _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp)
+        _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp, diag)
         _clear_diag(diag)
     if seg_local.shape[0] > 0:
         place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
@@ -197,20 +198,25 @@ def evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mo
 
 @jit_kernel
 def _clear_diag(diag):
-    diag[0] = 0.0
-    diag[1] = 0.0
-    diag[2] = -1.0
-    diag[3] = -1.0
+    diag[D_CONTACTS] = 0.0
+    diag[D_OVERLAP] = 0.0
+    diag[D_PAIR_I] = -1.0
+    diag[D_PAIR_J] = -1.0
+    diag[D_IMPACTS] = 0.0
 
 
 @jit_kernel
-def _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp):
+def _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp, diag):
+    """Zero the outputs of an evaluation; ``imp_pend`` and ``seg_imp`` only if the last
+    one wrote into them (``diag[D_IMPACTS]``, read before ``_clear_diag``): a step of a
+    small mill otherwise spends ~5 % clearing and adding 280 impact bins that are zero."""
     wall_torque[:] = 0.0
     rates[:] = 0.0
     pstat[:, :] = 0.0
-    imp_pend[:, :] = 0.0
     seg_rate[:] = 0.0
-    seg_imp[:] = 0.0
+    if diag[D_IMPACTS] != 0.0:
+        imp_pend[:, :] = 0.0
+        seg_imp[:] = 0.0
 
 
 @jit_parallel
@@ -250,7 +256,7 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
                 if stat:
                     pstat[i, 0] = 0.0
                     pstat[i, 1] = 0.0
-        _clear(wtb[c], rb[c], cb[0, :0], ib[c], srb[c], sib[c])
+        _clear(wtb[c], rb[c], cb[0, :0], ib[c], srb[c], sib[c], db[c])
         # spill buffers: the last range spills nowhere (j > i), it is given the first's
         cs = min(np.int64(c), np.int64(nt - 2))
         _clear_diag(db[c])
@@ -283,17 +289,19 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
                 cb[c, j, 0] = 0.0
                 cb[c, j, 1] = 0.0
     if not rd:
-        _clear(wall_torque, rates, pstat[:0], imp_pend, seg_rate, seg_imp)
+        _clear(wall_torque, rates, pstat[:0], imp_pend, seg_rate, seg_imp, diag)
         _clear_diag(diag)
     for c in range(nt):
         wall_torque += wtb[c]
         rates += rb[c]
-        imp_pend += ib[c]
         seg_rate += srb[c]
-        seg_imp += sib[c]
-        diag[0] += db[c, 0]
-        if db[c, 1] > diag[1]:
-            diag[1], diag[2], diag[3] = db[c, 1], db[c, 2], db[c, 3]
+        if db[c, D_IMPACTS] != 0.0:
+            imp_pend += ib[c]
+            seg_imp += sib[c]
+            diag[D_IMPACTS] += db[c, D_IMPACTS]
+        diag[D_CONTACTS] += db[c, D_CONTACTS]
+        if db[c, D_OVERLAP] > diag[D_OVERLAP]:
+            diag[D_OVERLAP], diag[D_PAIR_I], diag[D_PAIR_J] = db[c, 1], db[c, 2], db[c, 3]
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
 
@@ -333,6 +341,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     r_damp = 0.0  # the rates, summed in registers
     r_tang = 0.0
     r_roll = 0.0
+    nimp = 1.0 if wr else 0.0  # (an incremental evaluation may take impacts back)
     # ---------------------------------------------------------------- pairs
     for i in range(i0, i1):
         ri, mi, mati, ii = radius[i], mass[i], mat[i], inertia[i]
@@ -431,6 +440,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                     worst, wi, wj = delta / min(ri, rj), i, np.int64(j)
             if b >= 0:
                 imp_pend[0, b] += 1.0
+                nimp += 1.0
             if wr:  # keep this contribution; add only its change
                 on, wgt = _store_bin_weight(cache, k, rd, b, on, wgt, imp_pend[0])
                 fx, fy, ti, tj, pd, pt, pr, fmag = _store8(
@@ -547,6 +557,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                     worst, wi, wj = delta / ri, i, -1 - s
             if b >= 0:
                 imp_pend[1, b] += 1.0
+                nimp += 1.0
             if wr:
                 if rd:
                     pw_old, wear_old, e_old = wcache[k, C_WPOW], wcache[k, C_WEAR], \
@@ -579,11 +590,12 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     rates[R_DAMP_N] += r_damp
     rates[R_TANG] += r_tang
     rates[R_ROLL] += r_roll
-    diag[0] += ncont
-    if worst > diag[1]:
-        diag[1] = worst
-        diag[2] = wi
-        diag[3] = wj
+    diag[D_CONTACTS] += ncont
+    diag[D_IMPACTS] += nimp
+    if worst > diag[D_OVERLAP]:
+        diag[D_OVERLAP] = worst
+        diag[D_PAIR_I] = wi
+        diag[D_PAIR_J] = wj
     return slo, shi
 
 

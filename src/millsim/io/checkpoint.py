@@ -13,11 +13,17 @@ import pickle
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
+
+from millsim.contact.forces import D_IMPACTS
+
 if TYPE_CHECKING:
     from millsim.simulation import Simulation
 
-FORMAT = "millsim-checkpoint-3"  # 2: lists without scratch, stats with S_LAST_EVALS;
-#   3: a small header pickled before the body, so the format is read without the body
+FORMAT = "millsim-checkpoint-4"  # 2: lists without scratch, stats with S_LAST_EVALS;
+#   3: a small header pickled before the body, so the format is read without the body;
+#   4: diag with D_IMPACTS (a format-3 file is still read: its diag gets the entry)
+READS = (FORMAT, "millsim-checkpoint-3")
 _SIM_ARRAYS = ("force", "torque", "wall_torque", "diag", "stats", "x_build", "phi_build",
                "rates", "acc", "pstat", "imp_pend", "imp_hist", "seg_rate", "seg_imp",
                "seg_wear", "seg_world")  # fmt: skip
@@ -60,7 +66,7 @@ def restore(sim: Simulation, path: Path) -> dict:
     """Put a checkpoint's state into ``sim`` (built from the same scenario); returns extra."""
     with path.open("rb") as fh:
         found = _format_tag(pickle.load(fh))  # noqa: S301 - our own file, in the run's directory
-        if found != FORMAT:
+        if found not in READS:
             if found is not None and found.startswith("millsim-checkpoint-"):
                 raise ValueError(f"{path} was written by another version of millsim ({found}; "
                                  f"this one reads {FORMAT}): rerun from the start")
@@ -68,7 +74,10 @@ def restore(sim: Simulation, path: Path) -> dict:
         data = pickle.load(fh)  # noqa: S301
     sim.state = data["state"]
     sim.lists = data["lists"]
-    for k, v in data["arrays"].items():
+    arrays = data["arrays"]
+    if found == "millsim-checkpoint-3":  # diag had no D_IMPACTS: say "maybe written"
+        arrays["diag"] = np.concatenate([arrays["diag"][:D_IMPACTS], [1.0]])
+    for k, v in arrays.items():
         setattr(sim, k, v)
     sim.observers = data["observers"]
     from millsim.observers_mill import MillObserver
