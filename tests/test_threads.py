@@ -38,6 +38,13 @@ def test_two_threads_equal_one_to_round_off(integrator):
     np.testing.assert_allclose(two.pstat, one.pstat, rtol=1e-12)  # Σ coupling, Σ|F|
     np.testing.assert_allclose(two.acc, one.acc, rtol=1e-12, atol=1e-18)
     np.testing.assert_array_equal(two.imp_hist, one.imp_hist)
+    began = one.imp_hist.sum()
     one.advance(50)
     two.advance(50)
     np.testing.assert_allclose(two.state.x, one.state.x, rtol=0, atol=1e-12)
+    # the spectrum (its bins cleared and added only in steps where contacts began) and
+    # the wear: steps with and without new contacts on both thread counts
+    assert one.imp_hist.sum() > began
+    np.testing.assert_array_equal(two.imp_hist, one.imp_hist)
+    np.testing.assert_allclose(two.seg_wear, one.seg_wear, rtol=1e-9, atol=1e-300)
+    np.testing.assert_allclose(two.acc, one.acc, rtol=1e-9, atol=1e-18)
