@@ -381,14 +381,15 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                     isum = (ii + mi * ri * ri) + (ij + mj * rj * rj)
                 else:
                     isum = 1.0
-                # one division for 1/d, R* = r_i r_j/Σr, m* = m_i m_j/Σm, rolling inertia
-                dr = d * rsum
+                # R* = r_i r_j/Σr, m* = m_i m_j/Σm and the rolling inertia from one division
+                # that does not wait for the square root of d² (the contact radius a and
+                # sqrt(a m*) are the loop's longest chain), 1/d from another
                 mis = msum * isum
-                inv = 1.0 / (dr * mis)
-                inv_d = rsum * mis * inv
-                rstar = ri * rj * d * mis * inv
-                mstar = mi * mj * dr * isum * inv
-                irot = dr * msum * inv  # 1/Σ of the rolling inertias
+                inv = 1.0 / (rsum * mis)
+                inv_d = 1.0 / d
+                rstar = ri * rj * mis * inv
+                mstar = mi * mj * rsum * isum * inv
+                irot = rsum * msum * inv  # 1/Σ of the rolling inertias
                 nx, ny = ex * inv_d, ey * inv_d
                 tx, ty = -ny, nx
                 rvx = vxi - v[j, 0]
