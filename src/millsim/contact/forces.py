@@ -344,7 +344,8 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     nimp = 1.0 if wr else 0.0  # (an incremental evaluation may take impacts back)
     # ---------------------------------------------------------------- pairs
     for i in range(i0, i1):
-        ri, mi, mati, ii = radius[i], mass[i], mat[i], inertia[i]
+        # (unsigned material indices: no negative-index wraparound in pair[...])
+        ri, mi, mati, ii = radius[i], mass[i], np.uint64(mat[i]), inertia[i]
         xi, yi, vxi, vyi, wri = x[i, 0], x[i, 1], v[i, 0], v[i, 1], w[i]
         dxi, dyi, dthi = dx[i, 0], dx[i, 1], dth[i]
         still_i = rd and not moved[i]
@@ -373,7 +374,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
             else:
                 d = math.sqrt(d2)
                 delta = rsum - d
-                mj, ij, mj_ = mass[j], inertia[j], mat[j]
+                mj, ij, mj_ = mass[j], inertia[j], np.uint64(mat[j])
                 msum = mi + mj
                 if model_r == 1:
                     isum = ii + ij
@@ -484,7 +485,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     for i in range(i0, i1):
         if rd and not moved[i]:
             continue
-        mati = mat[i]
+        mati = np.uint64(mat[i])
         ri, mi = radius[i], mass[i]
         px, py = x[i, 0], x[i, 1]
         for k in range(wnb_start[i], wnb_start[i + 1]):
@@ -505,7 +506,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                 inv_d = 1.0 / d
                 nx, ny = ex * inv_d, ey * inv_d
                 tx, ty = -ny, nx
-                wm = wall_mat[wl]
+                wm = np.uint64(wall_mat[wl])
                 if wl != wl_last:  # Ω(t_eval) and the rotation since t0, once per wall run
                     om = wall_omega(t_eval, wall_w[wl], wall_ramp[wl])
                     dphi = (wall_angle(t_eval, wall_w[wl], wall_ramp[wl])
