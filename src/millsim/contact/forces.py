@@ -208,8 +208,8 @@ def _clear_diag(diag):
 @jit_kernel
 def _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp, diag):
     """Zero the outputs of an evaluation; ``imp_pend`` and ``seg_imp`` only if the last
-    one wrote into them (``diag[D_IMPACTS]``, read before ``_clear_diag``): a step of a
-    small mill otherwise spends ~5 % clearing and adding 280 impact bins that are zero."""
+    one wrote into them (``diag[D_IMPACTS]``, read before ``_clear_diag``): clearing and
+    adding 280 impact bins that are zero in almost every step cost a small mill 4 %."""
     wall_torque[:] = 0.0
     rates[:] = 0.0
     pstat[:, :] = 0.0
