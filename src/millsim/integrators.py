@@ -34,6 +34,7 @@ from millsim.config import jit, jit_kernel, jit_parallel
 from millsim.contact.cells import build_pair_list, build_wall_list
 from millsim.contact.forces import (
     D_IMPACTS,
+    D_OVERLAP,
     MODE_CACHED,
     MODE_PLAIN,
     MODE_STAT,
@@ -374,7 +375,7 @@ def advance(mt, mr, args):
         stats[S_EVALS] += evals
         if evals > stats[S_MAX_EVALS]:
             stats[S_MAX_EVALS] = evals
-        if diag[1] > max_overlap:
+        if diag[D_OVERLAP] > max_overlap:
             _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
             return OVERLAP, step + 1
     _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)

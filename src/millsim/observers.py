@@ -10,7 +10,15 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from millsim.contact.forces import R_DAMP_N, R_ROLL, R_TANG, R_WALL, elastic_energy
+from millsim.contact.forces import (
+    D_CONTACTS,
+    D_OVERLAP,
+    R_DAMP_N,
+    R_ROLL,
+    R_TANG,
+    R_WALL,
+    elastic_energy,
+)
 from millsim.contact.walls import place_segments
 
 if TYPE_CHECKING:
@@ -65,8 +73,8 @@ class ContactObserver:
 
     def sample(self, sim: Simulation) -> dict[str, float]:
         out = {
-            "contacts": float(sim.diag[0]),
-            "max_overlap_ratio": float(sim.diag[1]),
+            "contacts": float(sim.diag[D_CONTACTS]),
+            "max_overlap_ratio": float(sim.diag[D_OVERLAP]),
         }
         for w, tq in enumerate(sim.wall_torque):
             out[f"wall_torque_Nm_{w}"] = float(tq)

@@ -23,6 +23,9 @@ from millsim import integrators as integ
 from millsim.config import PARALLEL_MIN_PARTICLES
 from millsim.contact.cells import wall_segment_grid
 from millsim.contact.forces import (
+    D_OVERLAP,
+    D_PAIR_I,
+    D_PAIR_J,
     IMP_BINS,
     N_CACHE_PAIR,
     N_CACHE_WALL,
@@ -220,11 +223,11 @@ class Simulation:
                    f"x in [{b[0]:.4g}, {b[1]:.4g}], y in [{b[2]:.4g}, {b[3]:.4g}] m around the "
                    f"walls at t = {t:.6g} s")  # fmt: skip
         else:
-            i, j = int(self.diag[2]), int(self.diag[3])
+            i, j = int(self.diag[D_PAIR_I]), int(self.diag[D_PAIR_J])
             other = f"particle {s.ids[j]}" if j >= 0 else f"wall segment {-1 - j}"
-            msg = (f"overlap of {self.diag[1]:.0%} of the radius between particle {s.ids[i]} "
-                   f"and {other} at t = {t:.6g} s: dt = {self.dt:.3g} s cannot resolve this "
-                   f"impact (expected speeds up to {self.expected_speed:.3g} m/s; set "
+            msg = (f"overlap of {self.diag[D_OVERLAP]:.0%} of the radius between particle "
+                   f"{s.ids[i]} and {other} at t = {t:.6g} s: dt = {self.dt:.3g} s cannot "
+                   f"resolve this impact (expected speeds up to {self.expected_speed:.3g} m/s; set "
                    "simulation.max_speed higher or dt smaller)")  # fmt: skip
         raise SimulationError(msg)
 

@@ -229,7 +229,7 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
     or (T-1,0,2) as ``pstat``: the last range has none; zero outside the range
     ``span[c]`` it touched, which is added in and zeroed again afterwards: with
     particles stored in spatial order only the rows near the range boundaries).  The
-    small per-thread outputs (wtb (T,W), db (T,4), rb (T,R), ib (T,2,B), srb (T,S),
+    small per-thread outputs (wtb (T,W), db (T,N_DIAG), rb (T,R), ib (T,2,B), srb (T,S),
     sib (T,S)) are summed in a fixed order; ``span`` (T,2) int64 is scratch.  Allocates
     nothing (the per-step kernels are compiled without reference counting).
     Results equal the serial ones to round-off.  ``moved``, ``rd``, ``cache``,
@@ -301,7 +301,9 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
             diag[D_IMPACTS] += db[c, D_IMPACTS]
         diag[D_CONTACTS] += db[c, D_CONTACTS]
         if db[c, D_OVERLAP] > diag[D_OVERLAP]:
-            diag[D_OVERLAP], diag[D_PAIR_I], diag[D_PAIR_J] = db[c, 1], db[c, 2], db[c, 3]
+            diag[D_OVERLAP] = db[c, D_OVERLAP]
+            diag[D_PAIR_I] = db[c, D_PAIR_I]
+            diag[D_PAIR_J] = db[c, D_PAIR_J]
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
 

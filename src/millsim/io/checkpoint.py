@@ -23,7 +23,8 @@ if TYPE_CHECKING:
 FORMAT = "millsim-checkpoint-4"  # 2: lists without scratch, stats with S_LAST_EVALS;
 #   3: a small header pickled before the body, so the format is read without the body;
 #   4: diag with D_IMPACTS (a format-3 file is still read: its diag gets the entry)
-READS = (FORMAT, "millsim-checkpoint-3")
+FORMAT_3 = "millsim-checkpoint-3"
+READS = (FORMAT, FORMAT_3)
 _SIM_ARRAYS = ("force", "torque", "wall_torque", "diag", "stats", "x_build", "phi_build",
                "rates", "acc", "pstat", "imp_pend", "imp_hist", "seg_rate", "seg_imp",
                "seg_wear", "seg_world")  # fmt: skip
@@ -75,7 +76,7 @@ def restore(sim: Simulation, path: Path) -> dict:
     sim.state = data["state"]
     sim.lists = data["lists"]
     arrays = data["arrays"]
-    if found == "millsim-checkpoint-3":  # diag had no D_IMPACTS: say "maybe written"
+    if found == FORMAT_3:  # diag had no D_IMPACTS: say "maybe written"
         arrays["diag"] = np.concatenate([arrays["diag"][:D_IMPACTS], [1.0]])
     for k, v in arrays.items():
         setattr(sim, k, v)
