@@ -4,9 +4,10 @@ import math
 
 import numpy as np
 import pytest
-from helpers import box, scenario, steel
+from helpers import box, overlap_pair, scenario, steel
 
 from millsim import Particle, Simulation, Wall
+from millsim.contact.models import H_DMAX, H_UT
 from millsim.materials import effective_young
 
 G = 9.81
@@ -115,3 +116,32 @@ def test_rigidly_carried_ball_feels_no_friction(tangential, rolling):
     assert s.w[0] == pytest.approx(omega, rel=1e-6)
     assert np.linalg.norm(s.x[0]) == pytest.approx(rho, rel=1e-6)
     assert np.linalg.norm(s.v[0]) == pytest.approx(omega * rho, rel=1e-6)
+
+
+@pytest.mark.parametrize("integrator", ["velocity-verlet", "newmark-iterative"])
+def test_history_of_an_ended_contact_is_zero(integrator):
+    """An oblique frictional impact loads the tangential spring; once the spheres part,
+    their history row is all zeros, so that a later contact of the same pair starts
+    unloaded.  (The force loop stores zeros only into rows whose largest overlap H_DMAX
+    is not zero: every contact's H_DMAX is > 0, even one whose overlap rounds to 0.)"""
+    r, gap, v = 0.01, 1e-4, 1.0
+    ps = [Particle("steel", r, (-r - gap, -0.3 * r), (0.5 * v, 0.0)),
+          Particle("steel", r, (r + gap, 0.3 * r), (-0.5 * v, 0.0))]  # fmt: skip
+    sim = Simulation(scenario([steel(e=0.5, mu=0.3, mu_r=1e-4)], ps, integrator=integrator))
+    loaded = False
+    started = False
+    for _ in range(20000):
+        sim.advance(1)
+        c = sim.lists
+        row = c.hist[c.nb_start[0]]
+        if overlap_pair(sim) > 0:
+            started = True
+            assert row[H_DMAX] > 0.0
+            loaded = loaded or row[H_UT] != 0.0
+        elif started:
+            break
+    assert started and loaded
+    sim.advance(5)
+    c = sim.lists
+    assert c.nb_start[2] == 1  # the pair is still listed
+    np.testing.assert_array_equal(c.hist[0], 0.0)

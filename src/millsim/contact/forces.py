@@ -75,6 +75,9 @@ def impact_bin(e):
 # 1/m_t = 1/m_i + 1/m_j + r_i²/I_i + r_j²/I_j = 3.5/m*, and m_t = 2/7 m for a wall.
 TANGENTIAL_MASS = 1.0 / 3.5
 
+DMAX_MIN = 5e-324  # H_DMAX of a contact is at least this: H_DMAX = 0 marks a zero row
+
+
 @jit_kernel
 def trial_history(hist, hist_t, k, ut, mk, delta, vn):
     """Write contact k's trial history (springs, largest overlap, impact speed);
@@ -85,7 +88,7 @@ def trial_history(hist, hist_t, k, ut, mk, delta, vn):
         hist_t[k, H_DMAX] = max(hist[k, H_DMAX], delta)
         hist_t[k, H_VIMP] = hist[k, H_VIMP]
         return False
-    hist_t[k, H_DMAX] = delta
+    hist_t[k, H_DMAX] = max(delta, DMAX_MIN)  # (> 0 even if d rounds to r_i + r_j)
     hist_t[k, H_VIMP] = vn
     return True
 
@@ -611,10 +614,14 @@ def _out_of_contact(hist_t, cache, k, wr, rd, ncols):
     ``ncols`` wide, is cleared); False when an incremental evaluation must take its old
     share back.  Inlined, with constant widths: a loop over the arrays' widths instead
     cost newmark 3-5 %."""
-    hist_t[k, H_UT] = 0.0
-    hist_t[k, H_MR] = 0.0
-    hist_t[k, H_DMAX] = 0.0
-    hist_t[k, H_VIMP] = 0.0
+    # Stored only where not zero already (a pair apart for many steps then leaves its
+    # cache line clean): every row the loop writes is zero or has H_DMAX > 0
+    # (``trial_history``), so H_DMAX = 0 means the whole row is.
+    if hist_t[k, H_DMAX] != 0.0:
+        hist_t[k, H_UT] = 0.0
+        hist_t[k, H_MR] = 0.0
+        hist_t[k, H_DMAX] = 0.0
+        hist_t[k, H_VIMP] = 0.0
     if not wr or (rd and cache[k, C_BIN] == -2.0):
         return True
     if not rd:
