@@ -55,6 +55,16 @@ def jit_kernel(func):
     return _njit(_nrt=False, **NUMBA_OPTIONS)(func)
 
 
+def jit_update(func):
+    """``jit_kernel`` without ``contract``: for the update loops that LLVM vectorises.
+    With it, whether a multiply and an add were fused came out differently in code
+    compiled in one process and loaded from the cache in another (velocity Verlet
+    1 ulp apart after one step, so a run resumed in a new process drifted from the
+    one never stopped); with plain IEEE operations the vector and scalar forms of a
+    loop round alike."""
+    return _njit(_nrt=False, **{**NUMBA_OPTIONS, "fastmath": False})(func)
+
+
 def jit_inline(func):
     """``jit`` with Numba-level inlining into every caller (``inline="always"``): for the
     model dispatchers, which LLVM would otherwise leave as a call per contact."""

@@ -30,7 +30,7 @@ import math
 import numpy as np
 from numba import prange
 
-from millsim.config import jit, jit_kernel, jit_parallel
+from millsim.config import jit, jit_kernel, jit_parallel, jit_update
 from millsim.contact.cells import build_pair_list, build_wall_list
 from millsim.contact.forces import (
     D_IMPACTS,
@@ -397,7 +397,7 @@ def _chunk(c, nt, n):
     return c * size, min(n, (c + 1) * size)
 
 
-@jit_kernel
+@jit_update
 def _drift(i0, i1, dt, x, v, a, w, al, dx, vp, th, dth, wp):
     """Verlet: half kick and drift, and the predicted v_{n+1} = v_n + a_n dt for the dashpots.
     The (N, 2) arrays as flat views (``FLAT``)."""
@@ -459,7 +459,7 @@ def _merge_watch(watch, wout, nt):
     _set_watch(watch, bad, d2max, v2max, a2max)
 
 
-@jit_kernel
+@jit_update
 def _kick(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
           x_build, bounds, out):  # fmt: skip
     """Verlet: new accelerations and jerks, second half kick; ``out`` as ``_watch_range``
@@ -488,7 +488,7 @@ def _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb
               x_build, bounds, wout[c])  # fmt: skip
 
 
-@jit_kernel
+@jit_update
 def _predict(i0, i1, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp):
     """Newmark: the state at t + dt for the guess g (translation) and ga (rotation).
     The (N, 2) arrays as flat views (``FLAT``)."""
