@@ -61,7 +61,8 @@ def normal_hertz(delta, vn, a, sam, estar, cn):
     """
     sn = 2.0 * estar * a
     fel = (4.0 / 3.0) * estar * a * delta
-    return fel + cn * sam * vn, fel, sn
+    # (cn v_n before sam, which comes last: one multiply-add after it)
+    return fel + (cn * vn) * sam, fel, sn
 
 
 @jit
@@ -85,7 +86,7 @@ def tangential_mindlin(ut, dut, vt, fn, a, sam, gstar, ct, mu):
     """
     st = 8.0 * gstar * a
     u = ut + dut
-    ft = -st * u - ct * sam * vt
+    ft = -st * u - (ct * vt) * sam  # (as in normal_hertz)
     cap = mu * max(fn, 0.0)
     if abs(ft) > cap:
         ft = math.copysign(cap, ft)
