@@ -99,7 +99,10 @@ def test_cli_resume(tmp_path):
 
 def test_killed_run_is_readable_and_resumes_to_the_same_result(tmp_path):
     """SIGKILL in the middle of a run: the results file reads, --resume finishes the run
-    and gives the summary of a run that was never killed."""
+    and gives the summary of a run that was never killed.  With a cold Numba cache (as
+    on CI) the reference run uses freshly compiled kernels and the resumed one those
+    loaded from the cache: this also checks that both compute alike, bit for bit
+    (config.jit_update)."""
     import os
     import signal
     import time
