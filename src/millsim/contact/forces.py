@@ -185,9 +185,12 @@ def evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mo
     force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp = O
     n = x.shape[0]
     if not rd:
+        # (g in locals: read in the loop, it might alias force, and the loop did not
+        # vectorise: 6.5 against 2.8 µs at 10⁴)
+        g0, g1 = gravity[0], gravity[1]
         for i in range(n):
-            force[i, 0] = mass[i] * gravity[0]
-            force[i, 1] = mass[i] * gravity[1]
+            force[i, 0] = mass[i] * g0
+            force[i, 1] = mass[i] * g1
         torque[:] = 0.0
         _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp, diag)
         _clear_diag(diag)
@@ -252,9 +255,10 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
     for c in prange(nt):
         i0, i1 = c * chunk, min(n, (c + 1) * chunk)
         if not rd:
+            g0, g1 = gravity[0], gravity[1]  # (as in evaluate_forces)
             for i in range(i0, i1):
-                force[i, 0] = mass[i] * gravity[0]
-                force[i, 1] = mass[i] * gravity[1]
+                force[i, 0] = mass[i] * g0
+                force[i, 1] = mass[i] * g1
                 torque[i] = 0.0
                 if stat:
                     pstat[i, 0] = 0.0
