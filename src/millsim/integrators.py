@@ -515,7 +515,7 @@ def _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp):
         _predict(i0, i1, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
 
 
-@jit_kernel
+@jit_update
 def _correct(i0, i1, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol, rtol,
              moved, active):  # fmt: skip
     """Newmark: compare the guess with F/m; True if every particle met its tolerance
@@ -528,9 +528,12 @@ def _correct(i0, i1, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, at
         ax = force[i, 0] * inv_m[i]
         ay = force[i, 1] * inv_m[i]
         aa = torque[i] * inv_i[i]
-        err = math.hypot(ax - g[i, 0], ay - g[i, 1]) + abs(aa - ga[i]) * radius[i]
+        # (square roots of sums of squares: math.hypot, a library call that guards
+        # against an overflow these values cannot reach, took this loop 2.2x as long)
+        ex, ey = ax - g[i, 0], ay - g[i, 1]
+        err = math.sqrt(ex * ex + ey * ey) + abs(aa - ga[i]) * radius[i]
         # relative to the larger of g and the contact forces the particle feels
-        scale = max(math.hypot(ax, ay), gmag, pstat[i, 1] * inv_m[i])
+        scale = max(math.sqrt(ax * ax + ay * ay), gmag, pstat[i, 1] * inv_m[i])
         scale += abs(aa) * radius[i]
         tol = atol + rtol * scale
         if err > tol:
