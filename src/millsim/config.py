@@ -56,7 +56,8 @@ def jit_kernel(func):
 
 
 def jit_update(func):
-    """``jit_kernel`` without ``contract``: for the update loops that LLVM vectorises.
+    """``jit_kernel`` without ``contract``: for the update loops, which LLVM vectorises
+    or may (newmark's tolerance check too, since it has no library call left).
     With it, whether a multiply and an add were fused came out differently in code
     compiled in one process and loaded from the cache in another (velocity Verlet
     1 ulp apart after one step, so a run resumed in a new process drifted from the

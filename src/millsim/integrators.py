@@ -386,9 +386,11 @@ def advance(mt, mr, args):
 # Each works on particles i0 ≤ i < i1; the *_par forms split 0..N into ``nt`` chunks
 # on as many threads (the loops are independent per particle, so race free and equal
 # to the serial ones exactly).
-# FLAT: a loop over the 2N entries of (N, 2) C-ordered arrays (flat views), LLVM
-# vectorises; over particles with an inner loop over the two components it did not
-# (the Verlet drift 2.4x, its kick 2x faster alone; the same arithmetic, bit for bit).
+# FLAT: the (N, 2) C-ordered arrays through flat views, indexed k = 2 i + c: a loop
+# over the 2N entries (drift, prediction) LLVM vectorises, which it did not do over
+# [i, c] (the Verlet drift 2.4x faster alone); the kick loops over particles, reading
+# 1/m once for both entries (2x faster alone than over [i, c]).  The same arithmetic,
+# bit for bit.
 
 
 @jit_kernel
@@ -464,10 +466,10 @@ def _kick(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb
           x_build, bounds, out):  # fmt: skip
     """Verlet: new accelerations and jerks, second half kick; ``out`` as ``_watch_range``
     (what the next step's rebuild check needs, while the values are at hand).  The
-    (N, 2) arrays as flat views (``FLAT``)."""
+    (N, 2) arrays as flat views, per particle (``FLAT``)."""
     ff, vf, af, bf = force.reshape(-1), v.reshape(-1), a.reshape(-1), b.reshape(-1)
     h = 0.5 * dt
-    for i in range(i0, i1):  # (1/m once per particle: 13 against 21.5 µs with inv_m[k >> 1])
+    for i in range(i0, i1):  # (13 µs at 10⁴ alone; a loop over k with inv_m[k >> 1]: 21.5)
         im = inv_m[i]
         for c in range(2):
             k = 2 * i + c

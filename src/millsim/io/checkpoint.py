@@ -70,7 +70,7 @@ def restore(sim: Simulation, path: Path) -> dict:
         if found not in READS:
             if found is not None and found.startswith("millsim-checkpoint-"):
                 raise ValueError(f"{path} was written by another version of millsim ({found}; "
-                                 f"this one reads {FORMAT}): rerun from the start")
+                                 f"this one reads {' and '.join(READS)}): rerun from the start")
             raise ValueError(f"{path} is not a millsim checkpoint")
         data = pickle.load(fh)  # noqa: S301
     sim.state = data["state"]
