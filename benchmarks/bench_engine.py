@@ -3,7 +3,8 @@
     python benchmarks/bench_engine.py [--sizes 1000 10000 100000 1000000] [--repeats 5]
 
 A box of polydisperse steel spheres (radii 4–5 mm), placed row by row on those
-below (at most 100 rows), under gravity, Hertz + Mindlin + constant rolling
+below (at most 100 rows; from 1e6 particles ten settled 1e5 beds side by side), under
+gravity, Hertz + Mindlin + constant rolling
 friction, settled for ``--settle`` seconds (cached), then timed over ``--steps``
 particle-steps per run; medians of ``--repeats`` runs, integrators and thread counts
 alternating in the same run.  Prints a Markdown table for docs/benchmarks.md with
@@ -31,23 +32,81 @@ from millsim.scenario import ContactSettings
 ROWS_MAX = 100
 
 
-def packing(n: int, integrator: str, seed: int = 1) -> Simulation:
-    """A bed built row by row: each sphere touches the highest of those below it."""
-    rng = np.random.default_rng(seed)
-    r0 = 0.005
-    # a bed about twice as wide as high, at most ROWS_MAX rows (a 1e6 bed is 10 000 wide)
-    cols = max(int(math.sqrt(n * 2.0)), math.ceil(n / ROWS_MAX))
+R0 = 0.005  # largest radius [m]
+# From this many particles the bed is TILES copies side by side of the bed of
+# n / TILES (the same rows, 1/TILES of the columns), settled first, every other copy
+# mirrored so that the copies meet where each had its wall: a 1e6 bed settled as a whole
+# for the others' 0.4 s would take an hour, and for 0.1 s it was still moving (mean
+# kinetic energy 1.4e-4 J per particle against 1.2e-6 J at 1e5).
+TILED_FROM = 1000000
+TILES = 10
+
+
+def _columns(n: int) -> int:
+    return max(int(math.sqrt(n * 2.0)), math.ceil(n / ROWS_MAX))
+
+
+def box_width(n: int) -> float:
+    """Inner width [m] of the bed's box: 2 R0 per column and R0 either side (TILES
+    such boxes from TILED_FROM particles)."""
+    if n >= TILED_FROM:
+        return TILES * box_width(n // TILES)
+    return 2 * R0 * _columns(n) + 2 * R0
+
+
+def tiles(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """For every particle of the tiled bed of n (row-major over the whole width): its
+    index in the bed of n / TILES and the number of its copy (0 at the left; the odd
+    ones mirrored, their columns in reverse)."""
+    cols = _columns(n)
+    ct = cols // TILES
+    assert n == ROWS_MAX * cols and cols % TILES == 0, "a tiled bed is ROWS_MAX full rows"
+    assert _columns(n // TILES) == ct, "the copies have 1/TILES of the columns"
+    kk = np.arange(n)
+    row, col = kk // cols, kk % cols
+    t, c = col // ct, col % ct
+    return row * ct + np.where(t % 2 == 1, ct - 1 - c, c), t
+
+
+def place_tiles(n: int, x: np.ndarray, v: np.ndarray | None = None,
+                w: np.ndarray | None = None) -> tuple:
+    """Positions (and velocities, spins) of the tiled bed of n from those of the bed of
+    n / TILES: copy t shifted by t box widths, the odd copies mirrored about their
+    middle (v_x and ω change sign)."""
+    k, t = tiles(n)
+    wt = box_width(n // TILES)
+    odd = t % 2 == 1
+    xg = x[k].copy()
+    xg[:, 0] = np.where(odd, (t + 1) * wt - xg[:, 0], t * wt + xg[:, 0])
+    out = [xg]
+    if v is not None:
+        vg = v[k].copy()
+        vg[:, 0] = np.where(odd, -vg[:, 0], vg[:, 0])
+        out += [vg, np.where(odd, -w[k], w[k])]
+    return tuple(out)
+
+
+def layout(n: int, seed: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (n, 2) [m] and radii (n,) [m] of a bed built row by row, each sphere
+    resting on the highest of those below it; about twice as wide as high, at most
+    ROWS_MAX rows (a 1e6 bed is 10 000 wide), particles in row-major order.  From
+    TILED_FROM particles: ``place_tiles`` of the bed of n / TILES."""
+    if n >= TILED_FROM:
+        pos_t, radius_t = layout(n // TILES, seed)
+        return place_tiles(n, pos_t)[0], radius_t[tiles(n)[0]]
+    cols = _columns(n)
     rows = math.ceil(n / cols)
-    radius = r0 * rng.uniform(0.8, 1.0, rows * cols)
+    rng = np.random.default_rng(seed)
+    radius = R0 * rng.uniform(0.8, 1.0, rows * cols)
     pos = np.zeros((rows * cols, 2))
     for k in range(rows * cols):
         i, j = k % cols, k // cols
         r = radius[k]
         if j == 0:
-            pos[k] = (2 * r0 * i + r0, r)
+            pos[k] = (2 * R0 * i + R0, r)
             continue
         lo = i + (j % 2) - 1  # the two below are lo and lo + 1
-        x = 2 * r0 * i + r0 + (r0 if j % 2 else 0.0)
+        x = 2 * R0 * i + R0 + (R0 if j % 2 else 0.0)
         y = r
         for m in range(max(lo - 1, 0), min(lo + 3, cols)):  # rest on the highest contact
             a = (j - 1) * cols + m
@@ -56,8 +115,14 @@ def packing(n: int, integrator: str, seed: int = 1) -> Simulation:
             if abs(dx) < reach:
                 y = max(y, pos[a, 1] + math.sqrt(reach * reach - dx * dx))
         pos[k] = (x, y)
-    w = 2 * r0 * cols + 2 * r0
-    h = float(pos[:n, 1].max()) + 4 * r0
+    return pos[:n], radius[:n]
+
+
+def packing(n: int, integrator: str, seed: int = 1) -> Simulation:
+    """The bed of ``layout`` in a box, softened steel, Hertz + Mindlin + constant rolling."""
+    pos, radius = layout(n, seed)
+    w = box_width(n)
+    h = float(pos[:, 1].max()) + 4 * R0
     box = Wall("steel", [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)])
     ps = [Particle("steel", float(radius[k]), (float(pos[k, 0]), float(pos[k, 1])))
           for k in range(n)]  # fmt: skip
@@ -71,13 +136,19 @@ def packing(n: int, integrator: str, seed: int = 1) -> Simulation:
 
 
 def settled_bed(n: int, settle: float = 0.4) -> Path:
-    """The file of the settled bed of n particles (settled for ``settle`` seconds, a
-    quarter of that from 1e6 particles), made on first use and kept in $MILLSIM_CACHE."""
-    if n >= 1000000:
-        settle /= 4
-    cache = cache_dir() / f"bench-bed-{n}-{settle:g}-rows{ROWS_MAX}.npz"
+    """The file of the settled bed of n particles (settled for ``settle`` seconds), made
+    on first use and kept in $MILLSIM_CACHE.  From TILED_FROM particles: ``place_tiles``
+    of the settled bed of n / TILES, settled for ``settle`` / 20 more (the seams)."""
+    tiled = n >= TILED_FROM
+    tag = f"tiled{TILES}-" if tiled else ""
+    cache = cache_dir() / f"bench-bed-{n}-{tag}{settle:g}-rows{ROWS_MAX}.npz"
     if not cache.exists():
         sim = packing(n, "velocity-verlet")
+        if tiled:
+            z = np.load(settled_bed(n // TILES, settle))
+            sim.state.x[:], sim.state.v[:], sim.state.w[:] = place_tiles(n, z["x"], z["v"],
+                                                                         z["w"])  # fmt: skip
+            settle /= 20
         sim.advance(round(settle / sim.dt))
         cache.parent.mkdir(parents=True, exist_ok=True)
         np.savez(cache, x=sim.state.x, v=sim.state.v, w=sim.state.w)
