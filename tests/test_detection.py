@@ -47,6 +47,37 @@ def test_cell_list_equals_all_pairs(seed, n, ratio, skin):
     assert fast == naive.all_pairs_within(x, r, skin)
 
 
+@SETTINGS
+@given(seed=st.integers(0, 2**31), n=st.integers(2, 120), ratio=st.sampled_from([1.0, 3.0, 10.0]),
+       skin=st.floats(0.0, 0.01))  # fmt: skip
+def test_rows_list_their_contacts_first_and_keep_each_history(seed, n, ratio, skin):
+    """A rebuild puts every row's pairs in contact before its pairs apart (the force
+    loop's branch pattern), and each pair's history row still follows it."""
+    x, r = random_scene(seed, n, ratio)
+    cap = 40 * n + 16
+    start, s_start = np.zeros(n + 1, np.int64), np.zeros(n + 1, np.int64)
+    nbr, s_nbr = np.zeros(cap, np.int64), np.zeros(cap, np.int64)
+    hist, s_hist = np.zeros((cap, N_HIST)), np.zeros((cap, N_HIST))
+    assert build_pair_list(x, r, skin, start, nbr, hist, s_start, s_nbr, s_hist)[0]
+    before = set()
+    for i in range(n):
+        for m in range(start[i], start[i + 1]):
+            hist[m] = (i, nbr[m], i * nbr[m] + 0.5, 1.0)  # a row that names its pair
+            before.add((i, int(nbr[m])))
+    x2 = x + np.random.default_rng(seed).normal(0.0, 0.2 * r.min(), x.shape)
+    assert build_pair_list(x2, r, skin, start, nbr, hist, s_start, s_nbr, s_hist)[0]
+    for i in range(n):
+        js = nbr[start[i]:start[i + 1]]
+        e = x2[js] - x2[i]
+        touching = e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1] < (r[i] + r[js]) ** 2
+        assert not np.any(~touching[:-1] & touching[1:]), (i, touching)  # no contact after a gap
+        for m, j in zip(range(start[i], start[i + 1]), js, strict=True):
+            want = (i, j, i * j + 0.5, 1.0) if (i, int(j)) in before else (0.0,) * 4
+            assert tuple(hist[m]) == want
+    assert {(i, int(nbr[m])) for i in range(n) for m in range(start[i], start[i + 1])} == \
+        naive.all_pairs_within(x2, r, skin)
+
+
 def test_pair_list_overflow_writes_nothing_and_reports_need():
     x, r = random_scene(3, 200, 3.0)
     full, need = pair_set(x, r, 0.005)

@@ -5,7 +5,8 @@ Particle pairs (i < j) whose gap is below ``skin`` are listed in CSR form
 The grid is laid over the particles' bounding box with cells at least
 2 r_max + skin wide, so any size ratio is found (small particles share a cell).
 Lists are rebuilt when particles (plus walls) may have moved skin/2; each
-contact's history moves with it to the new list.  Capacities are fixed: a build
+contact's history moves with it to the new list, and each row lists the pairs in
+contact at the build before the others.  Capacities are fixed: a build
 that would overflow writes nothing and returns False; Python grows the buffers.
 """
 
@@ -91,6 +92,8 @@ def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
                                 _copy_history(i, j, start, nbr, hist, s_hist, k)
                             k += 1
                     j = nxt[j]
+        if k <= cap:
+            _contacts_first(x, radius, i, s_start[i], k, s_nbr, s_hist)
         s_start[i + 1] = k
     if k > cap:
         return False, k
@@ -98,6 +101,39 @@ def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
     nbr[:k] = s_nbr[:k]
     hist[:k] = s_hist[:k]
     return True, k
+
+
+@jit
+def _contacts_first(x, radius, i, k0, k1, nbr, hist):
+    """Move the pairs of row i (entries k0:k1) that are in contact now to its front,
+    in their order, with their history rows.  The force loop then meets a row's
+    contacts first and its pairs apart after them, a pattern the branch predictor
+    follows better than the cell order (bed 1.01x at 10⁴, 1.14x at 10⁵, 1.07x at 10⁶;
+    lab mill 1.02x; the same for the wall candidates cost the lab mill 4.5 %:
+    docs/benchmarks.md, round 7)."""
+    xi, yi, ri = x[i, 0], x[i, 1], radius[i]
+    p = k0
+    for m in range(k0, k1):
+        j = nbr[m]
+        dx = x[j, 0] - xi
+        dy = x[j, 1] - yi
+        rs = ri + radius[j]
+        if dx * dx + dy * dy < rs * rs:
+            if m != p:
+                _swap_rows(nbr, hist, m, p)
+            p += 1
+
+
+@jit
+def _swap_rows(key, hist, m, p):
+    """Swap list entries m and p with their history rows."""
+    t = key[m]
+    key[m] = key[p]
+    key[p] = t
+    for q in range(hist.shape[1]):
+        h = hist[m, q]
+        hist[m, q] = hist[p, q]
+        hist[p, q] = h
 
 
 @jit
