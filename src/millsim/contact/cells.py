@@ -105,12 +105,12 @@ def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
 
 @jit
 def _contacts_first(x, radius, i, k0, k1, nbr, hist):
-    """Move the pairs of row i (entries k0:k1) that are in contact now to its front,
-    in their order, with their history rows.  The force loop then meets a row's
-    contacts first and its pairs apart after them, a pattern the branch predictor
-    follows better than the cell order (bed 1.01x at 10⁴, 1.14x at 10⁵, 1.07x at 10⁶;
-    lab mill 1.02x; the same for the wall candidates cost the lab mill 4.5 %:
-    docs/benchmarks.md, round 7)."""
+    """Move the pairs of row i (entries k0:k1) that are in contact now to its front
+    (the contacts keep their order, the others may not), with their history rows.  The
+    force loop then meets a row's contacts first and its pairs apart after them, a
+    pattern the branch predictor follows better than the cell order (bed 1.01x at 10⁴,
+    1.14x at 10⁵, 1.07x at 10⁶; lab mill 0.99-1.02x; the same for the wall candidates
+    cost the lab mill 4.5 %: docs/benchmarks.md, round 7)."""
     xi, yi, ri = x[i, 0], x[i, 1], radius[i]
     p = k0
     for m in range(k0, k1):
