@@ -78,22 +78,27 @@ def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
     s_start[0] = 0
     for i in range(n):
         xi, yi, ri = x[i, 0], x[i, 1], radius[i]
+        p = k  # the row's pairs in contact go first (``_swap_rows``)
         for jy in range(max(cy[i] - 1, 0), min(cy[i] + 2, ny)):
             for jx in range(max(cx[i] - 1, 0), min(cx[i] + 2, nx)):
                 j = head[jy * nx + jx]
                 while j >= 0:
                     if j > i:
-                        cut = ri + radius[j] + skin
+                        rs = ri + radius[j]
+                        cut = rs + skin
                         dx = x[j, 0] - xi
                         dy = x[j, 1] - yi
-                        if dx * dx + dy * dy < cut * cut:
+                        d2 = dx * dx + dy * dy
+                        if d2 < cut * cut:
                             if k < cap:
                                 s_nbr[k] = j
                                 _copy_history(i, j, start, nbr, hist, s_hist, k)
+                                if d2 < rs * rs:
+                                    if k != p:
+                                        _swap_rows(s_nbr, s_hist, k, p)
+                                    p += 1
                             k += 1
                     j = nxt[j]
-        if k <= cap:
-            _contacts_first(x, radius, i, s_start[i], k, s_nbr, s_hist)
         s_start[i + 1] = k
     if k > cap:
         return False, k
@@ -104,29 +109,13 @@ def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
 
 
 @jit
-def _contacts_first(x, radius, i, k0, k1, nbr, hist):
-    """Move the pairs of row i (entries k0:k1) that are in contact now to its front
-    (the contacts keep their order, the others may not), with their history rows.  The
-    force loop then meets a row's contacts first and its pairs apart after them, a
-    pattern the branch predictor follows better than the cell order (bed 1.01x at 10⁴,
-    1.14x at 10⁵, 1.07x at 10⁶; lab mill 0.99-1.02x; the same for the wall candidates
-    cost the lab mill 4.5 %: docs/benchmarks.md, round 7)."""
-    xi, yi, ri = x[i, 0], x[i, 1], radius[i]
-    p = k0
-    for m in range(k0, k1):
-        j = nbr[m]
-        dx = x[j, 0] - xi
-        dy = x[j, 1] - yi
-        rs = ri + radius[j]
-        if dx * dx + dy * dy < rs * rs:
-            if m != p:
-                _swap_rows(nbr, hist, m, p)
-            p += 1
-
-
-@jit
 def _swap_rows(key, hist, m, p):
-    """Swap list entries m and p with their history rows."""
+    """Swap list entries m and p with their history rows.  The pair list's build swaps
+    each pair in contact to the front of its row (the contacts keep their order, the
+    others may not): the force loop then meets a row's contacts first and its pairs
+    apart after them, a pattern the branch predictor follows better than the cell order
+    (bed 1.01x at 10⁴, 1.14x at 10⁵, 1.07x at 10⁶; lab mill 0.99-1.02x; the same for
+    the wall candidates cost the lab mill 4.5 %: docs/benchmarks.md, round 7)."""
     t = key[m]
     key[m] = key[p]
     key[p] = t
