@@ -4,12 +4,14 @@ import math
 
 import naive
 import numpy as np
-from helpers import scenario, steel
+from helpers import box, scenario, steel
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import millsim.integrators as integ
 from millsim import Particle, Simulation, Wall
 from millsim.contact.cells import build_pair_list
+from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL, compute_forces
 from millsim.contact.models import N_HIST
 
 SETTINGS = settings(max_examples=25, deadline=None,
@@ -168,3 +170,37 @@ def test_wall_candidates_equal_brute_force(seed, n, skin, t, omega):
             if segment_distance2.py_func(s.x[i, 0], s.x[i, 1], world, sg)
             < (s.radius[i] + skin) ** 2}  # fmt: skip
     assert fast == slow
+
+
+def test_pair_constants_follow_the_lists_through_rebuilds():
+    """The force loop reads R*, m* and the rolling inertia of each listed pair from
+    what ``forces.pair_constants`` made at the last build.  After a run of a
+    polydisperse gas with many rebuilds, the run's last evaluation equals a fresh one
+    (constants made now) at the same state, to round-off; with constants left from an
+    earlier build, pairs would get another pair's R* and m* (errors of order one)."""
+    rng = np.random.default_rng(7)
+    ps = []
+    for k in range(64):  # on a grid 12.5 mm apart, radii 2-6 mm, random velocities
+        gx, gy = (k % 8 - 3.5) * 0.0125, (k // 8 - 3.5) * 0.0125
+        ps.append(Particle("steel", float(rng.uniform(0.002, 0.006)), (gx, gy),
+                           tuple(rng.normal(0.0, 1.0, 2)), float(rng.normal(0.0, 50.0))))
+    mats = [steel(e=0.8, mu=0.3, mu_r=1e-3), steel("wall", e=0.8, mu=0.3, mu_r=1e-3)]
+    sim = Simulation(scenario(mats, ps, [box(half=0.06)], gravity=(0.0, -9.81),
+                              integrator="velocity-verlet", tangential="coulomb",
+                              rolling="constant"))  # fmt: skip
+    sim.advance(20000)  # 0.2 s: falling, colliding, settling into a heap
+    assert sim.stats[integ.S_REBUILDS] > 5
+    assert sim.diag[0] > 5  # contacts in this state
+    s, dt = sim.state, sim.dt
+    # velocity Verlet evaluated the forces at x_{n+1} and v_n + a_n dt
+    # = v_{n+1} - (a_{n+1} - a_n) dt/2 = v_{n+1} - b dt²/2 (b: the step's jerk)
+    v, w = s.v - 0.5 * dt * dt * s.b, s.w - 0.5 * dt * dt * s.bb
+    # (coulomb and constant rolling keep no spring: the state alone sets the forces)
+    force, torque = sim.force.copy(), sim.torque.copy()
+    compute_forces(sim.time, sim.time, *sim.force_args(s.x, v, w, np.zeros_like(s.x),
+                                                       np.zeros_like(s.w), sim.pstat[:0]),
+                   np.ones(sim.n_particles, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
+                   np.empty((0, N_CACHE_WALL)))  # fmt: skip
+    scale = float(np.abs(force).max())
+    np.testing.assert_allclose(sim.force, force, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(sim.torque, torque, rtol=0, atol=1e-9 * scale * 0.006)

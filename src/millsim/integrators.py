@@ -41,9 +41,11 @@ from millsim.contact.forces import (
     N_CACHE_PAIR,
     N_CACHE_WALL,
     N_DIAG,
+    N_PAIRK,
     evaluate_forces,
     evaluate_forces_parallel,
     loop_codes,
+    pair_constants,
 )
 from millsim.contact.walls import place_segments, wall_angle
 
@@ -281,9 +283,13 @@ def advance(mt, mr, args):
     # the lists with (committed, trial) history.  Newmark's committed and trial history
     # swap roles after every step instead of being copied; ``swapped`` says whether the
     # committed one is in the caller's trial array.  Verlet updates it in place.
-    l_inplace = (nb_start, nb_j, hist, hist, wnb_start, wnb_s, whist, whist)
-    l_caller = (nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t)
-    l_swapped = (nb_start, nb_j, hist_t, hist, wnb_start, wnb_s, whist_t, whist)
+    # The pair constants of the lists (``forces.pair_constants``): made here, for the
+    # lists as they are, and again after every rebuild.
+    pk = np.empty((nb_j.shape[0], N_PAIRK))
+    pair_constants(nb_start, nb_j, radius, mass, inertia, model_r, pk)
+    l_inplace = (nb_start, nb_j, hist, hist, wnb_start, wnb_s, whist, whist, pk)
+    l_caller = (nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk)
+    l_swapped = (nb_start, nb_j, hist_t, hist, wnb_start, wnb_s, whist_t, whist, pk)
     swapped = False
     if integrator == 0:  # the first guess; ``_commit`` makes the next ones
         for i in range(n):
@@ -301,6 +307,8 @@ def advance(mt, mr, args):
                 wnb_start, wnb_s, lc[6], seg_local, seg_wall, seg_world, wall_center, wall_w,
                 wall_ramp, wgrid_f, wgrid_i, cell_start, cell_seg, stats,
             )  # fmt: skip
+            if status == OK:
+                pair_constants(nb_start, nb_j, radius, mass, inertia, model_r, pk)
         if status != OK:
             _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
             return status, step

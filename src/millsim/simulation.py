@@ -30,8 +30,10 @@ from millsim.contact.forces import (
     N_CACHE_PAIR,
     N_CACHE_WALL,
     N_DIAG,
+    N_PAIRK,
     compute_forces,
     n_rates,
+    pair_constants,
 )
 from millsim.errors import SimulationError
 from millsim.mill import MillRun
@@ -155,9 +157,12 @@ class Simulation:
         the displacement (dx, dθ) since the committed one, with this simulation's lists,
         model and output arrays (``pstat`` defaults to the simulation's own)."""
         s, m, c = self.state, self.model, self.lists
+        pk = np.empty((c.nb_j.shape[0], N_PAIRK))  # (made for this call: the lists may change)
+        pair_constants(c.nb_start, c.nb_j, s.radius, s.mass, s.inertia, int(m.model_r), pk)
         return (
             (x, v, w, dx, dth, s.radius, s.mass, s.inertia, s.mat),
-            (c.nb_start, c.nb_j, c.hist, c.hist_t, c.wnb_start, c.wnb_s, c.whist, c.whist_t),
+            (c.nb_start, c.nb_j, c.hist, c.hist_t, c.wnb_start, c.wnb_s, c.whist, c.whist_t,
+             pk),
             (m.pair, m.gravity, m.seg_local, m.seg_wall, m.seg_next, self.seg_world,
              m.wall_center, m.wall_w, m.wall_ramp, m.wall_mat, m.model_t, m.model_r,
              float(m.v_reg), float(m.eta_r), float(self.dt)),

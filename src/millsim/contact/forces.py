@@ -93,6 +93,41 @@ def trial_history(hist, hist_t, k, ut, mk, delta, vn):
     return True
 
 
+# Columns of the per-pair constants (``pair_constants``): what a listed pair's contact
+# law needs of the two particles and that only changes with their radius, mass or
+# inertia, computed when the lists are built instead of at every evaluation.
+K_RSTAR = 0  # R* = r_i r_j / (r_i + r_j) [m]
+K_MSTAR = 1  # m* = m_i m_j / (m_i + m_j) [kg]
+K_IROLL = 2  # the rolling model's inertia [kg m²]: (1/I_i + 1/I_j)⁻¹ (constant),
+#             (1/(I_i + m_i r_i²) + 1/(I_j + m_j r_j²))⁻¹ (epsd), 0 (none)
+N_PAIRK = 3
+
+
+@jit_kernel
+def pair_constants(nb_start, nb_j, radius, mass, inertia, model_r, pk):
+    """Fill ``pk[k]`` (K_*) for every listed pair k of the lists (nb_start, nb_j).
+
+    Must run after every list build and whenever a radius, mass or inertia changes
+    (the force loop reads these instead of the particles' own).  ``model_r``: the
+    rolling model's code (``models.ROLLING``).
+    """
+    for i in range(nb_start.shape[0] - 1):
+        ri, mi, ii = radius[i], mass[i], inertia[i]
+        ir = ii + mi * ri * ri
+        for k in range(nb_start[i], nb_start[i + 1]):
+            j = nb_j[k]
+            rj, mj, ij = radius[j], mass[j], inertia[j]
+            pk[k, K_RSTAR] = ri * rj / (ri + rj)
+            pk[k, K_MSTAR] = mi * mj / (mi + mj)
+            if model_r == 1:
+                pk[k, K_IROLL] = ii * ij / (ii + ij)
+            elif model_r == 2:
+                jr = ij + mj * rj * rj
+                pk[k, K_IROLL] = ir * jr / (ir + jr)
+            else:
+                pk[k, K_IROLL] = 0.0
+
+
 # Columns of the per-contact caches of an incremental evaluation (newmark's later
 # iterations): what each contact added to the outputs the last time it was evaluated.
 C_FX = 0  # force on i [N]
@@ -144,7 +179,8 @@ def loop_codes(model_t: int, model_r: int) -> tuple[int, int]:
 # The force loop's arguments travel in four tuples (free to pass: the kernels are
 # compiled without reference counting; each takes them apart on entry):
 #   particles P = (x, v, w, dx, dth, radius, mass, inertia, mat)
-#   lists     L = (nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t)
+#   lists     L = (nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk)
+#               (pk: the pair constants of the lists, ``pair_constants``)
 #   model     M = (pair, gravity, seg_local, seg_wall, seg_next, seg_world, wall_center,
 #                  wall_w, wall_ramp, wall_mat, model_t, model_r, v_reg, eta_r, dt)
 #   outputs   O = (force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate,
@@ -331,7 +367,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     models and modes from the loop (the generic loop, with the codes read at run time,
     was 1.2x slower on a settled bed)."""
     x, v, w, dx, dth, radius, mass, inertia, mat = P
-    nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t = L
+    nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk = L
     pair = M[0]
     seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat = M[3:10]
     v_reg, eta_r, dt = M[12:]
@@ -354,7 +390,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     # ---------------------------------------------------------------- pairs
     for i in range(i0, i1):
         # (unsigned material indices: no negative-index wraparound in pair[...])
-        ri, mi, mati, ii = radius[i], mass[i], np.uint64(mat[i]), inertia[i]
+        ri, mati = radius[i], np.uint64(mat[i])
         xi, yi, vxi, vyi, wri = x[i, 0], x[i, 1], v[i, 0], v[i, 1], w[i]
         dxi, dyi, dthi = dx[i, 0], dx[i, 1], dth[i]
         still_i = rd and not moved[i]
@@ -383,23 +419,11 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
             else:
                 d = math.sqrt(d2)
                 delta = rsum - d
-                mj, ij, mj_ = mass[j], inertia[j], np.uint64(mat[j])
-                msum = mi + mj
-                if model_r == 1:
-                    isum = ii + ij
-                elif model_r == 2:
-                    isum = (ii + mi * ri * ri) + (ij + mj * rj * rj)
-                else:
-                    isum = 1.0
-                # R* = r_i r_j/Σr, m* = m_i m_j/Σm and the rolling inertia from one division
-                # that does not wait for the square root of d² (the contact radius a and
-                # sqrt(a m*) are the loop's longest chain), 1/d from another
-                mis = msum * isum
-                inv = 1.0 / (rsum * mis)
+                mj_ = np.uint64(mat[j])
+                # R*, m* and the rolling inertia of the pair from the build (``pair_constants``:
+                # 1.08-1.15x against forming them here from six loads and a division)
+                rstar, mstar, iroll = pk[k, K_RSTAR], pk[k, K_MSTAR], pk[k, K_IROLL]
                 inv_d = 1.0 / d
-                rstar = ri * rj * mis * inv
-                mstar = mi * mj * rsum * isum * inv
-                irot = rsum * msum * inv  # 1/Σ of the rolling inertias
                 nx, ny = ex * inv_d, ey * inv_d
                 tx, ty = -ny, nx
                 rvx = vxi - v[j, 0]
@@ -422,14 +446,9 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                     pair[mati, mj_, P_MU_S], pair[mati, mj_, P_MD], v_reg,
                     mstar * TANGENTIAL_MASS, dt,
                 )  # fmt: skip
-                ieff = irol = 0.0
-                if model_r == 1:
-                    ieff = ii * ij * irot
-                elif model_r == 2:
-                    irol = (ii + mi * ri * ri) * (ij + mj * rj * rj) * irot
                 mr, mk = rolling_moment(
                     model_r, hist[k, H_MR], dthi - dth[j], wri - wrj, fn, sn,
-                    pair[mati, mj_, P_MU_R], ieff, irol, eta_r, dt,
+                    pair[mati, mj_, P_MU_R], iroll, iroll, eta_r, dt,
                 )  # fmt: skip
                 b = -1
                 if trial_history(hist, hist_t, k, ut, mk, delta, vn):
