@@ -3,6 +3,7 @@
 import pytest
 from helpers import collide, contact_duration, head_on, mass, on_wall, overlap_pair, steel
 
+from millsim.contact.forces import impact_bin
 from millsim.materials import effective_young
 from millsim.timestep import hertz_contact_time, hertz_max_overlap
 
@@ -51,3 +52,18 @@ def test_restitution_independent_of_speed(speed):
     sim = head_on(e=0.5, v=speed, max_speed=3.0)
     collide(sim, overlap_pair)
     assert (sim.state.v[1, 0] - sim.state.v[0, 0]) / speed == pytest.approx(0.5, rel=0.01)
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+@pytest.mark.parametrize("v", [0.3, 1.0, 3.0])
+def test_impact_counted_once_in_its_energy_bin(v, integrator):
+    """A head-on impact at relative speed v is one entry of the particle-particle
+    collision spectrum, in the bin of ½ m* v² (bins of log10 E, 10 per decade), and
+    none in the particle-wall row."""
+    sim = head_on(e=0.7, v=v, integrator=integrator)
+    collide(sim, overlap_pair)
+    energy = 0.5 * (mass(7800.0, 0.01) / 2) * v * v
+    want = impact_bin(energy)
+    assert impact_bin(energy * 1.001) == impact_bin(energy * 0.999) == want  # not at an edge
+    assert sim.imp_hist[0].sum() == 1 and sim.imp_hist[0, want] == 1
+    assert sim.imp_hist[1].sum() == 0

@@ -287,9 +287,10 @@ def advance(mt, mr, args):
     # lists as they are, and again after every rebuild.
     pk = np.empty((nb_j.shape[0], N_PAIRK))
     pair_constants(nb_start, nb_j, radius, mass, inertia, model_r, pk)
-    l_inplace = (nb_start, nb_j, hist, hist, wnb_start, wnb_s, whist, whist, pk)
-    l_caller = (nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk)
-    l_swapped = (nb_start, nb_j, hist_t, hist, wnb_start, wnb_s, whist_t, whist, pk)
+    newk = np.empty(nb_j.shape[0], np.int64)  # the force loop's scratch
+    l_inplace = (nb_start, nb_j, hist, hist, wnb_start, wnb_s, whist, whist, pk, newk)
+    l_caller = (nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk, newk)
+    l_swapped = (nb_start, nb_j, hist_t, hist, wnb_start, wnb_s, whist_t, whist, pk, newk)
     swapped = False
     if integrator == 0:  # the first guess; ``_commit`` makes the next ones
         for i in range(n):

@@ -162,7 +162,7 @@ class Simulation:
         return (
             (x, v, w, dx, dth, s.radius, s.mass, s.inertia, s.mat),
             (c.nb_start, c.nb_j, c.hist, c.hist_t, c.wnb_start, c.wnb_s, c.whist, c.whist_t,
-             pk),
+             pk, np.empty(c.nb_j.shape[0], np.int64)),
             (m.pair, m.gravity, m.seg_local, m.seg_wall, m.seg_next, self.seg_world,
              m.wall_center, m.wall_w, m.wall_ramp, m.wall_mat, m.model_t, m.model_r,
              float(m.v_reg), float(m.eta_r), float(self.dt)),

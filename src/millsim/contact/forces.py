@@ -179,8 +179,9 @@ def loop_codes(model_t: int, model_r: int) -> tuple[int, int]:
 # The force loop's arguments travel in four tuples (free to pass: the kernels are
 # compiled without reference counting; each takes them apart on entry):
 #   particles P = (x, v, w, dx, dth, radius, mass, inertia, mat)
-#   lists     L = (nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk)
-#               (pk: the pair constants of the lists, ``pair_constants``)
+#   lists     L = (nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk, newk)
+#               (pk: the pair constants of the lists, ``pair_constants``; newk: int64
+#               scratch as long as nb_j)
 #   model     M = (pair, gravity, seg_local, seg_wall, seg_next, seg_world, wall_center,
 #                  wall_w, wall_ramp, wall_mat, model_t, model_r, v_reg, eta_r, dt)
 #   outputs   O = (force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate,
@@ -367,7 +368,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     models and modes from the loop (the generic loop, with the codes read at run time,
     was 1.2x slower on a settled bed)."""
     x, v, w, dx, dth, radius, mass, inertia, mat = P
-    nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk = L
+    nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk, newk = L
     pair = M[0]
     seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat = M[3:10]
     v_reg, eta_r, dt = M[12:]
@@ -387,6 +388,9 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     r_tang = 0.0
     r_roll = 0.0
     nimp = 1.0 if wr else 0.0  # (an incremental evaluation may take impacts back)
+    # the pairs whose contact begins now, in newk[nb_start[i0]:nq] (each range of rows
+    # has its own part of it, so threads never share an entry)
+    nq = nb_start[i0]
     # ---------------------------------------------------------------- pairs
     for i in range(i0, i1):
         # (unsigned material indices: no negative-index wraparound in pair[...])
@@ -452,7 +456,11 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                 )  # fmt: skip
                 b = -1
                 if trial_history(hist, hist_t, k, ut, mk, delta, vn):
-                    b = impact_bin(0.5 * mstar * vn * vn)
+                    if wr:  # (the cache keeps each contact's bin)
+                        b = impact_bin(0.5 * mstar * vn * vn)
+                    else:  # binned after the loop (a log10 call here cost the loop 3 %)
+                        newk[nq] = k
+                        nq += 1
                 fx = -fn * nx + ft * tx
                 fy = -fn * ny + ft * ty
                 ti = li * ft + mr
@@ -507,6 +515,10 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
         if stat:
             pstat[i, 0] += nci
             pstat[i, 1] += fsi
+    for q in range(nb_start[i0], nq):  # the impact energies ½ m* v_n² of contacts begun now
+        k = newk[q]
+        imp_pend[0, impact_bin(0.5 * pk[k, K_MSTAR] * hist_t[k, H_VIMP] ** 2)] += 1.0
+        nimp += 1.0
     # ---------------------------------------------------------------- walls
     wl_last = -1
     om = dphi = 0.0
