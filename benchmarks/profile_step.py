@@ -70,11 +70,12 @@ def main() -> None:
     serial = integ.thread_buffers(1, n, sim.wall_torque.shape[0], sim.rates.shape[0],
                                   sim.imp_pend.shape[1], sim.seg_rate.shape[0], 0)  # fmt: skip
 
+    # (made once: force_args makes the pair constants, which a run makes at rebuilds only)
+    fargs = sim.force_args(s.x, s.v, s.w, dx, dth, sim.pstat[:0])
+
     def force(reps=1):
-        repeat_forces_at(reps, sim.time, sim.time, *sim.force_args(s.x, s.v, s.w, dx, dth,
-                                                                    sim.pstat[:0]),
-                         serial, np.ones(n, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
-                         np.empty((0, N_CACHE_WALL)))  # fmt: skip
+        repeat_forces_at(reps, sim.time, sim.time, *fargs, serial, np.ones(n, np.bool_), False,
+                         np.empty((0, N_CACHE_PAIR)), np.empty((0, N_CACHE_WALL)))  # fmt: skip
 
     def check():
         integ.maybe_rebuild(
