@@ -266,8 +266,8 @@ def _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp, diag):
 def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, bufs, mt, mr,
                              mode):  # fmt: skip
     """``evaluate_forces`` on ``wtb.shape[0]`` threads, race free: thread c takes a
-    contiguous range of particles i (with their pairs i < j and their wall contacts)
-    and writes the forces on its own particles directly; a pair's share for a j
+    contiguous range of particles i (with their pairs i < j and their wall contacts;
+    ``range_start``) and writes the forces on its own particles directly; a pair's share for a j
     beyond its range goes to its spill buffers (fb (T-1,N,2), tb (T-1,N), cb (T-1,N,2)
     or (T-1,0,2) as ``pstat``: the last range has none; zero outside the range
     ``span[c]`` it touched, which is added in and zeroed again afterwards: with
@@ -287,10 +287,11 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
     nt = wtb.shape[0]
     if seg_local.shape[0] > 0:
         place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
-    chunk = (n + nt - 1) // nt
+    nb_start, wnb_start = L[0], L[4]
     stat = pstat.shape[0] > 0
     for c in prange(nt):
-        i0, i1 = c * chunk, min(n, (c + 1) * chunk)
+        i0, i1 = range_start(nb_start, wnb_start, c, nt), range_start(nb_start, wnb_start,
+                                                                      c + 1, nt)  # fmt: skip
         if not rd:
             g0, g1 = gravity[0], gravity[1]  # (as in evaluate_forces)
             for i in range(i0, i1):
@@ -350,6 +351,26 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
             diag[D_PAIR_J] = db[c, D_PAIR_J]
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
+
+
+@jit_kernel
+def range_start(nb_start, wnb_start, c, nt):
+    """First particle of range c of ``nt`` (the last: N) that split the particles into
+    contiguous ranges with about as many listed pairs plus wall candidates each (equal
+    numbers of particles left the first range of a settled bed 3 % more contacts and
+    all the floor's wall contacts)."""
+    n = nb_start.shape[0] - 1
+    if c >= nt:
+        return n
+    target = c * (nb_start[n] + wnb_start[n]) // nt
+    lo, hi = 0, n  # the smallest i with nb_start[i] + wnb_start[i] >= target
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if nb_start[mid] + wnb_start[mid] < target:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
 
 
 @jit_kernel
