@@ -5,9 +5,12 @@ import copy
 import numpy as np
 import pytest
 from helpers import box, scenario, steel
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from millsim import Particle, Simulation
 from millsim.config import PARALLEL_MIN_PARTICLES
+from millsim.contact.forces import range_start
 
 
 def crowd(integrator, n=2500, seed=3):
@@ -48,3 +51,22 @@ def test_two_threads_equal_one_to_round_off(integrator):
     np.testing.assert_array_equal(two.imp_hist, one.imp_hist)
     np.testing.assert_allclose(two.seg_wear, one.seg_wear, rtol=1e-9, atol=1e-300)
     np.testing.assert_allclose(two.acc, one.acc, rtol=1e-9, atol=1e-18)
+
+
+@settings(max_examples=50, deadline=None)
+@given(rows=st.lists(st.integers(0, 12), min_size=1, max_size=60),
+       walls=st.lists(st.integers(0, 3), min_size=60, max_size=60), nt=st.integers(1, 8))
+def test_thread_ranges_split_the_work_evenly(rows, walls, nt):
+    """The force loop's ranges (``forces.range_start``) are contiguous, cover every
+    particle once, and give each thread its share of pairs plus wall candidates to
+    within one particle's."""
+    n = len(rows)
+    nb_start = np.concatenate([[0], np.cumsum(rows)]).astype(np.int64)
+    wnb_start = np.concatenate([[0], np.cumsum(walls[:n])]).astype(np.int64)
+    starts = [range_start(nb_start, wnb_start, c, nt) for c in range(nt + 1)]
+    assert starts[0] == 0 and starts[-1] == n and starts == sorted(starts)
+    work = nb_start + wnb_start
+    biggest = int(np.max(np.diff(work))) if n else 0
+    for c in range(nt):
+        share = work[starts[c + 1]] - work[starts[c]]
+        assert abs(share - work[n] / nt) <= biggest + 1
