@@ -471,7 +471,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                     pair[mati, mj_, P_MU_S], pair[mati, mj_, P_MD], v_reg,
                     mstar * TANGENTIAL_MASS, dt,
                 )  # fmt: skip
-                mr, mk = rolling_moment(
+                mr, mk = rolling_moment(  # (iroll is the inertia the model in use takes)
                     model_r, hist[k, H_MR], dthi - dth[j], wri - wrj, fn, sn,
                     pair[mati, mj_, P_MU_R], iroll, iroll, eta_r, dt,
                 )  # fmt: skip
