@@ -90,8 +90,22 @@ def test_escaping_particle_stops_run_and_keeps_results(tmp_path):
 def test_unresolved_impact_is_reported():
     ps = [Particle("steel", 0.01, (0.0, -0.185), (0.0, -40.0))]
     scn = scenario([steel(E=1e6), steel("wall", E=1e6)], ps, [box(half=0.2)], max_speed=0.5)
-    with pytest.raises(SimulationError, match="cannot resolve this impact"):
+    with pytest.raises(SimulationError, match="cannot resolve this impact") as err:
         Simulation(scn).run()
+    assert "between particle 0 and wall segment 0 " in str(err.value)  # the floor
+
+
+def test_unresolved_impact_between_particles_names_them():
+    """The force loop keeps only the largest overlap ratio; the pair it belongs to is
+    found when the run stops (``forces.largest_overlap``)."""
+    ps = [Particle("steel", 0.01, (-0.1, 0.0), (0.0, 0.0)),
+          Particle("steel", 0.01, (0.0, 0.05), (0.0, 0.0)),  # a bystander
+          Particle("steel", 0.008, (0.03, 0.0), (-60.0, 0.0)),
+          Particle("steel", 0.01, (0.06, 0.0), (0.0, 0.0))]  # fmt: skip
+    scn = scenario([steel(E=1e6), steel("wall", E=1e6)], ps, [box(half=0.2)], max_speed=0.5)
+    with pytest.raises(SimulationError, match="cannot resolve this impact") as err:
+        Simulation(scn).run()
+    assert "between particle 0 and particle 2 " in str(err.value)
 
 
 def test_file_cut_short_by_a_kill_is_read(tmp_path):

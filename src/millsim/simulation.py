@@ -32,9 +32,11 @@ from millsim.contact.forces import (
     N_DIAG,
     N_PAIRK,
     compute_forces,
+    largest_overlap,
     n_rates,
     pair_constants,
 )
+from millsim.contact.walls import place_segments
 from millsim.errors import SimulationError
 from millsim.mill import MillRun
 from millsim.observers import ContactObserver, EnergyObserver, Observer, elastic_energy_of
@@ -227,8 +229,13 @@ class Simulation:
             msg = (f"particle {s.ids[i]} at ({s.x[i, 0]:.4g}, {s.x[i, 1]:.4g}) m left the domain "
                    f"x in [{b[0]:.4g}, {b[1]:.4g}], y in [{b[2]:.4g}, {b[3]:.4g}] m around the "
                    f"walls at t = {t:.6g} s")  # fmt: skip
-        else:
-            i, j = int(self.diag[D_PAIR_I]), int(self.diag[D_PAIR_J])
+        else:  # (the force loop keeps the largest ratio, not its pair: found here)
+            m, c = self.model, self.lists
+            place_segments(t, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp,
+                           self.seg_world)  # fmt: skip
+            _, i, j = largest_overlap(s.x, s.radius, c.nb_start, c.nb_j, c.wnb_start, c.wnb_s,
+                                      self.seg_world, m.seg_next)  # fmt: skip
+            self.diag[D_PAIR_I], self.diag[D_PAIR_J] = i, j
             other = f"particle {s.ids[j]}" if j >= 0 else f"wall segment {-1 - j}"
             msg = (f"overlap of {self.diag[D_OVERLAP]:.0%} of the radius between particle "
                    f"{s.ids[i]} and {other} at t = {t:.6g} s: dt = {self.dt:.3g} s cannot "

@@ -100,7 +100,8 @@ K_RSTAR = 0  # R* = r_i r_j / (r_i + r_j) [m]
 K_MSTAR = 1  # m* = m_i m_j / (m_i + m_j) [kg]
 K_IROLL = 2  # the rolling model's inertia [kg m²]: (1/I_i + 1/I_j)⁻¹ (constant),
 #             (1/(I_i + m_i r_i²) + 1/(I_j + m_j r_j²))⁻¹ (epsd), 0 (none)
-N_PAIRK = 3
+K_INVRMIN = 3  # 1 / min(r_i, r_j) [1/m] (the overlap ratio δ / min(r_i, r_j) without a division)
+N_PAIRK = 4
 
 
 @jit_kernel
@@ -119,6 +120,7 @@ def pair_constants(nb_start, nb_j, radius, mass, inertia, model_r, pk):
             rj, mj, ij = radius[j], mass[j], inertia[j]
             pk[k, K_RSTAR] = ri * rj / (ri + rj)
             pk[k, K_MSTAR] = mi * mj / (mi + mj)
+            pk[k, K_INVRMIN] = 1.0 / min(ri, rj)
             if model_r == 1:
                 pk[k, K_IROLL] = ii * ij / (ii + ij)
             elif model_r == 2:
@@ -150,7 +152,10 @@ N_CACHE_WALL = 13
 # Indices of the per-evaluation diagnostics returned in ``diag``.
 D_CONTACTS = 0  # number of contacts (pairs + walls)
 D_OVERLAP = 1  # largest overlap / smaller radius
-D_PAIR_I = 2  # particles of the largest overlap (j = -1 - wall segment index)
+# Particles of the largest overlap (j = -1 - wall segment index): not kept by the force
+# loop (tracking them cost it 5 %), found by ``largest_overlap`` when a run stops on it
+# (-1 otherwise; the entries stay for the checkpoints' layout).
+D_PAIR_I = 2
 D_PAIR_J = 3
 D_IMPACTS = 4  # writes into imp_pend and seg_imp (contacts that began; none: both are zero)
 N_DIAG = 5
@@ -345,10 +350,7 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
             seg_imp += sib[c]
             diag[D_IMPACTS] += db[c, D_IMPACTS]
         diag[D_CONTACTS] += db[c, D_CONTACTS]
-        if db[c, D_OVERLAP] > diag[D_OVERLAP]:
-            diag[D_OVERLAP] = db[c, D_OVERLAP]
-            diag[D_PAIR_I] = db[c, D_PAIR_I]
-            diag[D_PAIR_J] = db[c, D_PAIR_J]
+        diag[D_OVERLAP] = max(diag[D_OVERLAP], db[c, D_OVERLAP])
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
 
@@ -402,9 +404,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     slo = split
     shi = split
     ncont = 0.0
-    worst = 0.0
-    wi = -1
-    wj = -1
+    worst = 0.0  # the largest overlap ratio
     r_damp = 0.0  # the rates, summed in registers
     r_tang = 0.0
     r_roll = 0.0
@@ -495,8 +495,9 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                 if stat:  # how strongly the contact ties the particles' accelerations
                     wgt = (sn + 8.0 * pair[mati, mj_, P_GSTAR] * ca) * (dt * dt / 6.0) + (
                         pair[mati, mj_, P_CN] + pair[mati, mj_, P_CT]) * sam * (0.5 * dt)
-                if delta > worst * min(ri, rj):  # no division unless it is the largest
-                    worst, wi, wj = delta / min(ri, rj), i, np.int64(j)
+                # (a multiply and a max: the division LLVM hoisted out of the former
+                # `if delta > worst * min(ri, rj)` cost the loop 3 %, the indices 5 %)
+                worst = max(worst, delta * pk[k, K_INVRMIN])
             if b >= 0:
                 imp_pend[0, b] += 1.0
                 nimp += 1.0
@@ -616,8 +617,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                 if stat:
                     wgt = (sn + 8.0 * pair[mati, wm, P_GSTAR] * ca) * (dt * dt / 6.0) + (
                         pair[mati, wm, P_CN] + pair[mati, wm, P_CT]) * sam * (0.5 * dt)
-                if delta > worst * ri:
-                    worst, wi, wj = delta / ri, i, -1 - s
+                worst = max(worst, delta / ri)
             if b >= 0:
                 imp_pend[1, b] += 1.0
                 nimp += 1.0
@@ -655,10 +655,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     rates[R_ROLL] += r_roll
     diag[D_CONTACTS] += ncont
     diag[D_IMPACTS] += nimp
-    if worst > diag[D_OVERLAP]:
-        diag[D_OVERLAP] = worst
-        diag[D_PAIR_I] = wi
-        diag[D_PAIR_J] = wj
+    diag[D_OVERLAP] = max(diag[D_OVERLAP], worst)
     return slo, shi
 
 
@@ -774,6 +771,29 @@ def elastic_energy(x, radius, mat, pair, nb_start, nb_j, wnb_start, wnb_s, seg_w
                     p = pair[mat[i], wall_mat[seg_wall[s]]]
                     e += hertz_energy(radius[i] - d, radius[i], p[P_ESTAR])
     return e
+
+
+@jit
+def largest_overlap(x, radius, nb_start, nb_j, wnb_start, wnb_s, seg_world, seg_next):
+    """The largest overlap ratio δ / min(r_i, r_j) of the current contacts (pairs and
+    wall contacts, δ / r_i), with its particle i and partner j (-1 - segment index for
+    a wall); (0, -1, -1) without contacts.  ``seg_world`` as placed at this time."""
+    worst, wi, wj = 0.0, -1, -1
+    for i in range(x.shape[0]):
+        for k in range(nb_start[i], nb_start[i + 1]):
+            j = nb_j[k]
+            d = math.hypot(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1])
+            q = (radius[i] + radius[j] - d) / min(radius[i], radius[j])
+            if q > worst:
+                worst, wi, wj = q, i, j
+        for k in range(wnb_start[i], wnb_start[i + 1]):
+            s = wnb_s[k]
+            ok, qx, qy = contact_point(x[i, 0], x[i, 1], seg_world, s, seg_next)
+            if ok:
+                q = (radius[i] - math.hypot(qx - x[i, 0], qy - x[i, 1])) / radius[i]
+                if q > worst:
+                    worst, wi, wj = q, i, -1 - s
+    return worst, wi, wj
 
 
 @jit
