@@ -157,7 +157,9 @@ class Simulation:
                    dth: np.ndarray, pstat: np.ndarray | None = None) -> tuple:
         """The tuples (P, L, M, O) of ``forces.evaluate_forces`` for a state (x, v, ω) and
         the displacement (dx, dθ) since the committed one, with this simulation's lists,
-        model and output arrays (``pstat`` defaults to the simulation's own)."""
+        model and output arrays (``pstat`` defaults to the simulation's own).  L carries
+        the lists' pair constants, made anew by each call (a pass over the listed pairs:
+        for one-off evaluations; a run makes them at its rebuilds)."""
         s, m, c = self.state, self.model, self.lists
         pk = np.empty((c.nb_j.shape[0], N_PAIRK))  # (made for this call: the lists may change)
         pair_constants(c.nb_start, c.nb_j, s.radius, s.mass, s.inertia, int(m.model_r), pk)
