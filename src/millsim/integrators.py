@@ -400,6 +400,12 @@ def advance(mt, mr, args):
 # [i, c] (the Verlet drift 2.4x faster alone); the kick loops over particles, reading
 # 1/m once for both entries (2x faster alone than over [i, c]).  The same arithmetic,
 # bit for bit.
+# FROM0: each loop runs over views cut to its range, from index 0.  A loop from i0
+# indexes with a signed i that LLVM cannot prove non-negative, so every access keeps
+# Numba's negative-index wraparound (a compare and a select) and nothing vectorises:
+# the two-thread drift took 26 µs at 10⁴ against 14.5 for one thread over 0..N (whose
+# 0 LLVM sees once the call is inlined); over views, 9 µs.  (``i0 = max(i0, 0)`` does
+# not help; a view does.)
 
 
 @jit_kernel
@@ -411,17 +417,19 @@ def _chunk(c, nt, n):
 @jit_update
 def _drift(i0, i1, dt, x, v, a, w, al, dx, vp, th, dth, wp):
     """Verlet: half kick and drift, and the predicted v_{n+1} = v_n + a_n dt for the dashpots.
-    The (N, 2) arrays as flat views (``FLAT``)."""
-    xf, vf, af, dxf, vpf = x.reshape(-1), v.reshape(-1), a.reshape(-1), dx.reshape(-1), \
-        vp.reshape(-1)  # fmt: skip
-    for k in range(2 * i0, 2 * i1):
+    The (N, 2) arrays as flat views (``FLAT``), all cut to the range (``FROM0``)."""
+    k0, k1 = 2 * i0, 2 * i1
+    xf, vf, af = x.reshape(-1)[k0:k1], v.reshape(-1)[k0:k1], a.reshape(-1)[k0:k1]
+    dxf, vpf = dx.reshape(-1)[k0:k1], vp.reshape(-1)[k0:k1]
+    for k in range(xf.shape[0]):
         vk = vf[k] + 0.5 * dt * af[k]
         vf[k] = vk
         dk = dt * vk
         dxf[k] = dk
         xf[k] += dk
         vpf[k] = vk + 0.5 * dt * af[k]
-    for i in range(i0, i1):
+    w, al, th, dth, wp = w[i0:i1], al[i0:i1], th[i0:i1], dth[i0:i1], wp[i0:i1]
+    for i in range(w.shape[0]):
         w[i] += 0.5 * dt * al[i]
         dth[i] = dt * w[i]
         th[i] += dth[i]
@@ -441,11 +449,12 @@ def _watch_range(i0, i1, x, v, a, x_build, bounds, out):
     displacement since the build, speed², acceleration²) over i0 ≤ i < i1."""
     d2max = v2max = a2max = 0.0
     bad = -1
-    for i in range(i0, i1):
+    x, v, a, x_build = x[i0:i1], v[i0:i1], a[i0:i1], x_build[i0:i1]  # (``FROM0``)
+    for i in range(x.shape[0]):
         xi, yi = x[i, 0], x[i, 1]
         # written so that NaN fails it too
         if bad < 0 and not (bounds[0] <= xi <= bounds[1] and bounds[2] <= yi <= bounds[3]):
-            bad = i
+            bad = i0 + i
         ddx = xi - x_build[i, 0]
         ddy = yi - x_build[i, 1]
         d2max = max(d2max, ddx * ddx + ddy * ddy)
@@ -475,22 +484,26 @@ def _kick(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb
           x_build, bounds, out):  # fmt: skip
     """Verlet: new accelerations and jerks, second half kick; ``out`` as ``_watch_range``
     (what the next step's rebuild check needs, while the values are at hand).  The
-    (N, 2) arrays as flat views, per particle (``FLAT``)."""
-    ff, vf, af, bf = force.reshape(-1), v.reshape(-1), a.reshape(-1), b.reshape(-1)
+    (N, 2) arrays as flat views, per particle (``FLAT``), cut to the range (``FROM0``)."""
+    k0, k1 = 2 * i0, 2 * i1
+    ff, vf = force.reshape(-1)[k0:k1], v.reshape(-1)[k0:k1]
+    af, bf = a.reshape(-1)[k0:k1], b.reshape(-1)[k0:k1]
+    im_ = inv_m[i0:i1]
     h = 0.5 * dt
-    for i in range(i0, i1):  # (13 µs at 10⁴ alone; a loop over k with inv_m[k >> 1]: 21.5)
-        im = inv_m[i]
+    for i in range(im_.shape[0]):  # (13 µs at 10⁴ alone; a loop over k with inv_m[k >> 1]: 21.5)
+        im = im_[i]
         for c in range(2):
             k = 2 * i + c
             an = ff[k] * im
             bf[k] = (an - af[k]) * inv_dt
             af[k] = an
             vf[k] += h * an
-    for i in range(i0, i1):
-        aa = torque[i] * inv_i[i]
-        bb[i] = (aa - al[i]) * inv_dt
-        al[i] = aa
-        w[i] += 0.5 * dt * aa
+    tq, ii, bb_, al_, w_ = torque[i0:i1], inv_i[i0:i1], bb[i0:i1], al[i0:i1], w[i0:i1]
+    for i in range(tq.shape[0]):
+        aa = tq[i] * ii[i]
+        bb_[i] = (aa - al_[i]) * inv_dt
+        al_[i] = aa
+        w_[i] += 0.5 * dt * aa
     _watch_range(i0, i1, x, v, a, x_build, bounds, out)
 
 
@@ -506,15 +519,18 @@ def _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb
 @jit_update
 def _predict(i0, i1, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp):
     """Newmark: the state at t + dt for the guess g (translation) and ga (rotation).
-    The (N, 2) arrays as flat views (``FLAT``)."""
-    xf, vf, af, gf, dxf, xpf, vpf = x.reshape(-1), v.reshape(-1), a.reshape(-1), \
-        g.reshape(-1), dx.reshape(-1), xp.reshape(-1), vp.reshape(-1)  # fmt: skip
-    for k in range(2 * i0, 2 * i1):
+    The (N, 2) arrays as flat views (``FLAT``), cut to the range (``FROM0``)."""
+    k0, k1 = 2 * i0, 2 * i1
+    xf, vf, af, gf = x.reshape(-1)[k0:k1], v.reshape(-1)[k0:k1], a.reshape(-1)[k0:k1], \
+        g.reshape(-1)[k0:k1]  # fmt: skip
+    dxf, xpf, vpf = dx.reshape(-1)[k0:k1], xp.reshape(-1)[k0:k1], vp.reshape(-1)[k0:k1]
+    for k in range(xf.shape[0]):
         dk = dt * vf[k] + h3 * af[k] + h6 * gf[k]
         dxf[k] = dk
         xpf[k] = xf[k] + dk
         vpf[k] = vf[k] + 0.5 * dt * (af[k] + gf[k])
-    for i in range(i0, i1):
+    w, al, ga, dth, wp = w[i0:i1], al[i0:i1], ga[i0:i1], dth[i0:i1], wp[i0:i1]
+    for i in range(w.shape[0]):
         dth[i] = dt * w[i] + h3 * al[i] + h6 * ga[i]
         wp[i] = w[i] + 0.5 * dt * (al[i] + ga[i])
 
@@ -535,7 +551,10 @@ def _correct(i0, i1, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, at
     ``active``, where a particle whose guess moved by less than FREEZE of its tolerance
     keeps the forces of its contacts with other such particles."""
     converged = True
-    for i in range(i0, i1):
+    force, torque, pstat, inv_m, inv_i, radius = force[i0:i1], torque[i0:i1], pstat[i0:i1], \
+        inv_m[i0:i1], inv_i[i0:i1], radius[i0:i1]  # (``FROM0``)  # fmt: skip
+    g, ga, moved = g[i0:i1], ga[i0:i1], moved[i0:i1]
+    for i in range(g.shape[0]):
         ax = force[i, 0] * inv_m[i]
         ay = force[i, 1] * inv_m[i]
         aa = torque[i] * inv_i[i]
@@ -583,22 +602,25 @@ def _commit(i0, i1, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b,
     """Newmark: take the step with a_{n+1} = F/m of the last evaluation (for a particle
     frozen by the active set too, so that pair forces still cancel: momentum is kept to
     round-off), set the jerk, and make the next step's first guess a_{n+1} + b dt;
-    ``out`` as ``_watch_range``."""
-    for i in range(i0, i1):
-        g[i, 0] = force[i, 0] * inv_m[i]
-        g[i, 1] = force[i, 1] * inv_m[i]
-        ga[i] = torque[i] * inv_i[i]
+    ``out`` as ``_watch_range``.  Cut to the range (``FROM0``)."""
+    fo, to, im_, ii_ = force[i0:i1], torque[i0:i1], inv_m[i0:i1], inv_i[i0:i1]
+    xr, vr, ar, br, gr = x[i0:i1], v[i0:i1], a[i0:i1], b[i0:i1], g[i0:i1]
+    thr, wr, alr, bbr, gar = th[i0:i1], w[i0:i1], al[i0:i1], bb[i0:i1], ga[i0:i1]
+    for i in range(gr.shape[0]):
+        gr[i, 0] = fo[i, 0] * im_[i]
+        gr[i, 1] = fo[i, 1] * im_[i]
+        gar[i] = to[i] * ii_[i]
         for c in range(2):
-            x[i, c] += dt * v[i, c] + h3 * a[i, c] + h6 * g[i, c]
-            v[i, c] += 0.5 * dt * (a[i, c] + g[i, c])
-            b[i, c] = (g[i, c] - a[i, c]) * inv_dt
-            a[i, c] = g[i, c]
-            g[i, c] = a[i, c] + dt * b[i, c]
-        th[i] += dt * w[i] + h3 * al[i] + h6 * ga[i]
-        w[i] += 0.5 * dt * (al[i] + ga[i])
-        bb[i] = (ga[i] - al[i]) * inv_dt
-        al[i] = ga[i]
-        ga[i] = al[i] + dt * bb[i]
+            xr[i, c] += dt * vr[i, c] + h3 * ar[i, c] + h6 * gr[i, c]
+            vr[i, c] += 0.5 * dt * (ar[i, c] + gr[i, c])
+            br[i, c] = (gr[i, c] - ar[i, c]) * inv_dt
+            ar[i, c] = gr[i, c]
+            gr[i, c] = ar[i, c] + dt * br[i, c]
+        thr[i] += dt * wr[i] + h3 * alr[i] + h6 * gar[i]
+        wr[i] += 0.5 * dt * (alr[i] + gar[i])
+        bbr[i] = (gar[i] - alr[i]) * inv_dt
+        alr[i] = gar[i]
+        gar[i] = alr[i] + dt * bbr[i]
     _watch_range(i0, i1, x, v, a, x_build, bounds, out)
 
 

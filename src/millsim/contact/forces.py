@@ -299,13 +299,14 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
                                                                       c + 1, nt)  # fmt: skip
         if not rd:
             g0, g1 = gravity[0], gravity[1]  # (as in evaluate_forces)
-            for i in range(i0, i1):
-                force[i, 0] = mass[i] * g0
-                force[i, 1] = mass[i] * g1
-                torque[i] = 0.0
-                if stat:
-                    pstat[i, 0] = 0.0
-                    pstat[i, 1] = 0.0
+            # (views from index 0: integrators.FROM0)
+            fr, tr, mr_ = force[i0:i1], torque[i0:i1], mass[i0:i1]
+            for i in range(fr.shape[0]):
+                fr[i, 0] = mr_[i] * g0
+                fr[i, 1] = mr_[i] * g1
+                tr[i] = 0.0
+            if stat:
+                pstat[i0:i1] = 0.0
         _clear(wtb[c], rb[c], cb[0, :0], ib[c], srb[c], sib[c], db[c])
         # spill buffers: the last range spills nowhere (j > i), it is given the first's
         cs = min(np.int64(c), np.int64(nt - 2))
