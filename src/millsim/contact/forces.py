@@ -413,8 +413,10 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     # the pairs whose contact begins now, in newk[nb_start[i0]:nq] (each range of rows
     # has its own part of it, so threads never share an entry)
     nq = nb_start[i0]
+    usplit = np.uint64(split)  # (j < split with j unsigned and split signed compares as floats)
     # ---------------------------------------------------------------- pairs
-    for i in range(i0, i1):
+    # (unsigned rows, as the pairs below: no wraparound on the row's ~15 accesses)
+    for i in range(np.uint64(i0), np.uint64(i1)):
         # (unsigned material indices: no negative-index wraparound in pair[...])
         ri, mati = radius[i], np.uint64(mat[i])
         xi, yi, vxi, vyi, wri = x[i, 0], x[i, 1], v[i, 0], v[i, 1], w[i]
@@ -427,7 +429,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
         nci = 0.0
         fsi = 0.0
         # unsigned indices: Numba then skips the negative-index wraparound (-8 %)
-        for k in range(np.uint64(nb_start[i]), np.uint64(nb_start[i + 1])):
+        for k in range(np.uint64(nb_start[i]), np.uint64(nb_start[i + np.uint64(1)])):
             j = np.uint64(nb_j[k])
             if still_i and not moved[j]:
                 continue  # same inputs as at the last evaluation
@@ -509,7 +511,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
             fxi += fx
             fyi += fy
             tqi += ti
-            if j < split:
+            if j < usplit:
                 force[j, 0] -= fx
                 force[j, 1] -= fy
                 torque[j] += tj
@@ -545,13 +547,14 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     # ---------------------------------------------------------------- walls
     wl_last = -1
     om = dphi = 0.0
-    for i in range(i0, i1):
-        if rd and not moved[i]:
+    for i in range(np.uint64(i0), np.uint64(i1)):  # (unsigned: as the pairs)
+        k0, k1 = np.uint64(wnb_start[i]), np.uint64(wnb_start[i + np.uint64(1)])
+        if k0 == k1 or (rd and not moved[i]):  # (most rows have no wall candidate)
             continue
         mati = np.uint64(mat[i])
         ri, mi = radius[i], mass[i]
         px, py = x[i, 0], x[i, 1]
-        for k in range(wnb_start[i], wnb_start[i + 1]):
+        for k in range(k0, k1):
             s = wnb_s[k]
             wl = seg_wall[s]
             ok, qx, qy = contact_point(px, py, seg_world, s, seg_next)
