@@ -16,18 +16,29 @@ import math
 
 import numpy as np
 
-from millsim.config import jit
+from millsim.config import jit, jit_kernel
+from millsim.contact.models import N_HIST
 from millsim.contact.walls import segment_distance2, wall_angle
 
 
-@jit
-def _copy_history(i, key, old_start, old_key, old_hist, new_hist, k):
-    """Copy the history row of contact (i, key) from the old list, or zero it."""
+@jit_kernel
+def _row_history(i, q0, q1, new_key, new_hist, old_start, old_key, old_hist, slot):
+    """History rows q0 ≤ q < q1 of the new list (row i, keys ``new_key[q]``): each
+    contact's row of the old list, zero for a pair new to it.  ``slot`` (one entry per
+    possible key, all -1) finds a key's old entry at once and is left all -1: a search
+    of the old row per pair, with a copy by slices, took 0.56 ms of a 10⁴ build's 1.4."""
     for m in range(old_start[i], old_start[i + 1]):
-        if old_key[m] == key:
-            new_hist[k, :] = old_hist[m, :]
-            return
-    new_hist[k, :] = 0.0
+        slot[old_key[m]] = m
+    for q in range(q0, q1):
+        m = slot[new_key[q]]
+        if m >= 0:
+            for c in range(N_HIST):  # (the width as a constant: unrolled)
+                new_hist[q, c] = old_hist[m, c]
+        else:
+            for c in range(N_HIST):
+                new_hist[q, c] = 0.0
+    for m in range(old_start[i], old_start[i + 1]):
+        slot[old_key[m]] = -1
 
 
 @jit
@@ -74,11 +85,12 @@ def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
         start[:] = 0
         return True, 0
     nx, ny, head, nxt, cx, cy = cell_grid(x, radius, skin)
+    slot = np.full(n, -1, np.int64)  # (``_row_history``)
     k = 0
     s_start[0] = 0
     for i in range(n):
         xi, yi, ri = x[i, 0], x[i, 1], radius[i]
-        p = k  # the row's pairs in contact go first (``_swap_rows``)
+        p = k  # the row's pairs in contact go first (``_swap_keys``)
         for jy in range(max(cy[i] - 1, 0), min(cy[i] + 2, ny)):
             for jx in range(max(cx[i] - 1, 0), min(cx[i] + 2, nx)):
                 j = head[jy * nx + jx]
@@ -92,37 +104,34 @@ def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
                         if d2 < cut * cut:
                             if k < cap:
                                 s_nbr[k] = j
-                                _copy_history(i, j, start, nbr, hist, s_hist, k)
                                 if d2 < rs * rs:
                                     if k != p:
-                                        _swap_rows(s_nbr, s_hist, k, p)
+                                        _swap_keys(s_nbr, k, p)
                                     p += 1
                             k += 1
                     j = nxt[j]
         s_start[i + 1] = k
     if k > cap:
         return False, k
+    for i in range(n):  # the history, once the keys are in place
+        _row_history(i, s_start[i], s_start[i + 1], s_nbr, s_hist, start, nbr, hist, slot)
     start[:] = s_start[:]
     nbr[:k] = s_nbr[:k]
     hist[:k] = s_hist[:k]
     return True, k
 
 
-@jit
-def _swap_rows(key, hist, m, p):
-    """Swap list entries m and p with their history rows.  The pair list's build swaps
-    each pair in contact to the front of its row (the contacts keep their order, the
-    others may not): the force loop then meets a row's contacts first and its pairs
-    apart after them, a pattern the branch predictor follows better than the cell order
-    (bed 1.01x at 10⁴, 1.14x at 10⁵, 1.07x at 10⁶; lab mill 0.99-1.02x; the same for
-    the wall candidates cost the lab mill 4.5 %: docs/benchmarks.md, round 7)."""
+@jit_kernel
+def _swap_keys(key, m, p):
+    """Swap list entries m and p (before their history is filled).  The pair list's
+    build swaps each pair in contact to the front of its row (the contacts keep their
+    order, the others may not): the force loop then meets a row's contacts first and
+    its pairs apart after them, a pattern the branch predictor follows better than the
+    cell order (bed 1.01x at 10⁴, 1.14x at 10⁵, 1.07x at 10⁶; lab mill 0.99-1.02x; the
+    same for the wall candidates cost the lab mill 4.5 %: docs/benchmarks.md, round 7)."""
     t = key[m]
     key[m] = key[p]
     key[p] = t
-    for q in range(hist.shape[1]):
-        h = hist[m, q]
-        hist[m, q] = hist[p, q]
-        hist[p, q] = h
 
 
 @jit
@@ -140,6 +149,7 @@ def build_wall_list(x, radius, skin, seg_world, start, seg, hist, s_start, s_seg
     cap = seg.shape[0]
     nseg = seg_world.shape[0]
     seen = np.full(nseg, -1, np.int64)
+    slot = np.full(nseg, -1, np.int64)  # (``_row_history``)
     nw = wall_center.shape[0]
     cs = np.empty(nw)
     sns = np.empty(nw)
@@ -172,11 +182,12 @@ def build_wall_list(x, radius, skin, seg_world, start, seg, hist, s_start, s_seg
                         if segment_distance2(x[i, 0], x[i, 1], seg_world, sg) < cut * cut:
                             if k < cap:
                                 s_seg[k] = sg
-                                _copy_history(i, sg, start, seg, hist, s_hist, k)
                             k += 1
         s_start[i + 1] = k
     if k > cap:
         return False, k
+    for i in range(n):
+        _row_history(i, s_start[i], s_start[i + 1], s_seg, s_hist, start, seg, hist, slot)
     start[:] = s_start[:]
     seg[:k] = s_seg[:k]
     hist[:k] = s_hist[:k]
