@@ -555,7 +555,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
         ri, mi = radius[i], mass[i]
         px, py = x[i, 0], x[i, 1]
         for k in range(k0, k1):
-            s = wnb_s[k]
+            s = np.uint64(wnb_s[k])  # (unsigned: no wraparound on its segment rows)
             wl = seg_wall[s]
             ok, qx, qy = contact_point(px, py, seg_world, s, seg_next)
             ex = qx - px
