@@ -172,6 +172,42 @@ def test_wall_candidates_equal_brute_force(seed, n, skin, t, omega):
     assert fast == slow
 
 
+
+@SETTINGS
+@given(seed=st.integers(0, 2**31), n=st.integers(1, 60), skin=st.floats(0.0, 0.02))
+def test_wall_candidates_keep_each_history_through_a_rebuild(seed, n, skin):
+    """A wall-list rebuild carries each (particle, segment) history row to the
+    candidate's new place and zeroes the rows of candidates new to the list."""
+    from millsim.contact.cells import build_wall_list, wall_segment_grid
+    from millsim.contact.walls import place_segments
+
+    sim = scene_sim(seed, n, "mindlin", "constant", True, 0.0)
+    s, m = sim.state, sim.model
+    rng = np.random.default_rng(seed)
+    x = s.x + rng.normal(0, 0.02, s.x.shape)
+    world = np.zeros_like(m.seg_local)
+    place_segments(0.0, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp, world)
+    grid = wall_segment_grid(m.seg_local, m.seg_wall, len(m.wall_w), 2 * s.radius.max() + skin)
+    cap = n * len(m.seg_local) + 1
+    z = [np.zeros(n + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, N_HIST))]
+    zs = [np.zeros(n + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, N_HIST))]
+
+    def build(x):
+        ok, _ = build_wall_list(x, s.radius, skin, world, *z, *zs, 0.0, m.wall_center,
+                                m.wall_w, m.wall_ramp, *grid)  # fmt: skip
+        assert ok
+        start, segs = z[0], z[1]
+        return [(i, int(segs[q]), q) for i in range(n) for q in range(start[i], start[i + 1])]
+
+    before = set()
+    for i, sg, q in build(x):
+        z[2][q] = (i, sg, i * sg + 0.5, 1.0)  # a row that names its candidate
+        before.add((i, sg))
+    after = build(x + rng.normal(0, 0.5 * s.radius.min(), x.shape))
+    for i, sg, q in after:
+        want = (i, sg, i * sg + 0.5, 1.0) if (i, sg) in before else (0.0,) * 4
+        assert tuple(z[2][q]) == want
+
 def test_pair_constants_follow_the_lists_through_rebuilds():
     """The force loop reads R*, m* and the rolling inertia of each listed pair from
     what ``forces.pair_constants`` made at the last build.  After a run of a
