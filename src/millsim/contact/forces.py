@@ -319,26 +319,12 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
     for c in range(nt):
         lo = min(lo, span[c, 0])
         hi = max(hi, span[c, 1])
-    for j in prange(lo, hi):
-        fx = 0.0
-        fy = 0.0
-        tq = 0.0
-        for c in range(nt - 1):  # in a fixed order
-            fx += fb[c, j, 0]
-            fy += fb[c, j, 1]
-            tq += tb[c, j]
-            fb[c, j, 0] = 0.0
-            fb[c, j, 1] = 0.0
-            tb[c, j] = 0.0
-        force[j, 0] += fx
-        force[j, 1] += fy
-        torque[j] += tq
-        if stat:
-            for c in range(nt - 1):
-                pstat[j, 0] += cb[c, j, 0]
-                pstat[j, 1] += cb[c, j, 1]
-                cb[c, j, 0] = 0.0
-                cb[c, j, 1] = 0.0
+    if hi - lo < SPILL_SERIAL:  # (the rows near the range boundaries: a parallel region
+        for j in range(lo, hi):  # costs more than they do)
+            _add_spill(j, nt, force, torque, pstat, fb, tb, cb, stat)
+    else:
+        for j in prange(lo, hi):
+            _add_spill(j, nt, force, torque, pstat, fb, tb, cb, stat)
     if not rd:
         _clear(wall_torque, rates, pstat[:0], imp_pend, seg_rate, seg_imp, diag)
         _clear_diag(diag)
@@ -354,6 +340,34 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
         diag[D_OVERLAP] = max(diag[D_OVERLAP], db[c, D_OVERLAP])
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
+
+
+# Spill spans of fewer rows than this are added in on the calling thread.
+SPILL_SERIAL = 4096
+
+
+@jit_inline
+def _add_spill(j, nt, force, torque, pstat, fb, tb, cb, stat):
+    """Add row j of the spill buffers into the outputs (in a fixed order) and zero it."""
+    fx = 0.0
+    fy = 0.0
+    tq = 0.0
+    for c in range(nt - 1):
+        fx += fb[c, j, 0]
+        fy += fb[c, j, 1]
+        tq += tb[c, j]
+        fb[c, j, 0] = 0.0
+        fb[c, j, 1] = 0.0
+        tb[c, j] = 0.0
+    force[j, 0] += fx
+    force[j, 1] += fy
+    torque[j] += tq
+    if stat:
+        for c in range(nt - 1):
+            pstat[j, 0] += cb[c, j, 0]
+            pstat[j, 1] += cb[c, j, 1]
+            cb[c, j, 0] = 0.0
+            cb[c, j, 1] = 0.0
 
 
 @jit_kernel
