@@ -13,20 +13,33 @@ from millsim.config import PARALLEL_MIN_PARTICLES
 from millsim.contact.forces import range_start
 
 
-def crowd(integrator, n=2500, seed=3):
+def crowd(integrator, n=2500, seed=3, shuffled=False):
+    """A grid of particles with random velocities; ``shuffled``: stored in random order,
+    so that a thread's pairs reach particles all over the other's range."""
     rng = np.random.default_rng(seed)
     side = int(np.ceil(np.sqrt(n)))
     ps = [Particle("steel", 0.004 * rng.uniform(0.8, 1.0),
                    (-0.25 + 0.0081 * (k % side), -0.25 + 0.0081 * (k // side)),
                    tuple(rng.normal(0, 1.0, 2)), float(rng.normal(0, 5))) for k in range(n)]
+    if shuffled:
+        ps = [ps[k] for k in rng.permutation(n)]
+    wall = box(half=0.27)  # (the grid's first 61 columns and rows fit)
+    if side > 61:
+        mid = -0.25 + 0.0081 * (side - 1) / 2
+        wall = box(half=0.02 + 0.0081 * side / 2, center=(mid, mid))
     mats = [steel(e=0.5, mu=0.3, mu_r=5e-4), steel("wall", e=0.5, mu=0.3, mu_r=5e-4)]
-    return Simulation(scenario(mats, ps, [box(half=0.27)], gravity=(0.0, -9.81),
+    return Simulation(scenario(mats, ps, [wall], gravity=(0.0, -9.81),
                                integrator=integrator, max_speed=2.0))  # fmt: skip
 
 
-@pytest.mark.parametrize("integrator", ["velocity-verlet", "newmark-iterative"])
-def test_two_threads_equal_one_to_round_off(integrator):
-    base = crowd(integrator)
+@pytest.mark.parametrize("integrator, n, shuffled", [
+    ("velocity-verlet", 2500, False), ("newmark-iterative", 2500, False),
+    # the other thread's particles spread over more than SPILL_SERIAL rows: their
+    # spill buffers are added in by a parallel loop
+    ("velocity-verlet", 9000, True),
+])  # fmt: skip
+def test_two_threads_equal_one_to_round_off(integrator, n, shuffled):
+    base = crowd(integrator, n, shuffled=shuffled)
     assert base.n_particles >= PARALLEL_MIN_PARTICLES
     base.advance(round(0.01 / base.dt))  # let a crowd of contacts form
     one, two = copy.deepcopy(base), copy.deepcopy(base)
