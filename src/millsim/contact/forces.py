@@ -317,8 +317,9 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
                                                mr, mode)  # fmt: skip
     lo, hi = n, 0
     for c in range(nt):
-        lo = min(lo, span[c, 0])
-        hi = max(hi, span[c, 1])
+        if span[c, 0] < span[c, 1]:  # (an empty span is (split, split): the last one's
+            lo = min(lo, span[c, 0])  # (N, N) made every add-in run to N, half the rows)
+            hi = max(hi, span[c, 1])
     if hi - lo < SPILL_SERIAL:  # (the rows near the range boundaries: a parallel region
         for j in range(lo, hi):  # costs more than they do)
             _add_spill(j, nt, force, torque, pstat, fb, tb, cb, stat)
