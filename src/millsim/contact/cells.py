@@ -25,8 +25,10 @@ from millsim.contact.walls import segment_distance2, wall_angle
 def _row_history(i, q0, q1, new_key, new_hist, old_start, old_key, old_hist, slot):
     """History rows q0 ≤ q < q1 of the new list (row i, keys ``new_key[q]``): each
     contact's row of the old list, zero for a pair new to it.  ``slot`` (one entry per
-    possible key, all -1) finds a key's old entry at once and is left all -1: a search
-    of the old row per pair, with a copy by slices, took 0.56 ms of a 10⁴ build's 1.4."""
+    possible key, all -1) finds a key's old entry at once and is left all -1.  (A search
+    of the old row per pair, copying by slices, with the history rows swapped along by
+    the partition, took 1.1 ms of a 10⁴ build's 1.85; the search for pairs alone takes
+    0.72, the whole build now ~1.3.)"""
     for m in range(old_start[i], old_start[i + 1]):
         slot[old_key[m]] = m
     for q in range(q0, q1):
