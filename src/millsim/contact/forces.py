@@ -227,13 +227,7 @@ def evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mo
     force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp = O
     n = x.shape[0]
     if not rd:
-        # (g in locals: read in the loop, it might alias force, and the loop did not
-        # vectorise: 6.5 against 2.8 µs at 10⁴)
-        g0, g1 = gravity[0], gravity[1]
-        for i in range(n):
-            force[i, 0] = mass[i] * g0
-            force[i, 1] = mass[i] * g1
-        torque[:] = 0.0
+        _start_sums(force, torque, mass, gravity)
         _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp, diag)
         _clear_diag(diag)
     if seg_local.shape[0] > 0:
@@ -251,6 +245,19 @@ def _clear_diag(diag):
     diag[D_PAIR_I] = -1.0
     diag[D_PAIR_J] = -1.0
     diag[D_IMPACTS] = 0.0
+
+
+@jit_kernel
+def _start_sums(force, torque, mass, gravity):
+    """Start an evaluation's sums: force = m g [N], torque = 0 (for the particles of the
+    arrays given: the parallel loop passes its range as views from index 0)."""
+    # (g in locals: read in the loop, it might alias force, and the loop did not
+    # vectorise: 6.5 against 2.8 µs at 10⁴)
+    g0, g1 = gravity[0], gravity[1]
+    for i in range(force.shape[0]):
+        force[i, 0] = mass[i] * g0
+        force[i, 1] = mass[i] * g1
+    torque[:] = 0.0
 
 
 @jit_kernel
@@ -297,14 +304,8 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
     for c in prange(nt):
         i0, i1 = range_start(nb_start, wnb_start, c, nt), range_start(nb_start, wnb_start,
                                                                       c + 1, nt)  # fmt: skip
-        if not rd:
-            g0, g1 = gravity[0], gravity[1]  # (as in evaluate_forces)
-            # (views from index 0: integrators.FROM0)
-            fr, tr, mr_ = force[i0:i1], torque[i0:i1], mass[i0:i1]
-            for i in range(fr.shape[0]):
-                fr[i, 0] = mr_[i] * g0
-                fr[i, 1] = mr_[i] * g1
-                tr[i] = 0.0
+        if not rd:  # (views from index 0: integrators.FROM0)
+            _start_sums(force[i0:i1], torque[i0:i1], mass[i0:i1], gravity)
             if stat:
                 pstat[i0:i1] = 0.0
         _clear(wtb[c], rb[c], cb[0, :0], ib[c], srb[c], sib[c], db[c])
