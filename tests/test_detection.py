@@ -172,7 +172,6 @@ def test_wall_candidates_equal_brute_force(seed, n, skin, t, omega):
     assert fast == slow
 
 
-
 @SETTINGS
 @given(seed=st.integers(0, 2**31), n=st.integers(1, 60), skin=st.floats(0.0, 0.02))
 def test_wall_candidates_keep_each_history_through_a_rebuild(seed, n, skin):
@@ -207,6 +206,7 @@ def test_wall_candidates_keep_each_history_through_a_rebuild(seed, n, skin):
     for i, sg, q in after:
         want = (i, sg, i * sg + 0.5, 1.0) if (i, sg) in before else (0.0,) * 4
         assert tuple(z[2][q]) == want
+
 
 def test_pair_constants_follow_the_lists_through_rebuilds():
     """The force loop reads R*, m* and the rolling inertia of each listed pair from
