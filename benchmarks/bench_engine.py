@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from millsim import Material, Particle, Scenario, Simulation, SimulationSettings, Wall
-from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL, N_PAIRK
+from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL
 from millsim.mill import cache_dir
 from millsim.scenario import ContactSettings
 
@@ -166,7 +166,7 @@ def bytes_per_particle(sim: Simulation) -> float:
     n = sim.n_particles
     held = sum(a.nbytes for a in arrays)
     held += n * 8 * (2 * 2 + 2 + 2) + n  # vp dx, wp dth, 1/m 1/I, moved
-    held += len(sim.lists.nb_j) * 8 * (N_PAIRK + 1)  # the pair constants, new contacts
+    held += len(sim.lists.nb_j) * 8  # new contacts (the pair constants are in the lists)
     if sim.integrator[0] == "n":
         held += n * 8 * (2 * 2 + 1)  # newmark's xp g, ga
     if sim.kernel_threads() > 1:

@@ -79,9 +79,9 @@ def main() -> None:
 
     def check():
         integ.maybe_rebuild(
-            sim.time, sim.dt, s.x, s.v, s.a, s.radius, sim.skin, sim.x_build,
-            sim.phi_build, sim.bounds, c.nb_start, c.nb_j, c.hist,
-            c.wnb_start, c.wnb_s, c.whist,
+            sim.time, sim.dt, s.x, s.v, s.a, s.radius, s.mass, s.inertia, m.model_r,
+            sim.skin, sim.x_build, sim.phi_build, sim.bounds, c.nb_start, c.nb_j, c.hist,
+            c.pk, c.wnb_start, c.wnb_s, c.whist,
             m.seg_local, m.seg_wall, sim.seg_world, m.wall_center, m.wall_w, m.wall_ramp,
             m.wall_rmax, *sim.wall_grid, sim.stats, False, np.zeros(integ.N_WATCH))  # fmt: skip
 

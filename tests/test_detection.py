@@ -240,3 +240,41 @@ def test_pair_constants_follow_the_lists_through_rebuilds():
     scale = float(np.abs(force).max())
     np.testing.assert_allclose(sim.force, force, rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(sim.torque, torque, rtol=0, atol=1e-9 * scale * 0.006)
+
+
+def test_lists_keep_their_pair_constants_valid(tmp_path):
+    """``ContactLists.pk`` is kept with the lists (made by every build of the pair
+    list, not at every call of the time loop): after the first build, after buffers
+    grown from a capacity of one pair, after a run with rebuilds, and after a
+    checkpoint (written without it) is restored, it equals the constants made anew
+    from the lists, for every listed pair."""
+    from millsim.contact.forces import N_PAIRK, pair_constants
+    from millsim.io import checkpoint
+    from millsim.scene import ContactLists
+
+    def fresh(sim):
+        c, s = sim.lists, sim.state
+        pk = np.full((len(c.nb_j), N_PAIRK), np.nan)
+        pair_constants(c.nb_start, c.nb_j, s.radius, s.mass, s.inertia,
+                       int(sim.model.model_r), pk)  # fmt: skip
+        return pk[: c.nb_start[-1]]
+
+    rng = np.random.default_rng(3)
+    ps = [Particle("steel", float(rng.uniform(0.002, 0.006)),
+                   ((k % 8 - 3.5) * 0.0125, (k // 8 - 3.5) * 0.0125),
+                   tuple(rng.normal(0.0, 1.0, 2))) for k in range(64)]  # fmt: skip
+    mats = [steel(e=0.8, mu=0.3, mu_r=1e-3), steel("wall", e=0.8, mu=0.3, mu_r=1e-3)]
+    sim = Simulation(scenario(mats, ps, [box(half=0.06)], gravity=(0.0, -9.81),
+                              integrator="velocity-verlet", rolling="epsd"))  # fmt: skip
+    sim.lists = ContactLists.empty(sim.n_particles, 1, 1)  # grown at the first build
+    sim.advance(1)
+    assert len(sim.lists.nb_j) > 1 and sim.lists.nb_start[-1] > 0
+    np.testing.assert_array_equal(sim.lists.pk[: sim.lists.nb_start[-1]], fresh(sim))
+    sim.advance(5000)
+    assert sim.stats[integ.S_REBUILDS] > 3
+    np.testing.assert_array_equal(sim.lists.pk[: sim.lists.nb_start[-1]], fresh(sim))
+    checkpoint.save(sim, tmp_path / "ck.pkl", {})
+    other = Simulation(sim.scenario)
+    checkpoint.restore(other, tmp_path / "ck.pkl")
+    assert other.lists.pk is not sim.lists.pk
+    np.testing.assert_array_equal(other.lists.pk[: other.lists.nb_start[-1]], fresh(sim))

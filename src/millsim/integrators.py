@@ -41,7 +41,6 @@ from millsim.contact.forces import (
     N_CACHE_PAIR,
     N_CACHE_WALL,
     N_DIAG,
-    N_PAIRK,
     evaluate_forces,
     evaluate_forces_parallel,
     loop_codes,
@@ -143,11 +142,13 @@ def check_lists(t, dt, x, v, a, x_build, phi_build, bounds, skin, wall_w, wall_r
 
 
 @jit
-def build_lists(t, x, radius, skin, x_build, phi_build, nb_start, nb_j, hist,
+def build_lists(t, x, radius, mass, inertia, model_r, skin, x_build, phi_build,
+                nb_start, nb_j, hist, pk,
                 wnb_start, wnb_s, whist,
                 seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp,
                 wgrid_f, wgrid_i, cell_start, cell_seg, stats):  # fmt: skip
-    """Rebuild the pair and wall lists with ``skin`` [m] (history carried over); OK or
+    """Rebuild the pair and wall lists with ``skin`` [m] (history carried over) and the
+    pair constants ``pk`` of the new pair list (``forces.pair_constants``); OK or
     OVERFLOW_* (the sizes needed in ``stats``)."""
     # scratch for the new lists, only while building (not kept: memory per particle)
     ok, k = build_pair_list(x, radius, skin, nb_start, nb_j, hist, np.empty_like(nb_start),
@@ -155,6 +156,7 @@ def build_lists(t, x, radius, skin, x_build, phi_build, nb_start, nb_j, hist,
     stats[S_PAIRS_NEEDED] = k
     if not ok:
         return OVERFLOW_PAIRS
+    pair_constants(nb_start, nb_j, radius, mass, inertia, model_r, pk)
     if seg_local.shape[0] > 0:
         place_segments(t, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
     ok, k = build_wall_list(x, radius, skin, seg_world, wnb_start, wnb_s, whist,
@@ -172,8 +174,8 @@ def build_lists(t, x, radius, skin, x_build, phi_build, nb_start, nb_j, hist,
 
 
 @jit
-def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
-                  nb_start, nb_j, hist,
+def maybe_rebuild(t, dt, x, v, a, radius, mass, inertia, model_r, skin, x_build, phi_build,
+                  bounds, nb_start, nb_j, hist, pk,
                   wnb_start, wnb_s, whist,
                   seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wall_rmax,
                   wgrid_f, wgrid_i, cell_start, cell_seg, stats, force_build, watch):  # fmt: skip
@@ -187,8 +189,8 @@ def maybe_rebuild(t, dt, x, v, a, radius, skin, x_build, phi_build, bounds,
         return OK
     if status != OK and status != REBUILD:
         return status
-    return build_lists(t, x, radius, watch[W_SKIN], x_build,
-                       phi_build, nb_start, nb_j, hist, wnb_start, wnb_s, whist,
+    return build_lists(t, x, radius, mass, inertia, model_r, watch[W_SKIN], x_build,
+                       phi_build, nb_start, nb_j, hist, pk, wnb_start, wnb_s, whist,
                        seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp,
                        wgrid_f, wgrid_i, cell_start, cell_seg, stats)  # fmt: skip
 
@@ -231,7 +233,7 @@ def advance(mt, mr, args):
     """
     (integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
      radius, mass, inertia, mat, pair, gravity,
-     nb_start, nb_j, hist, hist_t,
+     nb_start, nb_j, hist, hist_t, pk,
      wnb_start, wnb_s, whist, whist_t,
      seg_local, seg_wall, seg_next, seg_world,
      wall_center, wall_w, wall_ramp, wall_mat, wall_rmax,
@@ -283,10 +285,9 @@ def advance(mt, mr, args):
     # the lists with (committed, trial) history.  Newmark's committed and trial history
     # swap roles after every step instead of being copied; ``swapped`` says whether the
     # committed one is in the caller's trial array.  Verlet updates it in place.
-    # The pair constants of the lists (``forces.pair_constants``): made here, for the
-    # lists as they are, and again after every rebuild.
-    pk = np.empty((nb_j.shape[0], N_PAIRK))
-    pair_constants(nb_start, nb_j, radius, mass, inertia, model_r, pk)
+    # ``pk``: the pair constants of the lists (``forces.pair_constants``), made by
+    # every build (kept with the lists: at 10⁶ particles making them anew at every
+    # call took 54 ms, more than a step).
     newk = np.empty(nb_j.shape[0], np.int64)  # the force loop's scratch
     l_inplace = (nb_start, nb_j, hist, hist, wnb_start, wnb_s, whist, whist, pk, newk)
     l_caller = (nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk, newk)
@@ -304,12 +305,11 @@ def advance(mt, mr, args):
                              wall_ramp, wall_rmax, stats, watch)  # fmt: skip
         if status == REBUILD:  # (build_lists allocates: kept out of the per-step kernels)
             status = build_lists(
-                t, x, radius, watch[W_SKIN], x_build, phi_build, nb_start, nb_j, lc[2],
-                wnb_start, wnb_s, lc[6], seg_local, seg_wall, seg_world, wall_center, wall_w,
-                wall_ramp, wgrid_f, wgrid_i, cell_start, cell_seg, stats,
+                t, x, radius, mass, inertia, model_r, watch[W_SKIN], x_build, phi_build,
+                nb_start, nb_j, lc[2], pk, wnb_start, wnb_s, lc[6], seg_local, seg_wall,
+                seg_world, wall_center, wall_w, wall_ramp, wgrid_f, wgrid_i, cell_start,
+                cell_seg, stats,
             )  # fmt: skip
-            if status == OK:
-                pair_constants(nb_start, nb_j, radius, mass, inertia, model_r, pk)
         if status != OK:
             _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
             return status, step

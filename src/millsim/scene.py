@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from millsim.contact.forces import N_PAIRK
 from millsim.contact.models import N_HIST, ROLLING, TANGENTIAL
 from millsim.materials import pair_table
 from millsim.mill import MillRun
@@ -131,7 +132,10 @@ def build(scn: Scenario, mill: MillRun | None = None) -> tuple[Model, State]:
 
 @dataclass
 class ContactLists:
-    """Verlet lists (CSR) of pairs and particle–segment candidates, with their history."""
+    """Verlet lists (CSR) of pairs and particle–segment candidates, with their history,
+    and the pair constants ``pk`` of the listed pairs (``forces.pair_constants``, made
+    by every build of the pair list: valid whenever the list is; a checkpoint is
+    written without it and ``Simulation.restore_lists`` makes it again)."""
 
     nb_start: np.ndarray
     nb_j: np.ndarray
@@ -141,13 +145,15 @@ class ContactLists:
     wnb_s: np.ndarray
     whist: np.ndarray
     whist_t: np.ndarray
+    pk: np.ndarray | None = None
 
     @classmethod
     def empty(cls, n: int, pair_cap: int, wall_cap: int) -> ContactLists:
         z = np.zeros
         return cls(z(n + 1, np.int64), z(pair_cap, np.int64), z((pair_cap, N_HIST)),
                    z((pair_cap, N_HIST)), z(n + 1, np.int64), z(wall_cap, np.int64),
-                   z((wall_cap, N_HIST)), z((wall_cap, N_HIST)))  # fmt: skip
+                   z((wall_cap, N_HIST)), z((wall_cap, N_HIST)),
+                   z((pair_cap, N_PAIRK)))  # fmt: skip
 
     def grow(self, pair_cap: int | None = None, wall_cap: int | None = None) -> None:
         """Enlarge the capacities, keeping the current lists and their history."""
@@ -158,7 +164,7 @@ class ContactLists:
             return b
 
         if pair_cap is not None:
-            for name in ("nb_j", "hist", "hist_t"):
+            for name in ("nb_j", "hist", "hist_t", "pk"):
                 setattr(self, name, bigger(getattr(self, name), pair_cap))
         if wall_cap is not None:
             for name in ("wnb_s", "whist", "whist_t"):

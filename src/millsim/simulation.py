@@ -179,9 +179,9 @@ class Simulation:
         s, m, c = self.state, self.model, self.lists
         if force_build:
             return integ.maybe_rebuild(
-                self.time, self.dt, s.x, s.v, s.a, s.radius, self.skin, self.x_build,
-                self.phi_build, self.bounds, c.nb_start, c.nb_j, c.hist,
-                c.wnb_start, c.wnb_s, c.whist,
+                self.time, self.dt, s.x, s.v, s.a, s.radius, s.mass, s.inertia, m.model_r,
+                self.skin, self.x_build, self.phi_build, self.bounds, c.nb_start, c.nb_j,
+                c.hist, c.pk, c.wnb_start, c.wnb_s, c.whist,
                 m.seg_local, m.seg_wall, self.seg_world, m.wall_center, m.wall_w, m.wall_ramp,
                 m.wall_rmax, *self.wall_grid, self.stats, True,
                 np.zeros(integ.N_WATCH)), 0  # fmt: skip
@@ -189,7 +189,7 @@ class Simulation:
         return integ.advance_kernel(int(m.model_t), int(m.model_r))(
             integ.INTEGRATORS[self.integrator], nsteps, s.step, self.dt,
             s.x, s.v, s.a, s.b, s.th, s.w, s.al, s.bb, s.radius, s.mass, s.inertia, s.mat, m.pair,
-            m.gravity, c.nb_start, c.nb_j, c.hist, c.hist_t,
+            m.gravity, c.nb_start, c.nb_j, c.hist, c.hist_t, c.pk,
             c.wnb_start, c.wnb_s, c.whist, c.whist_t,
             m.seg_local, m.seg_wall, m.seg_next, self.seg_world, m.wall_center, m.wall_w,
             m.wall_ramp, m.wall_mat, m.wall_rmax, *self.wall_grid, m.model_t, m.model_r, m.v_reg,
@@ -200,6 +200,15 @@ class Simulation:
             self.rates, self.acc, self._pstat(), self.imp_pend, self.imp_hist, self.seg_rate,
             self.seg_imp, self.seg_wear, self.kernel_threads(), self.active_set,
         )  # fmt: skip
+
+    def restore_lists(self, lists: ContactLists) -> None:
+        """Take ``lists`` (unpickled from a checkpoint: without their pair constants) as
+        this simulation's lists, making their pair constants."""
+        s = self.state
+        lists.pk = np.empty((lists.nb_j.shape[0], N_PAIRK))
+        pair_constants(lists.nb_start, lists.nb_j, s.radius, s.mass, s.inertia,
+                       int(self.model.model_r), lists.pk)  # fmt: skip
+        self.lists = lists
 
     def _pstat(self) -> np.ndarray:
         """The per-particle contact statistics, empty unless the integrator needs them."""

@@ -8,6 +8,7 @@ file and moved into place, so a kill never leaves a broken checkpoint.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import pickle
 from pathlib import Path
@@ -34,7 +35,8 @@ def save(sim: Simulation, path: Path, extra: dict) -> None:
     """Write the checkpoint of ``sim`` (and ``extra``: run bookkeeping) atomically."""
     data = {
         "state": sim.state,
-        "lists": sim.lists,
+        # without the pair constants (as large as the history; remade from the state)
+        "lists": dataclasses.replace(sim.lists, pk=None),
         "arrays": {k: getattr(sim, k) for k in _SIM_ARRAYS},
         "observers": sim.observers,
         "extra": extra,
@@ -74,7 +76,7 @@ def restore(sim: Simulation, path: Path) -> dict:
             raise ValueError(f"{path} is not a millsim checkpoint")
         data = pickle.load(fh)  # noqa: S301
     sim.state = data["state"]
-    sim.lists = data["lists"]
+    sim.restore_lists(data["lists"])  # (after the state: makes the pair constants)
     arrays = data["arrays"]
     if found == FORMAT_3:  # diag had no D_IMPACTS: say "maybe written"
         arrays["diag"] = np.concatenate([arrays["diag"][:D_IMPACTS], [1.0]])
