@@ -19,7 +19,7 @@ import numpy as np
 from bench_engine import packing, settled_bed
 
 import millsim.integrators as integ
-from millsim.contact.forces import MODE_PLAIN, N_CACHE_PAIR, N_CACHE_WALL, SPECIALISED
+from millsim.contact.forces import MODE_VERLET, N_CACHE_PAIR, N_CACHE_WALL, SPECIALISED
 
 
 @functools.cache
@@ -27,7 +27,7 @@ def _repeat(mt: int, mr: int):
     def run(reps, t_eval, t0, p, lists, model, out, bufs, moved, rd, cache, wcache):
         for _ in range(reps):
             integ.forces_at(t_eval, t0, p, lists, model, out, bufs, moved, rd, cache, wcache,
-                            mt, mr, MODE_PLAIN)  # fmt: skip
+                            mt, mr, MODE_VERLET)  # fmt: skip
 
     return numba.njit(cache=True)(run)
 
@@ -66,12 +66,12 @@ def main() -> None:
     sim.advance(200)
     s, m, c = sim.state, sim.model, sim.lists
     n = sim.n_particles
-    dx, dth = s.v * sim.dt, s.w * sim.dt  # as in a step
     serial = integ.thread_buffers(1, n, sim.wall_torque.shape[0], sim.rates.shape[0],
                                   sim.imp_pend.shape[1], sim.seg_rate.shape[0], 0)  # fmt: skip
 
     # (made once: force_args makes the pair constants, which a run makes at rebuilds only)
-    fargs = sim.force_args(s.x, s.v, s.w, dx, dth, sim.pstat[:0])
+    # (in Verlet's mode: its v, ω and a, α, from which the loop forms the rest)
+    fargs = sim.force_args(s.x, s.v, s.w, s.a, s.al, sim.pstat[:0])
 
     def force(reps=1):
         repeat_forces_at(reps, sim.time, sim.time, *fargs, serial, np.ones(n, np.bool_), False,

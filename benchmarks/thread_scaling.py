@@ -35,13 +35,12 @@ def main() -> None:
     sim.advance(200)
     s = sim.state
     n = sim.n_particles
-    dx, dth = s.v * sim.dt, s.w * sim.dt
 
     def run(nt: int) -> float:
         numba.set_num_threads(nt)
         bufs = integ.thread_buffers(nt, n, sim.wall_torque.shape[0], sim.rates.shape[0],
                                     sim.imp_pend.shape[1], sim.seg_rate.shape[0], 0)  # fmt: skip
-        a = (sim.time, sim.time, *sim.force_args(s.x, s.v, s.w, dx, dth, sim.pstat[:0]),
+        a = (sim.time, sim.time, *sim.force_args(s.x, s.v, s.w, s.a, s.al, sim.pstat[:0]),
              bufs, np.ones(n, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
              np.empty((0, N_CACHE_WALL)))  # fmt: skip
         return timed(lambda: repeat_forces_at(args.reps, *a), 5) / args.reps

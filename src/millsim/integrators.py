@@ -36,8 +36,8 @@ from millsim.contact.forces import (
     D_IMPACTS,
     D_OVERLAP,
     MODE_CACHED,
-    MODE_PLAIN,
     MODE_STAT,
+    MODE_VERLET,
     N_CACHE_PAIR,
     N_CACHE_WALL,
     N_DIAG,
@@ -268,16 +268,18 @@ def advance(mt, mr, args):
     # views made once (each view made in the loop costs a reference count pair a step)
     cache0, wcache0, wout0 = cache[:0], wcache[:0], wout[0]
     gmag = math.hypot(gravity[0], gravity[1])
-    vp = np.empty_like(v)
-    dx = np.empty_like(x)
-    wp = np.empty_like(w)
-    dth = np.empty_like(w)
-    nm = n if integrator == 0 else 0  # newmark's positions and guesses (none for Verlet)
+    nm = n if integrator == 0 else 0  # newmark's scratch (none for Verlet)
+    vp = np.empty((nm, 2))
+    dx = np.empty((nm, 2))
+    wp = np.empty(nm)
+    dth = np.empty(nm)
     xp = np.empty((nm, 2))
     g = np.empty((nm, 2))
     ga = np.empty(nm)
-    # the force loop's tuples (forces.evaluate_forces): the state it sees, the model, outputs
-    p_verlet = (x, vp, wp, dx, dth, radius, mass, inertia, mat)
+    # the force loop's tuples (forces.evaluate_forces): the state it sees, the model,
+    # outputs.  Verlet's (MODE_VERLET): its half-step state and a_n, α_n, from which the
+    # loop forms the dashpots' velocities and the displacements (``forces.motion``)
+    p_verlet = (x, v, w, a, al, radius, mass, inertia, mat)
     p_newmark = (xp, vp, wp, dx, dth, radius, mass, inertia, mat)
     model = (pair, gravity, seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w,
              wall_ramp, wall_mat, model_t, model_r, v_reg, eta_r, dt)  # fmt: skip
@@ -316,12 +318,12 @@ def advance(mt, mr, args):
         t1 = t + dt
         if integrator == 1:  # velocity Verlet
             if nt > 1:
-                _drift_par(nt, dt, x, v, a, w, al, dx, vp, th, dth, wp)
+                _drift_par(nt, dt, x, v, a, w, al, th)
             else:
-                _drift(0, n, dt, x, v, a, w, al, dx, vp, th, dth, wp)
+                _drift(0, n, dt, x, v, a, w, al, th)
             # (np.bool_: a literal False would compile the force loop once more)
             forces_at(t1, t, p_verlet, l_inplace, model, out, bufs, moved, np.bool_(False),
-                      cache0, wcache0, mt, mr, MODE_PLAIN)  # fmt: skip
+                      cache0, wcache0, mt, mr, MODE_VERLET)  # fmt: skip
             if nt > 1:
                 _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
                           x_build, bounds, wout)  # fmt: skip
@@ -415,32 +417,29 @@ def _chunk(c, nt, n):
 
 
 @jit_update
-def _drift(i0, i1, dt, x, v, a, w, al, dx, vp, th, dth, wp):
-    """Verlet: half kick and drift, and the predicted v_{n+1} = v_n + a_n dt for the dashpots.
+def _drift(i0, i1, dt, x, v, a, w, al, th):
+    """Verlet: half kick and drift, v += a dt/2, x += v dt (and the spin).  The force loop
+    forms the dashpots' v_n + a_n dt = v + a dt/2 and the displacement v dt itself
+    (MODE_VERLET; writing them here into four arrays it then read cost more).
     The (N, 2) arrays as flat views (``FLAT``), all cut to the range (``FROM0``)."""
     k0, k1 = 2 * i0, 2 * i1
     xf, vf, af = x.reshape(-1)[k0:k1], v.reshape(-1)[k0:k1], a.reshape(-1)[k0:k1]
-    dxf, vpf = dx.reshape(-1)[k0:k1], vp.reshape(-1)[k0:k1]
     for k in range(xf.shape[0]):
         vk = vf[k] + 0.5 * dt * af[k]
         vf[k] = vk
-        dk = dt * vk
-        dxf[k] = dk
-        xf[k] += dk
-        vpf[k] = vk + 0.5 * dt * af[k]
-    w, al, th, dth, wp = w[i0:i1], al[i0:i1], th[i0:i1], dth[i0:i1], wp[i0:i1]
+        xf[k] += dt * vk
+    w, al, th = w[i0:i1], al[i0:i1], th[i0:i1]
     for i in range(w.shape[0]):
-        w[i] += 0.5 * dt * al[i]
-        dth[i] = dt * w[i]
-        th[i] += dth[i]
-        wp[i] = w[i] + 0.5 * dt * al[i]
+        wi = w[i] + 0.5 * dt * al[i]
+        w[i] = wi
+        th[i] += dt * wi
 
 
 @jit_parallel
-def _drift_par(nt, dt, x, v, a, w, al, dx, vp, th, dth, wp):
+def _drift_par(nt, dt, x, v, a, w, al, th):
     for c in prange(nt):
         i0, i1 = _chunk(c, nt, x.shape[0])
-        _drift(i0, i1, dt, x, v, a, w, al, dx, vp, th, dth, wp)
+        _drift(i0, i1, dt, x, v, a, w, al, th)
 
 
 @jit_kernel

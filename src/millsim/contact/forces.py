@@ -163,9 +163,13 @@ N_DIAG = 5
 # What an evaluation computes besides forces and moments (the ``mode`` argument of the
 # force loop, a compile-time constant like the model codes: each combination is its own
 # compiled loop, with no branches for what it does not need).
-MODE_PLAIN = 0  # velocity Verlet: no per-particle sums, no caches (pstat may be empty)
+MODE_PLAIN = 0  # forces only: no per-particle sums, no caches (pstat may be empty)
 MODE_STAT = 1  # newmark: also ``pstat``
 MODE_CACHED = 2  # newmark's active set: also every contact's contribution in the caches
+MODE_VERLET = 3  # as MODE_PLAIN, P holding (x, v, ω, a, α) of velocity Verlet's half step
+# (v = v_n + a_n dt/2, x = x_n + v dt): the loop forms the dashpots' velocity v + a dt/2
+# and the displacement v dt of each particle from them, instead of reading them from
+# four arrays a separate pass would write (``motion``)
 
 # The (tangential, rolling) model pairs whose codes the force loop gets as compile-time
 # constants: its own compiled loops (settled bed 1.26x faster than the generic loop that
@@ -181,9 +185,23 @@ def loop_codes(model_t: int, model_r: int) -> tuple[int, int]:
     return (model_t, model_r) if (model_t, model_r) in SPECIALISED else (-1, -1)
 
 
+@jit_inline
+def motion(verlet, v, w, dx, dth, i, dt):
+    """Particle i's velocity, spin [m/s, 1/s] and displacement, rotation since the
+    committed state [m, rad] as the contact laws take them: (v, ω, dx, dθ) as given,
+    or with ``verlet`` (MODE_VERLET: v, w the half-step velocity and spin, dx, dth the
+    accelerations a_n, α_n) v + a dt/2, ω + α dt/2, v dt, ω dt."""
+    if verlet:
+        h = 0.5 * dt
+        return (v[i, 0] + h * dx[i, 0], v[i, 1] + h * dx[i, 1], w[i] + h * dth[i],
+                dt * v[i, 0], dt * v[i, 1], dt * w[i])  # fmt: skip
+    return v[i, 0], v[i, 1], w[i], dx[i, 0], dx[i, 1], dth[i]
+
+
 # The force loop's arguments travel in four tuples (free to pass: the kernels are
 # compiled without reference counting; each takes them apart on entry):
-#   particles P = (x, v, w, dx, dth, radius, mass, inertia, mat)
+#   particles P = (x, v, w, dx, dth, radius, mass, inertia, mat); in MODE_VERLET
+#               (x, v, w, a, al, ...): see ``motion``
 #   lists     L = (nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk, newk)
 #               (pk: the pair constants of the lists, ``pair_constants``; newk: int64
 #               scratch as long as nb_j)
@@ -415,8 +433,9 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp = O
     model_t = M[10] if t_code < 0 else t_code  # (a constant: LLVM keeps one)
     model_r = M[11] if r_code < 0 else r_code
-    stat = mode >= MODE_STAT  # the per-particle sums in pstat
+    stat = mode == MODE_STAT or mode == MODE_CACHED  # the per-particle sums in pstat
     wr = mode == MODE_CACHED  # store every contact's contribution
+    verlet = mode == MODE_VERLET  # (P as ``motion`` says)
     rd = rd and wr  # and evaluate only what moved
     slo = split
     shi = split
@@ -435,8 +454,8 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     for i in range(np.uint64(i0), np.uint64(i1)):
         # (unsigned material indices: no negative-index wraparound in pair[...])
         ri, mati = radius[i], np.uint64(mat[i])
-        xi, yi, vxi, vyi, wri = x[i, 0], x[i, 1], v[i, 0], v[i, 1], w[i]
-        dxi, dyi, dthi = dx[i, 0], dx[i, 1], dth[i]
+        xi, yi = x[i, 0], x[i, 1]
+        vxi, vyi, wri, dxi, dyi, dthi = motion(verlet, v, w, dx, dth, i, dt)
         still_i = rd and not moved[i]
         # particle i's sums stay in registers; j > i gets its share at once
         fxi = 0.0
@@ -470,20 +489,20 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                 inv_d = 1.0 / d
                 nx, ny = ex * inv_d, ey * inv_d
                 tx, ty = -ny, nx
-                rvx = vxi - v[j, 0]
-                rvy = vyi - v[j, 1]
+                vxj, vyj, wrj, dxj, dyj, dthj = motion(verlet, v, w, dx, dth, j, dt)
+                rvx = vxi - vxj
+                rvy = vyi - vyj
                 vn = rvx * nx + rvy * ny
                 # lever arms to the contact point: rigid co-rotation gives v_t = 0 exactly
                 li = ri - 0.5 * delta
                 lj = rj - 0.5 * delta
-                wrj = w[j]
                 vt = rvx * tx + rvy * ty + wri * li + wrj * lj
                 ca = math.sqrt(rstar * delta)  # Hertz contact radius a
                 sam = math.sqrt(ca * mstar)  # both dashpots are proportional to sqrt(a m*)
                 fn, fel, sn = normal_hertz(delta, vn, ca, sam, pair[mati, mj_, P_ESTAR],
                                            pair[mati, mj_, P_CN])  # fmt: skip
-                dut = (dxi - dx[j, 0]) * tx + (dyi - dx[j, 1]) * ty
-                dut += dthi * li + dth[j] * lj
+                dut = (dxi - dxj) * tx + (dyi - dyj) * ty
+                dut += dthi * li + dthj * lj
                 ft, ut = tangential_force(
                     model_t, hist[k, H_UT], dut, vt, fn, delta, ca, sam, mstar,
                     pair[mati, mj_, P_GSTAR], pair[mati, mj_, P_CT], pair[mati, mj_, P_BETA],
@@ -491,7 +510,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                     mstar * TANGENTIAL_MASS, dt,
                 )  # fmt: skip
                 mr, mk = rolling_moment(  # (iroll is the inertia the model in use takes)
-                    model_r, hist[k, H_MR], dthi - dth[j], wri - wrj, fn, sn,
+                    model_r, hist[k, H_MR], dthi - dthj, wri - wrj, fn, sn,
                     pair[mati, mj_, P_MU_R], iroll, iroll, eta_r, dt,
                 )  # fmt: skip
                 b = -1
@@ -570,6 +589,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
         mati = np.uint64(mat[i])
         ri, mi = radius[i], mass[i]
         px, py = x[i, 0], x[i, 1]
+        vxi, vyi, wri, dxi, dyi, dthi = motion(verlet, v, w, dx, dth, i, dt)
         for k in range(k0, k1):
             s = np.uint64(wnb_s[k])  # (unsigned: no wraparound on its segment rows)
             wl = seg_wall[s]
@@ -596,15 +616,15 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                     wl_last = wl
                 lx = qx - wall_center[wl, 0]
                 ly = qy - wall_center[wl, 1]
-                rvx = v[i, 0] + om * ly  # v_i - Ω ẑ×(q - c)
-                rvy = v[i, 1] - om * lx
+                rvx = vxi + om * ly  # v_i - Ω ẑ×(q - c)
+                rvy = vyi - om * lx
                 vn = rvx * nx + rvy * ny
-                vt = rvx * tx + rvy * ty + w[i] * d
+                vt = rvx * tx + rvy * ty + wri * d
                 ca = math.sqrt(ri * delta)
                 sam = math.sqrt(ca * mi)
                 fn, fel, sn = normal_hertz(delta, vn, ca, sam, pair[mati, wm, P_ESTAR],
                                            pair[mati, wm, P_CN])  # fmt: skip
-                dut = (dx[i, 0] + dphi * ly) * tx + (dx[i, 1] - dphi * lx) * ty + dth[i] * d
+                dut = (dxi + dphi * ly) * tx + (dyi - dphi * lx) * ty + dthi * d
                 ft, ut = tangential_force(
                     model_t, whist[k, H_UT], dut, vt, fn, delta, ca, sam, mi,
                     pair[mati, wm, P_GSTAR], pair[mati, wm, P_CT], pair[mati, wm, P_BETA],
@@ -612,7 +632,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                     mi * 2.0 / 7.0, dt,
                 )  # fmt: skip
                 mr, mk = rolling_moment(
-                    model_r, whist[k, H_MR], dth[i] - dphi, w[i] - om, fn, sn,
+                    model_r, whist[k, H_MR], dthi - dphi, wri - om, fn, sn,
                     pair[mati, wm, P_MU_R], inertia[i], inertia[i] + mi * ri * ri, eta_r, dt,
                 )  # fmt: skip
                 b = -1
@@ -626,7 +646,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                 tw = -(lx * fy - ly * fx + mr)
                 pd = (fn - fel) * vn
                 pt = -ft * vt
-                pr = -mr * (w[i] - om)
+                pr = -mr * (wri - om)
                 # power of the wall on the particle: force times wall velocity, plus the
                 # rolling moment's reaction turning with the wall
                 pw = -fx * om * ly + fy * om * lx + mr * om
