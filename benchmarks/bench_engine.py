@@ -165,10 +165,10 @@ def bytes_per_particle(sim: Simulation) -> float:
     arrays += [sim.force, sim.torque, sim.x_build, sim.pstat]
     n = sim.n_particles
     held = sum(a.nbytes for a in arrays)
-    held += n * 8 * (2 * 2 + 2 + 2) + n  # vp dx, wp dth, 1/m 1/I, moved
+    held += n * 8 * 2 + n  # 1/m 1/I, moved
     held += len(sim.lists.nb_j) * 8  # new contacts (the pair constants are in the lists)
     if sim.integrator[0] == "n":
-        held += n * 8 * (2 * 2 + 1)  # newmark's xp g, ga
+        held += n * 8 * (2 * 2 + 2 + 2 * 2 + 1)  # newmark's vp dx, wp dth, xp g, ga
     if sim.kernel_threads() > 1:
         held += (sim.kernel_threads() - 1) * n * 8 * (3 + (2 if sim.integrator[0] == "n" else 0))
     if sim.integrator == "newmark-iterative" and sim.active_set:
