@@ -20,13 +20,14 @@ SKIN = 1e-3
 DT = 1e-4
 
 
-def check(x, v, a, x_build, *, t=0.0, wall_w=(), rmax=(), bounds=(-1.0, 1.0, -1.0, 1.0)):
+def check(x, v, a, x_build, *, t=0.0, wall_w=(), rmax=(), bounds=(-1.0, 1.0, -1.0, 1.0),
+          exact=False):  # fmt: skip
     n_w = len(wall_w)
     stats = np.zeros(integ.N_STATS)
     watch = np.zeros(integ.N_WATCH)
     status = integ.check_lists(t, DT, x, v, a, x_build, np.zeros(n_w), np.array(bounds), SKIN,
                                np.array(wall_w, float), np.zeros(n_w), np.array(rmax, float),
-                               stats, watch)  # fmt: skip
+                               stats, watch, exact)  # fmt: skip
     return status, stats, watch
 
 
@@ -56,6 +57,20 @@ def test_motion_within_the_step_counts(frac, expected):
     assert status == expected
     # a build now widens the skin to 2.5 times the step's motion where that is larger
     assert watch[integ.W_SKIN] == pytest.approx(max(SKIN, 2.5 * frac * SKIN))
+
+
+@pytest.mark.parametrize("frac, expected", [(0.49, integ.OK), (0.5, integ.REBUILD)])
+def test_positions_already_drifted_count_as_they_are(frac, expected):
+    """``exact`` (velocity Verlet, whose x are those of the evaluation): the step's motion
+    is not added, only the displacement since the build counts; the skin a build needs
+    still grows with the step's motion."""
+    x, v, a, xb = state()
+    x[2, 1] += frac * SKIN
+    v[1, 0] = 0.4 * SKIN / DT  # would make it a rebuild if added (0.49 + 0.4 > 0.5)
+    status, _, watch = check(x, v, a, xb, exact=True)
+    assert status == expected
+    assert check(x, v, a, xb)[0] == integ.REBUILD
+    assert watch[integ.W_SKIN] == pytest.approx(max(SKIN, 2.5 * 0.4 * SKIN))
 
 
 def test_a_particle_faster_than_the_skin_widens_the_next_build():

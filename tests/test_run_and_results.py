@@ -11,6 +11,7 @@ import pytest
 from helpers import box, scenario, steel
 
 import millsim
+import millsim.integrators as integ
 from millsim import Particle, Scenario, Simulation, SimulationError
 from millsim.scene import ContactLists
 
@@ -72,6 +73,44 @@ def test_overflow_path_grows_buffers_and_changes_nothing():
     assert len(tiny.lists.nb_j) > 1 and len(tiny.lists.wnb_s) > 1
     assert np.array_equal(big.state.x, tiny.state.x)
     assert np.array_equal(big.state.v, tiny.state.v)
+
+
+@pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
+def test_lists_outgrown_mid_run_change_nothing(integrator):
+    """Lists with room for just the first build's entries overflow at a rebuild inside
+    the time loop (velocity Verlet then returns mid-step, with the state drifted, and
+    goes on from there after Python grew them): the run is the same bit for bit."""
+    big = Simulation(small_box(0.2, integrator, n=24))
+    tight = Simulation(small_box(0.2, integrator, n=24))
+    tight.advance(0)  # the first build
+    c = tight.lists
+    k, kw = max(int(c.nb_start[-1]), 1), max(int(c.wnb_start[-1]), 1)
+    for name in ("nb_j", "hist", "hist_t", "pk"):
+        setattr(c, name, getattr(c, name)[:k].copy())
+    for name in ("wnb_s", "whist", "whist_t"):
+        setattr(c, name, getattr(c, name)[:kw].copy())
+    big.run()
+    tight.run()
+    assert len(tight.lists.nb_j) > k or len(tight.lists.wnb_s) > kw  # it did overflow
+    assert tight.stats[integ.S_DRIFTED] == 0
+    for key in ("x", "v", "a", "w", "th"):
+        assert np.array_equal(getattr(big.state, key), getattr(tight.state, key)), key
+
+
+@pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
+def test_calls_of_any_length_give_the_same_run(integrator):
+    """A run does not depend on how its steps are split into calls of the time loop
+    (velocity Verlet drifts in the pass that kicks the step before, except across a
+    return): 400 steps in one call, and in calls of 1, 2, 7, 90 and 300 steps."""
+    one = Simulation(small_box(0.03, integrator, n=24))
+    many = Simulation(small_box(0.03, integrator, n=24))
+    one.advance(400)
+    for k in (1, 2, 7, 90, 300):
+        many.advance(k)
+    assert many.state.step == one.state.step == 400
+    for key in ("x", "v", "a", "b", "w", "th", "al"):
+        assert np.array_equal(getattr(one.state, key), getattr(many.state, key)), key
+    assert np.array_equal(one.acc, many.acc)
 
 
 def test_escaping_particle_stops_run_and_keeps_results(tmp_path):

@@ -71,7 +71,8 @@ S_PAIRS_NEEDED = 4  # pair-list entries asked for by the last build
 S_WALLS_NEEDED = 5  # wall-list entries asked for by the last build
 S_BAD = 6  # particle index of the last failure
 S_LAST_EVALS = 7  # force evaluations of the last step (0: none yet); picks the active set
-N_STATS = 8
+S_DRIFTED = 8  # 1: velocity Verlet's state is mid-step (``advance``), else 0
+N_STATS = 9
 
 
 # The ``watch`` array: what the rebuild check needs to know of the state, filled by the
@@ -106,13 +107,16 @@ REBUILD = -1  # ``check_lists``: the lists must be rebuilt
 
 @jit_kernel
 def check_lists(t, dt, x, v, a, x_build, phi_build, bounds, skin, wall_w, wall_ramp,
-                wall_rmax, stats, watch):  # fmt: skip
+                wall_rmax, stats, watch, exact):  # fmt: skip
     """Whether the lists are still valid for the step from t to t+dt: OK, REBUILD, or a
     failure (NOT_FINITE, ESCAPED; the particle in ``stats[S_BAD]``).
 
     ``watch`` (N_WATCH,) holds the state's largest displacement, speed and acceleration
     (and any particle out of bounds) if W_VALID is set, else it is filled here;
-    ``watch[W_SKIN]`` gets the skin a build needs now.
+    ``watch[W_SKIN]`` gets the skin a build needs now.  With ``exact`` the positions x
+    are already those at t + dt (velocity Verlet's drift): the lists stay valid while
+    twice their largest displacement since the build is below the skin; else this
+    step's motion v dt + a dt² is added to it (a bound).
     """
     if watch[W_VALID] == 0.0:
         scan_state(x, v, a, x_build, bounds, watch)
@@ -126,7 +130,7 @@ def check_lists(t, dt, x, v, a, x_build, phi_build, bounds, skin, wall_w, wall_r
     d2max, v2max, a2max = watch[W_D2], watch[W_V2], watch[W_A2]
     # bounds from the largest displacement, speed and acceleration (one sqrt each)
     step_max = math.sqrt(v2max) * dt + math.sqrt(a2max) * dt * dt
-    dp = math.sqrt(d2max) + step_max
+    dp = math.sqrt(d2max) + (0.0 if exact else step_max)
     dw = 0.0
     wstep = 0.0
     for wl in range(wall_w.shape[0]):
@@ -184,7 +188,7 @@ def maybe_rebuild(t, dt, x, v, a, radius, mass, inertia, model_r, skin, x_build,
     Returns a status code; on OK the lists are valid for the step from t to t+dt.
     """
     status = check_lists(t, dt, x, v, a, x_build, phi_build, bounds, skin, wall_w, wall_ramp,
-                         wall_rmax, stats, watch)  # fmt: skip
+                         wall_rmax, stats, watch, False)  # fmt: skip
     if status == OK and not force_build:
         return OK
     if status != OK and status != REBUILD:
@@ -300,37 +304,59 @@ def advance(mt, mr, args):
             g[i, 0] = a[i, 0] + dt * b[i, 0]
             g[i, 1] = a[i, 1] + dt * b[i, 1]
             ga[i] = al[i] + dt * bb[i]
+    verlet = integrator == 1
+    # Velocity Verlet drifts each step's positions in the pass that kicks the step
+    # before (``_kick_drift``), so between them the state is mid-step: x at t + dt,
+    # v and ω at the half step (``stats[S_DRIFTED]`` = 1).  A call's last step only
+    # kicks, so that what Python sees at an output is the state at t; a return mid-step
+    # (a list to grow, a failure) leaves the flag set and the next call goes on from it.
+    drifted = verlet and stats[S_DRIFTED] != 0
     for step in range(nsteps):
         t = (step0 + step) * dt
+        t1 = t + dt
         lc = l_swapped if swapped else l_caller
+        if verlet and not drifted:  # (the first step of a call)
+            if nt > 1:
+                _drift_par(nt, dt, x, v, a, w, al, th, x_build, bounds, wout)
+            else:
+                _drift(0, n, dt, x, v, a, w, al, th, x_build, bounds, wout0)
+            _merge_watch(watch, wout, nt)
+            drifted = True
+            stats[S_DRIFTED] = 1
+        # (Verlet's x are those the forces are evaluated at: its lists are checked and
+        # built there, at t + dt)
         status = check_lists(t, dt, x, v, a, x_build, phi_build, bounds, skin, wall_w,
-                             wall_ramp, wall_rmax, stats, watch)  # fmt: skip
+                             wall_ramp, wall_rmax, stats, watch, verlet)  # fmt: skip
         if status == REBUILD:  # (build_lists allocates: kept out of the per-step kernels)
             status = build_lists(
-                t, x, radius, mass, inertia, model_r, watch[W_SKIN], x_build, phi_build,
-                nb_start, nb_j, lc[2], pk, wnb_start, wnb_s, lc[6], seg_local, seg_wall,
-                seg_world, wall_center, wall_w, wall_ramp, wgrid_f, wgrid_i, cell_start,
-                cell_seg, stats,
+                t1 if verlet else t, x, radius, mass, inertia, model_r, watch[W_SKIN],
+                x_build, phi_build, nb_start, nb_j, lc[2], pk, wnb_start, wnb_s, lc[6],
+                seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wgrid_f,
+                wgrid_i, cell_start, cell_seg, stats,
             )  # fmt: skip
         if status != OK:
             _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
             return status, step
-        t1 = t + dt
-        if integrator == 1:  # velocity Verlet
-            if nt > 1:
-                _drift_par(nt, dt, x, v, a, w, al, th)
-            else:
-                _drift(0, n, dt, x, v, a, w, al, th)
+        if verlet:
             # (np.bool_: a literal False would compile the force loop once more)
             forces_at(t1, t, p_verlet, l_inplace, model, out, bufs, moved, np.bool_(False),
                       cache0, wcache0, mt, mr, MODE_VERLET)  # fmt: skip
-            if nt > 1:
-                _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
-                          x_build, bounds, wout)  # fmt: skip
+            if step == nsteps - 1 or diag[D_OVERLAP] > max_overlap:  # a return follows
+                if nt > 1:
+                    _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al,
+                              bb)  # fmt: skip
+                else:
+                    _kick(0, n, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb)
+                drifted = False
+                stats[S_DRIFTED] = 0
             else:
-                _kick(0, n, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
-                      x_build, bounds, wout0)  # fmt: skip
-            _merge_watch(watch, wout, nt)
+                if nt > 1:
+                    _kick_drift_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b,
+                                    w, al, bb, th, x_build, bounds, wout)  # fmt: skip
+                else:
+                    _kick_drift(0, n, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w,
+                                al, bb, th, x_build, bounds, wout0)  # fmt: skip
+                _merge_watch(watch, wout, nt)
             evals = 1
         else:  # Newmark linear acceleration by fixed-point iteration
             evals = 0
@@ -417,29 +443,33 @@ def _chunk(c, nt, n):
 
 
 @jit_update
-def _drift(i0, i1, dt, x, v, a, w, al, th):
-    """Verlet: half kick and drift, v += a dt/2, x += v dt (and the spin).  The force loop
-    forms the dashpots' v_n + a_n dt = v + a dt/2 and the displacement v dt itself
-    (MODE_VERLET; writing them here into four arrays it then read cost more).
+def _drift(i0, i1, dt, x, v, a, w, al, th, x_build, bounds, out):
+    """Verlet: half kick and drift, v += a dt/2, x += v dt (and the spin); ``out`` as
+    ``_watch_range`` for the drifted state.  The force loop forms the dashpots'
+    v_n + a_n dt = v + a dt/2 and the displacement v dt itself (MODE_VERLET; writing
+    them here into four arrays it then read cost more).  Only a call's first step
+    drifts here; the others in ``_kick_drift``.
     The (N, 2) arrays as flat views (``FLAT``), all cut to the range (``FROM0``)."""
     k0, k1 = 2 * i0, 2 * i1
     xf, vf, af = x.reshape(-1)[k0:k1], v.reshape(-1)[k0:k1], a.reshape(-1)[k0:k1]
+    h = 0.5 * dt
     for k in range(xf.shape[0]):
-        vk = vf[k] + 0.5 * dt * af[k]
+        vk = vf[k] + h * af[k]
         vf[k] = vk
         xf[k] += dt * vk
-    w, al, th = w[i0:i1], al[i0:i1], th[i0:i1]
-    for i in range(w.shape[0]):
-        wi = w[i] + 0.5 * dt * al[i]
-        w[i] = wi
-        th[i] += dt * wi
+    wr, alr, thr = w[i0:i1], al[i0:i1], th[i0:i1]
+    for i in range(wr.shape[0]):
+        wi = wr[i] + h * alr[i]
+        wr[i] = wi
+        thr[i] += dt * wi
+    _watch_range(i0, i1, x, v, a, x_build, bounds, out)
 
 
 @jit_parallel
-def _drift_par(nt, dt, x, v, a, w, al, th):
+def _drift_par(nt, dt, x, v, a, w, al, th, x_build, bounds, wout):
     for c in prange(nt):
         i0, i1 = _chunk(c, nt, x.shape[0])
-        _drift(i0, i1, dt, x, v, a, w, al, th)
+        _drift(i0, i1, dt, x, v, a, w, al, th, x_build, bounds, wout[c])
 
 
 @jit_kernel
@@ -479,11 +509,10 @@ def _merge_watch(watch, wout, nt):
 
 
 @jit_update
-def _kick(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
-          x_build, bounds, out):  # fmt: skip
-    """Verlet: new accelerations and jerks, second half kick; ``out`` as ``_watch_range``
-    (what the next step's rebuild check needs, while the values are at hand).  The
-    (N, 2) arrays as flat views, per particle (``FLAT``), cut to the range (``FROM0``)."""
+def _kick(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb):
+    """Verlet: new accelerations and jerks, second half kick (a call's last step; the
+    others kick in ``_kick_drift``).  The (N, 2) arrays as flat views, per particle
+    (``FLAT``), cut to the range (``FROM0``)."""
     k0, k1 = 2 * i0, 2 * i1
     ff, vf = force.reshape(-1)[k0:k1], v.reshape(-1)[k0:k1]
     af, bf = a.reshape(-1)[k0:k1], b.reshape(-1)[k0:k1]
@@ -502,17 +531,57 @@ def _kick(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb
         aa = tq[i] * ii[i]
         bb_[i] = (aa - al_[i]) * inv_dt
         al_[i] = aa
-        w_[i] += 0.5 * dt * aa
+        w_[i] += h * aa
+
+
+@jit_parallel
+def _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb):
+    for c in prange(nt):
+        i0, i1 = _chunk(c, nt, v.shape[0])
+        _kick(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb)
+
+
+@jit_update
+def _kick_drift(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb, th,
+                x_build, bounds, out):  # fmt: skip
+    """Verlet: ``_kick`` of this step and ``_drift`` of the next in one pass (the same
+    arithmetic, bit for bit: v_{n+1} = v + a_{n+1} dt/2, then v_{n+3/2} = v_{n+1} +
+    a_{n+1} dt/2 and x += v_{n+3/2} dt); ``out`` as ``_watch_range`` for the drifted
+    state.  One pass over v, a, ω, α instead of two."""
+    k0, k1 = 2 * i0, 2 * i1
+    ff, vf, xf = force.reshape(-1)[k0:k1], v.reshape(-1)[k0:k1], x.reshape(-1)[k0:k1]
+    af, bf = a.reshape(-1)[k0:k1], b.reshape(-1)[k0:k1]
+    im_ = inv_m[i0:i1]
+    h = 0.5 * dt
+    for i in range(im_.shape[0]):
+        im = im_[i]
+        for c in range(2):
+            k = 2 * i + c
+            an = ff[k] * im
+            bf[k] = (an - af[k]) * inv_dt
+            af[k] = an
+            vk = (vf[k] + h * an) + h * an
+            vf[k] = vk
+            xf[k] += dt * vk
+    tq, ii, bb_, al_, w_, th_ = torque[i0:i1], inv_i[i0:i1], bb[i0:i1], al[i0:i1], w[i0:i1], \
+        th[i0:i1]  # fmt: skip
+    for i in range(tq.shape[0]):
+        aa = tq[i] * ii[i]
+        bb_[i] = (aa - al_[i]) * inv_dt
+        al_[i] = aa
+        wi = (w_[i] + h * aa) + h * aa
+        w_[i] = wi
+        th_[i] += dt * wi
     _watch_range(i0, i1, x, v, a, x_build, bounds, out)
 
 
 @jit_parallel
-def _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
-              x_build, bounds, wout):  # fmt: skip
+def _kick_drift_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb, th,
+                    x_build, bounds, wout):  # fmt: skip
     for c in prange(nt):
         i0, i1 = _chunk(c, nt, x.shape[0])
-        _kick(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
-              x_build, bounds, wout[c])  # fmt: skip
+        _kick_drift(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
+                    th, x_build, bounds, wout[c])  # fmt: skip
 
 
 @jit_update

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from millsim.contact.forces import D_IMPACTS
+from millsim.integrators import N_STATS
 
 if TYPE_CHECKING:
     from millsim.simulation import Simulation
@@ -80,6 +81,9 @@ def restore(sim: Simulation, path: Path) -> dict:
     arrays = data["arrays"]
     if found == FORMAT_3:  # diag had no D_IMPACTS: say "maybe written"
         arrays["diag"] = np.concatenate([arrays["diag"][:D_IMPACTS], [1.0]])
+    st = arrays["stats"]
+    if len(st) < N_STATS:  # written before S_DRIFTED (a checkpoint is taken between steps: 0)
+        arrays["stats"] = np.concatenate([st, np.zeros(N_STATS - len(st), st.dtype)])
     for k, v in arrays.items():
         setattr(sim, k, v)
     sim.observers = data["observers"]
