@@ -83,7 +83,8 @@ def main() -> None:
             sim.skin, sim.x_build, sim.phi_build, sim.bounds, c.nb_start, c.nb_j, c.hist,
             c.pk, c.wnb_start, c.wnb_s, c.whist,
             m.seg_local, m.seg_wall, sim.seg_world, m.wall_center, m.wall_w, m.wall_ramp,
-            m.wall_rmax, *sim.wall_grid, sim.stats, False, np.zeros(integ.N_WATCH))  # fmt: skip
+            m.wall_rmax, *sim.wall_grid, sim.stats, False, np.zeros(integ.N_WATCH),
+            1)  # fmt: skip
 
     def rebuild():
         sim._kernel(0, force_build=True)

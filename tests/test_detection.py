@@ -278,3 +278,85 @@ def test_lists_keep_their_pair_constants_valid(tmp_path):
     checkpoint.restore(other, tmp_path / "ck.pkl")
     assert other.lists.pk is not sim.lists.pk
     np.testing.assert_array_equal(other.lists.pk[: other.lists.nb_start[-1]], fresh(sim))
+
+
+@SETTINGS
+@given(seed=st.integers(0, 2**31), n=st.integers(1, 150), ratio=st.sampled_from([1.0, 3.0, 10.0]),
+       skin=st.floats(0.0, 0.01), nt=st.integers(2, 4), tight=st.booleans())  # fmt: skip
+def test_threaded_builds_equal_the_serial_ones(seed, n, ratio, skin, nt, tight):
+    """``build_pair_list_parallel`` / ``build_wall_list_parallel`` (ranges of rows, each
+    into its part of the scratch, then placed in order) give the serial build's lists,
+    history and starts entry for entry, rebuilding over tagged history; with too little
+    room they write nothing and ask for enough that the same build fits once grown."""
+    from millsim.contact.cells import (
+        build_pair_list_parallel,
+        build_wall_list,
+        build_wall_list_parallel,
+        wall_segment_grid,
+    )
+    from millsim.contact.walls import place_segments
+
+    x, r = random_scene(seed, n, ratio)
+    x2 = x + np.random.default_rng(seed).normal(0.0, 0.2 * r.min(), x.shape)
+
+    def lists(cap, width):  # (start, keys, history) and the scratch of the same shapes
+        return [np.zeros(n + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, width))]
+
+    def tag(z):  # history rows that name their entry
+        start, key, hist = z
+        for i in range(n):
+            for q in range(start[i], start[i + 1]):
+                hist[q] = (i, key[q], i * key[q] + 0.5, 1.0)
+
+    need = build_pair_list(x, r, skin, *lists(1, N_HIST), *lists(1, N_HIST))[1]
+    cap = max(need, 1) if tight else 2 * need * nt + 16
+    serial, threaded = lists(cap, N_HIST), lists(cap, N_HIST)
+    ok_s, k_s = build_pair_list(x, r, skin, *serial, *lists(cap, N_HIST))
+    ok_t, k_t = build_pair_list_parallel(x, r, skin, *threaded, *lists(cap, N_HIST), nt)
+    assert ok_s and k_s == need
+    if not ok_t:  # one range outgrew its part: nothing written, enough asked for
+        assert tight and k_t >= need and not threaded[1].any()
+        cap = int(1.25 * k_t)
+        threaded = lists(cap, N_HIST)
+        serial = lists(cap, N_HIST)
+        build_pair_list(x, r, skin, *serial, *lists(cap, N_HIST))
+        ok_t, k_t = build_pair_list_parallel(x, r, skin, *threaded, *lists(cap, N_HIST), nt)
+        assert ok_t
+    assert k_t == k_s
+    tag(serial)
+    tag(threaded)
+    build_pair_list(x2, r, skin, *serial, *lists(cap, N_HIST))
+    assert build_pair_list_parallel(x2, r, skin, *threaded, *lists(cap, N_HIST), nt)[0]
+    k = serial[0][n]
+    assert np.array_equal(serial[0], threaded[0])
+    assert np.array_equal(serial[1][:k], threaded[1][:k])
+    assert np.array_equal(serial[2][:k], threaded[2][:k])
+
+    # walls: the scene of the wall tests, rotated walls
+    sim = scene_sim(seed, min(n, 60), "mindlin", "constant", True, 2.0)
+    s, m = sim.state, sim.model
+    nw = sim.n_particles
+    xw = s.x + np.random.default_rng(seed).normal(0, 0.02, s.x.shape)
+    world = np.zeros_like(m.seg_local)
+    place_segments(0.3, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp, world)
+    grid = wall_segment_grid(m.seg_local, m.seg_wall, len(m.wall_w), 2 * s.radius.max() + skin)
+    wcap = nw * len(m.seg_local) + 1
+
+    def wl(cap):
+        return [np.zeros(nw + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, N_HIST))]
+
+    ws, wt = wl(wcap), wl(wcap)
+    args = (0.3, m.wall_center, m.wall_w, m.wall_ramp, *grid)
+    assert build_wall_list(xw, s.radius, skin, world, *ws, *wl(wcap), *args)[0]
+    assert build_wall_list_parallel(xw, s.radius, skin, world, *wt, *wl(wcap), *args, nt)[0]
+    for z in (ws, wt):
+        start, key, hist = z
+        for i in range(nw):
+            for q in range(start[i], start[i + 1]):
+                hist[q] = (i, key[q], i * key[q] + 0.5, 1.0)
+    xw2 = xw + np.random.default_rng(seed + 1).normal(0, 0.005, xw.shape)
+    assert build_wall_list(xw2, s.radius, skin, world, *ws, *wl(wcap), *args)[0]
+    assert build_wall_list_parallel(xw2, s.radius, skin, world, *wt, *wl(wcap), *args, nt)[0]
+    kw = ws[0][nw]
+    assert np.array_equal(ws[0], wt[0])
+    assert np.array_equal(ws[1][:kw], wt[1][:kw]) and np.array_equal(ws[2][:kw], wt[2][:kw])

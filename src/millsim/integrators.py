@@ -31,7 +31,12 @@ import numpy as np
 from numba import prange
 
 from millsim.config import jit, jit_kernel, jit_parallel, jit_update
-from millsim.contact.cells import build_pair_list, build_wall_list
+from millsim.contact.cells import (
+    build_pair_list,
+    build_pair_list_parallel,
+    build_wall_list,
+    build_wall_list_parallel,
+)
 from millsim.contact.forces import (
     D_IMPACTS,
     D_OVERLAP,
@@ -45,6 +50,7 @@ from millsim.contact.forces import (
     evaluate_forces_parallel,
     loop_codes,
     pair_constants,
+    pair_constants_rows,
 )
 from millsim.contact.walls import place_segments, wall_angle
 
@@ -150,23 +156,36 @@ def build_lists(t, x, radius, mass, inertia, model_r, skin, x_build, phi_build,
                 nb_start, nb_j, hist, pk,
                 wnb_start, wnb_s, whist,
                 seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp,
-                wgrid_f, wgrid_i, cell_start, cell_seg, stats):  # fmt: skip
+                wgrid_f, wgrid_i, cell_start, cell_seg, stats, nt):  # fmt: skip
     """Rebuild the pair and wall lists with ``skin`` [m] (history carried over) and the
-    pair constants ``pk`` of the new pair list (``forces.pair_constants``); OK or
-    OVERFLOW_* (the sizes needed in ``stats``)."""
+    pair constants ``pk`` of the new pair list (``forces.pair_constants``), on ``nt``
+    threads (the same lists as on one); OK or OVERFLOW_* (the sizes needed in ``stats``)."""
     # scratch for the new lists, only while building (not kept: memory per particle)
-    ok, k = build_pair_list(x, radius, skin, nb_start, nb_j, hist, np.empty_like(nb_start),
-                            np.empty_like(nb_j), np.empty_like(hist))  # fmt: skip
+    s_start, s_nbr, s_hist = np.empty_like(nb_start), np.empty_like(nb_j), np.empty_like(hist)
+    if nt > 1:
+        ok, k = build_pair_list_parallel(x, radius, skin, nb_start, nb_j, hist, s_start, s_nbr,
+                                         s_hist, nt)  # fmt: skip
+    else:
+        ok, k = build_pair_list(x, radius, skin, nb_start, nb_j, hist, s_start, s_nbr, s_hist)
     stats[S_PAIRS_NEEDED] = k
     if not ok:
         return OVERFLOW_PAIRS
-    pair_constants(nb_start, nb_j, radius, mass, inertia, model_r, pk)
+    if nt > 1:
+        _pair_constants_par(nt, nb_start, nb_j, radius, mass, inertia, model_r, pk)
+    else:
+        pair_constants(nb_start, nb_j, radius, mass, inertia, model_r, pk)
     if seg_local.shape[0] > 0:
         place_segments(t, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
-    ok, k = build_wall_list(x, radius, skin, seg_world, wnb_start, wnb_s, whist,
-                            np.empty_like(wnb_start), np.empty_like(wnb_s), np.empty_like(whist),
-                            t, wall_center, wall_w, wall_ramp,
-                            wgrid_f, wgrid_i, cell_start, cell_seg)  # fmt: skip
+    s_start, s_seg, s_hist = np.empty_like(wnb_start), np.empty_like(wnb_s), np.empty_like(whist)
+    if nt > 1:
+        ok, k = build_wall_list_parallel(x, radius, skin, seg_world, wnb_start, wnb_s, whist,
+                                         s_start, s_seg, s_hist, t, wall_center, wall_w,
+                                         wall_ramp, wgrid_f, wgrid_i, cell_start, cell_seg,
+                                         nt)  # fmt: skip
+    else:
+        ok, k = build_wall_list(x, radius, skin, seg_world, wnb_start, wnb_s, whist, s_start,
+                                s_seg, s_hist, t, wall_center, wall_w, wall_ramp,
+                                wgrid_f, wgrid_i, cell_start, cell_seg)  # fmt: skip
     stats[S_WALLS_NEEDED] = k
     if not ok:
         return OVERFLOW_WALLS
@@ -177,14 +196,22 @@ def build_lists(t, x, radius, mass, inertia, model_r, skin, x_build, phi_build,
     return OK
 
 
+@jit_parallel
+def _pair_constants_par(nt, nb_start, nb_j, radius, mass, inertia, model_r, pk):
+    for c in prange(nt):
+        i0, i1 = _chunk(c, nt, nb_start.shape[0] - 1)
+        pair_constants_rows(i0, i1, nb_start, nb_j, radius, mass, inertia, model_r, pk)
+
+
 @jit
 def maybe_rebuild(t, dt, x, v, a, radius, mass, inertia, model_r, skin, x_build, phi_build,
                   bounds, nb_start, nb_j, hist, pk,
                   wnb_start, wnb_s, whist,
                   seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wall_rmax,
-                  wgrid_f, wgrid_i, cell_start, cell_seg, stats, force_build, watch):  # fmt: skip
+                  wgrid_f, wgrid_i, cell_start, cell_seg, stats, force_build, watch,
+                  nt):  # fmt: skip
     """Check positions and rebuild the lists if anything may have moved ``skin``
-    (``check_lists`` then ``build_lists``; always with ``force_build``).
+    (``check_lists`` then ``build_lists``, on ``nt`` threads; always with ``force_build``).
     Returns a status code; on OK the lists are valid for the step from t to t+dt.
     """
     status = check_lists(t, dt, x, v, a, x_build, phi_build, bounds, skin, wall_w, wall_ramp,
@@ -196,7 +223,7 @@ def maybe_rebuild(t, dt, x, v, a, radius, mass, inertia, model_r, skin, x_build,
     return build_lists(t, x, radius, mass, inertia, model_r, watch[W_SKIN], x_build,
                        phi_build, nb_start, nb_j, hist, pk, wnb_start, wnb_s, whist,
                        seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp,
-                       wgrid_f, wgrid_i, cell_start, cell_seg, stats)  # fmt: skip
+                       wgrid_f, wgrid_i, cell_start, cell_seg, stats, nt)  # fmt: skip
 
 
 @functools.cache
@@ -332,7 +359,7 @@ def advance(mt, mr, args):
                 t1 if verlet else t, x, radius, mass, inertia, model_r, watch[W_SKIN],
                 x_build, phi_build, nb_start, nb_j, lc[2], pk, wnb_start, wnb_s, lc[6],
                 seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wgrid_f,
-                wgrid_i, cell_start, cell_seg, stats,
+                wgrid_i, cell_start, cell_seg, stats, nt,
             )  # fmt: skip
         if status != OK:
             _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
@@ -546,23 +573,46 @@ def _kick_drift(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, 
                 x_build, bounds, out):  # fmt: skip
     """Verlet: ``_kick`` of this step and ``_drift`` of the next in one pass (the same
     arithmetic, bit for bit: v_{n+1} = v + a_{n+1} dt/2, then v_{n+3/2} = v_{n+1} +
-    a_{n+1} dt/2 and x += v_{n+3/2} dt); ``out`` as ``_watch_range`` for the drifted
-    state.  One pass over v, a, ω, α instead of two."""
+    a_{n+1} dt/2 and x += v_{n+3/2} dt), with ``out`` as ``_watch_range`` for the
+    drifted state formed in the same loop (at 10⁶, 6.1-7.6 ms against 7.5-8.0 for a
+    second pass; the same at 10⁴).  The (N, 2) arrays as flat views (``FLAT``), cut to
+    the range (``FROM0``)."""
     k0, k1 = 2 * i0, 2 * i1
     ff, vf, xf = force.reshape(-1)[k0:k1], v.reshape(-1)[k0:k1], x.reshape(-1)[k0:k1]
-    af, bf = a.reshape(-1)[k0:k1], b.reshape(-1)[k0:k1]
+    af, bf, xbf = a.reshape(-1)[k0:k1], b.reshape(-1)[k0:k1], x_build.reshape(-1)[k0:k1]
     im_ = inv_m[i0:i1]
     h = 0.5 * dt
+    d2max = v2max = a2max = 0.0
+    bad = -1
     for i in range(im_.shape[0]):
         im = im_[i]
-        for c in range(2):
-            k = 2 * i + c
-            an = ff[k] * im
-            bf[k] = (an - af[k]) * inv_dt
-            af[k] = an
-            vk = (vf[k] + h * an) + h * an
-            vf[k] = vk
-            xf[k] += dt * vk
+        k = 2 * i
+        ax = ff[k] * im
+        ay = ff[k + 1] * im
+        bf[k] = (ax - af[k]) * inv_dt
+        bf[k + 1] = (ay - af[k + 1]) * inv_dt
+        af[k] = ax
+        af[k + 1] = ay
+        vx = (vf[k] + h * ax) + h * ax
+        vy = (vf[k + 1] + h * ay) + h * ay
+        vf[k] = vx
+        vf[k + 1] = vy
+        px = xf[k] + dt * vx
+        py = xf[k + 1] + dt * vy
+        xf[k] = px
+        xf[k + 1] = py
+        # the watch (as ``_watch_range``; written so that NaN fails the bounds too)
+        if bad < 0 and not (bounds[0] <= px <= bounds[1] and bounds[2] <= py <= bounds[3]):
+            bad = i0 + i
+        ex = px - xbf[k]
+        ey = py - xbf[k + 1]
+        d2max = max(d2max, ex * ex + ey * ey)
+        v2max = max(v2max, vx * vx + vy * vy)
+        a2max = max(a2max, ax * ax + ay * ay)
+    out[0] = bad
+    out[1] = d2max
+    out[2] = v2max
+    out[3] = a2max
     tq, ii, bb_, al_, w_, th_ = torque[i0:i1], inv_i[i0:i1], bb[i0:i1], al[i0:i1], w[i0:i1], \
         th[i0:i1]  # fmt: skip
     for i in range(tq.shape[0]):
@@ -572,7 +622,6 @@ def _kick_drift(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, 
         wi = (w_[i] + h * aa) + h * aa
         w_[i] = wi
         th_[i] += dt * wi
-    _watch_range(i0, i1, x, v, a, x_build, bounds, out)
 
 
 @jit_parallel

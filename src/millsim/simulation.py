@@ -184,7 +184,7 @@ class Simulation:
                 c.hist, c.pk, c.wnb_start, c.wnb_s, c.whist,
                 m.seg_local, m.seg_wall, self.seg_world, m.wall_center, m.wall_w, m.wall_ramp,
                 m.wall_rmax, *self.wall_grid, self.stats, True,
-                np.zeros(integ.N_WATCH)), 0  # fmt: skip
+                np.zeros(integ.N_WATCH), self.kernel_threads()), 0  # fmt: skip
         sim = self.scenario.simulation
         return integ.advance_kernel(int(m.model_t), int(m.model_r))(
             integ.INTEGRATORS[self.integrator], nsteps, s.step, self.dt,

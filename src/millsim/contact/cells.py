@@ -15,8 +15,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import prange
 
-from millsim.config import jit, jit_kernel
+from millsim.config import jit, jit_kernel, jit_parallel
 from millsim.contact.models import N_HIST
 from millsim.contact.walls import segment_distance2, wall_angle
 
@@ -73,24 +74,13 @@ def cell_grid(x, radius, gap):
     return nx, ny, head, nxt, cx, cy
 
 
-@jit
-def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
-    """Rebuild the pair list into the scratch arrays, then copy it back.
-
-    x (N,2) [m], radius (N,) [m], skin [m]; start (N+1,), nbr (cap,), hist (cap,H)
-    hold the current list and are replaced; s_* are scratch of the same shapes.
-    Returns (ok, number of pairs needed so far).
-    """
-    n = x.shape[0]
-    cap = nbr.shape[0]
-    if n == 0:
-        start[:] = 0
-        return True, 0
-    nx, ny, head, nxt, cx, cy = cell_grid(x, radius, skin)
-    slot = np.full(n, -1, np.int64)  # (``_row_history``)
-    k = 0
-    s_start[0] = 0
-    for i in range(n):
+@jit_kernel
+def _search_rows(i0, i1, x, radius, skin, nx, ny, head, nxt, cx, cy, row_end, s_nbr, k0, k1):
+    """The pairs (i, j > i) closer than ``skin`` of rows i0 ≤ i < i1, into s_nbr[k0:k1]
+    from k0 (a row's pairs in contact first: ``_swap_keys``); ``row_end[i]`` gets the end
+    of row i.  Returns the entries the rows need (counting on past k1)."""
+    k = k0
+    for i in range(i0, i1):
         xi, yi, ri = x[i, 0], x[i, 1], radius[i]
         p = k  # the row's pairs in contact go first (``_swap_keys``)
         for jy in range(max(cy[i] - 1, 0), min(cy[i] + 2, ny)):
@@ -104,7 +94,7 @@ def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
                         dy = x[j, 1] - yi
                         d2 = dx * dx + dy * dy
                         if d2 < cut * cut:
-                            if k < cap:
+                            if k < k1:
                                 s_nbr[k] = j
                                 if d2 < rs * rs:
                                     if k != p:
@@ -112,15 +102,131 @@ def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
                                     p += 1
                             k += 1
                     j = nxt[j]
-        s_start[i + 1] = k
-    if k > cap:
-        return False, k
-    for i in range(n):  # the history, once the keys are in place
-        _row_history(i, s_start[i], s_start[i + 1], s_nbr, s_hist, start, nbr, hist, slot)
-    start[:] = s_start[:]
-    nbr[:k] = s_nbr[:k]
-    hist[:k] = s_hist[:k]
-    return True, k
+        row_end[i] = k
+    return k - k0
+
+
+# A build in ranges of rows (``build_pair_list``, ``build_wall_list`` and their parallel
+# forms, one range per thread): range c of nt takes the rows ``_rows(c, nt, n)``,
+# writes what it finds into its own part ``_room(c, nt, cap)`` of the scratch (the
+# ends of its rows in ``row_end``), fills their history there from the old list, and
+# the ranges are then placed one after the other (``_place_rows``): the same list as
+# one range would give, entry for entry.  A range that outgrows its part makes the
+# build ask for nt times its entries (``_fits``), so that every part fits once grown.
+
+
+@jit_kernel
+def _rows(c, nt, n):
+    size = (n + nt - 1) // nt
+    return min(n, c * size), min(n, (c + 1) * size)
+
+
+@jit_kernel
+def _room(c, nt, cap):
+    return c * cap // nt, (c + 1) * cap // nt
+
+
+@jit_kernel
+def _history_rows(i0, i1, k0, row_end, s_key, s_hist, start, key, hist, slot):
+    """The history of rows i0 ≤ i < i1 of a new list (row i0 from k0, row i up to
+    ``row_end[i]``): each entry's row of the old list (start, key, hist), or zero."""
+    q0 = k0
+    for i in range(i0, i1):
+        _row_history(i, q0, row_end[i], s_key, s_hist, start, key, hist, slot)
+        q0 = row_end[i]
+
+
+@jit_kernel
+def _fits(nt, cap, cnt):
+    """(ok, entries to ask for): ok if each range's ``cnt`` fits its part of the
+    scratch; if not, nt times the largest range's, so that each part fits once grown."""
+    total = 0
+    worst = 0
+    ok = True
+    for c in range(nt):
+        k0, k1 = _room(c, nt, cap)
+        total += cnt[c]
+        worst = max(worst, cnt[c])
+        if cnt[c] > k1 - k0:
+            ok = False
+    return ok, total if ok else max(total, nt * worst)
+
+
+@jit_kernel
+def _place_rows(i0, i1, k0, kc, row_end, s_key, s_hist, start, key, hist):
+    """Rows i0 ≤ i < i1 of a new list, found from k0 in the scratch, into the list from
+    entry kc: keys, history and the CSR starts."""
+    m = row_end[i1 - 1] - k0 if i1 > i0 else 0
+    for q in range(m):
+        key[kc + q] = s_key[k0 + q]
+        for c in range(N_HIST):
+            hist[kc + q, c] = s_hist[k0 + q, c]
+    if i1 > i0:
+        start[i0] = kc
+    for i in range(i0 + 1, i1):
+        start[i] = row_end[i - 1] - k0 + kc
+
+
+@jit
+def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
+    """Rebuild the pair list into the scratch arrays, then copy it back.
+
+    x (N,2) [m], radius (N,) [m], skin [m]; start (N+1,), nbr (cap,), hist (cap,H)
+    hold the current list and are replaced; s_* are scratch of the same shapes
+    (s_start takes the rows' ends).  Returns (ok, number of entries needed).
+    ``build_pair_list_parallel``: the same list, on threads.
+    """
+    n = x.shape[0]
+    cap = nbr.shape[0]
+    if n == 0:
+        start[:] = 0
+        return True, 0
+    nx, ny, head, nxt, cx, cy = cell_grid(x, radius, skin)
+    cnt = np.zeros(1, np.int64)
+    cnt[0] = _search_rows(0, n, x, radius, skin, nx, ny, head, nxt, cx, cy, s_start, s_nbr, 0,
+                          cap)  # fmt: skip
+    ok, need = _fits(1, cap, cnt)
+    if not ok:
+        return False, need
+    _history_rows(0, n, 0, s_start, s_nbr, s_hist, start, nbr, hist,
+                  np.full(n, -1, np.int64))  # (``_row_history``'s slot table)  # fmt: skip
+    _place_rows(0, n, 0, 0, s_start, s_nbr, s_hist, start, nbr, hist)
+    start[n] = cnt[0]
+    return True, need
+
+
+@jit_parallel
+def build_pair_list_parallel(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist, nt):
+    """``build_pair_list`` in ``nt`` ranges of rows on as many threads (see ``_rows``)."""
+    n = x.shape[0]
+    cap = nbr.shape[0]
+    if n == 0:
+        start[:] = 0
+        return True, 0
+    nx, ny, head, nxt, cx, cy = cell_grid(x, radius, skin)
+    cnt = np.zeros(nt, np.int64)
+    for c in prange(nt):
+        i0, i1 = _rows(c, nt, n)
+        k0, k1 = _room(c, nt, cap)
+        cnt[c] = _search_rows(i0, i1, x, radius, skin, nx, ny, head, nxt, cx, cy, s_start,
+                              s_nbr, k0, k1)  # fmt: skip
+    ok, need = _fits(nt, cap, cnt)
+    if not ok:
+        return False, need
+    slot = np.full((nt, n), -1, np.int64)
+    for c in prange(nt):
+        i0, i1 = _rows(c, nt, n)
+        _history_rows(i0, i1, _room(c, nt, cap)[0], s_start, s_nbr, s_hist, start, nbr, hist,
+                      slot[c])  # fmt: skip
+    kc = np.zeros(nt + 1, np.int64)
+    for c in range(nt):
+        kc[c + 1] = kc[c] + cnt[c]
+    for c in prange(nt):  # (after every range's history: it reads the old list)
+        i0, i1 = _rows(c, nt, n)
+        _place_rows(i0, i1, _room(c, nt, cap)[0], kc[c], s_start, s_nbr, s_hist, start, nbr,
+                    hist)  # fmt: skip
+    start[n] = kc[nt]
+    return True, need
 
 
 @jit_kernel
@@ -136,33 +242,15 @@ def _swap_keys(key, m, p):
     key[p] = t
 
 
-@jit
-def build_wall_list(x, radius, skin, seg_world, start, seg, hist, s_start, s_seg, s_hist,
-                    t, wall_center, wall_w, wall_ramp, wgrid_f, wgrid_i, cell_start,
-                    cell_seg):  # fmt: skip
-    """Rebuild the particle–segment candidate list (gap below ``skin``).
-
-    Segments are binned once in a grid fixed in each wall's body frame
-    (``wall_segment_grid``); a particle is moved into that frame and tested only
-    against the segments of the cells within r + skin.  Same conventions as
-    ``build_pair_list``.
-    """
-    n = x.shape[0]
-    cap = seg.shape[0]
-    nseg = seg_world.shape[0]
-    seen = np.full(nseg, -1, np.int64)
-    slot = np.full(nseg, -1, np.int64)  # (``_row_history``)
-    nw = wall_center.shape[0]
-    cs = np.empty(nw)
-    sns = np.empty(nw)
-    for w in range(nw):
-        phi = wall_angle(t, wall_w[w], wall_ramp[w])
-        cs[w], sns[w] = math.cos(phi), math.sin(phi)
-    k = 0
-    s_start[0] = 0
-    for i in range(n):
+@jit_kernel
+def _search_wall_rows(i0, i1, x, radius, skin, seg_world, cs, sns, wall_center, wgrid_f,
+                      wgrid_i, cell_start, cell_seg, seen, row_end, s_seg, k0, k1):  # fmt: skip
+    """The segments closer than ``skin`` to particles i0 ≤ i < i1, into s_seg[k0:k1] as
+    ``_search_rows``; ``seen`` (S,) marks the segments met for the current particle."""
+    k = k0
+    for i in range(i0, i1):
         cut = radius[i] + skin
-        for w in range(nw):
+        for w in range(wall_center.shape[0]):
             c, sn = cs[w], sns[w]
             rx = x[i, 0] - wall_center[w, 0]
             ry = x[i, 1] - wall_center[w, 1]
@@ -182,18 +270,87 @@ def build_wall_list(x, radius, skin, seg_world, start, seg, hist, s_start, s_seg
                             continue
                         seen[sg] = i
                         if segment_distance2(x[i, 0], x[i, 1], seg_world, sg) < cut * cut:
-                            if k < cap:
+                            if k < k1:
                                 s_seg[k] = sg
                             k += 1
-        s_start[i + 1] = k
-    if k > cap:
-        return False, k
-    for i in range(n):
-        _row_history(i, s_start[i], s_start[i + 1], s_seg, s_hist, start, seg, hist, slot)
-    start[:] = s_start[:]
-    seg[:k] = s_seg[:k]
-    hist[:k] = s_hist[:k]
-    return True, k
+        row_end[i] = k
+    return k - k0
+
+
+@jit_kernel
+def _wall_frames(t, wall_w, wall_ramp, cs, sns):
+    for w in range(wall_w.shape[0]):
+        phi = wall_angle(t, wall_w[w], wall_ramp[w])
+        cs[w], sns[w] = math.cos(phi), math.sin(phi)
+
+
+@jit
+def build_wall_list(x, radius, skin, seg_world, start, seg, hist, s_start, s_seg, s_hist,
+                    t, wall_center, wall_w, wall_ramp, wgrid_f, wgrid_i, cell_start,
+                    cell_seg):  # fmt: skip
+    """Rebuild the particle–segment candidate list (gap below ``skin``).
+
+    Segments are binned once in a grid fixed in each wall's body frame
+    (``wall_segment_grid``); a particle is moved into that frame and tested only
+    against the segments of the cells within r + skin.  Same conventions as
+    ``build_pair_list``; ``build_wall_list_parallel``: the same list, on threads.
+    """
+    n = x.shape[0]
+    cap = seg.shape[0]
+    nseg = seg_world.shape[0]
+    cs = np.empty(wall_center.shape[0])
+    sns = np.empty(wall_center.shape[0])
+    _wall_frames(t, wall_w, wall_ramp, cs, sns)
+    cnt = np.zeros(1, np.int64)
+    cnt[0] = _search_wall_rows(0, n, x, radius, skin, seg_world, cs, sns, wall_center, wgrid_f,
+                               wgrid_i, cell_start, cell_seg, np.full(nseg, -1, np.int64),
+                               s_start, s_seg, 0, cap)  # fmt: skip
+    ok, need = _fits(1, cap, cnt)
+    if not ok:
+        return False, need
+    _history_rows(0, n, 0, s_start, s_seg, s_hist, start, seg, hist,
+                  np.full(nseg, -1, np.int64))  # fmt: skip
+    _place_rows(0, n, 0, 0, s_start, s_seg, s_hist, start, seg, hist)
+    start[n] = cnt[0]
+    return True, need
+
+
+@jit_parallel
+def build_wall_list_parallel(x, radius, skin, seg_world, start, seg, hist, s_start, s_seg,
+                             s_hist, t, wall_center, wall_w, wall_ramp, wgrid_f, wgrid_i,
+                             cell_start, cell_seg, nt):  # fmt: skip
+    """``build_wall_list`` in ``nt`` ranges of rows on as many threads (``_rows``)."""
+    n = x.shape[0]
+    cap = seg.shape[0]
+    nseg = seg_world.shape[0]
+    cs = np.empty(wall_center.shape[0])
+    sns = np.empty(wall_center.shape[0])
+    _wall_frames(t, wall_w, wall_ramp, cs, sns)
+    cnt = np.zeros(nt, np.int64)
+    seen = np.full((nt, nseg), -1, np.int64)
+    for c in prange(nt):
+        i0, i1 = _rows(c, nt, n)
+        k0, k1 = _room(c, nt, cap)
+        cnt[c] = _search_wall_rows(i0, i1, x, radius, skin, seg_world, cs, sns, wall_center,
+                                   wgrid_f, wgrid_i, cell_start, cell_seg, seen[c], s_start,
+                                   s_seg, k0, k1)  # fmt: skip
+    ok, need = _fits(nt, cap, cnt)
+    if not ok:
+        return False, need
+    slot = np.full((nt, nseg), -1, np.int64)
+    for c in prange(nt):
+        i0, i1 = _rows(c, nt, n)
+        _history_rows(i0, i1, _room(c, nt, cap)[0], s_start, s_seg, s_hist, start, seg, hist,
+                      slot[c])  # fmt: skip
+    kc = np.zeros(nt + 1, np.int64)
+    for c in range(nt):
+        kc[c + 1] = kc[c] + cnt[c]
+    for c in prange(nt):
+        i0, i1 = _rows(c, nt, n)
+        _place_rows(i0, i1, _room(c, nt, cap)[0], kc[c], s_start, s_seg, s_hist, start, seg,
+                    hist)  # fmt: skip
+    start[n] = kc[nt]
+    return True, need
 
 
 def wall_segment_grid(seg_local: np.ndarray, seg_wall: np.ndarray, n_walls: int,

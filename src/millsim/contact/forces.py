@@ -110,9 +110,16 @@ def pair_constants(nb_start, nb_j, radius, mass, inertia, model_r, pk):
 
     Must run after every list build and whenever a radius, mass or inertia changes
     (the force loop reads these instead of the particles' own).  ``model_r``: the
-    rolling model's code (``models.ROLLING``).
+    rolling model's code (``models.ROLLING``).  ``pair_constants_rows``: of some rows.
     """
-    for i in range(nb_start.shape[0] - 1):
+    pair_constants_rows(0, nb_start.shape[0] - 1, nb_start, nb_j, radius, mass, inertia,
+                        model_r, pk)  # fmt: skip
+
+
+@jit_kernel
+def pair_constants_rows(i0, i1, nb_start, nb_j, radius, mass, inertia, model_r, pk):
+    """``pair_constants`` for the pairs of rows i0 ≤ i < i1."""
+    for i in range(i0, i1):
         ri, mi, ii = radius[i], mass[i], inertia[i]
         ir = ii + mi * ri * ri
         for k in range(nb_start[i], nb_start[i + 1]):
