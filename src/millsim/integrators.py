@@ -573,46 +573,26 @@ def _kick_drift(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, 
                 x_build, bounds, out):  # fmt: skip
     """Verlet: ``_kick`` of this step and ``_drift`` of the next in one pass (the same
     arithmetic, bit for bit: v_{n+1} = v + a_{n+1} dt/2, then v_{n+3/2} = v_{n+1} +
-    a_{n+1} dt/2 and x += v_{n+3/2} dt), with ``out`` as ``_watch_range`` for the
-    drifted state formed in the same loop (at 10⁶, 6.1-7.6 ms against 7.5-8.0 for a
-    second pass; the same at 10⁴).  The (N, 2) arrays as flat views (``FLAT``), cut to
-    the range (``FROM0``)."""
+    a_{n+1} dt/2 and x += v_{n+3/2} dt); ``out`` as ``_watch_range`` for the drifted
+    state.  One pass over v, a, ω, α instead of two.  (The watch's maxima formed in the
+    same loop instead of ``_watch_range`` after it, measured with the threaded list
+    builds: 0.993x at 10⁴, 1.007x at 10⁶ on two threads; not kept.)  The (N, 2) arrays
+    as flat views, per particle (``FLAT``), cut to the range (``FROM0``)."""
     k0, k1 = 2 * i0, 2 * i1
     ff, vf, xf = force.reshape(-1)[k0:k1], v.reshape(-1)[k0:k1], x.reshape(-1)[k0:k1]
-    af, bf, xbf = a.reshape(-1)[k0:k1], b.reshape(-1)[k0:k1], x_build.reshape(-1)[k0:k1]
+    af, bf = a.reshape(-1)[k0:k1], b.reshape(-1)[k0:k1]
     im_ = inv_m[i0:i1]
     h = 0.5 * dt
-    d2max = v2max = a2max = 0.0
-    bad = -1
     for i in range(im_.shape[0]):
         im = im_[i]
-        k = 2 * i
-        ax = ff[k] * im
-        ay = ff[k + 1] * im
-        bf[k] = (ax - af[k]) * inv_dt
-        bf[k + 1] = (ay - af[k + 1]) * inv_dt
-        af[k] = ax
-        af[k + 1] = ay
-        vx = (vf[k] + h * ax) + h * ax
-        vy = (vf[k + 1] + h * ay) + h * ay
-        vf[k] = vx
-        vf[k + 1] = vy
-        px = xf[k] + dt * vx
-        py = xf[k + 1] + dt * vy
-        xf[k] = px
-        xf[k + 1] = py
-        # the watch (as ``_watch_range``; written so that NaN fails the bounds too)
-        if bad < 0 and not (bounds[0] <= px <= bounds[1] and bounds[2] <= py <= bounds[3]):
-            bad = i0 + i
-        ex = px - xbf[k]
-        ey = py - xbf[k + 1]
-        d2max = max(d2max, ex * ex + ey * ey)
-        v2max = max(v2max, vx * vx + vy * vy)
-        a2max = max(a2max, ax * ax + ay * ay)
-    out[0] = bad
-    out[1] = d2max
-    out[2] = v2max
-    out[3] = a2max
+        for c in range(2):
+            k = 2 * i + c
+            an = ff[k] * im
+            bf[k] = (an - af[k]) * inv_dt
+            af[k] = an
+            vk = (vf[k] + h * an) + h * an
+            vf[k] = vk
+            xf[k] += dt * vk
     tq, ii, bb_, al_, w_, th_ = torque[i0:i1], inv_i[i0:i1], bb[i0:i1], al[i0:i1], w[i0:i1], \
         th[i0:i1]  # fmt: skip
     for i in range(tq.shape[0]):
@@ -622,6 +602,7 @@ def _kick_drift(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, 
         wi = (w_[i] + h * aa) + h * aa
         w_[i] = wi
         th_[i] += dt * wi
+    _watch_range(i0, i1, x, v, a, x_build, bounds, out)
 
 
 @jit_parallel
