@@ -309,23 +309,24 @@ def test_threaded_builds_equal_the_serial_ones(seed, n, ratio, skin, nt, tight):
                 hist[q] = (i, key[q], i * key[q] + 0.5, 1.0)
 
     need = build_pair_list(x, r, skin, *lists(1, N_HIST), *lists(1, N_HIST))[1]
-    cap = max(need, 1) if tight else 2 * need * nt + 16
+    if tight:  # room for exactly the list: a range may outgrow its part
+        threaded = lists(max(need, 1), N_HIST)
+        ok_t, k_t = build_pair_list_parallel(x, r, skin, *threaded, *lists(max(need, 1), N_HIST),
+                                             nt)  # fmt: skip
+        if ok_t:
+            assert k_t == need
+        else:  # nothing written, and enough asked for: the build fits once grown
+            assert k_t >= need and not threaded[1].any()
+            grown = lists(int(1.25 * k_t), N_HIST)
+            assert build_pair_list_parallel(x, r, skin, *grown, *lists(int(1.25 * k_t), N_HIST),
+                                            nt) == (True, need)  # fmt: skip
+    cap = nt * (40 * n + 16)  # (room in every part for the builds below)
     serial, threaded = lists(cap, N_HIST), lists(cap, N_HIST)
-    ok_s, k_s = build_pair_list(x, r, skin, *serial, *lists(cap, N_HIST))
-    ok_t, k_t = build_pair_list_parallel(x, r, skin, *threaded, *lists(cap, N_HIST), nt)
-    assert ok_s and k_s == need
-    if not ok_t:  # one range outgrew its part: nothing written, enough asked for
-        assert tight and k_t >= need and not threaded[1].any()
-        cap = int(1.25 * k_t)
-        threaded = lists(cap, N_HIST)
-        serial = lists(cap, N_HIST)
-        build_pair_list(x, r, skin, *serial, *lists(cap, N_HIST))
-        ok_t, k_t = build_pair_list_parallel(x, r, skin, *threaded, *lists(cap, N_HIST), nt)
-        assert ok_t
-    assert k_t == k_s
+    assert build_pair_list(x, r, skin, *serial, *lists(cap, N_HIST)) == (True, need)
+    assert build_pair_list_parallel(x, r, skin, *threaded, *lists(cap, N_HIST), nt) == (True, need)
     tag(serial)
     tag(threaded)
-    build_pair_list(x2, r, skin, *serial, *lists(cap, N_HIST))
+    assert build_pair_list(x2, r, skin, *serial, *lists(cap, N_HIST))[0]
     assert build_pair_list_parallel(x2, r, skin, *threaded, *lists(cap, N_HIST), nt)[0]
     k = serial[0][n]
     assert np.array_equal(serial[0], threaded[0])
@@ -340,7 +341,7 @@ def test_threaded_builds_equal_the_serial_ones(seed, n, ratio, skin, nt, tight):
     world = np.zeros_like(m.seg_local)
     place_segments(0.3, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp, world)
     grid = wall_segment_grid(m.seg_local, m.seg_wall, len(m.wall_w), 2 * s.radius.max() + skin)
-    wcap = nw * len(m.seg_local) + 1
+    wcap = nt * nw * len(m.seg_local) + 1  # (room for every candidate in each range's part)
 
     def wl(cap):
         return [np.zeros(nw + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, N_HIST))]
