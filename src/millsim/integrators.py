@@ -255,7 +255,9 @@ def advance(mt, mr, args):
     wall moment; see forces.R_*), ``imp_hist += imp_pend`` (collision spectrum),
     ``seg_wear[:, 0] += seg_rate dt`` (abrasive wear work [J]) and
     ``seg_wear[:, 1] += seg_imp`` (impact energy [J]) per wall segment.
-    With ``nthreads`` > 1 the forces and updates are computed on that many threads.
+    With ``nthreads`` > 1 the forces and updates are computed on that many threads;
+    ``bufs``: the force loop's per-thread buffers for them (``thread_buffers``, zero;
+    the evaluations leave them so, and the caller keeps them between calls).
     ``active_set`` (newmark): after a step's first force evaluation, a particle within
     its tolerance keeps its guess and only the contacts of the others are evaluated
     again (incremental evaluation; docs/integrators.md).  ``pstat`` (N, 2)
@@ -274,10 +276,8 @@ def advance(mt, mr, args):
      rtol, atol, max_iter,
      force, torque, wall_torque, diag, stats,
      rates, acc, pstat, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
-     nthreads, active_set) = args  # fmt: skip
+     nthreads, active_set, bufs) = args  # fmt: skip
     n = x.shape[0]
-    bufs = thread_buffers(nthreads, n, wall_torque.shape[0], rates.shape[0],
-                          imp_pend.shape[1], seg_rate.shape[0], pstat.shape[0])  # fmt: skip
     # reciprocals once per call: the update loops multiply instead of dividing
     inv_m = 1.0 / mass
     inv_i = 1.0 / inertia

@@ -112,6 +112,8 @@ class Simulation:
             self.mill_observer = MillObserver(self)
             self.observers.append(self.mill_observer)
         self._started = False
+        self._bufs_key: tuple | None = None  # (``_thread_buffers``)
+        self._bufs: tuple = ()
 
     # ------------------------------------------------------------ helpers
     def _expected_speed(self) -> float:
@@ -199,7 +201,20 @@ class Simulation:
             self.force, self.torque, self.wall_torque, self.diag, self.stats,
             self.rates, self.acc, self._pstat(), self.imp_pend, self.imp_hist, self.seg_rate,
             self.seg_imp, self.seg_wear, self.kernel_threads(), self.active_set,
+            self._thread_buffers(),
         )  # fmt: skip
+
+    def _thread_buffers(self) -> tuple:
+        """The force loop's per-thread buffers (``integrators.thread_buffers``) for the
+        kernel's threads, kept between calls (the evaluations leave them zero): made
+        anew, they cost a call at 10⁶ particles 20 ms of page faults and zeroing, more
+        than half a two-thread step."""
+        key = (self.kernel_threads(), self.n_particles, len(self.wall_torque), len(self.rates),
+               self.imp_pend.shape[1], len(self.seg_rate), len(self._pstat()))  # fmt: skip
+        if self._bufs_key != key:
+            self._bufs = integ.thread_buffers(*key)
+            self._bufs_key = key
+        return self._bufs
 
     def restore_lists(self, lists: ContactLists) -> None:
         """Take ``lists`` (unpickled from a checkpoint: without their pair constants) as
