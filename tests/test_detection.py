@@ -5,7 +5,7 @@ import math
 import naive
 import numpy as np
 from helpers import box, scenario, steel
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import millsim.integrators as integ
@@ -361,3 +361,40 @@ def test_threaded_builds_equal_the_serial_ones(seed, n, ratio, skin, nt, tight):
     kw = ws[0][nw]
     assert np.array_equal(ws[0], wt[0])
     assert np.array_equal(ws[1][:kw], wt[1][:kw]) and np.array_equal(ws[2][:kw], wt[2][:kw])
+
+
+@SETTINGS
+@given(seed=st.integers(0, 2**31), n=st.integers(8, 30),
+       tangential=st.sampled_from(["mindlin", "mindlin-deresiewicz"]),
+       rolling=st.sampled_from(["constant", "epsd"]))  # fmt: skip
+def test_verlet_mode_forms_the_motion_the_plain_loop_is_given(seed, n, tangential, rolling):
+    """In MODE_VERLET the force loop gets the half-step v, ω and a_n, α_n and forms the
+    dashpots' velocity v + a dt/2 (ω likewise) and the displacement v dt itself
+    (``forces.motion``): its forces, moments, wall moments and trial history equal
+    those of the plain loop given these, to round-off (walls turning, springs loaded)."""
+    from millsim.contact.forces import MODE_PLAIN, MODE_VERLET, _forces_kernel
+
+    sim = scene_sim(seed, n, tangential, rolling, True, 2.0)
+    sim.sample()  # builds the lists
+    s, c = sim.state, sim.lists
+    rng = np.random.default_rng(seed)
+    c.hist[:] = rng.normal(0.0, 1e-6, c.hist.shape)  # springs from an earlier step
+    c.hist[:, 2] = np.abs(c.hist[:, 2]) + 1e-6  # (H_DMAX > 0: in contact before)
+    v, a = rng.normal(0.0, 0.5, (n, 2)), rng.normal(0.0, 1e3, (n, 2))
+    w, al = rng.normal(0.0, 50.0, n), rng.normal(0.0, 1e5, n)
+    h, dt = 0.5 * sim.dt, sim.dt
+    t = 0.01
+    out = []
+    for mode, motion in ((MODE_PLAIN, (v + h * a, w + h * al, dt * v, dt * w)),
+                         (MODE_VERLET, (v, w, a, al))):  # fmt: skip
+        args = sim.force_args(s.x, *motion, sim.pstat[:0])
+        _forces_kernel(int(sim.model.model_t), int(sim.model.model_r), mode)(
+            t + dt, t, *args, np.ones(n, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
+            np.empty((0, N_CACHE_WALL)))  # fmt: skip
+        out.append((sim.force.copy(), sim.torque.copy(), sim.wall_torque.copy(),
+                    c.hist_t.copy(), c.whist_t.copy()))  # fmt: skip
+    scale = float(np.abs(out[0][0]).max()) + 1e-30
+    assume(sim.diag[0] > 0)  # (a scene with contacts)
+    for k, (p, q) in enumerate(zip(*out, strict=True)):
+        tol = 1e-9 * (float(np.abs(p).max()) + 1e-30) if k > 2 else 1e-9 * scale
+        np.testing.assert_allclose(q, p, rtol=1e-9, atol=tol, err_msg=str(k))
