@@ -32,8 +32,10 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
     except ImportError:
         numba.config.THREADING_LAYER = "workqueue"
 
-# Below this many particles one thread is faster than two (parallel-region overhead).
-PARALLEL_MIN_PARTICLES = 2000
+# Below this many particles one thread is faster than two (parallel-region overhead):
+# the settled bed on two threads against one, medians of 10 paired runs (round 10 of
+# docs/benchmarks.md): 500 particles 0.84x, 1 000 1.06x and 1.17x (0.96x in round 9).
+PARALLEL_MIN_PARTICLES = 1000
 
 
 def jit(func):
