@@ -168,6 +168,42 @@ def _place_rows(i0, i1, k0, kc, row_end, s_key, s_hist, start, key, hist):
 
 
 @jit
+def _finish(n, cap, cnt, s_start, s_key, s_hist, start, key, hist, nkeys):
+    """The end of a build in one range (``cnt`` (1,) entries found): (ok, entries
+    needed); on ok the history is filled (keys below ``nkeys``) and the list placed."""
+    ok, need = _fits(1, cap, cnt)
+    if not ok:
+        return False, need
+    _history_rows(0, n, 0, s_start, s_key, s_hist, start, key, hist,
+                  np.full(nkeys, -1, np.int64))  # (``_row_history``'s slot table)  # fmt: skip
+    _place_rows(0, n, 0, 0, s_start, s_key, s_hist, start, key, hist)
+    start[n] = cnt[0]
+    return True, need
+
+
+@jit_parallel
+def _finish_parallel(n, nt, cap, cnt, s_start, s_key, s_hist, start, key, hist, nkeys):
+    """``_finish`` for nt ranges, on as many threads."""
+    ok, need = _fits(nt, cap, cnt)
+    if not ok:
+        return False, need
+    slot = np.full((nt, nkeys), -1, np.int64)
+    for c in prange(nt):
+        i0, i1 = _rows(c, nt, n)
+        _history_rows(i0, i1, _room(c, nt, cap)[0], s_start, s_key, s_hist, start, key, hist,
+                      slot[c])  # fmt: skip
+    kc = np.zeros(nt + 1, np.int64)
+    for c in range(nt):
+        kc[c + 1] = kc[c] + cnt[c]
+    for c in prange(nt):  # (after every range's history: it reads the old list)
+        i0, i1 = _rows(c, nt, n)
+        _place_rows(i0, i1, _room(c, nt, cap)[0], kc[c], s_start, s_key, s_hist, start, key,
+                    hist)  # fmt: skip
+    start[n] = kc[nt]
+    return True, need
+
+
+@jit
 def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
     """Rebuild the pair list into the scratch arrays, then copy it back.
 
@@ -185,14 +221,7 @@ def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
     cnt = np.zeros(1, np.int64)
     cnt[0] = _search_rows(0, n, x, radius, skin, nx, ny, head, nxt, cx, cy, s_start, s_nbr, 0,
                           cap)  # fmt: skip
-    ok, need = _fits(1, cap, cnt)
-    if not ok:
-        return False, need
-    _history_rows(0, n, 0, s_start, s_nbr, s_hist, start, nbr, hist,
-                  np.full(n, -1, np.int64))  # (``_row_history``'s slot table)  # fmt: skip
-    _place_rows(0, n, 0, 0, s_start, s_nbr, s_hist, start, nbr, hist)
-    start[n] = cnt[0]
-    return True, need
+    return _finish(n, cap, cnt, s_start, s_nbr, s_hist, start, nbr, hist, n)
 
 
 @jit_parallel
@@ -210,23 +239,7 @@ def build_pair_list_parallel(x, radius, skin, start, nbr, hist, s_start, s_nbr, 
         k0, k1 = _room(c, nt, cap)
         cnt[c] = _search_rows(i0, i1, x, radius, skin, nx, ny, head, nxt, cx, cy, s_start,
                               s_nbr, k0, k1)  # fmt: skip
-    ok, need = _fits(nt, cap, cnt)
-    if not ok:
-        return False, need
-    slot = np.full((nt, n), -1, np.int64)
-    for c in prange(nt):
-        i0, i1 = _rows(c, nt, n)
-        _history_rows(i0, i1, _room(c, nt, cap)[0], s_start, s_nbr, s_hist, start, nbr, hist,
-                      slot[c])  # fmt: skip
-    kc = np.zeros(nt + 1, np.int64)
-    for c in range(nt):
-        kc[c + 1] = kc[c] + cnt[c]
-    for c in prange(nt):  # (after every range's history: it reads the old list)
-        i0, i1 = _rows(c, nt, n)
-        _place_rows(i0, i1, _room(c, nt, cap)[0], kc[c], s_start, s_nbr, s_hist, start, nbr,
-                    hist)  # fmt: skip
-    start[n] = kc[nt]
-    return True, need
+    return _finish_parallel(n, nt, cap, cnt, s_start, s_nbr, s_hist, start, nbr, hist, n)
 
 
 @jit_kernel
@@ -305,14 +318,7 @@ def build_wall_list(x, radius, skin, seg_world, start, seg, hist, s_start, s_seg
     cnt[0] = _search_wall_rows(0, n, x, radius, skin, seg_world, cs, sns, wall_center, wgrid_f,
                                wgrid_i, cell_start, cell_seg, np.full(nseg, -1, np.int64),
                                s_start, s_seg, 0, cap)  # fmt: skip
-    ok, need = _fits(1, cap, cnt)
-    if not ok:
-        return False, need
-    _history_rows(0, n, 0, s_start, s_seg, s_hist, start, seg, hist,
-                  np.full(nseg, -1, np.int64))  # fmt: skip
-    _place_rows(0, n, 0, 0, s_start, s_seg, s_hist, start, seg, hist)
-    start[n] = cnt[0]
-    return True, need
+    return _finish(n, cap, cnt, s_start, s_seg, s_hist, start, seg, hist, nseg)
 
 
 @jit_parallel
@@ -334,23 +340,7 @@ def build_wall_list_parallel(x, radius, skin, seg_world, start, seg, hist, s_sta
         cnt[c] = _search_wall_rows(i0, i1, x, radius, skin, seg_world, cs, sns, wall_center,
                                    wgrid_f, wgrid_i, cell_start, cell_seg, seen[c], s_start,
                                    s_seg, k0, k1)  # fmt: skip
-    ok, need = _fits(nt, cap, cnt)
-    if not ok:
-        return False, need
-    slot = np.full((nt, nseg), -1, np.int64)
-    for c in prange(nt):
-        i0, i1 = _rows(c, nt, n)
-        _history_rows(i0, i1, _room(c, nt, cap)[0], s_start, s_seg, s_hist, start, seg, hist,
-                      slot[c])  # fmt: skip
-    kc = np.zeros(nt + 1, np.int64)
-    for c in range(nt):
-        kc[c + 1] = kc[c] + cnt[c]
-    for c in prange(nt):
-        i0, i1 = _rows(c, nt, n)
-        _place_rows(i0, i1, _room(c, nt, cap)[0], kc[c], s_start, s_seg, s_hist, start, seg,
-                    hist)  # fmt: skip
-    start[n] = kc[nt]
-    return True, need
+    return _finish_parallel(n, nt, cap, cnt, s_start, s_seg, s_hist, start, seg, hist, nseg)
 
 
 def wall_segment_grid(seg_local: np.ndarray, seg_wall: np.ndarray, n_walls: int,
