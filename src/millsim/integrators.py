@@ -36,6 +36,7 @@ from millsim.contact.cells import (
     build_pair_list_parallel,
     build_wall_list,
     build_wall_list_parallel,
+    chunk,
 )
 from millsim.contact.forces import (
     D_IMPACTS,
@@ -199,7 +200,7 @@ def build_lists(t, x, radius, mass, inertia, model_r, skin, x_build, phi_build,
 @jit_parallel
 def _pair_constants_par(nt, nb_start, nb_j, radius, mass, inertia, model_r, pk):
     for c in prange(nt):
-        i0, i1 = _chunk(c, nt, nb_start.shape[0] - 1)
+        i0, i1 = chunk(c, nt, nb_start.shape[0] - 1)
         pair_constants_rows(i0, i1, nb_start, nb_j, radius, mass, inertia, model_r, pk)
 
 
@@ -337,18 +338,16 @@ def advance(mt, mr, args):
     # v and ω at the half step (``stats[S_DRIFTED]`` = 1).  A call's last step only
     # kicks, so that what Python sees at an output is the state at t; a return mid-step
     # (a list to grow, a failure) leaves the flag set and the next call goes on from it.
-    drifted = verlet and stats[S_DRIFTED] != 0
     for step in range(nsteps):
         t = (step0 + step) * dt
         t1 = t + dt
         lc = l_swapped if swapped else l_caller
-        if verlet and not drifted:  # (the first step of a call)
+        if verlet and stats[S_DRIFTED] == 0:  # (a call's first step)
             if nt > 1:
                 _drift_par(nt, dt, x, v, a, w, al, th, x_build, bounds, wout)
             else:
                 _drift(0, n, dt, x, v, a, w, al, th, x_build, bounds, wout0)
             _merge_watch(watch, wout, nt)
-            drifted = True
             stats[S_DRIFTED] = 1
         # (Verlet's x are those the forces are evaluated at: its lists are checked and
         # built there, at t + dt)
@@ -374,7 +373,6 @@ def advance(mt, mr, args):
                               bb)  # fmt: skip
                 else:
                     _kick(0, n, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb)
-                drifted = False
                 stats[S_DRIFTED] = 0
             else:
                 if nt > 1:
@@ -463,12 +461,6 @@ def advance(mt, mr, args):
 # not help; a view does.)
 
 
-@jit_kernel
-def _chunk(c, nt, n):
-    size = (n + nt - 1) // nt
-    return c * size, min(n, (c + 1) * size)
-
-
 @jit_update
 def _drift(i0, i1, dt, x, v, a, w, al, th, x_build, bounds, out):
     """Verlet: half kick and drift, v += a dt/2, x += v dt (and the spin); ``out`` as
@@ -495,7 +487,7 @@ def _drift(i0, i1, dt, x, v, a, w, al, th, x_build, bounds, out):
 @jit_parallel
 def _drift_par(nt, dt, x, v, a, w, al, th, x_build, bounds, wout):
     for c in prange(nt):
-        i0, i1 = _chunk(c, nt, x.shape[0])
+        i0, i1 = chunk(c, nt, x.shape[0])
         _drift(i0, i1, dt, x, v, a, w, al, th, x_build, bounds, wout[c])
 
 
@@ -564,7 +556,7 @@ def _kick(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb):
 @jit_parallel
 def _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb):
     for c in prange(nt):
-        i0, i1 = _chunk(c, nt, v.shape[0])
+        i0, i1 = chunk(c, nt, v.shape[0])
         _kick(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb)
 
 
@@ -609,7 +601,7 @@ def _kick_drift(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, 
 def _kick_drift_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb, th,
                     x_build, bounds, wout):  # fmt: skip
     for c in prange(nt):
-        i0, i1 = _chunk(c, nt, x.shape[0])
+        i0, i1 = chunk(c, nt, x.shape[0])
         _kick_drift(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
                     th, x_build, bounds, wout[c])  # fmt: skip
 
@@ -636,7 +628,7 @@ def _predict(i0, i1, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp):
 @jit_parallel
 def _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp):
     for c in prange(nt):
-        i0, i1 = _chunk(c, nt, x.shape[0])
+        i0, i1 = chunk(c, nt, x.shape[0])
         _predict(i0, i1, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
 
 
@@ -688,7 +680,7 @@ def _correct(i0, i1, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, at
 def _correct_par(nt, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol, rtol,
                  moved, active, conv):  # fmt: skip
     for c in prange(nt):
-        i0, i1 = _chunk(c, nt, g.shape[0])
+        i0, i1 = chunk(c, nt, g.shape[0])
         conv[c] = _correct(i0, i1, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag,
                            atol, rtol, moved, active)  # fmt: skip
     return conv.all()
@@ -726,7 +718,7 @@ def _commit(i0, i1, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b,
 def _commit_par(nt, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b, g, th, w,
                 al, bb, ga, x_build, bounds, wout):  # fmt: skip
     for c in prange(nt):
-        i0, i1 = _chunk(c, nt, x.shape[0])
+        i0, i1 = chunk(c, nt, x.shape[0])
         _commit(i0, i1, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b, g, th,
                 w, al, bb, ga, x_build, bounds, wout[c])  # fmt: skip
 

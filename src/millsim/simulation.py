@@ -163,8 +163,7 @@ class Simulation:
         the lists' pair constants, made anew by each call (a pass over the listed pairs:
         for one-off evaluations; a run makes them at its rebuilds)."""
         s, m, c = self.state, self.model, self.lists
-        pk = np.empty((c.nb_j.shape[0], N_PAIRK))  # (made for this call: the lists may change)
-        pair_constants(c.nb_start, c.nb_j, s.radius, s.mass, s.inertia, int(m.model_r), pk)
+        pk = self._pair_constants(c)  # (made for this call: the lists may change)
         return (
             (x, v, w, dx, dth, s.radius, s.mass, s.inertia, s.mat),
             (c.nb_start, c.nb_j, c.hist, c.hist_t, c.wnb_start, c.wnb_s, c.whist, c.whist_t,
@@ -219,11 +218,16 @@ class Simulation:
     def restore_lists(self, lists: ContactLists) -> None:
         """Take ``lists`` (unpickled from a checkpoint: without their pair constants) as
         this simulation's lists, making their pair constants."""
-        s = self.state
-        lists.pk = np.empty((lists.nb_j.shape[0], N_PAIRK))
-        pair_constants(lists.nb_start, lists.nb_j, s.radius, s.mass, s.inertia,
-                       int(self.model.model_r), lists.pk)  # fmt: skip
+        lists.pk = self._pair_constants(lists)
         self.lists = lists
+
+    def _pair_constants(self, lists: ContactLists) -> np.ndarray:
+        """The pair constants (``forces.pair_constants``) of ``lists`` for this state."""
+        s = self.state
+        pk = np.empty((lists.nb_j.shape[0], N_PAIRK))
+        pair_constants(lists.nb_start, lists.nb_j, s.radius, s.mass, s.inertia,
+                       int(self.model.model_r), pk)  # fmt: skip
+        return pk
 
     def _pstat(self) -> np.ndarray:
         """The per-particle contact statistics, empty unless the integrator needs them."""

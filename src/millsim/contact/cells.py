@@ -107,7 +107,7 @@ def _search_rows(i0, i1, x, radius, skin, nx, ny, head, nxt, cx, cy, row_end, s_
 
 
 # A build in ranges of rows (``build_pair_list``, ``build_wall_list`` and their parallel
-# forms, one range per thread): range c of nt takes the rows ``_rows(c, nt, n)``,
+# forms, one range per thread): range c of nt takes the rows ``chunk(c, nt, n)``,
 # writes what it finds into its own part ``_room(c, nt, cap)`` of the scratch (the
 # ends of its rows in ``row_end``), fills their history there from the old list, and
 # the ranges are then placed one after the other (``_place_rows``): the same list as
@@ -116,7 +116,8 @@ def _search_rows(i0, i1, x, radius, skin, nx, ny, head, nxt, cx, cy, row_end, s_
 
 
 @jit_kernel
-def _rows(c, nt, n):
+def chunk(c, nt, n):
+    """Range c of nt equal ranges of 0..n: [i0, i1) (also the update loops' split)."""
     size = (n + nt - 1) // nt
     return min(n, c * size), min(n, (c + 1) * size)
 
@@ -189,14 +190,14 @@ def _finish_parallel(n, nt, cap, cnt, s_start, s_key, s_hist, start, key, hist, 
         return False, need
     slot = np.full((nt, nkeys), -1, np.int64)
     for c in prange(nt):
-        i0, i1 = _rows(c, nt, n)
+        i0, i1 = chunk(c, nt, n)
         _history_rows(i0, i1, _room(c, nt, cap)[0], s_start, s_key, s_hist, start, key, hist,
                       slot[c])  # fmt: skip
     kc = np.zeros(nt + 1, np.int64)
     for c in range(nt):
         kc[c + 1] = kc[c] + cnt[c]
     for c in prange(nt):  # (after every range's history: it reads the old list)
-        i0, i1 = _rows(c, nt, n)
+        i0, i1 = chunk(c, nt, n)
         _place_rows(i0, i1, _room(c, nt, cap)[0], kc[c], s_start, s_key, s_hist, start, key,
                     hist)  # fmt: skip
     start[n] = kc[nt]
@@ -226,7 +227,7 @@ def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
 
 @jit_parallel
 def build_pair_list_parallel(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist, nt):
-    """``build_pair_list`` in ``nt`` ranges of rows on as many threads (see ``_rows``)."""
+    """``build_pair_list`` in ``nt`` ranges of rows on as many threads (see ``chunk``)."""
     n = x.shape[0]
     cap = nbr.shape[0]
     if n == 0:
@@ -235,7 +236,7 @@ def build_pair_list_parallel(x, radius, skin, start, nbr, hist, s_start, s_nbr, 
     nx, ny, head, nxt, cx, cy = cell_grid(x, radius, skin)
     cnt = np.zeros(nt, np.int64)
     for c in prange(nt):
-        i0, i1 = _rows(c, nt, n)
+        i0, i1 = chunk(c, nt, n)
         k0, k1 = _room(c, nt, cap)
         cnt[c] = _search_rows(i0, i1, x, radius, skin, nx, ny, head, nxt, cx, cy, s_start,
                               s_nbr, k0, k1)  # fmt: skip
@@ -325,7 +326,7 @@ def build_wall_list(x, radius, skin, seg_world, start, seg, hist, s_start, s_seg
 def build_wall_list_parallel(x, radius, skin, seg_world, start, seg, hist, s_start, s_seg,
                              s_hist, t, wall_center, wall_w, wall_ramp, wgrid_f, wgrid_i,
                              cell_start, cell_seg, nt):  # fmt: skip
-    """``build_wall_list`` in ``nt`` ranges of rows on as many threads (``_rows``)."""
+    """``build_wall_list`` in ``nt`` ranges of rows on as many threads (``chunk``)."""
     n = x.shape[0]
     cap = seg.shape[0]
     nseg = seg_world.shape[0]
@@ -335,7 +336,7 @@ def build_wall_list_parallel(x, radius, skin, seg_world, start, seg, hist, s_sta
     cnt = np.zeros(nt, np.int64)
     seen = np.full((nt, nseg), -1, np.int64)
     for c in prange(nt):
-        i0, i1 = _rows(c, nt, n)
+        i0, i1 = chunk(c, nt, n)
         k0, k1 = _room(c, nt, cap)
         cnt[c] = _search_wall_rows(i0, i1, x, radius, skin, seg_world, cs, sns, wall_center,
                                    wgrid_f, wgrid_i, cell_start, cell_seg, seen[c], s_start,
