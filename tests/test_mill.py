@@ -290,7 +290,7 @@ def test_mill_scenarios_round_trip_through_the_resolved_file():
     """A liner given as vertices and lifters survive scenario → TOML → scenario."""
     import tomllib
 
-    from millsim.io.tomlw import dumps
+    from tomli_w import dumps
 
     for name in ("smooth_liner", "mixed_charge", "lab_mill"):
         scn = millsim.load_scenario(f"examples/{name}.toml")

@@ -69,7 +69,7 @@ def test_stopped_and_resumed_run_is_identical(tmp_path, integrator):
 
 def test_cli_resume(tmp_path):
     scn = small_mill("velocity-verlet")
-    from millsim.io.tomlw import dumps
+    from tomli_w import dumps
 
     path = tmp_path / "mill.toml"
     path.write_text(dumps(scn.to_dict()))
@@ -107,7 +107,7 @@ def test_killed_run_is_readable_and_resumes_to_the_same_result(tmp_path):
     import signal
     import time
 
-    from millsim.io.tomlw import dumps
+    from tomli_w import dumps
 
     scn = small_mill("velocity-verlet")
     scn.simulation.duration = 1.5

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from millsim import Scenario, ScenarioError, Simulation
-from millsim.io.tomlw import dumps
+from tomli_w import dumps
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 

@@ -22,11 +22,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from millsim.errors import ScenarioError
+from millsim.geometry import distance_to_polygon, inside_polygon
 
 if TYPE_CHECKING:
     from millsim.scenario import Scenario
 
 PACKING_2D = 0.84  # area fraction of a settled bed of discs (random close packing)
+MAX_DEFAULT_SEGMENTS = 20000  # the automatic segment count stops here (tiny balls, big mill)
 
 
 @dataclass
@@ -85,9 +87,10 @@ def critical_omega(diameter: float, d: float, g: float) -> float:
 
 
 def default_segments(radius: float, r_min: float) -> int:
-    """Smallest segment count whose chord sag R(1 - cos(π/n)) is below 1 % of r_min."""
+    """Smallest segment count whose chord sag R(1 - cos(π/n)) is below 1 % of r_min
+    (at most MAX_DEFAULT_SEGMENTS)."""
     n = math.pi / math.acos(1.0 - 0.01 * r_min / radius)
-    return max(16, math.ceil(n))
+    return min(max(16, math.ceil(n)), MAX_DEFAULT_SEGMENTS)
 
 
 def _face_base(top: np.ndarray, direction: np.ndarray, radius: float) -> np.ndarray:
@@ -161,51 +164,46 @@ def check_lifters(spec: MillSpec, path: str) -> None:
 
 
 # ------------------------------------------------------------------ charge
-def charge_radii(charge: Charge, area: float, rng: np.random.Generator) -> np.ndarray:
-    """Radii [m] of one charge entry; ``area`` is the shell's cross-section π R² [m²]."""
+def charge_count(charge: Charge, area: float) -> int:
+    """Particles of one charge entry: its count, or the fill fraction J of the shell's
+    cross-section ``area`` [m²] packed at PACKING_2D with the entry's mean disc area."""
+    if charge.count is not None:
+        return charge.count
     if charge.diameter_range is not None:
         lo, hi = charge.diameter_range
         mean_area = math.pi / 4 * (lo * lo + lo * hi + hi * hi) / 3  # E[π d²/4], d uniform
-        n = charge.count or max(1, round(PACKING_2D * charge.fill_fraction * area / mean_area))
-        return 0.5 * rng.uniform(lo, hi, n)
+    else:
+        num = _number_fractions(charge)
+        d = np.asarray(charge.diameters, float)
+        mean_area = float(np.sum(num * math.pi * d * d / 4))
+    return max(1, round(PACKING_2D * charge.fill_fraction * area / mean_area))
+
+
+def _number_fractions(charge: Charge) -> np.ndarray:
+    """Number fractions of the listed diameters (equal numbers unless mass fractions given)."""
     d = np.asarray(charge.diameters, float)
     f = np.asarray(charge.mass_fractions if charge.mass_fractions else [1.0 / len(d)] * len(d))
     if charge.mass_fractions is None and len(d) > 1:
         f = d**3 / np.sum(d**3)  # equal numbers of each size
     num = f / d**3  # number fractions from mass fractions (same density)
     num /= num.sum()
-    if charge.count is not None:
-        total = charge.count
-    else:
-        mean_area = float(np.sum(num * math.pi * d * d / 4))
-        total = max(1, round(PACKING_2D * charge.fill_fraction * area / mean_area))
+    return num
+
+
+def charge_radii(charge: Charge, area: float, rng: np.random.Generator) -> np.ndarray:
+    """Radii [m] of one charge entry; ``area`` is the shell's cross-section π R² [m²]."""
+    total = charge_count(charge, area)
+    if charge.diameter_range is not None:
+        lo, hi = charge.diameter_range
+        return 0.5 * rng.uniform(lo, hi, total)
+    d = np.asarray(charge.diameters, float)
+    num = _number_fractions(charge)
     counts = np.floor(num * total).astype(int)
     rest = total - counts.sum()
     counts[np.argsort(-(num * total - counts))[:rest]] += 1
     radii = np.repeat(0.5 * d, counts)
     rng.shuffle(radii)
     return radii
-
-
-def _inside(points: np.ndarray, verts: np.ndarray) -> np.ndarray:
-    """Point-in-polygon by the crossing rule."""
-    x, y = points[:, 0][:, None], points[:, 1][:, None]
-    x0, y0 = verts[:, 0][None, :], verts[:, 1][None, :]
-    q = np.roll(verts, -1, axis=0)
-    x1, y1 = q[:, 0][None, :], q[:, 1][None, :]
-    cond = (y0 > y) != (y1 > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xc = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
-    return np.sum(cond & (x < xc), axis=1) % 2 == 1
-
-
-def _distance_to_polygon(points: np.ndarray, verts: np.ndarray) -> np.ndarray:
-    p0 = verts[None, :, :]
-    e = np.roll(verts, -1, axis=0)[None, :, :] - p0
-    d = points[:, None, :] - p0
-    u = np.clip(np.sum(d * e, axis=2) / np.sum(e * e, axis=2), 0.0, 1.0)
-    near = p0 + u[..., None] * e
-    return np.min(np.linalg.norm(points[:, None, :] - near, axis=2), axis=1)
 
 
 def place_charge(radii: np.ndarray, geom: MillGeometry, gravity: np.ndarray) -> np.ndarray:
@@ -228,9 +226,9 @@ def place_charge(radii: np.ndarray, geom: MillGeometry, gravity: np.ndarray) -> 
             pts.append(-down * h + side * s)
     pts = np.array(pts)
     pts = pts[np.linalg.norm(pts, axis=1) < r]
-    ok = _inside(pts, geom.vertices)
+    ok = inside_polygon(pts, geom.vertices)
     pts = pts[ok]
-    pts = pts[_distance_to_polygon(pts, geom.vertices) > radii.max() * 1.02]
+    pts = pts[distance_to_polygon(pts, geom.vertices) > radii.max() * 1.02]
     order = np.lexsort((pts @ side, -(pts @ down)))
     if len(order) < len(radii):
         raise ScenarioError("charge", f"{len(radii)} particles",

@@ -21,9 +21,27 @@ from millsim.contact.models import ROLLING, TANGENTIAL
 from millsim.errors import ScenarioError
 from millsim.integrators import INTEGRATORS
 from millsim.materials import Interaction, Material
-from millsim.mill import Charge, Lifters, MillSpec, check_lifters
+from millsim.mill import Charge, Lifters, MillSpec, charge_count, check_lifters
+from millsim.resources import BYTES_PER_PARTICLE, available_memory, gib
 
 _REQUIRED = object()
+
+# Physical ranges.  Finite is not enough: E = 1e300 overflows the pair constants, a
+# 1e-9 m ball needs 1e-12 s steps.  The bounds are wide (a factor of 100 or more past
+# any mill a user would simulate) and stated in docs/scenario.md.
+MAX_COORD = 1.0e3  # m: |x|, |y| of any point
+MAX_SPEED = 1.0e3  # m/s: particle velocity, spin times radius, wall tip speed
+MAX_TIME = 1.0e6  # s: durations, intervals and ramps
+DENSITY = (1.0, 1.0e5)  # kg/m³ (foams to osmium)
+YOUNGS = (1.0e3, 1.0e13)  # Pa (soft gels to diamond)
+RADIUS = (1.0e-6, 10.0)  # m
+MAX_FRICTION = 10.0  # sliding friction coefficient
+MAX_ROLLING = 1.0  # m: rolling friction length
+MAX_GRAVITY = 1.0e4  # m/s² per component
+MAX_OMEGA = 1.0e4  # rad/s: wall angular velocity (the tip speed is checked too)
+MAX_VERTICES = 20000  # per polygon (the crossing check is quadratic in time)
+MAX_SEGMENTS = 20000  # mill.segments
+MAX_PARTICLES = 10**8
 
 
 # ------------------------------------------------------------------ dataclasses
@@ -131,8 +149,7 @@ class Scenario:
                 raise ScenarioError(f"materials[{k}].name", name, "material names must be unique")
         scn = cls(
             materials=materials,
-            interactions=[_interaction(d, f"interactions[{k}]", names) for k, d in
-                          enumerate(_list_of_tables(data, "interactions"))],  # fmt: skip
+            interactions=_interactions(_list_of_tables(data, "interactions"), names),
             walls=[_wall(d, f"walls[{k}]", names) for k, d in
                    enumerate(_list_of_tables(data, "walls"))],  # fmt: skip
             particles=[_particle(d, f"particles[{k}]", names) for k, d in
@@ -147,6 +164,7 @@ class Scenario:
         if scn.charge and scn.mill is None:
             raise ScenarioError("charge", data["charge"], "a [[charge]] needs a [mill]")
         _check_overlaps(scn.particles)
+        _check_run(scn, data)
         return scn
 
     def validate(self) -> Scenario:
@@ -230,6 +248,23 @@ def _list_of_tables(data: dict, key: str, required: bool = False) -> list[dict]:
     return d
 
 
+def _bound(v: float) -> str:
+    """A bound as people write it: 0, 0.5, 1e6, 1e-06."""
+    return f"{v:g}".replace("e+0", "e").replace("e+", "e")
+
+
+def _range_text(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool) -> str:
+    """"a number in (0, 1]", "a number > 0", "a number ≤ 10" or "a finite number"."""
+    if lo is not None and hi is not None:
+        return (f"a number in {'(' if lo_open else '['}{_bound(lo)}, {_bound(hi)}"
+                f"{')' if hi_open else ']'}")  # fmt: skip
+    if lo is not None:
+        return f"a finite number {'>' if lo_open else '≥'} {_bound(lo)}"
+    if hi is not None:
+        return f"a finite number {'<' if hi_open else '≤'} {_bound(hi)}"
+    return "a finite number"
+
+
 def _number(d: dict, key: str, path: str, default: Any = _REQUIRED, *, lo: float | None = None,
             hi: float | None = None, lo_open: bool = False, hi_open: bool = False,
             allow: tuple[str, ...] = ()) -> Any:  # fmt: skip
@@ -242,11 +277,7 @@ def _number(d: dict, key: str, path: str, default: Any = _REQUIRED, *, lo: float
     val = d[key]
     if isinstance(val, str) and val in allow:
         return val
-    what = "a number"
-    if lo is not None or hi is not None:
-        left = "(" if lo_open else "["
-        right = ")" if hi_open else "]"
-        what += f" in {left}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{right}"
+    what = _range_text(lo, hi, lo_open, hi_open)
     if allow:
         what += " or " + " or ".join(repr(a) for a in allow)
     if isinstance(val, bool) or not isinstance(val, int | float) or not math.isfinite(val):
@@ -258,11 +289,12 @@ def _number(d: dict, key: str, path: str, default: Any = _REQUIRED, *, lo: float
     return float(val)
 
 
-def _integer(d: dict, key: str, path: str, default: int, lo: int) -> int:
+def _integer(d: dict, key: str, path: str, default: int, lo: int, hi: int) -> int:
     name = _join(path, key)
     val = d.get(key, default)
-    if isinstance(val, bool) or not isinstance(val, int) or val < lo:
-        raise ScenarioError(name, val, f"must be an integer ≥ {lo}")
+    if isinstance(val, bool) or not isinstance(val, int) or not lo <= val <= hi:
+        top = str(hi) if hi < 10**6 else _bound(hi)
+        raise ScenarioError(name, val, f"must be an integer in [{lo}, {top}]")
     return int(val)
 
 
@@ -279,28 +311,31 @@ def _name(d: dict, key: str, path: str, names: list[str] | None = None) -> str:
     if key not in d:
         raise ScenarioError(name, None, "required key is missing")
     val = d[key]
-    if not isinstance(val, str) or not val:
-        raise ScenarioError(name, val, "must be a non-empty string")
+    if not isinstance(val, str) or not val or not val.isprintable():
+        raise ScenarioError(name, val, "must be a non-empty string of printable characters")
     if names is not None and val not in names:
         raise ScenarioError(name, val, "unknown material; defined: " + ", ".join(names))
     return val
 
 
-def _pair(val: Any, name: str) -> tuple[float, float]:
+def _pair(val: Any, name: str, limit: float = MAX_COORD, unit: str = "m") -> tuple[float, float]:
+    """[x, y] with |x|, |y| ≤ ``limit``."""
     if (not isinstance(val, list | tuple) or len(val) != 2 or
             any(isinstance(c, bool) or not isinstance(c, int | float) or not math.isfinite(c)
-                for c in val)):  # fmt: skip
-        raise ScenarioError(name, val, "must be a pair of finite numbers [x, y]")
+                or abs(c) > limit for c in val)):  # fmt: skip
+        raise ScenarioError(name, val, f"must be a pair of finite numbers [x, y] within "
+                                       f"±{_bound(limit)} {unit}")  # fmt: skip
     return (float(val[0]), float(val[1]))
 
 
-def _vec2(d: dict, key: str, path: str, default: Any = _REQUIRED) -> tuple[float, float]:
+def _vec2(d: dict, key: str, path: str, default: Any = _REQUIRED, limit: float = MAX_COORD,
+          unit: str = "m") -> tuple[float, float]:  # fmt: skip
     name = _join(path, key)
     if key not in d:
         if default is _REQUIRED:
             raise ScenarioError(name, None, "required key is missing")
         return default
-    return _pair(d[key], name)
+    return _pair(d[key], name, limit, unit)
 
 
 _MATERIAL_KEYS = tuple(f.name for f in fields(Material))
@@ -311,20 +346,36 @@ def _material(d: dict, path: str) -> Material:
     _check_keys(d, path, _MATERIAL_KEYS)
     return Material(
         name=_name(d, "name", path),
-        density=_number(d, "density", path, lo=0.0, lo_open=True),
-        youngs_modulus=_number(d, "youngs_modulus", path, lo=0.0, lo_open=True),
+        density=_number(d, "density", path, lo=DENSITY[0], hi=DENSITY[1]),
+        youngs_modulus=_number(d, "youngs_modulus", path, lo=YOUNGS[0], hi=YOUNGS[1]),
         poisson_ratio=_number(d, "poisson_ratio", path, lo=-1.0, hi=0.5, lo_open=True,
                               hi_open=True),  # fmt: skip
         restitution=_number(d, "restitution", path, lo=0.0, hi=1.0, lo_open=True),
-        sliding_friction=_number(d, "sliding_friction", path, 0.0, lo=0.0),
-        rolling_friction=_number(d, "rolling_friction", path, 0.0, lo=0.0),
+        sliding_friction=_number(d, "sliding_friction", path, 0.0, lo=0.0, hi=MAX_FRICTION),
+        rolling_friction=_number(d, "rolling_friction", path, 0.0, lo=0.0, hi=MAX_ROLLING),
     )
+
+
+def _interactions(items: list[dict], names: list[str]) -> list[Interaction]:
+    """The [[interactions]], each pair of materials at most once (in either order)."""
+    out: list[Interaction] = []
+    seen: dict[frozenset, int] = {}
+    for k, d in enumerate(items):
+        it = _interaction(d, f"interactions[{k}]", names)
+        key = frozenset(it.materials)
+        if key in seen:
+            raise ScenarioError(f"interactions[{k}].materials", list(it.materials),
+                                f"this pair is already set by interactions[{seen[key]}]; "
+                                "give each pair of materials once")  # fmt: skip
+        seen[key] = k
+        out.append(it)
+    return out
 
 
 def _interaction(d: dict, path: str, names: list[str]) -> Interaction:
     _check_keys(d, path, _INTERACTION_KEYS)
     pair = d.get("materials")
-    if not isinstance(pair, list) or len(pair) != 2:
+    if not isinstance(pair, list) or len(pair) != 2 or not all(isinstance(x, str) for x in pair):
         raise ScenarioError(_join(path, "materials"), pair, "must be a list of two material names")
     for k in range(2):
         if pair[k] not in names:
@@ -333,8 +384,8 @@ def _interaction(d: dict, path: str, names: list[str]) -> Interaction:
     return Interaction(
         materials=(pair[0], pair[1]),
         restitution=_number(d, "restitution", path, None, lo=0.0, hi=1.0, lo_open=True),
-        sliding_friction=_number(d, "sliding_friction", path, None, lo=0.0),
-        rolling_friction=_number(d, "rolling_friction", path, None, lo=0.0),
+        sliding_friction=_number(d, "sliding_friction", path, None, lo=0.0, hi=MAX_FRICTION),
+        rolling_friction=_number(d, "rolling_friction", path, None, lo=0.0, hi=MAX_ROLLING),
     )
 
 
@@ -344,6 +395,9 @@ def _wall(d: dict, path: str, names: list[str]) -> Wall:
     raw = d.get("vertices")
     if not isinstance(raw, list):
         raise ScenarioError(name, raw, "must be a list of [x, y] vertices of a closed polygon")
+    if len(raw) > MAX_VERTICES:
+        raise ScenarioError(name, f"{len(raw)} vertices",
+                            f"a wall may have at most {MAX_VERTICES} vertices")
     verts = [_pair(v, f"{name}[{k}]") for k, v in enumerate(raw)]
     if len(verts) > 1 and verts[0] == verts[-1]:
         verts = verts[:-1]  # the closing vertex repeated: accepted
@@ -352,8 +406,8 @@ def _wall(d: dict, path: str, names: list[str]) -> Wall:
         material=_name(d, "material", path, names),
         vertices=verts,
         center=_vec2(d, "center", path, (0.0, 0.0)),
-        angular_velocity=_number(d, "angular_velocity", path, 0.0),
-        ramp_time=_number(d, "ramp_time", path, 0.0, lo=0.0),
+        angular_velocity=_number(d, "angular_velocity", path, 0.0, lo=-MAX_OMEGA, hi=MAX_OMEGA),
+        ramp_time=_number(d, "ramp_time", path, 0.0, lo=0.0, hi=MAX_TIME),
     )
 
 
@@ -400,37 +454,81 @@ def check_polygon(verts: list[tuple[float, float]], name: str) -> None:
 
 def _particle(d: dict, path: str, names: list[str]) -> Particle:
     _check_keys(d, path, tuple(f.name for f in fields(Particle)))
+    radius = _number(d, "radius", path, lo=RADIUS[0], hi=RADIUS[1])
+    spin = _number(d, "spin", path, 0.0)
+    if abs(spin) * radius > MAX_SPEED:
+        raise ScenarioError(_join(path, "spin"), spin,
+                            f"the surface speed |spin| × radius must be at most "
+                            f"{_bound(MAX_SPEED)} m/s: |spin| ≤ {MAX_SPEED / radius:.4g} rad/s "
+                            f"for radius {radius:g} m")  # fmt: skip
     return Particle(
         material=_name(d, "material", path, names),
-        radius=_number(d, "radius", path, lo=0.0, lo_open=True),
+        radius=radius,
         position=_vec2(d, "position", path),
-        velocity=_vec2(d, "velocity", path, (0.0, 0.0)),
-        spin=_number(d, "spin", path, 0.0),
+        velocity=_vec2(d, "velocity", path, (0.0, 0.0), MAX_SPEED, "m/s"),
+        spin=spin,
     )
 
 
 def _check_overlaps(particles: list[Particle]) -> None:
+    """Explicit particles may touch but not overlap (by more than 1e-9 of the smallest
+    radius).  The search keeps one pair: a crowd of coincident particles costs no memory."""
     if len(particles) < 2:
         return
-    from millsim.contact.cells import build_pair_list
-    from millsim.contact.models import N_HIST
+    from millsim.contact.cells import first_overlap
 
     x = np.array([p.position for p in particles], float)
     r = np.array([p.radius for p in particles], float)
-    n = len(r)
-    cap = 8 * n + 16
-    start, s_start = np.zeros(n + 1, np.int64), np.zeros(n + 1, np.int64)
-    nbr, s_nbr = np.zeros(cap, np.int64), np.zeros(cap, np.int64)
-    hist, s_hist = np.zeros((cap, N_HIST)), np.zeros((cap, N_HIST))
-    # Pairs with a gap below -1e-9 r_min overlap (touching is allowed).
-    ok, _ = build_pair_list(x, r, -1e-9 * r.min(), start, nbr, hist, s_start, s_nbr, s_hist)
-    if not ok or start[-1] > 0:
-        i = int(np.searchsorted(start, 1, side="left") - 1)
-        j = int(nbr[0])
+    i, j = first_overlap(x, r, -1e-9 * float(r.min()))
+    if i >= 0:
         gap = float(np.linalg.norm(x[i] - x[j]) - r[i] - r[j])
         raise ScenarioError(f"particles[{j}].position", list(particles[j].position),
                             f"overlaps particles[{i}] by {-gap:.3g} m; "
                             "explicit particles must not overlap")  # fmt: skip
+
+
+def _check_run(scn: Scenario, data: dict) -> None:
+    """What no single key shows: a mill needs gravity, its averages need time after
+    ``average_after``, and the scene must fit in memory."""
+    g = scn.simulation.gravity
+    if scn.mill is not None and not any(g):
+        raise ScenarioError("simulation.gravity", list(g),
+                            "a [mill] needs gravity: its critical speed and the settling of "
+                            "its charge are defined by it")  # fmt: skip
+    if scn.mill is not None and scn.mill.average_after != "auto" and (
+            scn.mill.average_after >= scn.simulation.duration):  # fmt: skip
+        raise ScenarioError("mill.average_after", scn.mill.average_after,
+                            f"must be below simulation.duration = {scn.simulation.duration:g} s "
+                            "(power, torque and the charge angles are averaged after it)")
+    if scn.mill is not None:
+        ds = [2 * p.radius for p in scn.particles]
+        for c in scn.charge:
+            ds += list(c.diameters) if c.diameters else list(c.diameter_range)
+        if not ds:
+            raise ScenarioError("charge", data.get("charge", []),
+                                "a [mill] needs a [[charge]] or [[particles]]")
+        if max(ds) >= scn.mill.diameter:
+            raise ScenarioError("mill.diameter", scn.mill.diameter,
+                                f"must exceed the largest particle diameter {max(ds):g} m")
+    counts = [len(scn.particles)]
+    if scn.mill is not None:
+        area = math.pi * (0.5 * scn.mill.diameter) ** 2
+        counts += [charge_count(c, area) for c in scn.charge]
+    n = sum(counts)
+    key, value = "particles", f"{len(scn.particles)} particles"
+    if len(counts) > 1:
+        k = int(np.argmax(counts[1:]))
+        c = scn.charge[k]
+        key = f"charge[{k}].count" if c.count is not None else f"charge[{k}].fill_fraction"
+        value = c.count if c.count is not None else c.fill_fraction
+    if n > MAX_PARTICLES:
+        raise ScenarioError(key, value, f"the scene would hold {n:.3g} particles; at most "
+                                        f"{MAX_PARTICLES:.0e} are allowed")  # fmt: skip
+    need, have = n * BYTES_PER_PARTICLE, available_memory()
+    if need > 0.8 * have:
+        raise ScenarioError(key, value, f"the scene would hold {n:.3g} particles, about "
+                                        f"{gib(need)} of memory; this machine has {gib(have)} "
+                                        "available")  # fmt: skip
 
 
 def _simulation(d: dict) -> SimulationSettings:
@@ -438,19 +536,22 @@ def _simulation(d: dict) -> SimulationSettings:
     _check_keys(d, path, tuple(f.name for f in fields(SimulationSettings)))
     dflt = SimulationSettings()
     return SimulationSettings(
-        duration=_number(d, "duration", path, dflt.duration, lo=0.0, lo_open=True),
-        dt=_number(d, "dt", path, "auto", lo=0.0, lo_open=True, allow=("auto",)),
+        duration=_number(d, "duration", path, dflt.duration, lo=0.0, lo_open=True,
+                         hi=MAX_TIME),  # fmt: skip
+        dt=_number(d, "dt", path, "auto", lo=0.0, lo_open=True, hi=1.0, allow=("auto",)),
         integrator=_choice(d, "integrator", path, tuple(INTEGRATORS), dflt.integrator),
-        seed=_integer(d, "seed", path, 0, 0),
-        gravity=_vec2(d, "gravity", path, dflt.gravity),
-        steps_per_contact=_number(d, "steps_per_contact", path, 20.0, lo=10.0),
-        max_speed=_number(d, "max_speed", path, "auto", lo=0.0, lo_open=True, allow=("auto",)),
+        seed=_integer(d, "seed", path, 0, 0, 2**63 - 1),
+        gravity=_vec2(d, "gravity", path, dflt.gravity, MAX_GRAVITY, "m/s²"),
+        steps_per_contact=_number(d, "steps_per_contact", path, 20.0, lo=10.0, hi=1e4),
+        max_speed=_number(d, "max_speed", path, "auto", lo=0.0, lo_open=True, hi=MAX_SPEED,
+                          allow=("auto",)),  # fmt: skip
         rtol=_number(d, "rtol", path, dflt.rtol, lo=0.0, lo_open=True, hi=0.1),
-        atol=_number(d, "atol", path, dflt.atol, lo=0.0),
-        max_iterations=_integer(d, "max_iterations", path, dflt.max_iterations, 1),
-        skin=_number(d, "skin", path, "auto", lo=0.0, lo_open=True, allow=("auto",)),
-        threads="auto" if d.get("threads", "auto") == "auto" else _integer(d, "threads", path,
-                                                                            1, 1),  # fmt: skip
+        atol=_number(d, "atol", path, dflt.atol, lo=0.0, hi=1.0),
+        max_iterations=_integer(d, "max_iterations", path, dflt.max_iterations, 1, 1000),
+        skin=_number(d, "skin", path, "auto", lo=0.0, lo_open=True, hi=RADIUS[1],
+                     allow=("auto",)),  # fmt: skip
+        threads="auto" if d.get("threads", "auto") == "auto" else _integer(
+            d, "threads", path, 1, 1, 4096),  # fmt: skip
     )
 
 
@@ -462,8 +563,8 @@ def _contact(d: dict) -> ContactSettings:
         tangential=_choice(d, "tangential", path, tuple(TANGENTIAL), "mindlin"),
         rolling=_choice(d, "rolling", path, tuple(ROLLING), "constant"),
         coulomb_regularization=_number(d, "coulomb_regularization", path, 1e-4, lo=0.0,
-                                       lo_open=True),  # fmt: skip
-        rolling_damping=_number(d, "rolling_damping", path, 0.3, lo=0.0),
+                                       lo_open=True, hi=10.0),  # fmt: skip
+        rolling_damping=_number(d, "rolling_damping", path, 0.3, lo=0.0, hi=10.0),
     )
 
 
@@ -472,11 +573,11 @@ def _output(d: dict) -> OutputSettings:
     _check_keys(d, path, tuple(f.name for f in fields(OutputSettings)))
     return OutputSettings(
         frame_interval=_number(d, "frame_interval", path, "auto", lo=0.0, lo_open=True,
-                               allow=("auto",)),  # fmt: skip
+                               hi=MAX_TIME, allow=("auto",)),  # fmt: skip
         series_interval=_number(d, "series_interval", path, "auto", lo=0.0, lo_open=True,
-                                allow=("auto",)),  # fmt: skip
+                                hi=MAX_TIME, allow=("auto",)),  # fmt: skip
         checkpoint_interval=_number(d, "checkpoint_interval", path, "auto", lo=0.0,
-                                    lo_open=True, allow=("auto",)),  # fmt: skip
+                                    lo_open=True, hi=MAX_TIME, allow=("auto",)),  # fmt: skip
     )
 
 
@@ -486,7 +587,7 @@ _MILL_KEYS = tuple(f.name for f in fields(MillSpec))
 def _mill(d: dict, names: list[str]) -> MillSpec:
     path = "mill"
     _check_keys(d, path, _MILL_KEYS)
-    diameter = _number(d, "diameter", path, lo=0.0, lo_open=True)
+    diameter = _number(d, "diameter", path, lo=1e-3, hi=100.0)
     if ("speed_fraction" in d) == ("rpm" in d):
         raise ScenarioError(path, {k: d.get(k) for k in ("speed_fraction", "rpm")},
                             "give exactly one of speed_fraction (of critical) or rpm")  # fmt: skip
@@ -496,9 +597,9 @@ def _mill(d: dict, names: list[str]) -> MillSpec:
         ld = d["lifters"]
         _check_keys(ld, lp, tuple(f.name for f in fields(Lifters)))
         lifters = Lifters(
-            count=_integer(ld, "count", lp, 8, 1),
-            height=_number(ld, "height", lp, lo=0.0, lo_open=True),
-            width=_number(ld, "width", lp, lo=0.0, lo_open=True),
+            count=_integer(ld, "count", lp, 8, 1, 1000),
+            height=_number(ld, "height", lp, lo=0.0, lo_open=True, hi=diameter),
+            width=_number(ld, "width", lp, lo=0.0, lo_open=True, hi=diameter),
             face_angle=_number(ld, "face_angle", lp, 0.0, lo=0.0, hi=80.0),
         )
     liner = None
@@ -508,6 +609,9 @@ def _mill(d: dict, names: list[str]) -> MillSpec:
         raw = d["liner"].get("vertices")
         if not isinstance(raw, list):
             raise ScenarioError(f"{lp}.vertices", raw, "must be a list of [x, y] vertices")
+        if len(raw) > MAX_VERTICES:
+            raise ScenarioError(f"{lp}.vertices", f"{len(raw)} vertices",
+                                f"a liner may have at most {MAX_VERTICES} vertices")
         liner = [_pair(v, f"{lp}.vertices[{k}]") for k, v in enumerate(raw)]
         if len(liner) > 1 and liner[0] == liner[-1]:
             liner = liner[:-1]
@@ -523,17 +627,19 @@ def _mill(d: dict, names: list[str]) -> MillSpec:
     spec = MillSpec(
         diameter=diameter,
         material=_name(d, "material", path, names),
-        speed_fraction=_number(d, "speed_fraction", path, None, lo=0.0),
-        rpm=_number(d, "rpm", path, None, lo=0.0),
-        ramp_time=_number(d, "ramp_time", path, 0.0, lo=0.0),
-        segments="auto" if d.get("segments", "auto") == "auto" else _integer(d, "segments", path,
-                                                                             0, 8),  # fmt: skip
-        length=_number(d, "length", path, "auto", lo=0.0, lo_open=True, allow=("auto",)),
+        speed_fraction=_number(d, "speed_fraction", path, None, lo=0.0, hi=10.0),
+        rpm=_number(d, "rpm", path, None, lo=0.0, hi=1e5),
+        ramp_time=_number(d, "ramp_time", path, 0.0, lo=0.0, hi=MAX_TIME),
+        segments="auto" if d.get("segments", "auto") == "auto" else _integer(
+            d, "segments", path, 0, 8, MAX_SEGMENTS),  # fmt: skip
+        length=_number(d, "length", path, "auto", lo=0.0, lo_open=True, hi=100.0,
+                       allow=("auto",)),  # fmt: skip
         center=_vec2(d, "center", path, (0.0, 0.0)),
         lifters=lifters,
         liner=liner,
-        settle_time=_number(d, "settle_time", path, 2.0, lo=0.0, lo_open=True),
-        average_after=_number(d, "average_after", path, "auto", lo=0.0, allow=("auto",)),
+        settle_time=_number(d, "settle_time", path, 2.0, lo=0.0, lo_open=True, hi=1e3),
+        average_after=_number(d, "average_after", path, "auto", lo=0.0, hi=MAX_TIME,
+                              allow=("auto",)),  # fmt: skip
     )
     check_lifters(spec, "mill.lifters")
     return spec
@@ -551,9 +657,11 @@ def _charge(d: dict, path: str, names: list[str]) -> Charge:
     if "diameters" in d:
         raw = d["diameters"]
         if (not isinstance(raw, list) or not raw or
-                any(isinstance(x, bool) or not isinstance(x, int | float) or not x > 0
-                    for x in raw)):  # fmt: skip
-            raise ScenarioError(f"{path}.diameters", raw, "must be a list of diameters > 0 in m")
+                any(isinstance(x, bool) or not isinstance(x, int | float)
+                    or not 2 * RADIUS[0] <= x <= 2 * RADIUS[1] for x in raw)):  # fmt: skip
+            raise ScenarioError(f"{path}.diameters", raw,
+                                f"must be a list of diameters in [{_bound(2 * RADIUS[0])}, "
+                                f"{_bound(2 * RADIUS[1])}] m")  # fmt: skip
         diameters = [float(x) for x in raw]
         if "mass_fractions" in d:
             fr = d["mass_fractions"]
@@ -568,14 +676,15 @@ def _charge(d: dict, path: str, names: list[str]) -> Charge:
         if "mass_fractions" in d:
             raise ScenarioError(f"{path}.mass_fractions", d["mass_fractions"],
                                 "only with a list of diameters")  # fmt: skip
-        drange = _pair(d["diameter_range"], f"{path}.diameter_range")
-        if not 0 < drange[0] <= drange[1]:
+        drange = _pair(d["diameter_range"], f"{path}.diameter_range", 2 * RADIUS[1])
+        if not 2 * RADIUS[0] <= drange[0] <= drange[1]:
             raise ScenarioError(f"{path}.diameter_range", list(drange),
-                                "must be [smallest, largest] with 0 < smallest <= largest")
+                                f"must be [smallest, largest] in m with {_bound(2 * RADIUS[0])}"
+                                " ≤ smallest ≤ largest")  # fmt: skip
     return Charge(
         material=_name(d, "material", path, names),
         fill_fraction=_number(d, "fill_fraction", path, None, lo=0.0, hi=1.0, lo_open=True),
-        count=_integer(d, "count", path, 1, 1) if "count" in d else None,
+        count=_integer(d, "count", path, 1, 1, MAX_PARTICLES) if "count" in d else None,
         diameters=diameters,
         mass_fractions=fractions,
         diameter_range=drange,

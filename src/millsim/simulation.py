@@ -40,8 +40,14 @@ from millsim.contact.walls import place_segments
 from millsim.errors import SimulationError
 from millsim.mill import MillRun
 from millsim.observers import ContactObserver, EnergyObserver, Observer, elastic_energy_of
-from millsim.scenario import Scenario
+from millsim.scenario import MAX_SPEED, Scenario
 from millsim.scene import ContactLists, build
+from millsim.start_checks import (
+    check_motion,
+    check_particles_in_scene,
+    check_wall_speeds,
+    steps_warning,
+)
 from millsim.timestep import choose_dt, shortest_contact
 
 MAX_OVERLAP_RATIO = 0.5  # an overlap beyond half the smaller radius means dt is unresolved
@@ -60,9 +66,16 @@ class Simulation:
         self.integrator = scn.simulation.integrator
         # newmark: later iterations evaluate only the contacts of unconverged particles
         self.active_set = True
+        self.warnings: list[str] = []
         th = scn.simulation.threads
-        self.threads = min(numba.config.NUMBA_NUM_THREADS, os.cpu_count() or 1) \
-            if th == "auto" else min(int(th), numba.config.NUMBA_NUM_THREADS)  # fmt: skip
+        cores = min(numba.config.NUMBA_NUM_THREADS, os.cpu_count() or 1)
+        self.threads = cores if th == "auto" else min(int(th), numba.config.NUMBA_NUM_THREADS)
+        if th != "auto" and int(th) > self.threads:
+            self.warnings.append(f"simulation.threads = {th}: this machine runs at most "
+                                 f"{self.threads}; using {self.threads}")  # fmt: skip
+        self.wall_names = [f"walls[{k}]" for k in range(len(scn.walls))] + (
+            ["the mill shell"] if self.mill is not None else [])  # fmt: skip
+        check_wall_speeds(m, self.wall_names, MAX_SPEED)
         self.expected_speed = self._expected_speed()
         smallest: dict[int, float] = {}
         for k, r in zip(s.mat.tolist(), s.radius.tolist(), strict=True):
@@ -70,7 +83,8 @@ class Simulation:
         self.shortest = shortest_contact(scn.materials, smallest, set(m.wall_mat.tolist()),
                                          self.expected_speed)  # fmt: skip
         self.dt = choose_dt(scn.simulation.dt, self.shortest, scn.simulation.steps_per_contact)
-        self.warnings: list[str] = []
+        r_min = float(s.radius.min()) if n else math.inf
+        self.dt = check_motion(self.dt, scn.simulation.dt == "auto", self.expected_speed, r_min)
         if scn.simulation.dt != "auto" and self.dt > self.shortest.t_c / 20.0:
             self.warnings.append(
                 f"simulation.dt = {self.dt:.3g} s resolves the shortest contact "
@@ -81,6 +95,12 @@ class Simulation:
         self.skin = 0.5 * float(s.radius.mean()) if sk == "auto" and n else float(
             sk if sk != "auto" else 1e-3)  # fmt: skip
         self.bounds = self._bounds()
+        n_charge = len(self.mill.charge.radius) if self.mill is not None else 0
+        check_particles_in_scene(m, s.x, s.radius, n_charge, self.bounds, self.wall_names,
+                                 len(m.wall_w) - 1 if self.mill is not None else None)
+        long_run = steps_warning(scn.simulation.duration / self.dt, n, self.dt)
+        if long_run:
+            self.warnings.append(long_run)
         rmax = float(s.radius.max()) if n else 0.0
         self.wall_grid = wall_segment_grid(m.seg_local, m.seg_wall, len(m.wall_w),
                                            2.0 * rmax + self.skin)  # fmt: skip
@@ -124,7 +144,7 @@ class Simulation:
         v = 0.01
         if len(s.radius):
             v = max(v, float(np.max(np.hypot(s.v[:, 0], s.v[:, 1]) + np.abs(s.w) * s.radius)))
-        pts = [s.x] + [m.wall_center + m.seg_local[m.seg_wall == k, :2] for k in
+        pts = [s.x] + [m.wall_center[k] + m.seg_local[m.seg_wall == k, :2] for k in
                        range(len(m.wall_w))]  # fmt: skip
         allp = np.concatenate([p.reshape(-1, 2) for p in pts])
         g = float(np.hypot(*m.gravity))

@@ -386,3 +386,22 @@ def wall_segment_grid(seg_local: np.ndarray, seg_wall: np.ndarray, n_walls: int,
     cell_start[1:] = np.cumsum(counts)
     cell_seg = np.concatenate(entries).astype(np.int64) if entries else np.zeros(0, np.int64)
     return wf, wi, cell_start, cell_seg
+
+
+@jit
+def first_overlap(x, radius, gap):
+    """The first pair (i, j > i) of particles closer than ``gap`` (negative: overlapping
+    by more than −gap), or (-1, -1): the pair search of a list build with room for one
+    entry, so that a crowd of coincident particles costs no memory."""
+    n = x.shape[0]
+    if n < 2:
+        return -1, -1
+    nx, ny, head, nxt, cx, cy = cell_grid(x, radius, max(gap, 0.0))
+    row_end = np.empty(n + 1, np.int64)
+    found = np.empty(1, np.int64)
+    if _search_rows(0, n, x, radius, gap, nx, ny, head, nxt, cx, cy, row_end, found, 0, 1) == 0:
+        return -1, -1
+    for i in range(n):
+        if row_end[i] > 0:
+            return i, found[0]
+    return -1, -1

@@ -23,9 +23,9 @@ from typing import TYPE_CHECKING
 
 import h5py
 import numpy as np
+import tomli_w
 
 from millsim.contact.walls import wall_angle
-from millsim.io.tomlw import dumps
 
 if TYPE_CHECKING:
     from millsim.simulation import Simulation
@@ -75,7 +75,7 @@ def write_run_files(out: Path, sim: Simulation) -> None:
     resolved["simulation"]["dt"] = sim.dt
     resolved["simulation"]["skin"] = sim.skin
     resolved["simulation"]["max_speed"] = sim.expected_speed
-    (out / "scenario.toml").write_text(dumps(resolved))
+    (out / "scenario.toml").write_text(tomli_w.dumps(resolved))
     (out / "provenance.json").write_text(json.dumps(provenance(sim), indent=2) + "\n")
 
 
@@ -110,7 +110,9 @@ class ResultsWriter:
         fr.create_dataset("time", (0,), np.float64, maxshape=(None,), chunks=(256,))
         fr.create_dataset("step", (0,), np.int64, maxshape=(None,), chunks=(256,))
         fr.create_dataset("offset", data=np.zeros(1, np.int64), maxshape=(None,), chunks=(256,))
-        fr.create_dataset("wall_angle", (0, nw), np.float64, maxshape=(None, nw),
+        # (maxshape None in the second axis: a scene without walls has nw = 0, and a chunk
+        # may not be larger than the maximal shape)
+        fr.create_dataset("wall_angle", (0, nw), np.float64, maxshape=(None, None),
                           chunks=(256, max(nw, 1)))  # fmt: skip
         for name, (shape, dt) in _FRAME_FIELDS.items():
             fr.create_dataset(name, (0,) + shape, dt, maxshape=(None,) + shape,
