@@ -1,6 +1,7 @@
 """Fast against naive: contact detection and the force loop (hypothesis property tests)."""
 
 import math
+from unittest import mock
 
 import naive
 import numpy as np
@@ -99,9 +100,13 @@ def scene_sim(seed, n, tangential, rolling, with_wall, omega=0.0):
         half = max(float(np.abs(x).max()) * 0.9, 0.03)  # particles poke through the walls
         walls = [Wall("wall", [(-half, -half), (half, -half * 0.8), (half, half), (0.0, half * 0.5),
                                (-half, half)], (0.1 * half, 0.0), omega)]  # fmt: skip
-    sim = Simulation(scenario(mats, ps, walls, gravity=(0.3, -9.81), tangential=tangential,
-                              rolling=rolling))  # fmt: skip
-    sim.state.x[:] = x  # overlapping on purpose: explicit particles may not overlap
+    # The scene is built from placeholders and then overlapped on purpose, particles
+    # poking through the walls: the start checks, which refuse such a scene from a
+    # user, are skipped for the placeholders.
+    with mock.patch("millsim.simulation.check_particles_in_scene"):
+        sim = Simulation(scenario(mats, ps, walls, gravity=(0.3, -9.81), tangential=tangential,
+                                  rolling=rolling))  # fmt: skip
+    sim.state.x[:] = x
     return sim
 
 

@@ -229,15 +229,15 @@ def edit(path, value):
 
 
 @pytest.mark.parametrize(("path", "value", "key", "words"), [
-    ("charge.0.fill_fraction", 1.2, "charge[0].fill_fraction", "(0.0, 1.0]"),
+    ("charge.0.fill_fraction", 1.2, "charge[0].fill_fraction", "(0, 1]"),
     ("mill.lifters.height", 0.3, "mill.lifters.height", "lower than the shell radius"),
-    ("mill.speed_fraction", -0.5, "mill.speed_fraction", "[0.0, inf]"),
+    ("mill.speed_fraction", -0.5, "mill.speed_fraction", "[0, 10]"),
     ("mill.liner", {"vertex": [[0, 0]]}, "mill.liner.vertex", "unknown key"),
     ("mill.lifters.width", 0.2, "mill.lifters.width", "do not fit"),
     ("mill.rpm", 30.0, "mill", "exactly one of speed_fraction"),
     ("charge.0.mass_fractions", [0.5, 0.5], "charge[0].mass_fractions", "one per diameter"),
     ("charge.0.count", 100, "charge[0]", "exactly one of fill_fraction or count"),
-    ("mill.diameter", 0.0, "mill.diameter", "(0.0, inf]"),
+    ("mill.diameter", 0.0, "mill.diameter", "[0.001, 100]"),
 ])  # fmt: skip
 def test_bad_mill_input_is_rejected(path, value, key, words):
     with pytest.raises(ScenarioError) as err:

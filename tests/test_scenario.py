@@ -7,9 +7,9 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from tomli_w import dumps
 
 from millsim import Scenario, ScenarioError, Simulation
-from tomli_w import dumps
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 
@@ -38,7 +38,7 @@ DELETE = object()
 BAD = [
     # (path to change, new value, key named in the message, words in the message)
     ("simulation.duraton", 1.0, "simulation.duraton", "unknown key"),
-    ("simulation.duration", -1.0, "simulation.duration", "in (0.0, inf]"),
+    ("simulation.duration", -1.0, "simulation.duration", "in (0, 1e6]"),
     ("simulation.duration", "long", "simulation.duration", "must be a number"),
     ("simulation.dt", "small", "simulation.dt", "'auto'"),
     ("simulation.dt", 0.01, "simulation.dt", "cannot resolve contacts"),
@@ -47,13 +47,13 @@ BAD = [
     ("simulation.seed", -3, "simulation.seed", "integer"),
     ("contact.tangential", "hooke", "contact.tangential", "mindlin-deresiewicz"),
     ("contact.rolling", "sticky", "contact.rolling", "epsd"),
-    ("materials.0.poisson_ratio", 0.5, "materials[0].poisson_ratio", "(-1.0, 0.5)"),
-    ("materials.0.poisson_ratio", 0.7, "materials[0].poisson_ratio", "(-1.0, 0.5)"),
-    ("materials.0.restitution", 0.0, "materials[0].restitution", "(0.0, 1.0]"),
-    ("materials.0.restitution", 1.2, "materials[0].restitution", "(0.0, 1.0]"),
-    ("materials.0.density", -7800.0, "materials[0].density", "(0.0, inf]"),
-    ("materials.0.youngs_modulus", 0, "materials[0].youngs_modulus", "(0.0, inf]"),
-    ("materials.0.sliding_friction", -0.1, "materials[0].sliding_friction", "[0.0, inf]"),
+    ("materials.0.poisson_ratio", 0.5, "materials[0].poisson_ratio", "(-1, 0.5)"),
+    ("materials.0.poisson_ratio", 0.7, "materials[0].poisson_ratio", "(-1, 0.5)"),
+    ("materials.0.restitution", 0.0, "materials[0].restitution", "(0, 1]"),
+    ("materials.0.restitution", 1.2, "materials[0].restitution", "(0, 1]"),
+    ("materials.0.density", -7800.0, "materials[0].density", "[1, 100000]"),
+    ("materials.0.youngs_modulus", 0, "materials[0].youngs_modulus", "[1000, 1e13]"),
+    ("materials.0.sliding_friction", -0.1, "materials[0].sliding_friction", "[0, 10]"),
     ("materials.0.colour", "red", "materials[0].colour", "unknown key"),
     ("materials.1.name", "steel", "materials[1].name", "unique"),
     ("interactions.0.materials", ["steel", "rubber"], "interactions[0].materials",
@@ -65,12 +65,12 @@ BAD = [
      "self-intersecting"),
     ("walls.0.vertices", [[0, 0], [1, 0], [1, 0], [0, 1]], "walls[0].vertices", "zero length"),
     ("walls.0.vertices", [[0, 0], [1, "a"], [0, 1]], "walls[0].vertices[1]", "pair"),
-    ("walls.0.ramp_time", -1.0, "walls[0].ramp_time", "[0.0, inf]"),
-    ("particles.0.radius", -0.01, "particles[0].radius", "(0.0, inf]"),
+    ("walls.0.ramp_time", -1.0, "walls[0].ramp_time", "[0, 1e6]"),
+    ("particles.0.radius", -0.01, "particles[0].radius", "[1e-06, 10]"),
     ("particles.0.radius", DELETE, "particles[0].radius", "required"),
     ("particles.0.position", [0.03, 0.05], "particles[1].position", "overlaps particles[0]"),
     ("particles.0.material", "gold", "particles[0].material", "unknown material"),
-    ("output.frame_interval", 0.0, "output.frame_interval", "(0.0, inf]"),
+    ("output.frame_interval", 0.0, "output.frame_interval", "(0, 1e6]"),
     ("mil", {"diameter": 1.0}, "mil", "unknown key"),
 ]
 
@@ -124,7 +124,7 @@ def test_cli_reports_bad_input_without_traceback_and_keeps_results(tmp_path):
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert proc.stderr.strip().splitlines() == [
-        "millsim: error: materials[0].poisson_ratio = 0.5: must be a number in (-1.0, 0.5)"]
+        "millsim: error: materials[0].poisson_ratio = 0.5: must be a number in (-1, 0.5)"]
     assert (out / "summary.json").read_text() == "{\"keep\": true}"
 
 

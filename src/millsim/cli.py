@@ -4,68 +4,77 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
-import time
 from pathlib import Path
 
 from millsim.errors import MillsimError, ScenarioError
+from millsim.progress import Counter, RunProgress
 
 
-class ProgressBar:
-    """One status line on stderr: simulated time, steps/s, ETA."""
+class _Parser(argparse.ArgumentParser):
+    """argparse with errors in the project's one-line form (exit 2)."""
 
-    def __init__(self, stream=sys.stderr, min_interval: float = 0.25):
-        self.stream = stream
-        self.min_interval = min_interval
-        self.last = 0.0
-        self.t0 = time.perf_counter()
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"millsim: error: {self.prog.removeprefix('millsim ')}: {message}\n")
 
-    def __call__(self, t: float, t_end: float, steps_per_s: float) -> None:
-        now = time.perf_counter()
-        if now - self.last < self.min_interval and t < t_end:
-            return
-        self.last = now
-        frac = min(t / t_end, 1.0) if t_end > 0 else 1.0
-        el = now - self.t0
-        eta = el * (1 - frac) / frac if frac > 0 else float("inf")
-        bar = "#" * int(30 * frac)
-        self.stream.write(f"\r[{bar:<30}] t = {t:.4g}/{t_end:.4g} s  {steps_per_s:,.0f} steps/s  "
-                          f"ETA {eta:.0f} s ")  # fmt: skip
-        self.stream.flush()
 
-    def close(self) -> None:
-        self.stream.write("\n")
+def _positive_int(text: str) -> int:
+    try:
+        val = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be an integer ≥ 1") from None
+    if val < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be an integer ≥ 1")
+    return val
+
+
+def _positive_float(text: str) -> float:
+    try:
+        val = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a number > 0") from None
+    if not math.isfinite(val) or val <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number > 0")
+    return val
 
 
 def _run(args: argparse.Namespace) -> int:
+    from millsim.io.outdir import check_out_dir
     from millsim.scenario import Scenario
     from millsim.simulation import Simulation
 
     if args.resume:
-        out = Path(args.resume)
-        if not (out / "checkpoint.pkl").exists():
-            raise ScenarioError("--resume", str(out), "no checkpoint.pkl in that directory")
         from millsim.io import checkpoint
 
-        found = checkpoint.format_of(out / "checkpoint.pkl")
-        if found != checkpoint.FORMAT:
-            raise ScenarioError(
-                "--resume", str(out),
-                f"its checkpoint.pkl has format {found!r}, this millsim reads "
-                f"{checkpoint.FORMAT!r} (written by another version: rerun it from the "
-                "start)")  # fmt: skip
+        out = Path(args.resume)
+        for given, what in ((args.scenario, "a scenario file"), (args.out, "--out")):
+            if given is not None:
+                raise ScenarioError("--resume", str(out),
+                                    f"continues the run in that folder with its own "
+                                    f"scenario.toml; give no {what} with it")  # fmt: skip
+        checkpoint.check_resumable(out)
+        if checkpoint.is_complete(out):
+            print(f"millsim: the run in {out} is complete (summary.json: status ok); nothing "
+                  "to resume", file=sys.stderr)  # fmt: skip
+            return 0
         scn = Scenario.from_toml(out / "scenario.toml")
     else:
         if args.scenario is None:
             raise ScenarioError("scenario", None, "give a scenario file (or --resume DIR)")
-        scn = Scenario.from_toml(args.scenario)
         out = Path(args.out) if args.out else Path("results") / Path(args.scenario).stem
+        check_out_dir(out, "--out")
+        scn = Scenario.from_toml(args.scenario)
+    if args.threads is not None:
+        scn.simulation.threads = args.threads
     sim = Simulation(scn)
     print(f"millsim: {sim.n_particles} particles, dt = {sim.dt:.3g} s "
-          f"({sim.integrator}), writing to {out}", file=sys.stderr)  # fmt: skip
+          f"({sim.integrator}, {sim.kernel_threads()} thread"
+          f"{'s' if sim.kernel_threads() > 1 else ''}), writing to {out}",
+          file=sys.stderr)  # fmt: skip
     for w in sim.warnings:
         print(f"millsim: warning: {w}", file=sys.stderr)
-    bar = ProgressBar() if not args.quiet else None
+    bar = RunProgress() if not args.quiet else None
     try:
         summary = sim.run(out=out, progress=bar, resume=bool(args.resume))
     finally:
@@ -76,14 +85,19 @@ def _run(args: argparse.Namespace) -> int:
           f"mean iterations {summary['mean_iterations']:.2f}; results in {out}")  # fmt: skip
     if "power_W" in summary:
         from millsim.observers_mill import format_angle as deg
+        from millsim.observers_mill import format_value as _num
 
-        print(f"mill: {100 * summary['speed_fraction']:.0f} % of critical "
-              f"({summary['rpm']:.1f} rpm), power {summary['power_W']:.2f} W "
-              f"({summary['power_W_per_m']:.0f} W/m), torque {summary['torque_Nm']:.3f} N m, "
+        print(f"mill: {_num(summary['speed_fraction'], '.0f', 100)} % of critical "
+              f"({summary['rpm']:.1f} rpm), power {_num(summary['power_W'], '.2f')} W "
+              f"({_num(summary['power_W_per_m'], '.0f')} W/m), torque "
+              f"{_num(summary['torque_Nm'], '.3f')} N m, "
               f"shoulder {deg(summary['shoulder_angle_deg'])}, "
-              f"toe {deg(summary['toe_angle_deg'])}, {summary['regime']}, energy balance "
-              f"error {100 * summary['energy_balance_error']:.2f} %")  # fmt: skip
+              f"toe {deg(summary['toe_angle_deg'])}, {summary['regime'] or 'regime –'}, "
+              f"energy balance error {_num(summary['energy_balance_error'], '.2f', 100)} %")
     return 0
+
+
+MAX_SPEEDS = 200
 
 
 def parse_speeds(text: str) -> list[float]:
@@ -91,41 +105,48 @@ def parse_speeds(text: str) -> list[float]:
     try:
         if ":" in text:
             a, b, step = (float(v) for v in text.split(":"))
-            if step <= 0 or b < a:
+            if not all(math.isfinite(v) for v in (a, b, step)) or step <= 0 or b < a:
                 raise ValueError
             n = int(math.floor((b - a) / step + 1e-9)) + 1
-            return [round(a + k * step, 10) for k in range(n)]
-        vals = [float(v) for v in text.split(",") if v.strip()]
-        if not vals:
+            if n > MAX_SPEEDS:
+                raise ValueError
+            vals = [round(a + k * step, 10) for k in range(n)]
+        else:
+            vals = [float(v) for v in text.split(",") if v.strip()]
+        if not vals or len(vals) > MAX_SPEEDS or not all(
+                math.isfinite(v) and 0 <= v <= 10 for v in vals):  # fmt: skip
             raise ValueError
         return vals
     except ValueError:
         raise ScenarioError("--speeds", text, "must be start:stop:step or a comma list of "
-                            "fractions of critical speed, e.g. 0.3:1.3:0.1") from None
+                            f"fractions of critical speed in [0, 10], at most {MAX_SPEEDS} of "
+                            "them, e.g. 0.3:1.3:0.1") from None
 
 
 def _speed_runs(scenario: str | None, speeds: list[float], out: Path, quiet: bool,
                 duration: float | None) -> list[dict]:  # fmt: skip
+    """Every speed's simulation is built (and so checked) before the first one runs."""
+    from millsim.io.outdir import check_out_dir
     from millsim.scenario import Scenario
     from millsim.simulation import Simulation
 
+    check_out_dir(out, "--out")
     path = Path(scenario) if scenario else Path(__file__).parent / "data" / "regimes.toml"
     base = Scenario.from_toml(path)
     if base.mill is None:
         raise ScenarioError("mill", None, f"{path} has no [mill]: a speed scan needs a mill")
-    for phi in speeds:
-        if phi < 0:
-            raise ScenarioError("--speeds", phi, "speeds must be ≥ 0")
-    rows = []
+    sims = []
     for phi in speeds:
         scn = Scenario.from_dict(base.to_dict())
         scn.mill.speed_fraction, scn.mill.rpm = phi, None
         if duration is not None:
             scn.simulation.duration = duration
-        sim = Simulation(scn)
+        sims.append(Simulation(scn))
+    rows = []
+    for phi, sim in zip(speeds, sims, strict=True):
         run_dir = out / f"speed_{phi:.3f}"
         print(f"millsim: {100 * phi:.0f} % of critical → {run_dir}", file=sys.stderr)
-        bar = None if quiet else ProgressBar()
+        bar = None if quiet else RunProgress(f"{100 * phi:.0f} %")
         try:
             s = sim.run(out=run_dir, progress=bar)
         finally:
@@ -144,7 +165,8 @@ def _table(rows: list[dict]) -> str:
     head = "| " + " | ".join(SCAN_KEYS) + " |\n|" + "---|" * len(SCAN_KEYS) + "\n"
     body = ""
     for r in rows:
-        cells = [f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in SCAN_KEYS]
+        cells = [f"{r[k]:.4g}" if isinstance(r[k], float) else "–" if r[k] is None else
+                 str(r[k]) for k in SCAN_KEYS]  # fmt: skip
         body += "| " + " | ".join(cells) + " |\n"
     return head + body
 
@@ -182,30 +204,41 @@ def _scan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _load_frames(directory: str):
+    """The run in ``directory``, refused in one line unless it has frames."""
+    from millsim.results import frame_index, load
+
+    res = load(directory)
+    frame_index(res, -1)  # (raises when there are none)
+    return res
+
+
+def _check_out_file(out: Path, key: str) -> None:
+    """An output file's folder must exist and the path must not be a folder."""
+    if out.is_dir():
+        raise ScenarioError(key, str(out), "is a folder; give a file name")
+    if not out.parent.is_dir():
+        raise ScenarioError(key, str(out), f"its folder {out.parent} does not exist")
+
+
 def _plot(args: argparse.Namespace) -> int:
+    from millsim.results import frame_index
     from millsim.viz.plot import snapshot
 
+    res = _load_frames(args.dir)
+    frame_index(res, args.frame)
     out = Path(args.out or Path(args.dir) / "snapshot.png")
+    _check_out_file(out, "--out")
     print(snapshot(args.dir, out, args.frame, args.color))
     return 0
-
-
-class Counter:
-    """Progress of a job of n items on stderr."""
-
-    def __init__(self, what: str):
-        self.what = what
-
-    def __call__(self, k: int, n: int) -> None:
-        sys.stderr.write(f"\r{self.what}: {k}/{n}")
-        if k == n:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
 
 
 def _animate(args: argparse.Namespace) -> int:
     from millsim.viz.animate import animate
 
+    _load_frames(args.dir)
+    if args.out:
+        _check_out_file(Path(args.out), "--out")
     out = animate(args.dir, args.out, fps=args.fps, stride=args.stride, size_px=args.size,
                   progress=None if args.quiet else Counter("rendering frames"))  # fmt: skip
     print(out)
@@ -213,8 +246,11 @@ def _animate(args: argparse.Namespace) -> int:
 
 
 def _export_vtk(args: argparse.Namespace) -> int:
+    from millsim.io.outdir import check_out_dir
     from millsim.io.vtk import export
 
+    _load_frames(args.dir)
+    check_out_dir(Path(args.out or Path(args.dir) / "vtk"), "--out")
     print(export(args.dir, args.out, None if args.quiet else Counter("writing VTK frames")))
     return 0
 
@@ -222,6 +258,9 @@ def _export_vtk(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace) -> int:
     from millsim.viz.report import report
 
+    _load_frames(args.dir)
+    if args.out:
+        _check_out_file(Path(args.out), "--out")
     print(report(args.dir, args.out, animation=not args.no_animation))
     return 0
 
@@ -230,19 +269,20 @@ def _speed_run_args(p: argparse.ArgumentParser, speeds: str, out: str) -> None:
     """Options shared by the commands that run one mill at several speeds."""
     p.add_argument("--speeds", default=speeds,
                    help="fractions of critical: start:stop:step or a comma list")  # fmt: skip
-    p.add_argument("--duration", type=float, help="simulated seconds per speed")
+    p.add_argument("--duration", type=_positive_float, help="simulated seconds per speed")
     p.add_argument("--out", help=f"output directory (default {out})")
     p.add_argument("--quiet", action="store_true")
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="millsim", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(prog="millsim", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p = sub.add_parser("run", help="run a scenario file")
     p.add_argument("scenario", nargs="?", help="scenario TOML file")
     p.add_argument("--out", help="output directory (default results/<scenario name>)")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its checkpoint")
-    p.add_argument("--threads", type=int, help="threads for the force loop (default: all cores)")
+    p.add_argument("--threads", type=_positive_int,
+                   help="threads for the force loop (default: the scenario's, else all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
     p = sub.add_parser("regimes", help="the same mill at three speeds, one picture")
@@ -262,9 +302,9 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("animate", help="MP4 (or GIF) of a run's frames")
     p.add_argument("dir")
     p.add_argument("--out", help="FILE.mp4 or FILE.gif (default DIR/animation.mp4)")
-    p.add_argument("--fps", type=int, default=20)
-    p.add_argument("--stride", type=int, default=1, help="use every n-th frame")
-    p.add_argument("--size", type=int, default=480, help="picture size in pixels")
+    p.add_argument("--fps", type=_positive_int, default=20)
+    p.add_argument("--stride", type=_positive_int, default=1, help="use every n-th frame")
+    p.add_argument("--size", type=_positive_int, default=480, help="picture size in pixels")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_animate)
     p = sub.add_parser("export-vtk", help="ParaView files of a run (one per frame, run.pvd)")
@@ -280,12 +320,25 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
+    except ScenarioError as exc:
+        print(f"millsim: error: {exc}", file=sys.stderr)
+        return 2
     except MillsimError as exc:
         print(f"millsim: error: {exc}", file=sys.stderr)
-        return 2 if exc.__class__.__name__ == "ScenarioError" else 1
+        return 1
     except KeyboardInterrupt:
         print("\nmillsim: interrupted; results written so far are kept", file=sys.stderr)
         return 130
+    except OSError as exc:  # the file system said no (disk full, permissions, ...)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"millsim: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # a defect: one line for the user, the traceback on request
+        if os.environ.get("MILLSIM_DEBUG"):
+            raise
+        print(f"millsim: internal error: {type(exc).__name__}: {str(exc)[:200]} (a bug: "
+              "rerun with MILLSIM_DEBUG=1 for the traceback and report it)", file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":

@@ -24,3 +24,7 @@ class ScenarioError(MillsimError, ValueError):
 
 class SimulationError(MillsimError, RuntimeError):
     """A run went wrong (NaN, escaped particle, unresolved contact)."""
+
+
+class ResultsError(MillsimError):
+    """A run folder or its files cannot be read (missing, damaged, locked, foreign)."""

@@ -48,6 +48,7 @@ from millsim.contact.forces import (
     isolated,
 )
 from millsim.contact.walls import place_segments
+from millsim.io.jsonfile import UNDEFINED
 from millsim.observers import energies
 
 if TYPE_CHECKING:
@@ -61,6 +62,11 @@ CENTRIFUGE_OCCUPANCY = 0.8
 def format_angle(v: float | None) -> str:
     """An angle [deg] for people: "54°", or "–" when undefined (NaN or None)."""
     return "–" if v is None or not math.isfinite(v) else f"{v:.0f}°"
+
+
+def format_value(v: float | None, spec: str, scale: float = 1.0) -> str:
+    """A summary value for people: ``format(scale * v, spec)``, or "–" when undefined."""
+    return "–" if v is None or not math.isfinite(v) else format(scale * v, spec)
 
 
 def impact_bin_edges() -> np.ndarray:
@@ -198,7 +204,9 @@ class MillObserver:
         com = float(np.mean(self.window["com_r"])) if self.window["com_r"] else math.nan
         dl = (self.l1 - self.l0) / (sim.time - self.t0) if self.acc0 is not None else math.nan
         shoulder, toe, ratio = self.shape()
-        if ratio >= CENTRIFUGE_OCCUPANCY:
+        if self.n_occ == 0:
+            regime = None  # no sample in the averaging window
+        elif ratio >= CENTRIFUGE_OCCUPANCY:
             regime = "centrifuging"
         elif flight > CATARACT_FLIGHT:
             regime = "cataracting"
@@ -209,6 +217,18 @@ class MillObserver:
         de = sum(energies(sim)) - self.energy0
         err = (work - de - diss) / work if work != 0 else math.nan
         wc = mill.critical_omega
+        window = (f"no samples after average_from_s (the run ended at t = {sim.time:.4g} s, "
+                  "before the averaging window or at its start)")  # fmt: skip
+        reasons = {k: window for k in ("average_from_s", "torque_Nm", "power_W",
+                                       "power_W_per_m", "mgx_Nm", "angular_momentum_rate_Nm",
+                                       "com_offset_ratio", "shoulder_angle_deg", "toe_angle_deg",
+                                       "top_to_bottom_occupancy", "fraction_in_flight")}
+        if self.n_occ:
+            edge = "the charge covers every angle of the shell band (centrifuging): no edge"
+            reasons.update(shoulder_angle_deg=edge, toe_angle_deg=edge)
+            if not self.com_r0:
+                reasons["com_offset_ratio"] = "the charge's centre of mass started on the axis"
+        reasons["energy_balance_error"] = "the shell did no work (a mill at rest)"
         return {
             "speed_fraction": mill.omega / wc if math.isfinite(wc) else math.nan,
             "omega_rad_s": mill.omega,
@@ -235,4 +255,5 @@ class MillObserver:
             "dissipated_J": diss,
             "energy_balance_error": err,
             "settled_charge": mill.charge.path,
+            UNDEFINED: {**reasons, "regime": window},  # (for the values that are NaN/None)
         }

@@ -1,6 +1,6 @@
 """Reading a run directory: ``load(DIR)`` → ``Results``.
 
-    res = millsim.results.load("results/two_balls")
+    res = millsim.results.load("results/two_balls")   # (millsim run examples/two_balls.toml)
     res.summary["dt"]; res.series["time"]; res.frames[-1].positions
 
 Frames carry particle ids, so runs whose particles appear and disappear read the
@@ -16,6 +16,10 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+
+from millsim.errors import ResultsError
+from millsim.io.hdf5 import FORMAT
+from millsim.io.jsonfile import read_json
 
 
 @dataclass(frozen=True)
@@ -39,7 +43,7 @@ class Frames(Sequence):
     def __init__(self, path: Path, material_names: list[str]):
         self.path = path
         self.names = np.asarray(material_names, dtype=object)
-        with h5py.File(path, "r") as f:
+        with _open(path) as f:
             fr = f["frames"]
             offset = fr["offset"][:]
             n = min(len(fr["time"]), len(offset) - 1, len(fr["wall_angle"]))
@@ -60,7 +64,7 @@ class Frames(Sequence):
         if not 0 <= k < len(self):
             raise IndexError(k)
         a, b = int(self._offset[k]), int(self._offset[k + 1])
-        with h5py.File(self.path, "r") as f:
+        with _open(self.path) as f:
             fr = f["frames"]
             return Frame(
                 time=float(self.times[k]),
@@ -103,17 +107,62 @@ class Results:
         return self.walls["center"][wall] + local @ rot.T
 
 
-def load(directory: str | Path) -> Results:
-    """Read ``summary.json`` and ``results.h5`` of a run directory."""
-    d = Path(directory)
-    if not (d / "results.h5").is_file():
-        from millsim.errors import MillsimError
+class _open:
+    """``h5py.File(path, "r")`` whose failures (garbage, truncation, a lock held by a run
+    still writing, a missing group) become one ``ResultsError`` line."""
 
-        raise MillsimError(f"{d}: no results.h5 here; give the --out directory of a run")
+    def __init__(self, path: Path):
+        self.path = path
+
+    def __enter__(self) -> h5py.File:
+        try:
+            self.f = h5py.File(self.path, "r")
+        except OSError as exc:
+            raise ResultsError(f"{self.path}: {_h5_reason(exc)}") from None
+        return self.f
+
+    def __exit__(self, kind, exc, tb) -> None:
+        self.f.close()
+        if isinstance(exc, KeyError | OSError | ValueError | TypeError) and \
+                not isinstance(exc, ResultsError):  # fmt: skip
+            raise ResultsError(f"{self.path}: incomplete or damaged results file "
+                               f"({str(exc)[:120]}); rerun the scenario") from None
+
+
+def _h5_reason(exc: OSError) -> str:
+    text = str(exc).lower()
+    if "lock" in text:
+        return ("locked by another process (is a run still writing it?); wait for it to "
+                "finish")
+    if "signature" in text or "truncated" in text or "eof" in text:
+        return "not a readable HDF5 file (truncated or damaged); rerun the scenario"
+    return f"cannot be read ({str(exc)[:120]})"
+
+
+def load(directory: str | Path) -> Results:
+    """Read ``summary.json`` and ``results.h5`` of a run directory.  A folder that is
+    not a run, a damaged or foreign file, or one still locked by a running writer
+    raises ``ResultsError`` with one line saying which file and why."""
+    d = Path(directory)
+    if not d.is_dir():
+        raise ResultsError(f"{d}: not a folder; give the --out folder of a run")
+    if not (d / "results.h5").is_file():
+        raise ResultsError(f"{d}: no results.h5 here; give the --out directory of a run")
     summary_path = d / "summary.json"
-    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    summary: dict = {}
+    if summary_path.exists():
+        try:
+            summary = read_json(summary_path)
+        except (ValueError, OSError) as exc:
+            raise ResultsError(f"{summary_path}: not valid JSON ({str(exc)[:100]}); it is "
+                               "rewritten when the run ends") from None
+        if not isinstance(summary, dict):
+            raise ResultsError(f"{summary_path}: not a summary (a JSON object is expected)")
     path = d / "results.h5"
-    with h5py.File(path, "r") as f:
+    with _open(path) as f:
+        if f.attrs.get("format") != FORMAT:
+            raise ResultsError(f"{path}: not a millsim results file (format "
+                               f"{f.attrs.get('format')!r}, expected {FORMAT!r})")
         names = json.loads(f.attrs["material_names"])
         scenario = json.loads(f.attrs["scenario"])
         raw = {k: f["series"][k][:] for k in f["series"]}
@@ -128,3 +177,15 @@ def load(directory: str | Path) -> Results:
     series = {k: v[:n] for k, v in raw.items()}
     return Results(d, summary, series, Frames(path, names), names, walls, scenario, collisions,
                    wear, mill)
+
+
+def frame_index(res: Results, k: int) -> int:
+    """Frame ``k`` of a run (negative from the end), or a ``ResultsError`` saying which
+    frames there are."""
+    n = len(res.frames)
+    if n == 0:
+        raise ResultsError(f"{res.path}: the run has no frames yet")
+    if not -n <= k < n:
+        raise ResultsError(f"frame {k}: the run has {n} frames, 0 to {n - 1} "
+                           f"(or -{n} to -1 from the end)")  # fmt: skip
+    return k % n

@@ -9,7 +9,6 @@ the summary.  A failed run raises ``SimulationError`` after writing what it has.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import time as _time
@@ -37,7 +36,9 @@ from millsim.contact.forces import (
     pair_constants,
 )
 from millsim.contact.walls import place_segments
-from millsim.errors import SimulationError
+from millsim.errors import ScenarioError, SimulationError
+from millsim.io.jsonfile import UNDEFINED, strict, write_json
+from millsim.io.outdir import check_out_dir, make_out_dir
 from millsim.mill import MillRun
 from millsim.observers import ContactObserver, EnergyObserver, Observer, elastic_energy_of
 from millsim.scenario import MAX_SPEED, Scenario
@@ -96,7 +97,7 @@ class Simulation:
             sk if sk != "auto" else 1e-3)  # fmt: skip
         self.bounds = self._bounds()
         n_charge = len(self.mill.charge.radius) if self.mill is not None else 0
-        check_particles_in_scene(m, s.x, s.radius, n_charge, self.bounds, self.wall_names,
+        check_particles_in_scene(m, s, n_charge, self.bounds, self.wall_names,
                                  len(m.wall_w) - 1 if self.mill is not None else None)
         long_run = steps_warning(scn.simulation.duration / self.dt, n, self.dt)
         if long_run:
@@ -132,6 +133,7 @@ class Simulation:
             self.mill_observer = MillObserver(self)
             self.observers.append(self.mill_observer)
         self._started = False
+        self._scenario_sha = ""  # of the run's scenario.toml, kept in its checkpoints
         self._bufs_key: tuple | None = None  # (``_thread_buffers``)
         self._bufs: tuple = ()
 
@@ -387,19 +389,25 @@ class Simulation:
         start = self.state.step
         if resume:
             if out is None:
-                raise SimulationError("resume needs the run directory")
+                raise ScenarioError("resume", None, "resuming needs the run directory (out)")
             out = Path(out)
+            checkpoint.check_resumable(out)
             extra = checkpoint.restore(self, out / "checkpoint.pkl")
             start, total, wall_before = extra["start"], extra["total"], extra["wall"]
             writer = ResultsWriter.reopen(out / "results.h5", self, extra["counts"])
-        elif out is not None:
-            out = Path(out)
-            out.mkdir(parents=True, exist_ok=True)
-            write_run_files(out, self)
-            writer = ResultsWriter(out / "results.h5", self)
-            stale = out / "checkpoint.pkl"
-            if stale.exists():
-                stale.unlink()
+            self._scenario_sha = checkpoint.file_sha256(out / "scenario.toml")
+        else:
+            if not self._started:
+                self._start()  # a scene that fails at once fails before anything is written
+            if out is not None:
+                out = Path(out)
+                check_out_dir(out, "out")
+                make_out_dir(out, "out")
+                self._scenario_sha = write_run_files(out, self)
+                writer = ResultsWriter(out / "results.h5", self)
+                stale = out / "checkpoint.pkl"
+                if stale.exists():
+                    stale.unlink()
         t_wall = _time.perf_counter()
         step_in = self.state.step
         end = start + total
@@ -420,7 +428,7 @@ class Simulation:
                             wall = wall_before + _time.perf_counter() - t_wall
                             checkpoint.save(self, out / "checkpoint.pkl", {
                                 "start": start, "total": total, "wall": wall,
-                                "counts": writer.counts()})  # fmt: skip
+                                "counts": writer.counts()}, self._scenario_sha)  # fmt: skip
                 skip = False
                 if self.state.step >= end:
                     break
@@ -445,10 +453,10 @@ class Simulation:
                 writer.close()
             if status == "interrupted" and out is not None:
                 summary = self._summary(status, error, values, start, wall_before, t_wall)
-                (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+                write_json(out / "summary.json", summary)
         summary = self._summary(status, error, values, start, wall_before, t_wall)
         if out is not None:
-            (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+            write_json(out / "summary.json", summary)
         if error is not None:
             raise SimulationError(error)
         return summary
@@ -475,9 +483,12 @@ class Simulation:
             "skin_m": self.skin,
             "warnings": list(self.warnings),
         }
+        reasons: dict[str, str] = {}
         if self.mill_observer is not None and status != "interrupted":
-            summary.update(self.mill_observer.summary(self))
-        return summary
+            mill = self.mill_observer.summary(self)
+            reasons = mill.pop(UNDEFINED, {})
+            summary.update(mill)
+        return strict(summary, reasons)
 
 
 def run(scenario: Scenario | str | Path, out: str | Path | None = None, **kw) -> dict:

@@ -9,11 +9,15 @@ import numpy as np
 
 from millsim.errors import ScenarioError
 from millsim.geometry import BLOCK, inside_polygon, point_segment_distance
-from millsim.scene import Model
+from millsim.materials import P_ESTAR
+from millsim.scene import Model, State
 
 # No point of the scene may move more than this fraction of the smallest radius in one
 # step: a wall turning faster would pass through particles between two steps.
 MAX_MOTION_PER_STEP = 0.1
+# A particle may start pressed into a wall by an overlap storing at most this fraction
+# of its own energy scale (``check_particles_in_scene``).
+MAX_START_ENERGY = 0.01
 # Above this many steps a run gets a warning with its estimated wall time.
 STEPS_WARNING = 1e8
 # Particle-steps per second on one thread used for that estimate (docs/benchmarks.md).
@@ -26,13 +30,32 @@ def world_segments(model: Model) -> np.ndarray:
     return model.seg_local + np.hstack([c, c])
 
 
-def check_particles_in_scene(model: Model, x: np.ndarray, radius: np.ndarray, first: int,
-                             bounds: np.ndarray, wall_names: list[str],
-                             shell: int | None) -> None:  # fmt: skip
-    """The explicit particles (rows ``first``: of ``x``, ``[[particles]]`` in order) start
-    inside the domain ``bounds`` (x0, x1, y0, y1), clear of every wall segment (touching
-    allowed, 1e-9 of the radius), and inside the mill shell (wall ``shell``) if any."""
-    xs, rs = x[first:], radius[first:]
+def start_energy_scale(model: Model, mass: float, radius: float, v: np.ndarray,
+                       spin: float) -> float:
+    """E_ref = ½ m v² + ½ I ω² + m |g| r [J]: the energy scale of a particle's own motion
+    and weight, against which an overlap it starts with is judged."""
+    g = float(np.hypot(*model.gravity))
+    return 0.5 * mass * float(v @ v) + 0.2 * mass * radius**2 * spin**2 + mass * g * radius
+
+
+def hertz_energy(estar: float, radius: float, delta: float) -> float:
+    """U = 8/15 E* √R δ^{5/2} [J]: elastic energy of a Hertz overlap δ against a wall."""
+    return 8.0 / 15.0 * estar * math.sqrt(radius) * delta**2.5
+
+
+def check_particles_in_scene(model: Model, state: State, first: int, bounds: np.ndarray,
+                             wall_names: list[str], shell: int | None) -> None:  # fmt: skip
+    """The explicit particles (rows ``first``: of the state, ``[[particles]]`` in order)
+    start inside the domain ``bounds`` (x0, x1, y0, y1), inside the mill shell (wall
+    ``shell``) if any, and clear of every wall segment.  Touching is allowed, and so is a
+    start pressed into a wall whose Hertz energy U = 8/15 E* √r δ^{5/2} is at most
+    MAX_START_ENERGY of the particle's own energy scale (``start_energy_scale``): a ball
+    put down at its resting overlap under gravity, or carried round a drum at its
+    centripetal overlap, stores ~1e-4 of it; an overlap that would throw the particle
+    off is refused."""
+    x, radius, mass, mat, v, w = state.x, state.radius, state.mass, state.mat, state.v, state.w
+    xs, rs, ms, mats = x[first:], radius[first:], mass[first:], mat[first:]
+    vs, ws = v[first:], w[first:]
     if not len(rs):
         return
     out = (xs[:, 0] < bounds[0]) | (xs[:, 0] > bounds[1]) | (xs[:, 1] < bounds[2]) | (
@@ -50,14 +73,19 @@ def check_particles_in_scene(model: Model, x: np.ndarray, radius: np.ndarray, fi
         for s in range(0, len(rs), block):
             dist = point_segment_distance(xs[s:s + block], seg)
             gap = dist - rs[s:s + block, None]
-            bad = gap < -1e-9 * rs[s:s + block, None]
-            if np.any(bad):
-                i, j = (int(v) for v in np.argwhere(bad)[0])
-                k = s + i
+            for i, j in np.argwhere(gap < -1e-9 * rs[s:s + block, None]):
+                k = s + int(i)
                 w = int(model.seg_wall[j])
-                raise ScenarioError(f"particles[{k}].position", xs[k].tolist(),
-                                    f"overlaps {wall_names[w]} by {-gap[i, j]:.3g} m at t = 0; "
-                                    "particles must start clear of the walls")  # fmt: skip
+                u = hertz_energy(float(model.pair[mats[k], model.wall_mat[w], P_ESTAR]), rs[k],
+                                 float(-gap[i, j]))  # fmt: skip
+                ref = start_energy_scale(model, ms[k], rs[k], vs[k], ws[k])
+                if u > MAX_START_ENERGY * ref:
+                    raise ScenarioError(f"particles[{k}].position", xs[k].tolist(),
+                                        f"overlaps {wall_names[w]} by {-gap[i, j]:.3g} m at "
+                                        f"t = 0, storing {u:.3g} J that would be released at "
+                                        f"once (more than {MAX_START_ENERGY:.0%} of the "
+                                        f"particle's own energy scale, {ref:.3g} J); start it "
+                                        "clear of the wall")  # fmt: skip
     if shell is not None:
         sel = model.seg_wall == shell
         verts = model.seg_local[sel, :2] + model.wall_center[shell]

@@ -14,6 +14,7 @@ that a run stopped at any point leaves a readable file.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import platform
 import subprocess
@@ -26,6 +27,7 @@ import numpy as np
 import tomli_w
 
 from millsim.contact.walls import wall_angle
+from millsim.io.jsonfile import write_json
 
 if TYPE_CHECKING:
     from millsim.simulation import Simulation
@@ -69,14 +71,19 @@ def provenance(sim: Simulation) -> dict:
     }
 
 
-def write_run_files(out: Path, sim: Simulation) -> None:
-    """``scenario.toml`` (fully resolved, dt included) and ``provenance.json``."""
+def write_run_files(out: Path, sim: Simulation) -> str:
+    """``scenario.toml`` (fully resolved: dt, skin, max_speed and threads as used) and
+    ``provenance.json``; returns the SHA-256 of the scenario file (kept in checkpoints,
+    so that a resume refuses an edited one)."""
     resolved = sim.scenario.to_dict()
     resolved["simulation"]["dt"] = sim.dt
     resolved["simulation"]["skin"] = sim.skin
     resolved["simulation"]["max_speed"] = sim.expected_speed
-    (out / "scenario.toml").write_text(tomli_w.dumps(resolved))
-    (out / "provenance.json").write_text(json.dumps(provenance(sim), indent=2) + "\n")
+    resolved["simulation"]["threads"] = sim.threads
+    data = tomli_w.dumps(resolved).encode()
+    (out / "scenario.toml").write_bytes(data)
+    write_json(out / "provenance.json", provenance(sim))
+    return hashlib.sha256(data).hexdigest()
 
 
 class ResultsWriter:

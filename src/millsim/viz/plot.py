@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import EllipseCollection  # noqa: E402
 
-from millsim.observers_mill import format_angle  # noqa: E402
+from millsim.observers_mill import format_angle, format_value  # noqa: E402
 from millsim.results import Frame, Results, load  # noqa: E402
 
 
@@ -62,8 +62,8 @@ def snapshot(directory: str | Path, out: str | Path, frame: int = -1,
     coll = draw_frame(ax, res, fr, color_by)
     title = f"t = {fr.time:.3f} s"
     if res.summary.get("speed_fraction") is not None:
-        title += (f", {100 * res.summary['speed_fraction']:.0f} % critical, "
-                  f"P = {res.summary['power_W']:.1f} W")  # fmt: skip
+        title += (f", {format_value(res.summary['speed_fraction'], '.0f', 100)} % critical, "
+                  f"P = {format_value(res.summary.get('power_W'), '.1f')} W")  # fmt: skip
     ax.set_title(title, fontsize=9)
     fig.colorbar(coll, ax=ax, shrink=0.7, label="speed [m/s]" if color_by == "speed" else color_by)
     out = Path(out)
@@ -83,12 +83,14 @@ def regimes_figure(directories: list[str | Path], out: str | Path) -> Path:
     for ax, r in zip(axes, runs, strict=True):
         s = r.summary
         coll = draw_frame(ax, r, r.frames[-1], "speed", vmax)
-        ax.set_title(f"{100 * s['speed_fraction']:.0f} % of critical — {s['regime']}",
-                     fontsize=10)  # fmt: skip
-        ax.set_xlabel(f"P = {s['power_W']:.1f} W ({s['power_W_per_m']:.0f} W/m), "
-                      f"shoulder {format_angle(s['shoulder_angle_deg'])}, "
-                      f"toe {format_angle(s['toe_angle_deg'])}\n"
-                      f"in flight {100 * s['fraction_in_flight']:.0f} %", fontsize=8)  # fmt: skip
+        f = format_value
+        ax.set_title(f"{f(s.get('speed_fraction'), '.0f', 100)} % of critical — "
+                     f"{s.get('regime') or '–'}", fontsize=10)  # fmt: skip
+        ax.set_xlabel(f"P = {f(s.get('power_W'), '.1f')} W ({f(s.get('power_W_per_m'), '.0f')}"
+                      f" W/m), shoulder {format_angle(s.get('shoulder_angle_deg'))}, "
+                      f"toe {format_angle(s.get('toe_angle_deg'))}\n"
+                      f"in flight {f(s.get('fraction_in_flight'), '.0f', 100)} %",
+                      fontsize=8)  # fmt: skip
     fig.colorbar(coll, ax=list(axes), shrink=0.6, label="speed [m/s]")
     out = Path(out)
     fig.savefig(out, dpi=110, bbox_inches="tight")
@@ -98,18 +100,23 @@ def regimes_figure(directories: list[str | Path], out: str | Path) -> Path:
 
 def scan_plot(rows: list[dict], out: str | Path) -> Path:
     """Power and charge angles against speed fraction."""
-    phi = np.array([r["speed_fraction"] for r in rows])
+    def col(key: str) -> np.ndarray:  # (undefined values, None in the summary: gaps)
+        return np.array([np.nan if r[key] is None else r[key] for r in rows], float)
+
+    phi = col("speed_fraction")
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 6), sharex=True)
-    a1.plot(100 * phi, [r["power_W_per_m"] for r in rows], "o-")
+    a1.plot(100 * phi, col("power_W_per_m"), "o-")
     a1.set_ylabel("power [W per m of mill]")
     a1.grid(alpha=0.3)
-    a2.plot(100 * phi, [r["shoulder_angle_deg"] for r in rows], "o-", label="shoulder")
-    a2.plot(100 * phi, [r["toe_angle_deg"] for r in rows], "s-", label="toe")
+    a2.plot(100 * phi, col("shoulder_angle_deg"), "o-", label="shoulder")
+    a2.plot(100 * phi, col("toe_angle_deg"), "s-", label="toe")
     a2.set_ylabel("angle [deg, ccw from +x]")
     a2.set_xlabel("speed [% of critical]")
     a2.legend()
     a2.grid(alpha=0.3)
     for r, p in zip(rows, phi, strict=True):
+        if r["regime"] is None or r["power_W_per_m"] is None:
+            continue
         a1.annotate(r["regime"][:4], (100 * p, r["power_W_per_m"]), fontsize=7,
                     textcoords="offset points", xytext=(0, 5))  # fmt: skip
     out = Path(out)
@@ -207,7 +214,7 @@ def average_field(res: Results, out: str | Path, start: float | None = None,
                   cells: int = 20) -> Path:  # fmt: skip
     """Time-averaged occupancy (area fraction) and mean velocity of the charge on a grid
     fixed in the mill's (lab) frame, over the frames from ``start`` [s]."""
-    start = res.summary.get("average_from_s", 0.0) if start is None else start
+    start = (res.summary.get("average_from_s") or 0.0) if start is None else start
     if start is None or start != start:
         start = 0.0
     frames = [f for f in res.frames if f.time >= start] or [res.frames[-1]]
