@@ -115,7 +115,9 @@ def test_calls_of_any_length_give_the_same_run(integrator):
 
 def test_escaping_particle_stops_run_and_keeps_results(tmp_path):
     ps = [Particle("steel", 0.01, (0.0, 0.0)), Particle("steel", 0.01, (0.5, 0.0), (50.0, 0.0))]
-    scn = scenario([steel(), steel("wall")], ps, [box(half=0.2)], max_speed=50.0, duration=0.1)
+    # (stiff steel: soft balls at 50 m/s would press 114 % of a radius, refused up front)
+    scn = scenario([steel(E=2e11), steel("wall", E=2e11)], ps, [box(half=0.2)], max_speed=50.0,
+                   duration=0.1)  # fmt: skip
     scn.output.frame_interval = 0.002
     with pytest.raises(SimulationError, match=r"particle 1 at .* left the domain"):
         Simulation(scn).run(out=tmp_path)

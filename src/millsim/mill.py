@@ -206,8 +206,11 @@ def charge_radii(charge: Charge, area: float, rng: np.random.Generator) -> np.nd
     return radii
 
 
-def place_charge(radii: np.ndarray, geom: MillGeometry, gravity: np.ndarray) -> np.ndarray:
-    """Positions (relative to the axis) on a hexagonal grid, lowest first, clear of the liner."""
+def place_charge(radii: np.ndarray, geom: MillGeometry, gravity: np.ndarray,
+                 obstacles: list[np.ndarray] = ()) -> np.ndarray:  # fmt: skip
+    """Positions (relative to the axis) on a hexagonal grid, lowest first, clear of the
+    liner and outside the ``obstacles`` (polygons relative to the axis: the scenario's
+    [[walls]] inside the mill)."""
     if len(radii) == 0:
         return np.zeros((0, 2))
     pitch = 2.0 * radii.max() * 1.02
@@ -218,17 +221,17 @@ def place_charge(radii: np.ndarray, geom: MillGeometry, gravity: np.ndarray) -> 
     r = geom.radius
     n_side = int(2 * r / pitch) + 2
     rows = int(2 * r / (pitch * math.sqrt(3) / 2)) + 2
-    pts = []
-    for j in range(rows):
-        h = -r + j * pitch * math.sqrt(3) / 2  # height along -down
-        for i in range(-n_side, n_side + 1):
-            s = (i + 0.5 * (j % 2)) * pitch
-            pts.append(-down * h + side * s)
-    pts = np.array(pts)
+    jj, ii = np.meshgrid(np.arange(rows), np.arange(-n_side, n_side + 1), indexing="ij")
+    h = (-r + jj * pitch * math.sqrt(3) / 2).reshape(-1, 1)  # height along -down
+    s = ((ii + 0.5 * (jj % 2)) * pitch).reshape(-1, 1)
+    pts = -down * h + side * s
     pts = pts[np.linalg.norm(pts, axis=1) < r]
     ok = inside_polygon(pts, geom.vertices)
     pts = pts[ok]
     pts = pts[distance_to_polygon(pts, geom.vertices) > radii.max() * 1.02]
+    for poly in obstacles:
+        pts = pts[~inside_polygon(pts, poly)]
+        pts = pts[distance_to_polygon(pts, poly) > radii.max() * 1.02]
     order = np.lexsort((pts @ side, -(pts @ down)))
     if len(order) < len(radii):
         raise ScenarioError("charge", f"{len(radii)} particles",
@@ -265,6 +268,8 @@ def settle_key(scn: Scenario) -> str:
         "code": _code_fingerprint(),
         "mill": m,
         "charge": [asdict(c) for c in scn.charge],
+        **({"walls": [{"vertices": w.vertices, "center": w.center, "material": w.material}
+                      for w in scn.walls]} if scn.walls else {}),
         "materials": [asdict(x) for x in scn.materials],
         "interactions": [asdict(x) for x in scn.interactions],
         "contact": asdict(scn.contact),
@@ -332,13 +337,17 @@ def settle(scn: Scenario, geom: MillGeometry) -> SettledCharge:
     perm = rng.permutation(len(radii))
     radii, mats = radii[perm], mats[perm]
     gravity = np.asarray(scn.simulation.gravity, float)
-    pos = place_charge(radii, geom, gravity) + np.asarray(scn.mill.center)
     c = scn.mill.center
+    obstacles = [np.asarray(w.vertices, float) - np.asarray(c) for w in scn.walls]
+    pos = place_charge(radii, geom, gravity, obstacles) + np.asarray(c)
     wall = Wall(scn.mill.material, [tuple(map(float, v + np.asarray(c))) for v in geom.vertices],
                 c, 0.0)  # fmt: skip
+    # the scenario's other walls settle with the charge, at rest
+    others = [Wall(w.material, w.vertices, w.center, 0.0) for w in scn.walls]
     sim_settings = SimulationSettings(**{**asdict(scn.simulation), "dt": "auto",
                                          "max_speed": "auto"})  # fmt: skip
-    pscn = Scenario(materials=scn.materials, interactions=scn.interactions, walls=[wall],
+    pscn = Scenario(materials=scn.materials, interactions=scn.interactions,
+                    walls=[*others, wall],
                     particles=[Particle(str(m), float(r), (float(p[0]), float(p[1])))
                                for m, r, p in zip(mats, radii, pos, strict=True)],
                     simulation=sim_settings, contact=scn.contact)  # fmt: skip

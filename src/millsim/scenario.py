@@ -133,8 +133,17 @@ class Scenario:
                 data = tomllib.load(fh)
         except FileNotFoundError:
             raise ScenarioError("scenario", str(path), "file not found") from None
+        except IsADirectoryError:
+            raise ScenarioError("scenario", str(path), "is a folder; give a scenario file "
+                                                       "(.toml)") from None  # fmt: skip
+        except UnicodeDecodeError:
+            raise ScenarioError("scenario", str(path), "not a text file (TOML is UTF-8 "
+                                                       "text)") from None  # fmt: skip
         except tomllib.TOMLDecodeError as exc:
             raise ScenarioError("scenario", str(path), f"not valid TOML ({exc})") from None
+        except OSError as exc:
+            raise ScenarioError("scenario", str(path), f"cannot be read ({exc.strerror})") \
+                from None
         return cls.from_dict(data)
 
     @classmethod
@@ -411,6 +420,48 @@ def _wall(d: dict, path: str, names: list[str]) -> Wall:
     )
 
 
+def first_crossing(p: np.ndarray, q: np.ndarray, block: int = 1_000_000) -> tuple | None:
+    """The first pair (i < j) of non-adjacent edges p[k] → q[k] of a closed polygon that
+    cross or touch, or None.  Only edges whose x-ranges overlap are compared (a sweep
+    over the edges sorted by their left end), in blocks of ``block`` pairs: O(V) pairs
+    and memory for a polygon of short edges, where all pairs at once held V² (an
+    ArrayMemoryError at 10⁵ vertices)."""
+    n = len(p)
+    lo, hi = np.minimum(p, q), np.maximum(p, q)
+    order = np.argsort(lo[:, 0], kind="stable")
+    left = lo[order, 0]
+    last = np.searchsorted(left, hi[order, 0], side="right")  # candidates: (k, last[k])
+    counts = np.maximum(last - np.arange(n) - 1, 0)
+    ends = np.cumsum(counts)
+
+    def orient(u, v, w):
+        return (v[:, 0] - u[:, 0]) * (w[:, 1] - u[:, 1]) - (v[:, 1] - u[:, 1]) * (
+            w[:, 0] - u[:, 0])  # fmt: skip
+
+    best = None
+    k0 = 0
+    while k0 < n:
+        base = ends[k0 - 1] if k0 else 0
+        k1 = max(k0 + 1, int(np.searchsorted(ends, base + block, side="right")))
+        c = counts[k0:k1]
+        if c.sum():
+            rows = np.repeat(np.arange(k0, k1), c)
+            cols = rows + 1 + np.arange(c.sum()) - np.repeat(np.cumsum(c) - c, c)
+            a, b = order[rows], order[cols]
+            i, j = np.minimum(a, b), np.maximum(a, b)
+            ok = (j - i != 1) & ~((i == 0) & (j == n - 1))  # not adjacent
+            ok &= (lo[i, 1] <= hi[j, 1]) & (lo[j, 1] <= hi[i, 1])  # y-ranges meet
+            i, j = i[ok], j[ok]
+            pi, qi, pj, qj = p[i], q[i], p[j], q[j]
+            bad = (orient(pi, qi, pj) * orient(pi, qi, qj) <= 0) & (
+                orient(pj, qj, pi) * orient(pj, qj, qi) <= 0)  # fmt: skip
+            if np.any(bad):
+                cand = min(zip(i[bad].tolist(), j[bad].tolist(), strict=True))
+                best = cand if best is None else min(best, cand)
+        k0 = k1
+    return best
+
+
 def check_polygon(verts: list[tuple[float, float]], name: str) -> None:
     """Reject a polygon with < 3 vertices, a zero-length edge, no area, or crossing edges."""
     n = len(verts)
@@ -425,27 +476,9 @@ def check_polygon(verts: list[tuple[float, float]], name: str) -> None:
         k = int(np.argmin(edge))
         raise ScenarioError(name, shown,
                             f"edge {k} has zero length (repeated vertex {p[k].tolist()})")
-    # Proper or touching crossings of non-adjacent edges.
-    a, b = p[:, None, :], q[:, None, :]
-    c, d = p[None, :, :], q[None, :, :]
-
-    def orient(u, v, w):
-        return (v[..., 0] - u[..., 0]) * (w[..., 1] - u[..., 1]) - (
-            v[..., 1] - u[..., 1]) * (w[..., 0] - u[..., 0])  # fmt: skip
-
-    o1, o2 = orient(a, b, c), orient(a, b, d)
-    o3, o4 = orient(c, d, a), orient(c, d, b)
-    cross = (o1 * o2 <= 0) & (o3 * o4 <= 0)
-    ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    adjacent = (ii == jj) | ((ii + 1) % n == jj) | ((jj + 1) % n == ii)
-    # Collinear non-touching edges give o = 0 everywhere: require bounding boxes to meet.
-    boxes = (np.minimum(a[..., 0], b[..., 0]) <= np.maximum(c[..., 0], d[..., 0])) & (
-        np.minimum(c[..., 0], d[..., 0]) <= np.maximum(a[..., 0], b[..., 0])) & (
-        np.minimum(a[..., 1], b[..., 1]) <= np.maximum(c[..., 1], d[..., 1])) & (
-        np.minimum(c[..., 1], d[..., 1]) <= np.maximum(a[..., 1], b[..., 1]))  # fmt: skip
-    bad = cross & boxes & ~adjacent
-    if np.any(bad):
-        i, j = (int(v) for v in np.argwhere(bad)[0])
+    crossing = first_crossing(p, q)
+    if crossing is not None:
+        i, j = crossing
         raise ScenarioError(name, shown, f"self-intersecting polygon: edge {i} crosses edge {j}")
     area = 0.5 * float(np.sum(p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1]))
     if abs(area) <= 1e-12 * scale * scale:

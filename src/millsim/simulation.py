@@ -38,7 +38,7 @@ from millsim.contact.forces import (
 from millsim.contact.walls import place_segments
 from millsim.errors import ScenarioError, SimulationError
 from millsim.io.jsonfile import UNDEFINED, strict, write_json
-from millsim.io.outdir import check_out_dir, make_out_dir
+from millsim.io.outdir import check_free_space, check_out_dir, make_out_dir
 from millsim.mill import MillRun
 from millsim.observers import ContactObserver, EnergyObserver, Observer, elastic_energy_of
 from millsim.scenario import MAX_SPEED, Scenario
@@ -49,9 +49,12 @@ from millsim.start_checks import (
     check_wall_speeds,
     steps_warning,
 )
-from millsim.timestep import choose_dt, shortest_contact
+from millsim.timestep import choose_dt, deepest_impact, shortest_contact
 
 MAX_OVERLAP_RATIO = 0.5  # an overlap beyond half the smaller radius means dt is unresolved
+# A scene whose fastest impact would press an undamped Hertz overlap deeper than this
+# fraction of the radius is refused before it runs (it would end on MAX_OVERLAP_RATIO).
+MAX_IMPACT_OVERLAP = 0.25
 
 
 class Simulation:
@@ -83,6 +86,7 @@ class Simulation:
             smallest[k] = min(r, smallest.get(k, math.inf))
         self.shortest = shortest_contact(scn.materials, smallest, set(m.wall_mat.tolist()),
                                          self.expected_speed)  # fmt: skip
+        self._check_impacts(smallest)
         self.dt = choose_dt(scn.simulation.dt, self.shortest, scn.simulation.steps_per_contact)
         r_min = float(s.radius.min()) if n else math.inf
         self.dt = check_motion(self.dt, scn.simulation.dt == "auto", self.expected_speed, r_min)
@@ -142,7 +146,13 @@ class Simulation:
         """Highest speed a contact may meet [m/s]: given, or from the scene."""
         scn, s, m = self.scenario, self.state, self.model
         if scn.simulation.max_speed != "auto":
-            return float(scn.simulation.max_speed)
+            given = float(scn.simulation.max_speed)
+            tip = float(np.max(np.abs(m.wall_w) * m.wall_rmax, initial=0.0))
+            if given < tip:
+                raise ScenarioError("simulation.max_speed", given,
+                                    f"is below the walls' tip speed {tip:.3g} m/s (|Ω| times "
+                                    "the farthest vertex): contacts with them reach it")
+            return given
         v = 0.01
         if len(s.radius):
             v = max(v, float(np.max(np.hypot(s.v[:, 0], s.v[:, 1]) + np.abs(s.w) * s.radius)))
@@ -156,6 +166,35 @@ class Simulation:
         for k in range(len(m.wall_w)):
             v = max(v, abs(m.wall_w[k]) * float(m.wall_rmax[k]) * 2.0)
         return v
+
+    def _check_impacts(self, smallest: dict[int, float]) -> None:
+        """Refuse a scene whose fastest impact would press an undamped Hertz overlap of
+        more than MAX_IMPACT_OVERLAP of the radius: at the given ``max_speed``, or at
+        the speeds the scene has for sure (the particles' starting velocities and
+        spins, the walls' tip speeds); at the estimate that adds the fall height, warn."""
+        scn, s, m = self.scenario, self.state, self.model
+        walls = set(m.wall_mat.tolist())
+        if scn.simulation.max_speed != "auto":
+            sure = float(scn.simulation.max_speed)
+        else:
+            sure = max(float(np.max(np.hypot(s.v[:, 0], s.v[:, 1]) + np.abs(s.w) * s.radius,
+                                    initial=0.0)),
+                       float(np.max(2.0 * np.abs(m.wall_w) * m.wall_rmax, initial=0.0)))
+        deep = deepest_impact(scn.materials, smallest, walls, sure)
+        if deep.ratio > MAX_IMPACT_OVERLAP:
+            raise ScenarioError(
+                "simulation.max_speed", scn.simulation.max_speed,
+                f"impacts at {sure:.3g} m/s (the particles' starting speeds and the walls' "
+                f"tip speeds, or this key) would press {deep.what} {deep.ratio:.0%} of the "
+                f"radius into each other; Hertz contact holds for small overlaps (at most "
+                f"{MAX_IMPACT_OVERLAP:.0%} here): lower the speeds or stiffen the materials")
+        deep = deepest_impact(scn.materials, smallest, walls, self.expected_speed)
+        if deep.ratio > MAX_IMPACT_OVERLAP:
+            self.warnings.append(
+                f"impacts at the estimated highest speed, {self.expected_speed:.3g} m/s (with "
+                f"a fall across the whole scene), would press {deep.what} {deep.ratio:.0%} of "
+                "the radius into each other: a run that reaches it stops with an unresolved "
+                "impact; stiffer materials or lower speeds avoid it")
 
     def _bounds(self) -> np.ndarray:
         """Domain a particle may not leave: the walls' box grown by its size on every side."""
@@ -367,6 +406,17 @@ class Simulation:
         csteps = fsteps * max(1, round(ck / (fsteps * self.dt)))  # at frames only
         return total, ssteps, fsteps, csteps
 
+    def _check_output_size(self, out: Path, total: int, ssteps: int, fsteps: int) -> None:
+        """Refuse a run whose frames and series would not fit on the disk under ``out``:
+        a frame holds 68 B per particle (docs/file_formats.md), a series sample 8 B per
+        observed quantity (~40)."""
+        frames, samples = total / fsteps + 2, total / ssteps + 2
+        need = frames * (68.0 * self.n_particles + 40.0) + samples * 8.0 * 40
+        key = "output.frame_interval" if frames * 68 * self.n_particles > samples * 320 \
+            else "output.series_interval"  # fmt: skip
+        check_free_space(out, need, key, getattr(self.scenario.output, key.split(".")[1]),
+                         f"{frames:.3g} frames and {samples:.3g} series samples")
+
     def run(self, out: str | Path | None = None, duration: float | None = None,
             progress: Callable[[float, float, float], None] | None = None,
             resume: bool = False) -> dict:  # fmt: skip
@@ -402,6 +452,7 @@ class Simulation:
             if out is not None:
                 out = Path(out)
                 check_out_dir(out, "out")
+                self._check_output_size(out, total, ssteps, fsteps)
                 make_out_dir(out, "out")
                 self._scenario_sha = write_run_files(out, self)
                 writer = ResultsWriter(out / "results.h5", self)

@@ -60,6 +60,38 @@ def shortest_contact(materials: list[Material], smallest: dict[int, float],
     return best
 
 
+@dataclass(frozen=True)
+class DeepestImpact:
+    """The impact the scene can press deepest, as a fraction of the smaller radius."""
+
+    ratio: float  # δ_max / min(r_i, r_j) [-]
+    what: str
+
+
+def deepest_impact(materials: list[Material], smallest: dict[int, float],
+                   wall_materials: set[int], speed: float) -> DeepestImpact:  # fmt: skip
+    """The largest undamped Hertz overlap δ_max (``hertz_max_overlap``) over a radius
+    among the smallest particles of each material against each other and against the
+    walls, at ``speed`` [m/s] (the smallest particles press deepest relative to their
+    size: δ_max/r ∝ r^0 at equal density, but mixed pairs and soft walls differ)."""
+    best = DeepestImpact(0.0, "no contact")
+    for a, ra in smallest.items():
+        ma = 4.0 / 3.0 * math.pi * materials[a].density * ra**3
+        for b, rb in smallest.items():
+            mb = 4.0 / 3.0 * math.pi * materials[b].density * rb**3
+            es = effective_young(materials[a], materials[b])
+            d = hertz_max_overlap(ma * mb / (ma + mb), ra * rb / (ra + rb), es, speed)
+            if d / min(ra, rb) > best.ratio:
+                best = DeepestImpact(d / min(ra, rb), f"{materials[a].name} (r = {ra:g} m) "
+                                     f"and {materials[b].name} (r = {rb:g} m)")  # fmt: skip
+        for w in wall_materials:
+            d = hertz_max_overlap(ma, ra, effective_young(materials[a], materials[w]), speed)
+            if d / ra > best.ratio:
+                best = DeepestImpact(d / ra, f"{materials[a].name} (r = {ra:g} m) and wall "
+                                             f"{materials[w].name}")  # fmt: skip
+    return best
+
+
 def choose_dt(requested: float | str, shortest: ShortestContact, steps_per_contact: float) -> float:
     """The step [s]: t_c/steps_per_contact for "auto"; a given step is checked against t_c/10."""
     if requested == "auto":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 from millsim.errors import ScenarioError
@@ -31,3 +32,18 @@ def make_out_dir(out: Path, key: str) -> None:
         Path(out).mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ScenarioError(key, str(out), f"cannot make this folder ({exc.strerror})") from None
+
+
+def check_free_space(out: Path, need: float, key: str, value: object, what: str) -> None:
+    """Refuse a run whose output (``need`` bytes, estimated) would not fit on the disk."""
+    parent = Path(out)
+    while not parent.exists() and parent.parent != parent:
+        parent = parent.parent
+    try:
+        free = shutil.disk_usage(parent).free
+    except OSError:
+        return
+    if need > 0.9 * free:
+        raise ScenarioError(key, value, f"{what} would write about {need / 2**30:.3g} GiB, "
+                                        f"more than the {free / 2**30:.3g} GiB free under "
+                                        f"{parent}")  # fmt: skip
