@@ -16,7 +16,9 @@ class _Parser(argparse.ArgumentParser):
     """argparse with errors in the project's one-line form (exit 2)."""
 
     def error(self, message: str):  # type: ignore[override]
-        self.exit(2, f"millsim: error: {self.prog.removeprefix('millsim ')}: {message}\n")
+        sub = self.prog.removeprefix("millsim").strip()
+        self.exit(2, f"millsim: error: {sub + ': ' if sub else ''}{message} (millsim "
+                     f"{sub + ' ' if sub else ''}--help lists the options)\n")
 
 
 def _positive_int(text: str) -> int:

@@ -2,7 +2,7 @@
 
 Two integrators share the force code (``evaluate_forces``):
 
-* ``newmark-iterative`` — the seed's iterative refinement with jerk (MODEL.md §4):
+* ``newmark-iterative`` — the seed's iterative refinement with jerk (docs/model.md §4):
   Newmark linear acceleration (β = 1/6, γ = 1/2) solved by fixed-point iteration
   on the end-of-step acceleration, warm-started from the last step's value,
       x⁽ᵏ⁾ = x_n + v_n dt + dt² (a_n/3 + a⁽ᵏ⁾/6),  v⁽ᵏ⁾ = v_n + dt (a_n + a⁽ᵏ⁾)/2,

@@ -2,7 +2,7 @@
 
 Material properties (density, elastic constants, restitution, friction) live
 here; per-contact state (the tangential spring, the rolling spring) lives with
-the contact lists.  Pair values follow MODEL.md §2:
+the contact lists.  Pair values follow docs/model.md §2:
 
     1/E* = (1-ν_i²)/E_i + (1-ν_j²)/E_j
     1/G* = 2(2-ν_i)(1+ν_i)/E_i + 2(2-ν_j)(1+ν_j)/E_j

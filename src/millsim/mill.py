@@ -1,6 +1,6 @@
 """The mill: shell and lifter polygon, critical speed, charge placement and settling.
 
-MODEL.md §3 and §5.  The shell with its liner is one closed polygon wall rotating
+docs/model.md §3 and docs/mill.md.  The shell with its liner is one closed polygon wall rotating
 counter-clockwise about the mill axis.  The critical speed is
 n_c = (1/2π) sqrt(2 g / (D - d)) rev/s (d the largest charge diameter), so
 Ω = φ_c sqrt(2 g / (D - d)) rad/s.  The charge is placed on a hexagonal grid from

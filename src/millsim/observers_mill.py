@@ -1,6 +1,6 @@
 """Mill measurements: shell torque and power, charge shape, flight, regime, energy balance.
 
-Conventions (MODEL.md §5): the mill turns counter-clockwise; angles are in degrees
+Conventions (docs/model.md §5): the mill turns counter-clockwise; angles are in degrees
 counter-clockwise from the horizontal through the axis on the side where the shell
 rises (+x), so the bottom is -90° and the top +90°.
 

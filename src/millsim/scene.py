@@ -3,7 +3,7 @@
 ``build(scenario)`` turns a validated scenario into a ``Model`` and a ``State``:
 struct-of-arrays particle data, the pair-parameter table, and the walls' segments
 in their body frames.  Sphere mass m = 4/3 π ρ r³, moment of inertia I = 2/5 m r²
-(MODEL.md §1).
+(docs/model.md §1).
 """
 
 from __future__ import annotations

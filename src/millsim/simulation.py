@@ -1,6 +1,6 @@
 """Simulation: owns the model, the state, the integrator and the observers.
 
-    sim = Simulation(Scenario.from_toml("examples/two_balls.toml"))
+    sim = Simulation(Scenario.from_toml("examples/two_balls.toml"))  # two free balls
     summary = sim.run(out="results/two_balls")
 
 ``advance(nsteps)`` runs the compiled loop; ``run`` adds output, observers and

@@ -1,4 +1,4 @@
-"""The time step from the Hertz contact time (MODEL.md §4).
+"""The time step from the Hertz contact time (docs/model.md §4).
 
 t_c = 2.87 (m*² / (R* E*² v))^{1/5} is the duration of a Hertz impact at speed v
 (Johnson 1985, §11.4).  The automatic step is t_c / ``steps_per_contact`` for the

@@ -3,7 +3,7 @@
 Every law takes scalars in the contact's local frame (n from particle i towards
 j or the wall, t = ẑ × n) and returns scalars; the compiled force loop, the slow
 reference loop in ``tests/naive.py`` and the tests call the same functions.
-Sign conventions (MODEL.md §2): ``vn > 0`` approaching; ``vt`` is the tangential
+Sign conventions (docs/model.md §2): ``vn > 0`` approaching; ``vt`` is the tangential
 velocity of i's surface against j's; ``fn > 0`` is repulsive; ``ft`` is the
 tangential force on i along t; ``m`` is the rolling moment on i (about ẑ).
 
@@ -51,7 +51,7 @@ def dashpot_factor(beta: float, modulus: float) -> float:
 # ------------------------------------------------------------------ normal slot
 @jit
 def normal_hertz(delta, vn, a, sam, estar, cn):
-    """Hertz spring with the Tsuji dashpot (MODEL.md §2).
+    """Hertz spring with the Tsuji dashpot (docs/model.md §2).
 
     F_el = 4/3 E* sqrt(R*) δ^{3/2} = 4/3 E* a δ, S_n = 2 E* sqrt(R* δ) = 2 E* a,
     F_n  = F_el + c(S_n) v_n (repulsive > 0; not clamped, so the contact ends at
@@ -74,7 +74,7 @@ def hertz_energy(delta, rstar, estar):
 # -------------------------------------------------------------- tangential slot
 @jit
 def tangential_mindlin(ut, dut, vt, fn, a, sam, gstar, ct, mu):
-    """Mindlin spring with history, dashpot and Coulomb cap (MODEL.md §2).
+    """Mindlin spring with history, dashpot and Coulomb cap (docs/model.md §2).
 
     S_t = 8 G* sqrt(R* δ) = 8 G* a; u = u_old + Δu; F_t = -S_t u - c(S_t) v_t with
     c(S_t) = ct sam (ct = ``dashpot_factor``(β, 8G*), sam = sqrt(a m*));

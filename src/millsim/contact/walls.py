@@ -1,4 +1,4 @@
-"""Wall kinematics and point–segment geometry (MODEL.md §3).
+"""Wall kinematics and point–segment geometry (docs/model.md §3).
 
 Walls are closed polygons rotating rigidly about a centre c with a prescribed
 angular velocity Ω(t): constant, or a linear ramp from 0 reaching Ω at
