@@ -249,7 +249,7 @@ def test_a_wall_too_fast_for_its_contacts_is_refused(tmp_path, capsys):
     """Ω = 3000 rad/s on soft balls: the wall's tip (420 m/s) would press them far past
     any Hertz overlap."""
     refuse_run(tmp_path, capsys, fast_box(3000.0, 1e-4, 1e4), "simulation.max_speed",
-               "would press", "of the radius")
+               "would press", "of the smaller radius")
 
 
 def test_a_max_speed_below_a_walls_tip_speed_is_refused(tmp_path, capsys):

@@ -185,15 +185,15 @@ class Simulation:
             raise ScenarioError(
                 "simulation.max_speed", scn.simulation.max_speed,
                 f"impacts at {sure:.3g} m/s (the particles' starting speeds and the walls' "
-                f"tip speeds, or this key) would press {deep.what} {deep.ratio:.0%} of the "
-                f"radius into each other; Hertz contact holds for small overlaps (at most "
+                f"tip speeds, or this key) would press {deep.what} by {deep.ratio:.0%} of "
+                f"the smaller radius; Hertz contact holds for small overlaps (at most "
                 f"{MAX_IMPACT_OVERLAP:.0%} here): lower the speeds or stiffen the materials")
         deep = deepest_impact(scn.materials, smallest, walls, self.expected_speed)
         if deep.ratio > MAX_IMPACT_OVERLAP:
             self.warnings.append(
                 f"impacts at the estimated highest speed, {self.expected_speed:.3g} m/s (with "
-                f"a fall across the whole scene), would press {deep.what} {deep.ratio:.0%} of "
-                "the radius into each other: a run that reaches it stops with an unresolved "
+                f"a fall across the whole scene), would press {deep.what} by {deep.ratio:.0%} "
+                "of the smaller radius: a run that reaches it stops with an unresolved "
                 "impact; stiffer materials or lower speeds avoid it")
 
     def _bounds(self) -> np.ndarray:

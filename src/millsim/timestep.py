@@ -11,6 +11,7 @@ refused.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 from millsim.errors import ScenarioError
@@ -38,25 +39,32 @@ class ShortestContact:
     speed: float  # m/s
 
 
-def shortest_contact(materials: list[Material], smallest: dict[int, float],
-                     wall_materials: set[int], speed: float) -> ShortestContact:  # fmt: skip
-    """Shortest Hertz contact among particle materials (index → smallest radius) and walls."""
-    best = ShortestContact(math.inf, "no contact", speed)
+def contact_cases(materials: list[Material], smallest: dict[int, float],
+                  wall_materials: set[int]) -> Iterator[tuple[float, float, float, float, str]]:
+    """(m* [kg], R* [m], E* [Pa], smaller radius [m], description) of every contact the
+    scene can meet between its smallest particles of each material (index → smallest
+    radius), and between them and every wall material (R* = r, m* = m)."""
     for a, ra in smallest.items():
         ma = 4.0 / 3.0 * math.pi * materials[a].density * ra**3
         for b, rb in smallest.items():
             mb = 4.0 / 3.0 * math.pi * materials[b].density * rb**3
-            es = effective_young(materials[a], materials[b])
-            tc = hertz_contact_time(ma * mb / (ma + mb), ra * rb / (ra + rb), es, speed)
-            if tc < best.t_c:
-                what = (f"{materials[a].name} (r = {ra:g} m) against "
-                        f"{materials[b].name} (r = {rb:g} m)")
-                best = ShortestContact(tc, what, speed)
+            yield (ma * mb / (ma + mb), ra * rb / (ra + rb),
+                   effective_young(materials[a], materials[b]), min(ra, rb),
+                   f"{materials[a].name} (r = {ra:g} m) against "
+                   f"{materials[b].name} (r = {rb:g} m)")  # fmt: skip
         for w in wall_materials:
-            tc = hertz_contact_time(ma, ra, effective_young(materials[a], materials[w]), speed)
-            if tc < best.t_c:
-                best = ShortestContact(tc, f"{materials[a].name} (r = {ra:g} m) against wall "
-                                           f"{materials[w].name}", speed)  # fmt: skip
+            yield (ma, ra, effective_young(materials[a], materials[w]), ra,
+                   f"{materials[a].name} (r = {ra:g} m) against wall {materials[w].name}")
+
+
+def shortest_contact(materials: list[Material], smallest: dict[int, float],
+                     wall_materials: set[int], speed: float) -> ShortestContact:  # fmt: skip
+    """Shortest Hertz contact among particle materials (index → smallest radius) and walls."""
+    best = ShortestContact(math.inf, "no contact", speed)
+    for mstar, rstar, estar, _, what in contact_cases(materials, smallest, wall_materials):
+        tc = hertz_contact_time(mstar, rstar, estar, speed)
+        if tc < best.t_c:
+            best = ShortestContact(tc, what, speed)
     return best
 
 
@@ -70,25 +78,13 @@ class DeepestImpact:
 
 def deepest_impact(materials: list[Material], smallest: dict[int, float],
                    wall_materials: set[int], speed: float) -> DeepestImpact:  # fmt: skip
-    """The largest undamped Hertz overlap δ_max (``hertz_max_overlap``) over a radius
-    among the smallest particles of each material against each other and against the
-    walls, at ``speed`` [m/s] (the smallest particles press deepest relative to their
-    size: δ_max/r ∝ r^0 at equal density, but mixed pairs and soft walls differ)."""
+    """The largest undamped Hertz overlap δ_max (``hertz_max_overlap``) over the smaller
+    radius among the contacts of ``contact_cases`` at ``speed`` [m/s]."""
     best = DeepestImpact(0.0, "no contact")
-    for a, ra in smallest.items():
-        ma = 4.0 / 3.0 * math.pi * materials[a].density * ra**3
-        for b, rb in smallest.items():
-            mb = 4.0 / 3.0 * math.pi * materials[b].density * rb**3
-            es = effective_young(materials[a], materials[b])
-            d = hertz_max_overlap(ma * mb / (ma + mb), ra * rb / (ra + rb), es, speed)
-            if d / min(ra, rb) > best.ratio:
-                best = DeepestImpact(d / min(ra, rb), f"{materials[a].name} (r = {ra:g} m) "
-                                     f"and {materials[b].name} (r = {rb:g} m)")  # fmt: skip
-        for w in wall_materials:
-            d = hertz_max_overlap(ma, ra, effective_young(materials[a], materials[w]), speed)
-            if d / ra > best.ratio:
-                best = DeepestImpact(d / ra, f"{materials[a].name} (r = {ra:g} m) and wall "
-                                             f"{materials[w].name}")  # fmt: skip
+    for mstar, rstar, estar, r, what in contact_cases(materials, smallest, wall_materials):
+        ratio = hertz_max_overlap(mstar, rstar, estar, speed) / r
+        if ratio > best.ratio:
+            best = DeepestImpact(ratio, what)
     return best
 
 
