@@ -1,4 +1,4 @@
-"""Command line: ``millsim run | regimes | scan | plot | animate | export-vtk | report``."""
+"""Command line: ``millsim run | regimes | scan | sweep | plot | animate | export-vtk | report``."""
 
 from __future__ import annotations
 
@@ -267,6 +267,22 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from millsim.sweep import load_sweep, run_sweep
+
+    sweep = load_sweep(args.sweep)
+    out = Path(args.out or Path("results") / Path(args.sweep).stem)
+    print(f"millsim: {len(sweep.cases)} cases over {', '.join(sweep.keys) or 'the base'}"
+          f"{' × seeds' if len({c.seed for c in sweep.cases}) > 1 else ''} → {out}",
+          file=sys.stderr)  # fmt: skip
+    table = run_sweep(sweep, out, scheduler=args.scheduler, workers=args.workers,
+                      progress=not args.quiet)  # fmt: skip
+    counts = table["status"].value_counts().to_dict()
+    print(f"done: {', '.join(f'{n} {k}' for k, n in counts.items())}; table: "
+          f"{out / 'sweep.parquet'}, {out / 'sweep.csv'}")  # fmt: skip
+    return 0 if set(counts) <= {"ok", "failed"} else 1
+
+
 def _speed_run_args(p: argparse.ArgumentParser, speeds: str, out: str) -> None:
     """Options shared by the commands that run one mill at several speeds."""
     p.add_argument("--speeds", default=speeds,
@@ -319,6 +335,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", help="HTML file (default DIR/report.html)")
     p.add_argument("--no-animation", action="store_true")
     p.set_defaults(func=_report)
+    p = sub.add_parser("sweep", help="run a parameter study on Dask (local or a cluster)")
+    p.add_argument("sweep", help="sweep file (TOML): base scenario, [grid], [[cases]], seeds")
+    p.add_argument("--out", help="output folder (default results/<sweep name>)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="a Dask scheduler, e.g. tcp://host:8786 (default: a local cluster)")
+    p.add_argument("--workers", type=_positive_int,
+                   help="workers of the local cluster (default: one per core)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_sweep)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

@@ -98,6 +98,15 @@ class Results:
     wear: dict[str, np.ndarray]
     mill: dict
 
+    def series_frame(self):
+        """The time series as a pandas DataFrame indexed by time [s], one column per
+        observed quantity (the names of ``series``)."""
+        import pandas as pd
+
+        frame = pd.DataFrame({k: v for k, v in self.series.items() if k != "time"},
+                             index=pd.Index(self.series.get("time", []), name="time"))
+        return frame
+
     def wall_vertices(self, frame: Frame, wall: int) -> np.ndarray:
         """(V, 2) vertices [m] of wall ``wall`` at the frame's time (closed polygon)."""
         sel = self.walls["seg_wall"] == wall
