@@ -186,6 +186,8 @@ def test_mill_cases_that_settle_alike_settle_once(tmp_path, monkeypatch):
              for c in table["case"]}  # fmt: skip
     assert len(paths) == 1
     assert table["power_W"].is_monotonic_increasing
+    for name in ("power.png", "angles.png", "regimes.png"):  # the figures of a mill sweep
+        assert (tmp_path / "out" / name).stat().st_size > 10_000
 
 
 def test_results_and_series_open_as_data_frames(tmp_path):
@@ -198,3 +200,27 @@ def test_results_and_series_open_as_data_frames(tmp_path):
     assert frame.index.name == "time" and frame.index.is_monotonic_increasing
     with open(tmp_path / "out" / "sweep.toml", "rb") as fh:
         assert tomllib.load(fh)["grid"]
+
+
+def test_a_sweep_whose_base_changed_runs_its_cases_anew(tmp_path):
+    """Case names hash the whole scenario: an edited base is not taken for done."""
+    base = tmp_path / "base.toml"
+    with open(EXAMPLES / "box.toml", "rb") as fh:
+        d = tomllib.load(fh)
+    base.write_text(tomli_w.dumps(d))
+    path = tmp_path / "sweep.toml"
+    path.write_text(tomli_w.dumps({"base": "base.toml", "set": {"simulation.duration": 0.02},
+                                   "grid": {"walls.0.angular_velocity": [0.5, 1.0]}}))
+    first = millsim.sweep.run_sweep(path, tmp_path / "out", workers=1, progress=False)
+    d["materials"][0]["restitution"] = 0.7
+    base.write_text(tomli_w.dumps(d))
+    again = millsim.sweep.run_sweep(path, tmp_path / "out", workers=1, progress=False)
+    assert set(first["case"]).isdisjoint(again["case"]) and (again["status"] == "ok").all()
+
+
+def test_an_unreachable_scheduler_is_refused_in_one_line(tmp_path, capsys):
+    path = write_sweep(tmp_path, seeds=(1,))
+    rc = main(["sweep", str(path), "--out", str(tmp_path / "out"), "--scheduler",
+               "tcp://127.0.0.1:9", "--quiet"])  # fmt: skip
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip() and "error" in ln]
+    assert rc == 2 and len(err) == 1 and "--scheduler" in err[0], err

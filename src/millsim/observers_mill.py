@@ -49,6 +49,7 @@ from millsim.contact.forces import (
 )
 from millsim.contact.walls import place_segments
 from millsim.io.jsonfile import UNDEFINED
+from millsim.mill import PACKING_2D
 from millsim.observers import energies
 
 if TYPE_CHECKING:
@@ -229,12 +230,23 @@ class MillObserver:
             if not self.com_r0:
                 reasons["com_offset_ratio"] = "the charge's centre of mass started on the axis"
         reasons["energy_balance_error"] = "the shell did no work (a mill at rest)"
+        spec = sim.scenario
+        if spec.charge and all(c.fill_fraction is not None for c in spec.charge):
+            fill = float(sum(c.fill_fraction for c in spec.charge))
+        else:  # the bed area at rest the particles would cover (as charge counts assume)
+            fill = float(np.sum(np.pi * sim.state.radius**2)) / (
+                PACKING_2D * math.pi * self.r_shell**2)  # fmt: skip
+        mass = float(sim.state.mass.sum())
         return {
+            "diameter_m": spec.mill.diameter,
+            "fill_fraction": fill,
+            "bulk_density_kg_m3": mass / (mill.length * fill * math.pi * self.r_shell**2)
+            if fill > 0 else math.nan,
             "speed_fraction": mill.omega / wc if math.isfinite(wc) else math.nan,
             "omega_rad_s": mill.omega,
             "rpm": mill.omega * 60 / (2 * math.pi),
             "critical_rpm": wc * 60 / (2 * math.pi),
-            "charge_mass_kg": float(sim.state.mass.sum()),
+            "charge_mass_kg": mass,
             "slice_length_m": mill.length,
             "average_from_s": self.t0,
             "torque_Nm": torque,

@@ -116,9 +116,11 @@ def make_client(scheduler: str | None, workers: int | None):
 
 
 def run_sweep(sweep: Sweep | str | Path, out: str | Path, scheduler: str | None = None,
-              workers: int | None = None, progress: bool = True, cache: str | None = None):
+              workers: int | None = None, progress: bool = True, cache: str | None = None,
+              figures: bool = True):
     """Run every case of ``sweep`` not yet complete in ``out``, then write
-    ``out/sweep.parquet`` and ``out/sweep.csv``; returns the table (pandas)."""
+    ``out/sweep.parquet`` and ``out/sweep.csv`` (and, for mills, ``power.png``,
+    ``angles.png`` and ``regimes.png``: ``viz.sweep``); returns the table (pandas)."""
     from dask.distributed import as_completed
 
     if not isinstance(sweep, Sweep):
@@ -155,6 +157,9 @@ def run_sweep(sweep: Sweep | str | Path, out: str | Path, scheduler: str | None 
                     errors[c.id] = f"{type(exc).__name__}: {exc}"[:500]
                 if bar is not None:
                     bar.advance()
+        except KeyboardInterrupt:  # the table of what is complete, then stop
+            _write_table(collect(sweep, out, errors), out)
+            raise
         finally:
             if bar is not None:
                 bar.close()
@@ -163,6 +168,10 @@ def run_sweep(sweep: Sweep | str | Path, out: str | Path, scheduler: str | None 
                 cluster.close()
     table = collect(sweep, out, errors)
     _write_table(table, out)
+    if figures and "power_W_per_m" in table and (table["status"] == "ok").any():
+        from millsim.viz.sweep import sweep_figures
+
+        sweep_figures(table, out)
     return table
 
 

@@ -43,10 +43,11 @@ class Case:
 
     @property
     def id(self) -> str:
-        """A name that depends only on the parameters and the seed (not on the position),
-        so that a sweep edited by adding cases finds the results it already has."""
-        text = json.dumps({"params": self.params, "seed": self.seed}, sort_keys=True)
-        return "case-" + hashlib.sha256(text.encode()).hexdigest()[:10]
+        """A name from the case's whole scenario (its parameters, its seed and the base
+        they apply to), not its position: a sweep to which cases are added finds the
+        results it has, and one whose base scenario was edited runs its cases anew."""
+        text = json.dumps(self.scenario, sort_keys=True, default=str)
+        return "case-" + hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
 @dataclass
@@ -167,7 +168,8 @@ def expand(data: dict, root: Path, path: Path | None = None) -> Sweep:
     if len(set(ids)) != len(ids):
         dup = next(c for c in cases if ids.count(c.id) > 1)
         raise ScenarioError(f"case {dup.index}", _show(dup.params),
-                            "the same parameters and seed appear twice in the sweep")
+                            "another case of the sweep is the same scenario (same "
+                            "parameters and seed)")  # fmt: skip
     return Sweep(base, keys, cases, path)
 
 

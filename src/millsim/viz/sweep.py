@@ -1,0 +1,125 @@
+"""Figures of a sweep table: power and charge angles against speed with the reference
+models beside them, and a regime map over speed × fill."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from millsim import reference  # noqa: E402
+
+REGIME_COLORS = {"cascading": "C0", "cataracting": "C1", "centrifuging": "C3"}
+
+
+def _mill_rows(table):
+    need = ["speed_fraction", "fill_fraction", "power_W_per_m"]
+    missing = [k for k in need if k not in table]
+    if missing:
+        from millsim.errors import ResultsError
+
+        raise ResultsError(f"the sweep table has no {', '.join(missing)}: its cases are not "
+                           "mills (or none ran)")  # fmt: skip
+    return table[table["status"] == "ok"].sort_values("speed_fraction")
+
+
+def _fills(rows) -> list[float]:
+    return sorted(set(np.round(rows["fill_fraction"].astype(float), 6)))
+
+
+def power_figure(table, out: str | Path) -> Path:
+    """Power against speed, one curve per fill: W of the slice, W per metre and kW per
+    tonne of charge, with the Hogg–Fuerstenau (dashed) and Morrell C-model (dotted)
+    predictions for the same mill and fill at the slice's bulk density."""
+    rows = _mill_rows(table)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    phi = np.linspace(0.3, 1.0, 60)
+    for k, fill in enumerate(_fills(rows)):
+        sel = rows[np.isclose(rows["fill_fraction"].astype(float), fill)]
+        grp = sel.groupby("speed_fraction")
+        x = 100 * np.asarray(list(grp.groups))
+        col = f"C{k}"
+        per_m = grp["power_W_per_m"].mean().to_numpy()
+        watt = grp["power_W"].mean().to_numpy()
+        per_t = (grp["power_W"].mean() / grp["charge_mass_kg"].mean()).to_numpy()  # W/kg = kW/t
+        for ax, y in zip(axes, (watt, per_m, per_t), strict=True):
+            ax.plot(x, y, "o-", color=col, label=f"J = {fill:.2f}")
+        d = float(sel["diameter_m"].iloc[0])
+        rho = float(sel["bulk_density_kg_m3"].mean())
+        length = float(sel["slice_length_m"].mean())
+        mass_per_m = float(sel["charge_mass_kg"].mean()) / length
+        hf = np.array([reference.hogg_fuerstenau_power(d, fill, p, rho) for p in phi])
+        mo = np.array([reference.morrell_power(d, fill, p, rho) for p in phi])
+        for ax, scale in zip(axes, (length, 1.0, 1.0 / mass_per_m), strict=True):
+            ax.plot(100 * phi, hf * scale, "--", color=col, lw=1, alpha=0.8)
+            ax.plot(100 * phi, mo * scale, ":", color=col, lw=1.5)
+    for ax, label in zip(axes, ("power of the slice [W]", "power [W per m of mill]",
+                                "power [kW per t of charge]"), strict=True):  # fmt: skip
+        ax.set_xlabel("speed [% of critical]")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].plot([], [], "k--", lw=1, label="Hogg–Fuerstenau")
+    axes[0].plot([], [], "k:", lw=1.5, label="Morrell C-model")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, out)
+
+
+def angles_figure(table, out: str | Path) -> Path:
+    """Shoulder and toe [deg] against speed, one colour per fill, with Morrell's
+    regressions (dotted)."""
+    rows = _mill_rows(table)
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    phi = np.linspace(0.3, 1.0, 60)
+    for k, fill in enumerate(_fills(rows)):
+        sel = rows[np.isclose(rows["fill_fraction"].astype(float), fill)]
+        grp = sel.groupby("speed_fraction")
+        x = 100 * np.asarray(list(grp.groups))
+        col = f"C{k}"
+        ax.plot(x, grp["shoulder_angle_deg"].mean(), "o-", color=col,
+                label=f"shoulder, J = {fill:.2f}")  # fmt: skip
+        ax.plot(x, grp["toe_angle_deg"].mean(), "s-", color=col, mfc="none",
+                label=f"toe, J = {fill:.2f}")  # fmt: skip
+        ang = np.degrees([reference.morrell_angles(fill, p) for p in phi])
+        ax.plot(100 * phi, ang[:, 1], ":", color=col)
+        ax.plot(100 * phi, ang[:, 0], ":", color=col)
+    ax.plot([], [], "k:", label="Morrell's regressions")
+    ax.set_xlabel("speed [% of critical]")
+    ax.set_ylabel("angle [deg, ccw from +x]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    return _save(fig, out)
+
+
+def regime_map(table, out: str | Path) -> Path:
+    """The regime of every case over speed × fill."""
+    rows = _mill_rows(table)
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for regime, col in REGIME_COLORS.items():
+        sel = rows[rows["regime"] == regime]
+        ax.scatter(100 * sel["speed_fraction"], sel["fill_fraction"], s=120, color=col,
+                   label=regime, edgecolors="k")  # fmt: skip
+    ax.set_xlabel("speed [% of critical]")
+    ax.set_ylabel("fill fraction J")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return _save(fig, out)
+
+
+def sweep_figures(table, out_dir: str | Path) -> list[Path]:
+    """The three figures of a mill sweep into ``out_dir``."""
+    out_dir = Path(out_dir)
+    return [power_figure(table, out_dir / "power.png"),
+            angles_figure(table, out_dir / "angles.png"),
+            regime_map(table, out_dir / "regimes.png")]  # fmt: skip
+
+
+def _save(fig, out: str | Path) -> Path:
+    out = Path(out)
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return out
