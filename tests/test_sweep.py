@@ -224,3 +224,11 @@ def test_an_unreachable_scheduler_is_refused_in_one_line(tmp_path, capsys):
                "tcp://127.0.0.1:9", "--quiet"])  # fmt: skip
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip() and "error" in ln]
     assert rc == 2 and len(err) == 1 and "--scheduler" in err[0], err
+
+
+def test_the_example_sweeps_are_valid():
+    """Every sweep in examples/sweeps expands and validates (the runs are too long here)."""
+    paths = sorted((EXAMPLES / "sweeps").glob("*.toml"))
+    assert paths
+    for path in paths:
+        assert millsim.sweep.load_sweep(path).cases

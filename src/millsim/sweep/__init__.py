@@ -1,6 +1,6 @@
 """Parameter studies: a sweep file's cases run on Dask distributed, one table of results.
 
-    table = millsim.sweep.run_sweep("examples/sweep_speed_fill.toml", "results/sweep")
+    table = millsim.sweep.run_sweep("examples/sweeps/speed_fill.toml", "results/sweep")
     table = millsim.sweep.load("results/sweep")      # pandas DataFrame, one row per case
 """
 
