@@ -8,8 +8,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Protocol
 
-import numpy as np
-
+from millsim.config import jit
 from millsim.contact.forces import (
     D_CONTACTS,
     D_OVERLAP,
@@ -29,11 +28,51 @@ class Observer(Protocol):
     def sample(self, sim: Simulation) -> dict[str, float]: ...
 
 
+@jit
+def state_sums(x, v, w, mass, inertia, gravity, cx, cy):
+    """One pass over the particles: (E_kin = Σ ½ m v² + ½ I ω², E_pot = −Σ m g·x,
+    p_x, p_y [kg m/s], M [kg], Σ m (x − c)_x, Σ m (x − c)_y [kg m], L_z = Σ m (x − c) × v
+    + I ω [kg m²/s] about the point c = (cx, cy))."""
+    ek = 0.0
+    ep = 0.0
+    px = 0.0
+    py = 0.0
+    ms = 0.0
+    mx = 0.0
+    my = 0.0
+    lz = 0.0
+    gx, gy = gravity[0], gravity[1]
+    for i in range(x.shape[0]):
+        m = mass[i]
+        vx, vy = v[i, 0], v[i, 1]
+        rx, ry = x[i, 0] - cx, x[i, 1] - cy
+        ek += 0.5 * (m * (vx * vx + vy * vy) + inertia[i] * w[i] * w[i])
+        ep -= m * (x[i, 0] * gx + x[i, 1] * gy)
+        px += m * vx
+        py += m * vy
+        ms += m
+        mx += m * rx
+        my += m * ry
+        lz += m * (rx * vy - ry * vx) + inertia[i] * w[i]
+    return ek, ep, px, py, ms, mx, my, lz
+
+
+def sums(sim: Simulation, center: tuple[float, float] = (0.0, 0.0)) -> tuple:
+    """``state_sums`` of the simulation now about ``center``, computed once per step and
+    centre (the observers of one sample share it)."""
+    s = sim.state
+    key = (s.step, s.x.ctypes.data, center)
+    cached = getattr(sim, "_sums", None)
+    if cached is None or cached[0] != key:
+        cached = (key, state_sums(s.x, s.v, s.w, s.mass, s.inertia, sim.model.gravity,
+                                  float(center[0]), float(center[1])))  # fmt: skip
+        sim._sums = cached
+    return cached[1]
+
+
 def energies(sim: Simulation) -> tuple[float, float, float]:
     """(kinetic incl. rotation, gravitational -Σ m g·x, Hertz elastic) energy [J] now."""
-    s = sim.state
-    ekin = 0.5 * float(np.sum(s.mass * np.sum(s.v**2, axis=1)) + np.sum(s.inertia * s.w**2))
-    epot = -float(np.sum(s.mass * (s.x @ sim.model.gravity)))
+    ekin, epot = sums(sim)[:2]
     return ekin, epot, sim.elastic_energy()
 
 
@@ -49,9 +88,9 @@ class EnergyObserver:
     """
 
     def sample(self, sim: Simulation) -> dict[str, float]:
-        s, m = sim.state, sim.model
-        ekin, epot, eel = energies(sim)
-        p = (s.mass[:, None] * s.v).sum(axis=0) if len(s.mass) else np.zeros(2)
+        m = sim.model
+        ekin, epot, px, py = sums(sim)[:4]
+        eel = sim.elastic_energy()
         acc = sim.acc
         work = float(sum(acc[R_WALL + 2 * w] for w in range(len(m.wall_w))))
         return {
@@ -59,8 +98,8 @@ class EnergyObserver:
             "potential_energy_J": epot,
             "elastic_energy_J": eel,
             "total_energy_J": ekin + epot + eel,
-            "momentum_x": float(p[0]),
-            "momentum_y": float(p[1]),
+            "momentum_x": px,
+            "momentum_y": py,
             "wall_work_J": work,
             "dissipated_normal_J": float(acc[R_DAMP_N]),
             "dissipated_tangential_J": float(acc[R_TANG]),

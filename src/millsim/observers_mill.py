@@ -1,6 +1,6 @@
 """Mill measurements: shell torque and power, charge shape, flight, regime, energy balance.
 
-Conventions (docs/model.md §5): the mill turns counter-clockwise; angles are in degrees
+Conventions (docs/mill.md): the mill turns counter-clockwise; angles are in degrees
 counter-clockwise from the horizontal through the axis on the side where the shell
 rises (+x), so the bottom is -90° and the top +90°.
 
@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from millsim.config import jit
 from millsim.contact.forces import (
     IMP_BINS,
     IMP_LOG_MIN,
@@ -50,7 +51,7 @@ from millsim.contact.forces import (
 from millsim.contact.walls import place_segments
 from millsim.io.jsonfile import UNDEFINED
 from millsim.mill import PACKING_2D
-from millsim.observers import energies
+from millsim.observers import energies, sums
 
 if TYPE_CHECKING:
     from millsim.simulation import Simulation
@@ -73,6 +74,24 @@ def format_value(v: float | None, spec: str, scale: float = 1.0) -> str:
 def impact_bin_edges() -> np.ndarray:
     """Edges [J] of the collision-energy histogram bins."""
     return 10.0 ** (IMP_LOG_MIN + np.arange(IMP_BINS + 1) / IMP_PER_DECADE)
+
+
+@jit
+def bin_occupancy(x, radius, cx, cy, r_band, r_shell, bin_deg, occ):
+    """Add to ``occ`` (one entry per ``bin_deg`` [deg] of angle about (cx, cy)) the area
+    fraction the discs whose centres lie in the band r_band ≤ r ≤ r_shell [m] cover:
+    π r² / bin area, bin area = ½ Δφ (r_shell² − r_band²)."""
+    nb = occ.shape[0]
+    area = np.zeros(nb)
+    for i in range(x.shape[0]):
+        rx, ry = x[i, 0] - cx, x[i, 1] - cy
+        r = math.hypot(rx, ry)
+        if r_band <= r <= r_shell:
+            ang = math.degrees(math.atan2(ry, rx)) % 360.0
+            area[min(int(ang / bin_deg), nb - 1)] += math.pi * radius[i] ** 2
+    bin_area = 0.5 * math.radians(bin_deg) * (r_shell**2 - r_band**2)
+    for k in range(nb):
+        occ[k] += area[k] / bin_area
 
 
 class MillObserver:
@@ -122,14 +141,11 @@ class MillObserver:
             torque = -(acc[it] - self.prev_acc[it]) / span
             power = (acc[iw] - self.prev_acc[iw]) / span
         self.prev_t, self.prev_acc = t, acc.copy()
-        rel = s.x - self.center
-        mass = float(s.mass.sum())
+        _, _, _, _, mass, mx, my, lz = sums(sim, (float(self.center[0]), float(self.center[1])))
         g = float(np.linalg.norm(sim.model.gravity))
-        xbar = float(np.sum(s.mass * rel[:, 0]) / mass) if mass else 0.0
+        xbar = mx / mass if mass else 0.0
         flight = self.flight_fraction(sim)
-        lz = float(np.sum(s.mass * (rel[:, 0] * s.v[:, 1] - rel[:, 1] * s.v[:, 0]))
-                   + np.sum(s.inertia * s.w))  # fmt: skip
-        com_r = float(np.hypot(*(s.mass @ rel))) / mass if mass else 0.0
+        com_r = math.hypot(mx, my) / mass if mass else 0.0
         if t >= self.t_avg:
             if self.acc0 is None:
                 self.acc0, self.t0, self.l0 = acc.copy(), t, lz
@@ -137,7 +153,9 @@ class MillObserver:
             self.window["flight"].append(flight)
             self.window["com_r"].append(com_r)
             self.window["mgx"].append(mass * g * xbar)
-            self._bin(rel, s.radius)
+            bin_occupancy(s.x, s.radius, float(self.center[0]), float(self.center[1]),
+                          self.r_band, self.r_shell, BIN_DEG, self.occ)
+            self.n_occ += 1
         self.last = {"torque_Nm": torque, "power_W": power, "fraction_in_flight": flight,
                      "charge_com_x_m": xbar, "mgx_Nm": mass * g * xbar}  # fmt: skip
         return dict(self.last)
@@ -150,16 +168,6 @@ class MillObserver:
                        sim.seg_world)  # fmt: skip
         gap = 0.5 * float(np.mean(s.radius))
         return float(np.mean(isolated(s.x, s.radius, gap, sim.seg_world, m.seg_next)))
-
-    def _bin(self, rel: np.ndarray, radius: np.ndarray) -> None:
-        r = np.hypot(rel[:, 0], rel[:, 1])
-        band = (r >= self.r_band) & (r <= self.r_shell)
-        ang = np.degrees(np.arctan2(rel[band, 1], rel[band, 0])) % 360.0
-        k = np.minimum((ang / BIN_DEG).astype(int), self.nbins - 1)
-        area = np.bincount(k, weights=np.pi * radius[band] ** 2, minlength=self.nbins)
-        bin_area = 0.5 * math.radians(BIN_DEG) * (self.r_shell**2 - self.r_band**2)
-        self.occ += area / bin_area
-        self.n_occ += 1
 
     def shape(self) -> tuple[float, float, float]:
         """(shoulder, toe, top/bottom occupancy ratio) from the averaged occupancy."""

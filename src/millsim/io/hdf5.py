@@ -8,8 +8,12 @@ Layout:
     /frames      time (F,), step (F,), offset (F+1,): particles of frame f are rows
                  offset[f]:offset[f+1] of id, position (·,2), velocity (·,2), spin,
                  angle, radius, material; wall_angle (F,W)
-Every dataset is chunked and extendable; the file is flushed after each write so
-that a run stopped at any point leaves a readable file.
+Every dataset is chunked and extendable.  Frames and series samples are kept in
+memory and written in batches, one append per dataset per batch: when FLUSH_FRAMES
+frames or FLUSH_BYTES of rows are waiting, when FLUSH_SECONDS of wall time have passed
+since the last batch (checked at each frame), and at every checkpoint, interrupt,
+failure and the end.  A run killed at any moment leaves a readable file whose last
+batch is at most FLUSH_SECONDS (plus one frame interval) of wall time old.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import hashlib
 import json
 import platform
 import subprocess
+import time
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -33,6 +38,9 @@ if TYPE_CHECKING:
     from millsim.simulation import Simulation
 
 FORMAT = "millsim-results-1"
+FLUSH_FRAMES = 64
+FLUSH_BYTES = 32 * 2**20
+FLUSH_SECONDS = 5.0
 
 _FRAME_FIELDS = {
     "id": ((), np.int64),
@@ -110,7 +118,6 @@ class ResultsWriter:
         w["angular_velocity"] = m.wall_w
         w["ramp_time"] = m.wall_ramp
         self.model = m
-        self._buffer: dict[str, list[float]] = {}
         self.series = f.create_group("series")
         fr = f.create_group("frames")
         nw = len(m.wall_w)
@@ -125,9 +132,19 @@ class ResultsWriter:
             fr.create_dataset(name, (0,) + shape, dt, maxshape=(None,) + shape,
                               chunks=(4096,) + shape)  # fmt: skip
         self.frames = fr
+        self._init_buffers()
         # The file is moved into place at once so that the final name is always readable.
         self.f.flush()
         self._tmp.replace(self.path)
+
+    def _init_buffers(self) -> None:
+        self._buffer: dict[str, list[float]] = {}
+        self._pending: list[dict[str, np.ndarray]] = []  # frames not yet in the file
+        self._pending_bytes = 0
+        self._last_flush = time.monotonic()
+        self._ds = {name: self.frames[name] for name in (*_FRAME_FIELDS, "time", "step",
+                                                          "offset", "wall_angle")}  # fmt: skip
+        self._end = int(self._ds["offset"][-1])  # rows in the file
 
     @classmethod
     def reopen(cls, path: Path, sim: Simulation, counts: dict[str, int]) -> ResultsWriter:
@@ -137,7 +154,6 @@ class ResultsWriter:
         self.path = path
         self.f = h5py.File(path, "a")
         self.model = sim.model
-        self._buffer = {}
         self.series = self.f["series"]
         self.frames = self.f["frames"]
         for ds in self.series.values():
@@ -149,10 +165,13 @@ class ResultsWriter:
         for name in _FRAME_FIELDS:
             fr[name].resize(counts["rows"], axis=0)
         self.f.flush()
+        self._init_buffers()
         return self
 
     def counts(self) -> dict[str, int]:
-        """How much the file holds (after a frame, when the series buffers are empty)."""
+        """How much the file holds, everything waiting written first (at a frame, so that
+        the series and the frames end at the same sample)."""
+        self.flush()
         n_series = {ds.shape[0] for ds in self.series.values()}
         return {"frames": int(self.frames["time"].shape[0]),
                 "rows": int(self.frames["id"].shape[0]),
@@ -165,7 +184,7 @@ class ResultsWriter:
         ds[n:] = values
 
     def write_series(self, sample: dict[str, float]) -> None:
-        """Buffer one sample of every series; buffers go to the file with each frame."""
+        """Keep one sample of every series; they go to the file with the frames' batches."""
         for key, val in sample.items():
             self._buffer.setdefault(key, []).append(float(val))
 
@@ -177,18 +196,34 @@ class ResultsWriter:
         self._buffer = {}
 
     def write_frame(self, sim: Simulation) -> None:
-        s, m, fr = sim.state, self.model, self.frames
-        self._append(fr["time"], np.array([sim.time]))
-        self._append(fr["step"], np.array([s.step]))
+        """Keep a copy of the state as a frame; a batch is written when one is due."""
+        s, m = sim.state, self.model
         angles = [wall_angle(sim.time, m.wall_w[k], m.wall_ramp[k]) for k in range(len(m.wall_w))]
-        self._append(fr["wall_angle"], np.array([angles], float).reshape(1, -1))
-        data = {"id": s.ids, "position": s.x, "velocity": s.v, "spin": s.w, "angle": s.th,
-                "radius": s.radius, "material": s.mat}  # fmt: skip
-        for name, arr in data.items():
-            self._append(fr[name], arr)
-        self._append(fr["offset"], np.array([fr["offset"][-1] + len(s.ids)]))
-        self._flush_series()
+        frame = {"time": np.array([sim.time]), "step": np.array([s.step], np.int64),
+                 "wall_angle": np.array([angles], float).reshape(1, -1),
+                 "id": s.ids.copy(), "position": s.x.copy(), "velocity": s.v.copy(),
+                 "spin": s.w.copy(), "angle": s.th.copy(), "radius": s.radius.copy(),
+                 "material": s.mat.astype(np.int32)}  # fmt: skip
+        self._pending.append(frame)
+        self._pending_bytes += 68 * len(s.ids)
+        if (len(self._pending) >= FLUSH_FRAMES or self._pending_bytes >= FLUSH_BYTES
+                or time.monotonic() - self._last_flush >= FLUSH_SECONDS):  # fmt: skip
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the frames and series samples waiting, one append per dataset."""
+        if self._pending:
+            frames, ds = self._pending, self._ds
+            rows = np.cumsum([len(f["id"]) for f in frames]) + self._end
+            for name in ("time", "step", "wall_angle", *_FRAME_FIELDS):
+                self._append(ds[name], np.concatenate([f[name] for f in frames]))
+            self._append(ds["offset"], rows.astype(np.int64))  # (last: a cut batch reads)
+            self._end = int(rows[-1])
+            self._pending, self._pending_bytes = [], 0
+        if self._buffer:
+            self._flush_series()
         self.f.flush()
+        self._last_flush = time.monotonic()
 
     def write_totals(self, sim: Simulation) -> None:
         """Collision spectra, wear per segment and the mill's description (end of run)."""
@@ -218,5 +253,5 @@ class ResultsWriter:
 
     def close(self) -> None:
         if self.f.id.valid:
-            self._flush_series()
+            self.flush()
             self.f.close()

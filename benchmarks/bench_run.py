@@ -1,0 +1,101 @@
+"""A user's run against the time loop alone, on the same scene (issue 21).
+
+    python benchmarks/bench_run.py [--repeats 5]
+
+For each scene and output setting: ``millsim run SCENE --threads 1 --quiet`` as a
+user types it (a new process: its total wall time, and the run's own
+``wall_time_s`` from summary.json: output, observers and checkpoints included, the
+process start not), against ``Simulation.advance`` of the same number of steps in one
+call on the same scene (this process, one thread, kernels warm, charge settled).
+Overhead = run / advance − 1.  Scenes: the lab-mill example (157 balls, 2 s) and the
+150-ball mill of issue 21 (D = 0.5 m, 8 lifters 40 × 40 mm, 75 % of critical,
+E = 0.5 GPa, dt = 3e-5 s, velocity Verlet, 3 s), each at its default output and
+with a frame every 10 ms.  Alternating, medians of ``--repeats``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import tomllib
+from pathlib import Path
+
+import tomli_w
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def scenes() -> dict[str, dict]:
+    with open(ROOT / "examples" / "lab_mill.toml", "rb") as fh:
+        lab = tomllib.load(fh)
+    mill150 = {
+        "simulation": {"duration": 3.0, "dt": 3e-5, "integrator": "velocity-verlet"},
+        "materials": [{"name": "steel", "density": 7800.0, "youngs_modulus": 5e8,
+                       "poisson_ratio": 0.3, "restitution": 0.5, "sliding_friction": 0.3,
+                       "rolling_friction": 5e-4}],
+        "mill": {"diameter": 0.5, "material": "steel", "speed_fraction": 0.75,
+                 "lifters": {"count": 8, "height": 0.04, "width": 0.04}},
+        "charge": [{"material": "steel", "count": 150, "diameters": [0.02]}],
+        "output": {"frame_interval": 0.05},
+    }  # fmt: skip
+    out = {}
+    for name, d in (("lab mill", lab), ("150-ball mill", mill150)):
+        out[f"{name}, default output"] = d
+        fast = copy.deepcopy(d)
+        fast.setdefault("output", {})["frame_interval"] = 0.01
+        out[f"{name}, frames every 10 ms"] = fast
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    from millsim import Scenario, Simulation
+
+    work = Path(tempfile.mkdtemp(prefix="bench_run-"))
+    os.environ.setdefault("MILLSIM_CACHE", str(work / "cache"))
+    cases = scenes()
+    paths = {}
+    for k, (name, d) in enumerate(cases.items()):
+        paths[name] = work / f"scene{k}.toml"
+        paths[name].write_text(tomli_w.dumps(d))
+        Simulation(Scenario.from_dict(d)).run(out=work / "warm")  # settle, compile: untimed
+    rows = {name: {"process": [], "run": [], "advance": []} for name in cases}
+    for _ in range(args.repeats):
+        for name, d in cases.items():
+            out = work / "out"
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "millsim.cli", "run", str(paths[name]),
+                            "--out", str(out), "--threads", "1", "--quiet"], check=True,
+                           stdout=subprocess.DEVNULL)  # fmt: skip
+            rows[name]["process"].append(time.perf_counter() - t0)
+            summary = json.loads((out / "summary.json").read_text())
+            rows[name]["run"].append(summary["wall_time_s"])
+            scn = Scenario.from_dict(d)
+            scn.simulation.threads = 1
+            sim = Simulation(scn)
+            sim.advance(0)
+            t0 = time.perf_counter()
+            sim.advance(summary["steps"])
+            rows[name]["advance"].append(time.perf_counter() - t0)
+    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; "
+          f"medians of {args.repeats}\n")
+    print("| scene | frames | advance [s] | run [s] | overhead | process [s] |")
+    print("|---|---|---|---|---|---|")
+    for name, r in rows.items():
+        adv, run, proc = (statistics.median(r[k]) for k in ("advance", "run", "process"))
+        scene, output = name.split(", ")
+        print(f"| {scene} | {output} | {adv:.3f} | {run:.3f} | {100 * (run / adv - 1):+.1f} % | "
+              f"{proc:.2f} |")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
