@@ -445,6 +445,8 @@ class Simulation:
             extra = checkpoint.restore(self, out / "checkpoint.pkl")
             start, total, wall_before = extra["start"], extra["total"], extra["wall"]
             writer = ResultsWriter.reopen(out / "results.h5", self, extra["counts"])
+            if "pending" in extra:  # what the checkpoint kept of the next batch
+                writer.restore_pending(extra["pending"])
             self._scenario_sha = checkpoint.file_sha256(out / "scenario.toml")
         else:
             if not self._started:
@@ -479,7 +481,8 @@ class Simulation:
                             wall = wall_before + _time.perf_counter() - t_wall
                             checkpoint.save(self, out / "checkpoint.pkl", {
                                 "start": start, "total": total, "wall": wall,
-                                "counts": writer.counts()}, self._scenario_sha)  # fmt: skip
+                                "counts": writer.counts(), "pending": writer.pending()},
+                                self._scenario_sha)  # fmt: skip
                 skip = False
                 if self.state.step >= end:
                     break

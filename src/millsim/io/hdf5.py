@@ -11,9 +11,10 @@ Layout:
 Every dataset is chunked and extendable.  Frames and series samples are kept in
 memory and written in batches, one append per dataset per batch: when FLUSH_FRAMES
 frames or FLUSH_BYTES of rows are waiting, when FLUSH_SECONDS of wall time have passed
-since the last batch (checked at each frame), and at every checkpoint, interrupt,
-failure and the end.  A run killed at any moment leaves a readable file whose last
-batch is at most FLUSH_SECONDS (plus one frame interval) of wall time old.
+since the last batch (checked at each frame), and at an interrupt, a failure and the
+end; the first frame (the start) at once.  A checkpoint does not write them: it keeps what is waiting, and a resume takes
+it back.  A run killed at any moment leaves a readable file whose last batch is at
+most FLUSH_SECONDS (plus one frame interval) of wall time old.
 """
 
 from __future__ import annotations
@@ -145,6 +146,9 @@ class ResultsWriter:
         self._ds = {name: self.frames[name] for name in (*_FRAME_FIELDS, "time", "step",
                                                           "offset", "wall_angle")}  # fmt: skip
         self._end = int(self._ds["offset"][-1])  # rows in the file
+        self._n_frames = int(self._ds["time"].shape[0])
+        lengths = {ds.shape[0] for ds in self.series.values()}
+        self._n_series = lengths.pop() if lengths else 0
 
     @classmethod
     def reopen(cls, path: Path, sim: Simulation, counts: dict[str, int]) -> ResultsWriter:
@@ -169,13 +173,21 @@ class ResultsWriter:
         return self
 
     def counts(self) -> dict[str, int]:
-        """How much the file holds, everything waiting written first (at a frame, so that
-        the series and the frames end at the same sample)."""
-        self.flush()
-        n_series = {ds.shape[0] for ds in self.series.values()}
-        return {"frames": int(self.frames["time"].shape[0]),
-                "rows": int(self.frames["id"].shape[0]),
-                "series": n_series.pop() if n_series else 0}  # fmt: skip
+        """How much the file holds (frames, particle rows, series samples): a checkpoint
+        keeps these with what is still waiting (``pending``), so a checkpoint costs no
+        write of the results file."""
+        return {"frames": self._n_frames, "rows": self._end, "series": self._n_series}
+
+    def pending(self) -> dict:
+        """The frames and series samples waiting for the next batch (copies)."""
+        return {"frames": list(self._pending), "series": {k: list(v) for k, v in
+                                                          self._buffer.items()}}  # fmt: skip
+
+    def restore_pending(self, pending: dict) -> None:
+        """Take back the waiting frames and samples of a checkpoint (after ``reopen``)."""
+        self._pending = list(pending["frames"])
+        self._pending_bytes = sum(68 * len(f["id"]) for f in self._pending)
+        self._buffer = {k: list(v) for k, v in pending["series"].items()}
 
     @staticmethod
     def _append(ds: h5py.Dataset, values: np.ndarray) -> None:
@@ -193,6 +205,7 @@ class ResultsWriter:
             if key not in self.series:
                 self.series.create_dataset(key, (0,), np.float64, maxshape=(None,), chunks=(1024,))
             self._append(self.series[key], np.asarray(vals, float))
+            self._n_series = self.series[key].shape[0]
         self._buffer = {}
 
     def write_frame(self, sim: Simulation) -> None:
@@ -206,7 +219,8 @@ class ResultsWriter:
                  "material": s.mat.astype(np.int32)}  # fmt: skip
         self._pending.append(frame)
         self._pending_bytes += 68 * len(s.ids)
-        if (len(self._pending) >= FLUSH_FRAMES or self._pending_bytes >= FLUSH_BYTES
+        if (self._n_frames == 0 or len(self._pending) >= FLUSH_FRAMES  # (the first at once)
+                or self._pending_bytes >= FLUSH_BYTES
                 or time.monotonic() - self._last_flush >= FLUSH_SECONDS):  # fmt: skip
             self.flush()
 
@@ -219,6 +233,7 @@ class ResultsWriter:
                 self._append(ds[name], np.concatenate([f[name] for f in frames]))
             self._append(ds["offset"], rows.astype(np.int64))  # (last: a cut batch reads)
             self._end = int(rows[-1])
+            self._n_frames += len(frames)
             self._pending, self._pending_bytes = [], 0
         if self._buffer:
             self._flush_series()
