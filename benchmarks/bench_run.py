@@ -57,6 +57,9 @@ def scenes() -> dict[str, dict]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--baseline", metavar="SRC",
+                    help="also run `millsim run` of another checkout's src/ (PYTHONPATH) in "
+                         "the same loop, against the same advance (the kernels must be alike)")
     args = ap.parse_args()
     from millsim import Scenario, Simulation
 
@@ -68,17 +71,22 @@ def main() -> None:
         paths[name] = work / f"scene{k}.toml"
         paths[name].write_text(tomli_w.dumps(d))
         Simulation(Scenario.from_dict(d)).run(out=work / "warm")  # settle, compile: untimed
-    rows = {name: {"process": [], "run": [], "advance": []} for name in cases}
+    codes = {"": None} if not args.baseline else {"": None, " (baseline)": args.baseline}
+    if args.baseline:  # warm the baseline's kernel cache too
+        for name in cases:
+            _cli(paths[name], work / "out", args.baseline)
+    rows = {name: {k: [] for k in ("advance", *(f"{w}{c}" for c in codes
+                                                for w in ("run", "process")))}
+            for name in cases}  # fmt: skip
     for _ in range(args.repeats):
         for name, d in cases.items():
             out = work / "out"
-            t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "millsim.cli", "run", str(paths[name]),
-                            "--out", str(out), "--threads", "1", "--quiet"], check=True,
-                           stdout=subprocess.DEVNULL)  # fmt: skip
-            rows[name]["process"].append(time.perf_counter() - t0)
-            summary = json.loads((out / "summary.json").read_text())
-            rows[name]["run"].append(summary["wall_time_s"])
+            for tag, src in codes.items():
+                t0 = time.perf_counter()
+                _cli(paths[name], out, src)
+                rows[name][f"process{tag}"].append(time.perf_counter() - t0)
+                summary = json.loads((out / "summary.json").read_text())
+                rows[name][f"run{tag}"].append(summary["wall_time_s"])
             scn = Scenario.from_dict(d)
             scn.simulation.threads = 1
             sim = Simulation(scn)
@@ -88,13 +96,25 @@ def main() -> None:
             rows[name]["advance"].append(time.perf_counter() - t0)
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; "
           f"medians of {args.repeats}\n")
-    print("| scene | frames | advance [s] | run [s] | overhead | process [s] |")
-    print("|---|---|---|---|---|---|")
+    print("| scene | frames | code | advance [s] | run [s] | overhead | process [s] |")
+    print("|---|---|---|---|---|---|---|")
     for name, r in rows.items():
-        adv, run, proc = (statistics.median(r[k]) for k in ("advance", "run", "process"))
+        adv = statistics.median(r["advance"])
         scene, output = name.split(", ")
-        print(f"| {scene} | {output} | {adv:.3f} | {run:.3f} | {100 * (run / adv - 1):+.1f} % | "
-              f"{proc:.2f} |")  # fmt: skip
+        for tag in codes:
+            run, proc = (statistics.median(r[f"{k}{tag}"]) for k in ("run", "process"))
+            print(f"| {scene} | {output} | {tag.strip(' ()') or 'this'} | {adv:.3f} | "
+                  f"{run:.3f} | {100 * (run / adv - 1):+.1f} % | {proc:.2f} |")  # fmt: skip
+
+
+def _cli(scene: Path, out: Path, src: str | None) -> None:
+    """``millsim run SCENE --out OUT --threads 1 --quiet`` (of ``src`` if given)."""
+    env = dict(os.environ)
+    if src:
+        env["PYTHONPATH"] = src
+    subprocess.run([sys.executable, "-m", "millsim.cli", "run", str(scene), "--out", str(out),
+                    "--threads", "1", "--quiet"], check=True, env=env,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
 
 
 if __name__ == "__main__":

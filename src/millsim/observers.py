@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Protocol
 
+import numpy as np
+
 from millsim.config import jit
 from millsim.contact.forces import (
     D_CONTACTS,
@@ -74,6 +76,18 @@ def energies(sim: Simulation) -> tuple[float, float, float]:
     """(kinetic incl. rotation, gravitational -Σ m g·x, Hertz elastic) energy [J] now."""
     ekin, epot = sums(sim)[:2]
     return ekin, epot, sim.elastic_energy()
+
+
+def warm_kernels() -> None:
+    """Load the observers' compiled functions from Numba's cache (or compile them) on
+    tiny inputs, so that the first sample of a run does not pay for it."""
+    z2, z1 = np.zeros((1, 2)), np.ones(1)
+    state_sums(z2, z2, z1, z1, z1, np.zeros(2), 0.0, 0.0)
+    from millsim.contact.forces import isolated
+    from millsim.observers_mill import bin_occupancy
+
+    bin_occupancy(z2, z1, 0.0, 0.0, 0.0, 1.0, 2.0, np.zeros(180))
+    isolated(z2, z1, 0.1, np.zeros((0, 4)), np.zeros(0, np.int64))
 
 
 class EnergyObserver:

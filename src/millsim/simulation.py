@@ -40,7 +40,13 @@ from millsim.errors import ScenarioError, SimulationError
 from millsim.io.jsonfile import UNDEFINED, strict, write_json
 from millsim.io.outdir import check_free_space, check_out_dir, make_out_dir
 from millsim.mill import MillRun
-from millsim.observers import ContactObserver, EnergyObserver, Observer, elastic_energy_of
+from millsim.observers import (
+    ContactObserver,
+    EnergyObserver,
+    Observer,
+    elastic_energy_of,
+    warm_kernels,
+)
 from millsim.scenario import MAX_SPEED, Scenario
 from millsim.scene import ContactLists, build
 from millsim.start_checks import (
@@ -354,6 +360,9 @@ class Simulation:
             s.a[:] = self.force / s.mass[:, None]
             s.al[:] = self.torque / s.inertia
         self._started = True
+        self._kernel(0)  # loads the time loop's machine code (a call of 0 steps does nothing)
+        if self.observers:
+            warm_kernels()
 
     # ------------------------------------------------------------ public API
     def advance(self, nsteps: int) -> None:

@@ -12,9 +12,10 @@ Every dataset is chunked and extendable.  Frames and series samples are kept in
 memory and written in batches, one append per dataset per batch: when FLUSH_FRAMES
 frames or FLUSH_BYTES of rows are waiting, when FLUSH_SECONDS of wall time have passed
 since the last batch (checked at each frame), and at an interrupt, a failure and the
-end; the first frame (the start) at once.  A checkpoint does not write them: it keeps what is waiting, and a resume takes
-it back.  A run killed at any moment leaves a readable file whose last batch is at
-most FLUSH_SECONDS (plus one frame interval) of wall time old.
+end; the first frame (the start) at once.  A checkpoint does not write them: it
+keeps what is waiting, and a resume takes it back.  A run killed at any moment leaves
+a readable file whose last batch is at most FLUSH_SECONDS (plus one frame interval)
+of wall time old.
 """
 
 from __future__ import annotations
