@@ -54,6 +54,7 @@ from millsim.contact.forces import (
     pair_constants_rows,
 )
 from millsim.contact.walls import place_segments, wall_angle
+from millsim.sampling import sample_row
 
 INTEGRATORS = {"newmark-iterative": 0, "velocity-verlet": 1}
 
@@ -277,7 +278,11 @@ def advance(mt, mr, args):
      rtol, atol, max_iter,
      force, torque, wall_torque, diag, stats,
      rates, acc, pstat, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
-     nthreads, active_set, bufs) = args  # fmt: skip
+     nthreads, active_set, bufs, samp) = args  # fmt: skip
+    # series samples taken here (``sampling.sample_row``) every ``every`` steps counted
+    # from ``first``, into the rows of ``sbuf`` (``scount[0]`` of them filled), except
+    # at the call's last step, which Python samples after the return
+    every, first, sbuf, scount, mill = samp
     n = x.shape[0]
     # reciprocals once per call: the update loops multiply instead of dividing
     inv_m = 1.0 / mass
@@ -342,6 +347,8 @@ def advance(mt, mr, args):
         t = (step0 + step) * dt
         t1 = t + dt
         lc = l_swapped if swapped else l_caller
+        s_abs = step0 + step + 1
+        sample_now = every > 0 and step < nsteps - 1 and (s_abs - first) % every == 0
         if verlet and stats[S_DRIFTED] == 0:  # (a call's first step)
             if nt > 1:
                 _drift_par(nt, dt, x, v, a, w, al, th, x_build, bounds, wout)
@@ -367,7 +374,8 @@ def advance(mt, mr, args):
             # (np.bool_: a literal False would compile the force loop once more)
             forces_at(t1, t, p_verlet, l_inplace, model, out, bufs, moved, np.bool_(False),
                       cache0, wcache0, mt, mr, MODE_VERLET)  # fmt: skip
-            if step == nsteps - 1 or diag[D_OVERLAP] > max_overlap:  # a return follows
+            # a return or a sample follows: the state whole at t + dt
+            if step == nsteps - 1 or diag[D_OVERLAP] > max_overlap or sample_now:
                 if nt > 1:
                     _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al,
                               bb)  # fmt: skip
@@ -440,6 +448,12 @@ def advance(mt, mr, args):
         if diag[D_OVERLAP] > max_overlap:
             _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
             return OVERLAP, step + 1
+        if sample_now and scount[0] < sbuf.shape[0]:
+            sample_row(sbuf[scount[0]], s_abs * dt, x, v, w, radius, mass, inertia, mat,
+                       (seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w,
+                        wall_ramp, wall_mat), (nb_start, nb_j, wnb_start, wnb_s),
+                       (pair, gravity), (acc, diag, wall_torque), mill)  # fmt: skip
+            scount[0] += 1
     _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
     return OK, nsteps
 

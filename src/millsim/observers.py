@@ -2,6 +2,8 @@
 
 An observer has ``sample(sim) -> dict[str, float]``; the run stores every key as
 a time series (``results.h5`` /series).  Plotting reads results, never the state.
+The default observers read their values from a row of ``sampling.sample_row``
+(``from_row``), which the compiled loop fills at every sample step.
 """
 
 from __future__ import annotations
@@ -10,10 +12,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from millsim.config import jit
 from millsim.contact.forces import (
-    D_CONTACTS,
-    D_OVERLAP,
     R_DAMP_N,
     R_ROLL,
     R_TANG,
@@ -21,55 +20,35 @@ from millsim.contact.forces import (
     elastic_energy,
 )
 from millsim.contact.walls import place_segments
+from millsim.sampling import (
+    ROW_ACC,
+    ROW_CONTACTS,
+    ROW_EEL,
+    ROW_EKIN,
+    ROW_EPOT,
+    ROW_OVERLAP,
+    ROW_PX,
+    ROW_PY,
+    state_sums,
+)
 
 if TYPE_CHECKING:
     from millsim.simulation import Simulation
 
 
 class Observer(Protocol):
+    """Anything with ``sample(sim) -> dict[str, float]``.  An observer that also has
+    ``from_row(row, sim)`` reads a row of ``sampling.sample_row`` instead: a run whose
+    observers all do takes its samples inside the compiled loop."""
+
     def sample(self, sim: Simulation) -> dict[str, float]: ...
 
 
-@jit
-def state_sums(x, v, w, mass, inertia, gravity, cx, cy):
-    """One pass over the particles: (E_kin = Σ ½ m v² + ½ I ω², E_pot = −Σ m g·x,
-    p_x, p_y [kg m/s], M [kg], Σ m (x − c)_x, Σ m (x − c)_y [kg m], L_z = Σ m (x − c) × v
-    + I ω [kg m²/s] about the point c = (cx, cy))."""
-    ek = 0.0
-    ep = 0.0
-    px = 0.0
-    py = 0.0
-    ms = 0.0
-    mx = 0.0
-    my = 0.0
-    lz = 0.0
-    gx, gy = gravity[0], gravity[1]
-    for i in range(x.shape[0]):
-        m = mass[i]
-        vx, vy = v[i, 0], v[i, 1]
-        rx, ry = x[i, 0] - cx, x[i, 1] - cy
-        ek += 0.5 * (m * (vx * vx + vy * vy) + inertia[i] * w[i] * w[i])
-        ep -= m * (x[i, 0] * gx + x[i, 1] * gy)
-        px += m * vx
-        py += m * vy
-        ms += m
-        mx += m * rx
-        my += m * ry
-        lz += m * (rx * vy - ry * vx) + inertia[i] * w[i]
-    return ek, ep, px, py, ms, mx, my, lz
-
-
 def sums(sim: Simulation, center: tuple[float, float] = (0.0, 0.0)) -> tuple:
-    """``state_sums`` of the simulation now about ``center``, computed once per step and
-    centre (the observers of one sample share it)."""
+    """``sampling.state_sums`` of the simulation now about ``center``."""
     s = sim.state
-    key = (s.step, s.x.ctypes.data, center)
-    cached = getattr(sim, "_sums", None)
-    if cached is None or cached[0] != key:
-        cached = (key, state_sums(s.x, s.v, s.w, s.mass, s.inertia, sim.model.gravity,
-                                  float(center[0]), float(center[1])))  # fmt: skip
-        sim._sums = cached
-    return cached[1]
+    return state_sums(s.x, s.v, s.w, s.mass, s.inertia, sim.model.gravity, float(center[0]),
+                      float(center[1]))  # fmt: skip
 
 
 def energies(sim: Simulation) -> tuple[float, float, float]:
@@ -79,15 +58,11 @@ def energies(sim: Simulation) -> tuple[float, float, float]:
 
 
 def warm_kernels() -> None:
-    """Load the observers' compiled functions from Numba's cache (or compile them) on
-    tiny inputs, so that the first sample of a run does not pay for it."""
+    """Load ``sampling.state_sums`` from Numba's cache (or compile it) on tiny inputs, so
+    that a run's first sample does not pay for it (``sample_row`` is loaded by the
+    simulation's first sample, before the first step)."""
     z2, z1 = np.zeros((1, 2)), np.ones(1)
     state_sums(z2, z2, z1, z1, z1, np.zeros(2), 0.0, 0.0)
-    from millsim.contact.forces import isolated
-    from millsim.observers_mill import bin_occupancy
-
-    bin_occupancy(z2, z1, 0.0, 0.0, 0.0, 1.0, 2.0, np.zeros(180))
-    isolated(z2, z1, 0.1, np.zeros((0, 4)), np.zeros(0, np.int64))
 
 
 class EnergyObserver:
@@ -102,18 +77,20 @@ class EnergyObserver:
     """
 
     def sample(self, sim: Simulation) -> dict[str, float]:
-        m = sim.model
-        ekin, epot, px, py = sums(sim)[:4]
-        eel = sim.elastic_energy()
-        acc = sim.acc
-        work = float(sum(acc[R_WALL + 2 * w] for w in range(len(m.wall_w))))
+        return self.from_row(sim.sample_row(bins=False), sim)
+
+    def from_row(self, row: np.ndarray, sim: Simulation) -> dict[str, float]:
+        nw = len(sim.model.wall_w)
+        ekin, epot, eel = row[ROW_EKIN], row[ROW_EPOT], row[ROW_EEL]
+        acc = row[ROW_ACC:]
+        work = float(sum(acc[R_WALL + 2 * w] for w in range(nw)))
         return {
-            "kinetic_energy_J": ekin,
-            "potential_energy_J": epot,
-            "elastic_energy_J": eel,
-            "total_energy_J": ekin + epot + eel,
-            "momentum_x": px,
-            "momentum_y": py,
+            "kinetic_energy_J": float(ekin),
+            "potential_energy_J": float(epot),
+            "elastic_energy_J": float(eel),
+            "total_energy_J": float(ekin + epot + eel),
+            "momentum_x": float(row[ROW_PX]),
+            "momentum_y": float(row[ROW_PY]),
             "wall_work_J": work,
             "dissipated_normal_J": float(acc[R_DAMP_N]),
             "dissipated_tangential_J": float(acc[R_TANG]),
@@ -125,12 +102,16 @@ class ContactObserver:
     """Number of contacts, largest overlap / radius, and the moment on each wall [N m]."""
 
     def sample(self, sim: Simulation) -> dict[str, float]:
+        return self.from_row(sim.sample_row(bins=False), sim)
+
+    def from_row(self, row: np.ndarray, sim: Simulation) -> dict[str, float]:
         out = {
-            "contacts": float(sim.diag[D_CONTACTS]),
-            "max_overlap_ratio": float(sim.diag[D_OVERLAP]),
+            "contacts": float(row[ROW_CONTACTS]),
+            "max_overlap_ratio": float(row[ROW_OVERLAP]),
         }
-        for w, tq in enumerate(sim.wall_torque):
-            out[f"wall_torque_Nm_{w}"] = float(tq)
+        first = ROW_ACC + len(sim.acc)
+        for w in range(len(sim.model.wall_w)):
+            out[f"wall_torque_Nm_{w}"] = float(row[first + w])
         return out
 
 

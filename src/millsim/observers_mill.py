@@ -37,7 +37,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from millsim.config import jit
 from millsim.contact.forces import (
     IMP_BINS,
     IMP_LOG_MIN,
@@ -46,12 +45,22 @@ from millsim.contact.forces import (
     R_ROLL,
     R_TANG,
     R_WALL,
-    isolated,
 )
-from millsim.contact.walls import place_segments
 from millsim.io.jsonfile import UNDEFINED
 from millsim.mill import PACKING_2D
-from millsim.observers import energies, sums
+from millsim.observers import energies
+from millsim.sampling import (
+    ROW_ACC,
+    ROW_EEL,
+    ROW_EKIN,
+    ROW_EPOT,
+    ROW_FLIGHT,
+    ROW_LZ,
+    ROW_MASS,
+    ROW_MX,
+    ROW_MY,
+    ROW_TIME,
+)
 
 if TYPE_CHECKING:
     from millsim.simulation import Simulation
@@ -76,24 +85,6 @@ def impact_bin_edges() -> np.ndarray:
     return 10.0 ** (IMP_LOG_MIN + np.arange(IMP_BINS + 1) / IMP_PER_DECADE)
 
 
-@jit
-def bin_occupancy(x, radius, cx, cy, r_band, r_shell, bin_deg, occ):
-    """Add to ``occ`` (one entry per ``bin_deg`` [deg] of angle about (cx, cy)) the area
-    fraction the discs whose centres lie in the band r_band ≤ r ≤ r_shell [m] cover:
-    π r² / bin area, bin area = ½ Δφ (r_shell² − r_band²)."""
-    nb = occ.shape[0]
-    area = np.zeros(nb)
-    for i in range(x.shape[0]):
-        rx, ry = x[i, 0] - cx, x[i, 1] - cy
-        r = math.hypot(rx, ry)
-        if r_band <= r <= r_shell:
-            ang = math.degrees(math.atan2(ry, rx)) % 360.0
-            area[min(int(ang / bin_deg), nb - 1)] += math.pi * radius[i] ** 2
-    bin_area = 0.5 * math.radians(bin_deg) * (r_shell**2 - r_band**2)
-    for k in range(nb):
-        occ[k] += area[k] / bin_area
-
-
 class MillObserver:
     """Samples the mill measurements; ``summary()`` averages them over the window."""
 
@@ -112,6 +103,8 @@ class MillObserver:
         d_mean = 2 * float(np.mean(sim.state.radius)) if sim.n_particles else 0.0
         self.r_band = max(mill.geometry.inner_radius - 2 * d_mean, 0.0)
         self.r_shell = mill.geometry.radius
+        # in flight: farther than half the mean radius from every particle and segment
+        self.gap = 0.5 * float(np.mean(sim.state.radius)) if sim.n_particles else 0.0
         self.nbins = int(round(360 / BIN_DEG))
         self.occ = np.zeros(self.nbins)
         self.n_occ = 0
@@ -127,47 +120,46 @@ class MillObserver:
         self.l0 = self.l1 = 0.0
         self.last: dict[str, float] = {}
 
+    def row_params(self) -> tuple:
+        """The ``mill`` tuple of ``sampling.sample_row``: flight with a gap of half the
+        mean radius, occupancy of the shell band from the averaging window on."""
+        return (True, float(self.center[0]), float(self.center[1]), self.gap, self.t_avg,
+                self.r_band, self.r_shell, BIN_DEG, self.occ)  # fmt: skip
+
     def sample(self, sim: Simulation) -> dict[str, float]:
-        s, acc, t = sim.state, sim.acc, sim.time
+        return self.from_row(sim.sample_row(), sim)
+
+    def from_row(self, row: np.ndarray, sim: Simulation) -> dict[str, float]:
+        t = float(row[ROW_TIME])
+        acc = row[ROW_ACC:ROW_ACC + len(sim.acc)]
         iw, it = R_WALL + 2 * self.wall, R_WALL + 2 * self.wall + 1
         if self.prev_t is None:
-            self.energy0 = sum(energies(sim))
+            self.energy0 = float(row[ROW_EKIN] + row[ROW_EPOT] + row[ROW_EEL])
             self.acc_start = acc.copy()
         if self.prev_t is None or t <= self.prev_t:
-            torque = -float(sim.wall_torque[self.wall])
+            torque = -float(row[ROW_ACC + len(sim.acc) + self.wall])
             power = torque * sim.model.wall_w[self.wall]
         else:
             span = t - self.prev_t
             torque = -(acc[it] - self.prev_acc[it]) / span
             power = (acc[iw] - self.prev_acc[iw]) / span
         self.prev_t, self.prev_acc = t, acc.copy()
-        _, _, _, _, mass, mx, my, lz = sums(sim, (float(self.center[0]), float(self.center[1])))
+        mass, mx, my, lz = (float(row[k]) for k in (ROW_MASS, ROW_MX, ROW_MY, ROW_LZ))
         g = float(np.linalg.norm(sim.model.gravity))
         xbar = mx / mass if mass else 0.0
-        flight = self.flight_fraction(sim)
+        flight = float(row[ROW_FLIGHT])
         com_r = math.hypot(mx, my) / mass if mass else 0.0
-        if t >= self.t_avg:
+        if t >= self.t_avg:  # (sample_row added this sample's occupancy into self.occ)
             if self.acc0 is None:
                 self.acc0, self.t0, self.l0 = acc.copy(), t, lz
             self.l1 = lz
             self.window["flight"].append(flight)
             self.window["com_r"].append(com_r)
             self.window["mgx"].append(mass * g * xbar)
-            bin_occupancy(s.x, s.radius, float(self.center[0]), float(self.center[1]),
-                          self.r_band, self.r_shell, BIN_DEG, self.occ)
             self.n_occ += 1
         self.last = {"torque_Nm": torque, "power_W": power, "fraction_in_flight": flight,
                      "charge_com_x_m": xbar, "mgx_Nm": mass * g * xbar}  # fmt: skip
         return dict(self.last)
-
-    def flight_fraction(self, sim: Simulation) -> float:
-        s, m = sim.state, sim.model
-        if not sim.n_particles:
-            return 0.0
-        place_segments(sim.time, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp,
-                       sim.seg_world)  # fmt: skip
-        gap = 0.5 * float(np.mean(s.radius))
-        return float(np.mean(isolated(s.x, s.radius, gap, sim.seg_world, m.seg_next)))
 
     def shape(self) -> tuple[float, float, float]:
         """(shoulder, toe, top/bottom occupancy ratio) from the averaged occupancy."""

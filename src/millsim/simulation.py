@@ -47,6 +47,7 @@ from millsim.observers import (
     elastic_energy_of,
     warm_kernels,
 )
+from millsim.sampling import ROW_TIME, row_width, sample_row
 from millsim.scenario import MAX_SPEED, Scenario
 from millsim.scene import ContactLists, build
 from millsim.start_checks import (
@@ -143,6 +144,10 @@ class Simulation:
             self.mill_observer = MillObserver(self)
             self.observers.append(self.mill_observer)
         self._started = False
+        self._samp: tuple | None = None  # the time loop's samples (``run``), or none
+        self._samp_off: tuple | None = None
+        self._sbuf: np.ndarray | None = None
+        self._no_occ = np.zeros(1)
         self._scenario_sha = ""  # of the run's scenario.toml, kept in its checkpoints
         self._bufs_key: tuple | None = None  # (``_thread_buffers``)
         self._bufs: tuple = ()
@@ -267,7 +272,7 @@ class Simulation:
             self.force, self.torque, self.wall_torque, self.diag, self.stats,
             self.rates, self.acc, self._pstat(), self.imp_pend, self.imp_hist, self.seg_rate,
             self.seg_imp, self.seg_wear, self.kernel_threads(), self.active_set,
-            self._thread_buffers(),
+            self._thread_buffers(), self._samp or self._no_samples(),
         )  # fmt: skip
 
     def _thread_buffers(self) -> tuple:
@@ -387,10 +392,51 @@ class Simulation:
         """All observers' values now, with ``time``."""
         if not self._started:
             self._start()
-        out = {"time": self.time}
+        return self._values(self.sample_row() if self._row_observers() else None)
+
+    def _values(self, row: np.ndarray | None) -> dict[str, float]:
+        """The observers' values of a sample: from ``row`` (``sampling.sample_row``) for
+        those that read rows, from the state now for the others."""
+        out = {"time": self.time if row is None else float(row[ROW_TIME])}
         for obs in self.observers:
-            out.update(obs.sample(self))
+            out.update(obs.from_row(row, self) if hasattr(obs, "from_row") and row is not None
+                       else obs.sample(self))  # fmt: skip
         return out
+
+    def _row_observers(self) -> bool:
+        return any(hasattr(o, "from_row") for o in self.observers)
+
+    def _mill_params(self, bins: bool = True) -> tuple:
+        """``sample_row``'s ``mill`` tuple: the mill observer's, or one that does nothing
+        (of the same types, so that the loop is compiled once)."""
+        if self.mill_observer is not None:
+            p = self.mill_observer.row_params()
+            return p if bins else (*p[:4], math.inf, *p[5:])
+        return (False, 0.0, 0.0, 0.0, math.inf, 0.0, 0.0, 1.0, self._no_occ)
+
+    def _row_args(self, bins: bool = True) -> tuple:
+        m, c = self.model, self.lists
+        return ((m.seg_local, m.seg_wall, m.seg_next, self.seg_world, m.wall_center, m.wall_w,
+                 m.wall_ramp, m.wall_mat), (c.nb_start, c.nb_j, c.wnb_start, c.wnb_s),
+                (m.pair, m.gravity), (self.acc, self.diag, self.wall_torque),
+                self._mill_params(bins))  # fmt: skip
+
+    def sample_row(self, bins: bool = True) -> np.ndarray:
+        """One row of ``sampling.sample_row`` for the state now.  With ``bins`` the mill
+        observer's occupancy takes this sample (once per sample: ``sample`` does it)."""
+        if not self._started:
+            self._start()
+        s = self.state
+        row = np.empty(row_width(len(self.acc), len(self.model.wall_w)))
+        sample_row(row, self.time, s.x, s.v, s.w, s.radius, s.mass, s.inertia, s.mat,
+                   *self._row_args(bins))  # fmt: skip
+        return row
+
+    def _no_samples(self) -> tuple:
+        """The time loop's ``samp`` when it takes no samples."""
+        if self._samp_off is None:
+            self._samp_off = (0, 0, np.zeros((1, 1)), np.zeros(1, np.int64), self._mill_params())
+        return self._samp_off
 
     def iteration_stats(self) -> dict[str, float]:
         steps = max(self.state.step, 1)
@@ -476,6 +522,8 @@ class Simulation:
         status, error = "ok", None
         values: dict[str, float] = {}
         skip = resume  # the checkpoint's own step was sampled and written before it
+        # observers that all read rows are sampled inside the compiled loop
+        inloop = bool(self.observers) and all(hasattr(o, "from_row") for o in self.observers)
         try:
             while True:
                 k = self.state.step - start
@@ -495,9 +543,13 @@ class Simulation:
                 skip = False
                 if self.state.step >= end:
                     break
-                nxt = min(end, start + (k // ssteps + 1) * ssteps,
-                          start + (k // fsteps + 1) * fsteps)  # fmt: skip
-                self.advance(nxt - self.state.step)
+                if inloop:  # to the next frame, the samples between taken in the loop
+                    nxt = min(end, start + (k // fsteps + 1) * fsteps)
+                    self._advance_sampling(nxt, start, ssteps, writer)
+                else:  # to the next sample or frame
+                    nxt = min(end, start + (k // ssteps + 1) * ssteps,
+                              start + (k // fsteps + 1) * fsteps)  # fmt: skip
+                    self.advance(nxt - self.state.step)
                 if progress is not None:
                     el = _time.perf_counter() - t_wall
                     progress(self.time, end * self.dt, (self.state.step - step_in) / max(el, 1e-9))
@@ -523,6 +575,28 @@ class Simulation:
         if error is not None:
             raise SimulationError(error)
         return summary
+
+    def _advance_sampling(self, nxt: int, start: int, ssteps: int, writer) -> None:
+        """Advance to step ``nxt``, the loop taking the samples due before it (every
+        ``ssteps`` from ``start``) into a buffer; their values go to ``writer`` in order,
+        also when the stretch ends in a failure or an interrupt."""
+        step = self.state.step
+        rows = (nxt - 1 - start) // ssteps - (step - start) // ssteps
+        if rows <= 0:
+            self.advance(nxt - step)
+            return
+        if self._sbuf is None or self._sbuf.shape[0] < rows:
+            self._sbuf = np.empty((rows, row_width(len(self.acc), len(self.model.wall_w))))
+        count = np.zeros(1, np.int64)
+        self._samp = (ssteps, start, self._sbuf, count, self._mill_params())
+        try:
+            self.advance(nxt - step)
+        finally:
+            self._samp = None
+            for r in range(int(count[0])):
+                values = self._values(self._sbuf[r])
+                if writer is not None:
+                    writer.write_series(values)
 
     def _summary(self, status: str, error: str | None, values: dict, start: int,
                  wall_before: float, t_wall: float) -> dict:  # fmt: skip

@@ -1,0 +1,90 @@
+"""Series sampled inside the compiled loop equal those sampled from Python (issue 21)."""
+
+import h5py
+import numpy as np
+import pytest
+
+from millsim import Simulation
+from millsim.mill import Charge, Lifters, MillSpec
+from millsim.scenario import Material, Scenario, SimulationSettings
+
+
+@pytest.fixture(autouse=True)
+def _cache(tmp_path_factory, monkeypatch):
+    monkeypatch.setenv("MILLSIM_CACHE", str(tmp_path_factory.getbasetemp() / "millsim-cache"))
+
+
+class FromPython:
+    """A default observer behind an object without ``from_row``: the run then samples
+    from Python, returning at every sample."""
+
+    def __init__(self, obs):
+        self.obs = obs
+
+    def sample(self, sim):
+        return self.obs.sample(sim)
+
+
+def small_mill(integrator):
+    scn = Scenario(
+        materials=[Material("steel", 7800.0, 1e8, 0.3, 0.5, 0.3, 5e-4)],
+        simulation=SimulationSettings(duration=0.4, integrator=integrator),
+        mill=MillSpec(0.3, "steel", 0.8, ramp_time=0.1, lifters=Lifters(6, 0.02, 0.02, 5.0),
+                      average_after=0.15),  # fmt: skip
+        charge=[Charge("steel", fill_fraction=0.2, diameters=[0.02])],
+    )
+    scn.output.frame_interval = 0.04
+    scn.output.series_interval = 0.002
+    return scn
+
+
+def contents(path):
+    with h5py.File(path) as f:
+        return ({k: f["series"][k][:] for k in f["series"]},
+                {k: f["frames"][k][:] for k in f["frames"]})  # fmt: skip
+
+
+@pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
+def test_samples_taken_in_the_loop_equal_those_taken_from_python(integrator, tmp_path):
+    """Bit for bit: series, frames and summary (the loop stops its Verlet step at a
+    sample as it does at a return, and both paths call ``sampling.sample_row``)."""
+    a = Simulation(small_mill(integrator))
+    sa = a.run(out=tmp_path / "loop")
+    b = Simulation(small_mill(integrator))
+    b.observers = [FromPython(o) for o in b.observers]
+    sb = b.run(out=tmp_path / "python")
+    (series_a, frames_a), (series_b, frames_b) = contents(tmp_path / "loop" / "results.h5"), \
+        contents(tmp_path / "python" / "results.h5")  # fmt: skip
+    assert series_a.keys() == series_b.keys() and len(series_a["time"]) > 150
+    for k in series_a:
+        assert np.array_equal(series_a[k], series_b[k]), k
+    for k in frames_a:
+        assert np.array_equal(frames_a[k], frames_b[k]), k
+    for k in sa:
+        if k not in ("wall_time_s", "particle_steps_per_s"):
+            assert sa[k] == sb[k], k
+    assert sa["shoulder_angle_deg"] is not None and sa["fraction_in_flight"] is not None
+
+
+class Count:
+    """An observer of the user's: how many samples it saw."""
+
+    def __init__(self):
+        self.n = 0
+
+    def sample(self, sim):
+        self.n += 1
+        return {"count": float(self.n)}
+
+
+def test_a_python_observer_beside_the_default_ones_is_sampled(tmp_path):
+    """One observer without ``from_row``: every sample is taken from Python, and the
+    default observers' series are those of a run sampled in the loop."""
+    sim = Simulation(small_mill("velocity-verlet"))
+    sim.observers.append(Count())
+    sim.run(out=tmp_path / "run")
+    Simulation(small_mill("velocity-verlet")).run(out=tmp_path / "loop")
+    series, _ = contents(tmp_path / "run" / "results.h5")
+    loop, _ = contents(tmp_path / "loop" / "results.h5")
+    assert np.array_equal(series["count"], np.arange(1, len(series["time"]) + 1))
+    assert np.array_equal(series["kinetic_energy_J"], loop["kinetic_energy_J"])
