@@ -59,6 +59,9 @@ from millsim.start_checks import (
 from millsim.timestep import choose_dt, deepest_impact, shortest_contact
 
 MAX_OVERLAP_RATIO = 0.5  # an overlap beyond half the smaller radius means dt is unresolved
+# With checkpoint_interval = "auto" a checkpoint (a pickle and an fsync, a few ms) is
+# written at most once in this many seconds of wall time: a short run writes none.
+CHECKPOINT_WALL_S = 60.0
 # A scene whose fastest impact would press an undamped Hertz overlap deeper than this
 # fraction of the radius is refused before it runs (it would end on MAX_OVERLAP_RATIO).
 MAX_IMPACT_OVERLAP = 0.25
@@ -366,8 +369,9 @@ class Simulation:
             s.al[:] = self.torque / s.inertia
         self._started = True
         self._kernel(0)  # loads the time loop's machine code (a call of 0 steps does nothing)
-        if self.observers:
+        if self.observers:  # and the samples' (without the occupancy: no side effect)
             warm_kernels()
+            self.sample_row(bins=False)
 
     # ------------------------------------------------------------ public API
     def advance(self, nsteps: int) -> None:
@@ -524,6 +528,8 @@ class Simulation:
         skip = resume  # the checkpoint's own step was sampled and written before it
         # observers that all read rows are sampled inside the compiled loop
         inloop = bool(self.observers) and all(hasattr(o, "from_row") for o in self.observers)
+        ck_auto = self.scenario.output.checkpoint_interval == "auto"
+        last_ck = t_wall
         try:
             while True:
                 k = self.state.step - start
@@ -534,8 +540,11 @@ class Simulation:
                             writer.write_series(values)
                     if writer is not None and (k % fsteps == 0 or self.state.step == end):
                         writer.write_frame(self)
-                        if k % csteps == 0 and self.state.step < end:
-                            wall = wall_before + _time.perf_counter() - t_wall
+                        now = _time.perf_counter()
+                        if (k % csteps == 0 and self.state.step < end
+                                and (not ck_auto or now - last_ck >= CHECKPOINT_WALL_S)):
+                            last_ck = now
+                            wall = wall_before + now - t_wall
                             checkpoint.save(self, out / "checkpoint.pkl", {
                                 "start": start, "total": total, "wall": wall,
                                 "counts": writer.counts(), "pending": writer.pending()},
