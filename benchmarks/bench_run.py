@@ -6,11 +6,13 @@ For each scene and output setting: ``millsim run SCENE --threads 1 --quiet`` as 
 user types it (a new process: its total wall time, and the run's own
 ``wall_time_s`` from summary.json: output, observers and checkpoints included, the
 process start not), against ``Simulation.advance`` of the same number of steps in one
-call on the same scene (this process, one thread, kernels warm, charge settled).
-Overhead = run / advance − 1.  Scenes: the lab-mill example (157 balls, 2 s) and the
-150-ball mill of issue 21 (D = 0.5 m, 8 lifters 40 × 40 mm, 75 % of critical,
-E = 0.5 GPa, dt = 3e-5 s, velocity Verlet, 3 s), each at its default output and
-with a frame every 10 ms.  Alternating, medians of ``--repeats``.
+call on the same scene (this process, one thread, kernels warm, charge settled),
+timed just before and just after each round's runs.  Overhead: the median over the
+rounds of run / advance − 1 (the machine's speed drifts between rounds).  Scenes:
+the lab-mill example (157 balls, 2 s) and the 150-ball mill of issue 21 (D = 0.5 m,
+8 lifters 40 × 40 mm, 75 % of critical, E = 0.5 GPa, dt = 3e-5 s, velocity Verlet,
+3 s), each at its default output and with a frame every 10 ms.  Alternating, medians
+of ``--repeats``.
 """
 
 from __future__ import annotations
@@ -81,19 +83,15 @@ def main() -> None:
     for _ in range(args.repeats):
         for name, d in cases.items():
             out = work / "out"
+            before = _advance(d, None)
             for tag, src in codes.items():
                 t0 = time.perf_counter()
                 _cli(paths[name], out, src)
                 rows[name][f"process{tag}"].append(time.perf_counter() - t0)
                 summary = json.loads((out / "summary.json").read_text())
                 rows[name][f"run{tag}"].append(summary["wall_time_s"])
-            scn = Scenario.from_dict(d)
-            scn.simulation.threads = 1
-            sim = Simulation(scn)
-            sim.advance(0)
-            t0 = time.perf_counter()
-            sim.advance(summary["steps"])
-            rows[name]["advance"].append(time.perf_counter() - t0)
+            # the loop alone, timed just before and just after the runs of this round
+            rows[name]["advance"].append(0.5 * (before + _advance(d, summary["steps"])))
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; "
           f"medians of {args.repeats}\n")
     print("| scene | frames | code | advance [s] | run [s] | overhead | process [s] |")
@@ -103,8 +101,33 @@ def main() -> None:
         scene, output = name.split(", ")
         for tag in codes:
             run, proc = (statistics.median(r[f"{k}{tag}"]) for k in ("run", "process"))
+            # the overhead: the median of each round's run / advance (the machine's speed
+            # drifts between rounds; within one it is about the same for both)
+            ratio = statistics.median(a / b for a, b in zip(r[f"run{tag}"], r["advance"],
+                                                            strict=True))  # fmt: skip
             print(f"| {scene} | {output} | {tag.strip(' ()') or 'this'} | {adv:.3f} | "
-                  f"{run:.3f} | {100 * (run / adv - 1):+.1f} % | {proc:.2f} |")  # fmt: skip
+                  f"{run:.3f} | {100 * (ratio - 1):+.1f} % | {proc:.2f} |")  # fmt: skip
+
+
+_STEPS: dict[int, int] = {}
+
+
+def _advance(d: dict, steps: int | None) -> float:
+    """Wall seconds of ``Simulation.advance`` of the run's steps in one call (one thread,
+    warm); ``steps`` None: the number of the scene's last run."""
+    from millsim import Scenario, Simulation
+
+    key = id(d)
+    if steps is not None:
+        _STEPS[key] = steps
+    scn = Scenario.from_dict(d)
+    scn.simulation.threads = 1
+    sim = Simulation(scn)
+    sim.advance(0)
+    n = _STEPS.get(key) or round(scn.simulation.duration / sim.dt)
+    t0 = time.perf_counter()
+    sim.advance(n)
+    return time.perf_counter() - t0
 
 
 def _cli(scene: Path, out: Path, src: str | None) -> None:

@@ -15,7 +15,7 @@ def _cache(tmp_path_factory, monkeypatch):
 
 
 class FromPython:
-    """A default observer behind an object without ``from_row``: the run then samples
+    """A default observer behind an object without ``from_rows``: the run then samples
     from Python, returning at every sample."""
 
     def __init__(self, obs):
@@ -78,7 +78,7 @@ class Count:
 
 
 def test_a_python_observer_beside_the_default_ones_is_sampled(tmp_path):
-    """One observer without ``from_row``: every sample is taken from Python, and the
+    """One observer without ``from_rows``: every sample is taken from Python, and the
     default observers' series are those of a run sampled in the loop."""
     sim = Simulation(small_mill("velocity-verlet"))
     sim.observers.append(Count())

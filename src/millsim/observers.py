@@ -2,8 +2,8 @@
 
 An observer has ``sample(sim) -> dict[str, float]``; the run stores every key as
 a time series (``results.h5`` /series).  Plotting reads results, never the state.
-The default observers read their values from a row of ``sampling.sample_row``
-(``from_row``), which the compiled loop fills at every sample step.
+The default observers read their values from rows of ``sampling.sample_row``
+(``from_rows``), which the compiled loop fills at every sample step.
 """
 
 from __future__ import annotations
@@ -38,10 +38,16 @@ if TYPE_CHECKING:
 
 class Observer(Protocol):
     """Anything with ``sample(sim) -> dict[str, float]``.  An observer that also has
-    ``from_row(row, sim)`` reads a row of ``sampling.sample_row`` instead: a run whose
-    observers all do takes its samples inside the compiled loop."""
+    ``from_rows(rows, sim) -> dict[str, np.ndarray]`` reads rows of
+    ``sampling.sample_row`` instead: a run whose observers all do takes its samples
+    inside the compiled loop."""
 
     def sample(self, sim: Simulation) -> dict[str, float]: ...
+
+
+def first_row(values: dict[str, np.ndarray]) -> dict[str, float]:
+    """The values of a one-row ``from_rows`` as floats."""
+    return {k: float(v[0]) for k, v in values.items()}
 
 
 def sums(sim: Simulation, center: tuple[float, float] = (0.0, 0.0)) -> tuple:
@@ -77,24 +83,27 @@ class EnergyObserver:
     """
 
     def sample(self, sim: Simulation) -> dict[str, float]:
-        return self.from_row(sim.sample_row(bins=False), sim)
+        return first_row(self.from_rows(sim.sample_row(bins=False)[None, :], sim))
 
-    def from_row(self, row: np.ndarray, sim: Simulation) -> dict[str, float]:
+    def from_rows(self, rows: np.ndarray, sim: Simulation) -> dict[str, np.ndarray]:
+        """The values of the samples ``rows`` (K, ``sampling.row_width``), one array each."""
         nw = len(sim.model.wall_w)
-        ekin, epot, eel = row[ROW_EKIN], row[ROW_EPOT], row[ROW_EEL]
-        acc = row[ROW_ACC:]
-        work = float(sum(acc[R_WALL + 2 * w] for w in range(nw)))
+        ekin, epot, eel = rows[:, ROW_EKIN], rows[:, ROW_EPOT], rows[:, ROW_EEL]
+        acc = rows[:, ROW_ACC:]
+        work = np.zeros(len(rows))
+        for w in range(nw):  # (in the order of the sum it replaces)
+            work = work + acc[:, R_WALL + 2 * w]
         return {
-            "kinetic_energy_J": float(ekin),
-            "potential_energy_J": float(epot),
-            "elastic_energy_J": float(eel),
-            "total_energy_J": float(ekin + epot + eel),
-            "momentum_x": float(row[ROW_PX]),
-            "momentum_y": float(row[ROW_PY]),
+            "kinetic_energy_J": ekin,
+            "potential_energy_J": epot,
+            "elastic_energy_J": eel,
+            "total_energy_J": ekin + epot + eel,
+            "momentum_x": rows[:, ROW_PX],
+            "momentum_y": rows[:, ROW_PY],
             "wall_work_J": work,
-            "dissipated_normal_J": float(acc[R_DAMP_N]),
-            "dissipated_tangential_J": float(acc[R_TANG]),
-            "dissipated_rolling_J": float(acc[R_ROLL]),
+            "dissipated_normal_J": acc[:, R_DAMP_N],
+            "dissipated_tangential_J": acc[:, R_TANG],
+            "dissipated_rolling_J": acc[:, R_ROLL],
         }
 
 
@@ -102,16 +111,13 @@ class ContactObserver:
     """Number of contacts, largest overlap / radius, and the moment on each wall [N m]."""
 
     def sample(self, sim: Simulation) -> dict[str, float]:
-        return self.from_row(sim.sample_row(bins=False), sim)
+        return first_row(self.from_rows(sim.sample_row(bins=False)[None, :], sim))
 
-    def from_row(self, row: np.ndarray, sim: Simulation) -> dict[str, float]:
-        out = {
-            "contacts": float(row[ROW_CONTACTS]),
-            "max_overlap_ratio": float(row[ROW_OVERLAP]),
-        }
+    def from_rows(self, rows: np.ndarray, sim: Simulation) -> dict[str, np.ndarray]:
+        out = {"contacts": rows[:, ROW_CONTACTS], "max_overlap_ratio": rows[:, ROW_OVERLAP]}
         first = ROW_ACC + len(sim.acc)
         for w in range(len(sim.model.wall_w)):
-            out[f"wall_torque_Nm_{w}"] = float(row[first + w])
+            out[f"wall_torque_Nm_{w}"] = rows[:, first + w]
         return out
 
 

@@ -48,7 +48,7 @@ from millsim.contact.forces import (
 )
 from millsim.io.jsonfile import UNDEFINED
 from millsim.mill import PACKING_2D
-from millsim.observers import energies
+from millsim.observers import energies, first_row
 from millsim.sampling import (
     ROW_ACC,
     ROW_EEL,
@@ -127,39 +127,51 @@ class MillObserver:
                 self.r_band, self.r_shell, BIN_DEG, self.occ)  # fmt: skip
 
     def sample(self, sim: Simulation) -> dict[str, float]:
-        return self.from_row(sim.sample_row(), sim)
+        return first_row(self.from_rows(sim.sample_row()[None, :], sim))
 
-    def from_row(self, row: np.ndarray, sim: Simulation) -> dict[str, float]:
-        t = float(row[ROW_TIME])
-        acc = row[ROW_ACC:ROW_ACC + len(sim.acc)]
+    def from_rows(self, rows: np.ndarray, sim: Simulation) -> dict[str, np.ndarray]:
+        """The values of the samples ``rows`` in order (their occupancy was added into
+        ``occ`` by ``sample_row``); torque and power over the span since the sample
+        before, the first sample's from the wall moment of its evaluation."""
+        na = len(sim.acc)
+        t = rows[:, ROW_TIME]
+        acc = rows[:, ROW_ACC:ROW_ACC + na]
         iw, it = R_WALL + 2 * self.wall, R_WALL + 2 * self.wall + 1
         if self.prev_t is None:
-            self.energy0 = float(row[ROW_EKIN] + row[ROW_EPOT] + row[ROW_EEL])
-            self.acc_start = acc.copy()
-        if self.prev_t is None or t <= self.prev_t:
-            torque = -float(row[ROW_ACC + len(sim.acc) + self.wall])
-            power = torque * sim.model.wall_w[self.wall]
-        else:
-            span = t - self.prev_t
-            torque = -(acc[it] - self.prev_acc[it]) / span
-            power = (acc[iw] - self.prev_acc[iw]) / span
-        self.prev_t, self.prev_acc = t, acc.copy()
-        mass, mx, my, lz = (float(row[k]) for k in (ROW_MASS, ROW_MX, ROW_MY, ROW_LZ))
+            self.energy0 = float(rows[0, ROW_EKIN] + rows[0, ROW_EPOT] + rows[0, ROW_EEL])
+            self.acc_start = acc[0].copy()
+        prev_t = np.concatenate([[-math.inf if self.prev_t is None else self.prev_t], t[:-1]])
+        prev_acc = np.vstack([acc[:1] if self.prev_acc is None else self.prev_acc[None, :],
+                              acc[:-1]])  # fmt: skip
+        span = t - prev_t
+        now = span <= 0 if self.prev_t is not None else (np.arange(len(t)) == 0) | (span <= 0)
+        moment = -rows[:, ROW_ACC + na + self.wall]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            torque = np.where(now, moment, -(acc[:, it] - prev_acc[:, it]) / span)
+            power = np.where(now, moment * sim.model.wall_w[self.wall],
+                             (acc[:, iw] - prev_acc[:, iw]) / span)  # fmt: skip
+        self.prev_t, self.prev_acc = float(t[-1]), acc[-1].copy()
+        mass, mx, my, lz = (rows[:, k] for k in (ROW_MASS, ROW_MX, ROW_MY, ROW_LZ))
         g = float(np.linalg.norm(sim.model.gravity))
-        xbar = mx / mass if mass else 0.0
-        flight = float(row[ROW_FLIGHT])
-        com_r = math.hypot(mx, my) / mass if mass else 0.0
-        if t >= self.t_avg:  # (sample_row added this sample's occupancy into self.occ)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xbar = np.where(mass != 0, mx / mass, 0.0)
+            com_r = np.where(mass != 0, np.hypot(mx, my) / mass, 0.0)
+        flight = rows[:, ROW_FLIGHT]
+        mgx = mass * g * xbar
+        inside = np.flatnonzero(t >= self.t_avg)  # (sample_row binned these)
+        if len(inside):
             if self.acc0 is None:
-                self.acc0, self.t0, self.l0 = acc.copy(), t, lz
-            self.l1 = lz
-            self.window["flight"].append(flight)
-            self.window["com_r"].append(com_r)
-            self.window["mgx"].append(mass * g * xbar)
-            self.n_occ += 1
-        self.last = {"torque_Nm": torque, "power_W": power, "fraction_in_flight": flight,
-                     "charge_com_x_m": xbar, "mgx_Nm": mass * g * xbar}  # fmt: skip
-        return dict(self.last)
+                k = inside[0]
+                self.acc0, self.t0, self.l0 = acc[k].copy(), float(t[k]), float(lz[k])
+            self.l1 = float(lz[inside[-1]])
+            self.window["flight"].extend(flight[inside].tolist())
+            self.window["com_r"].extend(com_r[inside].tolist())
+            self.window["mgx"].extend(mgx[inside].tolist())
+            self.n_occ += len(inside)
+        out = {"torque_Nm": torque, "power_W": power, "fraction_in_flight": flight,
+               "charge_com_x_m": xbar, "mgx_Nm": mgx}  # fmt: skip
+        self.last = {k: float(v[-1]) for k, v in out.items()}
+        return out
 
     def shape(self) -> tuple[float, float, float]:
         """(shoulder, toe, top/bottom occupancy ratio) from the averaged occupancy."""

@@ -45,6 +45,7 @@ from millsim.observers import (
     EnergyObserver,
     Observer,
     elastic_energy_of,
+    first_row,
     warm_kernels,
 )
 from millsim.sampling import ROW_TIME, row_width, sample_row
@@ -399,16 +400,18 @@ class Simulation:
         return self._values(self.sample_row() if self._row_observers() else None)
 
     def _values(self, row: np.ndarray | None) -> dict[str, float]:
-        """The observers' values of a sample: from ``row`` (``sampling.sample_row``) for
-        those that read rows, from the state now for the others."""
-        out = {"time": self.time if row is None else float(row[ROW_TIME])}
+        """The observers' values of a sample now: from ``row`` (``sampling.sample_row``)
+        for those that read rows, from the state for the others."""
+        out = {"time": self.time}
         for obs in self.observers:
-            out.update(obs.from_row(row, self) if hasattr(obs, "from_row") and row is not None
-                       else obs.sample(self))  # fmt: skip
+            if hasattr(obs, "from_rows") and row is not None:
+                out.update(first_row(obs.from_rows(row[None, :], self)))
+            else:
+                out.update(obs.sample(self))
         return out
 
     def _row_observers(self) -> bool:
-        return any(hasattr(o, "from_row") for o in self.observers)
+        return any(hasattr(o, "from_rows") for o in self.observers)
 
     def _mill_params(self, bins: bool = True) -> tuple:
         """``sample_row``'s ``mill`` tuple: the mill observer's, or one that does nothing
@@ -527,7 +530,7 @@ class Simulation:
         values: dict[str, float] = {}
         skip = resume  # the checkpoint's own step was sampled and written before it
         # observers that all read rows are sampled inside the compiled loop
-        inloop = bool(self.observers) and all(hasattr(o, "from_row") for o in self.observers)
+        inloop = bool(self.observers) and all(hasattr(o, "from_rows") for o in self.observers)
         ck_auto = self.scenario.output.checkpoint_interval == "auto"
         last_ck = t_wall
         try:
@@ -602,10 +605,13 @@ class Simulation:
             self.advance(nxt - step)
         finally:
             self._samp = None
-            for r in range(int(count[0])):
-                values = self._values(self._sbuf[r])
+            rows = self._sbuf[: int(count[0])]
+            if len(rows):
+                values = {"time": rows[:, ROW_TIME].copy()}
+                for obs in self.observers:
+                    values.update(obs.from_rows(rows, self))
                 if writer is not None:
-                    writer.write_series(values)
+                    writer.write_columns(values)
 
     def _summary(self, status: str, error: str | None, values: dict, start: int,
                  wall_before: float, t_wall: float) -> dict:  # fmt: skip

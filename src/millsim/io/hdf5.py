@@ -201,6 +201,11 @@ class ResultsWriter:
         for key, val in sample.items():
             self._buffer.setdefault(key, []).append(float(val))
 
+    def write_columns(self, samples: dict[str, np.ndarray]) -> None:
+        """Keep several samples of every series at once (equal-length arrays)."""
+        for key, vals in samples.items():
+            self._buffer.setdefault(key, []).extend(np.asarray(vals, float).tolist())
+
     def _flush_series(self) -> None:
         for key, vals in self._buffer.items():
             if key not in self.series:
