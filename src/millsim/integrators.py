@@ -280,9 +280,9 @@ def advance(mt, mr, args):
      rates, acc, pstat, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
      nthreads, active_set, bufs, samp) = args  # fmt: skip
     # series samples taken here (``sampling.sample_row``) every ``every`` steps counted
-    # from ``first``, into the rows of ``sbuf`` (``scount[0]`` of them filled), except
-    # at the call's last step, which Python samples after the return
-    every, first, sbuf, scount, mill = samp
+    # from ``first``, and at step ``last`` (the run's end), into the rows of ``sbuf``
+    # (``scount[0]`` of them filled)
+    every, first, last, sbuf, scount, mill = samp
     n = x.shape[0]
     # reciprocals once per call: the update loops multiply instead of dividing
     inv_m = 1.0 / mass
@@ -348,7 +348,7 @@ def advance(mt, mr, args):
         t1 = t + dt
         lc = l_swapped if swapped else l_caller
         s_abs = step0 + step + 1
-        sample_now = every > 0 and step < nsteps - 1 and (s_abs - first) % every == 0
+        sample_now = every > 0 and ((s_abs - first) % every == 0 or s_abs == last)
         if verlet and stats[S_DRIFTED] == 0:  # (a call's first step)
             if nt > 1:
                 _drift_par(nt, dt, x, v, a, w, al, th, x_build, bounds, wout)

@@ -442,7 +442,8 @@ class Simulation:
     def _no_samples(self) -> tuple:
         """The time loop's ``samp`` when it takes no samples."""
         if self._samp_off is None:
-            self._samp_off = (0, 0, np.zeros((1, 1)), np.zeros(1, np.int64), self._mill_params())
+            self._samp_off = (0, 0, 0, np.zeros((1, 1)), np.zeros(1, np.int64),
+                              self._mill_params())  # fmt: skip
         return self._samp_off
 
     def iteration_stats(self) -> dict[str, float]:
@@ -537,7 +538,8 @@ class Simulation:
             while True:
                 k = self.state.step - start
                 if not skip:
-                    if k % ssteps == 0 or self.state.step == end:
+                    # (in the loop's mode it took the samples after the first itself)
+                    if (k % ssteps == 0 or self.state.step == end) and (not inloop or k == 0):
                         values = self.sample()  # observers sample with or without output
                         if writer is not None:
                             writer.write_series(values)
@@ -555,9 +557,9 @@ class Simulation:
                 skip = False
                 if self.state.step >= end:
                     break
-                if inloop:  # to the next frame, the samples between taken in the loop
+                if inloop:  # to the next frame, the samples up to it taken in the loop
                     nxt = min(end, start + (k // fsteps + 1) * fsteps)
-                    self._advance_sampling(nxt, start, ssteps, writer)
+                    values = self._advance_sampling(nxt, start, end, ssteps, writer) or values
                 else:  # to the next sample or frame
                     nxt = min(end, start + (k // ssteps + 1) * ssteps,
                               start + (k // fsteps + 1) * fsteps)  # fmt: skip
@@ -588,19 +590,19 @@ class Simulation:
             raise SimulationError(error)
         return summary
 
-    def _advance_sampling(self, nxt: int, start: int, ssteps: int, writer) -> None:
-        """Advance to step ``nxt``, the loop taking the samples due before it (every
-        ``ssteps`` from ``start``) into a buffer; their values go to ``writer`` in order,
-        also when the stretch ends in a failure or an interrupt."""
+    def _advance_sampling(self, nxt: int, start: int, end: int, ssteps: int,
+                          writer) -> dict[str, float] | None:  # fmt: skip
+        """Advance to step ``nxt``, the loop taking the samples due up to it (every
+        ``ssteps`` from ``start``, and at ``end``) into a buffer; their values go to
+        ``writer`` in order, also when the stretch ends in a failure or an interrupt.
+        Returns the last sample's values (None if none was due)."""
         step = self.state.step
-        rows = (nxt - 1 - start) // ssteps - (step - start) // ssteps
-        if rows <= 0:
-            self.advance(nxt - step)
-            return
+        rows = (nxt - start) // ssteps - (step - start) // ssteps + 1
         if self._sbuf is None or self._sbuf.shape[0] < rows:
             self._sbuf = np.empty((rows, row_width(len(self.acc), len(self.model.wall_w))))
         count = np.zeros(1, np.int64)
-        self._samp = (ssteps, start, self._sbuf, count, self._mill_params())
+        self._samp = (ssteps, start, end, self._sbuf, count, self._mill_params())
+        last = None
         try:
             self.advance(nxt - step)
         finally:
@@ -612,6 +614,8 @@ class Simulation:
                     values.update(obs.from_rows(rows, self))
                 if writer is not None:
                     writer.write_columns(values)
+                last = {k: float(v[-1]) for k, v in values.items()}
+        return last
 
     def _summary(self, status: str, error: str | None, values: dict, start: int,
                  wall_before: float, t_wall: float) -> dict:  # fmt: skip

@@ -40,7 +40,7 @@ if TYPE_CHECKING:
     from millsim.simulation import Simulation
 
 FORMAT = "millsim-results-1"
-FLUSH_FRAMES = 64
+FLUSH_FRAMES = 256
 FLUSH_BYTES = 32 * 2**20
 FLUSH_SECONDS = 5.0
 
