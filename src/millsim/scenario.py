@@ -127,24 +127,7 @@ class Scenario:
     @classmethod
     def from_toml(cls, path: str | Path) -> Scenario:
         """Read and validate a scenario file."""
-        path = Path(path)
-        try:
-            with path.open("rb") as fh:
-                data = tomllib.load(fh)
-        except FileNotFoundError:
-            raise ScenarioError("scenario", str(path), "file not found") from None
-        except IsADirectoryError:
-            raise ScenarioError("scenario", str(path), "is a folder; give a scenario file "
-                                                       "(.toml)") from None  # fmt: skip
-        except UnicodeDecodeError:
-            raise ScenarioError("scenario", str(path), "not a text file (TOML is UTF-8 "
-                                                       "text)") from None  # fmt: skip
-        except tomllib.TOMLDecodeError as exc:
-            raise ScenarioError("scenario", str(path), f"not valid TOML ({exc})") from None
-        except OSError as exc:
-            raise ScenarioError("scenario", str(path), f"cannot be read ({exc.strerror})") \
-                from None
-        return cls.from_dict(data)
+        return cls.from_dict(read_toml(path, "scenario"))
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Scenario:
@@ -212,6 +195,25 @@ class Scenario:
 
     def material_index(self) -> dict[str, int]:
         return {m.name: k for k, m in enumerate(self.materials)}
+
+
+def read_toml(path: str | Path, key: str) -> dict:
+    """The TOML file ``path`` as a dict; what stops it is refused naming ``key`` (the
+    file's role: "scenario", "sweep") in one line."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ScenarioError(key, str(path), "file not found") from None
+    except IsADirectoryError:
+        raise ScenarioError(key, str(path), "is a folder; give a file (.toml)") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(key, str(path), "not a text file (TOML is UTF-8 text)") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(key, str(path), f"not valid TOML ({exc})") from None
+    except OSError as exc:
+        raise ScenarioError(key, str(path), f"cannot be read ({exc.strerror})") from None
 
 
 _TOP_KEYS = ("simulation", "contact", "materials", "interactions", "walls", "particles", "output",

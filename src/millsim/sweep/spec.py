@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from millsim.errors import ScenarioError
-from millsim.scenario import Scenario
+from millsim.scenario import Scenario, read_toml
 
 _TOP = ("base", "seeds", "set", "grid", "cases")
 
@@ -96,14 +96,7 @@ def _table(data: dict, key: str, path: str) -> dict:
 def load_sweep(path: str | Path) -> Sweep:
     """Read a sweep file and expand and validate its cases."""
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ScenarioError("sweep", str(path), "file not found") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError, IsADirectoryError) as exc:
-        raise ScenarioError("sweep", str(path), f"not a TOML file ({exc})") from None
-    return expand(data, path.parent, path)
+    return expand(read_toml(path, "sweep"), path.parent, path)
 
 
 def expand(data: dict, root: Path, path: Path | None = None) -> Sweep:

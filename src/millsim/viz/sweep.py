@@ -27,8 +27,12 @@ def _mill_rows(table):
     return table[table["status"] == "ok"].sort_values("speed_fraction")
 
 
-def _fills(rows) -> list[float]:
-    return sorted(set(np.round(rows["fill_fraction"].astype(float), 6)))
+def _by_fill(rows):
+    """(colour, fill, its rows, its rows by speed, speeds [%]) for each fill of the table."""
+    for k, fill in enumerate(sorted(set(np.round(rows["fill_fraction"].astype(float), 6)))):
+        sel = rows[np.isclose(rows["fill_fraction"].astype(float), fill)]
+        grp = sel.groupby("speed_fraction")
+        yield f"C{k}", fill, sel, grp, 100 * np.asarray(list(grp.groups))
 
 
 def power_figure(table, out: str | Path) -> Path:
@@ -38,11 +42,7 @@ def power_figure(table, out: str | Path) -> Path:
     rows = _mill_rows(table)
     fig, axes = plt.subplots(1, 3, figsize=(13, 4))
     phi = np.linspace(0.3, 1.0, 60)
-    for k, fill in enumerate(_fills(rows)):
-        sel = rows[np.isclose(rows["fill_fraction"].astype(float), fill)]
-        grp = sel.groupby("speed_fraction")
-        x = 100 * np.asarray(list(grp.groups))
-        col = f"C{k}"
+    for col, fill, sel, grp, x in _by_fill(rows):
         per_m = grp["power_W_per_m"].mean().to_numpy()
         watt = grp["power_W"].mean().to_numpy()
         per_t = (grp["power_W"].mean() / grp["charge_mass_kg"].mean()).to_numpy()  # W/kg = kW/t
@@ -75,11 +75,7 @@ def angles_figure(table, out: str | Path) -> Path:
     rows = _mill_rows(table)
     fig, ax = plt.subplots(figsize=(6, 4.5))
     phi = np.linspace(0.3, 1.0, 60)
-    for k, fill in enumerate(_fills(rows)):
-        sel = rows[np.isclose(rows["fill_fraction"].astype(float), fill)]
-        grp = sel.groupby("speed_fraction")
-        x = 100 * np.asarray(list(grp.groups))
-        col = f"C{k}"
+    for col, fill, _, grp, x in _by_fill(rows):
         ax.plot(x, grp["shoulder_angle_deg"].mean(), "o-", color=col,
                 label=f"shoulder, J = {fill:.2f}")  # fmt: skip
         ax.plot(x, grp["toe_angle_deg"].mean(), "s-", color=col, mfc="none",
