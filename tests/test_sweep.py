@@ -232,3 +232,18 @@ def test_the_example_sweeps_are_valid():
     assert paths
     for path in paths:
         assert millsim.sweep.load_sweep(path).cases
+
+
+def test_a_sweep_runs_on_a_cluster_given_by_its_address(tmp_path):
+    """--scheduler: the cases go to an existing cluster's workers (here a LocalCluster
+    started beside the sweep, reached by its tcp:// address on loopback)."""
+    from dask.distributed import LocalCluster
+
+    path = write_sweep(tmp_path, seeds=(1,))
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster:  # fmt: skip
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        table = millsim.sweep.run_sweep(path, tmp_path / "out", scheduler=cluster.scheduler_address,
+                                        progress=False)  # fmt: skip
+        assert len(cluster.scheduler.workers) == 1  # the cluster outlives the sweep
+    assert len(table) == 5 and (table["status"] == "ok").all()
