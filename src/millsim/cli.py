@@ -270,8 +270,11 @@ def _report(args: argparse.Namespace) -> int:
 def _sweep(args: argparse.Namespace) -> int:
     from millsim.sweep import load_sweep, run_sweep
 
+    from millsim.io.outdir import check_out_dir
+
     sweep = load_sweep(args.sweep)
     out = Path(args.out or Path("results") / Path(args.sweep).stem)
+    check_out_dir(out, "--out")
     print(f"millsim: {len(sweep.cases)} cases over {', '.join(sweep.keys) or 'the base'}"
           f"{' × seeds' if len({c.seed for c in sweep.cases}) > 1 else ''} → {out}",
           file=sys.stderr)  # fmt: skip
