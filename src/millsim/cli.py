@@ -268,9 +268,8 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from millsim.sweep import load_sweep, run_sweep
-
     from millsim.io.outdir import check_out_dir
+    from millsim.sweep import load_sweep, run_sweep
 
     sweep = load_sweep(args.sweep)
     out = Path(args.out or Path("results") / Path(args.sweep).stem)
