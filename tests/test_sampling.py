@@ -3,10 +3,9 @@
 import h5py
 import numpy as np
 import pytest
+from test_restart import small_mill as restart_mill
 
 from millsim import Simulation
-from millsim.mill import Charge, Lifters, MillSpec
-from millsim.scenario import Material, Scenario, SimulationSettings
 
 
 @pytest.fixture(autouse=True)
@@ -26,13 +25,11 @@ class FromPython:
 
 
 def small_mill(integrator):
-    scn = Scenario(
-        materials=[Material("steel", 7800.0, 1e8, 0.3, 0.5, 0.3, 5e-4)],
-        simulation=SimulationSettings(duration=0.4, integrator=integrator),
-        mill=MillSpec(0.3, "steel", 0.8, ramp_time=0.1, lifters=Lifters(6, 0.02, 0.02, 5.0),
-                      average_after=0.15),  # fmt: skip
-        charge=[Charge("steel", fill_fraction=0.2, diameters=[0.02])],
-    )
+    """test_restart's small mill for 0.4 s, averaged from 0.15 s, frames every 40 ms and
+    series every 2 ms."""
+    scn = restart_mill(integrator)
+    scn.simulation.duration = 0.4
+    scn.mill.average_after = 0.15
     scn.output.frame_interval = 0.04
     scn.output.series_interval = 0.002
     return scn

@@ -11,6 +11,7 @@ by everything that shapes it, so that runs at other speeds start from it.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -245,6 +246,7 @@ def cache_dir() -> Path:
     return Path(os.environ.get("MILLSIM_CACHE", Path.home() / ".cache" / "millsim"))
 
 
+@functools.cache
 def _code_fingerprint() -> str:
     """Hash of the sources that shape a settled charge, so that a cache made by other
     physics code is never reused."""
@@ -376,6 +378,15 @@ def mill_omega(scn: Scenario, d_max: float) -> float:
     return spec.speed_fraction * critical_omega(spec.diameter, d_max, g)
 
 
+def particle_diameters(scn: Scenario) -> list[float]:
+    """Every diameter [m] a mill scenario's particles can have: the charges' sizes (or
+    the ends of their ranges) and the explicit particles'."""
+    ds = [2 * p.radius for p in scn.particles]
+    for c in scn.charge:
+        ds += list(c.diameters) if c.diameters else list(c.diameter_range)
+    return ds
+
+
 @dataclass
 class MillRun:
     """What a run needs of its mill: the shell wall, the speed and the settled charge."""
@@ -391,18 +402,10 @@ class MillRun:
     @classmethod
     def from_scenario(cls, scn: Scenario) -> MillRun:
         spec = scn.mill
-        ds = []
-        for c in scn.charge:
-            ds += list(c.diameters) if c.diameters else list(c.diameter_range)
-        ds += [2 * p.radius for p in scn.particles]
-        if not ds:
-            raise ScenarioError("charge", [], "a mill needs a [[charge]] or [[particles]]")
+        ds = particle_diameters(scn)  # (validated: some, all below the shell's diameter)
         d_max, d_min = max(ds), min(ds)
         geom = shell_polygon(spec, 0.5 * d_min)
         g = float(np.linalg.norm(scn.simulation.gravity))
-        if d_max >= spec.diameter:
-            raise ScenarioError("mill.diameter", spec.diameter,
-                                f"must exceed the largest particle diameter {d_max:g} m")
         wc = critical_omega(spec.diameter, d_max, g) if g > 0 else math.inf
         omega = mill_omega(scn, d_max) if g > 0 or spec.rpm is not None else 0.0
         if scn.charge:

@@ -140,11 +140,12 @@ class MillObserver:
         if self.prev_t is None:
             self.energy0 = float(rows[0, ROW_EKIN] + rows[0, ROW_EPOT] + rows[0, ROW_EEL])
             self.acc_start = acc[0].copy()
-        prev_t = np.concatenate([[-math.inf if self.prev_t is None else self.prev_t], t[:-1]])
+        # (a first sample has no span: its own time before it, as a repeated one)
+        prev_t = np.concatenate([[t[0] if self.prev_t is None else self.prev_t], t[:-1]])
         prev_acc = np.vstack([acc[:1] if self.prev_acc is None else self.prev_acc[None, :],
                               acc[:-1]])  # fmt: skip
         span = t - prev_t
-        now = span <= 0 if self.prev_t is not None else (np.arange(len(t)) == 0) | (span <= 0)
+        now = span <= 0
         moment = -rows[:, ROW_ACC + na + self.wall]
         with np.errstate(divide="ignore", invalid="ignore"):
             torque = np.where(now, moment, -(acc[:, it] - prev_acc[:, it]) / span)

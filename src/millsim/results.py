@@ -18,7 +18,7 @@ import h5py
 import numpy as np
 
 from millsim.errors import ResultsError
-from millsim.io.hdf5 import FORMAT
+from millsim.io.hdf5 import FORMAT, open_error_reason
 from millsim.io.jsonfile import read_json
 
 
@@ -127,7 +127,7 @@ class _open:
         try:
             self.f = h5py.File(self.path, "r")
         except OSError as exc:
-            raise ResultsError(f"{self.path}: {_h5_reason(exc)}") from None
+            raise ResultsError(f"{self.path}: {open_error_reason(exc)}") from None
         return self.f
 
     def __exit__(self, kind, exc, tb) -> None:
@@ -136,16 +136,6 @@ class _open:
                 not isinstance(exc, ResultsError):  # fmt: skip
             raise ResultsError(f"{self.path}: incomplete or damaged results file "
                                f"({str(exc)[:120]}); rerun the scenario") from None
-
-
-def _h5_reason(exc: OSError) -> str:
-    text = str(exc).lower()
-    if "lock" in text:
-        return ("locked by another process (is a run still writing it?); wait for it to "
-                "finish")
-    if "signature" in text or "truncated" in text or "eof" in text:
-        return "not a readable HDF5 file (truncated or damaged); rerun the scenario"
-    return f"cannot be read ({str(exc)[:120]})"
 
 
 def load(directory: str | Path) -> Results:

@@ -21,7 +21,14 @@ from millsim.contact.models import ROLLING, TANGENTIAL
 from millsim.errors import ScenarioError
 from millsim.integrators import INTEGRATORS
 from millsim.materials import Interaction, Material
-from millsim.mill import Charge, Lifters, MillSpec, charge_count, check_lifters
+from millsim.mill import (
+    Charge,
+    Lifters,
+    MillSpec,
+    charge_count,
+    check_lifters,
+    particle_diameters,
+)
 from millsim.resources import BYTES_PER_PARTICLE, available_memory, gib
 
 _REQUIRED = object()
@@ -536,9 +543,7 @@ def _check_run(scn: Scenario, data: dict) -> None:
                             f"must be below simulation.duration = {scn.simulation.duration:g} s "
                             "(power, torque and the charge angles are averaged after it)")
     if scn.mill is not None:
-        ds = [2 * p.radius for p in scn.particles]
-        for c in scn.charge:
-            ds += list(c.diameters) if c.diameters else list(c.diameter_range)
+        ds = particle_diameters(scn)
         if not ds:
             raise ScenarioError("charge", data.get("charge", []),
                                 "a [mill] needs a [[charge]] or [[particles]]")

@@ -157,20 +157,26 @@ class Simulation:
         self._bufs: tuple = ()
 
     # ------------------------------------------------------------ helpers
+    def _known_speeds(self) -> tuple[float, float]:
+        """(fastest particle surface |v| + |ω| r, fastest wall tip |Ω| r_max) [m/s] at
+        the start: the speeds the scene has for sure."""
+        s, m = self.state, self.model
+        particle = float(np.max(np.hypot(s.v[:, 0], s.v[:, 1]) + np.abs(s.w) * s.radius,
+                                initial=0.0))  # fmt: skip
+        return particle, float(np.max(np.abs(m.wall_w) * m.wall_rmax, initial=0.0))
+
     def _expected_speed(self) -> float:
         """Highest speed a contact may meet [m/s]: given, or from the scene."""
         scn, s, m = self.scenario, self.state, self.model
+        particle, tip = self._known_speeds()
         if scn.simulation.max_speed != "auto":
             given = float(scn.simulation.max_speed)
-            tip = float(np.max(np.abs(m.wall_w) * m.wall_rmax, initial=0.0))
             if given < tip:
                 raise ScenarioError("simulation.max_speed", given,
                                     f"is below the walls' tip speed {tip:.3g} m/s (|Ω| times "
                                     "the farthest vertex): contacts with them reach it")
             return given
-        v = 0.01
-        if len(s.radius):
-            v = max(v, float(np.max(np.hypot(s.v[:, 0], s.v[:, 1]) + np.abs(s.w) * s.radius)))
+        v = max(0.01, particle)
         pts = [s.x] + [m.wall_center[k] + m.seg_local[m.seg_wall == k, :2] for k in
                        range(len(m.wall_w))]  # fmt: skip
         allp = np.concatenate([p.reshape(-1, 2) for p in pts])
@@ -178,23 +184,20 @@ class Simulation:
         if len(allp):
             height = float(np.ptp(allp, axis=0).max())
             v = max(v, math.sqrt(2.0 * g * height))
-        for k in range(len(m.wall_w)):
-            v = max(v, abs(m.wall_w[k]) * float(m.wall_rmax[k]) * 2.0)
-        return v
+        return max(v, 2.0 * tip)
 
     def _check_impacts(self, smallest: dict[int, float]) -> None:
         """Refuse a scene whose fastest impact would press an undamped Hertz overlap of
         more than MAX_IMPACT_OVERLAP of the radius: at the given ``max_speed``, or at
         the speeds the scene has for sure (the particles' starting velocities and
         spins, the walls' tip speeds); at the estimate that adds the fall height, warn."""
-        scn, s, m = self.scenario, self.state, self.model
+        scn, m = self.scenario, self.model
         walls = set(m.wall_mat.tolist())
         if scn.simulation.max_speed != "auto":
             sure = float(scn.simulation.max_speed)
         else:
-            sure = max(float(np.max(np.hypot(s.v[:, 0], s.v[:, 1]) + np.abs(s.w) * s.radius,
-                                    initial=0.0)),
-                       float(np.max(2.0 * np.abs(m.wall_w) * m.wall_rmax, initial=0.0)))
+            particle, tip = self._known_speeds()
+            sure = max(particle, 2.0 * tip)
         deep = deepest_impact(scn.materials, smallest, walls, sure)
         if deep.ratio > MAX_IMPACT_OVERLAP:
             raise ScenarioError(
@@ -597,9 +600,9 @@ class Simulation:
         ``writer`` in order, also when the stretch ends in a failure or an interrupt.
         Returns the last sample's values (None if none was due)."""
         step = self.state.step
-        rows = (nxt - start) // ssteps - (step - start) // ssteps + 1
-        if self._sbuf is None or self._sbuf.shape[0] < rows:
-            self._sbuf = np.empty((rows, row_width(len(self.acc), len(self.model.wall_w))))
+        due = (nxt - start) // ssteps - (step - start) // ssteps + 1  # (at most; the end too)
+        if self._sbuf is None or self._sbuf.shape[0] < due:
+            self._sbuf = np.empty((due, row_width(len(self.acc), len(self.model.wall_w))))
         count = np.zeros(1, np.int64)
         self._samp = (ssteps, start, end, self._sbuf, count, self._mill_params())
         last = None

@@ -75,12 +75,6 @@ def header_of(path: Path) -> dict | None:
     return head if _format_tag(head) is not None else None
 
 
-def format_of(path: Path) -> str | None:
-    """The format tag of a checkpoint file (None if it is not one)."""
-    head = header_of(path)
-    return None if head is None else _format_tag(head)
-
-
 def file_sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -99,6 +93,7 @@ def check_resumable(out: Path) -> dict:
     missing, unreadable or shorter than the checkpoint.  Returns the checkpoint's header.
     Reads only; writes nothing."""
     from millsim.io.hdf5 import FORMAT as RESULTS_FORMAT
+    from millsim.io.hdf5 import open_error_reason
 
     def refuse(why: str) -> ScenarioError:
         return ScenarioError("--resume", str(out), why)
@@ -138,17 +133,12 @@ def check_resumable(out: Path) -> dict:
                            or f["frames/id"].shape[0] < counts["rows"]):  # fmt: skip
                 raise refuse("its results.h5 holds less than the checkpoint expects "
                              "(cut short or replaced): rerun it from the start")
-    except (OSError, KeyError) as exc:
-        raise refuse(f"its results.h5 cannot be read ({_why(exc)}): rerun it from the start") \
-            from None
+    except OSError as exc:
+        raise refuse(f"its results.h5: {open_error_reason(exc)}") from None
+    except KeyError as exc:
+        raise refuse(f"its results.h5 is incomplete ({str(exc)[:100]}): rerun it from the "
+                     "start") from None
     return head
-
-
-def _why(exc: BaseException) -> str:
-    text = str(exc)
-    if "lock" in text.lower():
-        return "locked: is the run still going?"
-    return text.split(" (")[0][:120] or type(exc).__name__
 
 
 def restore(sim: Simulation, path: Path) -> dict:

@@ -55,6 +55,18 @@ _FRAME_FIELDS = {
 }
 
 
+def open_error_reason(exc: OSError) -> str:
+    """Why h5py could not open a results file, for people: locked by a writer, not HDF5
+    (truncated or damaged), or h5py's own words."""
+    text = str(exc).lower()
+    if "lock" in text:
+        return ("locked by another process (is a run still writing it?); wait for it to "
+                "finish")
+    if "signature" in text or "truncated" in text or "eof" in text:
+        return "not a readable HDF5 file (truncated or damaged); rerun the scenario"
+    return f"cannot be read ({str(exc)[:120]})"
+
+
 def _git_commit() -> str:
     try:
         out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,

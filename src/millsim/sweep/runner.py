@@ -21,6 +21,7 @@ from typing import Any
 from millsim.errors import MillsimError, ScenarioError
 from millsim.io.jsonfile import read_json, write_json
 from millsim.io.outdir import check_out_dir, make_out_dir
+from millsim.progress import Counter
 from millsim.sweep.spec import Case, Sweep, load_sweep
 
 DONE = ("ok", "failed")
@@ -137,13 +138,15 @@ def run_sweep(sweep: Sweep | str | Path, out: str | Path, scheduler: str | None 
     errors: dict[str, str] = {}
     if todo:
         client, cluster = make_client(scheduler, workers)
-        bar = _Bar(len(sweep.cases), len(sweep.cases) - len(todo)) if progress else None
+        total, done = len(sweep.cases), len(sweep.cases) - len(todo)
+        bar = Counter("cases") if progress else None
+        if bar is not None:
+            bar(done, total)
         try:
-            settled = {}
-            for key, (scn, _) in _settle_groups(todo).items():
-                settled[key] = client.submit(settle_task, scn, cache, key=f"settle-{key}",
-                                             pure=False)  # fmt: skip
-            group_of = {c.id: k for k, (_, cs) in _settle_groups(todo).items() for c in cs}
+            groups = _settle_groups(todo)
+            settled = {key: client.submit(settle_task, scn, cache, key=f"settle-{key}",
+                                          pure=False) for key, (scn, _) in groups.items()}
+            group_of = {c.id: k for k, (_, cs) in groups.items() for c in cs}
             futures = {}
             for c in todo:
                 dep = settled.get(group_of.get(c.id))
@@ -155,8 +158,9 @@ def run_sweep(sweep: Sweep | str | Path, out: str | Path, scheduler: str | None 
                     fut.result()
                 except Exception as exc:  # noqa: BLE001 - the cluster's error, kept in the table
                     errors[c.id] = f"{type(exc).__name__}: {exc}"[:500]
+                done += 1
                 if bar is not None:
-                    bar.advance()
+                    bar(done, total)
         except KeyboardInterrupt:  # the table of what is complete, then stop
             _write_table(collect(sweep, out, errors), out)
             raise
@@ -220,20 +224,3 @@ def load(directory: str | Path):
         raise ResultsError(f"{path}: cannot be read ({str(exc)[:120]})") from None
 
 
-class _Bar:
-    """A progress bar over the cases (rich)."""
-
-    def __init__(self, total: int, done: int):
-        from rich.progress import MofNCompleteColumn
-
-        from millsim.progress import _progress
-
-        self.bar = _progress(MofNCompleteColumn())
-        self.bar.start()
-        self.task = self.bar.add_task("cases", total=total, completed=done)
-
-    def advance(self) -> None:
-        self.bar.advance(self.task)
-
-    def close(self) -> None:
-        self.bar.stop()
