@@ -573,24 +573,50 @@ def test_a_frame_out_of_range_is_refused(stopped_run, tmp_path, capsys):
 
 def test_a_corrupt_checkpoint_is_named_as_such(stopped_run, tmp_path, capsys):
     run = copy_run(stopped_run, tmp_path / "run")
-    (run / "checkpoint.pkl").write_bytes(b"\x80\x05garbage")
+    (run / "checkpoint.h5").write_bytes(b"\x89HDF\r\n\x1a\ngarbage")
     rc, err = cli(capsys, "run", "--resume", run, "--quiet")
     assert_refused(rc, err, "--resume", "not a millsim checkpoint")
     assert "format None" not in err[0]
 
 
-@pytest.mark.parametrize("fmt", ["millsim-checkpoint-3", "millsim-checkpoint-4"])
-def test_checkpoints_of_the_formats_the_docs_list_are_accepted(fmt, stopped_run, tmp_path):
-    """The CLI's check reads the header's format as ``checkpoint.restore`` does (a
-    format-3 file used to be refused by the CLI alone)."""
+def test_a_pickle_checkpoint_is_refused_without_running_it(stopped_run, tmp_path, capsys):
+    """A checkpoint.pkl (formats 1-5, or one crafted to run code when unpickled) is
+    refused by its name, unread: the code in it never runs."""
     import pickle
 
     run = copy_run(stopped_run, tmp_path / "run")
-    raw = (run / "checkpoint.pkl").read_bytes()
-    head_len = len(pickle.dumps(pickle.loads(raw), protocol=pickle.HIGHEST_PROTOCOL))
-    (run / "checkpoint.pkl").write_bytes(pickle.dumps({"format": fmt}) + raw[head_len:])
-    assert fmt in checkpoint.READS
-    checkpoint.check_resumable(run)
+    (run / "checkpoint.h5").unlink()
+    marker = tmp_path / "ran"
+
+    class Payload:
+        def __reduce__(self):
+            return (marker.write_text, ("it ran",))
+
+    (run / "checkpoint.pkl").write_bytes(pickle.dumps({"format": "millsim-checkpoint-5",
+                                                       "body": Payload()}))  # fmt: skip
+    rc, err = cli(capsys, "run", "--resume", run, "--quiet")
+    assert_refused(rc, err, "--resume", "pickle checkpoint of an older millsim")
+    with pytest.raises(ValueError, match="not a millsim checkpoint"):
+        checkpoint.restore(Simulation(Scenario.from_toml(run / "scenario.toml")),
+                           run / "checkpoint.pkl")  # fmt: skip
+    assert not marker.exists()
+
+
+def test_a_checkpoint_with_an_unknown_entry_is_refused(stopped_run, tmp_path):
+    """A checkpoint.h5 whose observers' state holds a kind the schema does not know is
+    refused with its name; one of another format by its format."""
+    import h5py
+
+    run = copy_run(stopped_run, tmp_path / "run")
+    sim = Simulation(Scenario.from_toml(run / "scenario.toml"))
+    with h5py.File(run / "checkpoint.h5", "a") as f:
+        f["observers/0"].create_group("x").attrs["kind"] = "pickle"
+    with pytest.raises(ValueError, match="unknown entry"):
+        checkpoint.restore(sim, run / "checkpoint.h5")
+    with h5py.File(run / "checkpoint.h5", "a") as f:
+        f.attrs["format"] = "millsim-checkpoint-9"
+    with pytest.raises(ScenarioError, match="format millsim-checkpoint-9"):
+        checkpoint.check_resumable(run)
 
 
 # ------------------------------------------------------------------ 8: files and arguments

@@ -278,9 +278,9 @@ def test_lists_keep_their_pair_constants_valid(tmp_path):
     sim.advance(5000)
     assert sim.stats[integ.S_REBUILDS] > 3
     np.testing.assert_array_equal(sim.lists.pk[: sim.lists.nb_start[-1]], fresh(sim))
-    checkpoint.save(sim, tmp_path / "ck.pkl", {})
+    checkpoint.save(sim, tmp_path / "ck.h5", {})
     other = Simulation(sim.scenario)
-    checkpoint.restore(other, tmp_path / "ck.pkl")
+    checkpoint.restore(other, tmp_path / "ck.h5")
     assert other.lists.pk is not sim.lists.pk
     np.testing.assert_array_equal(other.lists.pk[: other.lists.nb_start[-1]], fresh(sim))
 

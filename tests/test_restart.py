@@ -77,17 +77,16 @@ def test_cli_resume(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "millsim.cli", "run", str(path), "--out",
                            str(out), "--quiet"], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
-    assert (out / "checkpoint.pkl").exists()
+    assert (out / "checkpoint.h5").exists()
     proc = subprocess.run([sys.executable, "-m", "millsim.cli", "run", "--resume", str(out),
                            "--quiet"], capture_output=True, text=True, timeout=600)  # fmt: skip
     assert proc.returncode == 0, proc.stderr  # resuming a finished run changes nothing
     assert millsim.results.load(out).summary["status"] == "ok"
     # a checkpoint of another format: one clear message, exit 2, nothing touched
-    import pickle
+    import h5py
 
-    data = pickle.loads((out / "checkpoint.pkl").read_bytes())
-    data["format"] = "millsim-checkpoint-1"
-    (out / "checkpoint.pkl").write_bytes(pickle.dumps(data))
+    with h5py.File(out / "checkpoint.h5", "a") as f:
+        f.attrs["format"] = "millsim-checkpoint-1"
     before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
     proc = subprocess.run([sys.executable, "-m", "millsim.cli", "run", "--resume", str(out),
                            "--quiet"], capture_output=True, text=True, timeout=600)  # fmt: skip
@@ -119,7 +118,7 @@ def test_killed_run_is_readable_and_resumes_to_the_same_result(tmp_path):
     env = {**os.environ, "MILLSIM_CACHE": os.environ["MILLSIM_CACHE"]}
     proc = subprocess.Popen([sys.executable, "-m", "millsim.cli", "run", str(path), "--out",
                              str(out), "--quiet"], env=env)  # fmt: skip
-    ck = out / "checkpoint.pkl"
+    ck = out / "checkpoint.h5"
     deadline = time.time() + 120
     first = None
     while time.time() < deadline and proc.poll() is None:  # wait for the third checkpoint
@@ -145,32 +144,31 @@ def test_killed_run_is_readable_and_resumes_to_the_same_result(tmp_path):
         assert s[k] == ref[k] or (s[k] != s[k] and ref[k] != ref[k]), k
 
 
-def test_format_3_checkpoint_resumes_to_the_same_result(tmp_path):
-    """A checkpoint of format 3 (diag without D_IMPACTS) is read: the run resumed from it
-    counts the same collisions and wear as the run never stopped."""
-    import pickle
-
-    from millsim.contact.forces import D_IMPACTS
+def test_checkpoint_restores_a_changed_set_and_its_accumulators(tmp_path):
+    """A run whose set changed (a particle removed, one appended, reordered) and that
+    tracks its contacts resumes from a checkpoint bit for bit, ids and damage too."""
     from millsim.io import checkpoint
 
-    full = Simulation(small_mill("velocity-verlet"))
-    full.advance(3000)
-    while not full.imp_pend.any():  # stop right after a step in which contacts began
-        full.advance(1)
-    path = tmp_path / "checkpoint.pkl"
-    checkpoint.save(full, path, {})
-    with path.open("rb") as fh:
-        pickle.load(fh)
-        body = pickle.load(fh)
-    body["arrays"]["diag"] = body["arrays"]["diag"][:D_IMPACTS]
-    with path.open("wb") as fh:
-        pickle.dump({"format": "millsim-checkpoint-3"}, fh)
-        pickle.dump(body, fh)
-    again = Simulation(small_mill("velocity-verlet"))
-    checkpoint.restore(again, path)
-    full.advance(3000)
-    again.advance(3000)
-    assert full.imp_hist.sum() > 0
+    def change(sim):
+        sim.remove_particles(sim.state.ids == 5)
+        sim.append_particles(sim.model.material_names[0], [[0.0, 0.05]], 0.005)
+        sim.reorder(np.arange(sim.n_particles)[::-1])
+
+    full = Simulation(small_mill("newmark-iterative"))
+    full.track_contacts = True
+    full.advance(500)
+    change(full)
+    full.advance(500)
+    path = tmp_path / "checkpoint.h5"
+    checkpoint.save(full, path, {"start": 0, "nested": {"a": [1.0, 2.0], "b": None}})
+    again = Simulation(small_mill("newmark-iterative"))
+    again.track_contacts = True
+    extra = checkpoint.restore(again, path)
+    assert extra == {"start": 0, "nested": {"a": [1.0, 2.0], "b": None}}
+    full.advance(1000)
+    again.advance(1000)
+    for k in ("ids", "x", "v", "w", "damage"):
+        assert np.array_equal(getattr(again.state, k), getattr(full.state, k)), k
+    assert again.state.next_id == full.state.next_id and full.state.damage.sum() > 0
     for k in ("imp_hist", "seg_wear", "acc"):
         assert np.array_equal(getattr(again, k), getattr(full, k)), k
-    assert np.array_equal(again.state.x, full.state.x)

@@ -204,4 +204,4 @@ def test_commands_on_a_folder_without_results_say_so(command, tmp_path):
 def test_resume_without_checkpoint_is_refused(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "millsim.cli", "run", "--resume", str(tmp_path)],
                           capture_output=True, text=True, timeout=120)  # fmt: skip
-    assert proc.returncode == 2 and "no checkpoint.pkl" in proc.stderr
+    assert proc.returncode == 2 and "no checkpoint.h5" in proc.stderr

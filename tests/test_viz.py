@@ -100,8 +100,6 @@ def test_report_is_self_contained_with_all_figures(run_dir):
 
 def test_readers_cope_with_particles_that_appear_and_disappear(tmp_path):
     """Frames are ragged and carry ids (as breakage will make them): load, VTK, animation."""
-    import copy
-    import dataclasses
 
     import meshio
 
@@ -116,19 +114,10 @@ def test_readers_cope_with_particles_that_appear_and_disappear(tmp_path):
     (tmp_path / "summary.json").write_text("{}")
     writer = ResultsWriter(tmp_path / "results.h5", sim)
     writer.write_frame(sim)
-    full = sim.state
-    keep = np.array([0, 2, 3])  # particles 1 and 4 broke away
-    sub = dataclasses.replace(full, **{f.name: getattr(full, f.name)[keep] for f in
-                                       dataclasses.fields(full) if f.name != "step"})  # fmt: skip
-    sim.state = sub
+    sim.remove_particles(np.isin(sim.state.ids, [1, 4]))  # particles 1 and 4 broke away
     writer.write_frame(sim)
-    grown = copy.deepcopy(sub)  # a fragment with a new id appears
-    for f in dataclasses.fields(grown):
-        if f.name != "step":
-            arr = getattr(grown, f.name)
-            setattr(grown, f.name, np.concatenate([arr, arr[-1:]]))
-    grown.ids[-1] = 7
-    sim.state = grown
+    sim.state.next_id = 7
+    sim.append_particles("steel", [[0.5, 0.5]], 0.01)  # a fragment with a new id appears
     writer.write_frame(sim)
     writer.close()
     res = millsim.results.load(tmp_path)

@@ -54,6 +54,7 @@ from millsim.contact.forces import (
     pair_constants_rows,
 )
 from millsim.contact.walls import place_segments, wall_angle
+from millsim.engine.store import book_ended
 from millsim.sampling import sample_row
 
 INTEGRATORS = {"newmark-iterative": 0, "velocity-verlet": 1}
@@ -64,6 +65,9 @@ OVERFLOW_WALLS = 2
 NOT_FINITE = 3
 ESCAPED = 4
 OVERLAP = 5
+# the loop stopped between two whole steps for Python to act (``advance``'s ``ev``):
+# a scheduled step, a rebuild count reached, or a tracked contact ended
+EVENT = 6
 
 # Newmark's active set: the contacts between particles whose acceleration changed by
 # less than this fraction of their tolerance in the last iteration are not evaluated
@@ -278,11 +282,17 @@ def advance(mt, mr, args):
      rtol, atol, max_iter,
      force, torque, wall_torque, diag, stats,
      rates, acc, pstat, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
-     nthreads, active_set, bufs, samp) = args  # fmt: skip
+     nthreads, active_set, bufs, samp, ev) = args  # fmt: skip
     # series samples taken here (``sampling.sample_row``) every ``every`` steps counted
     # from ``first``, and at step ``last`` (the run's end), into the rows of ``sbuf``
     # (``scount[0]`` of them filled)
     every, first, last, sbuf, scount, mill = samp
+    # events: stop (status EVENT) after the whole step ``stop_at`` (absolute; -1: none),
+    # after a step whose list build made ``stats[S_REBUILDS]`` reach ``rebuild_stop``,
+    # or, with ``track``, after a step in which a contact of a ``tracked`` material
+    # ended (``engine.store.book_ended``: every ended contact's compression energy
+    # into ``energy``, the tracked ones' rows into ``ev_buf``)
+    stop_at, rebuild_stop, track, compliance, tracked, energy, ev_buf, ev_count = ev
     n = x.shape[0]
     # reciprocals once per call: the update loops multiply instead of dividing
     inv_m = 1.0 / mass
@@ -332,6 +342,9 @@ def advance(mt, mr, args):
     l_caller = (nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk, newk)
     l_swapped = (nb_start, nb_j, hist_t, hist, wnb_start, wnb_s, whist_t, whist, pk, newk)
     swapped = False
+    # (with ``track`` Verlet keeps its committed and trial history apart too: the
+    # contacts that end are found by comparing them)
+    swaps = integrator == 0 or track
     if integrator == 0:  # the first guess; ``_commit`` makes the next ones
         for i in range(n):
             g[i, 0] = a[i, 0] + dt * b[i, 0]
@@ -349,6 +362,7 @@ def advance(mt, mr, args):
         lc = l_swapped if swapped else l_caller
         s_abs = step0 + step + 1
         sample_now = every > 0 and ((s_abs - first) % every == 0 or s_abs == last)
+        stop_here = s_abs == stop_at
         if verlet and stats[S_DRIFTED] == 0:  # (a call's first step)
             if nt > 1:
                 _drift_par(nt, dt, x, v, a, w, al, th, x_build, bounds, wout)
@@ -367,15 +381,22 @@ def advance(mt, mr, args):
                 seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wgrid_f,
                 wgrid_i, cell_start, cell_seg, stats, nt,
             )  # fmt: skip
+            if stats[S_REBUILDS] >= rebuild_stop:
+                stop_here = True
         if status != OK:
             _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
             return status, step
         if verlet:
             # (np.bool_: a literal False would compile the force loop once more)
-            forces_at(t1, t, p_verlet, l_inplace, model, out, bufs, moved, np.bool_(False),
-                      cache0, wcache0, mt, mr, MODE_VERLET)  # fmt: skip
+            forces_at(t1, t, p_verlet, lc if track else l_inplace, model, out, bufs, moved,
+                      np.bool_(False), cache0, wcache0, mt, mr, MODE_VERLET)  # fmt: skip
+            if track and book_ended(lc[2], lc[3], nb_start, nb_j, pk, lc[6], lc[7], wnb_start,
+                                    wnb_s, radius, mat, pair, wall_mat, seg_wall, compliance,
+                                    tracked, energy, ev_buf, ev_count):  # fmt: skip
+                stop_here = True
             # a return or a sample follows: the state whole at t + dt
-            if step == nsteps - 1 or diag[D_OVERLAP] > max_overlap or sample_now:
+            if (step == nsteps - 1 or diag[D_OVERLAP] > max_overlap or sample_now
+                    or stop_here):  # fmt: skip
                 if nt > 1:
                     _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al,
                               bb)  # fmt: skip
@@ -421,6 +442,10 @@ def advance(mt, mr, args):
                                          g, ga, gmag, atol, rtol, moved, use)  # fmt: skip
             last_evals = evals
             stats[S_LAST_EVALS] = evals
+            if track and book_ended(lc[2], lc[3], nb_start, nb_j, pk, lc[6], lc[7], wnb_start,
+                                    wnb_s, radius, mat, pair, wall_mat, seg_wall, compliance,
+                                    tracked, energy, ev_buf, ev_count):  # fmt: skip
+                stop_here = True
             if not converged:
                 stats[S_UNCONVERGED] += 1
             if nt > 1:
@@ -430,7 +455,7 @@ def advance(mt, mr, args):
                 _commit(0, n, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b,
                         g, th, w, al, bb, ga, x_build, bounds, wout0)  # fmt: skip
             _merge_watch(watch, wout, nt)
-        if integrator == 0:  # commit the trial history (Verlet updated it in place)
+        if swaps:  # commit the trial history (else Verlet updated it in place)
             swapped = not swapped
         for k in range(rates.shape[0]):
             acc[k] += rates[k] * dt
@@ -454,6 +479,9 @@ def advance(mt, mr, args):
                         wall_ramp, wall_mat), (nb_start, nb_j, wnb_start, wnb_s),
                        (pair, gravity), (acc, diag, wall_torque), mill)  # fmt: skip
             scount[0] += 1
+        if stop_here:
+            _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
+            return EVENT, step + 1
     _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
     return OK, nsteps
 

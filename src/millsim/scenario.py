@@ -68,6 +68,7 @@ class SimulationSettings:
     max_iterations: int = 20
     skin: float | str = "auto"
     threads: int | str = "auto"
+    reorder_every: int | str = "auto"
 
 
 @dataclass
@@ -592,6 +593,8 @@ def _simulation(d: dict) -> SimulationSettings:
                      allow=("auto",)),  # fmt: skip
         threads="auto" if d.get("threads", "auto") == "auto" else _integer(
             d, "threads", path, 1, 1, 4096),  # fmt: skip
+        reorder_every="auto" if d.get("reorder_every", "auto") == "auto" else _integer(
+            d, "reorder_every", path, 0, 0, 10**6),  # fmt: skip
     )
 
 

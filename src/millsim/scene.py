@@ -39,6 +39,7 @@ class Model:
     model_r: int
     v_reg: float
     eta_r: float
+    compliance: np.ndarray  # (nm,) (1 - ν²)/E per material [1/Pa]
 
 
 @dataclass
@@ -58,7 +59,21 @@ class State:
     mass: np.ndarray  # (N,) kg
     inertia: np.ndarray  # (N,) kg m²
     mat: np.ndarray  # (N,) material index
+    # (N,) compression energy taken up in the contacts that ended [J]
+    # (``engine.store.book_ended``; booked while ``Simulation.track_contacts``)
+    damage: np.ndarray | None = None
     step: int = 0
+    next_id: int = -1  # the id the next particle gets (ids are never reused)
+
+    def __post_init__(self) -> None:
+        if self.damage is None:
+            self.damage = np.zeros(len(self.radius))
+        if self.next_id < 0:
+            self.next_id = int(self.ids.max()) + 1 if len(self.ids) else 0
+
+    # the per-particle arrays, in the order a change of the set applies its map to them
+    PER_PARTICLE = ("ids", "x", "v", "a", "b", "th", "w", "al", "bb", "radius", "mass",
+                    "inertia", "mat", "damage")  # fmt: skip
 
 
 def build(scn: Scenario, mill: MillRun | None = None) -> tuple[Model, State]:
@@ -97,6 +112,8 @@ def build(scn: Scenario, mill: MillRun | None = None) -> tuple[Model, State]:
         model_r=ROLLING[scn.contact.rolling],
         v_reg=scn.contact.coulomb_regularization,
         eta_r=scn.contact.rolling_damping,
+        compliance=np.asarray([(1.0 - m.poisson_ratio**2) / m.youngs_modulus
+                               for m in scn.materials], float),  # fmt: skip
     )
     ps = scn.particles
     ch = mill.charge if mill is not None else None

@@ -36,9 +36,11 @@ from millsim.contact.forces import (
     pair_constants,
 )
 from millsim.contact.walls import place_segments
+from millsim.engine.store import ended_by_removal, map_of, morton_order, remap_pairs, remap_walls
 from millsim.errors import ScenarioError, SimulationError
 from millsim.io.jsonfile import UNDEFINED, strict, write_json
 from millsim.io.outdir import check_free_space, check_out_dir, make_out_dir
+from millsim.materials import P_ESTAR
 from millsim.mill import MillRun
 from millsim.observers import (
     ContactObserver,
@@ -50,7 +52,7 @@ from millsim.observers import (
 )
 from millsim.sampling import ROW_TIME, row_width, sample_row
 from millsim.scenario import MAX_SPEED, Scenario
-from millsim.scene import ContactLists, build
+from millsim.scene import ContactLists, State, build
 from millsim.start_checks import (
     check_motion,
     check_particles_in_scene,
@@ -66,6 +68,11 @@ CHECKPOINT_WALL_S = 60.0
 # A scene whose fastest impact would press an undamped Hertz overlap deeper than this
 # fraction of the radius is refused before it runs (it would end on MAX_OVERLAP_RATIO).
 MAX_IMPACT_OVERLAP = 0.25
+NEVER = 2**62  # (a step or rebuild count no run reaches)
+# simulation.reorder_every = "auto": the store is put in Morton order every this many
+# list rebuilds, in scenes of at least this many particles (docs/benchmarks.md)
+REORDER_REBUILDS = 20
+REORDER_MIN_PARTICLES = 20000
 
 
 class Simulation:
@@ -117,9 +124,7 @@ class Simulation:
         long_run = steps_warning(scn.simulation.duration / self.dt, n, self.dt)
         if long_run:
             self.warnings.append(long_run)
-        rmax = float(s.radius.max()) if n else 0.0
-        self.wall_grid = wall_segment_grid(m.seg_local, m.seg_wall, len(m.wall_w),
-                                           2.0 * rmax + self.skin)  # fmt: skip
+        self._make_wall_grid()
         # start small (a dense 2D bed lists ~3 pairs per particle); overflow grows them
         self.lists = ContactLists.empty(n, 4 * n + 16, n // 4 + 16)
         self.seg_world = np.zeros_like(m.seg_local)
@@ -155,6 +160,20 @@ class Simulation:
         self._scenario_sha = ""  # of the run's scenario.toml, kept in its checkpoints
         self._bufs_key: tuple | None = None  # (``_thread_buffers``)
         self._bufs: tuple = ()
+        # events (``advance``): the loop stops between two whole steps for Python
+        self.track_contacts = False  # book every ended contact's energy (State.damage)
+        # materials whose ended contacts call ``contact_end_handlers`` (and track)
+        self.tracked = np.zeros(len(m.material_names), np.bool_)
+        self.contact_end_handlers: list[Callable[[Simulation, dict], None]] = []
+        self._scheduled: list[tuple[int, Callable[[Simulation], None]]] = []
+        self._ev_buf = np.zeros((0, 4))
+        self._ev_count = np.zeros(1, np.int64)
+        ro = scn.simulation.reorder_every
+        # rebuilds between Morton reorders of the store (0: never)
+        self.reorder_every = (REORDER_REBUILDS if n >= REORDER_MIN_PARTICLES else 0) \
+            if ro == "auto" else int(ro)  # fmt: skip
+        self._rebuild_stop = NEVER
+        self.reorders = 0
 
     # ------------------------------------------------------------ helpers
     def _known_speeds(self) -> tuple[float, float]:
@@ -279,8 +298,21 @@ class Simulation:
             self.force, self.torque, self.wall_torque, self.diag, self.stats,
             self.rates, self.acc, self._pstat(), self.imp_pend, self.imp_hist, self.seg_rate,
             self.seg_imp, self.seg_wear, self.kernel_threads(), self.active_set,
-            self._thread_buffers(), self._samp or self._no_samples(),
+            self._thread_buffers(), self._samp or self._no_samples(), self._events(nsteps),
         )  # fmt: skip
+
+    def _events(self, nsteps: int) -> tuple:
+        """The time loop's ``ev`` tuple (``integrators.advance``) for a call of
+        ``nsteps``: the next scheduled step, the rebuild count of the next reorder, and
+        the contact tracking with its record buffer (one row per tracked contact that
+        can end in a step)."""
+        s, c = self.state, self.lists
+        track = bool(self.track_contacts or self.tracked.any())
+        if track and self._ev_buf.shape[0] < 2 * len(c.nb_j) + len(c.wnb_s):
+            self._ev_buf = np.zeros((2 * len(c.nb_j) + len(c.wnb_s), 4))
+        stop_at = min((k for k, _ in self._scheduled), default=-1)
+        return (stop_at, self._rebuild_stop if self.reorder_every else NEVER, track,
+                self.model.compliance, self.tracked, s.damage, self._ev_buf, self._ev_count)
 
     def _thread_buffers(self) -> tuple:
         """The force loop's per-thread buffers (``integrators.thread_buffers``) for the
@@ -362,6 +394,8 @@ class Simulation:
             if status != integ.OK:
                 self._fail(status)
             break
+        if self.reorder_every:
+            self._rebuild_stop = int(self.stats[integ.S_REBUILDS]) + self.reorder_every
         s = self.state
         zeros2, zeros1 = np.zeros_like(s.x), np.zeros_like(s.w)
         compute_forces(self.time, self.time,
@@ -389,8 +423,175 @@ class Simulation:
             left -= done
             if status in (integ.OVERFLOW_PAIRS, integ.OVERFLOW_WALLS):
                 self._grow(status)
+            elif status == integ.EVENT:
+                self._handle_events()
             elif status != integ.OK:
                 self._fail(status)
+
+    # ------------------------------------------------------------ events
+    def schedule(self, time: float, handler: Callable[[Simulation], None]) -> int:
+        """Call ``handler(sim)`` between two whole steps, after the step that reaches
+        ``time`` [s] (rounded up to a step; at once if past); it may change the
+        particle set (``remove_particles``, ``append_particles``).  Returns the step."""
+        step = max(self.state.step + 1, math.ceil(time / self.dt - 1e-9))
+        self._scheduled.append((step, handler))
+        return step
+
+    def _handle_events(self) -> None:
+        """What stopped the loop: tracked contacts that ended, scheduled handlers, a
+        reorder due."""
+        s = self.state
+        count = int(self._ev_count[0])
+        if count:
+            rows = self._ev_buf[:count].copy()
+            self._ev_count[0] = 0
+            i = rows[:, 0].astype(np.int64)
+            partner = rows[:, 1].astype(np.int64)
+            ended = {"particle": i, "id": s.ids[i], "partner": partner,
+                     "partner_id": np.where(partner >= 0, s.ids[np.maximum(partner, 0)], -1),
+                     "energy_J": rows[:, 2], "max_overlap_m": rows[:, 3]}  # fmt: skip
+            for handler in list(self.contact_end_handlers):
+                handler(self, ended)
+        due = [h for k, h in self._scheduled if k <= s.step]
+        self._scheduled = [(k, h) for k, h in self._scheduled if k > s.step]
+        for handler in due:
+            handler(self)
+        if self.reorder_every and self.stats[integ.S_REBUILDS] >= self._rebuild_stop:
+            self.reorder(morton_order(s.x, self.wall_grid_cell()))
+
+    # ------------------------------------------------------------ the particle set
+    def wall_grid_cell(self) -> float:
+        """The contact grid's cell width now, 2 r_max + skin [m]."""
+        return 2.0 * float(self.state.radius.max(initial=0.0)) + self.skin
+
+    def remove_particles(self, mask: np.ndarray) -> np.ndarray:
+        """Remove the particles where ``mask`` (N,) is true, between two steps.  Their
+        contacts end: each survivor's share of the compression energy is booked to its
+        ``damage`` while ``track_contacts``.  The others keep their order, contacts and
+        history: removing a particle that touches nothing changes nothing else.
+        Returns the old→new index map (-1: removed)."""
+        mask = np.asarray(mask, bool)
+        if mask.shape != (self.n_particles,):
+            raise ValueError(f"remove_particles: a mask of {self.n_particles} entries, not "
+                             f"{mask.shape}")  # fmt: skip
+        return self._change(np.flatnonzero(~mask), None)
+
+    def append_particles(self, material: str | np.ndarray, x: np.ndarray, radius: np.ndarray,
+                         v: np.ndarray | None = None, w: np.ndarray | None = None,
+                         damage: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+        """Add particles (positions ``x`` (k, 2) [m], radii (k,) [m], velocities [m/s],
+        spins [1/s], damage [J]; ``material`` a name or (k,) names) after the others,
+        with new ids (returned), between two steps.  The lists are rebuilt and their
+        accelerations are those of the forces at once.  Density from the material:
+        m = 4/3 π ρ r³, I = 2/5 m r²."""
+        x = np.asarray(x, float).reshape(-1, 2)
+        k = len(x)
+        radius = np.broadcast_to(np.asarray(radius, float), (k,)).copy()
+        names = self.model.material_names
+        mats = np.broadcast_to(np.asarray(material), (k,))
+        for name in set(mats.tolist()):
+            if name not in names:
+                raise ValueError(f"append_particles: material {name!r} is not one of "
+                                 f"{', '.join(names)}")  # fmt: skip
+        mat = np.asarray([names.index(m) for m in mats.tolist()], np.int64)
+        b = self.bounds
+        bad = ~((radius > 0) & np.isfinite(radius) & (b[0] <= x[:, 0]) & (x[:, 0] <= b[1])
+                & (b[2] <= x[:, 1]) & (x[:, 1] <= b[3]))  # fmt: skip
+        if bad.any():
+            q = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"append_particles: particle {q} (x = {x[q].tolist()} m, "
+                             f"radius {radius[q]} m) needs a radius > 0 and a place inside "
+                             f"the domain {b.tolist()}")  # fmt: skip
+        rho = np.asarray([self.scenario.materials[q].density for q in mat], float)
+        mass = 4.0 / 3.0 * math.pi * rho * radius**3
+        zeros2 = np.zeros((k, 2))
+        ids = np.arange(self.state.next_id, self.state.next_id + k, dtype=np.int64)
+        new = {"ids": ids, "x": x, "v": zeros2 if v is None else np.asarray(v, float).reshape(k, 2),
+               "a": zeros2, "b": zeros2, "th": np.zeros(k),
+               "w": np.zeros(k) if w is None else np.broadcast_to(np.asarray(w, float), (k,)),
+               "al": np.zeros(k), "bb": np.zeros(k), "radius": radius, "mass": mass,
+               "inertia": 0.4 * mass * radius**2, "mat": mat,
+               "damage": np.zeros(k) if damage is None else
+               np.broadcast_to(np.asarray(damage, float), (k,))}  # fmt: skip
+        self.state.next_id += k
+        self._change(np.arange(self.n_particles), new)
+        return ids
+
+    def reorder(self, perm: np.ndarray) -> np.ndarray:
+        """Put the particles in the order ``perm`` (new index → old index, a permutation
+        of 0..N-1), contacts and history kept, and rebuild the lists in it.  Returns the
+        old→new index map."""
+        perm = np.asarray(perm, np.int64)
+        if sorted(perm.tolist()) != list(range(self.n_particles)):
+            raise ValueError("reorder: perm must be a permutation of 0..N-1")
+        self.reorders += 1
+        return self._change(perm, None, rebuild=True)
+
+    def _change(self, keep: np.ndarray, new: dict | None, rebuild: bool = False) -> np.ndarray:
+        """Apply a change of the set: the old particles ``keep`` (old indices in their new
+        order) first, then ``new`` (arrays of State.PER_PARTICLE).  The lists with their
+        history are remapped in one compiled pass each; with ``new`` or ``rebuild`` they
+        are then rebuilt."""
+        if not self._started:
+            self._start()
+        if self.stats[integ.S_DRIFTED]:  # (advance always ends on a whole step)
+            raise RuntimeError("the particle set changes between two whole steps only")
+        s, c, m = self.state, self.lists, self.model
+        n_old = self.n_particles
+        old_to_new = map_of(keep, n_old)
+        n_new = len(keep) + (len(new["ids"]) if new else 0)
+        if self.track_contacts and len(keep) < n_old:
+            ended_by_removal(old_to_new, c.nb_start, c.nb_j, c.hist, s.radius, s.mat,
+                             np.ascontiguousarray(m.pair[:, :, P_ESTAR]), m.compliance,
+                             s.damage)  # fmt: skip
+        start, key, hist = np.zeros(n_new + 1, np.int64), np.zeros_like(c.nb_j), \
+            np.zeros_like(c.hist)  # fmt: skip
+        remap_pairs(old_to_new, n_new, c.nb_start, c.nb_j, c.hist, start, key, hist)
+        c.nb_start, c.nb_j, c.hist, c.hist_t = start, key, hist, hist.copy()
+        start, seg, hist = np.zeros(n_new + 1, np.int64), np.zeros_like(c.wnb_s), \
+            np.zeros_like(c.whist)  # fmt: skip
+        remap_walls(old_to_new, n_new, c.wnb_start, c.wnb_s, c.whist, start, seg, hist)
+        c.wnb_start, c.wnb_s, c.whist, c.whist_t = start, seg, hist, hist.copy()
+        for name in State.PER_PARTICLE:
+            old = getattr(s, name)[keep]
+            setattr(s, name, np.concatenate([old, new[name]]) if new else old)
+        for name in ("force", "torque", "pstat", "x_build"):
+            old = getattr(self, name)[keep]
+            if new:
+                extra = new["x"] if name == "x_build" else np.zeros((len(new["ids"]),)
+                                                                    + old.shape[1:])
+                old = np.concatenate([old, extra])
+            setattr(self, name, old)
+        c.pk = self._pair_constants(c)
+        if self.wall_grid_cell() > self._grid_cell:
+            self._make_wall_grid()
+        if new or rebuild:
+            while True:
+                status, _ = self._kernel(0, force_build=True)
+                if status in (integ.OVERFLOW_PAIRS, integ.OVERFLOW_WALLS):
+                    self._grow(status)
+                    continue
+                if status != integ.OK:
+                    self._fail(status)
+                break
+            if self.reorder_every:
+                self._rebuild_stop = int(self.stats[integ.S_REBUILDS]) + self.reorder_every
+        if new:
+            q = np.arange(len(keep), n_new)
+            zeros2, zeros1 = np.zeros_like(s.x), np.zeros_like(s.w)
+            compute_forces(self.time, self.time,
+                           *self.force_args(s.x, s.v, s.w, zeros2, zeros1, self.pstat[:0]),
+                           np.ones(n_new, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
+                           np.empty((0, N_CACHE_WALL)))  # fmt: skip
+            s.a[q] = self.force[q] / s.mass[q, None]
+            s.al[q] = self.torque[q] / s.inertia[q]
+        return old_to_new
+
+    def _make_wall_grid(self) -> None:
+        m = self.model
+        self._grid_cell = self.wall_grid_cell()
+        self.wall_grid = wall_segment_grid(m.seg_local, m.seg_wall, len(m.wall_w),
+                                           self._grid_cell)  # fmt: skip
 
     def elastic_energy(self) -> float:
         """Normal elastic energy stored in the contacts [J]."""
@@ -490,7 +691,7 @@ class Simulation:
 
         Returns the summary (also written to ``out/summary.json``).  ``progress(t, t_end,
         steps_per_s)`` is called after every stretch of steps.  With ``out``, checkpoints
-        are written to ``out/checkpoint.pkl`` at ``[output] checkpoint_interval``;
+        are written to ``out/checkpoint.h5`` at ``[output] checkpoint_interval``;
         ``resume=True`` continues the run of ``out`` from its last checkpoint, giving
         the same results bit for bit as a run that never stopped.
         """
@@ -508,7 +709,7 @@ class Simulation:
                 raise ScenarioError("resume", None, "resuming needs the run directory (out)")
             out = Path(out)
             checkpoint.check_resumable(out)
-            extra = checkpoint.restore(self, out / "checkpoint.pkl")
+            extra = checkpoint.restore(self, out / checkpoint.NAME)
             start, total, wall_before = extra["start"], extra["total"], extra["wall"]
             writer = ResultsWriter.reopen(out / "results.h5", self, extra["counts"])
             if "pending" in extra:  # what the checkpoint kept of the next batch
@@ -521,12 +722,18 @@ class Simulation:
                 out = Path(out)
                 check_out_dir(out, "out")
                 self._check_output_size(out, total, ssteps, fsteps)
+                try:  # (an observer of the user's whose state a checkpoint cannot hold)
+                    checkpoint.check_plain(self.observers)
+                except TypeError as exc:
+                    raise ScenarioError("observers", [type(o).__name__ for o in self.observers],
+                                        f"{exc}: give the observer numbers, strings, arrays, "
+                                        "lists and dicts only, or run without out") from None
                 make_out_dir(out, "out")
                 self._scenario_sha = write_run_files(out, self)
                 writer = ResultsWriter(out / "results.h5", self)
-                stale = out / "checkpoint.pkl"
-                if stale.exists():
-                    stale.unlink()
+                for stale in (out / checkpoint.NAME, out / checkpoint.OLD_NAME):
+                    if stale.exists():
+                        stale.unlink()
         t_wall = _time.perf_counter()
         step_in = self.state.step
         end = start + total
@@ -553,7 +760,7 @@ class Simulation:
                                 and (not ck_auto or now - last_ck >= CHECKPOINT_WALL_S)):
                             last_ck = now
                             wall = wall_before + now - t_wall
-                            checkpoint.save(self, out / "checkpoint.pkl", {
+                            checkpoint.save(self, out / checkpoint.NAME, {
                                 "start": start, "total": total, "wall": wall,
                                 "counts": writer.counts(), "pending": writer.pending()},
                                 self._scenario_sha)  # fmt: skip

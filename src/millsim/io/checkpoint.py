@@ -1,23 +1,25 @@
-"""Checkpoints: everything a run needs to continue bit for bit.
+"""Checkpoints: everything a run needs to continue bit for bit, as an HDF5 file.
 
-A checkpoint holds the state arrays, the contact lists with their history, the
-integrator's counters and accumulators, the observers and how much of
-``results.h5`` belonged to the run at that moment.  It is written to a temporary
-file and moved into place, so a kill never leaves a broken checkpoint.
+``checkpoint.h5`` holds the particle store, the contact lists with their history,
+the integrator's counters and accumulators, the observers' state and how much of
+``results.h5`` belonged to the run at that moment.  It holds numbers and strings
+only, in an explicit schema (``FORMAT``, docs/file_formats.md): reading one runs no
+code, unlike the pickles of formats 1–5 (``checkpoint.pkl``), which are refused
+unread.  It is written to a temporary file and moved into place, so a kill never
+leaves a broken checkpoint.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
+import json
 import os
-import pickle
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
+import h5py
 import numpy as np
 
-from millsim.contact.forces import D_IMPACTS
 from millsim.errors import ScenarioError
 from millsim.integrators import N_STATS
 from millsim.io.jsonfile import read_json
@@ -25,54 +27,157 @@ from millsim.io.jsonfile import read_json
 if TYPE_CHECKING:
     from millsim.simulation import Simulation
 
-FORMAT = "millsim-checkpoint-5"  # 2: lists without scratch, stats with S_LAST_EVALS;
-#   3: a small header pickled before the body, so the format is read without the body;
-#   4: diag with D_IMPACTS (a format-3 file is still read: its diag gets the entry);
-#   5: the header holds the scenario file's SHA-256 and the results file's counts, so
-#      that a resume is checked before anything is loaded (4 and 3 are still read)
-FORMAT_3 = "millsim-checkpoint-3"
-READS = (FORMAT, "millsim-checkpoint-4", FORMAT_3)
+FORMAT = "millsim-checkpoint-6"  # 6: HDF5 (1-5 were pickles, checkpoint.pkl)
+NAME = "checkpoint.h5"
+OLD_NAME = "checkpoint.pkl"
 _SIM_ARRAYS = ("force", "torque", "wall_torque", "diag", "stats", "x_build", "phi_build",
                "rates", "acc", "pstat", "imp_pend", "imp_hist", "seg_rate", "seg_imp",
                "seg_wear", "seg_world")  # fmt: skip
+_LISTS = ("nb_start", "nb_j", "hist", "hist_t", "wnb_start", "wnb_s", "whist", "whist_t")
+_SIM_SCALARS = ("reorders", "_rebuild_stop")
 
 
+# ------------------------------------------------------------------ plain data
+# Observers' state and the writer's pending rows are plain data: numbers, strings,
+# None, arrays, lists and dicts of them.  Each value becomes a dataset or an attribute
+# of a group whose ``kind`` attribute says how to read it back; nothing else is written
+# (``_put`` refuses it), nothing else is read.
+
+
+def _put(group: h5py.Group, key: str, value: Any) -> None:
+    if isinstance(value, dict):
+        sub = group.create_group(key)
+        sub.attrs["kind"] = "dict"
+        for k, v in value.items():
+            if not isinstance(k, str) or "/" in k or k.startswith("."):
+                raise TypeError(f"checkpoint: key {k!r} is not a plain name")
+            _put(sub, k, v)
+    elif isinstance(value, (list, tuple)) and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        ds = group.create_dataset(key, data=np.asarray(value, float))
+        ds.attrs["kind"] = "list"
+    elif isinstance(value, (list, tuple)):
+        sub = group.create_group(key)
+        sub.attrs["kind"] = "items"
+        sub.attrs["length"] = len(value)
+        for k, v in enumerate(value):
+            _put(sub, str(k), v)
+    elif isinstance(value, np.ndarray):
+        if value.dtype.kind not in "fiub":
+            raise TypeError(f"checkpoint: {key} has dtype {value.dtype}")
+        ds = group.create_dataset(key, data=value)
+        ds.attrs["kind"] = "array"
+    elif hasattr(value, "__dict__") and not isinstance(value, type):  # an object's state
+        _put(group, key, vars(value))
+        group[key].attrs["kind"] = "object"
+        group[key].attrs["class"] = type(value).__name__
+    elif value is None or isinstance(value, (bool, int, float, str, np.generic)):
+        sub = group.create_group(key)
+        sub.attrs["kind"] = "none" if value is None else "scalar"
+        if value is not None:
+            sub.attrs["value"] = value
+            sub.attrs["type"] = type(value.item() if isinstance(value, np.generic)
+                                     else value).__name__  # fmt: skip
+    else:
+        raise TypeError(f"checkpoint: {key} is a {type(value).__name__}, not plain data")
+
+
+_SCALARS = {"bool": bool, "int": int, "float": float, "str": str}
+
+
+class _State(dict):
+    """An object's attributes read back (``_put`` of an object): applied to the object
+    of the same class in the new run by ``_apply``, never used to make one."""
+
+    def __init__(self, cls: str, d: dict):
+        super().__init__(d)
+        self.cls = cls
+
+
+def _apply(obj: Any, state: _State, where: str) -> None:
+    if type(obj).__name__ != state.cls:
+        raise ValueError(f"{where} holds the state of a {state.cls}, this run has a "
+                         f"{type(obj).__name__}")  # fmt: skip
+    for k, v in state.items():
+        if isinstance(v, _State):
+            _apply(getattr(obj, k), v, f"{where}.{k}")
+        else:
+            setattr(obj, k, v)
+
+
+def check_plain(observers: list) -> None:
+    """Raise TypeError naming the first attribute of ``observers`` that a checkpoint
+    cannot hold (the same encoding as ``save``, into memory)."""
+    with h5py.File("check", "w", driver="core", backing_store=False) as f:
+        for k, obs in enumerate(observers):
+            _put(f, str(k), obs)
+
+
+def _get(node: h5py.Group | h5py.Dataset) -> Any:
+    kind = node.attrs.get("kind")
+    if kind == "array":
+        return node[()]
+    if kind == "list":
+        return node[()].tolist()
+    if kind == "dict":
+        return {k: _get(node[k]) for k in node}
+    if kind == "object":
+        return _State(str(node.attrs.get("class")), {k: _get(node[k]) for k in node})
+    if kind == "items":
+        return [_get(node[str(k)]) for k in range(int(node.attrs["length"]))]
+    if kind == "none":
+        return None
+    if kind == "scalar" and node.attrs.get("type") in _SCALARS:
+        return _SCALARS[node.attrs["type"]](node.attrs["value"])
+    raise ValueError(f"unknown entry {node.name!r} ({kind!r})")
+
+
+# ------------------------------------------------------------------ write and read
 def save(sim: Simulation, path: Path, extra: dict, scenario_sha: str = "") -> None:
-    """Write the checkpoint of ``sim`` (and ``extra``: run bookkeeping) atomically;
-    ``scenario_sha`` is the SHA-256 of the run's scenario.toml."""
-    data = {
-        "state": sim.state,
-        # without the pair constants (as large as the history; remade from the state)
-        "lists": dataclasses.replace(sim.lists, pk=None),
-        "arrays": {k: getattr(sim, k) for k in _SIM_ARRAYS},
-        "observers": sim.observers,
-        "extra": extra,
-    }
-    tmp = path.with_suffix(".tmp")
-    with tmp.open("wb") as fh:
-        header = {"format": FORMAT, "scenario_sha256": scenario_sha,
-                  "counts": extra.get("counts")}
-        pickle.dump(header, fh, protocol=pickle.HIGHEST_PROTOCOL)
-        pickle.dump(data, fh, protocol=pickle.HIGHEST_PROTOCOL)
-        fh.flush()
+    """Write the checkpoint of ``sim`` (and ``extra``: run bookkeeping, plain data)
+    atomically; ``scenario_sha`` is the SHA-256 of the run's scenario.toml.  The pair
+    constants are left out (as large as the history; remade from the state)."""
+    s, c = sim.state, sim.lists
+    tmp = path.with_name(path.name + ".tmp")
+    with h5py.File(tmp, "w") as f:
+        f.attrs["format"] = FORMAT
+        f.attrs["scenario_sha256"] = scenario_sha
+        f.attrs["counts"] = json.dumps(extra.get("counts"))
+        g = f.create_group("state")
+        for name in s.PER_PARTICLE:
+            g.create_dataset(name, data=getattr(s, name))
+        g.attrs["step"] = s.step
+        g.attrs["next_id"] = s.next_id
+        g = f.create_group("lists")
+        for name in _LISTS:
+            g.create_dataset(name, data=getattr(c, name))
+        g = f.create_group("arrays")
+        for name in _SIM_ARRAYS:
+            g.create_dataset(name, data=getattr(sim, name))
+        for name in _SIM_SCALARS:
+            g.attrs[name] = getattr(sim, name)
+        g = f.create_group("observers")
+        for k, obs in enumerate(sim.observers):
+            _put(g, str(k), obs)
+        _put(f, "extra", extra)
+        f.flush()
+    with open(tmp, "rb+") as fh:
         os.fsync(fh.fileno())
     os.replace(tmp, path)
 
 
-def _format_tag(header: object) -> str | None:
-    found = header.get("format") if isinstance(header, dict) else None
-    return found if isinstance(found, str) else None
-
-
 def header_of(path: Path) -> dict | None:
-    """The header of a checkpoint file (None if it is not one); reads the header only
-    (a file of format 1 or 2 was one dict with the tag in it: read whole)."""
+    """The header of a checkpoint file (format, scenario_sha256, counts), or None if it
+    is not an HDF5 checkpoint.  Reads the header only."""
     try:
-        with path.open("rb") as fh:
-            head = pickle.load(fh)  # noqa: S301 - our own file, in the run's directory
-    except Exception:  # noqa: BLE001 - anything unreadable is "not a checkpoint"
+        with h5py.File(path, "r") as f:
+            fmt = f.attrs.get("format")
+            if not isinstance(fmt, str):
+                return None
+            return {"format": fmt, "scenario_sha256": str(f.attrs.get("scenario_sha256", "")),
+                    "counts": json.loads(f.attrs.get("counts", "null"))}
+    except (OSError, ValueError):
         return None
-    return head if _format_tag(head) is not None else None
 
 
 def file_sha256(path: Path) -> str:
@@ -89,9 +194,9 @@ def is_complete(out: Path) -> bool:
 
 def check_resumable(out: Path) -> dict:
     """Refuse, with one line naming what is wrong, a folder whose run cannot be continued:
-    not a run folder, no or a foreign checkpoint, an edited scenario.toml, a results.h5
-    missing, unreadable or shorter than the checkpoint.  Returns the checkpoint's header.
-    Reads only; writes nothing."""
+    not a run folder, no or a foreign checkpoint (an old pickle is refused unread: it
+    could run code), an edited scenario.toml, a results.h5 missing, unreadable or
+    shorter than the checkpoint.  Returns the checkpoint's header.  Reads only."""
     from millsim.io.hdf5 import FORMAT as RESULTS_FORMAT
     from millsim.io.hdf5 import open_error_reason
 
@@ -100,18 +205,21 @@ def check_resumable(out: Path) -> dict:
 
     if not out.is_dir():
         raise refuse("not a folder; give the --out folder of a stopped run")
-    ck = out / "checkpoint.pkl"
+    ck = out / NAME
     if not ck.is_file():
-        raise refuse("no checkpoint.pkl here: the run never reached its first checkpoint "
-                     "(start it again) or this is not a run folder")
+        if (out / OLD_NAME).is_file():
+            raise refuse(f"its {OLD_NAME} is a pickle checkpoint of an older millsim, which "
+                         "this version does not load (loading a pickle can run any code): "
+                         "rerun it from the start")  # fmt: skip
+        raise refuse(f"no {NAME} here: the run never reached its first checkpoint "
+                     "(start it again) or this is not a run folder")  # fmt: skip
     head = header_of(ck)
-    found = None if head is None else _format_tag(head)
-    if found is None:
-        raise refuse("its checkpoint.pkl is not a millsim checkpoint (unreadable or cut "
-                     "short): rerun it from the start")
-    if found not in READS:
-        raise refuse(f"its checkpoint.pkl has format {found}, this millsim reads "
-                     f"{', '.join(READS)} (written by another version: rerun it from the start)")
+    if head is None:
+        raise refuse(f"its {NAME} is not a millsim checkpoint (unreadable or cut short): "
+                     "rerun it from the start")  # fmt: skip
+    if head["format"] != FORMAT:
+        raise refuse(f"its {NAME} has format {head['format']}, this millsim reads {FORMAT} "
+                     "(written by another version: rerun it from the start)")  # fmt: skip
     scn = out / "scenario.toml"
     if not scn.is_file():
         raise refuse("no scenario.toml here (deleted?): the run cannot be rebuilt")
@@ -123,8 +231,6 @@ def check_resumable(out: Path) -> dict:
     if not res.is_file():
         raise refuse("no results.h5 here (deleted?): the run's output cannot be continued")
     try:
-        import h5py
-
         with h5py.File(res, "r") as f:
             if f.attrs.get("format") != RESULTS_FORMAT:
                 raise refuse("its results.h5 is not a millsim results file")
@@ -142,28 +248,47 @@ def check_resumable(out: Path) -> dict:
 
 
 def restore(sim: Simulation, path: Path) -> dict:
-    """Put a checkpoint's state into ``sim`` (built from the same scenario); returns extra."""
-    with path.open("rb") as fh:
-        found = _format_tag(pickle.load(fh))  # noqa: S301 - our own file, in the run's directory
-        if found not in READS:
-            if found is not None and found.startswith("millsim-checkpoint-"):
-                raise ValueError(f"{path} was written by another version of millsim ({found}; "
-                                 f"this one reads {' and '.join(READS)}): rerun from the start")
-            raise ValueError(f"{path} is not a millsim checkpoint")
-        data = pickle.load(fh)  # noqa: S301
-    sim.state = data["state"]
-    sim.restore_lists(data["lists"])  # (after the state: makes the pair constants)
-    arrays = data["arrays"]
-    if found == FORMAT_3:  # diag had no D_IMPACTS: say "maybe written"
-        arrays["diag"] = np.concatenate([arrays["diag"][:D_IMPACTS], [1.0]])
-    st = arrays["stats"]
-    if len(st) < N_STATS:  # written before S_DRIFTED (a checkpoint is taken between steps: 0)
-        arrays["stats"] = np.concatenate([st, np.zeros(N_STATS - len(st), st.dtype)])
-    for k, v in arrays.items():
-        setattr(sim, k, v)
-    sim.observers = data["observers"]
-    from millsim.observers_mill import MillObserver
-
-    sim.mill_observer = next((o for o in sim.observers if isinstance(o, MillObserver)), None)
+    """Put a checkpoint's state into ``sim`` (built from the same scenario, with
+    observers of the same classes); returns extra.  A file that is not a checkpoint of
+    this format, or whose schema differs, raises ValueError naming what."""
+    head = header_of(path)
+    if head is None:
+        raise ValueError(f"{path} is not a millsim checkpoint")
+    if head["format"] != FORMAT:
+        raise ValueError(f"{path} was written by another version of millsim ({head['format']}; "
+                         f"this one reads {FORMAT}): rerun from the start")  # fmt: skip
+    s, c = sim.state, sim.lists
+    try:
+        with h5py.File(path, "r") as f:
+            g = f["state"]
+            arrays = {name: g[name][()] for name in s.PER_PARTICLE}
+            step, next_id = int(g.attrs["step"]), int(g.attrs["next_id"])
+            lists = {name: f["lists"][name][()] for name in _LISTS}
+            sims = {name: f["arrays"][name][()] for name in _SIM_ARRAYS}
+            scalars = {name: int(f["arrays"].attrs[name]) for name in _SIM_SCALARS}
+            observers = [_get(f["observers"][str(k)]) for k in range(len(f["observers"]))]
+            extra = _get(f["extra"])
+    except KeyError as exc:
+        raise ValueError(f"{path} lacks {exc} (not a complete {FORMAT} file)") from None
+    n = len(arrays["ids"])
+    if any(len(a) != n for a in arrays.values()) or len(lists["nb_start"]) != n + 1 \
+            or len(sims["stats"]) != N_STATS:  # fmt: skip
+        raise ValueError(f"{path}: its arrays do not fit together")
+    names = [type(o).__name__ for o in sim.observers]
+    held = [getattr(o, "cls", None) for o in observers]
+    if held != names:
+        raise ValueError(f"{path} holds the observers {held}, this run has {names}")
+    for name, a in arrays.items():
+        setattr(s, name, a)
+    s.step, s.next_id = step, next_id
+    for name, a in lists.items():
+        setattr(c, name, a)
+    c.pk = sim._pair_constants(c)  # (after the state)
+    for name, a in sims.items():
+        setattr(sim, name, a)
+    for name, v in scalars.items():
+        setattr(sim, name, v)
+    for k, (obs, state) in enumerate(zip(sim.observers, observers, strict=True)):
+        _apply(obs, state, f"{path.name}: observers[{k}]")
     sim._started = True
-    return data["extra"]
+    return extra

@@ -1,0 +1,1 @@
+"""The engine's data: the particle store and what changes it (``store``)."""

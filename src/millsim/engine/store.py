@@ -1,0 +1,201 @@
+"""Changing the particle set mid-run: remove, append and reorder particles.
+
+Every operation is an old→new index map (``old_to_new[i]`` the new index of old
+particle i, -1 for a removed one) applied in one pass to every per-particle array
+and, compiled, to the contact lists and their history (``remap_pairs``,
+``remap_walls``): a pair listed between two surviving particles keeps its history
+row exactly; a pair whose two particles swap order (i < j is the list's
+convention) keeps it too, with the rolling spring's moment negated (it is the
+moment on the first particle; the tangential elongation is the same seen from
+either side).  Ids are stable: a new particle gets the next id, never one used.
+
+The Morton order (``morton_order``) sorts particles along a Z curve of a grid
+laid over them: neighbours in space become neighbours in memory, and the threads'
+equal index ranges become compact regions of space.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from millsim.config import jit, jit_kernel
+from millsim.contact.forces import K_RSTAR
+from millsim.contact.models import H_DMAX, H_MR, N_HIST, hertz_energy
+from millsim.materials import P_ESTAR
+
+
+@jit
+def remap_pairs(old_to_new, n_new, start, key, hist, new_start, new_key, new_hist):
+    """The pair list (CSR rows i, keys j > i, ``hist`` rows) in the new indices: every
+    pair of two survivors in row min(a, b) with key max(a, b), its history copied (the
+    rolling moment H_MR negated where the two swap order), rows in the order of the
+    old list.  ``new_start`` (n_new + 1,), ``new_key``, ``new_hist`` as long as the
+    old ones.  Returns the number of pairs kept."""
+    n_old = start.shape[0] - 1
+    new_start[:] = 0
+    for i in range(n_old):
+        a = old_to_new[i]
+        if a < 0:
+            continue
+        for k in range(start[i], start[i + 1]):
+            b = old_to_new[key[k]]
+            if b >= 0:
+                new_start[min(a, b) + 1] += 1
+    for r in range(n_new):
+        new_start[r + 1] += new_start[r]
+    pos = new_start[:n_new].copy()
+    for i in range(n_old):
+        a = old_to_new[i]
+        if a < 0:
+            continue
+        for k in range(start[i], start[i + 1]):
+            b = old_to_new[key[k]]
+            if b < 0:
+                continue
+            r = min(a, b)
+            q = pos[r]
+            pos[r] += 1
+            new_key[q] = max(a, b)
+            for c in range(N_HIST):
+                new_hist[q, c] = hist[k, c]
+            if a > b:
+                new_hist[q, H_MR] = -hist[k, H_MR]
+    return new_start[n_new]
+
+
+@jit
+def remap_walls(old_to_new, n_new, start, seg, hist, new_start, new_seg, new_hist):
+    """The particle–segment list (CSR rows i) in the new indices: row a gets old row i's
+    entries and history unchanged.  Returns the number of entries kept."""
+    n_old = start.shape[0] - 1
+    new_start[:] = 0
+    for i in range(n_old):
+        a = old_to_new[i]
+        if a >= 0:
+            new_start[a + 1] = start[i + 1] - start[i]
+    for r in range(n_new):
+        new_start[r + 1] += new_start[r]
+    for i in range(n_old):
+        a = old_to_new[i]
+        if a < 0:
+            continue
+        q = new_start[a]
+        for k in range(start[i], start[i + 1]):
+            new_seg[q] = seg[k]
+            for c in range(N_HIST):
+                new_hist[q, c] = hist[k, c]
+            q += 1
+    return new_start[n_new]
+
+
+@jit
+def ended_by_removal(old_to_new, start, key, hist, radius, mat, estar, compliance, energy):
+    """Book the compression energy of the contacts that a removal ends (one particle
+    removed, the other kept) to the survivor, in the old indices (``energy`` (N,) [J],
+    ``contact_shares``).  ``estar`` (nm, nm) E* of the material pairs [Pa]."""
+    for i in range(start.shape[0] - 1):
+        for k in range(start[i], start[i + 1]):
+            j = key[k]
+            dm = hist[k, H_DMAX]
+            if dm <= 0.0 or (old_to_new[i] < 0) == (old_to_new[j] < 0):
+                continue
+            ri, rj = radius[i], radius[j]
+            ei, ej = contact_shares(dm, ri * rj / (ri + rj), estar[mat[i], mat[j]],
+                                    compliance[mat[i]], compliance[mat[j]])  # fmt: skip
+            if old_to_new[i] >= 0:
+                energy[i] += ei
+            else:
+                energy[j] += ej
+
+
+@jit_kernel
+def contact_shares(dmax, rstar, estar, ci, cj):
+    """The compression energy a contact has taken up, 8/15 E* sqrt(R*) δ_max^{5/2} [J]
+    (the elastic energy at its largest overlap δ_max [m]), split between the two bodies
+    in proportion to their compliances c = (1 - ν²)/E [1/Pa] (each body's share of the
+    overlap, docs/model.md §6).  Returns (E_i, E_j) [J]."""
+    e = hertz_energy(dmax, rstar, estar)
+    if ci + cj <= 0.0:
+        return 0.5 * e, 0.5 * e
+    ei = e * (ci / (ci + cj))
+    return ei, e - ei
+
+
+def morton_order(x: np.ndarray, cell: float) -> np.ndarray:
+    """The permutation (new index → old index) that sorts the particles at ``x`` (N, 2)
+    [m] along a Morton (Z) curve of square cells ``cell`` [m] wide (the contact
+    grid's), stable within a cell."""
+    n = len(x)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    lo = x.min(axis=0)
+    span = float((x.max(axis=0) - lo).max())
+    cell = max(cell, span / 65535.0, 1e-300)
+    q = np.minimum(((x - lo) / cell).astype(np.int64), 65535).astype(np.uint64)
+    code = np.zeros(n, np.uint64)
+    for b in range(16):
+        bit = np.uint64(1 << b)
+        code |= ((q[:, 0] & bit) << np.uint64(b)) | ((q[:, 1] & bit) << np.uint64(b + 1))
+    return np.argsort(code, kind="stable").astype(np.int64)
+
+
+def map_of(perm: np.ndarray, n_old: int) -> np.ndarray:
+    """The old→new map of a permutation or selection ``perm`` (new index → old index):
+    -1 for old indices it leaves out."""
+    old_to_new = np.full(n_old, -1, np.int64)
+    old_to_new[perm] = np.arange(len(perm), dtype=np.int64)
+    return old_to_new
+
+
+@jit_kernel
+def book_ended(committed, trial, nb_start, nb_j, pk, wcommitted, wtrial, wnb_start, wnb_s,
+               radius, mat, pair, wall_mat, seg_wall, compliance, tracked, energy, ev_buf,
+               ev_count):  # fmt: skip
+    """At the end of a step, book every contact that ended in it (largest overlap
+    H_DMAX > 0 in the ``committed`` history, 0 in the ``trial`` one): each body's share
+    of its compression energy (``contact_shares``) is added to ``energy`` (N,) [J];
+    for a particle of a ``tracked`` material (nm,) a row (particle, partner: j or
+    -1 - segment, its share [J], δ_max [m]) is added to ``ev_buf`` (``ev_count[0]``
+    rows filled; rows beyond its length are counted, not kept).  Returns whether a
+    row was added."""
+    added = False
+    for i in range(nb_start.shape[0] - 1):
+        mi = mat[i]
+        for k in range(nb_start[i], nb_start[i + 1]):
+            dm = committed[k, H_DMAX]
+            if dm > 0.0 and trial[k, H_DMAX] == 0.0:
+                j = nb_j[k]
+                mj = mat[j]
+                ei, ej = contact_shares(dm, pk[k, K_RSTAR], pair[mi, mj, P_ESTAR],
+                                        compliance[mi], compliance[mj])  # fmt: skip
+                energy[i] += ei
+                energy[j] += ej
+                if tracked[mi]:
+                    _record(ev_buf, ev_count, i, j, ei, dm)
+                    added = True
+                if tracked[mj]:
+                    _record(ev_buf, ev_count, j, i, ej, dm)
+                    added = True
+        for k in range(wnb_start[i], wnb_start[i + 1]):
+            dm = wcommitted[k, H_DMAX]
+            if dm > 0.0 and wtrial[k, H_DMAX] == 0.0:
+                s = wnb_s[k]
+                mw = wall_mat[seg_wall[s]]
+                ei, _ = contact_shares(dm, radius[i], pair[mi, mw, P_ESTAR], compliance[mi],
+                                       compliance[mw])  # fmt: skip
+                energy[i] += ei
+                if tracked[mi]:
+                    _record(ev_buf, ev_count, i, -1 - s, ei, dm)
+                    added = True
+    return added
+
+
+@jit_kernel
+def _record(ev_buf, ev_count, i, partner, e, dm):
+    q = ev_count[0]
+    if q < ev_buf.shape[0]:
+        ev_buf[q, 0] = i
+        ev_buf[q, 1] = partner
+        ev_buf[q, 2] = e
+        ev_buf[q, 3] = dm
+    ev_count[0] = q + 1
