@@ -35,7 +35,10 @@ def lab_mill(integrator: str, scale: float = 1.0, pkg=millsim):
     scn.simulation.integrator = integrator
     scn.materials = [dataclasses.replace(m, youngs_modulus=m.youngs_modulus * scale)
                      for m in scn.materials]  # fmt: skip
-    sim = pkg.Simulation(scn, observers=[])
+    try:
+        sim = pkg.Simulation(scn, default_observers=False)
+    except TypeError:  # (a baseline from before default_observers: observers=[] was it)
+        sim = pkg.Simulation(scn, observers=[])
     sim.advance(round(0.3 / sim.dt))
     return sim
 

@@ -34,7 +34,7 @@ def millsim_case(diameter: float) -> millsim.Simulation:
     scn.mill.diameter = diameter
     scn.mill.lifters.height *= scale
     scn.mill.lifters.width *= scale
-    sim = millsim.Simulation(scn, observers=[])
+    sim = millsim.Simulation(scn, default_observers=False)
     sim.advance(round(0.25 / sim.dt))  # past the start-up ramp
     return sim
 

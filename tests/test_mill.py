@@ -23,7 +23,8 @@ def _cache(tmp_path_factory, monkeypatch):
 # ------------------------------------------------------------------ geometry
 @pytest.mark.parametrize("face_angle", [0.0, 20.0])
 def test_shell_with_lifters_is_a_valid_polygon_with_the_given_bars(face_angle):
-    spec = MillSpec(0.5, "steel", 0.75, lifters=Lifters(8, 0.04, 0.03, face_angle))
+    spec = MillSpec(0.5, "steel", 0.75,
+                    lifters=Lifters(count=8, height=0.04, width=0.03, face_angle=face_angle))
     g = shell_polygon(spec, 0.01)
     check_polygon([tuple(v) for v in g.vertices], "shell")  # closed, no crossings
     r = np.linalg.norm(g.vertices, axis=1)
@@ -65,7 +66,8 @@ def mill_scenario(phi, duration, *, fill=0.3, integrator="velocity-verlet", lift
         materials=[STEEL, Material("liner", 7800.0, 1e8, 0.3, 0.5, 0.5, 5e-4)],
         simulation=SimulationSettings(duration=duration, integrator=integrator),
         mill=MillSpec(0.5, "liner", phi, ramp_time=0.2, average_after=average_after,
-                      lifters=Lifters(8, 0.03, 0.03, 10.0) if lifters else None),
+                      lifters=Lifters(count=8, height=0.03, width=0.03, face_angle=10.0)
+                      if lifters else None),
         charge=[Charge("steel", fill_fraction=fill, diameters=[d])],
     )
 
@@ -99,7 +101,7 @@ def one_ball(phi):
     scn = Scenario(materials=[mat], particles=[Particle("steel", DB / 2, pos,
                    (-omega * pos[1], omega * pos[0]), omega)],
                    simulation=SimulationSettings(duration=3.0, integrator="newmark-iterative"),
-                   mill=MillSpec(D, "steel", phi, lifters=Lifters(8, H, W, 0.0)))  # fmt: skip
+                   mill=MillSpec(D, "steel", phi, lifters=Lifters(count=8, height=H, width=W)))
     return Simulation(scn), rc, omega
 
 

@@ -21,7 +21,8 @@ def small_mill(integrator):
     scn = Scenario(
         materials=[Material("steel", 7800.0, 1e8, 0.3, 0.5, 0.3, 5e-4)],
         simulation=SimulationSettings(duration=0.6, integrator=integrator),
-        mill=MillSpec(0.3, "steel", 0.8, ramp_time=0.1, lifters=Lifters(6, 0.02, 0.02, 5.0)),
+        mill=MillSpec(0.3, "steel", 0.8, ramp_time=0.1,
+                      lifters=Lifters(count=6, height=0.02, width=0.02, face_angle=5.0)),
         charge=[Charge("steel", fill_fraction=0.2, diameters=[0.02])],
     )
     scn.output.frame_interval = 0.05

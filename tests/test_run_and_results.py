@@ -167,7 +167,7 @@ def test_file_cut_short_by_a_kill_is_read(tmp_path):
 
 
 def test_python_api_is_as_simple_as_the_file():
-    scn = Scenario(materials=[millsim.Material("steel", youngs_modulus=1e8)],
+    scn = Scenario(materials=[millsim.Material("steel", 7800.0, 1e8, 0.3, 0.5)],
                    particles=[Particle("steel", 0.01, (0.0, 0.0), (0.0, 1.0))])  # fmt: skip
     scn.simulation.duration = 0.1
     summary = millsim.run(scn)

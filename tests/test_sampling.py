@@ -85,3 +85,13 @@ def test_a_python_observer_beside_the_default_ones_is_sampled(tmp_path):
     loop, _ = contents(tmp_path / "loop" / "results.h5")
     assert np.array_equal(series["count"], np.arange(1, len(series["time"]) + 1))
     assert np.array_equal(series["kinetic_energy_J"], loop["kinetic_energy_J"])
+
+
+def test_an_observer_passed_in_joins_the_mill_observers(tmp_path):
+    """Passing an observer never drops the defaults (the mill's measurements among them)."""
+    sim = Simulation(small_mill("velocity-verlet"), observers=[Count()])
+    names = [type(o).__name__ for o in sim.observers]
+    assert names == ["EnergyObserver", "ContactObserver", "MillObserver", "Count"]
+    assert sim.mill_observer is sim.observers[2]
+    bare = Simulation(small_mill("velocity-verlet"), default_observers=False)
+    assert bare.observers == [] and bare.mill_observer is None

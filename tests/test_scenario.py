@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from tomli_w import dumps
 
-from millsim import Scenario, ScenarioError, Simulation
+from millsim import Material, Particle, Scenario, ScenarioError, Simulation, SimulationSettings
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 
@@ -140,3 +140,162 @@ def test_coarse_dt_is_accepted_with_a_warning():
     sim = Simulation(Scenario.from_dict(d))
     assert len(sim.warnings) == 1 and "steps; 20 are usual" in sim.warnings[0]
     assert not Simulation(Scenario.from_dict(base())).warnings
+
+
+# ------------------------------------------------------------------ one source of defaults
+def _defaults_base() -> dict:
+    """A scenario with every section, each key given only where the section needs it."""
+    return {
+        "materials": [
+            {"name": "steel", "density": 7800.0, "youngs_modulus": 1e8, "poisson_ratio": 0.3,
+             "restitution": 0.5},
+            {"name": "liner", "density": 7800.0, "youngs_modulus": 1e8, "poisson_ratio": 0.3,
+             "restitution": 0.5}],
+        "mill": {"diameter": 0.3, "material": "liner", "speed_fraction": 0.7,
+                 "lifters": {"height": 0.01, "width": 0.01}},
+        "charge": [{"material": "steel", "count": 20, "diameters": [0.02]}],
+        "interactions": [{"materials": ["steel", "liner"]}],
+        "walls": [{"material": "liner", "vertices": [[0.5, 0.5], [0.6, 0.5], [0.6, 0.6]]}],
+        "particles": [{"material": "steel", "radius": 0.01, "position": [0.8, 0.8]}],
+        "simulation": {}, "contact": {}, "output": {},
+    }  # fmt: skip
+
+
+def _sections():
+    from millsim.materials import Interaction
+    from millsim.mill import Charge, Lifters, MillSpec
+    from millsim.scenario import ContactSettings, OutputSettings, Wall
+
+    return {  # (table in the TOML layout, dataclass, how to reach the object)
+        "simulation": (lambda d: d["simulation"], SimulationSettings, lambda s: s.simulation),
+        "contact": (lambda d: d["contact"], ContactSettings, lambda s: s.contact),
+        "output": (lambda d: d["output"], OutputSettings, lambda s: s.output),
+        "mill": (lambda d: d["mill"], MillSpec, lambda s: s.mill),
+        "mill.lifters": (lambda d: d["mill"]["lifters"], Lifters, lambda s: s.mill.lifters),
+        "charge": (lambda d: d["charge"][0], Charge, lambda s: s.charge[0]),
+        "materials": (lambda d: d["materials"][0], Material, lambda s: s.materials[0]),
+        "interactions": (lambda d: d["interactions"][0], Interaction,
+                         lambda s: s.interactions[0]),
+        "walls": (lambda d: d["walls"][0], Wall, lambda s: s.walls[0]),
+        "particles": (lambda d: d["particles"][0], Particle, lambda s: s.particles[0]),
+    }  # fmt: skip
+
+
+def _plain(v):
+    return [_plain(x) for x in v] if isinstance(v, (list, tuple)) else v
+
+
+def test_api_and_toml_agree_on_every_default():
+    """For every optional key of every section, a TOML table without it resolves to the
+    Python API's default, and the API's objects with their defaults resolve to the same
+    scenario as the TOML file (validate() goes through the same reader)."""
+    import copy
+    import dataclasses
+
+    from millsim.materials import Interaction
+    from millsim.mill import Charge, Lifters, MillSpec
+    from millsim.scenario import Wall
+
+    checked = 0
+    for name, (table, cls, obj) in _sections().items():
+        for f in dataclasses.fields(cls):
+            if f.default is dataclasses.MISSING or dataclasses.is_dataclass(f.default):
+                continue
+            d = copy.deepcopy(_defaults_base())
+            table(d).pop(f.name, None)
+            try:
+                scn = Scenario.from_dict(d)
+            except ScenarioError:  # one of an exclusive group ("give exactly one of")
+                assert f.default is None, (name, f.name)
+                continue
+            got = getattr(obj(scn), f.name)
+            if dataclasses.is_dataclass(got):
+                continue
+            assert _plain(got) == _plain(f.default), f"{name}.{f.name}"
+            checked += 1
+    assert checked >= 35
+    mats = [Material("steel", 7800.0, 1e8, 0.3, 0.5), Material("liner", 7800.0, 1e8, 0.3, 0.5)]
+    api = Scenario(
+        materials=mats, interactions=[Interaction(("steel", "liner"))],
+        walls=[Wall("liner", [(0.5, 0.5), (0.6, 0.5), (0.6, 0.6)])],
+        particles=[Particle("steel", 0.01, (0.8, 0.8))],
+        mill=MillSpec(0.3, "liner", 0.7, lifters=Lifters(height=0.01, width=0.01)),
+        charge=[Charge("steel", count=20, diameters=[0.02])],
+    ).validate()  # fmt: skip
+    assert api.to_dict() == Scenario.from_dict(_defaults_base()).to_dict()
+
+
+def _doc_tables() -> dict[str, dict[str, str]]:
+    """docs/scenario.md's key tables: section → key → the default text of its row."""
+    import re
+
+    text = (Path(__file__).parent.parent / "docs" / "scenario.md").read_text()
+    out: dict[str, dict[str, str]] = {}
+    section = None
+    header: list[str] = []
+    for line in text.splitlines():
+        m = re.match(r"#+ `\[+([a-z.]+)\]+`", line)
+        if m:
+            section, header = m.group(1), []
+            out.setdefault(section, {})
+            continue
+        if section is None or not line.startswith("|") or set(line) <= set("|- "):
+            continue
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if not header:
+            header = cells
+            continue
+        keys = re.findall(r"`([a-z_]+)`", cells[0])
+        col = header.index("default") if "default" in header else None
+        cell = cells[col] if col is not None else " ".join(cells[1:])
+        parts = [p.strip() for p in cell.split(",")] if len(keys) > 1 else [cell]
+        for k, key in enumerate(keys):
+            out[section][key] = parts[k] if k < len(parts) else cell
+    return out
+
+
+def _doc_value(text: str):
+    """The default a docs cell states: *required*, a number, a "string" or [x, y];
+    None if it states none."""
+    import re
+
+    if "*required*" in text:
+        return "*required*"
+    m = re.search(r"default (\S+?)[,)]?(?:\s|$)", text)
+    lead = m.group(1) if m else text.split(";")[0].split(":")[0].strip()
+    if lead.startswith("["):
+        lead = lead[: lead.index("]") + 1]
+    lead = lead.strip("`")
+    if lead and not lead.startswith("["):
+        lead = lead.split()[0].strip("`")
+    if lead.startswith('"'):
+        return lead.strip('"')
+    if lead.startswith("["):
+        return [float(v.replace("−", "-")) for v in lead.strip("[]").split(",")]
+    try:
+        return float(lead.replace("−", "-"))
+    except ValueError:
+        return None
+
+
+def test_docs_scenario_tables_state_the_code_defaults():
+    """Every key of every section is in docs/scenario.md, its default (or *required*)
+    as the dataclass has it."""
+    import dataclasses
+
+    docs = _doc_tables()
+    for name, (_, cls, _) in _sections().items():
+        if name == "interactions":  # (documented in prose: the materials' keys)
+            continue
+        rows = docs[name]
+        for f in dataclasses.fields(cls):
+            if dataclasses.is_dataclass(f.default) or f.name in ("lifters", "liner"):
+                continue
+            assert f.name in rows, f"{name}.{f.name} is not in docs/scenario.md"
+            stated = _doc_value(rows[f.name])
+            if f.default is dataclasses.MISSING:
+                assert stated == "*required*", (name, f.name, rows[f.name])
+            elif f.default is None:
+                assert stated in (None,), (name, f.name, rows[f.name])
+            else:
+                assert _plain(stated) == _plain(f.default), (name, f.name, rows[f.name])

@@ -28,7 +28,8 @@ def run_dir(tmp_path_factory):
         materials=[Material("steel", 7800.0, 1e8, 0.3, 0.5, 0.3, 5e-4)],
         simulation=SimulationSettings(duration=0.3, integrator="velocity-verlet"),
         mill=MillSpec(0.3, "steel", 0.8, ramp_time=0.05, average_after=0.1,
-                      lifters=Lifters(6, 0.02, 0.02, 5.0)),  # fmt: skip
+                      lifters=Lifters(count=6, height=0.02, width=0.02,
+                                      face_angle=5.0)),  # fmt: skip
         charge=[Charge("steel", fill_fraction=0.25, diameters=[0.02])],
     )
     scn.output.frame_interval = 0.03

@@ -43,11 +43,11 @@ class Material:
     """
 
     name: str
-    density: float = 7800.0
-    youngs_modulus: float = 2.0e11
-    poisson_ratio: float = 0.3
-    restitution: float = 0.5
-    sliding_friction: float = 0.3
+    density: float
+    youngs_modulus: float
+    poisson_ratio: float
+    restitution: float
+    sliding_friction: float = 0.0
     rolling_friction: float = 0.0
 
 

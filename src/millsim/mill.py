@@ -37,9 +37,9 @@ class Lifters:
     """[mill.lifters]: ``count`` bars of ``height`` [m] and top ``width`` [m]; each face
     is tilted ``face_angle`` [deg] from the bar's centre line (0: rectangular bar)."""
 
-    count: int
     height: float
     width: float
+    count: int = 8
     face_angle: float = 0.0
 
 
@@ -353,7 +353,7 @@ def settle(scn: Scenario, geom: MillGeometry) -> SettledCharge:
                     particles=[Particle(str(m), float(r), (float(p[0]), float(p[1])))
                                for m, r, p in zip(mats, radii, pos, strict=True)],
                     simulation=sim_settings, contact=scn.contact)  # fmt: skip
-    sim = Simulation(pscn, observers=[])
+    sim = Simulation(pscn, default_observers=False)
     mass = float(np.sum(sim.state.mass))
     tol = 1e-6 * mass * float(np.linalg.norm(gravity) or 9.81) * scn.mill.diameter
     chunk = max(1, round(0.02 / sim.dt))

@@ -361,6 +361,14 @@ _MATERIAL_KEYS = tuple(f.name for f in fields(Material))
 _INTERACTION_KEYS = tuple(f.name for f in fields(Interaction))
 
 
+def _dflt(cls: type, key: str) -> Any:
+    """The default of field ``key`` of the dataclass ``cls``: the one source of defaults
+    for the Python API and the TOML reader (tests/test_scenario.py checks them against
+    each other and against docs/scenario.md)."""
+    f = next(f for f in fields(cls) if f.name == key)
+    return f.default
+
+
 def _material(d: dict, path: str) -> Material:
     _check_keys(d, path, _MATERIAL_KEYS)
     return Material(
@@ -370,8 +378,10 @@ def _material(d: dict, path: str) -> Material:
         poisson_ratio=_number(d, "poisson_ratio", path, lo=-1.0, hi=0.5, lo_open=True,
                               hi_open=True),  # fmt: skip
         restitution=_number(d, "restitution", path, lo=0.0, hi=1.0, lo_open=True),
-        sliding_friction=_number(d, "sliding_friction", path, 0.0, lo=0.0, hi=MAX_FRICTION),
-        rolling_friction=_number(d, "rolling_friction", path, 0.0, lo=0.0, hi=MAX_ROLLING),
+        sliding_friction=_number(d, "sliding_friction", path, _dflt(Material, "sliding_friction"),
+                                 lo=0.0, hi=MAX_FRICTION),  # fmt: skip
+        rolling_friction=_number(d, "rolling_friction", path, _dflt(Material, "rolling_friction"),
+                                 lo=0.0, hi=MAX_ROLLING),  # fmt: skip
     )
 
 
@@ -424,9 +434,10 @@ def _wall(d: dict, path: str, names: list[str]) -> Wall:
     return Wall(
         material=_name(d, "material", path, names),
         vertices=verts,
-        center=_vec2(d, "center", path, (0.0, 0.0)),
-        angular_velocity=_number(d, "angular_velocity", path, 0.0, lo=-MAX_OMEGA, hi=MAX_OMEGA),
-        ramp_time=_number(d, "ramp_time", path, 0.0, lo=0.0, hi=MAX_TIME),
+        center=_vec2(d, "center", path, _dflt(Wall, "center")),
+        angular_velocity=_number(d, "angular_velocity", path, _dflt(Wall, "angular_velocity"),
+                                 lo=-MAX_OMEGA, hi=MAX_OMEGA),  # fmt: skip
+        ramp_time=_number(d, "ramp_time", path, _dflt(Wall, "ramp_time"), lo=0.0, hi=MAX_TIME),
     )
 
 
@@ -498,7 +509,7 @@ def check_polygon(verts: list[tuple[float, float]], name: str) -> None:
 def _particle(d: dict, path: str, names: list[str]) -> Particle:
     _check_keys(d, path, tuple(f.name for f in fields(Particle)))
     radius = _number(d, "radius", path, lo=RADIUS[0], hi=RADIUS[1])
-    spin = _number(d, "spin", path, 0.0)
+    spin = _number(d, "spin", path, _dflt(Particle, "spin"))
     if abs(spin) * radius > MAX_SPEED:
         raise ScenarioError(_join(path, "spin"), spin,
                             f"the surface speed |spin| × radius must be at most "
@@ -508,7 +519,7 @@ def _particle(d: dict, path: str, names: list[str]) -> Particle:
         material=_name(d, "material", path, names),
         radius=radius,
         position=_vec2(d, "position", path),
-        velocity=_vec2(d, "velocity", path, (0.0, 0.0), MAX_SPEED, "m/s"),
+        velocity=_vec2(d, "velocity", path, _dflt(Particle, "velocity"), MAX_SPEED, "m/s"),
         spin=spin,
     )
 
@@ -579,21 +590,22 @@ def _simulation(d: dict) -> SimulationSettings:
     return SimulationSettings(
         duration=_number(d, "duration", path, dflt.duration, lo=0.0, lo_open=True,
                          hi=MAX_TIME),  # fmt: skip
-        dt=_number(d, "dt", path, "auto", lo=0.0, lo_open=True, hi=1.0, allow=("auto",)),
+        dt=_number(d, "dt", path, dflt.dt, lo=0.0, lo_open=True, hi=1.0, allow=("auto",)),
         integrator=_choice(d, "integrator", path, tuple(INTEGRATORS), dflt.integrator),
-        seed=_integer(d, "seed", path, 0, 0, 2**63 - 1),
+        seed=_integer(d, "seed", path, dflt.seed, 0, 2**63 - 1),
         gravity=_vec2(d, "gravity", path, dflt.gravity, MAX_GRAVITY, "m/s²"),
-        steps_per_contact=_number(d, "steps_per_contact", path, 20.0, lo=10.0, hi=1e4),
-        max_speed=_number(d, "max_speed", path, "auto", lo=0.0, lo_open=True, hi=MAX_SPEED,
+        steps_per_contact=_number(d, "steps_per_contact", path, dflt.steps_per_contact, lo=10.0,
+                                  hi=1e4),  # fmt: skip
+        max_speed=_number(d, "max_speed", path, dflt.max_speed, lo=0.0, lo_open=True, hi=MAX_SPEED,
                           allow=("auto",)),  # fmt: skip
         rtol=_number(d, "rtol", path, dflt.rtol, lo=0.0, lo_open=True, hi=0.1),
         atol=_number(d, "atol", path, dflt.atol, lo=0.0, hi=1.0),
         max_iterations=_integer(d, "max_iterations", path, dflt.max_iterations, 1, 1000),
-        skin=_number(d, "skin", path, "auto", lo=0.0, lo_open=True, hi=RADIUS[1],
+        skin=_number(d, "skin", path, dflt.skin, lo=0.0, lo_open=True, hi=RADIUS[1],
                      allow=("auto",)),  # fmt: skip
-        threads="auto" if d.get("threads", "auto") == "auto" else _integer(
+        threads="auto" if d.get("threads", dflt.threads) == "auto" else _integer(
             d, "threads", path, 1, 1, 4096),  # fmt: skip
-        reorder_every="auto" if d.get("reorder_every", "auto") == "auto" else _integer(
+        reorder_every="auto" if d.get("reorder_every", dflt.reorder_every) == "auto" else _integer(
             d, "reorder_every", path, 0, 0, 10**6),  # fmt: skip
     )
 
@@ -601,27 +613,27 @@ def _simulation(d: dict) -> SimulationSettings:
 def _contact(d: dict) -> ContactSettings:
     path = "contact"
     _check_keys(d, path, tuple(f.name for f in fields(ContactSettings)))
+    dflt = ContactSettings()
     return ContactSettings(
-        normal=_choice(d, "normal", path, ("hertz",), "hertz"),
-        tangential=_choice(d, "tangential", path, tuple(TANGENTIAL), "mindlin"),
-        rolling=_choice(d, "rolling", path, tuple(ROLLING), "constant"),
-        coulomb_regularization=_number(d, "coulomb_regularization", path, 1e-4, lo=0.0,
+        normal=_choice(d, "normal", path, ("hertz",), dflt.normal),
+        tangential=_choice(d, "tangential", path, tuple(TANGENTIAL), dflt.tangential),
+        rolling=_choice(d, "rolling", path, tuple(ROLLING), dflt.rolling),
+        coulomb_regularization=_number(d, "coulomb_regularization", path,
+                                       dflt.coulomb_regularization, lo=0.0,
                                        lo_open=True, hi=10.0),  # fmt: skip
-        rolling_damping=_number(d, "rolling_damping", path, 0.3, lo=0.0, hi=10.0),
+        rolling_damping=_number(d, "rolling_damping", path, dflt.rolling_damping, lo=0.0,
+                                hi=10.0),  # fmt: skip
     )
 
 
 def _output(d: dict) -> OutputSettings:
     path = "output"
     _check_keys(d, path, tuple(f.name for f in fields(OutputSettings)))
-    return OutputSettings(
-        frame_interval=_number(d, "frame_interval", path, "auto", lo=0.0, lo_open=True,
-                               hi=MAX_TIME, allow=("auto",)),  # fmt: skip
-        series_interval=_number(d, "series_interval", path, "auto", lo=0.0, lo_open=True,
-                                hi=MAX_TIME, allow=("auto",)),  # fmt: skip
-        checkpoint_interval=_number(d, "checkpoint_interval", path, "auto", lo=0.0,
-                                    lo_open=True, hi=MAX_TIME, allow=("auto",)),  # fmt: skip
-    )
+    dflt = OutputSettings()
+    return OutputSettings(**{
+        key: _number(d, key, path, getattr(dflt, key), lo=0.0, lo_open=True, hi=MAX_TIME,
+                     allow=("auto",))
+        for key in ("frame_interval", "series_interval", "checkpoint_interval")})
 
 
 _MILL_KEYS = tuple(f.name for f in fields(MillSpec))
@@ -640,10 +652,11 @@ def _mill(d: dict, names: list[str]) -> MillSpec:
         ld = d["lifters"]
         _check_keys(ld, lp, tuple(f.name for f in fields(Lifters)))
         lifters = Lifters(
-            count=_integer(ld, "count", lp, 8, 1, 1000),
+            count=_integer(ld, "count", lp, _dflt(Lifters, "count"), 1, 1000),
             height=_number(ld, "height", lp, lo=0.0, lo_open=True, hi=diameter),
             width=_number(ld, "width", lp, lo=0.0, lo_open=True, hi=diameter),
-            face_angle=_number(ld, "face_angle", lp, 0.0, lo=0.0, hi=80.0),
+            face_angle=_number(ld, "face_angle", lp, _dflt(Lifters, "face_angle"), lo=0.0,
+                               hi=80.0),  # fmt: skip
         )
     liner = None
     if "liner" in d:
@@ -672,17 +685,19 @@ def _mill(d: dict, names: list[str]) -> MillSpec:
         material=_name(d, "material", path, names),
         speed_fraction=_number(d, "speed_fraction", path, None, lo=0.0, hi=10.0),
         rpm=_number(d, "rpm", path, None, lo=0.0, hi=1e5),
-        ramp_time=_number(d, "ramp_time", path, 0.0, lo=0.0, hi=MAX_TIME),
-        segments="auto" if d.get("segments", "auto") == "auto" else _integer(
+        ramp_time=_number(d, "ramp_time", path, _dflt(MillSpec, "ramp_time"), lo=0.0,
+                          hi=MAX_TIME),  # fmt: skip
+        segments="auto" if d.get("segments", _dflt(MillSpec, "segments")) == "auto" else _integer(
             d, "segments", path, 0, 8, MAX_SEGMENTS),  # fmt: skip
-        length=_number(d, "length", path, "auto", lo=0.0, lo_open=True, hi=100.0,
+        length=_number(d, "length", path, _dflt(MillSpec, "length"), lo=0.0, lo_open=True, hi=100.0,
                        allow=("auto",)),  # fmt: skip
-        center=_vec2(d, "center", path, (0.0, 0.0)),
+        center=_vec2(d, "center", path, _dflt(MillSpec, "center")),
         lifters=lifters,
         liner=liner,
-        settle_time=_number(d, "settle_time", path, 2.0, lo=0.0, lo_open=True, hi=1e3),
-        average_after=_number(d, "average_after", path, "auto", lo=0.0, hi=MAX_TIME,
-                              allow=("auto",)),  # fmt: skip
+        settle_time=_number(d, "settle_time", path, _dflt(MillSpec, "settle_time"), lo=0.0,
+                            lo_open=True, hi=1e3),  # fmt: skip
+        average_after=_number(d, "average_after", path, _dflt(MillSpec, "average_after"),
+                              lo=0.0, hi=MAX_TIME, allow=("auto",)),  # fmt: skip
     )
     check_lifters(spec, "mill.lifters")
     return spec

@@ -78,7 +78,10 @@ REORDER_MIN_PARTICLES = 20000
 class Simulation:
     """A run of one scenario."""
 
-    def __init__(self, scenario: Scenario, observers: list[Observer] | None = None):
+    def __init__(self, scenario: Scenario, observers: list[Observer] | None = None,
+                 default_observers: bool = True):  # fmt: skip
+        """``observers`` are sampled after the default ones (energies, contacts and, with
+        a mill, the mill's measurements), which ``default_observers=False`` leaves out."""
         self.scenario = scenario.validate()
         scn = self.scenario
         self.mill = MillRun.from_scenario(scn) if scn.mill is not None else None
@@ -144,14 +147,15 @@ class Simulation:
         self.stats = np.zeros(integ.N_STATS, np.int64)
         self.x_build = s.x.copy()
         self.phi_build = np.zeros(len(m.wall_w))
-        self.observers: list[Observer] = observers if observers is not None else [
-            EnergyObserver(), ContactObserver()]  # fmt: skip
+        self.observers: list[Observer] = [EnergyObserver(), ContactObserver()] \
+            if default_observers else []  # fmt: skip
         self.mill_observer = None
-        if self.mill is not None and observers is None:
+        if self.mill is not None and default_observers:
             from millsim.observers_mill import MillObserver
 
             self.mill_observer = MillObserver(self)
             self.observers.append(self.mill_observer)
+        self.observers.extend(observers or [])
         self._started = False
         self._samp: tuple | None = None  # the time loop's samples (``run``), or none
         self._samp_off: tuple | None = None
