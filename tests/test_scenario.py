@@ -150,7 +150,7 @@ def _defaults_base() -> dict:
             {"name": "steel", "density": 7800.0, "youngs_modulus": 1e8, "poisson_ratio": 0.3,
              "restitution": 0.5},
             {"name": "liner", "density": 7800.0, "youngs_modulus": 1e8, "poisson_ratio": 0.3,
-             "restitution": 0.5}],
+             "restitution": 0.5, "breakage": {"min_energy": 2.0, "selection": 0.5}}],
         "mill": {"diameter": 0.3, "material": "liner", "speed_fraction": 0.7,
                  "lifters": {"height": 0.01, "width": 0.01}},
         "charge": [{"material": "steel", "count": 20, "diameters": [0.02]}],
@@ -162,6 +162,7 @@ def _defaults_base() -> dict:
 
 
 def _sections():
+    from millsim.breakage.spec import Breakage
     from millsim.materials import Interaction
     from millsim.mill import Charge, Lifters, MillSpec
     from millsim.scenario import ContactSettings, OutputSettings, Wall
@@ -174,6 +175,8 @@ def _sections():
         "mill.lifters": (lambda d: d["mill"]["lifters"], Lifters, lambda s: s.mill.lifters),
         "charge": (lambda d: d["charge"][0], Charge, lambda s: s.charge[0]),
         "materials": (lambda d: d["materials"][0], Material, lambda s: s.materials[0]),
+        "materials.breakage": (lambda d: d["materials"][1]["breakage"], Breakage,
+                               lambda s: s.materials[1].breakage),
         "interactions": (lambda d: d["interactions"][0], Interaction,
                          lambda s: s.interactions[0]),
         "walls": (lambda d: d["walls"][0], Wall, lambda s: s.walls[0]),
@@ -214,7 +217,10 @@ def test_api_and_toml_agree_on_every_default():
             assert _plain(got) == _plain(f.default), f"{name}.{f.name}"
             checked += 1
     assert checked >= 35
-    mats = [Material("steel", 7800.0, 1e8, 0.3, 0.5), Material("liner", 7800.0, 1e8, 0.3, 0.5)]
+    from millsim.breakage.spec import Breakage
+
+    mats = [Material("steel", 7800.0, 1e8, 0.3, 0.5),
+            Material("liner", 7800.0, 1e8, 0.3, 0.5, breakage=Breakage(2.0, 0.5))]
     api = Scenario(
         materials=mats, interactions=[Interaction(("steel", "liner"))],
         walls=[Wall("liner", [(0.5, 0.5), (0.6, 0.5), (0.6, 0.6)])],
@@ -270,6 +276,8 @@ def _doc_value(text: str):
         lead = lead.split()[0].strip("`")
     if lead.startswith('"'):
         return lead.strip('"')
+    if lead in ("true", "false"):
+        return lead == "true"
     if lead.startswith("["):
         return [float(v.replace("−", "-")) for v in lead.strip("[]").split(",")]
     try:

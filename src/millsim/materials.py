@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from millsim.breakage.spec import Breakage
 from millsim.contact.models import dashpot_factor
 
 # Columns of the pair-parameter table ``pair[mi, mj, :]``.
@@ -39,7 +40,8 @@ class Material:
     """A particle or wall material.
 
     Attributes: name; density ρ [kg/m³]; youngs_modulus E [Pa]; poisson_ratio ν [-];
-    restitution e in (0, 1] [-]; sliding_friction μ_s [-]; rolling_friction μ_r [m].
+    restitution e in (0, 1] [-]; sliding_friction μ_s [-]; rolling_friction μ_r [m];
+    breakage (``breakage.spec.Breakage``), None for a material that does not break.
     """
 
     name: str
@@ -49,6 +51,7 @@ class Material:
     restitution: float
     sliding_friction: float = 0.0
     rolling_friction: float = 0.0
+    breakage: Breakage | None = None  # [materials.breakage]: how it breaks (None: never)
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ by everything that shapes it, so that runs at other speeds start from it.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import json
@@ -272,7 +273,9 @@ def settle_key(scn: Scenario) -> str:
         "charge": [asdict(c) for c in scn.charge],
         **({"walls": [{"vertices": w.vertices, "center": w.center, "material": w.material}
                       for w in scn.walls]} if scn.walls else {}),
-        "materials": [asdict(x) for x in scn.materials],
+        # (breakage is off while settling: it does not shape the settled charge)
+        "materials": [{k: v for k, v in asdict(x).items() if k != "breakage"}
+                      for x in scn.materials],
         "interactions": [asdict(x) for x in scn.interactions],
         "contact": asdict(scn.contact),
         "gravity": scn.simulation.gravity,
@@ -348,7 +351,9 @@ def settle(scn: Scenario, geom: MillGeometry) -> SettledCharge:
     others = [Wall(w.material, w.vertices, w.center, 0.0) for w in scn.walls]
     sim_settings = SimulationSettings(**{**asdict(scn.simulation), "dt": "auto",
                                          "max_speed": "auto"})  # fmt: skip
-    pscn = Scenario(materials=scn.materials, interactions=scn.interactions,
+    # the charge settles without breaking (its breakage starts with the run)
+    unbroken = [dataclasses.replace(m, breakage=None) for m in scn.materials]
+    pscn = Scenario(materials=unbroken, interactions=scn.interactions,
                     walls=[*others, wall],
                     particles=[Particle(str(m), float(r), (float(p[0]), float(p[1])))
                                for m, r, p in zip(mats, radii, pos, strict=True)],

@@ -139,6 +139,7 @@ class MillObserver:
         iw, it = R_WALL + 2 * self.wall, R_WALL + 2 * self.wall + 1
         if self.prev_t is None:
             self.energy0 = float(rows[0, ROW_EKIN] + rows[0, ROW_EPOT] + rows[0, ROW_EEL])
+            self.removed_start = sim.removed_energy
             self.acc_start = acc[0].copy()
         # (a first sample has no span: its own time before it, as a repeated one)
         prev_t = np.concatenate([[t[0] if self.prev_t is None else self.prev_t], t[:-1]])
@@ -228,6 +229,7 @@ class MillObserver:
             regime = "cascading"
         work = float(acc[iw] - self.acc_start[iw])
         diss = float(sum(acc[k] - self.acc_start[k] for k in (R_DAMP_N, R_TANG, R_ROLL)))
+        diss += sim.removed_energy - self.removed_start  # (taken out by breakage events)
         de = sum(energies(sim)) - self.energy0
         err = (work - de - diss) / work if work != 0 else math.nan
         wc = mill.critical_omega

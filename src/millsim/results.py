@@ -35,6 +35,7 @@ class Frame:
     radii: np.ndarray  # (n,) m
     materials: np.ndarray  # (n,) material names
     wall_angles: np.ndarray  # (W,) rad
+    damage: np.ndarray | None = None  # (n,) accumulated compression energy [J]
 
 
 class Frames(Sequence):
@@ -76,6 +77,7 @@ class Frames(Sequence):
                 radii=fr["radius"][a:b],
                 materials=self.names[fr["material"][a:b]],
                 wall_angles=fr["wall_angle"][k],
+                damage=fr["damage"][a:b] if "damage" in fr else np.zeros(b - a),
             )
 
     def __iter__(self) -> Iterator[Frame]:

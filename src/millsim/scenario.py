@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from millsim.breakage.spec import BREAKAGE_MODELS, ENERGY_UNITS, SPLITS, Breakage
 from millsim.contact.models import ROLLING, TANGENTIAL
 from millsim.errors import ScenarioError
 from millsim.integrators import INTEGRATORS
@@ -382,6 +383,41 @@ def _material(d: dict, path: str) -> Material:
                                  lo=0.0, hi=MAX_FRICTION),  # fmt: skip
         rolling_friction=_number(d, "rolling_friction", path, _dflt(Material, "rolling_friction"),
                                  lo=0.0, hi=MAX_ROLLING),  # fmt: skip
+        breakage=_breakage(d["breakage"], _join(path, "breakage")) if "breakage" in d else None,
+    )
+
+
+def _breakage(d: Any, path: str) -> Breakage:
+    if not isinstance(d, dict):
+        raise ScenarioError(path, d, "must be a table of breakage parameters")
+    _check_keys(d, path, tuple(f.name for f in fields(Breakage)))
+
+    def dflt(key: str) -> Any:
+        return _dflt(Breakage, key)
+
+    fmin = _integer(d, "fragments_min", path, dflt("fragments_min"), 2, 7)
+    fmax = _integer(d, "fragments_max", path, dflt("fragments_max"), 2, 7)
+    if fmin > fmax:
+        raise ScenarioError(_join(path, "fragments_min"), fmin,
+                            f"must not exceed fragments_max = {fmax}")  # fmt: skip
+    inherit = d.get("inherit_damage", dflt("inherit_damage"))
+    if not isinstance(inherit, bool):
+        raise ScenarioError(_join(path, "inherit_damage"), inherit, "must be true or false")
+    return Breakage(
+        model=_choice(d, "model", path, BREAKAGE_MODELS, dflt("model")),
+        energy=_choice(d, "energy", path, ENERGY_UNITS, dflt("energy")),
+        min_energy=_number(d, "min_energy", path, lo=0.0, hi=1e12),
+        selection=_number(d, "selection", path, lo=0.0, lo_open=True, hi=1e12),
+        fragments_mean=_number(d, "fragments_mean", path, dflt("fragments_mean"), lo=fmin,
+                               hi=fmax),  # fmt: skip
+        fragments_sd=_number(d, "fragments_sd", path, dflt("fragments_sd"), lo=0.0, hi=10.0),
+        fragments_min=fmin,
+        fragments_max=fmax,
+        min_size=_number(d, "min_size", path, dflt("min_size"), lo=2 * RADIUS[0], hi=2 * RADIUS[1]),
+        split=_choice(d, "split", path, SPLITS, dflt("split")),
+        inherit_damage=inherit,
+        growth_speed=_number(d, "growth_speed", path, dflt("growth_speed"), lo=0.0,
+                             lo_open=True, hi=MAX_SPEED, allow=("auto",)),  # fmt: skip
     )
 
 
@@ -562,6 +598,17 @@ def _check_run(scn: Scenario, data: dict) -> None:
         if max(ds) >= scn.mill.diameter:
             raise ScenarioError("mill.diameter", scn.mill.diameter,
                                 f"must exceed the largest particle diameter {max(ds):g} m")
+    for k, mat in enumerate(scn.materials):
+        if mat.breakage is None:
+            continue
+        own = [2 * p.radius for p in scn.particles if p.material == mat.name]
+        for c in scn.charge:
+            if c.material == mat.name:
+                own += list(c.diameters) if c.diameters else [c.diameter_range[0]]
+        if own and min(own) <= mat.breakage.min_size:
+            raise ScenarioError(f"materials[{k}].breakage.min_size", mat.breakage.min_size,
+                                f"must be below the smallest {mat.name} particle's diameter, "
+                                f"{min(own):g} m (smaller daughters become fines)")  # fmt: skip
     counts = [len(scn.particles)]
     if scn.mill is not None:
         area = math.pi * (0.5 * scn.mill.diameter) ** 2

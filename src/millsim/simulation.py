@@ -105,6 +105,9 @@ class Simulation:
         smallest: dict[int, float] = {}
         for k, r in zip(s.mat.tolist(), s.radius.tolist(), strict=True):
             smallest[k] = min(r, smallest.get(k, math.inf))
+        for k, mat in enumerate(scn.materials):  # the smallest daughter a breakage can make
+            if mat.breakage is not None and k in smallest:
+                smallest[k] = min(smallest[k], 0.5 * mat.breakage.min_size)
         self.shortest = shortest_contact(scn.materials, smallest, set(m.wall_mat.tolist()),
                                          self.expected_speed)  # fmt: skip
         self._check_impacts(smallest)
@@ -156,6 +159,11 @@ class Simulation:
             self.mill_observer = MillObserver(self)
             self.observers.append(self.mill_observer)
         self.observers.extend(observers or [])
+        # energy taken out of the particles by changes of the set (breakage: the elastic
+        # energy of the parent's contacts, spin energy, fines), less what growing daughters
+        # put in [J]; the mill's energy balance counts it as dissipated
+        self.removed_energy = 0.0
+        self.breakage = None
         self._started = False
         self._samp: tuple | None = None  # the time loop's samples (``run``), or none
         self._samp_off: tuple | None = None
@@ -178,6 +186,11 @@ class Simulation:
             if ro == "auto" else int(ro)  # fmt: skip
         self._rebuild_stop = NEVER
         self.reorders = 0
+        if any(mat.breakage is not None for mat in scn.materials):
+            from millsim.breakage.replace import BreakageObserver
+
+            self.breakage = BreakageObserver(self)
+            self.observers.append(self.breakage)
 
     # ------------------------------------------------------------ helpers
     def _known_speeds(self) -> tuple[float, float]:
@@ -314,7 +327,10 @@ class Simulation:
         track = bool(self.track_contacts or self.tracked.any())
         if track and self._ev_buf.shape[0] < 2 * len(c.nb_j) + len(c.wnb_s):
             self._ev_buf = np.zeros((2 * len(c.nb_j) + len(c.wnb_s), 4))
-        stop_at = min((k for k, _ in self._scheduled), default=-1)
+        due = [k for k, _ in self._scheduled]
+        if self.breakage is not None and self.breakage.due_step() >= 0:
+            due.append(self.breakage.due_step())
+        stop_at = min(due, default=-1)
         return (stop_at, self._rebuild_stop if self.reorder_every else NEVER, track,
                 self.model.compliance, self.tracked, s.damage, self._ev_buf, self._ev_count)
 
@@ -460,6 +476,8 @@ class Simulation:
         self._scheduled = [(k, h) for k, h in self._scheduled if k > s.step]
         for handler in due:
             handler(self)
+        if self.breakage is not None and 0 <= self.breakage.due_step() <= s.step:
+            self.breakage.on_step(self)
         if self.reorder_every and self.stats[integ.S_REBUILDS] >= self._rebuild_stop:
             self.reorder(morton_order(s.x, self.wall_grid_cell()))
 
@@ -482,12 +500,14 @@ class Simulation:
 
     def append_particles(self, material: str | np.ndarray, x: np.ndarray, radius: np.ndarray,
                          v: np.ndarray | None = None, w: np.ndarray | None = None,
-                         damage: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+                         damage: np.ndarray | None = None, mass: np.ndarray | None = None,
+                         inertia: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
         """Add particles (positions ``x`` (k, 2) [m], radii (k,) [m], velocities [m/s],
         spins [1/s], damage [J]; ``material`` a name or (k,) names) after the others,
         with new ids (returned), between two steps.  The lists are rebuilt and their
-        accelerations are those of the forces at once.  Density from the material:
-        m = 4/3 π ρ r³, I = 2/5 m r²."""
+        accelerations are those of the forces at once.  ``mass`` [kg] and ``inertia``
+        [kg m²] default to the material's sphere, m = 4/3 π ρ r³, I = 2/5 m r² (a
+        daughter growing to its size takes its own from the start)."""
         x = np.asarray(x, float).reshape(-1, 2)
         k = len(x)
         radius = np.broadcast_to(np.asarray(radius, float), (k,)).copy()
@@ -507,14 +527,17 @@ class Simulation:
                              f"radius {radius[q]} m) needs a radius > 0 and a place inside "
                              f"the domain {b.tolist()}")  # fmt: skip
         rho = np.asarray([self.scenario.materials[q].density for q in mat], float)
-        mass = 4.0 / 3.0 * math.pi * rho * radius**3
+        mass = 4.0 / 3.0 * math.pi * rho * radius**3 if mass is None else \
+            np.broadcast_to(np.asarray(mass, float), (k,)).copy()  # fmt: skip
+        inertia = 0.4 * mass * radius**2 if inertia is None else \
+            np.broadcast_to(np.asarray(inertia, float), (k,)).copy()  # fmt: skip
         zeros2 = np.zeros((k, 2))
         ids = np.arange(self.state.next_id, self.state.next_id + k, dtype=np.int64)
         new = {"ids": ids, "x": x, "v": zeros2 if v is None else np.asarray(v, float).reshape(k, 2),
                "a": zeros2, "b": zeros2, "th": np.zeros(k),
                "w": np.zeros(k) if w is None else np.broadcast_to(np.asarray(w, float), (k,)),
                "al": np.zeros(k), "bb": np.zeros(k), "radius": radius, "mass": mass,
-               "inertia": 0.4 * mass * radius**2, "mat": mat,
+               "inertia": inertia, "mat": mat,
                "damage": np.zeros(k) if damage is None else
                np.broadcast_to(np.asarray(damage, float), (k,))}  # fmt: skip
         self.state.next_id += k
@@ -590,6 +613,13 @@ class Simulation:
             s.a[q] = self.force[q] / s.mass[q, None]
             s.al[q] = self.torque[q] / s.inertia[q]
         return old_to_new
+
+    def resize(self, index: np.ndarray, radius: np.ndarray) -> None:
+        """Give the particles ``index`` new contact radii [m] (their mass and inertia
+        stay), between two steps; the lists are rebuilt and their pair constants made
+        anew."""
+        self.state.radius[np.asarray(index, np.int64)] = radius
+        self._change(np.arange(self.n_particles), None, rebuild=True)
 
     def _make_wall_grid(self) -> None:
         m = self.model
@@ -679,11 +709,11 @@ class Simulation:
 
     def _check_output_size(self, out: Path, total: int, ssteps: int, fsteps: int) -> None:
         """Refuse a run whose frames and series would not fit on the disk under ``out``:
-        a frame holds 68 B per particle (docs/file_formats.md), a series sample 8 B per
+        a frame holds 76 B per particle (docs/file_formats.md), a series sample 8 B per
         observed quantity (~40)."""
         frames, samples = total / fsteps + 2, total / ssteps + 2
-        need = frames * (68.0 * self.n_particles + 40.0) + samples * 8.0 * 40
-        key = "output.frame_interval" if frames * 68 * self.n_particles > samples * 320 \
+        need = frames * (76.0 * self.n_particles + 40.0) + samples * 8.0 * 40
+        key = "output.frame_interval" if frames * 76 * self.n_particles > samples * 320 \
             else "output.series_interval"  # fmt: skip
         check_free_space(out, need, key, getattr(self.scenario.output, key.split(".")[1]),
                          f"{frames:.3g} frames and {samples:.3g} series samples")
@@ -854,6 +884,8 @@ class Simulation:
             "warnings": list(self.warnings),
         }
         reasons: dict[str, str] = {}
+        if self.breakage is not None:
+            summary.update(self.breakage.summary(self))
         if self.mill_observer is not None and status != "interrupted":
             mill = self.mill_observer.summary(self)
             reasons = mill.pop(UNDEFINED, {})

@@ -113,7 +113,7 @@ def contact_shares(dmax, rstar, estar, ci, cj):
     """The compression energy a contact has taken up, 8/15 E* sqrt(R*) δ_max^{5/2} [J]
     (the elastic energy at its largest overlap δ_max [m]), split between the two bodies
     in proportion to their compliances c = (1 - ν²)/E [1/Pa] (each body's share of the
-    overlap, docs/model.md §6).  Returns (E_i, E_j) [J]."""
+    overlap, docs/model.md §5).  Returns (E_i, E_j) [J]."""
     e = hertz_energy(dmax, rstar, estar)
     if ci + cj <= 0.0:
         return 0.5 * e, 0.5 * e

@@ -54,7 +54,8 @@ def _put(group: h5py.Group, key: str, value: Any) -> None:
             _put(sub, k, v)
     elif isinstance(value, (list, tuple)) and all(
             isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
-        ds = group.create_dataset(key, data=np.asarray(value, float))
+        ints = all(isinstance(v, int) for v in value)
+        ds = group.create_dataset(key, data=np.asarray(value, np.int64 if ints else float))
         ds.attrs["kind"] = "list"
     elif isinstance(value, (list, tuple)):
         sub = group.create_group(key)

@@ -44,6 +44,7 @@ FLUSH_FRAMES = 256
 FLUSH_BYTES = 32 * 2**20
 FLUSH_SECONDS = 5.0
 
+FRAME_BYTES = 76  # per particle and frame (the fields below)
 _FRAME_FIELDS = {
     "id": ((), np.int64),
     "position": ((2,), np.float64),
@@ -52,6 +53,7 @@ _FRAME_FIELDS = {
     "angle": ((), np.float64),
     "radius": ((), np.float64),
     "material": ((), np.int32),
+    "damage": ((), np.float64),
 }
 
 
@@ -94,7 +96,7 @@ def provenance(sim: Simulation) -> dict:
 
 
 def write_run_files(out: Path, sim: Simulation) -> str:
-    """``scenario.toml`` (fully resolved: dt, skin, max_speed and threads as used) and
+    """``scenario.toml`` (fully resolved: dt, skin, max_speed, threads, reorder_every as used) and
     ``provenance.json``; returns the SHA-256 of the scenario file (kept in checkpoints,
     so that a resume refuses an edited one)."""
     resolved = sim.scenario.to_dict()
@@ -102,6 +104,7 @@ def write_run_files(out: Path, sim: Simulation) -> str:
     resolved["simulation"]["skin"] = sim.skin
     resolved["simulation"]["max_speed"] = sim.expected_speed
     resolved["simulation"]["threads"] = sim.threads
+    resolved["simulation"]["reorder_every"] = sim.reorder_every
     data = tomli_w.dumps(resolved).encode()
     (out / "scenario.toml").write_bytes(data)
     write_json(out / "provenance.json", provenance(sim))
@@ -199,7 +202,7 @@ class ResultsWriter:
     def restore_pending(self, pending: dict) -> None:
         """Take back the waiting frames and samples of a checkpoint (after ``reopen``)."""
         self._pending = list(pending["frames"])
-        self._pending_bytes = sum(68 * len(f["id"]) for f in self._pending)
+        self._pending_bytes = sum(FRAME_BYTES * len(f["id"]) for f in self._pending)
         self._buffer = {k: list(v) for k, v in pending["series"].items()}
 
     @staticmethod
@@ -234,9 +237,9 @@ class ResultsWriter:
                  "wall_angle": np.array([angles], float).reshape(1, -1),
                  "id": s.ids.copy(), "position": s.x.copy(), "velocity": s.v.copy(),
                  "spin": s.w.copy(), "angle": s.th.copy(), "radius": s.radius.copy(),
-                 "material": s.mat.astype(np.int32)}  # fmt: skip
+                 "material": s.mat.astype(np.int32), "damage": s.damage.copy()}  # fmt: skip
         self._pending.append(frame)
-        self._pending_bytes += 68 * len(s.ids)
+        self._pending_bytes += FRAME_BYTES * len(s.ids)
         if (self._n_frames == 0 or len(self._pending) >= FLUSH_FRAMES  # (the first at once)
                 or self._pending_bytes >= FLUSH_BYTES
                 or time.monotonic() - self._last_flush >= FLUSH_SECONDS):  # fmt: skip
@@ -263,7 +266,7 @@ class ResultsWriter:
         from millsim.observers_mill import impact_bin_edges
 
         f = self.f
-        for name in ("collisions", "wear", "mill"):
+        for name in ("collisions", "wear", "mill", "breakage"):
             if name in f:
                 del f[name]
         c = f.create_group("collisions")
@@ -282,6 +285,17 @@ class ResultsWriter:
             g.attrs["omega"] = sim.mill.omega
             g.attrs["critical_omega"] = sim.mill.critical_omega
             g.attrs["wall"] = len(sim.model.wall_w) - 1
+        if sim.breakage is not None:
+            b = f.create_group("breakage")
+            ev = sim.breakage.events
+            for key, vals in ev.items():
+                dtype = np.int64 if key in ("parent_id", "parent_material", "daughters",
+                                            "fines") else np.float64  # fmt: skip
+                b[key] = np.asarray(vals, dtype)
+            b["daughter_start"] = np.concatenate([[0], np.cumsum(ev["daughters"])]).astype(
+                np.int64)  # fmt: skip
+            b["daughter_ids"] = np.asarray(sim.breakage.daughter_ids, np.int64)
+            b["fines_kg_per_material"] = sim.breakage.fines_kg
         f.flush()
 
     def close(self) -> None:

@@ -1,0 +1,73 @@
+"""The particles' order in memory: throughput as built, shuffled, and Morton-ordered.
+
+    python benchmarks/bench_order.py [--sizes 10000 1000000] [--rounds 5] [--steps 2e6]
+
+The settled bed of ``bench_engine.py`` (built row by row: rows of up to 10⁴
+particles at 10⁶) is timed with velocity Verlet on one thread in three orders,
+alternating in the same run: as built, randomly shuffled (each particle's
+neighbours anywhere in memory: a feed or a run of breakage that appends particles
+comes to this), and the shuffled bed after one ``Simulation.reorder`` along the
+Morton curve (``engine.store.morton_order``, what ``simulation.reorder_every`` does
+every so many rebuilds).  Prints a Markdown table with medians of particle-steps/s
+and their ratios to the bed as built; the cost of one reorder is timed too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import bench_engine
+import numpy as np
+
+from millsim.engine.store import morton_order
+
+
+def bed(n: int, order: str):
+    sim = bench_engine.packing(n, "velocity-verlet", 1)
+    z = np.load(bench_engine.settled_bed(n))
+    for k in ("x", "v", "w"):
+        getattr(sim.state, k)[:] = z[k]
+    sim.threads = 1
+    sim.reorder_every = 0
+    sim.advance(1)
+    cost = 0.0
+    if order != "built":
+        sim.reorder(np.random.default_rng(0).permutation(n))
+    if order == "morton":
+        t = time.perf_counter()
+        sim.reorder(morton_order(sim.state.x, sim.wall_grid_cell()))
+        cost = time.perf_counter() - t
+    sim.advance(5)
+    return sim, cost
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", type=int, nargs="+", default=[10000, 1000000])
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--steps", type=float, default=2e6, help="particle-steps per timed run")
+    args = ap.parse_args()
+    orders = ("built", "shuffled", "morton")
+    print("| N | as built [M p-steps/s] | shuffled | Morton-ordered | one reorder [ms] |")
+    print("|---|---|---|---|---|")
+    for n in args.sizes:
+        sims = {o: bed(n, o) for o in orders}
+        steps = max(5, round(args.steps / n))
+        rates: dict[str, list[float]] = {o: [] for o in orders}
+        for _ in range(args.rounds):
+            for o in orders:
+                sim = sims[o][0]
+                t = time.perf_counter()
+                sim.advance(steps)
+                rates[o].append(n * steps / (time.perf_counter() - t) / 1e6)
+        med = {o: statistics.median(rates[o]) for o in orders}
+        base = med["built"]
+        print(f"| {n:.0e} | {base:.2f} | {med['shuffled']:.2f} ({med['shuffled'] / base:.2f}x) "
+              f"| {med['morton']:.2f} ({med['morton'] / base:.2f}x) "
+              f"| {1e3 * sims['morton'][1]:.1f} |", flush=True)  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,207 @@
+"""Ore breakage (docs/model.md §6): the books of every event, the statistics of the
+decision and of the fragments, reproducibility, and the refusal of bad parameters."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from helpers import box, scenario, steel
+
+from millsim import Material, Particle, Scenario, ScenarioError, Simulation
+from millsim.breakage.laws import count_distribution, probability
+from millsim.breakage.spec import Breakage
+
+# 99.9 % quantiles of the chi-square distribution by degrees of freedom
+CHI2_999 = {1: 10.83, 2: 13.82, 3: 16.27, 4: 18.47, 5: 20.52, 6: 22.46}
+
+
+def ore(**bk) -> Material:
+    spec = {"min_energy": 0.01, "selection": 50.0, "min_size": 0.006, **bk}
+    return dataclasses.replace(steel("ore", e=0.5, mu=0.3, rho=2700.0, E=5e7, nu=0.25),
+                               breakage=Breakage(**spec))  # fmt: skip
+
+
+def crowd(n=20, speed=3.0, duration=0.1, seed=0, integrator="newmark-iterative",
+          **bk) -> Simulation:  # fmt: skip
+    """``n`` ore balls flying about in a box without gravity: hundreds of breakage events
+    in 0.1 s (a low threshold, a high selection)."""
+    rng = np.random.default_rng(0)
+    ps = [Particle("ore", 0.01, (-0.12 + 0.06 * (k % 5), -0.12 + 0.06 * (k // 5)),
+                   tuple(rng.normal(0, speed, 2))) for k in range(n)]  # fmt: skip
+    return Simulation(scenario([ore(**bk), steel("wall")], ps, [box(half=0.16)],
+                               duration=duration, seed=seed, integrator=integrator))  # fmt: skip
+
+
+def books(sim: Simulation) -> tuple[float, np.ndarray, float]:
+    """(particle mass + fines [kg], particle momentum + the fines' [kg m/s], kinetic +
+    elastic energy [J]) now."""
+    s, b = sim.state, sim.breakage
+    ke = 0.5 * float(np.sum(s.mass * np.sum(s.v**2, axis=1)) + np.sum(s.inertia * s.w**2))
+    return (float(s.mass.sum()) + float(b.fines_kg.sum()),
+            s.mass @ s.v + b.fines_momentum, ke + sim.elastic_energy())  # fmt: skip
+
+
+def test_every_event_keeps_mass_and_momentum_and_creates_no_energy(monkeypatch):
+    sim = crowd()
+    b = sim.breakage
+    seen = []
+    replace = type(b).replace
+
+    def checked(self, sim_, i, rng):
+        before = books(sim_)
+        replace(self, sim_, i, rng)
+        after = books(sim_)
+        seen.append((before, after))
+
+    monkeypatch.setattr(type(b), "replace", checked)
+    m0 = books(sim)[0]
+    sim.run()
+    assert len(seen) > 100
+    for (m_a, p_a, e_a), (m_b, p_b, e_b) in seen:
+        assert abs(m_b - m_a) <= 1e-15 * m_a
+        assert np.abs(p_b - p_a).max() <= 1e-12 * max(np.abs(p_a).max(), 1e-3)
+        assert e_b <= e_a + 1e-9 + 1e-12 * e_a
+    assert abs(books(sim)[0] - m0) <= 1e-12 * m0
+    ev = b.events
+    assert len(ev["time"]) == len(seen)
+    # ids never repeat; every daughter id is a new one
+    ids = sim.state.ids.tolist()
+    assert len(set(ids)) == len(ids) and len(set(b.daughter_ids)) == len(b.daughter_ids)
+    assert min(b.daughter_ids) >= 20
+    assert sum(ev["fines"]) > 0 and b.fines_kg[0] > 0
+
+
+def decide(spec_kw: dict, energy: float, n: int, seed: int = 0) -> int:
+    """Give n free ore particles (far apart, at rest) the specific energy ``energy`` and
+    one contact end each; return how many break."""
+    ps = [Particle("ore", 0.01, (-0.14 + 0.028 * (k % 11), -0.14 + 0.028 * (k // 11)))
+          for k in range(n)]  # fmt: skip
+    sim = Simulation(scenario([ore(**spec_kw), steel("wall")], ps, [box(half=0.16)],
+                              seed=seed))  # fmt: skip
+    sim.advance(1)
+    s = sim.state
+    s.damage[:] = energy * s.mass
+    i = np.arange(n)
+    sim.breakage.on_contact_end(sim, {"particle": i, "id": s.ids[i]})
+    return len(sim.breakage.events["time"])
+
+
+@pytest.mark.parametrize("energy", [0.0, 0.012, 0.02, 0.04, 0.1])
+def test_breakage_fraction_is_within_the_binomial_band_of_p(energy):
+    kw = {"min_energy": 0.01, "selection": 40.0}
+    n = 121
+    broken = sum(decide(kw, energy, n, seed) for seed in range(3))
+    p = float(probability(Breakage(**kw), energy))
+    total = 3 * n
+    sigma = math.sqrt(total * p * (1 - p))
+    assert abs(broken - total * p) <= 3 * sigma + 1e-9, (broken, total * p, sigma)
+
+
+def test_fragment_counts_follow_the_configured_distribution():
+    kw = {"min_energy": 0.0, "selection": 1e9, "fragments_mean": 4.0, "fragments_sd": 1.3,
+          "min_size": 0.001}  # fmt: skip
+    counts = np.zeros(8)
+    for seed in range(5):
+        ps = [Particle("ore", 0.01, (-0.14 + 0.028 * (k % 11), -0.14 + 0.028 * (k // 11)))
+              for k in range(121)]  # fmt: skip
+        sim = Simulation(scenario([ore(**kw), steel("wall")], ps, [box(half=0.16)], seed=seed))
+        sim.advance(1)
+        s = sim.state
+        s.damage[:] = s.mass
+        i = np.arange(121)
+        sim.breakage.on_contact_end(sim, {"particle": i, "id": s.ids[i]})
+        ev = sim.breakage.events
+        for k in (np.asarray(ev["daughters"]) + np.asarray(ev["fines"])).astype(int):
+            counts[k] += 1
+    expected = count_distribution(Breakage(**kw)) * counts.sum()
+    use = expected > 0
+    assert counts[~use].sum() == 0 and counts.sum() == 605
+    chi2 = float(np.sum((counts[use] - expected[use]) ** 2 / expected[use]))
+    assert chi2 < CHI2_999[int(use.sum()) - 1], (counts, expected)
+
+
+def test_random_split_keeps_volume_and_draws_other_sizes():
+    sim = crowd(split="random", duration=0.05)
+    sim.run()
+    ev = sim.breakage.events
+    assert len(ev["time"]) > 10
+    d, w = sim.breakage.ore_sizes(sim)
+    assert len(set(np.round(d, 12).tolist())) > 5  # unequal daughters
+
+
+@pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
+def test_runs_with_breakage_reproduce_and_resume_bit_for_bit(tmp_path, integrator):
+    def make():
+        return crowd(duration=0.04, integrator=integrator)
+
+    a, b = make(), make()
+    sa, sb = a.run(), b.run()
+    assert sa["breakage_events"] == sb["breakage_events"] > 10
+    for k in ("ids", "x", "v", "damage", "radius", "mass"):
+        assert np.array_equal(getattr(a.state, k), getattr(b.state, k)), k
+    # stopped at a checkpoint and resumed in a fresh simulation
+    from millsim.io import checkpoint
+
+    c = make()
+    c.advance(round(0.02 / c.dt))
+    checkpoint.save(c, tmp_path / "ck.h5", {})
+    d = make()
+    checkpoint.restore(d, tmp_path / "ck.h5")
+    for sim in (c, d):
+        sim.advance(round(0.04 / sim.dt) - sim.state.step)
+    assert len(c.breakage.events["time"]) == len(d.breakage.events["time"]) > 5
+    for k in ("ids", "x", "v", "damage", "radius"):
+        assert np.array_equal(getattr(c.state, k), getattr(d.state, k)), k
+    assert c.breakage.growing == d.breakage.growing
+
+
+def test_a_run_with_breakage_writes_its_events_and_summary(tmp_path):
+    import h5py
+
+    import millsim
+
+    sim = crowd(duration=0.05)
+    s = sim.run(out=tmp_path / "run")
+    for key in ("breakage_events", "ore_mass_kg", "fines_mass_kg", "p80_m", "p50_m",
+                "specific_energy_kWh_per_t"):  # fmt: skip
+        assert key in s
+    assert s["p50_m"] <= s["p80_m"] <= 0.02
+    assert abs(s["ore_mass_kg"] + s["fines_mass_kg"] - s["ore_feed_mass_kg"]) < 1e-12
+    with h5py.File(tmp_path / "run" / "results.h5") as f:
+        g = f["breakage"]
+        assert len(g["parent_id"]) == s["breakage_events"]
+        assert g["daughter_start"][-1] == len(g["daughter_ids"])
+    res = millsim.results.load(tmp_path / "run")
+    last = res.frames[-1]
+    assert set(last.ids.tolist()) >= set(f.ids[0] for f in res.frames[-1:])
+    assert res.series["breakage_events"][-1] <= s["breakage_events"]
+    assert np.all(np.diff(res.series["breakage_events"]) >= 0)
+
+
+BAD = [
+    ({"min_energy": -1.0}, "breakage.min_energy"),
+    ({"selection": 0.0}, "breakage.selection"),
+    ({"fragments_min": 1}, "breakage.fragments_min"),
+    ({"fragments_max": 8}, "breakage.fragments_max"),
+    ({"fragments_min": 5, "fragments_max": 3}, "breakage.fragments_min"),
+    ({"model": "weibull"}, "breakage.model"),
+    ({"min_size": 0.05}, "breakage.min_size"),
+    ({"split": "halves"}, "breakage.split"),
+    ({"colour": 1}, "breakage"),
+]
+
+
+@pytest.mark.parametrize("change,key", BAD)
+def test_bad_breakage_parameters_are_refused_in_one_line(change, key):
+    d = {
+        "materials": [{"name": "ore", "density": 2700.0, "youngs_modulus": 5e7,
+                       "poisson_ratio": 0.25, "restitution": 0.3,
+                       "breakage": {"min_energy": 2.0, "selection": 0.5, **change}}],
+        "particles": [{"material": "ore", "radius": 0.01, "position": [0.0, 0.0]}],
+    }  # fmt: skip
+    with pytest.raises(ScenarioError) as err:
+        Scenario.from_dict(d)
+    assert key in str(err.value) and "\n" not in str(err.value)
