@@ -6,9 +6,10 @@ The settled bed of ``bench_engine.py`` (built row by row: rows of up to 10⁴
 particles at 10⁶) is timed with velocity Verlet on one thread in three orders,
 alternating in the same run: as built, randomly shuffled (each particle's
 neighbours anywhere in memory: a feed or a run of breakage that appends particles
-comes to this), and the shuffled bed after one ``Simulation.reorder`` along the
-Morton curve (``engine.store.morton_order``, what ``simulation.reorder_every`` does
-every so many rebuilds).  Prints a Markdown table with medians of particle-steps/s
+comes to this), the shuffled bed after one ``Simulation.reorder`` along the
+Morton curve (``engine.store.morton_order``), and after one by the cell grid's rows
+(``engine.store.row_order``, what ``simulation.reorder_every`` does every so many
+rebuilds).  Prints a Markdown table with medians of particle-steps/s
 and their ratios to the bed as built; the cost of one reorder is timed too.
 """
 
@@ -21,7 +22,7 @@ import time
 import bench_engine
 import numpy as np
 
-from millsim.engine.store import morton_order
+from millsim.engine.store import morton_order, row_order
 
 
 def bed(n: int, order: str):
@@ -35,9 +36,10 @@ def bed(n: int, order: str):
     cost = 0.0
     if order != "built":
         sim.reorder(np.random.default_rng(0).permutation(n))
-    if order == "morton":
+    if order in ("morton", "rows"):
         t = time.perf_counter()
-        sim.reorder(morton_order(sim.state.x, sim.wall_grid_cell()))
+        sort = morton_order if order == "morton" else row_order
+        sim.reorder(sort(sim.state.x, sim.wall_grid_cell()))
         cost = time.perf_counter() - t
     sim.advance(5)
     return sim, cost
@@ -49,9 +51,10 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--steps", type=float, default=2e6, help="particle-steps per timed run")
     args = ap.parse_args()
-    orders = ("built", "shuffled", "morton")
-    print("| N | as built [M p-steps/s] | shuffled | Morton-ordered | one reorder [ms] |")
-    print("|---|---|---|---|---|")
+    orders = ("built", "shuffled", "morton", "rows")
+    print("| N | as built [M p-steps/s] | shuffled | Morton-ordered | cell rows | one reorder "
+          "[ms] (Morton, rows) |")
+    print("|---|---|---|---|---|---|")
     for n in args.sizes:
         sims = {o: bed(n, o) for o in orders}
         steps = max(5, round(args.steps / n))
@@ -66,7 +69,9 @@ def main() -> None:
         base = med["built"]
         print(f"| {n:.0e} | {base:.2f} | {med['shuffled']:.2f} ({med['shuffled'] / base:.2f}x) "
               f"| {med['morton']:.2f} ({med['morton'] / base:.2f}x) "
-              f"| {1e3 * sims['morton'][1]:.1f} |", flush=True)  # fmt: skip
+              f"| {med['rows']:.2f} ({med['rows'] / base:.2f}x) "
+              f"| {1e3 * sims['morton'][1]:.1f}, {1e3 * sims['rows'][1]:.1f} |",
+              flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":

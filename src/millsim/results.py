@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
@@ -99,6 +99,9 @@ class Results:
     collisions: dict[str, np.ndarray]
     wear: dict[str, np.ndarray]
     mill: dict
+    # with breakable materials: one row per event (parent_id, time, …; daughter_ids
+    # from daughter_start), fines_kg_per_material (docs/file_formats.md)
+    breakage: dict[str, np.ndarray] = field(default_factory=dict)
 
     def series_frame(self):
         """The time series as a pandas DataFrame indexed by time [s], one column per
@@ -170,6 +173,7 @@ def load(directory: str | Path) -> Results:
         walls = {k: f["walls"][k][:] for k in f["walls"]}
         collisions = {k: v[:] for k, v in f["collisions"].items()} if "collisions" in f else {}
         wear = {k: v[:] for k, v in f["wear"].items()} if "wear" in f else {}
+        breakage = {k: v[:] for k, v in f["breakage"].items()} if "breakage" in f else {}
         mill = {}
         if "mill" in f:
             mill = dict(f["mill"].attrs)
@@ -177,7 +181,7 @@ def load(directory: str | Path) -> Results:
     n = min((len(v) for v in raw.values()), default=0)
     series = {k: v[:n] for k, v in raw.items()}
     return Results(d, summary, series, Frames(path, names), names, walls, scenario, collisions,
-                   wear, mill)
+                   wear, mill, breakage)
 
 
 def frame_index(res: Results, k: int) -> int:

@@ -35,6 +35,7 @@ from millsim.contact.forces import (
     n_rates,
     pair_constants,
 )
+from millsim.contact.models import H_DMAX
 from millsim.contact.walls import place_segments
 from millsim.engine.store import ended_by_removal, map_of, morton_order, remap_pairs, remap_walls
 from millsim.errors import ScenarioError, SimulationError
@@ -567,6 +568,12 @@ class Simulation:
         n_old = self.n_particles
         old_to_new = map_of(keep, n_old)
         n_new = len(keep) + (len(new["ids"]) if new else 0)
+        # survivors in contact with a removed particle: their accelerations change
+        row = np.repeat(np.arange(n_old), np.diff(c.nb_start))
+        key = c.nb_j[: c.nb_start[-1]]
+        gone = old_to_new < 0
+        cut = (c.hist[: len(key), H_DMAX] > 0) & (gone[row] != gone[key])
+        touched = old_to_new[np.where(gone[row[cut]], key[cut], row[cut])]
         if self.track_contacts and len(keep) < n_old:
             ended_by_removal(old_to_new, c.nb_start, c.nb_j, c.hist, s.radius, s.mat,
                              np.ascontiguousarray(m.pair[:, :, P_ESTAR]), m.compliance,
@@ -603,23 +610,35 @@ class Simulation:
                 break
             if self.reorder_every:
                 self._rebuild_stop = int(self.stats[integ.S_REBUILDS]) + self.reorder_every
-        if new:
-            q = np.arange(len(keep), n_new)
-            zeros2, zeros1 = np.zeros_like(s.x), np.zeros_like(s.w)
-            compute_forces(self.time, self.time,
-                           *self.force_args(s.x, s.v, s.w, zeros2, zeros1, self.pstat[:0]),
-                           np.ones(n_new, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
-                           np.empty((0, N_CACHE_WALL)))  # fmt: skip
-            s.a[q] = self.force[q] / s.mass[q, None]
-            s.al[q] = self.torque[q] / s.inertia[q]
+        q = np.unique(np.concatenate([touched, np.arange(len(keep), n_new)]))
+        if len(q):
+            self._set_accelerations(q)
         return old_to_new
 
     def resize(self, index: np.ndarray, radius: np.ndarray) -> None:
         """Give the particles ``index`` new contact radii [m] (their mass and inertia
         stay), between two steps; the lists are rebuilt and their pair constants made
         anew."""
-        self.state.radius[np.asarray(index, np.int64)] = radius
+        index = np.asarray(index, np.int64)
+        self.state.radius[index] = radius
         self._change(np.arange(self.n_particles), None, rebuild=True)
+        # their accelerations and their partners' are those of the new contacts
+        c = self.lists
+        row = np.repeat(np.arange(self.n_particles), np.diff(c.nb_start))
+        key = c.nb_j[: c.nb_start[-1]]
+        hit = np.isin(row, index) | np.isin(key, index)
+        self._set_accelerations(np.unique(np.concatenate([index, row[hit], key[hit]])))
+
+    def _set_accelerations(self, q: np.ndarray) -> None:
+        """a = F/m, α = T/I for the particles ``q`` from the forces at the state now."""
+        s = self.state
+        zeros2, zeros1 = np.zeros_like(s.x), np.zeros_like(s.w)
+        compute_forces(self.time, self.time,
+                       *self.force_args(s.x, s.v, s.w, zeros2, zeros1, self.pstat[:0]),
+                       np.ones(self.n_particles, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
+                       np.empty((0, N_CACHE_WALL)))  # fmt: skip
+        s.a[q] = self.force[q] / s.mass[q, None]
+        s.al[q] = self.torque[q] / s.inertia[q]
 
     def _make_wall_grid(self) -> None:
         m = self.model

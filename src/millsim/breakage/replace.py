@@ -16,10 +16,11 @@ replaces a broken parent between two steps:
   smaller still if needed so that their contacts with the parent's neighbours hold
   no more elastic energy than the parent's did (computed with the force loop's own
   contact geometry); the event never raises kinetic plus elastic energy;
-* their contact radii then grow linearly to their own, the surfaces advancing at
-  ``growth_speed``, in increments of 1 % of the radius: each presses them a little
-  into each other and their neighbours, which the run measures
-  (``breakage_growth_energy_J``).
+* their contact radii then grow to their own, the surfaces advancing at
+  ``growth_speed``, in increments of 1 % of the radius, each taken only while the
+  daughter is pressed less than 2 % of its radius into any neighbour (a jammed one
+  waits for the tumbling charge to make room): each presses them a little into each
+  other and their neighbours, which the run measures (``breakage_growth_energy_J``).
 
 Its attributes are plain data: a checkpoint holds them, and a resumed run breaks the
 same particles at the same steps (the draws of a step come from a generator seeded by
@@ -45,6 +46,9 @@ if TYPE_CHECKING:
 
 GROWTH_STEP = 0.01  # a daughter's radius grows by at most this fraction at a time
 GROWTH_AUTO = 0.01  # growth_speed = "auto": this fraction of the highest expected speed
+# a growing daughter pressed deeper than this fraction of its radius into a neighbour
+# waits (a few times the overlap of a ball resting in a bed)
+GROWTH_MAX_OVERLAP = 0.02
 RING = 0.5  # the daughters' centres on a ring of this fraction of the parent's radius
 STREAM = 0xB2EA  # the breakage draws' stream of the scenario's seed
 EVENT_FIELDS = ("time", "parent_id", "parent_diameter_m", "parent_material", "daughters",
@@ -149,10 +153,15 @@ class BreakageObserver:
             after = self._contact_energy(sim, i, pos, shrink * rk)
         inertia = 0.4 * mass[keep] * rk**2
         spin_drop = 0.5 * w_p * w_p * (float(s.inertia[i]) - float(inertia.sum()))
+        # potential energy -m g·x: the parent's, less the daughters' on the ring (the
+        # fines leave from the parent's centre)
+        g = sim.model.gravity
+        potential_drop = -m_p * float(g @ x_p) + float(mass[keep] @ (pos @ g))
         fines_ke = 0.5 * fines * float(v_p @ v_p) + 0.5 * w_p * w_p * float(
             np.sum(0.4 * mass[fine] * radius[fine] ** 2))  # fmt: skip
-        self.removed_energy_J += (before - after) + spin_drop + fines_ke
-        sim.removed_energy += (before - after) + spin_drop + fines_ke
+        taken = (before - after) + spin_drop + fines_ke + potential_drop
+        self.removed_energy_J += taken
+        sim.removed_energy += taken
         damage = float(s.damage[i])
         ev = self.events
         ev["time"].append(sim.time)
@@ -235,33 +244,61 @@ class BreakageObserver:
         return self.next_growth
 
     def on_step(self, sim: Simulation) -> None:
-        """Grow every growing daughter's contact radius to its value now (linear in time
-        from its first radius to its own); measure the elastic energy that adds."""
+        """Grow each growing daughter's contact radius by GROWTH_STEP of its own, unless
+        it is pressed into a neighbour deeper than GROWTH_MAX_OVERLAP of its radius
+        (jammed: it waits for the charge to make room); measure the elastic energy the
+        growth adds."""
         g = self.growing
         s = sim.state
-        t = sim.time
-        ids = np.asarray(g["id"], np.int64)
         where = {int(q): k for k, q in enumerate(s.ids.tolist())}
-        index, radius, done = [], [], []
-        for k, q in enumerate(ids.tolist()):
-            if q not in where:  # (gone: broken again or left the scene)
-                done.append(k)
-                continue
-            f = min(1.0, (t - g["t0"][k]) / max(g["t1"][k] - g["t0"][k], 1e-300))
-            index.append(where[q])
-            radius.append(g["first"][k] + f * (g["target"][k] - g["first"][k]))
-            if f >= 1.0:
-                radius[-1] = g["target"][k]
-                done.append(k)
-        if index:
+        alive = [k for k, q in enumerate(g["id"]) if int(q) in where]
+        index = np.asarray([where[int(g["id"][k])] for k in alive], np.int64)
+        deep = self._largest_overlap(sim, index)
+        grow = [k for k, d in zip(alive, deep.tolist(), strict=True) if d < GROWTH_MAX_OVERLAP]
+        if grow:
+            rows = np.asarray([where[int(g["id"][k])] for k in grow], np.int64)
+            radius = np.minimum(s.radius[rows] + GROWTH_STEP * np.asarray(g["target"])[grow],
+                                np.asarray(g["target"])[grow])  # fmt: skip
             before = sim.elastic_energy()
-            sim.resize(np.asarray(index), np.asarray(radius))
+            sim.resize(rows, radius)
             added = sim.elastic_energy() - before
             self.growth_energy_J += added
             sim.removed_energy -= added
+        keep = [k for k in alive
+                if s.radius[where[int(g["id"][k])]] < g["target"][k]]  # fmt: skip
         for key in g:
-            g[key] = [v for k, v in enumerate(g[key]) if k not in set(done)]
+            g[key] = [g[key][k] for k in keep]
         self.next_growth = s.step + self.grow_every if g["id"] else -1
+
+    def _largest_overlap(self, sim: Simulation, index: np.ndarray) -> np.ndarray:
+        """The largest overlap of each particle ``index`` with a listed partner or wall
+        segment, as a fraction of its radius."""
+        s, m, c = sim.state, sim.model, sim.lists
+        n = sim.n_particles
+        out = np.zeros(len(index))
+        if not len(index):
+            return out
+        k_end = c.nb_start[n]
+        row = np.repeat(np.arange(n), np.diff(c.nb_start))
+        key = c.nb_j[:k_end]
+        pos = {int(i): q for q, i in enumerate(index.tolist())}
+        mine = np.isin(row, index) | np.isin(key, index)
+        a, b = row[mine], key[mine]
+        over = s.radius[a] + s.radius[b] - np.hypot(*(s.x[a] - s.x[b]).T)
+        for i, j, o in zip(a.tolist(), b.tolist(), over.tolist(), strict=True):
+            for p in (i, j):
+                if p in pos:
+                    out[pos[p]] = max(out[pos[p]], o / s.radius[p])
+        place_segments(sim.time, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp,
+                       sim.seg_world)  # fmt: skip
+        for i, q in pos.items():
+            for sg in c.wnb_s[c.wnb_start[i]:c.wnb_start[i + 1]].tolist():
+                ok, qx, qy = contact_point(float(s.x[i, 0]), float(s.x[i, 1]), sim.seg_world,
+                                           sg, m.seg_next)  # fmt: skip
+                if ok:
+                    o = s.radius[i] - math.hypot(qx - s.x[i, 0], qy - s.x[i, 1])
+                    out[q] = max(out[q], o / s.radius[i])
+        return out
 
     # ---------------------------------------------------------------- measurements
     def ore_sizes(self, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:

@@ -139,6 +139,18 @@ def morton_order(x: np.ndarray, cell: float) -> np.ndarray:
     return np.argsort(code, kind="stable").astype(np.int64)
 
 
+def row_order(x: np.ndarray, cell: float) -> np.ndarray:
+    """The permutation (new index → old index) that sorts the particles at ``x`` (N, 2)
+    [m] by the cells ``cell`` [m] wide of a grid over them, row by row (y, then x),
+    stable within a cell: the order LAMMPS's spatial sort and a bed built row by row
+    have."""
+    n = len(x)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    q = np.floor((x - x.min(axis=0)) / max(cell, 1e-300)).astype(np.int64)
+    return np.lexsort((q[:, 0], q[:, 1])).astype(np.int64)
+
+
 def map_of(perm: np.ndarray, n_old: int) -> np.ndarray:
     """The old→new map of a permutation or selection ``perm`` (new index → old index):
     -1 for old indices it leaves out."""

@@ -21,6 +21,11 @@ def draw_frame(ax, res: Results, frame: Frame, color_by: str = "speed", vmax: fl
     if color_by == "speed":
         values = np.hypot(frame.velocities[:, 0], frame.velocities[:, 1])
         cmap = "viridis"
+    elif color_by == "damage":  # accumulated compression energy per unit mass [J/kg]
+        rho = {m["name"]: m["density"] for m in res.scenario["materials"]}
+        mass = np.array([rho[m] for m in frame.materials]) * 4.0 / 3.0 * np.pi * frame.radii**3
+        values = (frame.damage if frame.damage is not None else np.zeros(len(mass))) / mass
+        cmap = "inferno"
     elif color_by == "material":
         names = sorted(set(frame.materials))
         values = np.array([names.index(m) for m in frame.materials], float)
@@ -65,7 +70,8 @@ def snapshot(directory: str | Path, out: str | Path, frame: int = -1,
         title += (f", {format_value(res.summary['speed_fraction'], '.0f', 100)} % critical, "
                   f"P = {format_value(res.summary.get('power_W'), '.1f')} W")  # fmt: skip
     ax.set_title(title, fontsize=9)
-    fig.colorbar(coll, ax=ax, shrink=0.7, label="speed [m/s]" if color_by == "speed" else color_by)
+    label = {"speed": "speed [m/s]", "damage": "damage [J/kg]"}.get(color_by, color_by)
+    fig.colorbar(coll, ax=ax, shrink=0.7, label=label)
     out = Path(out)
     fig.savefig(out, dpi=120, bbox_inches="tight")
     plt.close(fig)
@@ -261,4 +267,65 @@ def average_field(res: Results, out: str | Path, start: float | None = None,
     ax.set_title(f"occupancy and mean velocity, {len(frames)} frames from t = {start:.2f} s",
                  fontsize=8)  # fmt: skip
     fig.colorbar(im, ax=ax, shrink=0.7, label="area fraction")
+    return _save(fig, out)
+
+
+def _ore_names(res: Results) -> list[str]:
+    return [m["name"] for m in res.scenario["materials"] if m.get("breakage")]
+
+
+def size_distribution(res: Results, out: str | Path, times: int = 4) -> Path:
+    """The ore's cumulative mass passing against size at ``times`` frames from the first
+    to the last, fines (booked at the events up to each frame) counted as passing
+    min_size; sizes from the frames' radii."""
+    ore = _ore_names(res)
+    rho = {m["name"]: m["density"] for m in res.scenario["materials"]}
+    dmin = min(m["breakage"]["min_size"] for m in res.scenario["materials"] if m.get("breakage"))
+    b = res.breakage
+    fig, ax = plt.subplots(figsize=(6, 4))
+    picks = np.unique(np.linspace(0, len(res.frames) - 1, times).round().astype(int))
+    cmap = plt.get_cmap("viridis")
+    for n, k in enumerate(picks):
+        fr = res.frames[int(k)]
+        sel = np.isin(fr.materials, ore)
+        d = 2 * fr.radii[sel]
+        w = np.array([rho[m] for m in fr.materials[sel]]) * np.pi / 6 * d**3
+        fines = float(np.sum(b["fines_kg"][b["time"] <= fr.time])) if b else 0.0
+        order = np.argsort(d)
+        size = np.concatenate([[dmin], d[order]])
+        cum = np.concatenate([[fines], fines + np.cumsum(w[order])]) / (w.sum() + fines)
+        ax.step(size * 1e3, 100 * cum, where="post", color=cmap(n / max(len(picks) - 1, 1)),
+                label=f"t = {fr.time:.2f} s")  # fmt: skip
+    ax.set_xscale("log")
+    ax.set_xlabel("size [mm]")
+    ax.set_ylabel("cumulative mass passing [%]")
+    ax.set_title("ore size distribution (fines at min_size)", fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, out)
+
+
+def breakage_rate(res: Results, out: str | Path, classes: int = 8) -> Path:
+    """The measured selection function: breakage events per second per size class of
+    the parents, divided by the mean number of ore particles in that class over the
+    frames [1/s] (the population-balance S_i of the run)."""
+    ore = _ore_names(res)
+    b = res.breakage
+    sizes = [2 * fr.radii[np.isin(fr.materials, ore)] for fr in res.frames]
+    everything = np.concatenate(sizes + [b["parent_diameter_m"]])
+    edges = np.geomspace(everything.min() * 0.999, everything.max() * 1.001, classes + 1)
+    span = float(res.frames[-1].time - res.frames[0].time) or 1.0
+    events = np.histogram(b["parent_diameter_m"], edges)[0]
+    present = np.mean([np.histogram(d, edges)[0] for d in sizes], axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rate = np.where(present > 0, events / span / present, np.nan)
+    mid = np.sqrt(edges[1:] * edges[:-1])
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(mid * 1e3, rate, "o-")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("parent size [mm]")
+    ax.set_ylabel("breakage rate S_i [1/s]")
+    ax.set_title(f"breakage rate by size ({len(b['parent_id'])} events)", fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
     return _save(fig, out)

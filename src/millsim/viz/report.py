@@ -43,6 +43,11 @@ def report(run_dir: str | Path, out: str | Path | None = None, animation: bool =
                          "collision-energy spectrum"))  # fmt: skip
         if res.wear:
             figs.append((plot.wear_profile(res, t / "wear.png"), "liner wear"))
+        if res.breakage and len(res.breakage.get("parent_id", [])):
+            figs.append((plot.size_distribution(res, t / "psd.png"), "ore size distribution"))
+            figs.append((plot.breakage_rate(res, t / "rate.png"), "breakage rate by size"))
+            figs.append((plot.snapshot(run_dir, t / "damage.png", color_by="damage"),
+                         "last frame coloured by damage"))  # fmt: skip
         if res.mill:
             figs.append((plot.average_field(res, t / "field.png"),
                          "time-averaged charge (lab frame)"))  # fmt: skip
