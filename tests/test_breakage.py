@@ -205,3 +205,20 @@ def test_bad_breakage_parameters_are_refused_in_one_line(change, key):
     with pytest.raises(ScenarioError) as err:
         Scenario.from_dict(d)
     assert key in str(err.value) and "\n" not in str(err.value)
+
+
+def test_report_shows_the_size_distribution_and_the_breakage_rate(tmp_path):
+    from millsim.results import load
+    from millsim.viz import plot
+    from millsim.viz.report import report
+
+    crowd(duration=0.05).run(out=tmp_path / "run")
+    page = report(tmp_path / "run", animation=False).read_text()
+    for caption in ("ore size distribution", "breakage rate by size", "coloured by damage"):
+        assert caption in page
+    res = load(tmp_path / "run")
+    last = res.frames[-1]
+    d = np.cbrt(6 * last.masses / (np.pi * 2700.0))
+    assert np.all(d >= 0.006 - 1e-12)  # no daughter below min_size stays (fines leave)
+    assert np.all(2 * last.radii <= d + 1e-12)  # a growing one is smaller in contact
+    plot.size_distribution(res, tmp_path / "psd.png")

@@ -15,7 +15,7 @@ from naive import all_pairs_within
 
 from millsim import Particle, Simulation
 from millsim.contact.models import H_DMAX, H_MR
-from millsim.engine.store import morton_order
+from millsim.engine.store import morton_order, row_order
 from millsim.integrators import S_REBUILDS
 
 R = 0.01
@@ -178,10 +178,11 @@ def test_events_at_random_steps_change_nothing(integrator):
     assert np.array_equal(ref.lists.hist, stopped.lists.hist)
 
 
-def test_morton_order_puts_neighbours_together():
+@pytest.mark.parametrize("sort", [morton_order, row_order])
+def test_spatial_orders_put_neighbours_together(sort):
     rng = np.random.default_rng(0)
     x = rng.uniform(0, 1, (4000, 2))
-    perm = morton_order(x, 0.02)
+    perm = sort(x, 0.02)
     assert sorted(perm.tolist()) == list(range(4000))
     step = np.hypot(*np.diff(x[perm], axis=0).T)
     assert np.median(step) < 0.05 < np.median(np.hypot(*np.diff(x, axis=0).T))

@@ -36,6 +36,7 @@ class Frame:
     materials: np.ndarray  # (n,) material names
     wall_angles: np.ndarray  # (W,) rad
     damage: np.ndarray | None = None  # (n,) accumulated compression energy [J]
+    masses: np.ndarray | None = None  # (n,) kg
 
 
 class Frames(Sequence):
@@ -78,6 +79,7 @@ class Frames(Sequence):
                 materials=self.names[fr["material"][a:b]],
                 wall_angles=fr["wall_angle"][k],
                 damage=fr["damage"][a:b] if "damage" in fr else np.zeros(b - a),
+                masses=fr["mass"][a:b] if "mass" in fr else None,
             )
 
     def __iter__(self) -> Iterator[Frame]:

@@ -37,7 +37,7 @@ from millsim.contact.forces import (
 )
 from millsim.contact.models import H_DMAX
 from millsim.contact.walls import place_segments
-from millsim.engine.store import ended_by_removal, map_of, morton_order, remap_pairs, remap_walls
+from millsim.engine.store import ended_by_removal, map_of, remap_pairs, remap_walls, row_order
 from millsim.errors import ScenarioError, SimulationError
 from millsim.io.jsonfile import UNDEFINED, strict, write_json
 from millsim.io.outdir import check_free_space, check_out_dir, make_out_dir
@@ -70,8 +70,9 @@ CHECKPOINT_WALL_S = 60.0
 # fraction of the radius is refused before it runs (it would end on MAX_OVERLAP_RATIO).
 MAX_IMPACT_OVERLAP = 0.25
 NEVER = 2**62  # (a step or rebuild count no run reaches)
-# simulation.reorder_every = "auto": the store is put in Morton order every this many
-# list rebuilds, in scenes of at least this many particles (docs/benchmarks.md)
+# simulation.reorder_every = "auto": the store is sorted by the cells of the contact grid
+# every this many list rebuilds, in scenes of at least this many particles (below, one
+# sort costs more than the order saves; docs/benchmarks.md)
 REORDER_REBUILDS = 20
 REORDER_MIN_PARTICLES = 20000
 
@@ -480,7 +481,7 @@ class Simulation:
         if self.breakage is not None and 0 <= self.breakage.due_step() <= s.step:
             self.breakage.on_step(self)
         if self.reorder_every and self.stats[integ.S_REBUILDS] >= self._rebuild_stop:
-            self.reorder(morton_order(s.x, self.wall_grid_cell()))
+            self.reorder(row_order(s.x, self.wall_grid_cell()))
 
     # ------------------------------------------------------------ the particle set
     def wall_grid_cell(self) -> float:
@@ -728,11 +729,11 @@ class Simulation:
 
     def _check_output_size(self, out: Path, total: int, ssteps: int, fsteps: int) -> None:
         """Refuse a run whose frames and series would not fit on the disk under ``out``:
-        a frame holds 76 B per particle (docs/file_formats.md), a series sample 8 B per
+        a frame holds 84 B per particle (docs/file_formats.md), a series sample 8 B per
         observed quantity (~40)."""
         frames, samples = total / fsteps + 2, total / ssteps + 2
-        need = frames * (76.0 * self.n_particles + 40.0) + samples * 8.0 * 40
-        key = "output.frame_interval" if frames * 76 * self.n_particles > samples * 320 \
+        need = frames * (84.0 * self.n_particles + 40.0) + samples * 8.0 * 40
+        key = "output.frame_interval" if frames * 84 * self.n_particles > samples * 320 \
             else "output.series_interval"  # fmt: skip
         check_free_space(out, need, key, getattr(self.scenario.output, key.split(".")[1]),
                          f"{frames:.3g} frames and {samples:.3g} series samples")

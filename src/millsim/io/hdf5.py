@@ -44,7 +44,7 @@ FLUSH_FRAMES = 256
 FLUSH_BYTES = 32 * 2**20
 FLUSH_SECONDS = 5.0
 
-FRAME_BYTES = 76  # per particle and frame (the fields below)
+FRAME_BYTES = 84  # per particle and frame (the fields below)
 _FRAME_FIELDS = {
     "id": ((), np.int64),
     "position": ((2,), np.float64),
@@ -54,6 +54,7 @@ _FRAME_FIELDS = {
     "radius": ((), np.float64),
     "material": ((), np.int32),
     "damage": ((), np.float64),
+    "mass": ((), np.float64),
 }
 
 
@@ -237,7 +238,8 @@ class ResultsWriter:
                  "wall_angle": np.array([angles], float).reshape(1, -1),
                  "id": s.ids.copy(), "position": s.x.copy(), "velocity": s.v.copy(),
                  "spin": s.w.copy(), "angle": s.th.copy(), "radius": s.radius.copy(),
-                 "material": s.mat.astype(np.int32), "damage": s.damage.copy()}  # fmt: skip
+                 "material": s.mat.astype(np.int32), "damage": s.damage.copy(),
+                 "mass": s.mass.copy()}  # fmt: skip
         self._pending.append(frame)
         self._pending_bytes += FRAME_BYTES * len(s.ids)
         if (self._n_frames == 0 or len(self._pending) >= FLUSH_FRAMES  # (the first at once)

@@ -8,6 +8,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import EllipseCollection  # noqa: E402
 
@@ -270,6 +271,27 @@ def average_field(res: Results, out: str | Path, start: float | None = None,
     return _save(fig, out)
 
 
+def _sizes(res: Results, fr: Frame, sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(diameters [m], masses [kg]) of a frame's particles ``sel``: by their masses (a
+    growing daughter's radius is smaller), from the radii in a file without masses."""
+    rho = {m["name"]: m["density"] for m in res.scenario["materials"]}
+    dens = np.array([rho[m] for m in fr.materials[sel]])
+    if fr.masses is not None:
+        w = fr.masses[sel]
+        return np.cbrt(6.0 * w / (np.pi * dens)), w
+    d = 2 * fr.radii[sel]
+    return d, dens * np.pi / 6 * d**3
+
+
+def _mm_ticks(ax) -> None:
+    """Round sizes [mm] as the ticks of a logarithmic x axis."""
+    lo, hi = ax.get_xlim()
+    nice = [v * 10.0**e for e in range(-3, 4) for v in (1, 1.5, 2, 3, 4, 5, 6, 8)]
+    ax.set_xticks([v for v in nice if lo <= v <= hi])
+    ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+
+
 def _ore_names(res: Results) -> list[str]:
     return [m["name"] for m in res.scenario["materials"] if m.get("breakage")]
 
@@ -279,7 +301,6 @@ def size_distribution(res: Results, out: str | Path, times: int = 4) -> Path:
     to the last, fines (booked at the events up to each frame) counted as passing
     min_size; sizes from the frames' radii."""
     ore = _ore_names(res)
-    rho = {m["name"]: m["density"] for m in res.scenario["materials"]}
     dmin = min(m["breakage"]["min_size"] for m in res.scenario["materials"] if m.get("breakage"))
     b = res.breakage
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -288,8 +309,7 @@ def size_distribution(res: Results, out: str | Path, times: int = 4) -> Path:
     for n, k in enumerate(picks):
         fr = res.frames[int(k)]
         sel = np.isin(fr.materials, ore)
-        d = 2 * fr.radii[sel]
-        w = np.array([rho[m] for m in fr.materials[sel]]) * np.pi / 6 * d**3
+        d, w = _sizes(res, fr, sel)
         fines = float(np.sum(b["fines_kg"][b["time"] <= fr.time])) if b else 0.0
         order = np.argsort(d)
         size = np.concatenate([[dmin], d[order]])
@@ -297,6 +317,7 @@ def size_distribution(res: Results, out: str | Path, times: int = 4) -> Path:
         ax.step(size * 1e3, 100 * cum, where="post", color=cmap(n / max(len(picks) - 1, 1)),
                 label=f"t = {fr.time:.2f} s")  # fmt: skip
     ax.set_xscale("log")
+    _mm_ticks(ax)
     ax.set_xlabel("size [mm]")
     ax.set_ylabel("cumulative mass passing [%]")
     ax.set_title("ore size distribution (fines at min_size)", fontsize=9)
@@ -311,7 +332,7 @@ def breakage_rate(res: Results, out: str | Path, classes: int = 8) -> Path:
     frames [1/s] (the population-balance S_i of the run)."""
     ore = _ore_names(res)
     b = res.breakage
-    sizes = [2 * fr.radii[np.isin(fr.materials, ore)] for fr in res.frames]
+    sizes = [_sizes(res, fr, np.isin(fr.materials, ore))[0] for fr in res.frames]
     everything = np.concatenate(sizes + [b["parent_diameter_m"]])
     edges = np.geomspace(everything.min() * 0.999, everything.max() * 1.001, classes + 1)
     span = float(res.frames[-1].time - res.frames[0].time) or 1.0
@@ -321,9 +342,11 @@ def breakage_rate(res: Results, out: str | Path, classes: int = 8) -> Path:
         rate = np.where(present > 0, events / span / present, np.nan)
     mid = np.sqrt(edges[1:] * edges[:-1])
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(mid * 1e3, rate, "o-")
+    ok = np.isfinite(rate) & (rate > 0)
+    ax.plot(mid[ok] * 1e3, rate[ok], "o-")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    _mm_ticks(ax)
     ax.set_xlabel("parent size [mm]")
     ax.set_ylabel("breakage rate S_i [1/s]")
     ax.set_title(f"breakage rate by size ({len(b['parent_id'])} events)", fontsize=9)
