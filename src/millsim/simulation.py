@@ -406,8 +406,9 @@ class Simulation:
                    "simulation.max_speed higher or dt smaller)")  # fmt: skip
         raise SimulationError(msg)
 
-    def _start(self) -> None:
-        """Build the lists and the initial accelerations a_0 = F(x_0)/m."""
+    def _build_now(self) -> None:
+        """Build the lists at the state now (growing them as needed); the next sort of
+        the store is due ``reorder_every`` rebuilds later."""
         while True:
             status, _ = self._kernel(0, force_build=True)
             if status in (integ.OVERFLOW_PAIRS, integ.OVERFLOW_WALLS):
@@ -418,6 +419,10 @@ class Simulation:
             break
         if self.reorder_every:
             self._rebuild_stop = int(self.stats[integ.S_REBUILDS]) + self.reorder_every
+
+    def _start(self) -> None:
+        """Build the lists and the initial accelerations a_0 = F(x_0)/m."""
+        self._build_now()
         s = self.state
         zeros2, zeros1 = np.zeros_like(s.x), np.zeros_like(s.w)
         compute_forces(self.time, self.time,
@@ -601,16 +606,7 @@ class Simulation:
         if self.wall_grid_cell() > self._grid_cell:
             self._make_wall_grid()
         if new or rebuild:
-            while True:
-                status, _ = self._kernel(0, force_build=True)
-                if status in (integ.OVERFLOW_PAIRS, integ.OVERFLOW_WALLS):
-                    self._grow(status)
-                    continue
-                if status != integ.OK:
-                    self._fail(status)
-                break
-            if self.reorder_every:
-                self._rebuild_stop = int(self.stats[integ.S_REBUILDS]) + self.reorder_every
+            self._build_now()
         q = np.unique(np.concatenate([touched, np.arange(len(keep), n_new)]))
         if len(q):
             self._set_accelerations(q)
@@ -905,10 +901,12 @@ class Simulation:
         }
         reasons: dict[str, str] = {}
         if self.breakage is not None:
-            summary.update(self.breakage.summary(self))
+            ore = self.breakage.summary(self)
+            reasons.update(ore.pop(UNDEFINED, {}))
+            summary.update(ore)
         if self.mill_observer is not None and status != "interrupted":
             mill = self.mill_observer.summary(self)
-            reasons = mill.pop(UNDEFINED, {})
+            reasons.update(mill.pop(UNDEFINED, {}))
             summary.update(mill)
         return strict(summary, reasons)
 

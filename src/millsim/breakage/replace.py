@@ -38,6 +38,7 @@ from millsim.breakage.laws import fragment_count, probability, volume_fractions
 from millsim.contact.forces import R_WALL
 from millsim.contact.models import hertz_energy
 from millsim.contact.walls import contact_point, place_segments
+from millsim.io.jsonfile import UNDEFINED
 from millsim.materials import P_ESTAR
 
 if TYPE_CHECKING:
@@ -348,7 +349,7 @@ class BreakageObserver:
                 "fines_mass_kg": np.asarray(self.psd["fines"])[k],
                 "breakage_events": np.asarray(self.psd["events"])[k]}  # fmt: skip
 
-    def summary(self, sim: Simulation) -> dict[str, float | int]:
+    def summary(self, sim: Simulation) -> dict:
         d, w = self.ore_sizes(sim)
         feed = float(self.feed_kg[self.mats].sum())
         fines = float(self.fines_kg[self.mats].sum())
@@ -365,4 +366,10 @@ class BreakageObserver:
             else math.nan,
             "breakage_growth_energy_J": self.growth_energy_J,
             "breakage_removed_energy_J": self.removed_energy_J,
+            UNDEFINED: {  # (for the values that are NaN)
+                "p50_m": "no particles of a breakable material in the scene",
+                "p80_m": "no particles of a breakable material in the scene",
+                "specific_energy_kWh_per_t": "no particles of a breakable material at the start",
+                "energy_per_fines_kWh_per_t": "no fines made yet",
+            },
         }
