@@ -222,3 +222,32 @@ def test_report_shows_the_size_distribution_and_the_breakage_rate(tmp_path):
     assert np.all(d >= 0.006 - 1e-12)  # no daughter below min_size stays (fines leave)
     assert np.all(2 * last.radii <= d + 1e-12)  # a growing one is smaller in contact
     plot.size_distribution(res, tmp_path / "psd.png")
+
+
+def test_ore_by_mass_and_by_ore_to_voids_ratio():
+    from millsim.mill import PACKING_2D, charge_counts
+
+    def mill(ore: dict) -> Scenario:
+        return Scenario.from_dict({
+            "materials": [{"name": "steel", "density": 7800.0, "youngs_modulus": 2e9,
+                           "poisson_ratio": 0.3, "restitution": 0.5},
+                          {"name": "ore", "density": 2700.0, "youngs_modulus": 5e8,
+                           "poisson_ratio": 0.25, "restitution": 0.3,
+                           "breakage": {"min_energy": 20.0, "selection": 0.05,
+                                        "min_size": 0.004}}],
+            "mill": {"diameter": 0.5, "material": "steel", "speed_fraction": 0.75},
+            "charge": [{"material": "steel", "fill_fraction": 0.3, "diameters": [0.02]},
+                       {"material": "ore", "diameters": [0.012], **ore}]})  # fmt: skip
+
+    balls, ore = charge_counts(mill({"mass": 0.5}))
+    assert ore == round(0.5 / (2700.0 * math.pi / 6 * 0.012**3))
+    balls, ore = charge_counts(mill({"voids_filling": 1.0}))
+    expected = 1.0 * (1 - PACKING_2D) * balls * 0.02**2 / 0.012**2
+    assert ore == round(expected) and ore > 10
+    for bad in ({"mass": 0.5, "count": 3}, {}):
+        with pytest.raises(ScenarioError, match="exactly one of"):
+            mill(bad)
+    with pytest.raises(ScenarioError, match="charge\\[0\\].voids_filling"):
+        Scenario.from_dict({**mill({"count": 3}).to_dict(),
+                            "charge": [{"material": "ore", "voids_filling": 1.0,
+                                        "diameters": [0.012]}]})  # fmt: skip

@@ -8,7 +8,15 @@ import pytest
 import millsim
 from millsim import Material, Particle, Scenario, ScenarioError, Simulation, SimulationSettings
 from millsim.contact.walls import place_segments
-from millsim.mill import Charge, Lifters, MillSpec, charge_radii, default_segments, shell_polygon
+from millsim.mill import (
+    Charge,
+    Lifters,
+    MillSpec,
+    charge_count,
+    charge_radii,
+    default_segments,
+    shell_polygon,
+)
 from millsim.scenario import check_polygon
 
 G = 9.81
@@ -51,7 +59,7 @@ def test_default_segments_keep_the_chord_sag_below_one_percent_of_the_radius():
 def test_charge_sizes_follow_mass_fractions():
     rng = np.random.default_rng(0)
     c = Charge("steel", fill_fraction=0.3, diameters=[0.02, 0.03], mass_fractions=[0.25, 0.75])
-    r = charge_radii(c, math.pi * 0.5**2, rng)
+    r = charge_radii(c, charge_count(c, math.pi * 0.5**2), rng)
     m = r**3
     frac_small = m[np.isclose(r, 0.01)].sum() / m.sum()
     assert frac_small == pytest.approx(0.25, abs=0.02)
@@ -238,7 +246,7 @@ def edit(path, value):
     ("mill.lifters.width", 0.2, "mill.lifters.width", "do not fit"),
     ("mill.rpm", 30.0, "mill", "exactly one of speed_fraction"),
     ("charge.0.mass_fractions", [0.5, 0.5], "charge[0].mass_fractions", "one per diameter"),
-    ("charge.0.count", 100, "charge[0]", "exactly one of fill_fraction or count"),
+    ("charge.0.count", 100, "charge[0]", "exactly one of fill_fraction, count, mass or"),
     ("mill.diameter", 0.0, "mill.diameter", "[0.001, 100]"),
 ])  # fmt: skip
 def test_bad_mill_input_is_rejected(path, value, key, words):

@@ -64,11 +64,15 @@ class MillSpec:
 
 @dataclass
 class Charge:
-    """[[charge]]: particles of one material, by fill fraction J or count, and sizes."""
+    """[[charge]]: particles of one material, by fill fraction J, count, mass [kg] or
+    ore-to-voids ratio U (``voids_filling``: the entry's bed at rest fills U of the voids
+    of the other entries' bed), and sizes."""
 
     material: str
     fill_fraction: float | None = None
     count: int | None = None
+    mass: float | None = None
+    voids_filling: float | None = None
     diameters: list[float] | None = None
     mass_fractions: list[float] | None = None
     diameter_range: tuple[float, float] | None = None
@@ -166,19 +170,46 @@ def check_lifters(spec: MillSpec, path: str) -> None:
 
 
 # ------------------------------------------------------------------ charge
-def charge_count(charge: Charge, area: float) -> int:
-    """Particles of one charge entry: its count, or the fill fraction J of the shell's
-    cross-section ``area`` [m²] packed at PACKING_2D with the entry's mean disc area."""
-    if charge.count is not None:
-        return charge.count
+def _mean_power(charge: Charge, p: int) -> float:
+    """E[d^p] [m^p] over the entry's particles (by number)."""
     if charge.diameter_range is not None:
         lo, hi = charge.diameter_range
-        mean_area = math.pi / 4 * (lo * lo + lo * hi + hi * hi) / 3  # E[π d²/4], d uniform
-    else:
-        num = _number_fractions(charge)
-        d = np.asarray(charge.diameters, float)
-        mean_area = float(np.sum(num * math.pi * d * d / 4))
+        if hi == lo:
+            return lo**p
+        return (hi ** (p + 1) - lo ** (p + 1)) / ((p + 1) * (hi - lo))  # d uniform
+    d = np.asarray(charge.diameters, float)
+    return float(np.sum(_number_fractions(charge) * d**p))
+
+
+def charge_count(charge: Charge, area: float, density: float = 0.0,
+                 bed_area: float = 0.0) -> int:  # fmt: skip
+    """Particles of one charge entry: its count; the fill fraction J of the shell's
+    cross-section ``area`` [m²] packed at PACKING_2D with the entry's mean disc area; its
+    mass [kg] over the mean sphere's (``density`` [kg/m³]); or with ``voids_filling`` U
+    the discs that fill U of the voids of a bed of the other entries' discs (their disc
+    area ``bed_area`` [m²], at PACKING_2D: voids (1 - φ)/φ of it, filled by a bed of this
+    entry at φ too)."""
+    if charge.count is not None:
+        return charge.count
+    mean_area = math.pi / 4 * _mean_power(charge, 2)
+    if charge.mass is not None:
+        return max(1, round(charge.mass / (density * math.pi / 6 * _mean_power(charge, 3))))
+    if charge.voids_filling is not None:
+        return max(1, round(charge.voids_filling * (1.0 - PACKING_2D) * bed_area / mean_area))
     return max(1, round(PACKING_2D * charge.fill_fraction * area / mean_area))
+
+
+def charge_counts(scn: Scenario) -> list[int]:
+    """The particle count of every [[charge]] entry of a mill scenario (those by
+    ``voids_filling`` after the others, whose bed they fill)."""
+    area = math.pi * (0.5 * scn.mill.diameter) ** 2
+    rho = {m.name: m.density for m in scn.materials}
+    counts = [0 if c.voids_filling is not None else charge_count(c, area, rho[c.material])
+              for c in scn.charge]  # fmt: skip
+    bed = sum(n * math.pi / 4 * _mean_power(c, 2) for n, c in zip(counts, scn.charge,
+                                                                    strict=True))  # fmt: skip
+    return [charge_count(c, area, rho[c.material], bed) if c.voids_filling is not None else n
+            for n, c in zip(counts, scn.charge, strict=True)]  # fmt: skip
 
 
 def _number_fractions(charge: Charge) -> np.ndarray:
@@ -192,9 +223,8 @@ def _number_fractions(charge: Charge) -> np.ndarray:
     return num
 
 
-def charge_radii(charge: Charge, area: float, rng: np.random.Generator) -> np.ndarray:
-    """Radii [m] of one charge entry; ``area`` is the shell's cross-section π R² [m²]."""
-    total = charge_count(charge, area)
+def charge_radii(charge: Charge, total: int, rng: np.random.Generator) -> np.ndarray:
+    """The radii [m] of ``total`` particles of one charge entry."""
     if charge.diameter_range is not None:
         lo, hi = charge.diameter_range
         return 0.5 * rng.uniform(lo, hi, total)
@@ -330,10 +360,9 @@ def settle(scn: Scenario, geom: MillGeometry) -> SettledCharge:
     from millsim.simulation import Simulation
 
     rng = np.random.default_rng(scn.simulation.seed)
-    area = math.pi * geom.radius**2
     radii, mats = [], []
-    for c in scn.charge:
-        r = charge_radii(c, area, rng)
+    for c, total in zip(scn.charge, charge_counts(scn), strict=True):
+        r = charge_radii(c, total, rng)
         radii.append(r)
         mats += [c.material] * len(r)
     radii = np.concatenate(radii) if radii else np.zeros(0)

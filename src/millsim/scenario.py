@@ -26,7 +26,7 @@ from millsim.mill import (
     Charge,
     Lifters,
     MillSpec,
-    charge_count,
+    charge_counts,
     check_lifters,
     particle_diameters,
 )
@@ -611,15 +611,19 @@ def _check_run(scn: Scenario, data: dict) -> None:
                                 f"{min(own):g} m (smaller daughters become fines)")  # fmt: skip
     counts = [len(scn.particles)]
     if scn.mill is not None:
-        area = math.pi * (0.5 * scn.mill.diameter) ** 2
-        counts += [charge_count(c, area) for c in scn.charge]
+        if scn.charge and all(c.voids_filling is not None for c in scn.charge):
+            raise ScenarioError("charge[0].voids_filling", scn.charge[0].voids_filling,
+                                "fills the voids of the other [[charge]] entries' bed: give "
+                                "one entry by fill_fraction, count or mass")  # fmt: skip
+        counts += charge_counts(scn)
     n = sum(counts)
     key, value = "particles", f"{len(scn.particles)} particles"
     if len(counts) > 1:
         k = int(np.argmax(counts[1:]))
         c = scn.charge[k]
-        key = f"charge[{k}].count" if c.count is not None else f"charge[{k}].fill_fraction"
-        value = c.count if c.count is not None else c.fill_fraction
+        by = next(a for a in ("count", "fill_fraction", "mass", "voids_filling")
+                  if getattr(c, a) is not None)  # fmt: skip
+        key, value = f"charge[{k}].{by}", getattr(c, by)
     if n > MAX_PARTICLES:
         raise ScenarioError(key, value, f"the scene would hold {n:.3g} particles; at most "
                                         f"{MAX_PARTICLES:.0e} are allowed")  # fmt: skip
@@ -752,9 +756,10 @@ def _mill(d: dict, names: list[str]) -> MillSpec:
 
 def _charge(d: dict, path: str, names: list[str]) -> Charge:
     _check_keys(d, path, tuple(f.name for f in fields(Charge)))
-    if ("fill_fraction" in d) == ("count" in d):
-        raise ScenarioError(path, {k: d.get(k) for k in ("fill_fraction", "count")},
-                            "give exactly one of fill_fraction or count")  # fmt: skip
+    how = ("fill_fraction", "count", "mass", "voids_filling")
+    if sum(k in d for k in how) != 1:
+        raise ScenarioError(path, {k: d.get(k) for k in how},
+                            "give exactly one of fill_fraction, count, mass or voids_filling")
     if ("diameters" in d) == ("diameter_range" in d):
         raise ScenarioError(path, {k: d.get(k) for k in ("diameters", "diameter_range")},
                             "give exactly one of diameters or diameter_range")  # fmt: skip
@@ -790,6 +795,8 @@ def _charge(d: dict, path: str, names: list[str]) -> Charge:
         material=_name(d, "material", path, names),
         fill_fraction=_number(d, "fill_fraction", path, None, lo=0.0, hi=1.0, lo_open=True),
         count=_integer(d, "count", path, 1, 1, MAX_PARTICLES) if "count" in d else None,
+        mass=_number(d, "mass", path, None, lo=0.0, lo_open=True, hi=1e9),
+        voids_filling=_number(d, "voids_filling", path, None, lo=0.0, lo_open=True, hi=10.0),
         diameters=diameters,
         mass_fractions=fractions,
         diameter_range=drange,
