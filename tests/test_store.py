@@ -250,3 +250,22 @@ def test_a_removal_books_the_contacts_it_ends():
     ia = int(np.flatnonzero(sim.state.ids == a)[0])
     sim.remove_particles(sim.state.ids == b)
     assert sim.state.damage[ia] > before[ia]
+
+
+def test_every_change_of_the_set_books_the_energy_it_takes_out():
+    """removed_energy gains what a removal takes (kinetic, gravitational, elastic) and
+    loses what an append or a growth puts in, so that energy + removed stays put."""
+    from millsim.observers import energies
+
+    sim = crowd(speed=0.05)
+    sim.advance(200)
+
+    def total():
+        return sum(energies(sim)) + sim.removed_energy
+
+    t0 = total()
+    sim.remove_particles(np.arange(sim.n_particles) == 3)
+    sim.append_particles("steel", [[0.1, 0.1]], 0.008, v=[[1.0, 0.0]], w=[3.0])
+    sim.resize(np.arange(5), sim.state.radius[:5] * 1.001)
+    assert sim.removed_energy != 0.0
+    assert abs(total() - t0) < 1e-12 * max(abs(t0), 1.0)

@@ -48,6 +48,7 @@ from millsim.observers import (
     EnergyObserver,
     Observer,
     elastic_energy_of,
+    energies,
     first_row,
     warm_kernels,
 )
@@ -161,9 +162,9 @@ class Simulation:
             self.mill_observer = MillObserver(self)
             self.observers.append(self.mill_observer)
         self.observers.extend(observers or [])
-        # energy taken out of the particles by changes of the set (breakage: the elastic
-        # energy of the parent's contacts, spin energy, fines), less what growing daughters
-        # put in [J]; the mill's energy balance counts it as dissipated
+        # mechanical energy (kinetic, gravitational, elastic) that changes of the set took
+        # out, less what they put in [J] (breakage: the parent's contacts, spin energy,
+        # fines, the growth of daughters); the mill's energy balance counts it as dissipated
         self.removed_energy = 0.0
         self.breakage = None
         self._started = False
@@ -561,16 +562,22 @@ class Simulation:
         self.reorders += 1
         return self._change(perm, None, rebuild=True)
 
-    def _change(self, keep: np.ndarray, new: dict | None, rebuild: bool = False) -> np.ndarray:
+    def _change(self, keep: np.ndarray, new: dict | None, rebuild: bool = False,
+                resize: tuple | None = None) -> np.ndarray:  # fmt: skip
         """Apply a change of the set: the old particles ``keep`` (old indices in their new
         order) first, then ``new`` (arrays of State.PER_PARTICLE).  The lists with their
         history are remapped in one compiled pass each; with ``new`` or ``rebuild`` they
-        are then rebuilt."""
+        are then rebuilt.  ``resize`` (index, radius): new contact radii of those
+        particles, applied first.  The mechanical energy the change takes out (or, if
+        negative, puts in) is added to ``removed_energy``."""
         if not self._started:
             self._start()
         if self.stats[integ.S_DRIFTED]:  # (advance always ends on a whole step)
             raise RuntimeError("the particle set changes between two whole steps only")
         s, c, m = self.state, self.lists, self.model
+        before = sum(energies(self))
+        if resize is not None:
+            s.radius[resize[0]] = resize[1]
         n_old = self.n_particles
         old_to_new = map_of(keep, n_old)
         n_new = len(keep) + (len(new["ids"]) if new else 0)
@@ -610,6 +617,7 @@ class Simulation:
         q = np.unique(np.concatenate([touched, np.arange(len(keep), n_new)]))
         if len(q):
             self._set_accelerations(q)
+        self.removed_energy += before - sum(energies(self))
         return old_to_new
 
     def resize(self, index: np.ndarray, radius: np.ndarray) -> None:
@@ -617,8 +625,7 @@ class Simulation:
         stay), between two steps; the lists are rebuilt and their pair constants made
         anew."""
         index = np.asarray(index, np.int64)
-        self.state.radius[index] = radius
-        self._change(np.arange(self.n_particles), None, rebuild=True)
+        self._change(np.arange(self.n_particles), None, rebuild=True, resize=(index, radius))
         # their accelerations and their partners' are those of the new contacts
         c = self.lists
         row = np.repeat(np.arange(self.n_particles), np.diff(c.nb_start))

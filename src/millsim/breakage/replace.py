@@ -162,7 +162,6 @@ class BreakageObserver:
             np.sum(0.4 * mass[fine] * radius[fine] ** 2))  # fmt: skip
         taken = (before - after) + spin_drop + fines_ke + potential_drop
         self.removed_energy_J += taken
-        sim.removed_energy += taken
         damage = float(s.damage[i])
         ev = self.events
         ev["time"].append(sim.time)
@@ -264,7 +263,6 @@ class BreakageObserver:
             sim.resize(rows, radius)
             added = sim.elastic_energy() - before
             self.growth_energy_J += added
-            sim.removed_energy -= added
         keep = [k for k in alive
                 if s.radius[where[int(g["id"][k])]] < g["target"][k]]  # fmt: skip
         for key in g:
