@@ -251,3 +251,23 @@ def test_ore_by_mass_and_by_ore_to_voids_ratio():
         Scenario.from_dict({**mill({"count": 3}).to_dict(),
                             "charge": [{"material": "ore", "voids_filling": 1.0,
                                         "diameters": [0.012]}]})  # fmt: skip
+
+
+def test_contact_ends_below_the_threshold_do_not_stop_the_loop_and_change_nothing():
+    """The loop stops only for contact ends of particles at or above E_min (below it
+    P = 0): the same run, bit for bit, as one stopped at every ore contact end."""
+    runs = []
+    for gate in (True, False):
+        sim = crowd(duration=0.06, min_energy=0.5, selection=5.0)
+        if not gate:
+            sim.track_threshold[:] = 0.0
+        stops = []
+        handle = sim._handle_events
+        sim._handle_events = lambda h=handle, k=stops: (k.append(1), h())
+        sim.advance(round(0.06 / sim.dt))
+        runs.append((sim, len(stops)))
+    (a, na), (b, nb) = runs
+    assert len(a.breakage.events["time"]) == len(b.breakage.events["time"]) > 5
+    assert na < nb
+    for k in ("ids", "x", "v", "damage"):
+        assert np.array_equal(getattr(a.state, k), getattr(b.state, k)), k

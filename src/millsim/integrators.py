@@ -289,10 +289,10 @@ def advance(mt, mr, args):
     every, first, last, sbuf, scount, mill = samp
     # events: stop (status EVENT) after the whole step ``stop_at`` (absolute; -1: none),
     # after a step whose list build made ``stats[S_REBUILDS]`` reach ``rebuild_stop``,
-    # or, with ``track``, after a step in which a contact of a ``tracked`` material
-    # ended (``engine.store.book_ended``: every ended contact's compression energy
-    # into ``energy``, the tracked ones' rows into ``ev_buf``)
-    stop_at, rebuild_stop, track, compliance, tracked, energy, ev_buf, ev_count = ev
+    # or, with ``track``, after a step in which a contact ended of a particle whose
+    # energy reached its material's ``gate`` (``engine.store.book_ended``: every ended
+    # contact's compression energy into ``energy``, the gated ones' rows into ``ev_buf``)
+    stop_at, rebuild_stop, track, compliance, gate, energy, ev_buf, ev_count = ev
     n = x.shape[0]
     # reciprocals once per call: the update loops multiply instead of dividing
     inv_m = 1.0 / mass
@@ -391,8 +391,8 @@ def advance(mt, mr, args):
             forces_at(t1, t, p_verlet, lc if track else l_inplace, model, out, bufs, moved,
                       np.bool_(False), cache0, wcache0, mt, mr, MODE_VERLET)  # fmt: skip
             if track and book_ended(lc[2], lc[3], nb_start, nb_j, pk, lc[6], lc[7], wnb_start,
-                                    wnb_s, radius, mat, pair, wall_mat, seg_wall, compliance,
-                                    tracked, energy, ev_buf, ev_count):  # fmt: skip
+                                    wnb_s, radius, mass, mat, pair, wall_mat, seg_wall,
+                                    compliance, gate, energy, ev_buf, ev_count):  # fmt: skip
                 stop_here = True
             # a return or a sample follows: the state whole at t + dt
             if (step == nsteps - 1 or diag[D_OVERLAP] > max_overlap or sample_now
@@ -443,8 +443,8 @@ def advance(mt, mr, args):
             last_evals = evals
             stats[S_LAST_EVALS] = evals
             if track and book_ended(lc[2], lc[3], nb_start, nb_j, pk, lc[6], lc[7], wnb_start,
-                                    wnb_s, radius, mat, pair, wall_mat, seg_wall, compliance,
-                                    tracked, energy, ev_buf, ev_count):  # fmt: skip
+                                    wnb_s, radius, mass, mat, pair, wall_mat, seg_wall,
+                                    compliance, gate, energy, ev_buf, ev_count):  # fmt: skip
                 stop_here = True
             if not converged:
                 stats[S_UNCONVERGED] += 1

@@ -177,8 +177,12 @@ class Simulation:
         self._bufs: tuple = ()
         # events (``advance``): the loop stops between two whole steps for Python
         self.track_contacts = False  # book every ended contact's energy (State.damage)
-        # materials whose ended contacts call ``contact_end_handlers`` (and track)
+        # materials whose ended contacts call ``contact_end_handlers`` (and track), for
+        # particles whose damage is at least track_threshold [J, or J/kg with
+        # track_specific] (below it a breakage law has nothing to decide)
         self.tracked = np.zeros(len(m.material_names), np.bool_)
+        self.track_threshold = np.zeros(len(m.material_names))
+        self.track_specific = np.zeros(len(m.material_names), np.bool_)
         self.contact_end_handlers: list[Callable[[Simulation, dict], None]] = []
         self._scheduled: list[tuple[int, Callable[[Simulation], None]]] = []
         self._ev_buf = np.zeros((0, 4))
@@ -335,7 +339,17 @@ class Simulation:
             due.append(self.breakage.due_step())
         stop_at = min(due, default=-1)
         return (stop_at, self._rebuild_stop if self.reorder_every else NEVER, track,
-                self.model.compliance, self.tracked, s.damage, self._ev_buf, self._ev_count)
+                self.model.compliance, self._gate(), s.damage, self._ev_buf, self._ev_count)
+
+    def _gate(self) -> np.ndarray:
+        """``engine.store.book_ended``'s gate (nm, 2): a contact end of a particle of
+        material m is recorded when its damage ≥ gate[m, 0] + gate[m, 1] × its mass."""
+        gate = np.zeros((len(self.tracked), 2))
+        gate[:, 0] = np.where(self.track_specific, 0.0, self.track_threshold)
+        gate[:, 1] = np.where(self.track_specific, self.track_threshold, 0.0)
+        gate[~self.tracked, 0] = np.inf
+        gate[~self.tracked, 1] = 0.0
+        return gate
 
     def _thread_buffers(self) -> tuple:
         """The force loop's per-thread buffers (``integrators.thread_buffers``) for the

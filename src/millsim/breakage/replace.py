@@ -87,6 +87,10 @@ class BreakageObserver:
         self._record(sim, -math.inf)
         sim.track_contacts = True
         sim.tracked[self.mats] = True
+        for k in self.mats:  # (below E_min the law has nothing to decide: P = 0)
+            spec = self.spec(sim, k)
+            sim.track_threshold[k] = spec.min_energy
+            sim.track_specific[k] = spec.energy == "specific"
         sim.contact_end_handlers.append(self.on_contact_end)
 
     # ---------------------------------------------------------------- decisions

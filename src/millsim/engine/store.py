@@ -16,6 +16,8 @@ equal index ranges become compact regions of space.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from millsim.config import jit, jit_kernel
@@ -161,16 +163,18 @@ def map_of(perm: np.ndarray, n_old: int) -> np.ndarray:
 
 @jit_kernel
 def book_ended(committed, trial, nb_start, nb_j, pk, wcommitted, wtrial, wnb_start, wnb_s,
-               radius, mat, pair, wall_mat, seg_wall, compliance, tracked, energy, ev_buf,
+               radius, mass, mat, pair, wall_mat, seg_wall, compliance, gate, energy, ev_buf,
                ev_count):  # fmt: skip
     """At the end of a step, book every contact that ended in it (largest overlap
     H_DMAX > 0 in the ``committed`` history, 0 in the ``trial`` one): each body's share
     of its compression energy (``contact_shares``) is added to ``energy`` (N,) [J];
-    for a particle of a ``tracked`` material (nm,) a row (particle, partner: j or
-    -1 - segment, its share [J], δ_max [m]) is added to ``ev_buf`` (``ev_count[0]``
+    for a particle whose energy at the end of the step is at least its material's
+    gate, ``gate[m, 0] + gate[m, 1] * mass`` [J] ((nm, 2); inf: not tracked), a row
+    (particle, partner: j or -1 - segment, its share [J], δ_max [m]) is added to
+    ``ev_buf`` for each of its contacts that ended (``ev_count[0]``
     rows filled; rows beyond its length are counted, not kept).  Returns whether a
     row was added."""
-    added = False
+    q0 = ev_count[0]
     for i in range(nb_start.shape[0] - 1):
         mi = mat[i]
         for k in range(nb_start[i], nb_start[i + 1]):
@@ -182,12 +186,10 @@ def book_ended(committed, trial, nb_start, nb_j, pk, wcommitted, wtrial, wnb_sta
                                         compliance[mi], compliance[mj])  # fmt: skip
                 energy[i] += ei
                 energy[j] += ej
-                if tracked[mi]:
+                if gate[mi, 0] < math.inf:
                     _record(ev_buf, ev_count, i, j, ei, dm)
-                    added = True
-                if tracked[mj]:
+                if gate[mj, 0] < math.inf:
                     _record(ev_buf, ev_count, j, i, ej, dm)
-                    added = True
         for k in range(wnb_start[i], wnb_start[i + 1]):
             dm = wcommitted[k, H_DMAX]
             if dm > 0.0 and wtrial[k, H_DMAX] == 0.0:
@@ -196,10 +198,20 @@ def book_ended(committed, trial, nb_start, nb_j, pk, wcommitted, wtrial, wnb_sta
                 ei, _ = contact_shares(dm, radius[i], pair[mi, mw, P_ESTAR], compliance[mi],
                                        compliance[mw])  # fmt: skip
                 energy[i] += ei
-                if tracked[mi]:
+                if gate[mi, 0] < math.inf:
                     _record(ev_buf, ev_count, i, -1 - s, ei, dm)
-                    added = True
-    return added
+    # keep the rows of particles whose energy, now that every ended contact of the
+    # step is booked, has reached the gate (a breakage law decides nothing below it)
+    q = q0
+    for r in range(q0, min(ev_count[0], ev_buf.shape[0])):
+        i = int(ev_buf[r, 0])
+        if energy[i] >= gate[mat[i], 0] + gate[mat[i], 1] * mass[i]:
+            for c in range(4):
+                ev_buf[q, c] = ev_buf[r, c]
+            q += 1
+    if ev_count[0] <= ev_buf.shape[0]:
+        ev_count[0] = q
+    return ev_count[0] > q0
 
 
 @jit_kernel
