@@ -20,6 +20,8 @@ CHI2_999 = {1: 10.83, 2: 13.82, 3: 16.27, 4: 18.47, 5: 20.52, 6: 22.46}
 
 def ore(**bk) -> Material:
     spec = {"min_energy": 0.01, "selection": 50.0, "min_size": 0.006, **bk}
+    if spec.get("model") == "tavares":
+        spec = {k: v for k, v in spec.items() if k not in ("min_energy", "selection")}
     return dataclasses.replace(steel("ore", e=0.5, mu=0.3, rho=2700.0, E=5e7, nu=0.25),
                                breakage=Breakage(**spec))  # fmt: skip
 
@@ -50,9 +52,9 @@ def test_every_event_keeps_mass_and_momentum_and_creates_no_energy(monkeypatch):
     seen = []
     replace = type(b).replace
 
-    def checked(self, sim_, i, rng):
+    def checked(self, sim_, i, rng, e_k=math.nan):
         before = books(sim_)
-        replace(self, sim_, i, rng)
+        replace(self, sim_, i, rng, e_k)
         after = books(sim_)
         seen.append((before, after))
 
@@ -271,3 +273,104 @@ def test_contact_ends_below_the_threshold_do_not_stop_the_loop_and_change_nothin
     assert na < nb
     for k in ("ids", "x", "v", "damage"):
         assert np.array_equal(getattr(a.state, k), getattr(b.state, k)), k
+
+
+# ------------------------------------------------------------------ the Tavares law
+TAVARES = {"model": "tavares", "e_inf": 20.0, "d0": 0.01, "phi": 1.0, "sigma": 0.6,
+           "e_max_ratio": 8.0, "gamma": 2.0, "t10_a": 0.45, "t10_b": 0.8,
+           "min_size": 0.002}  # fmt: skip
+
+
+def impacts(spec_kw: dict, energy: float, n: int = 121, seed: int = 0) -> Simulation:
+    """n fresh ore particles of 20 mm (far apart, at rest), each given one contact end
+    of specific energy ``energy`` [J/kg]."""
+    ps = [Particle("ore", 0.01, (-0.14 + 0.028 * (k % 11), -0.14 + 0.028 * (k // 11)))
+          for k in range(n)]  # fmt: skip
+    sim = Simulation(scenario([ore(**spec_kw), steel("wall")], ps, [box(half=0.16)],
+                              seed=seed))  # fmt: skip
+    sim.advance(1)
+    s = sim.state
+    i = np.arange(n)
+    sim.breakage.on_contact_end(sim, {"particle": i, "id": s.ids[i],
+                                      "energy_J": energy * s.mass[i]})  # fmt: skip
+    return sim
+
+
+@pytest.mark.parametrize("energy", [10.0, 30.0, 60.0, 150.0])
+def test_tavares_breaks_within_the_binomial_band_of_its_log_normal(energy):
+    from millsim.breakage.laws import tavares_probability
+
+    broken = sum(len(impacts(TAVARES, energy, seed=seed).breakage.events["time"])
+                 for seed in range(3))  # fmt: skip
+    p = tavares_probability(Breakage(**TAVARES), 0.02, energy)
+    total = 3 * 121
+    sigma = math.sqrt(total * p * (1 - p))
+    assert 0.0 < p < 1.0
+    assert abs(broken - total * p) <= 3 * sigma, (broken, total * p, sigma)
+
+
+def test_tavares_progeny_passes_t10_at_a_tenth_of_the_size():
+    """min_size = d/10: the fines (the family's mass below it) are t10 of the parent."""
+    from millsim.breakage.laws import tavares_e50
+
+    spec = Breakage(**TAVARES)
+    sim = impacts(TAVARES, 200.0)
+    ev = sim.breakage.events
+    assert len(ev["time"]) > 100
+    mass = 2700.0 * math.pi / 6 * 0.02**3
+    t10 = 0.45 * (1 - math.exp(-0.8 * 200.0 / tavares_e50(spec, 0.02)))
+    np.testing.assert_allclose(ev["t10"], t10, rtol=1e-12)
+    share = np.asarray(ev["fines_kg"]) / mass
+    whole = np.asarray(ev["fines"]) == 0  # (no daughter of its own fell below min_size)
+    assert whole.sum() > 50
+    np.testing.assert_allclose(share[whole], t10, rtol=1e-9)
+    assert np.all(share[~whole] > t10)
+
+
+def test_tavares_impacts_below_the_strength_weaken_the_particle():
+    from millsim.breakage.laws import tavares_damage
+
+    spec = Breakage(**TAVARES)
+    sim = impacts(TAVARES, 1.0)  # far below every strength: none breaks
+    s = sim.state
+    assert len(sim.breakage.events["time"]) == 0 and np.all(s.strength > 0)
+    before = s.strength.copy()
+    i = np.arange(sim.n_particles)
+    sim.breakage.on_contact_end(sim, {"particle": i, "id": s.ids[i],
+                                      "energy_J": 2.0 * s.mass})  # fmt: skip
+    for e_m, after in zip(before, s.strength, strict=True):
+        d = tavares_damage(spec, 2.0, e_m)
+        g = spec.gamma
+        assert d == pytest.approx((2 * g / (5 - 2 * g + 5 * d) * 2.0 / e_m) ** (2 * g / 5),
+                                  abs=1e-12)  # fmt: skip
+        assert after == pytest.approx(e_m * (1 - d), rel=1e-12) and 0 < d < 1
+
+
+def test_a_run_with_the_tavares_law_keeps_its_books():
+    kw = {k: v for k, v in TAVARES.items() if k != "min_size"}
+    sim = crowd(duration=0.05, min_energy=None, selection=None, min_size=0.006,
+                **{**kw, "e_inf": 0.5})  # fmt: skip
+    m0 = float(sim.state.mass.sum())
+    s = sim.run()
+    assert s["breakage_events"] > 10
+    assert abs(s["ore_mass_kg"] + s["fines_mass_kg"] - m0) <= 1e-12 * m0
+
+
+@pytest.mark.parametrize("change,key", [
+    ({"gamma": 2.5}, "breakage.gamma"),
+    ({"e_max_ratio": 1.0}, "breakage.e_max_ratio"),
+    ({"min_energy": 2.0}, "breakage.min_energy"),
+    ({"t10_b": None}, "breakage.t10_b"),
+    ({"energy": "absolute"}, "breakage.energy"),
+])  # fmt: skip
+def test_bad_tavares_parameters_are_refused_in_one_line(change, key):
+    bk = {**TAVARES, **change}
+    bk = {k: v for k, v in bk.items() if v is not None}
+    d = {
+        "materials": [{"name": "ore", "density": 2700.0, "youngs_modulus": 5e7,
+                       "poisson_ratio": 0.25, "restitution": 0.3, "breakage": bk}],
+        "particles": [{"material": "ore", "radius": 0.01, "position": [0.0, 0.0]}],
+    }  # fmt: skip
+    with pytest.raises(ScenarioError) as err:
+        Scenario.from_dict(d)
+    assert key in str(err.value) and "\n" not in str(err.value)

@@ -251,7 +251,7 @@ def _doc_tables() -> dict[str, dict[str, str]]:
         if not header:
             header = cells
             continue
-        keys = re.findall(r"`([a-z_]+)`", cells[0])
+        keys = re.findall(r"`([a-z_][a-z_0-9]*)`", cells[0])
         col = header.index("default") if "default" in header else None
         cell = cells[col] if col is not None else " ".join(cells[1:])
         parts = [p.strip() for p in cell.split(",")] if len(keys) > 1 else [cell]

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from millsim.breakage.spec import BREAKAGE_MODELS, ENERGY_UNITS, SPLITS, Breakage
+from millsim.breakage.spec import BREAKAGE_MODELS, ENERGY_UNITS, SPLITS, TAVARES_KEYS, Breakage
 from millsim.contact.models import ROLLING, TANGENTIAL
 from millsim.errors import ScenarioError
 from millsim.integrators import INTEGRATORS
@@ -400,14 +400,35 @@ def _breakage(d: Any, path: str) -> Breakage:
     if fmin > fmax:
         raise ScenarioError(_join(path, "fragments_min"), fmin,
                             f"must not exceed fragments_max = {fmax}")  # fmt: skip
+    model = _choice(d, "model", path, BREAKAGE_MODELS, dflt("model"))
+    own = ("min_energy", "selection") if model == "exponential" else TAVARES_KEYS
+    for key in (k for k in ("min_energy", "selection", *TAVARES_KEYS) if k not in own):
+        if key in d:
+            raise ScenarioError(_join(path, key), d[key], f"is not a key of model {model!r} "
+                                f"(its keys: {', '.join(own)})")  # fmt: skip
+    if model == "tavares" and d.get("energy", "specific") != "specific":
+        raise ScenarioError(_join(path, "energy"), d["energy"],
+                            "the tavares model's energies are specific (J/kg)")
+
+    def num(key: str, **kw: Any) -> float | None:
+        return _number(d, key, path, **kw) if key in own else None
+
     inherit = d.get("inherit_damage", dflt("inherit_damage"))
     if not isinstance(inherit, bool):
         raise ScenarioError(_join(path, "inherit_damage"), inherit, "must be true or false")
     return Breakage(
-        model=_choice(d, "model", path, BREAKAGE_MODELS, dflt("model")),
+        model=model,
         energy=_choice(d, "energy", path, ENERGY_UNITS, dflt("energy")),
-        min_energy=_number(d, "min_energy", path, lo=0.0, hi=1e12),
-        selection=_number(d, "selection", path, lo=0.0, lo_open=True, hi=1e12),
+        min_energy=num("min_energy", lo=0.0, hi=1e12),
+        selection=num("selection", lo=0.0, lo_open=True, hi=1e12),
+        e_inf=num("e_inf", lo=0.0, lo_open=True, hi=1e12),
+        d0=num("d0", lo=0.0, hi=100.0),
+        phi=num("phi", lo=0.0, hi=10.0),
+        sigma=num("sigma", lo=0.0, lo_open=True, hi=10.0),
+        e_max_ratio=num("e_max_ratio", lo=1.0, lo_open=True, hi=1e6),
+        gamma=num("gamma", lo=0.0, lo_open=True, hi=2.5, hi_open=True),
+        t10_a=num("t10_a", lo=0.0, lo_open=True, hi=1.0),
+        t10_b=num("t10_b", lo=0.0, lo_open=True, hi=1e6),
         fragments_mean=_number(d, "fragments_mean", path, dflt("fragments_mean"), lo=fmin,
                                hi=fmax),  # fmt: skip
         fragments_sd=_number(d, "fragments_sd", path, dflt("fragments_sd"), lo=0.0, hi=10.0),

@@ -62,18 +62,22 @@ class State:
     # (N,) compression energy taken up in the contacts that ended [J]
     # (``engine.store.book_ended``; booked while ``Simulation.track_contacts``)
     damage: np.ndarray | None = None
+    # (N,) specific fracture energy [J/kg] of the tavares breakage law (0: not drawn yet)
+    strength: np.ndarray | None = None
     step: int = 0
     next_id: int = -1  # the id the next particle gets (ids are never reused)
 
     def __post_init__(self) -> None:
         if self.damage is None:
             self.damage = np.zeros(len(self.radius))
+        if self.strength is None:
+            self.strength = np.zeros(len(self.radius))
         if self.next_id < 0:
             self.next_id = int(self.ids.max()) + 1 if len(self.ids) else 0
 
     # the per-particle arrays, in the order a change of the set applies its map to them
     PER_PARTICLE = ("ids", "x", "v", "a", "b", "th", "w", "al", "bb", "radius", "mass",
-                    "inertia", "mat", "damage")  # fmt: skip
+                    "inertia", "mat", "damage", "strength")  # fmt: skip
 
 
 def build(scn: Scenario, mill: MillRun | None = None) -> tuple[Model, State]:

@@ -561,7 +561,7 @@ class Simulation:
                "al": np.zeros(k), "bb": np.zeros(k), "radius": radius, "mass": mass,
                "inertia": inertia, "mat": mat,
                "damage": np.zeros(k) if damage is None else
-               np.broadcast_to(np.asarray(damage, float), (k,))}  # fmt: skip
+               np.broadcast_to(np.asarray(damage, float), (k,)), "strength": np.zeros(k)}
         self.state.next_id += k
         self._change(np.arange(self.n_particles), new)
         return ids

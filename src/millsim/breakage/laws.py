@@ -47,3 +47,74 @@ def volume_fractions(spec: Breakage, n: int, rng: np.random.Generator) -> np.nda
         return np.full(n, 1.0 / n)
     f = rng.dirichlet(np.ones(n))
     return np.sort(f)[::-1]
+
+
+# ------------------------------------------------------------------ Tavares
+def tavares_e50(spec: Breakage, d: float) -> float:
+    """Median specific fracture energy E50(d) = E∞ (1 + (d0/d)^φ) [J/kg] of size d [m]
+    (Tavares & King 1998)."""
+    return spec.e_inf * (1.0 + (spec.d0 / d) ** spec.phi)
+
+
+def tavares_probability(spec: Breakage, d: float, energy: float) -> float:
+    """P(E_m ≤ E): the upper-truncated log-normal of the fracture energy,
+    ½ [1 + erf((ln E* − ln E50)/(√2 σ))], E* = E_max E/(E_max − E), 1 from E_max."""
+    from math import erf, log, sqrt
+
+    e50 = tavares_e50(spec, d)
+    e_max = spec.e_max_ratio * e50
+    if energy >= e_max:
+        return 1.0
+    if energy <= 0.0:
+        return 0.0
+    star = e_max * energy / (e_max - energy)
+    return 0.5 * (1.0 + erf((log(star) - log(e50)) / (sqrt(2.0) * spec.sigma)))
+
+
+def tavares_strength(spec: Breakage, d: float, rng: np.random.Generator) -> float:
+    """A particle's specific fracture energy E_m [J/kg], drawn: E* = E50 exp(σ z),
+    E = E* E_max/(E_max + E*) (the inverse of E* = E_max E/(E_max − E))."""
+    e50 = tavares_e50(spec, d)
+    e_max = spec.e_max_ratio * e50
+    star = e50 * float(np.exp(spec.sigma * rng.standard_normal()))
+    return star * e_max / (e_max + star)
+
+
+def tavares_damage(spec: Breakage, e_k: float, e_m: float) -> float:
+    """D in [0, 1) of an impact of specific energy e_k below the strength e_m: the root of
+    D = [2γ/(5 − 2γ + 5D) · e_k/e_m]^{2γ/5} (Tavares 2009), by bisection: the right
+    side falls with D, from ≥ 0 at D = 0 to < 1 at D = 1 (γ < 2.5), so the root is one."""
+    g = spec.gamma
+    ratio = min(max(e_k / e_m, 0.0), 1.0)
+    lo, hi = 0.0, 1.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if mid - (2.0 * g / (5.0 - 2.0 * g + 5.0 * mid) * ratio) ** (2.0 * g / 5.0) < 0.0:
+            lo = mid
+        else:
+            hi = mid
+    return min(0.5 * (lo + hi), 1.0 - 1e-12)
+
+
+def tavares_t10(spec: Breakage, e_k: float, e50: float) -> float:
+    """t10 = A (1 − exp(−b′ E_k/E50)): the progeny's mass fraction passing a tenth of the
+    parent's size."""
+    return spec.t10_a * -float(np.expm1(-spec.t10_b * e_k / e50))
+
+
+def tavares_fractions(spec: Breakage, d: float, t10: float, n: int,
+                      rng: np.random.Generator) -> tuple[float, np.ndarray]:  # fmt: skip
+    """The progeny of a parent of size d [m]: mass passing size x P(x) = (x/d)^α with
+    α = log(t10)/log(1/10) (a Gaudin–Schuhmann family through t10).  Returns (the mass
+    fraction below ``min_size``, which becomes fines; the volume fractions of ``n``
+    daughters above it, sizes drawn from the family above min_size by mass, adding up
+    to the rest)."""
+    t10 = min(max(t10, 1e-12), 1.0 - 1e-12)
+    alpha = np.log(t10) / np.log(0.1)
+    fines = min((spec.min_size / d) ** alpha, 1.0) if spec.min_size < d else 1.0
+    if fines >= 1.0:
+        return 1.0, np.zeros(0)
+    u = rng.uniform(fines, 1.0, n)
+    x = d * u ** (1.0 / alpha)
+    w = x**3
+    return fines, (1.0 - fines) * w / w.sum()

@@ -34,7 +34,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from millsim.breakage.laws import fragment_count, probability, volume_fractions
+from millsim.breakage.laws import (
+    fragment_count,
+    probability,
+    tavares_damage,
+    tavares_e50,
+    tavares_fractions,
+    tavares_strength,
+    tavares_t10,
+    volume_fractions,
+)
 from millsim.contact.forces import R_WALL
 from millsim.contact.models import hertz_energy
 from millsim.contact.walls import contact_point, place_segments
@@ -53,7 +62,7 @@ GROWTH_MAX_OVERLAP = 0.02
 RING = 0.5  # the daughters' centres on a ring of this fraction of the parent's radius
 STREAM = 0xB2EA  # the breakage draws' stream of the scenario's seed
 EVENT_FIELDS = ("time", "parent_id", "parent_diameter_m", "parent_material", "daughters",
-                "fines", "energy_J", "x", "y", "fines_kg", "shrink")  # fmt: skip
+                "fines", "energy_J", "x", "y", "fines_kg", "shrink", "t10")  # fmt: skip
 
 
 class BreakageObserver:
@@ -89,7 +98,7 @@ class BreakageObserver:
         sim.tracked[self.mats] = True
         for k in self.mats:  # (below E_min the law has nothing to decide: P = 0)
             spec = self.spec(sim, k)
-            sim.track_threshold[k] = spec.min_energy
+            sim.track_threshold[k] = spec.min_energy if spec.model == "exponential" else 0.0
             sim.track_specific[k] = spec.energy == "specific"
         sim.contact_end_handlers.append(self.on_contact_end)
 
@@ -98,42 +107,73 @@ class BreakageObserver:
         return sim.scenario.materials[mat].breakage
 
     def on_contact_end(self, sim: Simulation, ended: dict) -> None:
-        """Each ended contact of a breakable particle is one chance to break it: a draw
-        against P(E) of its accumulated energy (``laws.probability``).  The parents
-        drawn are then replaced, one after the other, in the order of the contacts."""
+        """Each ended contact of a breakable particle is one chance to break it:
+        ``exponential``, a draw against P(E) of its accumulated energy
+        (``laws.probability``); ``tavares``, the contact's specific energy E_k against
+        the particle's fracture energy (drawn at its first contact end), which an
+        impact below it lowers (``laws.tavares_damage``).  The parents are then
+        replaced, one after the other, in the order of the contacts."""
         s = sim.state
         rng = np.random.default_rng([self.seed, STREAM, s.step])
         growing = set(int(q) for q in self.growing["id"])
-        parents: list[int] = []
-        for i in ended["particle"].tolist():
+        parents: dict[int, float] = {}  # id: the breaking contact's E_k [J/kg] (tavares)
+        for r, i in enumerate(ended["particle"].tolist()):
             pid = int(s.ids[i])
             if pid in parents or pid in growing:  # (a growing daughter does not break)
                 continue
             spec = self.spec(sim, int(s.mat[i]))
+            if spec.model == "tavares":
+                e_k = float(ended["energy_J"][r]) / s.mass[i]
+                if s.strength[i] <= 0.0:
+                    s.strength[i] = tavares_strength(spec, self.size(sim, i), rng)
+                if e_k >= s.strength[i]:
+                    parents[pid] = e_k
+                else:
+                    s.strength[i] *= 1.0 - tavares_damage(spec, e_k, s.strength[i])
+                continue
             e = s.damage[i] / s.mass[i] if spec.energy == "specific" else s.damage[i]
             p = float(probability(spec, e))
             if p > 0.0 and rng.random() < p:
-                parents.append(pid)
-        for pid in parents:
-            self.replace(sim, int(np.flatnonzero(s.ids == pid)[0]), rng)
+                parents[pid] = math.nan
+        for pid, e_k in parents.items():
+            self.replace(sim, int(np.flatnonzero(s.ids == pid)[0]), rng, e_k)
         if parents:
             self._record(sim, sim.time)
 
+    def size(self, sim: Simulation, i: int) -> float:
+        """Particle i's diameter [m] by its mass (a growing daughter's contact radius is
+        smaller)."""
+        s = sim.state
+        rho = sim.scenario.materials[int(s.mat[i])].density
+        return float(2.0 * np.cbrt(3.0 * s.mass[i] / (4.0 * math.pi * rho)))
+
     # ---------------------------------------------------------------- replacement
-    def replace(self, sim: Simulation, i: int, rng: np.random.Generator) -> None:
-        """Replace particle i by its daughters (module docstring)."""
+    def replace(self, sim: Simulation, i: int, rng: np.random.Generator,
+                e_k: float = math.nan) -> None:  # fmt: skip
+        """Replace particle i by its daughters (module docstring); ``e_k``: the breaking
+        contact's specific energy [J/kg] (tavares: it sets t10)."""
         s = sim.state
         mat = int(s.mat[i])
         spec = self.spec(sim, mat)
         material = sim.scenario.materials[mat]
         n = fragment_count(spec, rng)
-        frac = volume_fractions(spec, n, rng)
         r_p, m_p, x_p = float(s.radius[i]), float(s.mass[i]), s.x[i].copy()
         v_p, w_p = s.v[i].copy(), float(s.w[i])
+        t10 = math.nan
+        forced = np.zeros(n, bool)
+        if spec.model == "tavares":  # the t10 family's fines, then n daughters above
+            d_p = self.size(sim, i)
+            t10 = tavares_t10(spec, e_k, tavares_e50(spec, d_p))
+            part, frac = tavares_fractions(spec, d_p, t10, n, rng)
+            frac = np.concatenate([frac, [part]])
+            forced = np.concatenate([np.zeros(len(frac) - 1, bool), [True]])
+            n = len(frac) - 1
+        else:
+            frac = volume_fractions(spec, n, rng)
         radius = r_p * np.cbrt(frac)
         mass = m_p * frac
         mass[-1] = m_p - float(mass[:-1].sum())
-        fine = 2.0 * radius < spec.min_size
+        fine = (2.0 * radius < spec.min_size) | forced
         keep = ~fine
         k = int(keep.sum())
         fines = float(mass[fine].sum())
@@ -179,6 +219,7 @@ class BreakageObserver:
         ev["y"].append(float(x_p[1]))
         ev["fines_kg"].append(fines)
         ev["shrink"].append(shrink)
+        ev["t10"].append(t10)
         mask = np.zeros(sim.n_particles, bool)
         mask[i] = True
         sim.remove_particles(mask)

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-BREAKAGE_MODELS = ("exponential",)
+BREAKAGE_MODELS = ("exponential", "tavares")
+TAVARES_KEYS = ("e_inf", "d0", "phi", "sigma", "e_max_ratio", "gamma", "t10_a", "t10_b")
 ENERGY_UNITS = ("specific", "absolute")
 SPLITS = ("equal", "random")
 
@@ -26,10 +27,18 @@ class Breakage:
     appear inside the parent's disc at reduced contact radii and grow to their own,
     their surfaces advancing at ``growth_speed`` [m/s] ("auto": 1 % of the run's
     highest expected speed), in steps of at most 1 % of their radius (docs/model.md §6).
+
+    ``tavares`` (Tavares & King 1998; Tavares 2009): each particle's specific fracture
+    energy E_m [J/kg] is drawn from an upper-truncated log-normal with median
+    E50(d) = ``e_inf`` (1 + (``d0``/d)^``phi``), spread ``sigma``, truncated at
+    ``e_max_ratio`` E50; a contact whose specific energy E_k reaches E_m breaks the
+    particle, one below weakens it, E_m ← E_m (1 − D) with
+    D = [2γ/(5 − 2γ + 5D) · E_k/E_m]^{2γ/5} (``gamma`` γ); the progeny passes
+    t10 = ``t10_a`` (1 − exp(−``t10_b`` E_k/E50)) at a tenth of the parent's size.
     """
 
-    min_energy: float
-    selection: float
+    min_energy: float | None = None
+    selection: float | None = None
     model: str = "exponential"
     energy: str = "specific"
     fragments_mean: float = 4.5
@@ -40,3 +49,11 @@ class Breakage:
     split: str = "equal"
     inherit_damage: bool = False
     growth_speed: float | str = "auto"
+    e_inf: float | None = None
+    d0: float | None = None
+    phi: float | None = None
+    sigma: float | None = None
+    e_max_ratio: float | None = None
+    gamma: float | None = None
+    t10_a: float | None = None
+    t10_b: float | None = None
