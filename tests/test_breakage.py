@@ -76,9 +76,9 @@ def test_every_event_keeps_mass_and_momentum_and_creates_no_energy(monkeypatch):
     assert sum(ev["fines"]) > 0 and b.fines_kg[0] > 0
 
 
-def decide(spec_kw: dict, energy: float, n: int, seed: int = 0) -> int:
-    """Give n free ore particles (far apart, at rest) the specific energy ``energy`` and
-    one contact end each; return how many break."""
+def impacts(spec_kw: dict, energy: float, n: int = 121, seed: int = 0) -> Simulation:
+    """n fresh ore particles of 20 mm (far apart, at rest) given the accumulated specific
+    energy ``energy`` [J/kg] and one contact end each of that specific energy."""
     ps = [Particle("ore", 0.01, (-0.14 + 0.028 * (k % 11), -0.14 + 0.028 * (k // 11)))
           for k in range(n)]  # fmt: skip
     sim = Simulation(scenario([ore(**spec_kw), steel("wall")], ps, [box(half=0.16)],
@@ -87,8 +87,14 @@ def decide(spec_kw: dict, energy: float, n: int, seed: int = 0) -> int:
     s = sim.state
     s.damage[:] = energy * s.mass
     i = np.arange(n)
-    sim.breakage.on_contact_end(sim, {"particle": i, "id": s.ids[i]})
-    return len(sim.breakage.events["time"])
+    sim.breakage.on_contact_end(sim, {"particle": i, "id": s.ids[i],
+                                      "energy_J": energy * s.mass[i]})  # fmt: skip
+    return sim
+
+
+def decide(spec_kw: dict, energy: float, n: int, seed: int = 0) -> int:
+    """How many of ``impacts``' particles break."""
+    return len(impacts(spec_kw, energy, n, seed).breakage.events["time"])
 
 
 @pytest.mark.parametrize("energy", [0.0, 0.012, 0.02, 0.04, 0.1])
@@ -107,15 +113,7 @@ def test_fragment_counts_follow_the_configured_distribution():
           "min_size": 0.001}  # fmt: skip
     counts = np.zeros(8)
     for seed in range(5):
-        ps = [Particle("ore", 0.01, (-0.14 + 0.028 * (k % 11), -0.14 + 0.028 * (k // 11)))
-              for k in range(121)]  # fmt: skip
-        sim = Simulation(scenario([ore(**kw), steel("wall")], ps, [box(half=0.16)], seed=seed))
-        sim.advance(1)
-        s = sim.state
-        s.damage[:] = s.mass
-        i = np.arange(121)
-        sim.breakage.on_contact_end(sim, {"particle": i, "id": s.ids[i]})
-        ev = sim.breakage.events
+        ev = impacts(kw, 1.0, seed=seed).breakage.events
         for k in (np.asarray(ev["daughters"]) + np.asarray(ev["fines"])).astype(int):
             counts[k] += 1
     expected = count_distribution(Breakage(**kw)) * counts.sum()
@@ -279,21 +277,6 @@ def test_contact_ends_below_the_threshold_do_not_stop_the_loop_and_change_nothin
 TAVARES = {"model": "tavares", "e_inf": 20.0, "d0": 0.01, "phi": 1.0, "sigma": 0.6,
            "e_max_ratio": 8.0, "gamma": 2.0, "t10_a": 0.45, "t10_b": 0.8,
            "min_size": 0.002}  # fmt: skip
-
-
-def impacts(spec_kw: dict, energy: float, n: int = 121, seed: int = 0) -> Simulation:
-    """n fresh ore particles of 20 mm (far apart, at rest), each given one contact end
-    of specific energy ``energy`` [J/kg]."""
-    ps = [Particle("ore", 0.01, (-0.14 + 0.028 * (k % 11), -0.14 + 0.028 * (k // 11)))
-          for k in range(n)]  # fmt: skip
-    sim = Simulation(scenario([ore(**spec_kw), steel("wall")], ps, [box(half=0.16)],
-                              seed=seed))  # fmt: skip
-    sim.advance(1)
-    s = sim.state
-    i = np.arange(n)
-    sim.breakage.on_contact_end(sim, {"particle": i, "id": s.ids[i],
-                                      "energy_J": energy * s.mass[i]})  # fmt: skip
-    return sim
 
 
 @pytest.mark.parametrize("energy", [10.0, 30.0, 60.0, 150.0])
