@@ -191,12 +191,22 @@ def charge_count(charge: Charge, area: float, density: float = 0.0,
     entry at φ too)."""
     if charge.count is not None:
         return charge.count
-    mean_area = math.pi / 4 * _mean_power(charge, 2)
+    mean_area = _mean_area(charge)
     if charge.mass is not None:
         return max(1, round(charge.mass / (density * math.pi / 6 * _mean_power(charge, 3))))
     if charge.voids_filling is not None:
         return max(1, round(charge.voids_filling * (1.0 - PACKING_2D) * bed_area / mean_area))
     return max(1, round(PACKING_2D * charge.fill_fraction * area / mean_area))
+
+
+def _mean_area(charge: Charge) -> float:
+    """E[π d²/4] [m²] over the entry's particles (the arithmetic the counts of a given
+    fill fraction were always made with: 157.5 balls round to 157 in the lab mill)."""
+    if charge.diameter_range is not None:
+        lo, hi = charge.diameter_range
+        return math.pi / 4 * (lo * lo + lo * hi + hi * hi) / 3  # d uniform
+    d = np.asarray(charge.diameters, float)
+    return float(np.sum(_number_fractions(charge) * math.pi * d * d / 4))
 
 
 def charge_counts(scn: Scenario) -> list[int]:
@@ -206,8 +216,7 @@ def charge_counts(scn: Scenario) -> list[int]:
     rho = {m.name: m.density for m in scn.materials}
     counts = [0 if c.voids_filling is not None else charge_count(c, area, rho[c.material])
               for c in scn.charge]  # fmt: skip
-    bed = sum(n * math.pi / 4 * _mean_power(c, 2) for n, c in zip(counts, scn.charge,
-                                                                    strict=True))  # fmt: skip
+    bed = sum(n * _mean_area(c) for n, c in zip(counts, scn.charge, strict=True))
     return [charge_count(c, area, rho[c.material], bed) if c.voids_filling is not None else n
             for n, c in zip(counts, scn.charge, strict=True)]  # fmt: skip
 
