@@ -233,6 +233,7 @@ class BreakageObserver:
         if shrink < 1.0:
             speed = spec.growth_speed if spec.growth_speed != "auto" else \
                 GROWTH_AUTO * sim.expected_speed  # fmt: skip
+            everys = []
             for q, r in zip(ids.tolist(), rk.tolist(), strict=True):
                 span = (1.0 - shrink) * r / speed
                 self.growing["id"].append(float(q))
@@ -241,8 +242,9 @@ class BreakageObserver:
                 self.growing["t0"].append(sim.time)
                 self.growing["t1"].append(sim.time + span)
                 # increments of at most GROWTH_STEP of the radius
-                every = max(1, int(span / sim.dt * GROWTH_STEP / (1.0 - shrink)))
-                self.grow_every = every if self.next_growth < 0 else min(self.grow_every, every)
+                everys.append(max(1, int(span / sim.dt * GROWTH_STEP / (1.0 - shrink))))
+            every = min(everys)
+            self.grow_every = every if self.next_growth < 0 else min(self.grow_every, every)
             if self.next_growth < 0:
                 self.next_growth = s.step + self.grow_every
 
