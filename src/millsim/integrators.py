@@ -342,6 +342,9 @@ def advance(mt, mr, args):
     l_caller = (nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk, newk)
     l_swapped = (nb_start, nb_j, hist_t, hist, wnb_start, wnb_s, whist_t, whist, pk, newk)
     swapped = False
+    # what ``engine.store.book_ended`` reads and writes besides the history
+    books = (nb_start, nb_j, pk, wnb_start, wnb_s, radius, mass, mat, pair, wall_mat, seg_wall,
+             compliance, gate, energy, ev_buf, ev_count)  # fmt: skip
     # (with ``track`` Verlet keeps its committed and trial history apart too: the
     # contacts that end are found by comparing them)
     swaps = integrator == 0 or track
@@ -390,9 +393,7 @@ def advance(mt, mr, args):
             # (np.bool_: a literal False would compile the force loop once more)
             forces_at(t1, t, p_verlet, lc if track else l_inplace, model, out, bufs, moved,
                       np.bool_(False), cache0, wcache0, mt, mr, MODE_VERLET)  # fmt: skip
-            if track and book_ended(lc[2], lc[3], nb_start, nb_j, pk, lc[6], lc[7], wnb_start,
-                                    wnb_s, radius, mass, mat, pair, wall_mat, seg_wall,
-                                    compliance, gate, energy, ev_buf, ev_count):  # fmt: skip
+            if track and book_ended(lc[2], lc[3], lc[6], lc[7], books):
                 stop_here = True
             # a return or a sample follows: the state whole at t + dt
             if (step == nsteps - 1 or diag[D_OVERLAP] > max_overlap or sample_now
@@ -442,9 +443,7 @@ def advance(mt, mr, args):
                                          g, ga, gmag, atol, rtol, moved, use)  # fmt: skip
             last_evals = evals
             stats[S_LAST_EVALS] = evals
-            if track and book_ended(lc[2], lc[3], nb_start, nb_j, pk, lc[6], lc[7], wnb_start,
-                                    wnb_s, radius, mass, mat, pair, wall_mat, seg_wall,
-                                    compliance, gate, energy, ev_buf, ev_count):  # fmt: skip
+            if track and book_ended(lc[2], lc[3], lc[6], lc[7], books):
                 stop_here = True
             if not converged:
                 stats[S_UNCONVERGED] += 1

@@ -170,15 +170,15 @@ def check_lifters(spec: MillSpec, path: str) -> None:
 
 
 # ------------------------------------------------------------------ charge
-def _mean_power(charge: Charge, p: int) -> float:
-    """E[d^p] [m^p] over the entry's particles (by number)."""
+def _mean_cube(charge: Charge) -> float:
+    """E[d³] [m³] over the entry's particles (by number)."""
     if charge.diameter_range is not None:
         lo, hi = charge.diameter_range
         if hi == lo:
-            return lo**p
-        return (hi ** (p + 1) - lo ** (p + 1)) / ((p + 1) * (hi - lo))  # d uniform
+            return lo**3
+        return (hi**4 - lo**4) / (4 * (hi - lo))  # d uniform
     d = np.asarray(charge.diameters, float)
-    return float(np.sum(_number_fractions(charge) * d**p))
+    return float(np.sum(_number_fractions(charge) * d**3))
 
 
 def charge_count(charge: Charge, area: float, density: float = 0.0,
@@ -193,7 +193,7 @@ def charge_count(charge: Charge, area: float, density: float = 0.0,
         return charge.count
     mean_area = _mean_area(charge)
     if charge.mass is not None:
-        return max(1, round(charge.mass / (density * math.pi / 6 * _mean_power(charge, 3))))
+        return max(1, round(charge.mass / (density * math.pi / 6 * _mean_cube(charge))))
     if charge.voids_filling is not None:
         return max(1, round(charge.voids_filling * (1.0 - PACKING_2D) * bed_area / mean_area))
     return max(1, round(PACKING_2D * charge.fill_fraction * area / mean_area))

@@ -176,6 +176,11 @@ class ContactLists:
                    z((wall_cap, N_HIST)), z((wall_cap, N_HIST)),
                    z((pair_cap, N_PAIRK)))  # fmt: skip
 
+    def pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """(row, key) of every listed pair: particle i of row i and its partner j > i."""
+        return np.repeat(np.arange(len(self.nb_start) - 1), np.diff(self.nb_start)), \
+            self.nb_j[: self.nb_start[-1]]  # fmt: skip
+
     def grow(self, pair_cap: int | None = None, wall_cap: int | None = None) -> None:
         """Enlarge the capacities, keeping the current lists and their history."""
 

@@ -41,7 +41,6 @@ from millsim.engine.store import ended_by_removal, map_of, remap_pairs, remap_wa
 from millsim.errors import ScenarioError, SimulationError
 from millsim.io.jsonfile import UNDEFINED, strict, write_json
 from millsim.io.outdir import check_free_space, check_out_dir, make_out_dir
-from millsim.materials import P_ESTAR
 from millsim.mill import MillRun
 from millsim.observers import (
     ContactObserver,
@@ -188,7 +187,7 @@ class Simulation:
         self._ev_buf = np.zeros((0, 4))
         self._ev_count = np.zeros(1, np.int64)
         ro = scn.simulation.reorder_every
-        # rebuilds between Morton reorders of the store (0: never)
+        # rebuilds between two sorts of the store by the contact grid's cells (0: never)
         self.reorder_every = (REORDER_REBUILDS if n >= REORDER_MIN_PARTICLES else 0) \
             if ro == "auto" else int(ro)  # fmt: skip
         self._rebuild_stop = NEVER
@@ -438,15 +437,7 @@ class Simulation:
     def _start(self) -> None:
         """Build the lists and the initial accelerations a_0 = F(x_0)/m."""
         self._build_now()
-        s = self.state
-        zeros2, zeros1 = np.zeros_like(s.x), np.zeros_like(s.w)
-        compute_forces(self.time, self.time,
-                       *self.force_args(s.x, s.v, s.w, zeros2, zeros1, self.pstat[:0]),
-                       np.ones(self.n_particles, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
-                       np.empty((0, N_CACHE_WALL)))  # fmt: skip
-        if self.n_particles:
-            s.a[:] = self.force / s.mass[:, None]
-            s.al[:] = self.torque / s.inertia
+        self._set_accelerations(np.arange(self.n_particles))
         self._started = True
         self._kernel(0)  # loads the time loop's machine code (a call of 0 steps does nothing)
         if self.observers:  # and the samples' (without the occupancy: no side effect)
@@ -582,8 +573,9 @@ class Simulation:
         order) first, then ``new`` (arrays of State.PER_PARTICLE).  The lists with their
         history are remapped in one compiled pass each; with ``new`` or ``rebuild`` they
         are then rebuilt.  ``resize`` (index, radius): new contact radii of those
-        particles, applied first.  The mechanical energy the change takes out (or, if
-        negative, puts in) is added to ``removed_energy``."""
+        particles, applied first (old indices).  The particles whose contacts changed get
+        the accelerations of the forces at once.  The mechanical energy the change takes
+        out (or, if negative, puts in) is added to ``removed_energy``."""
         if not self._started:
             self._start()
         if self.stats[integ.S_DRIFTED]:  # (advance always ends on a whole step)
@@ -596,15 +588,13 @@ class Simulation:
         old_to_new = map_of(keep, n_old)
         n_new = len(keep) + (len(new["ids"]) if new else 0)
         # survivors in contact with a removed particle: their accelerations change
-        row = np.repeat(np.arange(n_old), np.diff(c.nb_start))
-        key = c.nb_j[: c.nb_start[-1]]
+        row, key = c.pairs()
         gone = old_to_new < 0
         cut = (c.hist[: len(key), H_DMAX] > 0) & (gone[row] != gone[key])
         touched = old_to_new[np.where(gone[row[cut]], key[cut], row[cut])]
         if self.track_contacts and len(keep) < n_old:
-            ended_by_removal(old_to_new, c.nb_start, c.nb_j, c.hist, s.radius, s.mat,
-                             np.ascontiguousarray(m.pair[:, :, P_ESTAR]), m.compliance,
-                             s.damage)  # fmt: skip
+            ended_by_removal(old_to_new, c.nb_start, c.nb_j, c.hist, s.radius, s.mat, m.pair,
+                             m.compliance, s.damage)  # fmt: skip
         start, key, hist = np.zeros(n_new + 1, np.int64), np.zeros_like(c.nb_j), \
             np.zeros_like(c.hist)  # fmt: skip
         remap_pairs(old_to_new, n_new, c.nb_start, c.nb_j, c.hist, start, key, hist)
@@ -628,7 +618,12 @@ class Simulation:
             self._make_wall_grid()
         if new or rebuild:
             self._build_now()
-        q = np.unique(np.concatenate([touched, np.arange(len(keep), n_new)]))
+        q = [touched, np.arange(len(keep), n_new)]
+        if resize is not None:  # the resized particles and their partners, in the new lists
+            row, key = c.pairs()
+            hit = np.isin(row, resize[0]) | np.isin(key, resize[0])
+            q += [old_to_new[resize[0]], row[hit], key[hit]]
+        q = np.unique(np.concatenate(q))
         if len(q):
             self._set_accelerations(q)
         self.removed_energy += before - sum(energies(self))
@@ -638,14 +633,8 @@ class Simulation:
         """Give the particles ``index`` new contact radii [m] (their mass and inertia
         stay), between two steps; the lists are rebuilt and their pair constants made
         anew."""
-        index = np.asarray(index, np.int64)
-        self._change(np.arange(self.n_particles), None, rebuild=True, resize=(index, radius))
-        # their accelerations and their partners' are those of the new contacts
-        c = self.lists
-        row = np.repeat(np.arange(self.n_particles), np.diff(c.nb_start))
-        key = c.nb_j[: c.nb_start[-1]]
-        hit = np.isin(row, index) | np.isin(key, index)
-        self._set_accelerations(np.unique(np.concatenate([index, row[hit], key[hit]])))
+        self._change(np.arange(self.n_particles), None, rebuild=True,
+                     resize=(np.asarray(index, np.int64), radius))  # fmt: skip
 
     def _set_accelerations(self, q: np.ndarray) -> None:
         """a = F/m, α = T/I for the particles ``q`` from the forces at the state now."""

@@ -141,11 +141,16 @@ class BreakageObserver:
             self._record(sim, sim.time)
 
     def size(self, sim: Simulation, i: int) -> float:
-        """Particle i's diameter [m] by its mass (a growing daughter's contact radius is
-        smaller)."""
+        """Particle i's diameter [m] by its mass (``diameters``)."""
+        return float(self.diameters(sim, np.array([i]))[0])
+
+    @staticmethod
+    def diameters(sim: Simulation, index: np.ndarray) -> np.ndarray:
+        """The diameters [m] of the particles ``index`` by their masses (a growing
+        daughter's contact radius is smaller than its size)."""
         s = sim.state
-        rho = sim.scenario.materials[int(s.mat[i])].density
-        return float(2.0 * np.cbrt(3.0 * s.mass[i] / (4.0 * math.pi * rho)))
+        rho = np.asarray([m.density for m in sim.scenario.materials])[s.mat[index]]
+        return 2.0 * np.cbrt(3.0 * s.mass[index] / (4.0 * math.pi * rho))
 
     # ---------------------------------------------------------------- replacement
     def replace(self, sim: Simulation, i: int, rng: np.random.Generator,
@@ -197,15 +202,6 @@ class BreakageObserver:
             shrink = max(0.8 * shrink, 1e-3)
             after = self._contact_energy(sim, i, pos, shrink * rk)
         inertia = 0.4 * mass[keep] * rk**2
-        spin_drop = 0.5 * w_p * w_p * (float(s.inertia[i]) - float(inertia.sum()))
-        # potential energy -m g·x: the parent's, less the daughters' on the ring (the
-        # fines leave from the parent's centre)
-        g = sim.model.gravity
-        potential_drop = -m_p * float(g @ x_p) + float(mass[keep] @ (pos @ g))
-        fines_ke = 0.5 * fines * float(v_p @ v_p) + 0.5 * w_p * w_p * float(
-            np.sum(0.4 * mass[fine] * radius[fine] ** 2))  # fmt: skip
-        taken = (before - after) + spin_drop + fines_ke + potential_drop
-        self.removed_energy_J += taken
         damage = float(s.damage[i])
         ev = self.events
         ev["time"].append(sim.time)
@@ -222,14 +218,17 @@ class BreakageObserver:
         ev["t10"].append(t10)
         mask = np.zeros(sim.n_particles, bool)
         mask[i] = True
+        booked = sim.removed_energy  # (the changes of the set book what they take out)
         sim.remove_particles(mask)
+        if k > 0:
+            share = mass[keep] / m_p if spec.inherit_damage else np.zeros(k)
+            ids = sim.append_particles(material.name, pos, shrink * rk, v=np.tile(v_p, (k, 1)),
+                                       w=np.full(k, w_p), damage=damage * share,
+                                       mass=mass[keep], inertia=inertia)  # fmt: skip
+            self.daughter_ids.extend(float(q) for q in ids)
+        self.removed_energy_J += sim.removed_energy - booked
         if k == 0:
             return
-        share = mass[keep] / m_p if spec.inherit_damage else np.zeros(k)
-        ids = sim.append_particles(material.name, pos, shrink * rk, v=np.tile(v_p, (k, 1)),
-                                   w=np.full(k, w_p), damage=damage * share, mass=mass[keep],
-                                   inertia=inertia)  # fmt: skip
-        self.daughter_ids.extend(float(q) for q in ids)
         if shrink < 1.0:
             speed = spec.growth_speed if spec.growth_speed != "auto" else \
                 GROWTH_AUTO * sim.expected_speed  # fmt: skip
@@ -256,11 +255,8 @@ class BreakageObserver:
         what the loop stores in i's contacts."""
         s, m, c = sim.state, sim.model, sim.lists
         mat = int(s.mat[i])
-        n = sim.n_particles
-        rows = np.arange(n)
-        key = c.nb_j[: c.nb_start[n]]
-        row_of = np.repeat(rows, np.diff(c.nb_start))
-        partners = np.concatenate([key[row_of == i], row_of[key == i]])
+        row, key = c.pairs()
+        partners = np.concatenate([key[row == i], row[key == i]])
         e = 0.0
         for j in partners.tolist():
             d = np.hypot(*(s.x[j] - pos).T)
@@ -306,10 +302,9 @@ class BreakageObserver:
             rows = np.asarray([where[int(g["id"][k])] for k in grow], np.int64)
             radius = np.minimum(s.radius[rows] + GROWTH_STEP * np.asarray(g["target"])[grow],
                                 np.asarray(g["target"])[grow])  # fmt: skip
-            before = sim.elastic_energy()
+            booked = sim.removed_energy  # (a resize books the elastic energy it adds)
             sim.resize(rows, radius)
-            added = sim.elastic_energy() - before
-            self.growth_energy_J += added
+            self.growth_energy_J += booked - sim.removed_energy
         keep = [k for k in alive
                 if s.radius[where[int(g["id"][k])]] < g["target"][k]]  # fmt: skip
         for key in g:
@@ -320,13 +315,10 @@ class BreakageObserver:
         """The largest overlap of each particle ``index`` with a listed partner or wall
         segment, as a fraction of its radius."""
         s, m, c = sim.state, sim.model, sim.lists
-        n = sim.n_particles
         out = np.zeros(len(index))
         if not len(index):
             return out
-        k_end = c.nb_start[n]
-        row = np.repeat(np.arange(n), np.diff(c.nb_start))
-        key = c.nb_j[:k_end]
+        row, key = c.pairs()
         pos = {int(i): q for q, i in enumerate(index.tolist())}
         mine = np.isin(row, index) | np.isin(key, index)
         a, b = row[mine], key[mine]
@@ -352,9 +344,7 @@ class BreakageObserver:
         their masses (a growing daughter has its own size)."""
         s = sim.state
         mask = np.isin(s.mat, self.mats)
-        rho = np.asarray([m.density for m in sim.scenario.materials])[s.mat[mask]]
-        d = 2.0 * np.cbrt(3.0 * s.mass[mask] / (4.0 * math.pi * rho))
-        return d, s.mass[mask]
+        return self.diameters(sim, np.flatnonzero(mask)), s.mass[mask]
 
     def passing(self, sim: Simulation, fraction: float) -> float:
         """The size [m] that ``fraction`` of the ore's mass passes (particles and fines;

@@ -9,9 +9,10 @@ convention) keeps it too, with the rolling spring's moment negated (it is the
 moment on the first particle; the tangential elongation is the same seen from
 either side).  Ids are stable: a new particle gets the next id, never one used.
 
-The Morton order (``morton_order``) sorts particles along a Z curve of a grid
-laid over them: neighbours in space become neighbours in memory, and the threads'
-equal index ranges become compact regions of space.
+The spatial orders sort particles by the cells of a grid laid over them, row by row
+(``row_order``, what ``simulation.reorder_every`` uses) or along a Morton (Z) curve
+(``morton_order``, measured slower: docs/benchmarks.md): neighbours in space become
+neighbours in memory, and the threads' equal index ranges compact regions of space.
 """
 
 from __future__ import annotations
@@ -91,10 +92,10 @@ def remap_walls(old_to_new, n_new, start, seg, hist, new_start, new_seg, new_his
 
 
 @jit
-def ended_by_removal(old_to_new, start, key, hist, radius, mat, estar, compliance, energy):
+def ended_by_removal(old_to_new, start, key, hist, radius, mat, pair, compliance, energy):
     """Book the compression energy of the contacts that a removal ends (one particle
     removed, the other kept) to the survivor, in the old indices (``energy`` (N,) [J],
-    ``contact_shares``).  ``estar`` (nm, nm) E* of the material pairs [Pa]."""
+    ``contact_shares``; ``pair`` the pair-parameter table)."""
     for i in range(start.shape[0] - 1):
         for k in range(start[i], start[i + 1]):
             j = key[k]
@@ -102,7 +103,7 @@ def ended_by_removal(old_to_new, start, key, hist, radius, mat, estar, complianc
             if dm <= 0.0 or (old_to_new[i] < 0) == (old_to_new[j] < 0):
                 continue
             ri, rj = radius[i], radius[j]
-            ei, ej = contact_shares(dm, ri * rj / (ri + rj), estar[mat[i], mat[j]],
+            ei, ej = contact_shares(dm, ri * rj / (ri + rj), pair[mat[i], mat[j], P_ESTAR],
                                     compliance[mat[i]], compliance[mat[j]])  # fmt: skip
             if old_to_new[i] >= 0:
                 energy[i] += ei
@@ -162,11 +163,13 @@ def map_of(perm: np.ndarray, n_old: int) -> np.ndarray:
 
 
 @jit_kernel
-def book_ended(committed, trial, nb_start, nb_j, pk, wcommitted, wtrial, wnb_start, wnb_s,
-               radius, mass, mat, pair, wall_mat, seg_wall, compliance, gate, energy, ev_buf,
-               ev_count):  # fmt: skip
-    """At the end of a step, book every contact that ended in it (largest overlap
-    H_DMAX > 0 in the ``committed`` history, 0 in the ``trial`` one): each body's share
+def book_ended(committed, trial, wcommitted, wtrial, books):
+    """``books`` = (nb_start, nb_j, pk, wnb_start, wnb_s, radius, mass, mat, pair,
+    wall_mat, seg_wall, compliance, gate, energy, ev_buf, ev_count): the lists, the
+    particles and the accumulators, the same at every step (``integrators.advance``
+    makes it once a call).  At the end of a step, book every contact that ended in it
+    (largest overlap H_DMAX > 0 in the ``committed`` history, 0 in the ``trial`` one):
+    each body's share
     of its compression energy (``contact_shares``) is added to ``energy`` (N,) [J];
     for a particle whose energy at the end of the step is at least its material's
     gate, ``gate[m, 0] + gate[m, 1] * mass`` [J] ((nm, 2); inf: not tracked), a row
@@ -174,6 +177,8 @@ def book_ended(committed, trial, nb_start, nb_j, pk, wcommitted, wtrial, wnb_sta
     ``ev_buf`` for each of its contacts that ended (``ev_count[0]``
     rows filled; rows beyond its length are counted, not kept).  Returns whether a
     row was added."""
+    (nb_start, nb_j, pk, wnb_start, wnb_s, radius, mass, mat, pair, wall_mat, seg_wall,
+     compliance, gate, energy, ev_buf, ev_count) = books  # fmt: skip
     q0 = ev_count[0]
     for i in range(nb_start.shape[0] - 1):
         mi = mat[i]
