@@ -130,6 +130,8 @@ def test_random_split_keeps_volume_and_draws_other_sizes():
     assert len(ev["time"]) > 10
     d, w = sim.breakage.ore_sizes(sim)
     assert len(set(np.round(d, 12).tolist())) > 5  # unequal daughters
+    feed = float(sim.breakage.feed_kg[0])
+    assert abs(w.sum() + sim.breakage.fines_kg[0] - feed) <= 1e-12 * feed
 
 
 @pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
@@ -174,9 +176,12 @@ def test_a_run_with_breakage_writes_its_events_and_summary(tmp_path):
         g = f["breakage"]
         assert len(g["parent_id"]) == s["breakage_events"]
         assert g["daughter_start"][-1] == len(g["daughter_ids"])
+        parents = g["parent_id"][:]
     res = millsim.results.load(tmp_path / "run")
     last = res.frames[-1]
-    assert set(last.ids.tolist()) >= set(f.ids[0] for f in res.frames[-1:])
+    assert len(set(last.ids.tolist())) == len(last.ids)  # ids never repeat
+    assert not set(last.ids.tolist()) & set(parents.tolist())  # parents are gone
+    assert set(res.frames[0].ids.tolist()) == set(range(20))
     assert res.series["breakage_events"][-1] <= s["breakage_events"]
     assert np.all(np.diff(res.series["breakage_events"]) >= 0)
 
