@@ -10,8 +10,9 @@ from helpers import box, scenario, steel
 from test_threads import crowd
 
 from millsim import Particle, Simulation
-from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL, compute_forces
-from millsim.integrators import S_EVALS, S_MAX_EVALS
+from millsim.contact.cells import transpose_pairs
+from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL, compute_forces, compute_rows
+from millsim.integrators import S_EVALS, S_MAX_EVALS, active_rows, moved_list
 
 
 def evaluate(sim, x, v, w, dx, dth, moved, rd, cache, wcache):
@@ -48,30 +49,70 @@ def test_incremental_evaluation_equals_full_one():
     w2[moved] += rng.normal(0.0, 50.0, moved.sum())
     dx2 = dx.copy()
     dx2[moved] += x2[moved] - s.x[moved]
+    cache_rows, wcache_rows = cache.copy(), wcache.copy()
     inc, args = evaluate(sim, x2, v2, w2, dx2, dth, moved, True, cache, wcache)
     for k, val in first.items():  # the incremental call starts from the first's outputs
         inc[k][...] = val
     compute_forces(*args)
+    # the same over the rows the moved particles need only (newmark's later iterations)
+    rows, touch = visited_rows(sim, moved)
+    assert len(rows) < n and len(touch) < n
+    sparse, args = evaluate(sim, x2, v2, w2, dx2, dth, moved, True, cache_rows, wcache_rows)
+    for k, val in first.items():
+        sparse[k][...] = val
+    compute_rows(*args[:7], rows, *args[8:])
+    # what it changed lies in the particles it says it touched
+    untouched = np.ones(n, np.bool_)
+    untouched[touch] = False
+    np.testing.assert_array_equal(sparse["force"][untouched], first["force"][untouched])
+    np.testing.assert_array_equal(sparse["torque"][untouched], first["torque"][untouched])
     full, args = evaluate(sim, x2, v2, w2, dx2, dth, moved, False, np.zeros((0, N_CACHE_PAIR)),
                           np.zeros((0, N_CACHE_WALL)))  # fmt: skip
     compute_forces(*args)
     assert abs(full["diag"][0] - first["diag"][0]) > 10  # contacts did open or close
     assert full["imp_pend"].sum() > 0  # and new ones began
     fscale = float(np.abs(full["force"]).max())
-    for k in ("force", "torque", "wall_torque"):
-        np.testing.assert_allclose(inc[k], full[k], rtol=0, atol=1e-11 * fscale, err_msg=k)
-    np.testing.assert_allclose(inc["pstat"][:, 1], full["pstat"][:, 1], rtol=0,
-                               atol=1e-11 * fscale)  # Σ|F|  # fmt: skip
     wscale = float(full["pstat"][:, 0].max())  # Σ coupling S_n dt²/6 + c_n dt/2 [kg]
     assert wscale > 0.0
-    np.testing.assert_allclose(inc["pstat"][:, 0], full["pstat"][:, 0], rtol=0,
-                               atol=1e-11 * wscale)  # fmt: skip
     pscale = float(np.abs(full["rates"]).max())
-    np.testing.assert_allclose(inc["rates"], full["rates"], rtol=0, atol=1e-11 * pscale)
-    np.testing.assert_allclose(inc["seg_rate"], full["seg_rate"], rtol=0, atol=1e-11 * pscale)
-    np.testing.assert_allclose(inc["seg_imp"], full["seg_imp"], rtol=1e-12, atol=1e-20)
-    np.testing.assert_array_equal(inc["imp_pend"], full["imp_pend"])
-    assert inc["diag"][0] == full["diag"][0]
+    for got in (inc, sparse):
+        for k in ("force", "torque", "wall_torque"):
+            np.testing.assert_allclose(got[k], full[k], rtol=0, atol=1e-11 * fscale, err_msg=k)
+        np.testing.assert_allclose(got["pstat"][:, 1], full["pstat"][:, 1], rtol=0,
+                                   atol=1e-11 * fscale)  # Σ|F|  # fmt: skip
+        np.testing.assert_allclose(got["pstat"][:, 0], full["pstat"][:, 0], rtol=0,
+                                   atol=1e-11 * wscale)  # fmt: skip
+        np.testing.assert_allclose(got["rates"], full["rates"], rtol=0, atol=1e-11 * pscale)
+        np.testing.assert_allclose(got["seg_rate"], full["seg_rate"], rtol=0,
+                                   atol=1e-11 * pscale)  # fmt: skip
+        np.testing.assert_allclose(got["seg_imp"], full["seg_imp"], rtol=1e-12, atol=1e-20)
+        np.testing.assert_array_equal(got["imp_pend"], full["imp_pend"])
+        assert got["diag"][0] == full["diag"][0]
+
+
+def visited_rows(sim, moved):
+    """``integrators.active_rows`` of the ``moved`` particles, checked against its
+    definition: the rows are the moved particles and those listing one, the touched
+    particles the moved ones and every listed partner of one."""
+    c, n = sim.lists, sim.n_particles
+    tr_start, tr_i = np.zeros(n + 1, np.int64), np.empty(len(c.nb_j), np.int64)
+    transpose_pairs(c.nb_start, c.nb_j, tr_start, tr_i)
+    mlist = np.empty(n, np.int64)
+    nm = moved_list(moved, mlist)
+    assert list(mlist[:nm]) == list(np.flatnonzero(moved))
+    rows, touch = np.empty(n, np.int64), np.empty(n, np.int64)
+    marks = np.full(n, -1, np.int64), np.full(n, -1, np.int64)
+    nr, nt = active_rows(mlist[:nm], c.nb_start, c.nb_j, tr_start, tr_i, 7, *marks, rows,
+                         touch)  # fmt: skip
+    want_rows, want_touch = set(np.flatnonzero(moved)), set(np.flatnonzero(moved))
+    for i in range(n):
+        for j in c.nb_j[c.nb_start[i]:c.nb_start[i + 1]]:
+            if moved[i] or moved[j]:
+                want_rows.add(i)
+                want_touch.update((i, int(j)))
+    assert sorted(rows[:nr]) == sorted(want_rows)  # each once
+    assert sorted(touch[:nt]) == sorted(want_touch)
+    return rows[:nr], touch[:nt]
 
 
 def with_rtol(sim, rtol):

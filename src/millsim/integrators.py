@@ -30,13 +30,14 @@ import math
 import numpy as np
 from numba import prange
 
-from millsim.config import jit, jit_kernel, jit_parallel, jit_update
+from millsim.config import jit, jit_inline, jit_kernel, jit_parallel, jit_update
 from millsim.contact.cells import (
     build_pair_list,
     build_pair_list_parallel,
     build_wall_list,
     build_wall_list_parallel,
     chunk,
+    transpose_pairs,
 )
 from millsim.contact.forces import (
     D_IMPACTS,
@@ -49,6 +50,7 @@ from millsim.contact.forces import (
     N_DIAG,
     evaluate_forces,
     evaluate_forces_parallel,
+    evaluate_rows,
     loop_codes,
     pair_constants,
     pair_constants_rows,
@@ -72,7 +74,11 @@ EVENT = 6
 # Newmark's active set: the contacts between particles whose acceleration changed by
 # less than this fraction of their tolerance in the last iteration are not evaluated
 # again.
-FREEZE = 0.1
+FREEZE = 0.3
+# ... and its later evaluations visit only the rows of the moved particles
+# (``active_rows``) once fewer than 1/SPARSE_FROM of the particles moved; with more,
+# they run over all N.
+SPARSE_FROM = 8
 
 # Indices into the ``stats`` array (accumulated over the run).
 S_EVALS = 0  # force evaluations
@@ -314,6 +320,20 @@ def advance(mt, mr, args):
     wcache = np.empty((wnb_s.shape[0] if active else 0, N_CACHE_WALL))
     # views made once (each view made in the loop costs a reference count pair a step)
     cache0, wcache0, wout0 = cache[:0], wcache[:0], wout[0]
+    # the active set's index scratch: the moved particles, the rows and the particles an
+    # incremental evaluation visits, their marks, and the pair list by its second
+    # particle (made again after every list build: ``tr_rebuilds``)
+    na = n if active else 0
+    mlist = np.empty(na, np.int64)
+    rows = np.empty(na, np.int64)
+    touch = np.empty(na, np.int64)
+    mark_r = np.full(na, -1, np.int64)
+    mark_t = np.full(na, -1, np.int64)
+    tr_start = np.zeros(na + 1, np.int64)
+    tr_i = np.empty(nb_j.shape[0] if active else 0, np.int64)
+    tr_rebuilds = -1.0
+    stamp = 0
+    nmv = 0
     gmag = math.hypot(gravity[0], gravity[1])
     nm = n if integrator == 0 else 0  # newmark's scratch (none for Verlet)
     vp = np.empty((nm, 2))
@@ -414,33 +434,84 @@ def advance(mt, mr, args):
                 _merge_watch(watch, wout, nt)
             evals = 1
         else:  # Newmark linear acceleration by fixed-point iteration
-            evals = 0
-            converged = False
-            rd = np.bool_(False)  # the first evaluation of a step is a full one (np.bool_:
-            # as above)
             # the active set pays for its caches only where steps take several
             # evaluations (a bed at rest converges in one or two)
             use = active and last_evals > 2
+            # the first evaluation of a step is a full one, over all N
+            if nt > 1:
+                _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
+            else:
+                _predict(0, n, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
+            # (np.bool_: a literal False would compile the force loop once more)
+            if use:
+                forces_at(t1, t, p_newmark, lc, model, out, bufs, moved, np.bool_(False),
+                          cache, wcache, mt, mr, MODE_CACHED)  # fmt: skip
+            else:
+                forces_at(t1, t, p_newmark, lc, model, out, bufs, moved, np.bool_(False),
+                          cache0, wcache0, mt, mr, MODE_STAT)  # fmt: skip
+            evals = 1
+            if nt > 1:
+                converged = _correct_par(nt, force, torque, pstat, inv_m, inv_i, radius, g, ga,
+                                         gmag, atol, rtol, moved, use, conv)  # fmt: skip
+            else:
+                converged = _correct(0, n, force, torque, pstat, inv_m, inv_i, radius, g, ga,
+                                     gmag, atol, rtol, moved, use)  # fmt: skip
+            if use and not converged:
+                nmv = moved_list(moved, mlist)
+                if tr_rebuilds != stats[S_REBUILDS]:  # the lists changed: transpose anew
+                    transpose_pairs(nb_start, nb_j, tr_start, tr_i)
+                    tr_rebuilds = stats[S_REBUILDS]
+            # The later ones: with the active set, only the contacts of the particles
+            # that moved (``active_rows``), and the prediction and the test only for
+            # the particles whose forces that can change: O(moved) each, not O(N).
             while evals < max_iter and not converged:
+                if use and SPARSE_FROM * nmv > n:
+                    # many moved, spread through the charge: passes over all N cost less
+                    # than lists of nearly all of them
+                    if nt > 1:
+                        _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth,
+                                     wp)  # fmt: skip
+                    else:
+                        _predict(0, n, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
+                    forces_at(t1, t, p_newmark, lc, model, out, bufs, moved, np.bool_(True),
+                              cache, wcache, mt, mr, MODE_CACHED)  # fmt: skip
+                    evals += 1
+                    if nt > 1:
+                        converged = _correct_par(nt, force, torque, pstat, inv_m, inv_i,
+                                                 radius, g, ga, gmag, atol, rtol, moved, True,
+                                                 conv)  # fmt: skip
+                    else:
+                        converged = _correct(0, n, force, torque, pstat, inv_m, inv_i, radius,
+                                             g, ga, gmag, atol, rtol, moved, True)  # fmt: skip
+                    nmv = moved_list(moved, mlist)
+                    continue
+                if use:
+                    stamp += 1
+                    nr, ntc = active_rows(mlist[:nmv], nb_start, nb_j, tr_start, tr_i, stamp,
+                                          mark_r, mark_t, rows, touch)  # fmt: skip
+                    tv = touch[:ntc]
+                    _predict_list(tv, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
+                    evaluate_rows(t1, t, p_newmark, lc, model, out, moved, rows[:nr], cache,
+                                  wcache, mt, mr)  # fmt: skip
+                    evals += 1
+                    converged, nmv = _correct_list(tv, force, torque, pstat, inv_m, inv_i,
+                                                   radius, g, ga, gmag, atol, rtol, moved,
+                                                   mlist)  # fmt: skip
+                    continue
                 if nt > 1:
                     _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
                 else:
                     _predict(0, n, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
-                if use:
-                    forces_at(t1, t, p_newmark, lc, model, out, bufs, moved, rd, cache, wcache,
-                              mt, mr, MODE_CACHED)  # fmt: skip
-                else:
-                    forces_at(t1, t, p_newmark, lc, model, out, bufs, moved, rd, cache0,
-                              wcache0, mt, mr, MODE_STAT)  # fmt: skip
+                forces_at(t1, t, p_newmark, lc, model, out, bufs, moved, np.bool_(False),
+                          cache0, wcache0, mt, mr, MODE_STAT)  # fmt: skip
                 evals += 1
-                rd = use
                 if nt > 1:
                     converged = _correct_par(nt, force, torque, pstat, inv_m, inv_i, radius,
-                                             g, ga, gmag, atol, rtol, moved, use,
+                                             g, ga, gmag, atol, rtol, moved, False,
                                              conv)  # fmt: skip
                 else:
                     converged = _correct(0, n, force, torque, pstat, inv_m, inv_i, radius,
-                                         g, ga, gmag, atol, rtol, moved, use)  # fmt: skip
+                                         g, ga, gmag, atol, rtol, moved, False)  # fmt: skip
             last_evals = evals
             stats[S_LAST_EVALS] = evals
             if track and book_ended(lc[2], lc[3], lc[6], lc[7], books):
@@ -674,47 +745,141 @@ def _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp):
 
 
 @jit_update
+def _predict_list(idx, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp):
+    """``_predict`` for the particles ``idx`` only (the same arithmetic, bit for bit; per
+    particle, where ``_predict``'s flat loop vectorises)."""
+    for q in range(idx.shape[0]):
+        i = idx[q]
+        for c in range(2):
+            dk = dt * v[i, c] + h3 * a[i, c] + h6 * g[i, c]
+            dx[i, c] = dk
+            xp[i, c] = x[i, c] + dk
+            vp[i, c] = v[i, c] + 0.5 * dt * (a[i, c] + g[i, c])
+        dth[i] = dt * w[i] + h3 * al[i] + h6 * ga[i]
+        wp[i] = w[i] + 0.5 * dt * (al[i] + ga[i])
+
+
+@jit_kernel
+def moved_list(moved, mlist):
+    """The indices of the ``moved`` particles into ``mlist``; how many."""
+    nm = 0
+    for i in range(moved.shape[0]):
+        if moved[i]:
+            mlist[nm] = i
+            nm += 1
+    return nm
+
+
+@jit_kernel
+def active_rows(mlist, nb_start, nb_j, tr_start, tr_i, stamp, mark_r, mark_t, rows, touch):
+    """What an incremental evaluation needs when the particles ``mlist`` moved: the rows
+    to visit (each moved particle's own and those of the particles i < p that list a
+    moved p; ``tr_start``/``tr_i`` from ``contact.cells.transpose_pairs``) into ``rows``,
+    and every particle whose forces it may change (the moved ones and all their listed
+    partners) into ``touch``.  ``mark_r``, ``mark_t`` (N,) int64 hold ``stamp`` for the
+    particles already taken (a new stamp each call instead of clearing them).  Returns
+    (rows, touched)."""
+    nr = 0
+    nt = 0
+    for q in range(mlist.shape[0]):
+        p = mlist[q]
+        if mark_t[p] != stamp:
+            mark_t[p] = stamp
+            touch[nt] = p
+            nt += 1
+        if mark_r[p] != stamp:
+            mark_r[p] = stamp
+            rows[nr] = p
+            nr += 1
+        for k in range(nb_start[p], nb_start[p + 1]):
+            j = nb_j[k]
+            if mark_t[j] != stamp:
+                mark_t[j] = stamp
+                touch[nt] = j
+                nt += 1
+        for k in range(tr_start[p], tr_start[p + 1]):
+            i = tr_i[k]
+            if mark_t[i] != stamp:
+                mark_t[i] = stamp
+                touch[nt] = i
+                nt += 1
+            if mark_r[i] != stamp:
+                mark_r[i] = stamp
+                rows[nr] = i
+                nr += 1
+    return nr, nt
+
+
+@jit_update
 def _correct(i0, i1, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol, rtol,
              moved, active):  # fmt: skip
-    """Newmark: compare the guess with F/m; True if every particle met its tolerance
-    |Δa| + |Δα| r ≤ atol + rtol (max(|a|, |g|, Σ|F_c|/m) + |α| r).  ``moved[i]`` says
-    whether the contacts of particle i must be evaluated again: always, unless
-    ``active``, where a particle whose guess moved by less than FREEZE of its tolerance
-    keeps the forces of its contacts with other such particles."""
+    """Newmark: compare the guess with F/m; True if every particle i0 ≤ i < i1 met its
+    tolerance (``_correct_one``).  Cut to the range (``FROM0``)."""
     converged = True
     force, torque, pstat, inv_m, inv_i, radius = force[i0:i1], torque[i0:i1], pstat[i0:i1], \
-        inv_m[i0:i1], inv_i[i0:i1], radius[i0:i1]  # (``FROM0``)  # fmt: skip
+        inv_m[i0:i1], inv_i[i0:i1], radius[i0:i1]  # fmt: skip
     g, ga, moved = g[i0:i1], ga[i0:i1], moved[i0:i1]
     for i in range(g.shape[0]):
-        ax = force[i, 0] * inv_m[i]
-        ay = force[i, 1] * inv_m[i]
-        aa = torque[i] * inv_i[i]
-        # (square roots of sums of squares: math.hypot, a library call that guards
-        # against an overflow these values cannot reach, took this loop 2.2x as long)
-        ex, ey = ax - g[i, 0], ay - g[i, 1]
-        err = math.sqrt(ex * ex + ey * ey) + abs(aa - ga[i]) * radius[i]
-        # relative to the larger of g and the contact forces the particle feels
-        scale = max(math.sqrt(ax * ax + ay * ay), gmag, pstat[i, 1] * inv_m[i])
-        scale += abs(aa) * radius[i]
-        tol = atol + rtol * scale
-        if err > tol:
+        if not _correct_one(i, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol,
+                            rtol, moved, active):  # fmt: skip
             converged = False
-        # Every guess takes the new value, but the contacts of a particle whose guess
-        # changed by less than FREEZE of its tolerance are not evaluated again: their
-        # forces are those at its position of the iteration before, off by
-        # k dt²/6 Δa m ≈ (ω dt)²/6 FREEZE tol m, some 1e-4 of the tolerance at t_c/20.
-        # (Keeping such guesses unchanged instead made the next step's warm start worse:
-        # 1 000 bed at rest, 3.2 evaluations a step against 1.4 without an active set.)
-        moved[i] = err > FREEZE * tol or not active
-        # Jacobi-relaxed update: a particle's own guess moves its contact forces by
-        # about -D Δg (D = pstat[i, 0] = Σ S_n dt²/6 + c_n dt/2 over its contacts), so
-        # the fixed point of g = F(g)/m is approached by Δg = (F/m - g)/(1 + D/m): the
-        # contraction factor of a dense bed drops from ~2D/m to ~D/(m + D).
-        relax = 1.0 / (1.0 + pstat[i, 0] * inv_m[i])
-        g[i, 0] += (ax - g[i, 0]) * relax
-        g[i, 1] += (ay - g[i, 1]) * relax
-        ga[i] += (aa - ga[i]) * relax
     return converged
+
+
+@jit_update
+def _correct_list(idx, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol, rtol,
+                  moved, mlist):  # fmt: skip
+    """``_correct`` (with the active set) over the particles ``idx`` only; the moved ones
+    into ``mlist``.  Returns (converged, how many moved)."""
+    converged = True
+    nm = 0
+    for q in range(idx.shape[0]):
+        i = idx[q]
+        if not _correct_one(i, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol,
+                            rtol, moved, True):  # fmt: skip
+            converged = False
+        if moved[i]:
+            mlist[nm] = i
+            nm += 1
+    return converged, nm
+
+
+@jit_inline
+def _correct_one(i, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol, rtol,
+                 moved, active):  # fmt: skip
+    """Newmark: compare particle i's guess with F/m; True if it met its tolerance
+    |Δa| + |Δα| r ≤ atol + rtol (max(|a|, |g|, Σ|F_c|/m) + |α| r).  ``moved[i]`` says
+    whether its contacts must be evaluated again: always, unless ``active``, where a
+    particle whose guess moved by less than FREEZE of its tolerance keeps the forces of
+    its contacts with other such particles."""
+    ax = force[i, 0] * inv_m[i]
+    ay = force[i, 1] * inv_m[i]
+    aa = torque[i] * inv_i[i]
+    # (square roots of sums of squares: math.hypot, a library call that guards
+    # against an overflow these values cannot reach, took this loop 2.2x as long)
+    ex, ey = ax - g[i, 0], ay - g[i, 1]
+    err = math.sqrt(ex * ex + ey * ey) + abs(aa - ga[i]) * radius[i]
+    # relative to the larger of g and the contact forces the particle feels
+    scale = max(math.sqrt(ax * ax + ay * ay), gmag, pstat[i, 1] * inv_m[i])
+    scale += abs(aa) * radius[i]
+    tol = atol + rtol * scale
+    # Every guess takes the new value, but the contacts of a particle whose guess
+    # changed by less than FREEZE of its tolerance are not evaluated again: their
+    # forces are those at its position and velocity of the iteration before, off by
+    # about D Δa ≤ D FREEZE tol (D = pstat[i, 0] below; D/m ~ 0.1 in a dense bed),
+    # a few per cent of the tolerance.
+    # (Keeping such guesses unchanged instead made the next step's warm start worse:
+    # 1 000 bed at rest, 3.2 evaluations a step against 1.4 without an active set.)
+    moved[i] = err > FREEZE * tol or not active
+    # Jacobi-relaxed update: a particle's own guess moves its contact forces by
+    # about -D Δg (D = pstat[i, 0] = Σ S_n dt²/6 + c_n dt/2 over its contacts), so
+    # the fixed point of g = F(g)/m is approached by Δg = (F/m - g)/(1 + D/m): the
+    # contraction factor of a dense bed drops from ~2D/m to ~D/(m + D).
+    relax = 1.0 / (1.0 + pstat[i, 0] * inv_m[i])
+    g[i, 0] += (ax - g[i, 0]) * relax
+    g[i, 1] += (ay - g[i, 1]) * relax
+    ga[i] += (aa - ga[i]) * relax
+    return err <= tol
 
 
 @jit_parallel

@@ -177,6 +177,8 @@ MODE_VERLET = 3  # as MODE_PLAIN, P holding (x, v, ω, a, α) of velocity Verlet
 # (v = v_n + a_n dt/2, x = x_n + v dt): the loop forms the dashpots' velocity v + a dt/2
 # and the displacement v dt of each particle from them, instead of reading them from
 # four arrays a separate pass would write (``motion``)
+MODE_SPARSE = 4  # an incremental MODE_CACHED evaluation over the listed rows only
+# (``evaluate_rows``): newmark's later iterations, where few particles still move
 
 # The (tangential, rolling) model pairs whose codes the force loop gets as compile-time
 # constants: its own compiled loops (settled bed 1.26x faster than the generic loop that
@@ -258,7 +260,27 @@ def evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mo
     if seg_local.shape[0] > 0:
         place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
     contact_range(np.int64(0), n, t_eval, t0, P, L, M, O, n, force[:0], torque[:0], pstat[:0],
-                  moved, rd, cache, wcache, mt, mr, mode)  # fmt: skip
+                  moved, rd, cache, wcache, L[9][:0], mt, mr, mode)  # fmt: skip
+    for wl in range(wall_torque.shape[0]):
+        rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
+
+
+@jit_kernel
+def evaluate_rows(t_eval, t0, P, L, M, O, moved, rows, cache, wcache, mt, mr):
+    """The incremental evaluation of ``evaluate_forces`` (MODE_CACHED with ``rd``) over
+    the rows ``rows`` (int64) only, on one thread: every contact of a row's particle i
+    with a particle j > i where i or j is ``moved``, and the wall contacts of the moved
+    ones.  Gives the outputs of the incremental evaluation over all rows when ``rows``
+    holds every moved particle and every particle whose row lists one
+    (``integrators.active_rows``); costs O(rows) instead of O(N)."""
+    seg_local, seg_wall, seg_world = M[2], M[3], M[5]
+    force, torque, pstat = O[0], O[1], O[5]
+    if seg_local.shape[0] > 0:
+        place_segments(t_eval, seg_local, seg_wall, M[6], M[7], M[8], seg_world)
+    n = force.shape[0]
+    contact_range(np.int64(0), n, t_eval, t0, P, L, M, O, n, force[:0], torque[:0], pstat[:0],
+                  moved, True, cache, wcache, rows, mt, mr, MODE_SPARSE)  # fmt: skip
+    rates, wall_torque = O[4], O[2]
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
 
@@ -339,8 +361,8 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
         _clear_diag(db[c])
         oc = (force, torque, wtb[c], db[c], rb[c], pstat, ib[c], srb[c], sib[c])  # its own
         span[c, 0], span[c, 1] = contact_range(i0, i1, t_eval, t0, P, L, M, oc, i1, fb[cs],
-                                               tb[cs], cb[cs], moved, rd, cache, wcache, mt,
-                                               mr, mode)  # fmt: skip
+                                               tb[cs], cb[cs], moved, rd, cache, wcache,
+                                               L[9][:0], mt, mr, mode)  # fmt: skip
     lo, hi = n, 0
     for c in range(nt):
         if span[c, 0] < span[c, 1]:  # (an empty span is (split, split): the last one's
@@ -419,7 +441,7 @@ def range_start(nb_start, wnb_start, c, nt):
 
 @jit_kernel
 def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, cache, wcache,
-                  t_code, r_code, mode):  # fmt: skip
+                  rows, t_code, r_code, mode):  # fmt: skip
     """Add the contacts of particles i0 ≤ i < i1 (their pairs with j > i and their wall
     contacts) into the output arrays; ``seg_world`` holds the walls at ``t_eval``.
     ``pstat`` is filled in MODE_STAT and MODE_CACHED only (the newmark tolerance needs it).
@@ -431,7 +453,8 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     largest overlap seen.  ``t_code``, ``r_code``, ``mode``: ``mt``, ``mr``, ``mode`` of
     ``evaluate_forces``; as compile-time constants LLVM drops every branch of the other
     models and modes from the loop (the generic loop, with the codes read at run time,
-    was 1.2x slower on a settled bed)."""
+    was 1.2x slower on a settled bed).  In MODE_SPARSE the rows visited are those in
+    ``rows`` (int64; i0, i1 unused), incrementally as with ``rd``."""
     x, v, w, dx, dth, radius, mass, inertia, mat = P
     nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk, newk = L
     pair = M[0]
@@ -440,10 +463,13 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp = O
     model_t = M[10] if t_code < 0 else t_code  # (a constant: LLVM keeps one)
     model_r = M[11] if r_code < 0 else r_code
-    stat = mode == MODE_STAT or mode == MODE_CACHED  # the per-particle sums in pstat
-    wr = mode == MODE_CACHED  # store every contact's contribution
+    sparse = mode == MODE_SPARSE  # the rows in ``rows`` only
+    stat = mode == MODE_STAT or mode == MODE_CACHED or sparse  # the per-particle sums in pstat
+    wr = mode == MODE_CACHED or sparse  # store every contact's contribution
     verlet = mode == MODE_VERLET  # (P as ``motion`` says)
-    rd = rd and wr  # and evaluate only what moved
+    rd = (rd and wr) or sparse  # and evaluate only what moved
+    if sparse:  # (the loops below run over ir in i0..i1, the row i = rows[ir])
+        i0, i1 = np.int64(0), np.int64(rows.shape[0])
     slo = split
     shi = split
     ncont = 0.0
@@ -458,7 +484,8 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     usplit = np.uint64(split)  # (j < split with j unsigned and split signed compares as floats)
     # ---------------------------------------------------------------- pairs
     # (unsigned rows, as the pairs below: no wraparound on the row's ~15 accesses)
-    for i in range(np.uint64(i0), np.uint64(i1)):
+    for ir in range(np.uint64(i0), np.uint64(i1)):
+        i = np.uint64(rows[ir]) if sparse else ir
         # (unsigned material indices: no negative-index wraparound in pair[...])
         ri, mati = radius[i], np.uint64(mat[i])
         xi, yi = x[i, 0], x[i, 1]
@@ -589,7 +616,8 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     # ---------------------------------------------------------------- walls
     wl_last = -1
     om = dphi = 0.0
-    for i in range(np.uint64(i0), np.uint64(i1)):  # (unsigned: as the pairs)
+    for ir in range(np.uint64(i0), np.uint64(i1)):  # (unsigned: as the pairs)
+        i = np.uint64(rows[ir]) if sparse else ir
         k0, k1 = np.uint64(wnb_start[i]), np.uint64(wnb_start[i + np.uint64(1)])
         if k0 == k1 or (rd and not moved[i]):  # (most rows have no wall candidate)
             continue
@@ -794,6 +822,22 @@ def compute_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache) -> None:
     mode = MODE_CACHED if cached else (MODE_STAT if stat else MODE_PLAIN)
     _forces_kernel(int(M[10]), int(M[11]), mode)(t_eval, t0, P, L, M, O, moved, rd, cache,
                                                   wcache)  # fmt: skip
+
+
+@functools.cache
+def _rows_kernel(mt: int, mr: int):
+    """``evaluate_rows`` for one pair of models (as ``_forces_kernel``)."""
+    mt, mr = loop_codes(mt, mr)
+
+    def run(t_eval, t0, P, L, M, O, moved, rows, cache, wcache):
+        evaluate_rows(t_eval, t0, P, L, M, O, moved, rows, cache, wcache, mt, mr)
+
+    return jit_kernel(run)
+
+
+def compute_rows(t_eval, t0, P, L, M, O, moved, rows, cache, wcache) -> None:
+    """``evaluate_rows`` from Python (the caches as ``compute_forces`` with ``rd``)."""
+    _rows_kernel(int(M[10]), int(M[11]))(t_eval, t0, P, L, M, O, moved, rows, cache, wcache)
 
 
 @jit
