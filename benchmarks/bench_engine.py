@@ -141,7 +141,7 @@ def settled_bed(n: int, settle: float = 0.4) -> Path:
     of the settled bed of n / TILES, settled for ``settle`` / 20 more (the seams)."""
     tiled = n >= TILED_FROM
     tag = f"tiled{TILES}-" if tiled else ""
-    cache = cache_dir() / f"bench-bed-{n}-{tag}{settle:g}-rows{ROWS_MAX}.npz"
+    cache = cache_dir() / f"bench-bed-{n}-{tag}{settle:g}-rows{ROWS_MAX}-ids.npz"
     if not cache.exists():
         sim = packing(n, "velocity-verlet")
         if tiled:
@@ -150,8 +150,11 @@ def settled_bed(n: int, settle: float = 0.4) -> Path:
                                                                          z["w"])  # fmt: skip
             settle /= 20
         sim.advance(round(settle / sim.dt))
+        # by particle id, the order ``packing`` makes them in (from 20 000 particles a
+        # run sorts its store by the contact grid's cells every 20 rebuilds)
+        order = np.argsort(sim.state.ids)
         cache.parent.mkdir(parents=True, exist_ok=True)
-        np.savez(cache, x=sim.state.x, v=sim.state.v, w=sim.state.w)
+        np.savez(cache, x=sim.state.x[order], v=sim.state.v[order], w=sim.state.w[order])
     return cache
 
 
