@@ -37,7 +37,7 @@ def repeat_forces_at(reps, t_eval, t0, p, lists, model, out, bufs, moved, rd, ca
     threads ``bufs`` were made for (``integrators.thread_buffers``; serial for one), as
     velocity Verlet calls them: its mode, and the models as constants (the bed's pair is
     in ``forces.SPECIALISED``)."""
-    mt, mr = int(model[10]), int(model[11])
+    mt, mr = int(model.model_t), int(model.model_r)
     assert (mt, mr) in SPECIALISED, "the generic loop is not what a run of this bed uses"
     _repeat(mt, mr)(reps, t_eval, t0, p, lists, model, out, bufs, moved, rd, cache, wcache)
 

@@ -12,6 +12,7 @@ from test_threads import crowd
 from millsim import Particle, Simulation
 from millsim.contact.cells import transpose_pairs
 from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL, compute_forces, compute_rows
+from millsim.engine.records import Outputs
 from millsim.integrators import S_EVALS, S_MAX_EVALS, active_rows, moved_list
 
 
@@ -21,7 +22,7 @@ def evaluate(sim, x, v, w, dx, dth, moved, rd, cache, wcache):
            ("force", "torque", "wall_torque", "diag", "rates", "pstat", "imp_pend",
             "seg_rate", "seg_imp")}  # fmt: skip
     p, lists, model, _ = sim.force_args(x, v, w, dx, dth)
-    return out, (sim.time, sim.time, p, lists, model, tuple(out.values()), moved, rd, cache,
+    return out, (sim.time, sim.time, p, lists, model, Outputs(**out), moved, rd, cache,
                  wcache)  # fmt: skip
 
 

@@ -56,6 +56,7 @@ from millsim.contact.forces import (
     pair_constants_rows,
 )
 from millsim.contact.walls import place_segments, wall_angle
+from millsim.engine.records import ForceModel, Lists, Outputs, Particles, ThreadBuffers
 from millsim.engine.store import book_ended
 from millsim.sampling import sample_row
 
@@ -343,14 +344,14 @@ def advance(mt, mr, args):
     xp = np.empty((nm, 2))
     g = np.empty((nm, 2))
     ga = np.empty(nm)
-    # the force loop's tuples (forces.evaluate_forces): the state it sees, the model,
+    # the force loop's records (forces.evaluate_forces): the state it sees, the model,
     # outputs.  Verlet's (MODE_VERLET): its half-step state and a_n, α_n, from which the
     # loop forms the dashpots' velocities and the displacements (``forces.motion``)
-    p_verlet = (x, v, w, a, al, radius, mass, inertia, mat)
-    p_newmark = (xp, vp, wp, dx, dth, radius, mass, inertia, mat)
-    model = (pair, gravity, seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w,
-             wall_ramp, wall_mat, model_t, model_r, v_reg, eta_r, dt)  # fmt: skip
-    out = (force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp)
+    p_verlet = Particles(x, v, w, a, al, radius, mass, inertia, mat)
+    p_newmark = Particles(xp, vp, wp, dx, dth, radius, mass, inertia, mat)
+    model = ForceModel(pair, gravity, seg_local, seg_wall, seg_next, seg_world, wall_center,
+                       wall_w, wall_ramp, wall_mat, model_t, model_r, v_reg, eta_r, dt)  # fmt: skip
+    out = Outputs(force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp)
     # the lists with (committed, trial) history.  Newmark's committed and trial history
     # swap roles after every step instead of being copied; ``swapped`` says whether the
     # committed one is in the caller's trial array.  Verlet updates it in place.
@@ -358,9 +359,9 @@ def advance(mt, mr, args):
     # every build (kept with the lists: at 10⁶ particles making them anew at every
     # call took 54 ms, more than a step).
     newk = np.empty(nb_j.shape[0], np.int64)  # the force loop's scratch
-    l_inplace = (nb_start, nb_j, hist, hist, wnb_start, wnb_s, whist, whist, pk, newk)
-    l_caller = (nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk, newk)
-    l_swapped = (nb_start, nb_j, hist_t, hist, wnb_start, wnb_s, whist_t, whist, pk, newk)
+    l_inplace = Lists(nb_start, nb_j, hist, hist, wnb_start, wnb_s, whist, whist, pk, newk)
+    l_caller = Lists(nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk, newk)
+    l_swapped = Lists(nb_start, nb_j, hist_t, hist, wnb_start, wnb_s, whist_t, whist, pk, newk)
     swapped = False
     # what ``engine.store.book_ended`` reads and writes besides the history
     books = (nb_start, nb_j, pk, wnb_start, wnb_s, radius, mass, mat, pair, wall_mat, seg_wall,
@@ -400,7 +401,7 @@ def advance(mt, mr, args):
         if status == REBUILD:  # (build_lists allocates: kept out of the per-step kernels)
             status = build_lists(
                 t1 if verlet else t, x, radius, mass, inertia, model_r, watch[W_SKIN],
-                x_build, phi_build, nb_start, nb_j, lc[2], pk, wnb_start, wnb_s, lc[6],
+                x_build, phi_build, nb_start, nb_j, lc.hist, pk, wnb_start, wnb_s, lc.whist,
                 seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wgrid_f,
                 wgrid_i, cell_start, cell_seg, stats, nt,
             )  # fmt: skip
@@ -413,7 +414,7 @@ def advance(mt, mr, args):
             # (np.bool_: a literal False would compile the force loop once more)
             forces_at(t1, t, p_verlet, lc if track else l_inplace, model, out, bufs, moved,
                       np.bool_(False), cache0, wcache0, mt, mr, MODE_VERLET)  # fmt: skip
-            if track and book_ended(lc[2], lc[3], lc[6], lc[7], books):
+            if track and book_ended(lc.hist, lc.hist_t, lc.whist, lc.whist_t, books):
                 stop_here = True
             # a return or a sample follows: the state whole at t + dt
             if (step == nsteps - 1 or diag[D_OVERLAP] > max_overlap or sample_now
@@ -514,7 +515,7 @@ def advance(mt, mr, args):
                                          g, ga, gmag, atol, rtol, moved, False)  # fmt: skip
             last_evals = evals
             stats[S_LAST_EVALS] = evals
-            if track and book_ended(lc[2], lc[3], lc[6], lc[7], books):
+            if track and book_ended(lc.hist, lc.hist_t, lc.whist, lc.whist_t, books):
                 stop_here = True
             if not converged:
                 stats[S_UNCONVERGED] += 1
@@ -931,20 +932,22 @@ def _commit_par(nt, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b,
 
 @jit
 def thread_buffers(nt, n, nw, nr, nb, ns, nstat):
-    """Per-thread output buffers of ``evaluate_forces_parallel`` (empty for one thread)."""
+    """Per-thread output buffers of ``evaluate_forces_parallel`` (``ThreadBuffers``; empty
+    for one thread)."""
     m = nt if nt > 1 else 0
     ms = max(m - 1, 0)  # spill buffers: none for the last range
-    return (np.zeros((ms, n, 2)), np.zeros((ms, n)), np.zeros((m, nw)), np.zeros((m, N_DIAG)),
-            np.zeros((m, nr)), np.zeros((ms, nstat, 2)), np.zeros((m, 2, nb)),
-            np.zeros((m, ns)), np.zeros((m, ns)), np.zeros((m, 2), np.int64))  # fmt: skip
+    return ThreadBuffers(np.zeros((ms, n, 2)), np.zeros((ms, n)), np.zeros((m, nw)),
+                         np.zeros((m, N_DIAG)), np.zeros((m, nr)), np.zeros((ms, nstat, 2)),
+                         np.zeros((m, 2, nb)), np.zeros((m, ns)), np.zeros((m, ns)),
+                         np.zeros((m, 2), np.int64))  # fmt: skip
 
 
 @jit_kernel
 def forces_at(t_eval, t0, P, L, M, O, bufs, moved, rd, cache, wcache, mt, mr, mode):
-    """One force evaluation (the tuples of ``forces.evaluate_forces``), on the threads
+    """One force evaluation (the records of ``forces.evaluate_forces``), on the threads
     ``bufs`` were made for (serial if none); incremental (``moved``, ``rd``, ``cache``,
     ``wcache``), models and mode (compile-time constants) as ``evaluate_forces``."""
-    if bufs[2].shape[0] > 1:
+    if bufs.wtb.shape[0] > 1:
         evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, bufs, mt,
                                  mr, mode)  # fmt: skip
     else:

@@ -37,6 +37,7 @@ from millsim.contact.forces import (
 )
 from millsim.contact.models import H_DMAX
 from millsim.contact.walls import place_segments
+from millsim.engine.records import ForceModel, Lists, Outputs, Particles
 from millsim.engine.store import ended_by_removal, map_of, remap_pairs, remap_walls, row_order
 from millsim.errors import ScenarioError, SimulationError
 from millsim.io.jsonfile import UNDEFINED, strict, write_json
@@ -278,23 +279,29 @@ class Simulation:
 
     def force_args(self, x: np.ndarray, v: np.ndarray, w: np.ndarray, dx: np.ndarray,
                    dth: np.ndarray, pstat: np.ndarray | None = None) -> tuple:
-        """The tuples (P, L, M, O) of ``forces.evaluate_forces`` for a state (x, v, ω) and
-        the displacement (dx, dθ) since the committed one, with this simulation's lists,
-        model and output arrays (``pstat`` defaults to the simulation's own).  L carries
-        the lists' pair constants, made anew by each call (a pass over the listed pairs:
-        for one-off evaluations; a run makes them at its rebuilds)."""
+        """The records (P, L, M, O) of ``forces.evaluate_forces`` (``engine.records``) for
+        a state (x, v, ω) and the displacement (dx, dθ) since the committed one, with this
+        simulation's lists, model and output arrays (``pstat`` defaults to the
+        simulation's own).  L carries the lists' pair constants, made anew by each call
+        (a pass over the listed pairs: for one-off evaluations; a run makes them at its
+        rebuilds)."""
         s, m, c = self.state, self.model, self.lists
         pk = self._pair_constants(c)  # (made for this call: the lists may change)
         return (
-            (x, v, w, dx, dth, s.radius, s.mass, s.inertia, s.mat),
-            (c.nb_start, c.nb_j, c.hist, c.hist_t, c.wnb_start, c.wnb_s, c.whist, c.whist_t,
-             pk, np.empty(c.nb_j.shape[0], np.int64)),
-            (m.pair, m.gravity, m.seg_local, m.seg_wall, m.seg_next, self.seg_world,
-             m.wall_center, m.wall_w, m.wall_ramp, m.wall_mat, m.model_t, m.model_r,
-             float(m.v_reg), float(m.eta_r), float(self.dt)),
-            (self.force, self.torque, self.wall_torque, self.diag, self.rates,
-             self.pstat if pstat is None else pstat, self.imp_pend, self.seg_rate,
-             self.seg_imp),
+            Particles(x=x, v=v, w=w, dx=dx, dth=dth, radius=s.radius, mass=s.mass,
+                      inertia=s.inertia, mat=s.mat),
+            Lists(nb_start=c.nb_start, nb_j=c.nb_j, hist=c.hist, hist_t=c.hist_t,
+                  wnb_start=c.wnb_start, wnb_s=c.wnb_s, whist=c.whist, whist_t=c.whist_t,
+                  pk=pk, newk=np.empty(c.nb_j.shape[0], np.int64)),
+            ForceModel(pair=m.pair, gravity=m.gravity, seg_local=m.seg_local,
+                       seg_wall=m.seg_wall, seg_next=m.seg_next, seg_world=self.seg_world,
+                       wall_center=m.wall_center, wall_w=m.wall_w, wall_ramp=m.wall_ramp,
+                       wall_mat=m.wall_mat, model_t=m.model_t, model_r=m.model_r,
+                       v_reg=float(m.v_reg), eta_r=float(m.eta_r), dt=float(self.dt)),
+            Outputs(force=self.force, torque=self.torque, wall_torque=self.wall_torque,
+                    diag=self.diag, rates=self.rates,
+                    pstat=self.pstat if pstat is None else pstat, imp_pend=self.imp_pend,
+                    seg_rate=self.seg_rate, seg_imp=self.seg_imp),
         )  # fmt: skip
 
     def _kernel(self, nsteps: int, force_build: bool = False) -> tuple[int, int]:

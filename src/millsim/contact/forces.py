@@ -42,6 +42,7 @@ from millsim.contact.walls import (
     wall_angle,
     wall_omega,
 )
+from millsim.engine.records import Outputs
 from millsim.materials import P_BETA, P_CN, P_CT, P_ESTAR, P_GSTAR, P_MD, P_MU_R, P_MU_S
 
 # Rates written by every evaluation (``rates``); the integrator integrates them over
@@ -207,17 +208,10 @@ def motion(verlet, v, w, dx, dth, i, dt):
     return v[i, 0], v[i, 1], w[i], dx[i, 0], dx[i, 1], dth[i]
 
 
-# The force loop's arguments travel in four tuples (free to pass: the kernels are
-# compiled without reference counting; each takes them apart on entry):
-#   particles P = (x, v, w, dx, dth, radius, mass, inertia, mat); in MODE_VERLET
-#               (x, v, w, a, al, ...): see ``motion``
-#   lists     L = (nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk, newk)
-#               (pk: the pair constants of the lists, ``pair_constants``; newk: int64
-#               scratch as long as nb_j)
-#   model     M = (pair, gravity, seg_local, seg_wall, seg_next, seg_world, wall_center,
-#                  wall_w, wall_ramp, wall_mat, model_t, model_r, v_reg, eta_r, dt)
-#   outputs   O = (force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate,
-#                  seg_imp)
+# The force loop's arguments travel in four named records (``engine.records``; free to
+# pass: Numba compiles them as tuples, and the kernels run without reference
+# counting): particles P (``Particles``; in MODE_VERLET see ``motion``), lists L
+# (``Lists``), model M (``ForceModel``), outputs O (``Outputs``).
 
 
 @jit_kernel
@@ -242,15 +236,15 @@ def evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mo
     is stored; with ``rd`` set the outputs are not cleared and only the contacts of
     particles flagged in ``moved`` (N,) bool are evaluated again, their change added
     (the others' inputs are the same as at the last evaluation).
-    The arguments P, L, M, O are the tuples above.  ``mt``, ``mr``: the tangential and
+    The arguments P, L, M, O are the records above.  ``mt``, ``mr``: the tangential and
     rolling model codes (``models.TANGENTIAL``, ``ROLLING``; -1: read M[10], M[11] at
     run time) and ``mode`` (MODE_*): passed as literals they are compile-time constants,
     each combination its own compiled loop (see SPECIALISED); from Python call
     ``compute_forces``.
     """
-    x, mass = P[0], P[6]
-    gravity, seg_local, seg_wall, seg_world = M[1], M[2], M[3], M[5]
-    wall_center, wall_w, wall_ramp = M[6], M[7], M[8]
+    x, mass = P.x, P.mass
+    gravity, seg_local, seg_wall, seg_world = M.gravity, M.seg_local, M.seg_wall, M.seg_world
+    wall_center, wall_w, wall_ramp = M.wall_center, M.wall_w, M.wall_ramp
     force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp = O
     n = x.shape[0]
     if not rd:
@@ -260,7 +254,7 @@ def evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mo
     if seg_local.shape[0] > 0:
         place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
     contact_range(np.int64(0), n, t_eval, t0, P, L, M, O, n, force[:0], torque[:0], pstat[:0],
-                  moved, rd, cache, wcache, L[9][:0], mt, mr, mode)  # fmt: skip
+                  moved, rd, cache, wcache, L.newk[:0], mt, mr, mode)  # fmt: skip
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
 
@@ -273,14 +267,15 @@ def evaluate_rows(t_eval, t0, P, L, M, O, moved, rows, cache, wcache, mt, mr):
     ones.  Gives the outputs of the incremental evaluation over all rows when ``rows``
     holds every moved particle and every particle whose row lists one
     (``integrators.active_rows``); costs O(rows) instead of O(N)."""
-    seg_local, seg_wall, seg_world = M[2], M[3], M[5]
-    force, torque, pstat = O[0], O[1], O[5]
+    seg_local, seg_wall, seg_world = M.seg_local, M.seg_wall, M.seg_world
+    force, torque, pstat = O.force, O.torque, O.pstat
     if seg_local.shape[0] > 0:
-        place_segments(t_eval, seg_local, seg_wall, M[6], M[7], M[8], seg_world)
+        place_segments(t_eval, seg_local, seg_wall, M.wall_center, M.wall_w, M.wall_ramp,
+                       seg_world)  # fmt: skip
     n = force.shape[0]
     contact_range(np.int64(0), n, t_eval, t0, P, L, M, O, n, force[:0], torque[:0], pstat[:0],
                   moved, True, cache, wcache, rows, mt, mr, MODE_SPARSE)  # fmt: skip
-    rates, wall_torque = O[4], O[2]
+    rates, wall_torque = O.rates, O.wall_torque
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
 
@@ -337,16 +332,16 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
     Results equal the serial ones to round-off.  ``moved``, ``rd``, ``cache``,
     ``wcache``, ``mt``, ``mr``, ``mode`` as in ``evaluate_forces``; ``bufs`` =
     (fb, tb, wtb, db, rb, cb, ib, srb, sib, span) from ``integrators.thread_buffers``."""
-    x, mass = P[0], P[6]
-    gravity, seg_local, seg_wall, seg_world = M[1], M[2], M[3], M[5]
-    wall_center, wall_w, wall_ramp = M[6], M[7], M[8]
+    x, mass = P.x, P.mass
+    gravity, seg_local, seg_wall, seg_world = M.gravity, M.seg_local, M.seg_wall, M.seg_world
+    wall_center, wall_w, wall_ramp = M.wall_center, M.wall_w, M.wall_ramp
     force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp = O
     fb, tb, wtb, db, rb, cb, ib, srb, sib, span = bufs
     n = x.shape[0]
     nt = wtb.shape[0]
     if seg_local.shape[0] > 0:
         place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
-    nb_start, wnb_start = L[0], L[4]
+    nb_start, wnb_start = L.nb_start, L.wnb_start
     stat = pstat.shape[0] > 0
     for c in prange(nt):
         i0, i1 = range_start(nb_start, wnb_start, c, nt), range_start(nb_start, wnb_start,
@@ -359,10 +354,10 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
         # spill buffers: the last range spills nowhere (j > i), it is given the first's
         cs = min(np.int64(c), np.int64(nt - 2))
         _clear_diag(db[c])
-        oc = (force, torque, wtb[c], db[c], rb[c], pstat, ib[c], srb[c], sib[c])  # its own
+        oc = Outputs(force, torque, wtb[c], db[c], rb[c], pstat, ib[c], srb[c], sib[c])  # its own
         span[c, 0], span[c, 1] = contact_range(i0, i1, t_eval, t0, P, L, M, oc, i1, fb[cs],
                                                tb[cs], cb[cs], moved, rd, cache, wcache,
-                                               L[9][:0], mt, mr, mode)  # fmt: skip
+                                               L.newk[:0], mt, mr, mode)  # fmt: skip
     lo, hi = n, 0
     for c in range(nt):
         if span[c, 0] < span[c, 1]:  # (an empty span is (split, split): the last one's
@@ -457,12 +452,14 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     ``rows`` (int64; i0, i1 unused), incrementally as with ``rd``."""
     x, v, w, dx, dth, radius, mass, inertia, mat = P
     nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk, newk = L
-    pair = M[0]
-    seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat = M[3:10]
-    v_reg, eta_r, dt = M[12:]
+    pair = M.pair
+    seg_wall, seg_next, seg_world, wall_center = M.seg_wall, M.seg_next, M.seg_world, \
+        M.wall_center  # fmt: skip
+    wall_w, wall_ramp, wall_mat = M.wall_w, M.wall_ramp, M.wall_mat
+    v_reg, eta_r, dt = M.v_reg, M.eta_r, M.dt
     force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp = O
-    model_t = M[10] if t_code < 0 else t_code  # (a constant: LLVM keeps one)
-    model_r = M[11] if r_code < 0 else r_code
+    model_t = M.model_t if t_code < 0 else t_code  # (a constant: LLVM keeps one)
+    model_r = M.model_r if r_code < 0 else r_code
     sparse = mode == MODE_SPARSE  # the rows in ``rows`` only
     stat = mode == MODE_STAT or mode == MODE_CACHED or sparse  # the per-particle sums in pstat
     wr = mode == MODE_CACHED or sparse  # store every contact's contribution
@@ -814,13 +811,13 @@ def compute_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache) -> None:
     """``evaluate_forces`` from Python, in the mode the arrays ask for: caches with rows
     (an incremental evaluation; ``pstat`` must have rows too), else ``pstat`` with rows
     (its sums), else neither."""
-    stat, cached = O[5].shape[0] > 0, cache.shape[0] > 0 or wcache.shape[0] > 0
-    if cached and not (stat and cache.shape[0] == L[1].shape[0]
-                       and wcache.shape[0] == L[5].shape[0]):  # fmt: skip
+    stat, cached = O.pstat.shape[0] > 0, cache.shape[0] > 0 or wcache.shape[0] > 0
+    if cached and not (stat and cache.shape[0] == L.nb_j.shape[0]
+                       and wcache.shape[0] == L.wnb_s.shape[0]):  # fmt: skip
         raise ValueError("an incremental evaluation needs pstat rows and a cache row for "
                          "every listed pair and wall candidate")
     mode = MODE_CACHED if cached else (MODE_STAT if stat else MODE_PLAIN)
-    _forces_kernel(int(M[10]), int(M[11]), mode)(t_eval, t0, P, L, M, O, moved, rd, cache,
+    _forces_kernel(int(M.model_t), int(M.model_r), mode)(t_eval, t0, P, L, M, O, moved, rd, cache,
                                                   wcache)  # fmt: skip
 
 
@@ -837,7 +834,7 @@ def _rows_kernel(mt: int, mr: int):
 
 def compute_rows(t_eval, t0, P, L, M, O, moved, rows, cache, wcache) -> None:
     """``evaluate_rows`` from Python (the caches as ``compute_forces`` with ``rd``)."""
-    _rows_kernel(int(M[10]), int(M[11]))(t_eval, t0, P, L, M, O, moved, rows, cache, wcache)
+    _rows_kernel(int(M.model_t), int(M.model_r))(t_eval, t0, P, L, M, O, moved, rows, cache, wcache)
 
 
 @jit
