@@ -56,7 +56,7 @@ from millsim.contact.forces import (
     pair_constants_rows,
 )
 from millsim.contact.walls import place_segments, wall_angle
-from millsim.engine.records import ForceModel, Lists, Outputs, Particles, ThreadBuffers
+from millsim.engine.records import Lists, Particles, ThreadBuffers
 from millsim.engine.store import book_ended
 from millsim.sampling import sample_row
 
@@ -255,10 +255,14 @@ def advance_kernel(model_t: int, model_r: int):
 
 @jit
 def advance(mt, mr, args):
-    """``args``: the tuple unpacked on the first line (``Simulation._kernel`` passes it);
-    ``mt``, ``mr``: the model codes as compile-time constants, or -1 (``advance_kernel``).
+    """``args`` = (C, S, L, M, R, O, A, bufs, samp, ev), the records of
+    ``engine.records`` (``Simulation._kernel`` passes them): ``Control``, ``Motion``,
+    ``Lists``, ``ForceModel``, ``Rebuild``, ``Outputs``, ``Accumulators``,
+    ``ThreadBuffers``, ``Samples``, ``Events``; ``mt``, ``mr``: the model codes as
+    compile-time constants, or -1 (``advance_kernel``).
 
-    Advance the state (x, v, a, jerk b, θ, ω, α, angular jerk; (N,2) or (N,)) by ``nsteps``.
+    Advance the state (x, v, a, jerk b, θ, ω, α, angular jerk; (N,2) or (N,)) by
+    ``C.nsteps``.
 
     The newmark iteration starts from the guess a⁽⁰⁾ = a_n + b_n dt, the last
     step's jerk carried forward, which saves about one force evaluation a step.
@@ -273,33 +277,38 @@ def advance(mt, mr, args):
     the evaluations leave them so, and the caller keeps them between calls).
     ``active_set`` (newmark): after a step's first force evaluation, a particle within
     its tolerance keeps its guess and only the contacts of the others are evaluated
-    again (incremental evaluation; docs/integrators.md).  ``pstat`` (N, 2)
+    again (incremental evaluation; docs/integrators.md).  ``O.pstat`` (N, 2)
     is needed by newmark only; Verlet may pass an empty (0, 2) one (saves 10 %).
     Returns (status, steps done).
     """
-    (integrator, nsteps, step0, dt, x, v, a, b, th, w, al, bb,
-     radius, mass, inertia, mat, pair, gravity,
-     nb_start, nb_j, hist, hist_t, pk,
-     wnb_start, wnb_s, whist, whist_t,
-     seg_local, seg_wall, seg_next, seg_world,
-     wall_center, wall_w, wall_ramp, wall_mat, wall_rmax,
-     wgrid_f, wgrid_i, cell_start, cell_seg,
-     model_t, model_r, v_reg, eta_r,
-     skin, x_build, phi_build, bounds, max_overlap,
-     rtol, atol, max_iter,
-     force, torque, wall_torque, diag, stats,
-     rates, acc, pstat, imp_pend, imp_hist, seg_rate, seg_imp, seg_wear,
-     nthreads, active_set, bufs, samp, ev) = args  # fmt: skip
+    C, S, L, M, R, O, A, bufs, samp, ev = args
+    integrator, nsteps, step0, dt = C.integrator, C.nsteps, C.step0, M.dt
+    max_overlap, rtol, atol, max_iter = C.max_overlap, C.rtol, C.atol, C.max_iter
+    nthreads, active_set = C.nthreads, C.active_set
+    x, v, a, b, th, w, al, bb = S.x, S.v, S.a, S.b, S.th, S.w, S.al, S.bb
+    radius, mass, inertia, mat = S.radius, S.mass, S.inertia, S.mat
+    nb_start, nb_j, hist, hist_t, pk = L.nb_start, L.nb_j, L.hist, L.hist_t, L.pk
+    wnb_start, wnb_s, whist, whist_t, newk = L.wnb_start, L.wnb_s, L.whist, L.whist_t, L.newk
+    pair, gravity, model_r = M.pair, M.gravity, M.model_r
+    seg_local, seg_wall, seg_next, seg_world = M.seg_local, M.seg_wall, M.seg_next, M.seg_world
+    wall_center, wall_w, wall_ramp = M.wall_center, M.wall_w, M.wall_ramp
+    skin, x_build, phi_build, bounds = R.skin, R.x_build, R.phi_build, R.bounds
+    wall_rmax, wgrid_f, wgrid_i = R.wall_rmax, R.wgrid_f, R.wgrid_i
+    cell_start, cell_seg = R.cell_start, R.cell_seg
+    force, torque, wall_torque, diag, rates = O.force, O.torque, O.wall_torque, O.diag, O.rates
+    pstat, imp_pend, seg_rate, seg_imp = O.pstat, O.imp_pend, O.seg_rate, O.seg_imp
+    stats, acc, imp_hist, seg_wear = A.stats, A.acc, A.imp_hist, A.seg_wear
     # series samples taken here (``sampling.sample_row``) every ``every`` steps counted
     # from ``first``, and at step ``last`` (the run's end), into the rows of ``sbuf``
     # (``scount[0]`` of them filled)
-    every, first, last, sbuf, scount, mill = samp
+    every, first, last, sbuf, scount = samp.every, samp.first, samp.last, samp.sbuf, \
+        samp.scount  # fmt: skip
     # events: stop (status EVENT) after the whole step ``stop_at`` (absolute; -1: none),
     # after a step whose list build made ``stats[S_REBUILDS]`` reach ``rebuild_stop``,
     # or, with ``track``, after a step in which a contact ended of a particle whose
     # energy reached its material's ``gate`` (``engine.store.book_ended``: every ended
     # contact's compression energy into ``energy``, the gated ones' rows into ``ev_buf``)
-    stop_at, rebuild_stop, track, compliance, gate, energy, ev_buf, ev_count = ev
+    stop_at, rebuild_stop, track = ev.stop_at, ev.rebuild_stop, ev.track
     n = x.shape[0]
     # reciprocals once per call: the update loops multiply instead of dividing
     inv_m = 1.0 / mass
@@ -349,23 +358,20 @@ def advance(mt, mr, args):
     # loop forms the dashpots' velocities and the displacements (``forces.motion``)
     p_verlet = Particles(x, v, w, a, al, radius, mass, inertia, mat)
     p_newmark = Particles(xp, vp, wp, dx, dth, radius, mass, inertia, mat)
-    model = ForceModel(pair, gravity, seg_local, seg_wall, seg_next, seg_world, wall_center,
-                       wall_w, wall_ramp, wall_mat, model_t, model_r, v_reg, eta_r, dt)  # fmt: skip
-    out = Outputs(force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp)
+    model, out = M, O
     # the lists with (committed, trial) history.  Newmark's committed and trial history
     # swap roles after every step instead of being copied; ``swapped`` says whether the
     # committed one is in the caller's trial array.  Verlet updates it in place.
     # ``pk``: the pair constants of the lists (``forces.pair_constants``), made by
     # every build (kept with the lists: at 10⁶ particles making them anew at every
     # call took 54 ms, more than a step).
-    newk = np.empty(nb_j.shape[0], np.int64)  # the force loop's scratch
     l_inplace = Lists(nb_start, nb_j, hist, hist, wnb_start, wnb_s, whist, whist, pk, newk)
     l_caller = Lists(nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk, newk)
     l_swapped = Lists(nb_start, nb_j, hist_t, hist, wnb_start, wnb_s, whist_t, whist, pk, newk)
     swapped = False
     # what ``engine.store.book_ended`` reads and writes besides the history
-    books = (nb_start, nb_j, pk, wnb_start, wnb_s, radius, mass, mat, pair, wall_mat, seg_wall,
-             compliance, gate, energy, ev_buf, ev_count)  # fmt: skip
+    books = (nb_start, nb_j, pk, wnb_start, wnb_s, radius, mass, mat, pair, M.wall_mat,
+             seg_wall, ev.compliance, ev.gate, ev.energy, ev.ev_buf, ev.ev_count)  # fmt: skip
     # (with ``track`` Verlet keeps its committed and trial history apart too: the
     # contacts that end are found by comparing them)
     swaps = integrator == 0 or track
@@ -547,8 +553,8 @@ def advance(mt, mr, args):
         if sample_now and scount[0] < sbuf.shape[0]:
             sample_row(sbuf[scount[0]], s_abs * dt, x, v, w, radius, mass, inertia, mat,
                        (seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w,
-                        wall_ramp, wall_mat), (nb_start, nb_j, wnb_start, wnb_s),
-                       (pair, gravity), (acc, diag, wall_torque), mill)  # fmt: skip
+                        wall_ramp, M.wall_mat), (nb_start, nb_j, wnb_start, wnb_s),
+                       (pair, gravity), (acc, diag, wall_torque), samp.mill)  # fmt: skip
             scount[0] += 1
         if stop_here:
             _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)

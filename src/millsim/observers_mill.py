@@ -46,6 +46,7 @@ from millsim.contact.forces import (
     R_TANG,
     R_WALL,
 )
+from millsim.engine.records import MillSample
 from millsim.io.jsonfile import UNDEFINED
 from millsim.mill import PACKING_2D
 from millsim.observers import energies, first_row
@@ -123,8 +124,9 @@ class MillObserver:
     def row_params(self) -> tuple:
         """The ``mill`` tuple of ``sampling.sample_row``: flight with a gap of half the
         mean radius, occupancy of the shell band from the averaging window on."""
-        return (True, float(self.center[0]), float(self.center[1]), self.gap, self.t_avg,
-                self.r_band, self.r_shell, BIN_DEG, self.occ)  # fmt: skip
+        return MillSample(True, float(self.center[0]), float(self.center[1]), float(self.gap),
+                          float(self.t_avg), float(self.r_band), float(self.r_shell),
+                          float(BIN_DEG), self.occ)  # fmt: skip
 
     def sample(self, sim: Simulation) -> dict[str, float]:
         return first_row(self.from_rows(sim.sample_row()[None, :], sim))

@@ -37,7 +37,19 @@ from millsim.contact.forces import (
 )
 from millsim.contact.models import H_DMAX
 from millsim.contact.walls import place_segments
-from millsim.engine.records import ForceModel, Lists, Outputs, Particles
+from millsim.engine.records import (
+    Accumulators,
+    Control,
+    Events,
+    ForceModel,
+    Lists,
+    MillSample,
+    Motion,
+    Outputs,
+    Particles,
+    Rebuild,
+    Samples,
+)
 from millsim.engine.store import ended_by_removal, map_of, remap_pairs, remap_walls, row_order
 from millsim.errors import ScenarioError, SimulationError
 from millsim.io.jsonfile import UNDEFINED, strict, write_json
@@ -278,15 +290,17 @@ class Simulation:
         return len(self.state.radius)
 
     def force_args(self, x: np.ndarray, v: np.ndarray, w: np.ndarray, dx: np.ndarray,
-                   dth: np.ndarray, pstat: np.ndarray | None = None) -> tuple:
+                   dth: np.ndarray, pstat: np.ndarray | None = None,
+                   pk: np.ndarray | None = None) -> tuple:
         """The records (P, L, M, O) of ``forces.evaluate_forces`` (``engine.records``) for
         a state (x, v, ω) and the displacement (dx, dθ) since the committed one, with this
         simulation's lists, model and output arrays (``pstat`` defaults to the
-        simulation's own).  L carries the lists' pair constants, made anew by each call
-        (a pass over the listed pairs: for one-off evaluations; a run makes them at its
-        rebuilds)."""
+        simulation's own).  L carries the lists' pair constants ``pk``: made anew by the
+        call (a pass over the listed pairs: for one-off evaluations) unless given (the
+        time loop's, kept with the lists and made at its rebuilds)."""
         s, m, c = self.state, self.model, self.lists
-        pk = self._pair_constants(c)  # (made for this call: the lists may change)
+        if pk is None:
+            pk = self._pair_constants(c)  # (made for this call: the lists may change)
         return (
             Particles(x=x, v=v, w=w, dx=dx, dth=dth, radius=s.radius, mass=s.mass,
                       inertia=s.inertia, mat=s.mat),
@@ -315,19 +329,21 @@ class Simulation:
                 m.wall_rmax, *self.wall_grid, self.stats, True,
                 np.zeros(integ.N_WATCH), self.kernel_threads()), 0  # fmt: skip
         sim = self.scenario.simulation
+        p, lists, model, out = self.force_args(s.x, s.v, s.w, s.a, s.al, self._pstat(),
+                                               pk=c.pk)  # fmt: skip
         return integ.advance_kernel(int(m.model_t), int(m.model_r))(
-            integ.INTEGRATORS[self.integrator], nsteps, s.step, self.dt,
-            s.x, s.v, s.a, s.b, s.th, s.w, s.al, s.bb, s.radius, s.mass, s.inertia, s.mat, m.pair,
-            m.gravity, c.nb_start, c.nb_j, c.hist, c.hist_t, c.pk,
-            c.wnb_start, c.wnb_s, c.whist, c.whist_t,
-            m.seg_local, m.seg_wall, m.seg_next, self.seg_world, m.wall_center, m.wall_w,
-            m.wall_ramp, m.wall_mat, m.wall_rmax, *self.wall_grid, m.model_t, m.model_r, m.v_reg,
-            m.eta_r,
-            self.skin, self.x_build, self.phi_build, self.bounds, MAX_OVERLAP_RATIO,
-            sim.rtol, sim.atol, sim.max_iterations,
-            self.force, self.torque, self.wall_torque, self.diag, self.stats,
-            self.rates, self.acc, self._pstat(), self.imp_pend, self.imp_hist, self.seg_rate,
-            self.seg_imp, self.seg_wear, self.kernel_threads(), self.active_set,
+            Control(integrator=integ.INTEGRATORS[self.integrator], nsteps=int(nsteps),
+                    step0=int(s.step), max_overlap=MAX_OVERLAP_RATIO, rtol=float(sim.rtol),
+                    atol=float(sim.atol), max_iter=int(sim.max_iterations),
+                    nthreads=int(self.kernel_threads()), active_set=bool(self.active_set)),
+            Motion(x=s.x, v=s.v, a=s.a, b=s.b, th=s.th, w=s.w, al=s.al, bb=s.bb,
+                   radius=s.radius, mass=s.mass, inertia=s.inertia, mat=s.mat),
+            lists, model,
+            Rebuild(float(self.skin), self.x_build, self.phi_build, self.bounds, m.wall_rmax,
+                    *self.wall_grid),
+            out,
+            Accumulators(stats=self.stats, acc=self.acc, imp_hist=self.imp_hist,
+                         seg_wear=self.seg_wear),
             self._thread_buffers(), self._samp or self._no_samples(), self._events(nsteps),
         )  # fmt: skip
 
@@ -344,8 +360,10 @@ class Simulation:
         if self.breakage is not None and self.breakage.due_step() >= 0:
             due.append(self.breakage.due_step())
         stop_at = min(due, default=-1)
-        return (stop_at, self._rebuild_stop if self.reorder_every else NEVER, track,
-                self.model.compliance, self._gate(), s.damage, self._ev_buf, self._ev_count)
+        return Events(stop_at=int(stop_at),
+                      rebuild_stop=int(self._rebuild_stop if self.reorder_every else NEVER),
+                      track=track, compliance=self.model.compliance, gate=self._gate(),
+                      energy=s.damage, ev_buf=self._ev_buf, ev_count=self._ev_count)
 
     def _gate(self) -> np.ndarray:
         """``engine.store.book_ended``'s gate (nm, 2): a contact end of a particle of
@@ -689,8 +707,8 @@ class Simulation:
         (of the same types, so that the loop is compiled once)."""
         if self.mill_observer is not None:
             p = self.mill_observer.row_params()
-            return p if bins else (*p[:4], math.inf, *p[5:])
-        return (False, 0.0, 0.0, 0.0, math.inf, 0.0, 0.0, 1.0, self._no_occ)
+            return p if bins else p._replace(t_avg=math.inf)
+        return MillSample(False, 0.0, 0.0, 0.0, math.inf, 0.0, 0.0, 1.0, self._no_occ)
 
     def _row_args(self, bins: bool = True) -> tuple:
         m, c = self.model, self.lists
@@ -713,8 +731,8 @@ class Simulation:
     def _no_samples(self) -> tuple:
         """The time loop's ``samp`` when it takes no samples."""
         if self._samp_off is None:
-            self._samp_off = (0, 0, 0, np.zeros((1, 1)), np.zeros(1, np.int64),
-                              self._mill_params())  # fmt: skip
+            self._samp_off = Samples(0, 0, 0, np.zeros((1, 1)), np.zeros(1, np.int64),
+                                     self._mill_params())  # fmt: skip
         return self._samp_off
 
     def iteration_stats(self) -> dict[str, float]:
@@ -878,7 +896,8 @@ class Simulation:
         if self._sbuf is None or self._sbuf.shape[0] < due:
             self._sbuf = np.empty((due, row_width(len(self.acc), len(self.model.wall_w))))
         count = np.zeros(1, np.int64)
-        self._samp = (ssteps, start, end, self._sbuf, count, self._mill_params())
+        self._samp = Samples(int(ssteps), int(start), int(end), self._sbuf, count,
+                             self._mill_params())  # fmt: skip
         last = None
         try:
             self.advance(nxt - step)

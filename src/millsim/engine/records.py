@@ -109,3 +109,116 @@ class ThreadBuffers(NamedTuple):
     srb: np.ndarray
     sib: np.ndarray
     span: np.ndarray
+
+
+class Control(NamedTuple):
+    """What a call of the time loop does (``integrators.advance``): the integrator
+    (``integrators.INTEGRATORS`` code), how many steps from step ``step0``, the largest
+    overlap / smaller radius it accepts, newmark's rtol, atol [m/s²] and iteration
+    limit, the threads and whether newmark uses its active set."""
+
+    integrator: int
+    nsteps: int
+    step0: int
+    max_overlap: float
+    rtol: float
+    atol: float
+    max_iter: int
+    nthreads: int
+    active_set: bool
+
+
+class Motion(NamedTuple):
+    """The particles' state and constants as the time loop advances them: position x,
+    velocity v, acceleration a, jerk b ((N,2) [m, m/s, m/s², m/s³]), angle th, spin w,
+    angular acceleration al, angular jerk bb ((N,) [rad, 1/s, 1/s², 1/s³]), radius [m],
+    mass [kg], inertia [kg m²], material index."""
+
+    x: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    th: np.ndarray
+    w: np.ndarray
+    al: np.ndarray
+    bb: np.ndarray
+    radius: np.ndarray
+    mass: np.ndarray
+    inertia: np.ndarray
+    mat: np.ndarray
+
+
+class Rebuild(NamedTuple):
+    """What the list check and build need: the skin [m], the positions and wall angles
+    of the last build, the bounds (xmin, xmax, ymin, ymax) [m] a particle must stay in,
+    each wall's largest radius about its centre [m] and the wall-segment grid
+    (``contact.cells.wall_segment_grid``)."""
+
+    skin: float
+    x_build: np.ndarray
+    phi_build: np.ndarray
+    bounds: np.ndarray
+    wall_rmax: np.ndarray
+    wgrid_f: np.ndarray
+    wgrid_i: np.ndarray
+    cell_start: np.ndarray
+    cell_seg: np.ndarray
+
+
+class Accumulators(NamedTuple):
+    """What the time loop adds up over the run: ``stats`` (``integrators.S_*``), the
+    integrated rates ``acc`` [J] (``forces.R_*``), the collision spectrum ``imp_hist``
+    (2, bins) and each wall segment's wear work and impact energy ``seg_wear`` (S,2)
+    [J]."""
+
+    stats: np.ndarray
+    acc: np.ndarray
+    imp_hist: np.ndarray
+    seg_wear: np.ndarray
+
+
+class MillSample(NamedTuple):
+    """The mill's part of a series sample (``sampling.sample_row``): whether to take it,
+    the axis (cx, cy) [m], the flight gap [m], the time the occupancy starts [s], the
+    shell band r_band..r_shell [m], its bin width [deg] and the occupancy it adds to."""
+
+    on: bool
+    cx: float
+    cy: float
+    gap: float
+    t_avg: float
+    r_band: float
+    r_shell: float
+    bin_deg: float
+    occ: np.ndarray
+
+
+class Samples(NamedTuple):
+    """The series samples the time loop takes itself: every ``every`` steps counted from
+    step ``first`` and at step ``last`` (0: none), into the rows of ``sbuf``
+    (``scount[0]`` of them filled), with the mill's part ``mill``."""
+
+    every: int
+    first: int
+    last: int
+    sbuf: np.ndarray
+    scount: np.ndarray
+    mill: MillSample
+
+
+class Events(NamedTuple):
+    """When the time loop stops for Python (status EVENT): after the whole step
+    ``stop_at`` (-1: none), when the rebuild count reaches ``rebuild_stop``, or, with
+    ``track``, after a step in which a contact of a particle at or above its
+    material's ``gate`` ended (``engine.store.book_ended``: every ended contact's
+    compression energy, split by ``compliance``, into ``energy``; the gated ones' rows
+    into ``ev_buf``, ``ev_count`` of them)."""
+
+    stop_at: int
+    rebuild_stop: int
+    track: bool
+    compliance: np.ndarray
+    gate: np.ndarray
+    energy: np.ndarray
+    ev_buf: np.ndarray
+    ev_count: np.ndarray
