@@ -95,3 +95,42 @@ def test_an_observer_passed_in_joins_the_mill_observers(tmp_path):
     assert sim.mill_observer is sim.observers[2]
     bare = Simulation(small_mill("velocity-verlet"), default_observers=False)
     assert bare.observers == [] and bare.mill_observer is None
+
+
+def polygon_segments(cx, cy, r, k, phase=0.0):
+    """The k sides of a regular polygon about (cx, cy) as (k, 4) segments x0, y0, x1, y1."""
+    ang = phase + 2.0 * np.pi * np.arange(k + 1) / k
+    px, py = cx + r * np.cos(ang), cy + r * np.sin(ang)
+    return np.column_stack([px[:-1], py[:-1], px[1:], py[1:]])
+
+
+def test_isolated_equals_the_brute_force_test():
+    """``forces.isolated`` (cell grid for pairs, each wall skipped when its segments are
+    out of reach) marks the same particles free as testing every pair and every segment:
+    a 96-gon shell and a square obstacle with its own centre, 600 particles inside and
+    outside both, some of them touching a wall."""
+    from millsim.contact.forces import isolated
+    from millsim.contact.walls import segment_distance2
+
+    rng = np.random.default_rng(3)
+    seg = np.vstack([polygon_segments(0.0, 0.0, 0.25, 96), polygon_segments(0.08, -0.05, 0.03, 4,
+                                                                          0.3)])  # fmt: skip
+    seg_wall = np.array([0] * 96 + [1] * 4, np.int64)
+    center = np.array([[0.0, 0.0], [0.08, -0.05]])
+    n = 600
+    x = rng.uniform(-0.3, 0.3, (n, 2))
+    radius = rng.uniform(0.002, 0.008, n)
+    # a few placed on the walls: touching, or just out of reach
+    x[:20] = seg[rng.integers(0, 100, 20), :2] * rng.uniform(0.92, 1.08, (20, 1))
+    gap = 0.004
+    got = isolated(x, radius, gap, seg, seg_wall, center)
+    d2 = ((x[:, None, :] - x[None, :, :]) ** 2).sum(-1)
+    cut = radius[:, None] + radius[None, :] + gap
+    near = (d2 < cut**2) & ~np.eye(n, dtype=bool)
+    want = ~near.any(1)
+    for i in range(n):
+        if want[i] and any(segment_distance2(x[i, 0], x[i, 1], seg, s) < (radius[i] + gap) ** 2
+                           for s in range(len(seg))):  # fmt: skip
+            want[i] = False
+    assert 0 < want.sum() < n and (~want[:20]).any() and want[:20].any()
+    np.testing.assert_array_equal(got, want)

@@ -117,7 +117,7 @@ def sample_row(row, t, x, v, w, radius, mass, inertia, mat, S, L, M, O, mill):
     flight = 0.0
     n = x.shape[0]
     if on and n > 0:
-        free = isolated(x, radius, gap, seg_world, seg_next)
+        free = isolated(x, radius, gap, seg_world, seg_wall, wall_center)
         count = 0
         for i in range(n):
             if free[i]:

@@ -885,15 +885,32 @@ def largest_overlap(x, radius, nb_start, nb_j, wnb_start, wnb_s, seg_world, seg_
 
 
 @jit
-def isolated(x, radius, gap, seg_world, seg_next):
+def isolated(x, radius, gap, seg_world, seg_wall, wall_center):
     """True for particles farther than ``gap`` [m] from every other particle and segment.
 
-    All pairs via a cell grid (cells at least 2 r_max + gap wide); segments all tested.
+    All pairs via a cell grid (cells at least 2 r_max + gap wide).  Segments: a wall
+    whose segments all lie between r_min and r_max of its centre (found here, O(S)) is
+    out of reach of a particle at distance d from it when d + r + gap < r_min or
+    d - r - gap > r_max (so the free particles in a mill's interior test none of the
+    shell's segments); the others' segments are tested one by one.
     """
     n = x.shape[0]
     out = np.ones(n, np.bool_)
     if n == 0:
         return out
+    nw, ns = wall_center.shape[0], seg_world.shape[0]
+    lo = np.full(nw, ns, np.int64)  # each wall's segments lie in lo..hi-1
+    hi = np.zeros(nw, np.int64)
+    rmin = np.full(nw, np.inf)
+    rmax = np.zeros(nw)
+    for sgm in range(ns):
+        wl = seg_wall[sgm]
+        cx, cy = wall_center[wl, 0], wall_center[wl, 1]
+        lo[wl] = min(lo[wl], sgm)
+        hi[wl] = max(hi[wl], sgm + 1)
+        rmin[wl] = min(rmin[wl], math.sqrt(segment_distance2(cx, cy, seg_world, sgm)))
+        rmax[wl] = max(rmax[wl], math.hypot(seg_world[sgm, 0] - cx, seg_world[sgm, 1] - cy),
+                       math.hypot(seg_world[sgm, 2] - cx, seg_world[sgm, 3] - cy))  # fmt: skip
     nx, ny, head, nxt, cxs, cys = cell_grid(x, radius, gap)
     for i in range(n):
         cx, cy = cxs[i], cys[i]
@@ -906,9 +923,16 @@ def isolated(x, radius, gap, seg_world, seg_next):
                         if (x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2 < cut * cut:
                             out[i] = False
                     j = nxt[j]
-        if out[i]:
-            for sgm in range(seg_world.shape[0]):
-                if segment_distance2(x[i, 0], x[i, 1], seg_world, sgm) < (radius[i] + gap) ** 2:
+        reach = radius[i] + gap
+        for wl in range(nw):
+            if not out[i]:
+                break
+            d = math.hypot(x[i, 0] - wall_center[wl, 0], x[i, 1] - wall_center[wl, 1])
+            if d + reach < rmin[wl] or d - reach > rmax[wl]:
+                continue
+            for sgm in range(lo[wl], hi[wl]):
+                if seg_wall[sgm] == wl and segment_distance2(x[i, 0], x[i, 1], seg_world,
+                                                             sgm) < reach * reach:  # fmt: skip
                     out[i] = False
                     break
     return out
