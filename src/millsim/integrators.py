@@ -790,31 +790,25 @@ def active_rows(mlist, nb_start, nb_j, tr_start, tr_i, stamp, mark_r, mark_t, ro
     nt = 0
     for q in range(mlist.shape[0]):
         p = mlist[q]
-        if mark_t[p] != stamp:
-            mark_t[p] = stamp
-            touch[nt] = p
-            nt += 1
-        if mark_r[p] != stamp:
-            mark_r[p] = stamp
-            rows[nr] = p
-            nr += 1
+        nt = _take(p, mark_t, stamp, touch, nt)
+        nr = _take(p, mark_r, stamp, rows, nr)
         for k in range(nb_start[p], nb_start[p + 1]):
-            j = nb_j[k]
-            if mark_t[j] != stamp:
-                mark_t[j] = stamp
-                touch[nt] = j
-                nt += 1
+            nt = _take(nb_j[k], mark_t, stamp, touch, nt)
         for k in range(tr_start[p], tr_start[p + 1]):
-            i = tr_i[k]
-            if mark_t[i] != stamp:
-                mark_t[i] = stamp
-                touch[nt] = i
-                nt += 1
-            if mark_r[i] != stamp:
-                mark_r[i] = stamp
-                rows[nr] = i
-                nr += 1
+            nt = _take(tr_i[k], mark_t, stamp, touch, nt)
+            nr = _take(tr_i[k], mark_r, stamp, rows, nr)
     return nr, nt
+
+
+@jit_inline
+def _take(p, mark, stamp, out, cnt):
+    """Append p to ``out`` (``cnt`` entries so far) unless ``mark[p]`` holds ``stamp``
+    already; the new count."""
+    if mark[p] == stamp:
+        return cnt
+    mark[p] = stamp
+    out[cnt] = p
+    return cnt + 1
 
 
 @jit_update
