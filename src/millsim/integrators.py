@@ -444,55 +444,13 @@ def advance(mt, mr, args):
             # the active set pays for its caches only where steps take several
             # evaluations (a bed at rest converges in one or two)
             use = active and last_evals > 2
-            # the first evaluation of a step is a full one, over all N
-            if nt > 1:
-                _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
-            else:
-                _predict(0, n, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
-            # (np.bool_: a literal False would compile the force loop once more)
-            if use:
-                forces_at(t1, t, p_newmark, lc, model, out, bufs, moved, np.bool_(False),
-                          cache, wcache, mt, mr, MODE_CACHED)  # fmt: skip
-            else:
-                forces_at(t1, t, p_newmark, lc, model, out, bufs, moved, np.bool_(False),
-                          cache0, wcache0, mt, mr, MODE_STAT)  # fmt: skip
-            evals = 1
-            if nt > 1:
-                converged = _correct_par(nt, force, torque, pstat, inv_m, inv_i, radius, g, ga,
-                                         gmag, atol, rtol, moved, use, conv)  # fmt: skip
-            else:
-                converged = _correct(0, n, force, torque, pstat, inv_m, inv_i, radius, g, ga,
-                                     gmag, atol, rtol, moved, use)  # fmt: skip
-            if use and not converged:
-                nmv = moved_list(moved, mlist)
-                if tr_rebuilds != stats[S_REBUILDS]:  # the lists changed: transpose anew
-                    transpose_pairs(nb_start, nb_j, tr_start, tr_i)
-                    tr_rebuilds = stats[S_REBUILDS]
-            # The later ones: with the active set, only the contacts of the particles
-            # that moved (``active_rows``), and the prediction and the test only for
-            # the particles whose forces that can change: O(moved) each, not O(N).
+            evals = 0
+            converged = False
             while evals < max_iter and not converged:
-                if use and SPARSE_FROM * nmv > n:
-                    # many moved, spread through the charge: passes over all N cost less
-                    # than lists of nearly all of them
-                    if nt > 1:
-                        _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth,
-                                     wp)  # fmt: skip
-                    else:
-                        _predict(0, n, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
-                    forces_at(t1, t, p_newmark, lc, model, out, bufs, moved, np.bool_(True),
-                              cache, wcache, mt, mr, MODE_CACHED)  # fmt: skip
-                    evals += 1
-                    if nt > 1:
-                        converged = _correct_par(nt, force, torque, pstat, inv_m, inv_i,
-                                                 radius, g, ga, gmag, atol, rtol, moved, True,
-                                                 conv)  # fmt: skip
-                    else:
-                        converged = _correct(0, n, force, torque, pstat, inv_m, inv_i, radius,
-                                             g, ga, gmag, atol, rtol, moved, True)  # fmt: skip
-                    nmv = moved_list(moved, mlist)
-                    continue
-                if use:
+                if use and evals > 0 and SPARSE_FROM * nmv <= n:
+                    # a later evaluation with few moved: only the contacts of the moved
+                    # particles (``active_rows``), and the prediction and the test only
+                    # for the particles whose forces that can change: O(moved), not O(N)
                     stamp += 1
                     nr, ntc = active_rows(mlist[:nmv], nb_start, nb_j, tr_start, tr_i, stamp,
                                           mark_r, mark_t, rows, touch)  # fmt: skip
@@ -500,25 +458,38 @@ def advance(mt, mr, args):
                     _predict_list(tv, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
                     evaluate_rows(t1, t, p_newmark, lc, model, out, moved, rows[:nr], cache,
                                   wcache, mt, mr)  # fmt: skip
-                    evals += 1
                     converged, nmv = _correct_list(tv, force, torque, pstat, inv_m, inv_i,
                                                    radius, g, ga, gmag, atol, rtol, moved,
                                                    mlist)  # fmt: skip
+                    evals += 1
                     continue
+                # over all N: a step's first evaluation, every one without the active
+                # set, and a later one while many moved, spread through the charge
+                # (passes over all N then cost less than lists of nearly all of them)
                 if nt > 1:
                     _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
                 else:
                     _predict(0, n, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
-                forces_at(t1, t, p_newmark, lc, model, out, bufs, moved, np.bool_(False),
-                          cache0, wcache0, mt, mr, MODE_STAT)  # fmt: skip
-                evals += 1
+                if use:  # (the first writes the caches, the later ones add changes)
+                    forces_at(t1, t, p_newmark, lc, model, out, bufs, moved,
+                              np.bool_(evals > 0), cache, wcache, mt, mr,
+                              MODE_CACHED)  # fmt: skip
+                else:
+                    forces_at(t1, t, p_newmark, lc, model, out, bufs, moved, np.bool_(False),
+                              cache0, wcache0, mt, mr, MODE_STAT)  # fmt: skip
                 if nt > 1:
                     converged = _correct_par(nt, force, torque, pstat, inv_m, inv_i, radius,
-                                             g, ga, gmag, atol, rtol, moved, False,
+                                             g, ga, gmag, atol, rtol, moved, use,
                                              conv)  # fmt: skip
                 else:
                     converged = _correct(0, n, force, torque, pstat, inv_m, inv_i, radius,
-                                         g, ga, gmag, atol, rtol, moved, False)  # fmt: skip
+                                         g, ga, gmag, atol, rtol, moved, use)  # fmt: skip
+                evals += 1
+                if use and not converged:
+                    nmv = moved_list(moved, mlist)
+                    if tr_rebuilds != stats[S_REBUILDS]:  # the lists changed: transpose anew
+                        transpose_pairs(nb_start, nb_j, tr_start, tr_i)
+                        tr_rebuilds = stats[S_REBUILDS]
             last_evals = evals
             stats[S_LAST_EVALS] = evals
             if track and book_ended(lc.hist, lc.hist_t, lc.whist, lc.whist_t, books):
