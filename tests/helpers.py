@@ -26,14 +26,16 @@ def box(material="wall", half=0.2, center=(0.0, 0.0), omega=0.0) -> Wall:
 
 def scenario(materials, particles, walls=(), *, gravity=(0.0, 0.0), dt="auto",
              integrator="newmark-iterative", tangential="mindlin", rolling="constant",
-             duration=1.0, **sim) -> Scenario:  # fmt: skip
+             duration=1.0, normal="hertz", damping="auto", normal_stiffness=None,
+             **sim) -> Scenario:  # fmt: skip
     return Scenario(
         materials=list(materials),
         particles=list(particles),
         walls=list(walls),
         simulation=SimulationSettings(duration=duration, dt=dt, integrator=integrator,
                                       gravity=gravity, **sim),  # fmt: skip
-        contact=ContactSettings(tangential=tangential, rolling=rolling),
+        contact=ContactSettings(normal=normal, damping=damping, tangential=tangential,
+                                rolling=rolling, normal_stiffness=normal_stiffness),
     )
 
 

@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from millsim.contact import models
-from millsim.materials import P_BETA, P_CN, P_CT, P_ESTAR, P_GSTAR, P_MD, P_MU_R, P_MU_S
+from millsim.materials import P_CN, P_CT, P_DF, P_ESTAR, P_GSTAR, P_KN, P_MD, P_MU_R, P_MU_S
 
 
 def all_pairs_within(x: np.ndarray, radius: np.ndarray, gap: float) -> set[tuple[int, int]]:
@@ -55,7 +55,7 @@ def forces(sim, t=0.0):
     tq = np.zeros(n)
     wt = np.zeros(len(m.wall_w))
     tf, rf = models.tangential_force.py_func, models.rolling_moment.py_func
-    nf = models.normal_hertz.py_func
+    nf = models.normal_force.py_func
     dt = sim.dt
     for i in range(n):
         for j in range(i + 1, n):
@@ -74,11 +74,12 @@ def forces(sim, t=0.0):
             mstar = s.mass[i] * s.mass[j] / (s.mass[i] + s.mass[j])
             p = m.pair[s.mat[i], s.mat[j]]
             ca = math.sqrt(rstar * delta)
-            fn, _, sn = nf(delta, vn, ca, math.sqrt(ca * mstar), p[P_ESTAR], p[P_CN])
+            fn, _, sn, _ = nf(m.model_n, delta, vn, ca, math.sqrt(ca * mstar), mstar, p[P_ESTAR],
+                              p[P_KN], p[P_CN])  # fmt: skip
             mt = 1 / (1 / s.mass[i] + 1 / s.mass[j] + s.radius[i] ** 2 / s.inertia[i]
                       + s.radius[j] ** 2 / s.inertia[j])  # fmt: skip
             ft, _ = tf(m.model_t, 0.0, 0.0, vt, fn, delta, ca, math.sqrt(ca * mstar), mstar,
-                       p[P_GSTAR], p[P_CT], p[P_BETA], p[P_MU_S], p[P_MD], m.v_reg, mt,
+                       p[P_GSTAR], p[P_CT], p[P_DF], p[P_MU_S], p[P_MD], m.v_reg, mt,
                        dt)  # fmt: skip
             ieff = 1 / (1 / s.inertia[i] + 1 / s.inertia[j])
             ai = s.inertia[i] + s.mass[i] * s.radius[i] ** 2
@@ -116,9 +117,10 @@ def forces(sim, t=0.0):
                 p = m.pair[s.mat[i], m.wall_mat[w]]
                 r, mi, ii = s.radius[i], s.mass[i], s.inertia[i]
                 ca = math.sqrt(r * delta)
-                fn, _, sn = nf(delta, vn, ca, math.sqrt(ca * mi), p[P_ESTAR], p[P_CN])
+                fn, _, sn, _ = nf(m.model_n, delta, vn, ca, math.sqrt(ca * mi), mi, p[P_ESTAR],
+                                  p[P_KN], p[P_CN])  # fmt: skip
                 ft, _ = tf(m.model_t, 0.0, 0.0, vt, fn, delta, ca, math.sqrt(ca * mi), mi,
-                           p[P_GSTAR], p[P_CT], p[P_BETA], p[P_MU_S], p[P_MD], m.v_reg,
+                           p[P_GSTAR], p[P_CT], p[P_DF], p[P_MU_S], p[P_MD], m.v_reg,
                            1 / (1 / mi + r * r / ii), dt)  # fmt: skip
                 mr, _ = rf(m.model_r, 0.0, 0.0, s.w[i] - om, fn, sn, p[P_MU_R], ii,
                            ii + mi * r * r, m.eta_r, dt)  # fmt: skip

@@ -88,7 +88,7 @@ def test_pair_list_overflow_writes_nothing_and_reports_need():
     assert small is None and asked == need
 
 
-def scene_sim(seed, n, tangential, rolling, with_wall, omega=0.0):
+def scene_sim(seed, n, tangential, rolling, with_wall, omega=0.0, normal="hertz"):
     rng = np.random.default_rng(seed)
     x, r = random_scene(seed, n, 3.0, density=0.9)
     x -= x.mean(axis=0)
@@ -105,7 +105,8 @@ def scene_sim(seed, n, tangential, rolling, with_wall, omega=0.0):
     # user, are skipped for the placeholders.
     with mock.patch("millsim.simulation.check_particles_in_scene"):
         sim = Simulation(scenario(mats, ps, walls, gravity=(0.3, -9.81), tangential=tangential,
-                                  rolling=rolling))  # fmt: skip
+                                  rolling=rolling, normal=normal,
+                                  normal_stiffness=3e4 if normal == "hooke" else None))  # fmt: skip
     sim.state.x[:] = x
     return sim
 
@@ -114,9 +115,9 @@ def scene_sim(seed, n, tangential, rolling, with_wall, omega=0.0):
 @given(seed=st.integers(0, 2**31), n=st.integers(2, 40),
        tangential=st.sampled_from(["mindlin", "coulomb", "mindlin-deresiewicz"]),
        rolling=st.sampled_from(["none", "constant", "epsd"]), with_wall=st.booleans(),
-       omega=st.floats(-5, 5))  # fmt: skip
-def test_force_loop_equals_naive(seed, n, tangential, rolling, with_wall, omega):
-    sim = scene_sim(seed, n, tangential, rolling, with_wall, omega)
+       omega=st.floats(-5, 5), normal=st.sampled_from(["hertz", "hooke"]))  # fmt: skip
+def test_force_loop_equals_naive(seed, n, tangential, rolling, with_wall, omega, normal):
+    sim = scene_sim(seed, n, tangential, rolling, with_wall, omega, normal)
     sim.sample()  # builds lists, evaluates forces at t = 0 with fresh history
     f, tq, wt = naive.forces(sim)
     scale = float(np.abs(f).max()) + 1e-30
@@ -377,7 +378,7 @@ def test_verlet_mode_forms_the_motion_the_plain_loop_is_given(seed, n, tangentia
     dashpots' velocity v + a dt/2 (ω likewise) and the displacement v dt itself
     (``forces.motion``): its forces, moments, wall moments and trial history equal
     those of the plain loop given these, to round-off (walls turning, springs loaded)."""
-    from millsim.contact.forces import MODE_PLAIN, MODE_VERLET, _forces_kernel
+    from millsim.contact.forces import MODE_PLAIN, MODE_VERLET, _forces_kernel, model_codes
 
     sim = scene_sim(seed, n, tangential, rolling, True, 2.0)
     sim.sample()  # builds the lists
@@ -393,7 +394,7 @@ def test_verlet_mode_forms_the_motion_the_plain_loop_is_given(seed, n, tangentia
     for mode, motion in ((MODE_PLAIN, (v + h * a, w + h * al, dt * v, dt * w)),
                          (MODE_VERLET, (v, w, a, al))):  # fmt: skip
         args = sim.force_args(s.x, *motion, sim.pstat[:0])
-        _forces_kernel(int(sim.model.model_t), int(sim.model.model_r), mode)(
+        _forces_kernel(*model_codes(sim.model), mode)(
             t + dt, t, *args, np.ones(n, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
             np.empty((0, N_CACHE_WALL)))  # fmt: skip
         out.append((sim.force.copy(), sim.torque.copy(), sim.wall_torque.copy(),

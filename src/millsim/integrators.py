@@ -51,7 +51,6 @@ from millsim.contact.forces import (
     evaluate_forces,
     evaluate_forces_parallel,
     evaluate_rows,
-    loop_codes,
     pair_constants,
     pair_constants_rows,
 )
@@ -240,12 +239,11 @@ def maybe_rebuild(t, dt, x, v, a, radius, mass, inertia, model_r, skin, x_build,
 
 
 @functools.cache
-def advance_kernel(model_t: int, model_r: int):
-    """``advance`` for one pair of contact models (codes of ``models.TANGENTIAL``,
-    ``ROLLING``), called with ``advance``'s ``args`` spread out: the codes of
-    ``forces.loop_codes`` reach the force loop as compile-time constants (a closure's,
-    so kept in Numba's disk cache, one entry per pair)."""
-    mt, mr = loop_codes(model_t, model_r)
+def advance_kernel(mt: int, mr: int):
+    """``advance`` for the model codes of ``forces.loop_codes`` (``model_codes``), called
+    with ``advance``'s ``args`` spread out: the codes reach the force loop as
+    compile-time constants (a closure's, so kept in Numba's disk cache, one entry per
+    pair)."""
 
     def run(*args):  # (Numba cannot spread *args into a compiled call: one tuple)
         return advance(mt, mr, args)

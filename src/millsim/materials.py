@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from millsim.breakage.spec import Breakage
-from millsim.contact.models import dashpot_factor
+from millsim.contact.models import DAMPING, NORMAL, damping_factor
 
 # Columns of the pair-parameter table ``pair[mi, mj, :]``.
 P_ESTAR = 0  # effective Young's modulus E* [Pa]
@@ -30,9 +30,13 @@ P_MU_S = 3  # sliding friction coefficient μ_s [-]
 P_MU_R = 4  # rolling friction length μ_r [m]
 P_MD = 5  # E*/(4 G*): δ_t,max = μ_s E*/(4G*) δ_n (Mindlin–Deresiewicz) [-]
 P_REST = 6  # restitution e [-]
-P_CN = 7  # normal dashpot factor -2 sqrt(5/6) β sqrt(2E*): c_n = P_CN sqrt(a m*) [Pa^½]
-P_CT = 8  # tangential dashpot factor -2 sqrt(5/6) β sqrt(8G*) [Pa^½]
-N_PAIR = 9
+P_DF = 7  # the damping law's factor f(β): c = f sqrt(S m*) [-] (``models.damping_factor``)
+P_CN = 8  # normal dashpot factor: Hertz f sqrt(2E*), c_n = P_CN sqrt(a m*) [Pa^½];
+#           Hooke f sqrt(k_n), c_n = P_CN sqrt(m*) [(N/m)^½]
+P_CT = 9  # tangential dashpot factor f sqrt(8G*): c_t = P_CT sqrt(a m*) [Pa^½]
+P_KN = 10  # Hooke's normal stiffness k_n [N/m] (0 for Hertz)
+P_LAW = 11  # the normal law's code (``models.NORMAL``)
+N_PAIR = 12
 
 
 @dataclass(frozen=True)
@@ -87,8 +91,12 @@ def effective_shear(a: Material, b: Material) -> float:
     return 1.0 / (part(a) + part(b))
 
 
-def pair_table(materials: list[Material], interactions: list[Interaction]) -> np.ndarray:
-    """Build ``pair[nm, nm, N_PAIR]`` (symmetric) from materials and overrides."""
+def pair_table(materials: list[Material], interactions: list[Interaction], normal: str = "hertz",
+               damping: str = "tsuji", normal_stiffness: float = 0.0) -> np.ndarray:
+    """Build ``pair[nm, nm, N_PAIR]`` (symmetric) from materials and overrides for the
+    normal law ``normal`` (``models.NORMAL``; Hooke's stiffness ``normal_stiffness``
+    [N/m]) and the damping law ``damping`` (``models.DAMPING``)."""
+    law, dlaw = NORMAL[normal], DAMPING[damping]
     nm = len(materials)
     index = {m.name: k for k, m in enumerate(materials)}
     table = np.zeros((nm, nm, N_PAIR))
@@ -115,6 +123,11 @@ def pair_table(materials: list[Material], interactions: list[Interaction]) -> np
             table[i, j, P_MU_R] = mu_r
             table[i, j, P_MD] = es / (4.0 * gs)
             table[i, j, P_REST] = e
-            table[i, j, P_CN] = dashpot_factor.py_func(damping_ratio(e), 2.0 * es)
-            table[i, j, P_CT] = dashpot_factor.py_func(damping_ratio(e), 8.0 * gs)
+            f = damping_factor(dlaw, damping_ratio(e))
+            table[i, j, P_DF] = f
+            hooke = law == NORMAL["hooke"]
+            table[i, j, P_CN] = f * math.sqrt(normal_stiffness if hooke else 2.0 * es)
+            table[i, j, P_CT] = f * math.sqrt(8.0 * gs)
+            table[i, j, P_KN] = normal_stiffness if hooke else 0.0
+            table[i, j, P_LAW] = law
     return table

@@ -58,7 +58,8 @@ def sums(sim: Simulation, center: tuple[float, float] = (0.0, 0.0)) -> tuple:
 
 
 def energies(sim: Simulation) -> tuple[float, float, float]:
-    """(kinetic incl. rotation, gravitational -Σ m g·x, Hertz elastic) energy [J] now."""
+    """(kinetic incl. rotation, gravitational -Σ m g·x, elastic (the normal springs)) energy
+    [J] now."""
     ekin, epot = sums(sim)[:2]
     return ekin, epot, sim.elastic_energy()
 

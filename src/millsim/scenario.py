@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from millsim.breakage.spec import BREAKAGE_MODELS, ENERGY_UNITS, SPLITS, TAVARES_KEYS, Breakage
-from millsim.contact.models import ROLLING, TANGENTIAL
+from millsim.contact.models import DAMPING, EXACT_DAMPING, NORMAL, ROLLING, TANGENTIAL
 from millsim.errors import ScenarioError
 from millsim.integrators import INTEGRATORS
 from millsim.materials import Interaction, Material
@@ -45,6 +45,7 @@ YOUNGS = (1.0e3, 1.0e13)  # Pa (soft gels to diamond)
 RADIUS = (1.0e-6, 10.0)  # m
 MAX_FRICTION = 10.0  # sliding friction coefficient
 MAX_ROLLING = 1.0  # m: rolling friction length
+MAX_STIFFNESS = 1e12  # N/m: Hooke's normal stiffness
 MAX_GRAVITY = 1.0e4  # m/s² per component
 MAX_OMEGA = 1.0e4  # rad/s: wall angular velocity (the tip speed is checked too)
 MAX_VERTICES = 20000  # per polygon (the crossing check is quadratic in time)
@@ -74,13 +75,20 @@ class SimulationSettings:
 
 @dataclass
 class ContactSettings:
-    """[contact]: model per slot, regularisations."""
+    """[contact]: model per slot (``models.NORMAL``, ``DAMPING``, ``TANGENTIAL``,
+    ``ROLLING``), Hooke's stiffness [N/m], regularisations."""
 
     normal: str = "hertz"
+    damping: str = "auto"  # "auto": the law that gives ``normal`` its restitution exactly
     tangential: str = "mindlin"
     rolling: str = "constant"
+    normal_stiffness: float | None = None  # k_n [N/m] of normal = "hooke" (required there)
     coulomb_regularization: float = 1e-4
     rolling_damping: float = 0.3
+
+    def resolved_damping(self) -> str:
+        """The damping law in use: ``damping``, or for "auto" ``EXACT_DAMPING[normal]``."""
+        return EXACT_DAMPING[self.normal] if self.damping == "auto" else self.damping
 
 
 @dataclass
@@ -686,8 +694,20 @@ def _contact(d: dict) -> ContactSettings:
     path = "contact"
     _check_keys(d, path, tuple(f.name for f in fields(ContactSettings)))
     dflt = ContactSettings()
+    normal = _choice(d, "normal", path, tuple(NORMAL), dflt.normal)
+    stiffness = _number(d, "normal_stiffness", path, dflt.normal_stiffness, lo=0.0, lo_open=True,
+                        hi=MAX_STIFFNESS)  # fmt: skip
+    if normal == "hooke" and stiffness is None:
+        raise ScenarioError("contact.normal_stiffness", None,
+                            'required with normal = "hooke": the spring constant k_n in N/m')
+    if normal != "hooke" and stiffness is not None:
+        raise ScenarioError("contact.normal_stiffness", stiffness,
+                            f'is the stiffness of normal = "hooke"; normal = "{normal}" takes '
+                            "its stiffness from the materials: leave it out")  # fmt: skip
     return ContactSettings(
-        normal=_choice(d, "normal", path, ("hertz",), dflt.normal),
+        normal=normal,
+        damping=_choice(d, "damping", path, ("auto", *DAMPING), dflt.damping),
+        normal_stiffness=stiffness,
         tangential=_choice(d, "tangential", path, tuple(TANGENTIAL), dflt.tangential),
         rolling=_choice(d, "rolling", path, tuple(ROLLING), dflt.rolling),
         coulomb_regularization=_number(d, "coulomb_regularization", path,

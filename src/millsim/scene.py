@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from millsim.contact.forces import N_PAIRK
-from millsim.contact.models import N_HIST, ROLLING, TANGENTIAL
+from millsim.contact.models import N_HIST, NORMAL, ROLLING, TANGENTIAL
 from millsim.materials import pair_table
 from millsim.mill import MillRun
 from millsim.scenario import Scenario, Wall
@@ -35,6 +35,7 @@ class Model:
     wall_ramp: np.ndarray  # (W,) ramp time [s]
     wall_mat: np.ndarray  # (W,) material index
     wall_rmax: np.ndarray  # (W,) farthest vertex from the centre [m]
+    model_n: int
     model_t: int
     model_r: int
     v_reg: float
@@ -102,7 +103,8 @@ def build(scn: Scenario, mill: MillRun | None = None) -> tuple[Model, State]:
         rmax.append(float(np.linalg.norm(p, axis=1).max()))
     model = Model(
         material_names=[m.name for m in scn.materials],
-        pair=pair_table(scn.materials, scn.interactions),
+        pair=pair_table(scn.materials, scn.interactions, scn.contact.normal,
+                        scn.contact.resolved_damping(), scn.contact.normal_stiffness),
         gravity=np.asarray(scn.simulation.gravity, float),
         seg_local=np.asarray(segs, float).reshape(-1, 4),
         seg_wall=np.asarray(seg_wall, np.int64),
@@ -112,6 +114,7 @@ def build(scn: Scenario, mill: MillRun | None = None) -> tuple[Model, State]:
         wall_ramp=np.asarray([w.ramp_time for w in walls], float),
         wall_mat=np.asarray([index[w.material] for w in walls], np.int64),
         wall_rmax=np.asarray(rmax, float),
+        model_n=NORMAL[scn.contact.normal],
         model_t=TANGENTIAL[scn.contact.tangential],
         model_r=ROLLING[scn.contact.rolling],
         v_reg=scn.contact.coulomb_regularization,

@@ -32,10 +32,11 @@ from millsim.contact.forces import (
     N_PAIRK,
     compute_forces,
     largest_overlap,
+    model_codes,
     n_rates,
     pair_constants,
 )
-from millsim.contact.models import H_DMAX
+from millsim.contact.models import H_DMAX, NORMAL
 from millsim.contact.walls import place_segments
 from millsim.engine.records import (
     Accumulators,
@@ -124,7 +125,7 @@ class Simulation:
             if mat.breakage is not None and k in smallest:
                 smallest[k] = min(smallest[k], 0.5 * mat.breakage.min_size)
         self.shortest = shortest_contact(scn.materials, smallest, set(m.wall_mat.tolist()),
-                                         self.expected_speed)  # fmt: skip
+                                         self.expected_speed, *self._normal_law())  # fmt: skip
         self._check_impacts(smallest)
         self.dt = choose_dt(scn.simulation.dt, self.shortest, scn.simulation.steps_per_contact)
         r_min = float(s.radius.min()) if n else math.inf
@@ -212,6 +213,11 @@ class Simulation:
             self.observers.append(self.breakage)
 
     # ------------------------------------------------------------ helpers
+    def _normal_law(self) -> tuple[int, float]:
+        """The normal law's code (``models.NORMAL``) and Hooke's stiffness [N/m] (0: none)."""
+        c = self.scenario.contact
+        return NORMAL[c.normal], float(c.normal_stiffness or 0.0)
+
     def _known_speeds(self) -> tuple[float, float]:
         """(fastest particle surface |v| + |ω| r, fastest wall tip |Ω| r_max) [m/s] at
         the start: the speeds the scene has for sure."""
@@ -253,15 +259,17 @@ class Simulation:
         else:
             particle, tip = self._known_speeds()
             sure = max(particle, 2.0 * tip)
-        deep = deepest_impact(scn.materials, smallest, walls, sure)
+        law = self._normal_law()
+        deep = deepest_impact(scn.materials, smallest, walls, sure, *law)
         if deep.ratio > MAX_IMPACT_OVERLAP:
             raise ScenarioError(
                 "simulation.max_speed", scn.simulation.max_speed,
                 f"impacts at {sure:.3g} m/s (the particles' starting speeds and the walls' "
                 f"tip speeds, or this key) would press {deep.what} by {deep.ratio:.0%} of "
-                f"the smaller radius; Hertz contact holds for small overlaps (at most "
-                f"{MAX_IMPACT_OVERLAP:.0%} here): lower the speeds or stiffen the materials")
-        deep = deepest_impact(scn.materials, smallest, walls, self.expected_speed)
+                f"the smaller radius; the contact laws hold for small overlaps (at most "
+                f"{MAX_IMPACT_OVERLAP:.0%} here): lower the speeds or stiffen the "
+                f"{'contacts (contact.normal_stiffness)' if law[0] else 'materials'}")
+        deep = deepest_impact(scn.materials, smallest, walls, self.expected_speed, *law)
         if deep.ratio > MAX_IMPACT_OVERLAP:
             self.warnings.append(
                 f"impacts at the estimated highest speed, {self.expected_speed:.3g} m/s (with "
@@ -310,7 +318,7 @@ class Simulation:
             ForceModel(pair=m.pair, gravity=m.gravity, seg_local=m.seg_local,
                        seg_wall=m.seg_wall, seg_next=m.seg_next, seg_world=self.seg_world,
                        wall_center=m.wall_center, wall_w=m.wall_w, wall_ramp=m.wall_ramp,
-                       wall_mat=m.wall_mat, model_t=m.model_t, model_r=m.model_r,
+                       wall_mat=m.wall_mat, model_n=m.model_n, model_t=m.model_t, model_r=m.model_r,
                        v_reg=float(m.v_reg), eta_r=float(m.eta_r), dt=float(self.dt)),
             Outputs(force=self.force, torque=self.torque, wall_torque=self.wall_torque,
                     diag=self.diag, rates=self.rates,
@@ -331,7 +339,7 @@ class Simulation:
         sim = self.scenario.simulation
         p, lists, model, out = self.force_args(s.x, s.v, s.w, s.a, s.al, self._pstat(),
                                                pk=c.pk)  # fmt: skip
-        return integ.advance_kernel(int(m.model_t), int(m.model_r))(
+        return integ.advance_kernel(*model_codes(m))(
             Control(integrator=integ.INTEGRATORS[self.integrator], nsteps=int(nsteps),
                     step0=int(s.step), max_overlap=MAX_OVERLAP_RATIO, rtol=float(sim.rtol),
                     atol=float(sim.atol), max_iter=int(sim.max_iterations),

@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 
+from millsim.contact.forces import contact_energy
 from millsim.errors import ScenarioError
 from millsim.geometry import BLOCK, inside_polygon, point_segment_distance
-from millsim.materials import P_ESTAR
 from millsim.scene import Model, State
 
 # No point of the scene may move more than this fraction of the smallest radius in one
@@ -38,17 +38,12 @@ def start_energy_scale(model: Model, mass: float, radius: float, v: np.ndarray,
     return 0.5 * mass * float(v @ v) + 0.2 * mass * radius**2 * spin**2 + mass * g * radius
 
 
-def hertz_energy(estar: float, radius: float, delta: float) -> float:
-    """U = 8/15 E* √R δ^{5/2} [J]: elastic energy of a Hertz overlap δ against a wall."""
-    return 8.0 / 15.0 * estar * math.sqrt(radius) * delta**2.5
-
-
 def check_particles_in_scene(model: Model, state: State, first: int, bounds: np.ndarray,
                              wall_names: list[str], shell: int | None) -> None:  # fmt: skip
     """The explicit particles (rows ``first``: of the state, ``[[particles]]`` in order)
     start inside the domain ``bounds`` (x0, x1, y0, y1), inside the mill shell (wall
     ``shell``) if any, and clear of every wall segment.  Touching is allowed, and so is a
-    start pressed into a wall whose Hertz energy U = 8/15 E* √r δ^{5/2} is at most
+    start pressed into a wall whose spring energy (Hertz: U = 8/15 E* √r δ^{5/2}) is at most
     MAX_START_ENERGY of the particle's own energy scale (``start_energy_scale``): a ball
     put down at its resting overlap under gravity, or carried round a drum at its
     centripetal overlap, stores ~1e-4 of it; an overlap that would throw the particle
@@ -76,8 +71,8 @@ def check_particles_in_scene(model: Model, state: State, first: int, bounds: np.
             for i, j in np.argwhere(gap < -1e-9 * rs[s:s + block, None]):
                 k = s + int(i)
                 w = int(model.seg_wall[j])
-                u = hertz_energy(float(model.pair[mats[k], model.wall_mat[w], P_ESTAR]), rs[k],
-                                 float(-gap[i, j]))  # fmt: skip
+                u = contact_energy(model.pair, int(mats[k]), int(model.wall_mat[w]),
+                                   float(-gap[i, j]), float(rs[k]))  # fmt: skip
                 ref = start_energy_scale(model, ms[k], rs[k], vs[k], ws[k])
                 if u > MAX_START_ENERGY * ref:
                     raise ScenarioError(f"particles[{k}].position", xs[k].tolist(),

@@ -1,7 +1,8 @@
-"""The time step from the Hertz contact time (docs/model.md §4).
+"""The time step from the contact time (docs/model.md §4).
 
-t_c = 2.87 (m*² / (R* E*² v))^{1/5} is the duration of a Hertz impact at speed v
-(Johnson 1985, §11.4).  The automatic step is t_c / ``steps_per_contact`` for the
+The normal law gives the duration t_c of an impact (``models.contact_time``): Hertz
+t_c = 2.87 (m*² / (R* E*² v))^{1/5} at speed v (Johnson 1985, §11.4), Hooke
+π sqrt(m*/k_n) at any speed.  The automatic step is t_c / ``steps_per_contact`` for the
 shortest contact the scene can meet: the smallest particle of each material
 against the smallest of every other and against every wall material, at the
 highest expected speed.  A given dt above t_c/10 cannot resolve contacts and is
@@ -14,20 +15,24 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+from millsim.contact.models import NORMAL, contact_time, max_overlap
 from millsim.errors import ScenarioError
 from millsim.materials import Material, effective_young
 
 MIN_STEPS_PER_CONTACT = 10.0
 
 
+HERTZ = NORMAL["hertz"]
+
+
 def hertz_contact_time(mstar: float, rstar: float, estar: float, v: float) -> float:
     """t_c = 2.87 (m*²/(R* E*² v))^{1/5} [s]; m* [kg], R* [m], E* [Pa], v [m/s]."""
-    return 2.87 * (mstar**2 / (rstar * estar**2 * v)) ** 0.2
+    return contact_time(HERTZ, mstar, rstar, estar, 0.0, v)
 
 
 def hertz_max_overlap(mstar: float, rstar: float, estar: float, v: float) -> float:
     """δ_max = (15 m* v² / (16 E* sqrt(R*)))^{2/5} [m] of an undamped Hertz impact."""
-    return (15.0 * mstar * v**2 / (16.0 * estar * math.sqrt(rstar))) ** 0.4
+    return max_overlap(HERTZ, mstar, rstar, estar, 0.0, v)
 
 
 @dataclass(frozen=True)
@@ -58,11 +63,13 @@ def contact_cases(materials: list[Material], smallest: dict[int, float],
 
 
 def shortest_contact(materials: list[Material], smallest: dict[int, float],
-                     wall_materials: set[int], speed: float) -> ShortestContact:  # fmt: skip
-    """Shortest Hertz contact among particle materials (index → smallest radius) and walls."""
+                     wall_materials: set[int], speed: float, normal: int = HERTZ,
+                     kn: float = 0.0) -> ShortestContact:  # fmt: skip
+    """Shortest contact among particle materials (index → smallest radius) and walls
+    under the normal law ``normal`` (``models.NORMAL``; Hooke's stiffness ``kn`` [N/m])."""
     best = ShortestContact(math.inf, "no contact", speed)
     for mstar, rstar, estar, _, what in contact_cases(materials, smallest, wall_materials):
-        tc = hertz_contact_time(mstar, rstar, estar, speed)
+        tc = contact_time(normal, mstar, rstar, estar, kn, speed)
         if tc < best.t_c:
             best = ShortestContact(tc, what, speed)
     return best
@@ -77,12 +84,13 @@ class DeepestImpact:
 
 
 def deepest_impact(materials: list[Material], smallest: dict[int, float],
-                   wall_materials: set[int], speed: float) -> DeepestImpact:  # fmt: skip
-    """The largest undamped Hertz overlap δ_max (``hertz_max_overlap``) over the smaller
+                   wall_materials: set[int], speed: float, normal: int = HERTZ,
+                   kn: float = 0.0) -> DeepestImpact:  # fmt: skip
+    """The largest undamped overlap δ_max (``models.max_overlap``) over the smaller
     radius among the contacts of ``contact_cases`` at ``speed`` [m/s]."""
     best = DeepestImpact(0.0, "no contact")
     for mstar, rstar, estar, r, what in contact_cases(materials, smallest, wall_materials):
-        ratio = hertz_max_overlap(mstar, rstar, estar, speed) / r
+        ratio = max_overlap(normal, mstar, rstar, estar, kn, speed) / r
         if ratio > best.ratio:
             best = DeepestImpact(ratio, what)
     return best

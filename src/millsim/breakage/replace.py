@@ -44,11 +44,9 @@ from millsim.breakage.laws import (
     tavares_t10,
     volume_fractions,
 )
-from millsim.contact.forces import R_WALL
-from millsim.contact.models import hertz_energy
+from millsim.contact.forces import R_WALL, contact_energy
 from millsim.contact.walls import contact_point, place_segments
 from millsim.io.jsonfile import UNDEFINED
-from millsim.materials import P_ESTAR
 
 if TYPE_CHECKING:
     from millsim.breakage.spec import Breakage
@@ -251,7 +249,7 @@ class BreakageObserver:
                         radius: np.ndarray) -> float:  # fmt: skip
         """Elastic energy [J] of the contacts that discs ``pos``, ``radius`` (of particle
         i's material) would have with i's listed partners and wall segments: the force
-        loop's geometry (``contact_point``) and Hertz energy, so that for i itself it is
+        loop's geometry (``contact_point``) and spring energy, so that for i itself it is
         what the loop stores in i's contacts."""
         s, m, c = sim.state, sim.model, sim.lists
         mat = int(s.mat[i])
@@ -264,21 +262,20 @@ class BreakageObserver:
             over = rs - d
             for q in np.flatnonzero(over > 0.0).tolist():
                 rstar = radius[q] * s.radius[j] / rs[q]
-                e += hertz_energy(float(over[q]), float(rstar),
-                                  float(m.pair[mat, s.mat[j], P_ESTAR]))  # fmt: skip
+                e += contact_energy(m.pair, mat, int(s.mat[j]), float(over[q]), float(rstar))
         segs = c.wnb_s[c.wnb_start[i]:c.wnb_start[i + 1]]
         if len(segs):
             place_segments(sim.time, m.seg_local, m.seg_wall, m.wall_center, m.wall_w,
                            m.wall_ramp, sim.seg_world)  # fmt: skip
         for sg in segs.tolist():
-            estar = float(m.pair[mat, m.wall_mat[m.seg_wall[sg]], P_ESTAR])
+            mw = int(m.wall_mat[m.seg_wall[sg]])
             for q in range(len(radius)):
                 ok, qx, qy = contact_point(float(pos[q, 0]), float(pos[q, 1]), sim.seg_world,
                                            sg, m.seg_next)  # fmt: skip
                 if ok:
                     over = radius[q] - math.hypot(qx - pos[q, 0], qy - pos[q, 1])
                     if over > 0.0:
-                        e += hertz_energy(over, float(radius[q]), estar)
+                        e += contact_energy(m.pair, mat, mw, over, float(radius[q]))
         return e
 
     # ---------------------------------------------------------------- growth

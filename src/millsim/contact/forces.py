@@ -28,12 +28,14 @@ from millsim.contact.models import (
     H_MR,
     H_UT,
     H_VIMP,
+    NORMAL,
     ROLLING,
     TANGENTIAL,
-    hertz_energy,
-    normal_hertz,
+    normal_energy,
+    normal_force,
     rolling_moment,
     tangential_force,
+    tangential_stiffness,
 )
 from millsim.contact.walls import (
     contact_point,
@@ -43,7 +45,18 @@ from millsim.contact.walls import (
     wall_omega,
 )
 from millsim.engine.records import Outputs
-from millsim.materials import P_BETA, P_CN, P_CT, P_ESTAR, P_GSTAR, P_MD, P_MU_R, P_MU_S
+from millsim.materials import (
+    P_CN,
+    P_CT,
+    P_DF,
+    P_ESTAR,
+    P_GSTAR,
+    P_KN,
+    P_LAW,
+    P_MD,
+    P_MU_R,
+    P_MU_S,
+)
 
 # Rates written by every evaluation (``rates``); the integrator integrates them over
 # the step into its accumulators.
@@ -181,18 +194,60 @@ MODE_VERLET = 3  # as MODE_PLAIN, P holding (x, v, ω, a, α) of velocity Verlet
 MODE_SPARSE = 4  # an incremental MODE_CACHED evaluation over the listed rows only
 # (``evaluate_rows``): newmark's later iterations, where few particles still move
 
+NORMAL_HERTZ = NORMAL["hertz"]
+
 # The (tangential, rolling) model pairs whose codes the force loop gets as compile-time
-# constants: its own compiled loops (settled bed 1.26x faster than the generic loop that
-# reads the codes at run time and that every other pair runs; the lab mill 0.92x,
-# docs/benchmarks.md).  Each pair listed costs a run that uses it about 50 s more
-# compilation the first time (cached after).
+# constants, with the Hertz normal law: its own compiled loops (settled bed 1.26x
+# faster than the generic loop that reads the codes at run time and that every other
+# pair runs; the lab mill 0.92x, docs/benchmarks.md).  Each pair listed costs a run
+# that uses it about 50 s more compilation the first time (cached after).
 SPECIALISED = frozenset({(TANGENTIAL["mindlin"], ROLLING["constant"])})
 
 
-def loop_codes(model_t: int, model_r: int) -> tuple[int, int]:
+def loop_codes(model_t: int, model_r: int, model_n: int = NORMAL_HERTZ) -> tuple[int, int]:
     """The model codes the force loop is compiled for: the pair itself if it is in
-    SPECIALISED, else (-1, -1), the generic loop."""
-    return (model_t, model_r) if (model_t, model_r) in SPECIALISED else (-1, -1)
+    SPECIALISED and the normal law is Hertz's, else (-1, -1), the generic loop (which
+    reads all three codes at run time)."""
+    if model_n == NORMAL_HERTZ and (model_t, model_r) in SPECIALISED:
+        return model_t, model_r
+    return -1, -1
+
+
+def model_codes(model) -> tuple[int, int]:
+    """``loop_codes`` of a ``ForceModel`` (or ``scene.Model``)."""
+    return loop_codes(int(model.model_t), int(model.model_r), int(model.model_n))
+
+
+@jit_inline
+def contact_law(model_n, model_t, model_r, pair, mi, mj, delta, vn, vt, dut, dthr, wrel,
+                rstar, mstar, mt, ieff, irol, ut_old, mr_old, v_reg, eta_r, dt, stat):  # fmt: skip
+    """The four slots for one contact, pair or wall alike (a wall: R* = r_i, m* = m_i).
+
+    ``pair[mi, mj]`` the pair parameters (``materials.P_*``); δ [m], v_n, v_t [m/s],
+    Δu_t [m] and Δθ_rel [rad] since the committed state, ω_rel [rad/s]; m_t [kg] the
+    tangential mass (``tangential_coulomb``), I_eff, I_r [kg m²] the rolling inertias
+    (``rolling_constant``, ``rolling_epsd``); the committed spring u_t [m] and rolling
+    moment [N m].  With ``stat``, also the contact's coupling weight
+    D = (S_n + S_t) dt²/6 + (c_n + c_t) dt/2 [kg] (newmark's relaxation and
+    tolerance; else 0).  Returns (F_n, F_el [N], F_t [N], u_t [m], M [N m], M_k [N m], D).
+    """
+    ca = math.sqrt(rstar * delta)  # Hertz contact radius a
+    sam = math.sqrt(ca * mstar)  # the dashpots of Hertz and Mindlin go with sqrt(a m*)
+    fn, fel, sn, cn = normal_force(model_n, delta, vn, ca, sam, mstar, pair[mi, mj, P_ESTAR],
+                                   pair[mi, mj, P_KN], pair[mi, mj, P_CN])  # fmt: skip
+    ft, ut = tangential_force(
+        model_t, ut_old, dut, vt, fn, delta, ca, sam, mstar, pair[mi, mj, P_GSTAR],
+        pair[mi, mj, P_CT], pair[mi, mj, P_DF], pair[mi, mj, P_MU_S], pair[mi, mj, P_MD],
+        v_reg, mt, dt,
+    )  # fmt: skip
+    mr, mk = rolling_moment(model_r, mr_old, dthr, wrel, fn, sn, pair[mi, mj, P_MU_R], ieff,
+                            irol, eta_r, dt)  # fmt: skip
+    wgt = 0.0
+    if stat:  # how strongly the contact ties the particles' accelerations
+        st, ctc = tangential_stiffness(model_t, ca, sam, pair[mi, mj, P_GSTAR],
+                                       pair[mi, mj, P_CT])  # fmt: skip
+        wgt = (sn + st) * (dt * dt / 6.0) + (cn + ctc) * (0.5 * dt)
+    return fn, fel, ft, ut, mr, mk, wgt
 
 
 @jit_inline
@@ -460,6 +515,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp = O
     model_t = M.model_t if t_code < 0 else t_code  # (a constant: LLVM keeps one)
     model_r = M.model_r if r_code < 0 else r_code
+    model_n = M.model_n if t_code < 0 else NORMAL_HERTZ  # (the specialised loops: Hertz)
     sparse = mode == MODE_SPARSE  # the rows in ``rows`` only
     stat = mode == MODE_STAT or mode == MODE_CACHED or sparse  # the per-particle sums in pstat
     wr = mode == MODE_CACHED or sparse  # store every contact's contribution
@@ -528,21 +584,12 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                 li = ri - 0.5 * delta
                 lj = rj - 0.5 * delta
                 vt = rvx * tx + rvy * ty + wri * li + wrj * lj
-                ca = math.sqrt(rstar * delta)  # Hertz contact radius a
-                sam = math.sqrt(ca * mstar)  # both dashpots are proportional to sqrt(a m*)
-                fn, fel, sn = normal_hertz(delta, vn, ca, sam, pair[mati, mj_, P_ESTAR],
-                                           pair[mati, mj_, P_CN])  # fmt: skip
-                dut = (dxi - dxj) * tx + (dyi - dyj) * ty
-                dut += dthi * li + dthj * lj
-                ft, ut = tangential_force(
-                    model_t, hist[k, H_UT], dut, vt, fn, delta, ca, sam, mstar,
-                    pair[mati, mj_, P_GSTAR], pair[mati, mj_, P_CT], pair[mati, mj_, P_BETA],
-                    pair[mati, mj_, P_MU_S], pair[mati, mj_, P_MD], v_reg,
-                    mstar * TANGENTIAL_MASS, dt,
-                )  # fmt: skip
-                mr, mk = rolling_moment(  # (iroll is the inertia the model in use takes)
-                    model_r, hist[k, H_MR], dthi - dthj, wri - wrj, fn, sn,
-                    pair[mati, mj_, P_MU_R], iroll, iroll, eta_r, dt,
+                fn, fel, ft, ut, mr, mk, wgt = contact_law(
+                    model_n, model_t, model_r, pair, mati, mj_, delta, vn, vt,
+                    (dxi - dxj) * tx + (dyi - dyj) * ty + (dthi * li + dthj * lj),
+                    dthi - dthj, wri - wrj, rstar, mstar, mstar * TANGENTIAL_MASS,
+                    iroll, iroll,  # (iroll is the inertia the rolling model in use takes)
+                    hist[k, H_UT], hist[k, H_MR], v_reg, eta_r, dt, stat,
                 )  # fmt: skip
                 b = -1
                 if trial_history(hist, hist_t, k, ut, mk, delta, vn):
@@ -560,10 +607,6 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                 pr = -mr * (wri - wrj)
                 fmag = abs(fn) + abs(ft)
                 on = 1.0
-                wgt = 0.0
-                if stat:  # how strongly the contact ties the particles' accelerations
-                    wgt = (sn + 8.0 * pair[mati, mj_, P_GSTAR] * ca) * (dt * dt / 6.0) + (
-                        pair[mati, mj_, P_CN] + pair[mati, mj_, P_CT]) * sam * (0.5 * dt)
                 # (a multiply and a max: the division LLVM hoisted out of the former
                 # `if delta > worst * min(ri, rj)` cost the loop 3 %, the indices 5 %)
                 worst = max(worst, delta * pk[k, K_INVRMIN])
@@ -652,20 +695,11 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                 rvy = vyi - om * lx
                 vn = rvx * nx + rvy * ny
                 vt = rvx * tx + rvy * ty + wri * d
-                ca = math.sqrt(ri * delta)
-                sam = math.sqrt(ca * mi)
-                fn, fel, sn = normal_hertz(delta, vn, ca, sam, pair[mati, wm, P_ESTAR],
-                                           pair[mati, wm, P_CN])  # fmt: skip
-                dut = (dxi + dphi * ly) * tx + (dyi - dphi * lx) * ty + dthi * d
-                ft, ut = tangential_force(
-                    model_t, whist[k, H_UT], dut, vt, fn, delta, ca, sam, mi,
-                    pair[mati, wm, P_GSTAR], pair[mati, wm, P_CT], pair[mati, wm, P_BETA],
-                    pair[mati, wm, P_MU_S], pair[mati, wm, P_MD], v_reg,
-                    mi * 2.0 / 7.0, dt,
-                )  # fmt: skip
-                mr, mk = rolling_moment(
-                    model_r, whist[k, H_MR], dthi - dphi, wri - om, fn, sn,
-                    pair[mati, wm, P_MU_R], inertia[i], inertia[i] + mi * ri * ri, eta_r, dt,
+                fn, fel, ft, ut, mr, mk, wgt = contact_law(
+                    model_n, model_t, model_r, pair, mati, wm, delta, vn, vt,
+                    (dxi + dphi * ly) * tx + (dyi - dphi * lx) * ty + dthi * d, dthi - dphi,
+                    wri - om, ri, mi, mi * 2.0 / 7.0, inertia[i], inertia[i] + mi * ri * ri,
+                    whist[k, H_UT], whist[k, H_MR], v_reg, eta_r, dt, stat,
                 )  # fmt: skip
                 b = -1
                 eimp = 0.0
@@ -685,10 +719,6 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
                 wear = pair[mati, wm, P_MU_S] * max(fn, 0.0) * abs(vt)
                 fmag = abs(fn) + abs(ft)
                 on = 1.0
-                wgt = 0.0
-                if stat:
-                    wgt = (sn + 8.0 * pair[mati, wm, P_GSTAR] * ca) * (dt * dt / 6.0) + (
-                        pair[mati, wm, P_CN] + pair[mati, wm, P_CT]) * sam * (0.5 * dt)
                 worst = max(worst, delta / ri)
             if b >= 0:
                 imp_pend[1, b] += 1.0
@@ -797,9 +827,9 @@ def _store8(cache, k, rd, a0, a1, a2, a3, a4, a5, a6, a7):
 
 @functools.cache
 def _forces_kernel(mt: int, mr: int, mode: int):
-    """``evaluate_forces`` for one pair of models (constants if in SPECIALISED, else -1:
-    read at run time) and mode, callable from Python; kept in Numba's disk cache."""
-    mt, mr = loop_codes(mt, mr)
+    """``evaluate_forces`` for the codes of ``loop_codes`` (constants if in SPECIALISED,
+    else -1: read at run time) and mode, callable from Python; kept in Numba's disk
+    cache."""
 
     def run(t_eval, t0, P, L, M, O, moved, rd, cache, wcache):
         evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mode)
@@ -817,14 +847,12 @@ def compute_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache) -> None:
         raise ValueError("an incremental evaluation needs pstat rows and a cache row for "
                          "every listed pair and wall candidate")
     mode = MODE_CACHED if cached else (MODE_STAT if stat else MODE_PLAIN)
-    _forces_kernel(int(M.model_t), int(M.model_r), mode)(t_eval, t0, P, L, M, O, moved, rd, cache,
-                                                  wcache)  # fmt: skip
+    _forces_kernel(*model_codes(M), mode)(t_eval, t0, P, L, M, O, moved, rd, cache, wcache)
 
 
 @functools.cache
 def _rows_kernel(mt: int, mr: int):
-    """``evaluate_rows`` for one pair of models (as ``_forces_kernel``)."""
-    mt, mr = loop_codes(mt, mr)
+    """``evaluate_rows`` for the codes of ``loop_codes`` (as ``_forces_kernel``)."""
 
     def run(t_eval, t0, P, L, M, O, moved, rows, cache, wcache):
         evaluate_rows(t_eval, t0, P, L, M, O, moved, rows, cache, wcache, mt, mr)
@@ -834,13 +862,22 @@ def _rows_kernel(mt: int, mr: int):
 
 def compute_rows(t_eval, t0, P, L, M, O, moved, rows, cache, wcache) -> None:
     """``evaluate_rows`` from Python (the caches as ``compute_forces`` with ``rd``)."""
-    _rows_kernel(int(M.model_t), int(M.model_r))(t_eval, t0, P, L, M, O, moved, rows, cache, wcache)
+    _rows_kernel(*model_codes(M))(t_eval, t0, P, L, M, O, moved, rows, cache, wcache)
+
+
+@jit
+def contact_energy(pair, mi, mj, delta, rstar):
+    """Elastic energy [J] of the normal spring of a contact between materials mi, mj at
+    overlap δ [m] (R* [m]; a wall: r_i) under the pair's law (``models.normal_energy``)."""
+    return normal_energy(int(pair[mi, mj, P_LAW]), delta, rstar, pair[mi, mj, P_ESTAR],
+                         pair[mi, mj, P_KN])  # fmt: skip
 
 
 @jit
 def elastic_energy(x, radius, mat, pair, nb_start, nb_j, wnb_start, wnb_s, seg_world, seg_next,
                    wall_mat, seg_wall):  # fmt: skip
-    """Σ 8/15 E* sqrt(R*) δ^{5/2} over all current contacts [J] (normal springs only)."""
+    """Σ of the normal springs' energy (``contact_energy``; Hertz 8/15 E* sqrt(R*) δ^{5/2})
+    over all current contacts [J]."""
     e = 0.0
     for i in range(x.shape[0]):
         for k in range(nb_start[i], nb_start[i + 1]):
@@ -849,15 +886,15 @@ def elastic_energy(x, radius, mat, pair, nb_start, nb_j, wnb_start, wnb_s, seg_w
             rsum = radius[i] + radius[j]
             if d < rsum:
                 rstar = radius[i] * radius[j] / rsum
-                e += hertz_energy(rsum - d, rstar, pair[mat[i], mat[j], P_ESTAR])
+                e += contact_energy(pair, mat[i], mat[j], rsum - d, rstar)
         for k in range(wnb_start[i], wnb_start[i + 1]):
             s = wnb_s[k]
             ok, qx, qy = contact_point(x[i, 0], x[i, 1], seg_world, s, seg_next)
             if ok:
                 d = math.hypot(qx - x[i, 0], qy - x[i, 1])
                 if d < radius[i]:
-                    p = pair[mat[i], wall_mat[seg_wall[s]]]
-                    e += hertz_energy(radius[i] - d, radius[i], p[P_ESTAR])
+                    e += contact_energy(pair, mat[i], wall_mat[seg_wall[s]], radius[i] - d,
+                                        radius[i])  # fmt: skip
     return e
 
 

@@ -7,9 +7,16 @@ Sign conventions (docs/model.md §2): ``vn > 0`` approaching; ``vt`` is the tang
 velocity of i's surface against j's; ``fn > 0`` is repulsive; ``ft`` is the
 tangential force on i along t; ``m`` is the rolling moment on i (about ẑ).
 
-To add a model: write its kernel here, add a branch to the slot's dispatcher
-(``tangential_force`` or ``rolling_moment``), one row to the slot's registry
-(``TANGENTIAL`` or ``ROLLING``) and its analytic test (docs/adding_a_model.md).
+Four slots, each a registry of names and a dispatcher: normal (``NORMAL``,
+``normal_force``; each law also gives its elastic energy, ``normal_energy``, and its
+contact time and deepest overlap, ``contact_time``, ``max_overlap``), damping
+(``DAMPING``, ``damping_factor``: how a dashpot's coefficient follows from a spring's
+stiffness and the restitution), tangential (``TANGENTIAL``, ``tangential_force``) and
+rolling (``ROLLING``, ``rolling_moment``).  ``forces.contact_law`` calls the four for
+one contact; pair and wall contacts both go through it.
+
+To add a model: write its kernel here, add a branch to the slot's dispatcher, one row
+to the slot's registry and its analytic test (docs/adding_a_model.md).
 """
 
 from __future__ import annotations
@@ -29,46 +36,114 @@ N_HIST = 4
 
 
 # ----------------------------------------------------------------- damping slot
-@jit
-def dashpot(beta: float, stiffness: float, mstar: float) -> float:
-    """Dashpot coefficient c = -2 sqrt(5/6) β sqrt(S m*) [N s/m] (Tsuji et al. 1992).
+# How the dashpot of a spring of tangent stiffness S follows from the restitution:
+# c = f(β) sqrt(S m*), f the law's factor, β = ln e / sqrt(ln² e + π²) ≤ 0.
+DAMPING = {"tsuji": 0, "viscous": 1, "none": 2}
+# The damping that gives each normal law its restitution exactly (``damping = "auto"``).
+EXACT_DAMPING = {"hertz": "tsuji", "hooke": "viscous"}
 
-    ``beta`` = ln e / sqrt(ln² e + π²) ≤ 0, ``stiffness`` S the contact's tangent
-    stiffness [N/m], ``mstar`` m* [kg]. The damping force is -c v.
+
+def damping_factor(law: int, beta: float) -> float:
+    """f(β) [-] of the damping law ``law`` (a ``DAMPING`` code), c = f sqrt(S m*):
+
+    - tsuji: f = -2 sqrt(5/6) β (Tsuji et al. 1992): restitution e exactly for a Hertz
+      spring (Antypov & Elliott 2011), at any impact speed;
+    - viscous: f = -2 β, the damping ratio ζ = -β of a linear oscillator: e exactly for
+      a linear (Hooke) spring, e = exp(-π ζ / sqrt(1 - ζ²));
+    - none: f = 0, elastic contacts (e = 1 whatever the materials say).
     """
-    return -2.0 * SQRT_5_6 * beta * math.sqrt(stiffness * mstar)
+    if law == DAMPING["tsuji"]:
+        return -2.0 * SQRT_5_6 * beta
+    if law == DAMPING["viscous"]:
+        return -2.0 * beta
+    return 0.0
 
 
 @jit
-def dashpot_factor(beta: float, modulus: float) -> float:
-    """-2 sqrt(5/6) β sqrt(k) [Pa^½]: with a stiffness S = k a that grows with the contact
-    radius a = sqrt(R* δ) (Hertz k = 2E*, Mindlin k = 8G*), ``dashpot`` is
-    c = factor sqrt(a m*).  Precomputed per material pair (``P_CN``, ``P_CT``) so that the
-    force loop takes one square root for both dashpots."""
-    return -2.0 * SQRT_5_6 * beta * math.sqrt(modulus)
+def dashpot(factor: float, stiffness: float, mstar: float) -> float:
+    """Dashpot coefficient c = f sqrt(S m*) [N s/m] (``damping_factor``: f [-]),
+    ``stiffness`` S the contact's tangent stiffness [N/m], ``mstar`` m* [kg]. The
+    damping force is -c v."""
+    return factor * math.sqrt(stiffness * mstar)
 
 
 # ------------------------------------------------------------------ normal slot
+NORMAL = {"hertz": 0, "hooke": 1}
+
+
 @jit
 def normal_hertz(delta, vn, a, sam, estar, cn):
-    """Hertz spring with the Tsuji dashpot (docs/model.md §2).
+    """Hertz spring with its dashpot (docs/model.md §2).
 
     F_el = 4/3 E* sqrt(R*) δ^{3/2} = 4/3 E* a δ, S_n = 2 E* sqrt(R* δ) = 2 E* a,
-    F_n  = F_el + c(S_n) v_n (repulsive > 0; not clamped, so the contact ends at
+    F_n  = F_el + c_n v_n (repulsive > 0; not clamped, so the contact ends at
     δ = 0 and the restitution equals e at any impact speed; Antypov & Elliott 2011).
     δ [m], v_n [m/s], a = sqrt(R* δ) [m], sam = sqrt(a m*) [(m kg)^½], E* [Pa],
-    cn = ``dashpot_factor``(β, 2E*), so that c(S_n) = cn sam.  Returns (F_n, F_el, S_n).
+    cn = f sqrt(2E*) (``damping_factor`` f), so that c_n = f sqrt(S_n m*) = cn sam.
+    Returns (F_n, F_el, S_n, c_n).
     """
     sn = 2.0 * estar * a
     fel = (4.0 / 3.0) * estar * a * delta
+    c = cn * sam
     # (cn v_n before sam, which comes last: one multiply-add after it)
-    return fel + (cn * vn) * sam, fel, sn
+    return fel + (cn * vn) * sam, fel, sn, c
+
+
+@jit
+def normal_hooke(delta, vn, sqm, kn, cn):
+    """Linear (Hooke) spring with its dashpot (Cundall & Strack 1979).
+
+    F_el = k_n δ, S_n = k_n, F_n = F_el + c_n v_n with c_n = f sqrt(k_n m*) = cn sqm
+    (cn = f sqrt(k_n), sqm = sqrt(m*)).  k_n [N/m] is ``contact.normal_stiffness``.
+    Not clamped (as ``normal_hertz``): with the viscous damping law the restitution is
+    e exactly and the contact lasts π / sqrt(k_n/m* (1 - ζ²)).
+    Returns (F_n, F_el, S_n, c_n).
+    """
+    fel = kn * delta
+    c = cn * sqm
+    return fel + c * vn, fel, kn, c
+
+
+@jit_inline
+def normal_force(model, delta, vn, a, sam, mstar, estar, kn, cn):
+    """Dispatch on the normal model code of ``NORMAL`` (inlined into the loop):
+    (F_n [N], F_el [N], S_n [N/m], c_n [N s/m])."""
+    if model == 1:
+        return normal_hooke(delta, vn, math.sqrt(mstar), kn, cn)
+    return normal_hertz(delta, vn, a, sam, estar, cn)
 
 
 @jit
 def hertz_energy(delta, rstar, estar):
     """Elastic energy stored in a Hertz contact, 8/15 E* sqrt(R*) δ^{5/2} [J]."""
     return (8.0 / 15.0) * estar * math.sqrt(rstar) * delta**2.5
+
+
+@jit
+def normal_energy(model, delta, rstar, estar, kn):
+    """Elastic energy of the normal spring of law ``model`` at overlap δ [m] [J]:
+    Hertz 8/15 E* sqrt(R*) δ^{5/2}, Hooke ½ k_n δ²."""
+    if model == 1:
+        return 0.5 * kn * delta * delta
+    return hertz_energy(delta, rstar, estar)
+
+
+def contact_time(model: int, mstar: float, rstar: float, estar: float, kn: float,
+                 v: float) -> float:  # fmt: skip
+    """Duration [s] of an undamped impact at speed v [m/s] under law ``model``: Hertz
+    2.87 (m*²/(R* E*² v))^{1/5} (Johnson 1985, §11.4), Hooke π sqrt(m*/k_n)."""
+    if model == NORMAL["hooke"]:
+        return math.pi * math.sqrt(mstar / kn)
+    return 2.87 * (mstar**2 / (rstar * estar**2 * v)) ** 0.2
+
+
+def max_overlap(model: int, mstar: float, rstar: float, estar: float, kn: float,
+                v: float) -> float:  # fmt: skip
+    """Deepest overlap [m] of an undamped impact at speed v [m/s] under law ``model``:
+    Hertz (15 m* v² / (16 E* sqrt(R*)))^{2/5}, Hooke v sqrt(m*/k_n)."""
+    if model == NORMAL["hooke"]:
+        return v * math.sqrt(mstar / kn)
+    return (15.0 * mstar * v**2 / (16.0 * estar * math.sqrt(rstar))) ** 0.4
 
 
 # -------------------------------------------------------------- tangential slot
@@ -109,13 +184,14 @@ def tangential_coulomb(vt, fn, mu, v_reg, mt, dt):
 
 
 @jit
-def tangential_mindlin_deresiewicz(ut, dut, vt, fn, delta, mstar, beta, mu, md):
+def tangential_mindlin_deresiewicz(ut, dut, vt, fn, delta, mstar, df, mu, md):
     """Mindlin–Deresiewicz as simplified by Zhou et al. (1999), Zhu et al. (2007) table 1.
 
     δ_t,max = μ E*/(4G*) δ_n (equal to μ (2-ν)/(2(1-ν)) δ_n for one material),
     F_t = -μ F_n (1 - (1 - |u|/δ_t,max)^{3/2}) sign(u) - c(S_t) v_t with
     S_t = 3/2 μ F_n sqrt(1 - |u|/δ_t,max) / δ_t,max the tangent stiffness, which
-    equals the Mindlin stiffness 8 G* sqrt(R* δ) at u = 0.  |u| ≤ δ_t,max.
+    equals the Mindlin stiffness 8 G* sqrt(R* δ) at u = 0, and c(S_t) = ``dashpot``(df,
+    S_t, m*) (df the damping law's factor).  |u| ≤ δ_t,max.
     Returns (F_t [N], new u [m]).
     """
     fnp = max(fn, 0.0)
@@ -127,7 +203,7 @@ def tangential_mindlin_deresiewicz(ut, dut, vt, fn, delta, mstar, beta, mu, md):
     ratio = 1.0 - ua / dmax
     fel = -math.copysign(mu * fnp * (1.0 - ratio**1.5), u)
     st = 1.5 * mu * fnp * math.sqrt(ratio) / dmax
-    ft = fel - dashpot(beta, st, mstar) * vt
+    ft = fel - dashpot(df, st, mstar) * vt
     cap = mu * fnp
     if abs(ft) > cap:
         ft = math.copysign(cap, ft)
@@ -138,14 +214,23 @@ TANGENTIAL = {"mindlin": 0, "coulomb": 1, "mindlin-deresiewicz": 2}
 
 
 @jit_inline
-def tangential_force(model, ut, dut, vt, fn, delta, a, sam, mstar, gstar, ct, beta, mu, md,
+def tangential_force(model, ut, dut, vt, fn, delta, a, sam, mstar, gstar, ct, df, mu, md,
                      v_reg, mt, dt):  # fmt: skip
     """Dispatch on the tangential model code of ``TANGENTIAL`` (inlined into the loop)."""
     if model == 0:
         return tangential_mindlin(ut, dut, vt, fn, a, sam, gstar, ct, mu)
     if model == 1:
         return tangential_coulomb(vt, fn, mu, v_reg, mt, dt)
-    return tangential_mindlin_deresiewicz(ut, dut, vt, fn, delta, mstar, beta, mu, md)
+    return tangential_mindlin_deresiewicz(ut, dut, vt, fn, delta, mstar, df, mu, md)
+
+
+@jit_inline
+def tangential_stiffness(model, a, sam, gstar, ct):
+    """(S_t [N/m], c_t [N s/m]) of the tangential law ``model`` for newmark's coupling
+    weight: the Mindlin spring 8 G* a and its dashpot ct sam.  Mindlin–Deresiewicz's
+    stiffness is at most that (equal at u = 0); Coulomb's viscous zone is no stiffer
+    than one step can follow, and the Mindlin values stand for it."""
+    return 8.0 * gstar * a, ct * sam
 
 
 # ----------------------------------------------------------------- rolling slot
@@ -193,3 +278,4 @@ def rolling_moment(model, mr, dthr, wr, fn, sn, mu_r, ieff, irol, eta_r, dt):
     if model == 2:
         return rolling_epsd(mr, dthr, wr, fn, sn, mu_r, irol, eta_r)
     return 0.0, 0.0
+

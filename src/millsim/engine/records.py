@@ -55,7 +55,8 @@ class ForceModel(NamedTuple):
     """The contact model and the walls: the pair table ``pair`` (M, M, P_*), gravity
     (2,) [m/s²], the wall segments (local and world coordinates, owning wall, next
     vertex), each wall's centre [m], speed [rad/s], ramp [s] and material, the
-    tangential and rolling model codes (``models.TANGENTIAL``, ``ROLLING``), the
+    normal, tangential and rolling model codes (``models.NORMAL``, ``TANGENTIAL``,
+    ``ROLLING``; the damping law is in the pair table's dashpot factors), the
     regularisation speed v_reg [m/s], the rolling damping ratio eta_r and dt [s]."""
 
     pair: np.ndarray
@@ -68,6 +69,7 @@ class ForceModel(NamedTuple):
     wall_w: np.ndarray
     wall_ramp: np.ndarray
     wall_mat: np.ndarray
+    model_n: int
     model_t: int
     model_r: int
     v_reg: float

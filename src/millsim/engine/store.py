@@ -22,9 +22,8 @@ import math
 import numpy as np
 
 from millsim.config import jit, jit_kernel
-from millsim.contact.forces import K_RSTAR
-from millsim.contact.models import H_DMAX, H_MR, N_HIST, hertz_energy
-from millsim.materials import P_ESTAR
+from millsim.contact.forces import K_RSTAR, contact_energy
+from millsim.contact.models import H_DMAX, H_MR, N_HIST
 
 
 @jit
@@ -103,7 +102,7 @@ def ended_by_removal(old_to_new, start, key, hist, radius, mat, pair, compliance
             if dm <= 0.0 or (old_to_new[i] < 0) == (old_to_new[j] < 0):
                 continue
             ri, rj = radius[i], radius[j]
-            ei, ej = contact_shares(dm, ri * rj / (ri + rj), pair[mat[i], mat[j], P_ESTAR],
+            ei, ej = contact_shares(pair, mat[i], mat[j], dm, ri * rj / (ri + rj),
                                     compliance[mat[i]], compliance[mat[j]])  # fmt: skip
             if old_to_new[i] >= 0:
                 energy[i] += ei
@@ -112,12 +111,13 @@ def ended_by_removal(old_to_new, start, key, hist, radius, mat, pair, compliance
 
 
 @jit_kernel
-def contact_shares(dmax, rstar, estar, ci, cj):
-    """The compression energy a contact has taken up, 8/15 E* sqrt(R*) δ_max^{5/2} [J]
-    (the elastic energy at its largest overlap δ_max [m]), split between the two bodies
-    in proportion to their compliances c = (1 - ν²)/E [1/Pa] (each body's share of the
-    overlap, docs/model.md §5).  Returns (E_i, E_j) [J]."""
-    e = hertz_energy(dmax, rstar, estar)
+def contact_shares(pair, mi, mj, dmax, rstar, ci, cj):
+    """The compression energy a contact between materials mi, mj has taken up: the
+    elastic energy at its largest overlap δ_max [m] (``forces.contact_energy``; Hertz
+    8/15 E* sqrt(R*) δ_max^{5/2}) [J], split between the two bodies in proportion to
+    their compliances c = (1 - ν²)/E [1/Pa] (each body's share of the overlap,
+    docs/model.md §5).  Returns (E_i, E_j) [J]."""
+    e = contact_energy(pair, mi, mj, dmax, rstar)
     if ci + cj <= 0.0:
         return 0.5 * e, 0.5 * e
     ei = e * (ci / (ci + cj))
@@ -187,7 +187,7 @@ def book_ended(committed, trial, wcommitted, wtrial, books):
             if dm > 0.0 and trial[k, H_DMAX] == 0.0:
                 j = nb_j[k]
                 mj = mat[j]
-                ei, ej = contact_shares(dm, pk[k, K_RSTAR], pair[mi, mj, P_ESTAR],
+                ei, ej = contact_shares(pair, mi, mj, dm, pk[k, K_RSTAR],
                                         compliance[mi], compliance[mj])  # fmt: skip
                 energy[i] += ei
                 energy[j] += ej
@@ -200,7 +200,7 @@ def book_ended(committed, trial, wcommitted, wtrial, books):
             if dm > 0.0 and wtrial[k, H_DMAX] == 0.0:
                 s = wnb_s[k]
                 mw = wall_mat[seg_wall[s]]
-                ei, _ = contact_shares(dm, radius[i], pair[mi, mw, P_ESTAR], compliance[mi],
+                ei, _ = contact_shares(pair, mi, mw, dm, radius[i], compliance[mi],
                                        compliance[mw])  # fmt: skip
                 energy[i] += ei
                 if gate[mi, 0] < math.inf:
