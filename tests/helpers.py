@@ -7,7 +7,11 @@ import math
 import numpy as np
 
 from millsim import Material, Particle, Scenario, Simulation, SimulationSettings, Wall
+from millsim.integrators import INTEGRATORS as _INTEGRATORS
 from millsim.scenario import ContactSettings
+
+# every integrator by name: the tests parametrised over them pick up a new one
+INTEGRATORS = list(_INTEGRATORS)
 
 E_SOFT = 1.0e8  # Pa: 2000x softer than steel, 4.6x longer contacts
 

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers import box, scenario, steel
+from helpers import INTEGRATORS, box, scenario, steel
 
 from millsim import Material, Particle, Scenario, ScenarioError, Simulation
 from millsim.breakage.laws import count_distribution, probability
@@ -134,7 +134,7 @@ def test_random_split_keeps_volume_and_draws_other_sizes():
     assert abs(w.sum() + sim.breakage.fines_kg[0] - feed) <= 1e-12 * feed
 
 
-@pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
+@pytest.mark.parametrize("integrator", INTEGRATORS)
 def test_runs_with_breakage_reproduce_and_resume_bit_for_bit(tmp_path, integrator):
     def make():
         return crowd(duration=0.04, integrator=integrator)

@@ -1,13 +1,20 @@
 """Two-body impacts against Hertz theory (issue 2, checks 1 and 2)."""
 
 import pytest
-from helpers import collide, contact_duration, head_on, mass, on_wall, overlap_pair, steel
+from helpers import (
+    INTEGRATORS,
+    collide,
+    contact_duration,
+    head_on,
+    mass,
+    on_wall,
+    overlap_pair,
+    steel,
+)
 
 from millsim.contact.forces import impact_bin
 from millsim.materials import effective_young
 from millsim.timestep import hertz_contact_time, hertz_max_overlap
-
-INTEGRATORS = ["newmark-iterative", "velocity-verlet"]
 
 
 def wall_overlap(sim):

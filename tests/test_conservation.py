@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from helpers import box, scenario, steel
+from helpers import INTEGRATORS, box, scenario, steel
 
 from millsim import Particle, Simulation
 
@@ -56,7 +56,7 @@ def energy_error(sim, duration, samples=100):
     return worst, collisions
 
 
-@pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
+@pytest.mark.parametrize("integrator", INTEGRATORS)
 def test_momentum_conserved_in_free_collisions(integrator):
     """No walls, no gravity: total linear momentum kept to round-off."""
     sim = gas(integrator, 20, walls=False, gravity=(0.0, 0.0))

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers import box, on_wall, scenario, steel
+from helpers import INTEGRATORS, box, on_wall, scenario, steel
 from test_friction import R, resting_height
 
 from millsim import Particle, Simulation
@@ -58,7 +58,7 @@ def test_oblique_impact_converges_to_same_answer():
     assert np.abs(oblique("velocity-verlet", 160) - oblique("newmark-iterative", 160)).max() < 1e-3
 
 
-@pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
+@pytest.mark.parametrize("integrator", INTEGRATORS)
 def test_iterations_reported(integrator):
     sim = on_wall(e=0.5, v=1.0, integrator=integrator)
     sim.advance(2000)

@@ -5,7 +5,17 @@ import math
 
 import numpy as np
 import pytest
-from helpers import box, collide, contact_duration, head_on, mass, on_wall, overlap_pair, steel
+from helpers import (
+    INTEGRATORS,
+    box,
+    collide,
+    contact_duration,
+    head_on,
+    mass,
+    on_wall,
+    overlap_pair,
+    steel,
+)
 
 from millsim import Particle, Simulation
 from millsim.contact.models import DAMPING, NORMAL, contact_time, damping_factor, max_overlap
@@ -13,7 +23,6 @@ from millsim.errors import ScenarioError
 from millsim.materials import damping_ratio, effective_young
 from millsim.scenario import Scenario
 
-INTEGRATORS = ["newmark-iterative", "velocity-verlet"]
 R = 0.01
 KN = 2.0e5  # N/m: a contact of 2 balls of 1 cm lasts π sqrt(m*/k) ≈ 4.5 ms
 

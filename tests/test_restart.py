@@ -6,6 +6,7 @@ import sys
 import h5py
 import numpy as np
 import pytest
+from helpers import INTEGRATORS
 
 import millsim
 from millsim import Material, Scenario, Simulation, SimulationSettings
@@ -36,7 +37,7 @@ def read_frames(path):
                                                                for k in f["series"]}
 
 
-@pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
+@pytest.mark.parametrize("integrator", INTEGRATORS)
 def test_stopped_and_resumed_run_is_identical(tmp_path, integrator):
     full = Simulation(small_mill(integrator))
     s_full = full.run(out=tmp_path / "full")

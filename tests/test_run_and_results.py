@@ -8,7 +8,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from helpers import box, scenario, steel
+from helpers import INTEGRATORS, box, scenario, steel
 
 import millsim
 import millsim.integrators as integ
@@ -55,7 +55,7 @@ def test_run_writes_results_that_load(tmp_path):
     assert json.loads((tmp_path / "provenance.json").read_text())["seed"] == 0
 
 
-@pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
+@pytest.mark.parametrize("integrator", INTEGRATORS)
 def test_runs_are_reproducible_bit_for_bit(integrator, tmp_path):
     a = Simulation(small_box(0.03, integrator))
     b = Simulation(small_box(0.03, integrator))
@@ -75,7 +75,7 @@ def test_overflow_path_grows_buffers_and_changes_nothing():
     assert np.array_equal(big.state.v, tiny.state.v)
 
 
-@pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
+@pytest.mark.parametrize("integrator", INTEGRATORS)
 def test_lists_outgrown_mid_run_change_nothing(integrator):
     """Lists with room for just the first build's entries overflow at a rebuild inside
     the time loop (velocity Verlet then returns mid-step, with the state drifted, and
@@ -97,7 +97,7 @@ def test_lists_outgrown_mid_run_change_nothing(integrator):
         assert np.array_equal(getattr(big.state, key), getattr(tight.state, key)), key
 
 
-@pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
+@pytest.mark.parametrize("integrator", INTEGRATORS)
 def test_calls_of_any_length_give_the_same_run(integrator):
     """A run does not depend on how its steps are split into calls of the time loop
     (velocity Verlet drifts in the pass that kicks the step before, except across a

@@ -3,6 +3,7 @@
 import h5py
 import numpy as np
 import pytest
+from helpers import INTEGRATORS
 from test_restart import small_mill as restart_mill
 
 from millsim import Simulation
@@ -41,7 +42,7 @@ def contents(path):
                 {k: f["frames"][k][:] for k in f["frames"]})  # fmt: skip
 
 
-@pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
+@pytest.mark.parametrize("integrator", INTEGRATORS)
 def test_samples_taken_in_the_loop_equal_those_taken_from_python(integrator, tmp_path):
     """Bit for bit: series, frames and summary (the loop stops its Verlet step at a
     sample as it does at a return, and both paths call ``sampling.sample_row``)."""

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers import box, collide, mass, overlap_pair, scenario, steel
+from helpers import INTEGRATORS, box, collide, mass, overlap_pair, scenario, steel
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from naive import all_pairs_within
@@ -131,7 +131,7 @@ def by_id(sim: Simulation) -> np.ndarray:
     return np.column_stack([sim.state.x[order], sim.state.w[order, None]])
 
 
-@pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
+@pytest.mark.parametrize("integrator", INTEGRATORS)
 def test_reordering_every_10_steps_follows_the_same_trajectory(integrator):
     plain, shuffled = crowd(integrator=integrator), crowd(integrator=integrator)
     rng = np.random.default_rng(3)
@@ -144,7 +144,7 @@ def test_reordering_every_10_steps_follows_the_same_trajectory(integrator):
     assert np.allclose(by_id(plain)[:, 2], by_id(shuffled)[:, 2], rtol=0, atol=1e-6)
 
 
-@pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
+@pytest.mark.parametrize("integrator", INTEGRATORS)
 def test_removing_a_particle_that_touches_nothing_changes_nothing_else(integrator):
     def scene():
         sim = crowd(integrator=integrator, gravity=(0.0, 0.0), speed=0.3)
@@ -164,7 +164,7 @@ def test_removing_a_particle_that_touches_nothing_changes_nothing_else(integrato
         assert np.array_equal(getattr(kept.state, name)[rest], getattr(cut.state, name)), name
 
 
-@pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
+@pytest.mark.parametrize("integrator", INTEGRATORS)
 def test_events_at_random_steps_change_nothing(integrator):
     ref, stopped = crowd(integrator=integrator), crowd(integrator=integrator)
     ref.advance(1500)
@@ -206,7 +206,7 @@ def two_materials(integrator):
     return sim, a, b, v
 
 
-@pytest.mark.parametrize("integrator", ["newmark-iterative", "velocity-verlet"])
+@pytest.mark.parametrize("integrator", INTEGRATORS)
 def test_compression_energies_of_a_head_on_impact_add_up_and_split_by_compliance(integrator):
     sim, a, b, v = two_materials(integrator)
     sim.track_contacts = True

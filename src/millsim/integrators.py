@@ -1,6 +1,10 @@
-"""Time integration: compiled loops that advance the state by many steps.
+"""Time integration: a compiled driver that advances the state by many steps, and the
+integrators' step functions it calls.
 
-Two integrators share the force code (``evaluate_forces``):
+The driver (``advance``) owns the list check and build, the commit of the contact
+history, the accumulation, the series samples, the events and the return statuses;
+an integrator is a step function and a row of ``INTEGRATORS`` (``_begin``, ``_step``
+dispatch on its code).  Two share the force code (``evaluate_forces``):
 
 * ``newmark-iterative`` — the seed's iterative refinement with jerk (docs/model.md §4):
   Newmark linear acceleration (β = 1/6, γ = 1/2) solved by fixed-point iteration
@@ -55,11 +59,15 @@ from millsim.contact.forces import (
     pair_constants_rows,
 )
 from millsim.contact.walls import place_segments, wall_angle
-from millsim.engine.records import Lists, Particles, ThreadBuffers
+from millsim.engine.records import Lists, NewmarkScratch, Particles, StepConsts, ThreadBuffers
 from millsim.engine.store import book_ended
 from millsim.sampling import sample_row
 
+# The integrators by name (a code each): a step function each (``newmark_step``,
+# ``verlet_step``), dispatched by the driver ``advance`` (``_begin``, ``_step``).
 INTEGRATORS = {"newmark-iterative": 0, "velocity-verlet": 1}
+NEWMARK = INTEGRATORS["newmark-iterative"]
+VERLET = INTEGRATORS["velocity-verlet"]
 
 OK = 0
 OVERFLOW_PAIRS = 1
@@ -91,6 +99,12 @@ S_BAD = 6  # particle index of the last failure
 S_LAST_EVALS = 7  # force evaluations of the last step (0: none yet); picks the active set
 S_DRIFTED = 8  # 1: velocity Verlet's state is mid-step (``advance``), else 0
 N_STATS = 9
+
+# newmark's counters kept through a driver call (``NewmarkScratch.ctr``)
+NM_STAMP = 0  # the active set's stamp (``active_rows``)
+NM_MOVED = 1  # particles still moving after the last evaluation
+NM_LAST = 2  # evaluations of the last step
+NM_TRANS = 3  # ``stats[S_REBUILDS]`` when the pair list was last transposed (-1: never)
 
 
 # The ``watch`` array: what the rebuild check needs to know of the state, filled by the
@@ -253,17 +267,18 @@ def advance_kernel(mt: int, mr: int):
 
 @jit
 def advance(mt, mr, args):
-    """``args`` = (C, S, L, M, R, O, A, bufs, samp, ev), the records of
+    """The driver: ``args`` = (C, S, L, M, R, O, A, bufs, samp, ev), the records of
     ``engine.records`` (``Simulation._kernel`` passes them): ``Control``, ``Motion``,
     ``Lists``, ``ForceModel``, ``Rebuild``, ``Outputs``, ``Accumulators``,
     ``ThreadBuffers``, ``Samples``, ``Events``; ``mt``, ``mr``: the model codes as
     compile-time constants, or -1 (``advance_kernel``).
 
     Advance the state (x, v, a, jerk b, θ, ω, α, angular jerk; (N,2) or (N,)) by
-    ``C.nsteps``.
-
-    The newmark iteration starts from the guess a⁽⁰⁾ = a_n + b_n dt, the last
-    step's jerk carried forward, which saves about one force evaluation a step.
+    ``C.nsteps`` steps of the integrator ``C.integrator`` (``INTEGRATORS``).  The driver
+    owns what every integrator shares: the list check and build before each step, the
+    commit of the contact history, the accumulation, the samples, the events and the
+    return statuses; the integrator is its step function (``newmark_step``,
+    ``verlet_step``, dispatched by ``_begin`` and ``_step``).
 
     Time is ``(step0 + k) * dt`` [s].  After every step the rates of the last force
     evaluation are integrated: ``acc += rates dt`` (dissipation, wall work and
@@ -273,28 +288,19 @@ def advance(mt, mr, args):
     With ``nthreads`` > 1 the forces and updates are computed on that many threads;
     ``bufs``: the force loop's per-thread buffers for them (``thread_buffers``, zero;
     the evaluations leave them so, and the caller keeps them between calls).
-    ``active_set`` (newmark): after a step's first force evaluation, a particle within
-    its tolerance keeps its guess and only the contacts of the others are evaluated
-    again (incremental evaluation; docs/integrators.md).  ``O.pstat`` (N, 2)
-    is needed by newmark only; Verlet may pass an empty (0, 2) one (saves 10 %).
-    Returns (status, steps done).
+    ``O.pstat`` (N, 2) is needed by newmark only; Verlet may pass an empty (0, 2) one
+    (saves 10 %).  Returns (status, steps done): OK, EVENT (stopped after a whole step
+    for Python to change the set), OVERFLOW_* (a list to grow; the call can be made
+    again as it is, mid-step or not) or a failure.
     """
     C, S, L, M, R, O, A, bufs, samp, ev = args
     integrator, nsteps, step0, dt = C.integrator, C.nsteps, C.step0, M.dt
-    max_overlap, rtol, atol, max_iter = C.max_overlap, C.rtol, C.atol, C.max_iter
-    nthreads, active_set = C.nthreads, C.active_set
-    x, v, a, b, th, w, al, bb = S.x, S.v, S.a, S.b, S.th, S.w, S.al, S.bb
-    radius, mass, inertia, mat = S.radius, S.mass, S.inertia, S.mat
+    x, v, a, radius, mass, inertia = S.x, S.v, S.a, S.radius, S.mass, S.inertia
     nb_start, nb_j, hist, hist_t, pk = L.nb_start, L.nb_j, L.hist, L.hist_t, L.pk
     wnb_start, wnb_s, whist, whist_t, newk = L.wnb_start, L.wnb_s, L.whist, L.whist_t, L.newk
-    pair, gravity, model_r = M.pair, M.gravity, M.model_r
-    seg_local, seg_wall, seg_next, seg_world = M.seg_local, M.seg_wall, M.seg_next, M.seg_world
-    wall_center, wall_w, wall_ramp = M.wall_center, M.wall_w, M.wall_ramp
-    skin, x_build, phi_build, bounds = R.skin, R.x_build, R.phi_build, R.bounds
-    wall_rmax, wgrid_f, wgrid_i = R.wall_rmax, R.wgrid_f, R.wgrid_i
-    cell_start, cell_seg = R.cell_start, R.cell_seg
-    force, torque, wall_torque, diag, rates = O.force, O.torque, O.wall_torque, O.diag, O.rates
-    pstat, imp_pend, seg_rate, seg_imp = O.pstat, O.imp_pend, O.seg_rate, O.seg_imp
+    wall_w, wall_ramp = M.wall_w, M.wall_ramp
+    rates, seg_rate, seg_imp, imp_pend, diag = O.rates, O.seg_rate, O.seg_imp, O.imp_pend, \
+        O.diag  # fmt: skip
     stats, acc, imp_hist, seg_wear = A.stats, A.acc, A.imp_hist, A.seg_wear
     # series samples taken here (``sampling.sample_row``) every ``every`` steps counted
     # from ``first``, and at step ``last`` (the run's end), into the rows of ``sbuf``
@@ -308,58 +314,18 @@ def advance(mt, mr, args):
     # contact's compression energy into ``energy``, the gated ones' rows into ``ev_buf``)
     stop_at, rebuild_stop, track = ev.stop_at, ev.rebuild_stop, ev.track
     n = x.shape[0]
+    nt = max(C.nthreads, 1) if n >= 2 * C.nthreads else 1  # threads of the update loops
     # reciprocals once per call: the update loops multiply instead of dividing
-    inv_m = 1.0 / mass
-    inv_i = 1.0 / inertia
-    inv_dt = 1.0 / dt
-    h3 = dt * dt / 3.0  # x = x_n + v_n dt + h3 a_n + h6 a_{n+1}
-    h6 = dt * dt / 6.0
-    watch = np.zeros(N_WATCH)  # filled by each step's last update loop
-    nt = max(nthreads, 1) if n >= 2 * nthreads else 1  # threads of the update loops
-    wout = np.zeros((nt, 4))  # per chunk: first bad particle, d² v² a² maxima
-    conv = np.zeros(nt, np.bool_)
-    moved = np.ones(n, np.bool_)
-    # kept in ``stats`` so that a run does not depend on where it returns to Python
-    last_evals = stats[S_LAST_EVALS] if stats[S_LAST_EVALS] > 0 else max_iter
-    # newmark's later iterations evaluate only the contacts of particles not yet
-    # within their tolerance; the caches hold every contact's last contribution
-    active = active_set and integrator == 0
-    cache = np.empty((nb_j.shape[0] if active else 0, N_CACHE_PAIR))
-    wcache = np.empty((wnb_s.shape[0] if active else 0, N_CACHE_WALL))
-    # views made once (each view made in the loop costs a reference count pair a step)
-    cache0, wcache0, wout0 = cache[:0], wcache[:0], wout[0]
-    # the active set's index scratch: the moved particles, the rows and the particles an
-    # incremental evaluation visits, their marks, and the pair list by its second
-    # particle (made again after every list build: ``tr_rebuilds``)
-    na = n if active else 0
-    mlist = np.empty(na, np.int64)
-    rows = np.empty(na, np.int64)
-    touch = np.empty(na, np.int64)
-    mark_r = np.full(na, -1, np.int64)
-    mark_t = np.full(na, -1, np.int64)
-    tr_start = np.zeros(na + 1, np.int64)
-    tr_i = np.empty(nb_j.shape[0] if active else 0, np.int64)
-    tr_rebuilds = -1.0
-    stamp = 0
-    nmv = 0
-    gmag = math.hypot(gravity[0], gravity[1])
-    nm = n if integrator == 0 else 0  # newmark's scratch (none for Verlet)
-    vp = np.empty((nm, 2))
-    dx = np.empty((nm, 2))
-    wp = np.empty(nm)
-    dth = np.empty(nm)
-    xp = np.empty((nm, 2))
-    g = np.empty((nm, 2))
-    ga = np.empty(nm)
-    # the force loop's records (forces.evaluate_forces): the state it sees, the model,
-    # outputs.  Verlet's (MODE_VERLET): its half-step state and a_n, α_n, from which the
-    # loop forms the dashpots' velocities and the displacements (``forces.motion``)
-    p_verlet = Particles(x, v, w, a, al, radius, mass, inertia, mat)
-    p_newmark = Particles(xp, vp, wp, dx, dth, radius, mass, inertia, mat)
-    model, out = M, O
-    # the lists with (committed, trial) history.  Newmark's committed and trial history
-    # swap roles after every step instead of being copied; ``swapped`` says whether the
-    # committed one is in the caller's trial array.  Verlet updates it in place.
+    K = StepConsts(dt, 1.0 / dt, dt * dt / 3.0, dt * dt / 6.0,
+                   math.hypot(M.gravity[0], M.gravity[1]), nt, 1.0 / mass, 1.0 / inertia,
+                   np.zeros(N_WATCH), np.zeros((nt, 4)), np.ones(n, np.bool_), R.x_build,
+                   R.bounds, stats, track)  # fmt: skip
+    W = newmark_scratch(C, S, L, K)
+    # the lists with (committed, trial) history.  The committed and trial history swap
+    # roles after every step instead of being copied; ``swapped`` says whether the
+    # committed one is in the caller's trial array.  An integrator with one evaluation
+    # a step (``_in_place``) updates it in place (half the history traffic), unless
+    # ``track`` must find the contacts that ended by comparing the two.
     # ``pk``: the pair constants of the lists (``forces.pair_constants``), made by
     # every build (kept with the lists: at 10⁶ particles making them anew at every
     # call took 54 ms, more than a step).
@@ -367,141 +333,40 @@ def advance(mt, mr, args):
     l_caller = Lists(nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk, newk)
     l_swapped = Lists(nb_start, nb_j, hist_t, hist, wnb_start, wnb_s, whist_t, whist, pk, newk)
     swapped = False
+    swaps = not _in_place(integrator) or track
     # what ``engine.store.book_ended`` reads and writes besides the history
-    books = (nb_start, nb_j, pk, wnb_start, wnb_s, radius, mass, mat, pair, M.wall_mat,
-             seg_wall, ev.compliance, ev.gate, ev.energy, ev.ev_buf, ev.ev_count)  # fmt: skip
-    # (with ``track`` Verlet keeps its committed and trial history apart too: the
-    # contacts that end are found by comparing them)
-    swaps = integrator == 0 or track
-    if integrator == 0:  # the first guess; ``_commit`` makes the next ones
-        for i in range(n):
-            g[i, 0] = a[i, 0] + dt * b[i, 0]
-            g[i, 1] = a[i, 1] + dt * b[i, 1]
-            ga[i] = al[i] + dt * bb[i]
-    verlet = integrator == 1
-    # Velocity Verlet drifts each step's positions in the pass that kicks the step
-    # before (``_kick_drift``), so between them the state is mid-step: x at t + dt,
-    # v and ω at the half step (``stats[S_DRIFTED]`` = 1).  A call's last step only
-    # kicks, so that what Python sees at an output is the state at t; a return mid-step
-    # (a list to grow, a failure) leaves the flag set and the next call goes on from it.
+    books = (nb_start, nb_j, pk, wnb_start, wnb_s, radius, mass, S.mat, M.pair, M.wall_mat,
+             M.seg_wall, ev.compliance, ev.gate, ev.energy, ev.ev_buf, ev.ev_count)  # fmt: skip
     for step in range(nsteps):
         t = (step0 + step) * dt
-        t1 = t + dt
         lc = l_swapped if swapped else l_caller
         s_abs = step0 + step + 1
         sample_now = every > 0 and ((s_abs - first) % every == 0 or s_abs == last)
         stop_here = s_abs == stop_at
-        if verlet and stats[S_DRIFTED] == 0:  # (a call's first step)
-            if nt > 1:
-                _drift_par(nt, dt, x, v, a, w, al, th, x_build, bounds, wout)
-            else:
-                _drift(0, n, dt, x, v, a, w, al, th, x_build, bounds, wout0)
-            _merge_watch(watch, wout, nt)
-            stats[S_DRIFTED] = 1
-        # (Verlet's x are those the forces are evaluated at: its lists are checked and
-        # built there, at t + dt)
-        status = check_lists(t, dt, x, v, a, x_build, phi_build, bounds, skin, wall_w,
-                             wall_ramp, wall_rmax, stats, watch, verlet)  # fmt: skip
+        # the integrator's start of a step: the time its positions x are at now, where
+        # the lists are checked and built (t; Verlet's drift: t + dt)
+        t_x = _begin(integrator, t, S, K)
+        status = check_lists(t, dt, x, v, a, R.x_build, R.phi_build, R.bounds, R.skin, wall_w,
+                             wall_ramp, R.wall_rmax, stats, K.watch, t_x > t)  # fmt: skip
         if status == REBUILD:  # (build_lists allocates: kept out of the per-step kernels)
             status = build_lists(
-                t1 if verlet else t, x, radius, mass, inertia, model_r, watch[W_SKIN],
-                x_build, phi_build, nb_start, nb_j, lc.hist, pk, wnb_start, wnb_s, lc.whist,
-                seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wgrid_f,
-                wgrid_i, cell_start, cell_seg, stats, nt,
+                t_x, x, radius, mass, inertia, M.model_r, K.watch[W_SKIN], R.x_build,
+                R.phi_build, nb_start, nb_j, lc.hist, pk, wnb_start, wnb_s, lc.whist,
+                M.seg_local, M.seg_wall, M.seg_world, M.wall_center, wall_w, wall_ramp,
+                R.wgrid_f, R.wgrid_i, R.cell_start, R.cell_seg, stats, nt,
             )  # fmt: skip
             if stats[S_REBUILDS] >= rebuild_stop:
                 stop_here = True
         if status != OK:
             _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
             return status, step
-        if verlet:
-            # (np.bool_: a literal False would compile the force loop once more)
-            forces_at(t1, t, p_verlet, lc if track else l_inplace, model, out, bufs, moved,
-                      np.bool_(False), cache0, wcache0, mt, mr, MODE_VERLET)  # fmt: skip
-            if track and book_ended(lc.hist, lc.hist_t, lc.whist, lc.whist_t, books):
-                stop_here = True
-            # a return or a sample follows: the state whole at t + dt
-            if (step == nsteps - 1 or diag[D_OVERLAP] > max_overlap or sample_now
-                    or stop_here):  # fmt: skip
-                if nt > 1:
-                    _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al,
-                              bb)  # fmt: skip
-                else:
-                    _kick(0, n, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb)
-                stats[S_DRIFTED] = 0
-            else:
-                if nt > 1:
-                    _kick_drift_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b,
-                                    w, al, bb, th, x_build, bounds, wout)  # fmt: skip
-                else:
-                    _kick_drift(0, n, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w,
-                                al, bb, th, x_build, bounds, wout0)  # fmt: skip
-                _merge_watch(watch, wout, nt)
-            evals = 1
-        else:  # Newmark linear acceleration by fixed-point iteration
-            # the active set pays for its caches only where steps take several
-            # evaluations (a bed at rest converges in one or two)
-            use = active and last_evals > 2
-            evals = 0
-            converged = False
-            while evals < max_iter and not converged:
-                if use and evals > 0 and SPARSE_FROM * nmv <= n:
-                    # a later evaluation with few moved: only the contacts of the moved
-                    # particles (``active_rows``), and the prediction and the test only
-                    # for the particles whose forces that can change: O(moved), not O(N)
-                    stamp += 1
-                    nr, ntc = active_rows(mlist[:nmv], nb_start, nb_j, tr_start, tr_i, stamp,
-                                          mark_r, mark_t, rows, touch)  # fmt: skip
-                    tv = touch[:ntc]
-                    _predict_list(tv, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
-                    evaluate_rows(t1, t, p_newmark, lc, model, out, moved, rows[:nr], cache,
-                                  wcache, mt, mr)  # fmt: skip
-                    converged, nmv = _correct_list(tv, force, torque, pstat, inv_m, inv_i,
-                                                   radius, g, ga, gmag, atol, rtol, moved,
-                                                   mlist)  # fmt: skip
-                    evals += 1
-                    continue
-                # over all N: a step's first evaluation, every one without the active
-                # set, and a later one while many moved, spread through the charge
-                # (passes over all N then cost less than lists of nearly all of them)
-                if nt > 1:
-                    _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
-                else:
-                    _predict(0, n, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
-                if use:  # (the first writes the caches, the later ones add changes)
-                    forces_at(t1, t, p_newmark, lc, model, out, bufs, moved,
-                              np.bool_(evals > 0), cache, wcache, mt, mr,
-                              MODE_CACHED)  # fmt: skip
-                else:
-                    forces_at(t1, t, p_newmark, lc, model, out, bufs, moved, np.bool_(False),
-                              cache0, wcache0, mt, mr, MODE_STAT)  # fmt: skip
-                if nt > 1:
-                    converged = _correct_par(nt, force, torque, pstat, inv_m, inv_i, radius,
-                                             g, ga, gmag, atol, rtol, moved, use,
-                                             conv)  # fmt: skip
-                else:
-                    converged = _correct(0, n, force, torque, pstat, inv_m, inv_i, radius,
-                                         g, ga, gmag, atol, rtol, moved, use)  # fmt: skip
-                evals += 1
-                if use and not converged:
-                    nmv = moved_list(moved, mlist)
-                    if tr_rebuilds != stats[S_REBUILDS]:  # the lists changed: transpose anew
-                        transpose_pairs(nb_start, nb_j, tr_start, tr_i)
-                        tr_rebuilds = stats[S_REBUILDS]
-            last_evals = evals
-            stats[S_LAST_EVALS] = evals
-            if track and book_ended(lc.hist, lc.hist_t, lc.whist, lc.whist_t, books):
-                stop_here = True
-            if not converged:
-                stats[S_UNCONVERGED] += 1
-            if nt > 1:
-                _commit_par(nt, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b,
-                            g, th, w, al, bb, ga, x_build, bounds, wout)  # fmt: skip
-            else:
-                _commit(0, n, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b,
-                        g, th, w, al, bb, ga, x_build, bounds, wout0)  # fmt: skip
-            _merge_watch(watch, wout, nt)
-        if swaps:  # commit the trial history (else Verlet updated it in place)
+        # the step: its state whole at t + dt if the call returns or samples after it
+        whole = step == nsteps - 1 or sample_now or stop_here
+        evals, ended = _step(integrator, t, lc if swaps else l_inplace, whole, C, S, M, O,
+                             bufs, K, W, books, mt, mr)  # fmt: skip
+        if ended:
+            stop_here = True
+        if swaps:  # commit the trial history
             swapped = not swapped
         for k in range(rates.shape[0]):
             acc[k] += rates[k] * dt
@@ -516,20 +381,223 @@ def advance(mt, mr, args):
         stats[S_EVALS] += evals
         if evals > stats[S_MAX_EVALS]:
             stats[S_MAX_EVALS] = evals
-        if diag[D_OVERLAP] > max_overlap:
+        if diag[D_OVERLAP] > C.max_overlap:
             _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
             return OVERLAP, step + 1
         if sample_now and scount[0] < sbuf.shape[0]:
-            sample_row(sbuf[scount[0]], s_abs * dt, x, v, w, radius, mass, inertia, mat,
-                       (seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w,
-                        wall_ramp, M.wall_mat), (nb_start, nb_j, wnb_start, wnb_s),
-                       (pair, gravity), (acc, diag, wall_torque), samp.mill)  # fmt: skip
+            sample_row(sbuf[scount[0]], s_abs * dt, x, v, S.w, radius, mass, inertia, S.mat,
+                       (M.seg_local, M.seg_wall, M.seg_next, M.seg_world, M.wall_center,
+                        wall_w, wall_ramp, M.wall_mat), (nb_start, nb_j, wnb_start, wnb_s),
+                       (M.pair, M.gravity), (acc, diag, O.wall_torque), samp.mill)  # fmt: skip
             scount[0] += 1
         if stop_here:
             _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
             return EVENT, step + 1
     _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
     return OK, nsteps
+
+
+# ------------------------------------------------------------------ integrators
+# An integrator is a step function and a row of INTEGRATORS; ``_begin``, ``_step`` and
+# ``_in_place`` dispatch on its code (inlined into the driver, as the contact slots
+# are into the force loop).  A step function advances the state from t to t + dt,
+# leaves the forces of its last evaluation in the outputs (whose rates the driver
+# integrates) and its trial history in ``lc``, and returns (force evaluations, whether
+# a tracked contact ended: ``engine.store.book_ended``).
+
+
+@jit_inline
+def _in_place(integrator):
+    """Whether the integrator writes the contact history in place (one evaluation a
+    step reads each contact's history before writing it), not into a trial copy."""
+    return integrator == VERLET
+
+
+@jit_inline
+def _begin(integrator, t, S, K):
+    """The integrator's part before the list check; returns the time its positions
+    are at (the lists are checked and built there)."""
+    if integrator == VERLET:
+        return verlet_begin(t, S, K)
+    return t
+
+
+@jit_inline
+def _step(integrator, t, lc, whole, C, S, M, O, bufs, K, W, books, mt, mr):
+    """One step of the integrator (``newmark_step``, ``verlet_step``)."""
+    if integrator == VERLET:
+        return verlet_step(t, lc, whole, C, S, M, O, bufs, K, W, books, mt, mr)
+    return newmark_step(t, lc, whole, C, S, M, O, bufs, K, W, books, mt, mr)
+
+
+@jit
+def newmark_scratch(C, S, L, K):
+    """Newmark's scratch for a driver call (``records.NewmarkScratch``; empty for
+    another integrator), with the first guess a⁽⁰⁾ = a_n + b_n dt: the last step's jerk
+    carried forward, which saves about one force evaluation a step."""
+    n = S.x.shape[0]
+    nm = n if C.integrator == NEWMARK else 0
+    # newmark's later iterations evaluate only the contacts of particles not yet
+    # within their tolerance; the caches hold every contact's last contribution
+    active = C.active_set and C.integrator == NEWMARK
+    na = n if active else 0
+    g = np.empty((nm, 2))
+    ga = np.empty(nm)
+    dt = K.dt
+    for i in range(nm):
+        g[i, 0] = S.a[i, 0] + dt * S.b[i, 0]
+        g[i, 1] = S.a[i, 1] + dt * S.b[i, 1]
+        ga[i] = S.al[i] + dt * S.bb[i]
+    # counters kept through the call: the active set's stamp, the moved count, the
+    # last step's evaluations (in ``stats`` too, so that a run does not depend on
+    # where it returns to Python) and the rebuild count the transpose was made at
+    ctr = np.zeros(4, np.int64)
+    last = K.stats[S_LAST_EVALS]
+    ctr[NM_LAST] = int(last) if last > 0 else C.max_iter
+    ctr[NM_TRANS] = -1
+    cache = np.empty((L.nb_j.shape[0] if active else 0, N_CACHE_PAIR))
+    wcache = np.empty((L.wnb_s.shape[0] if active else 0, N_CACHE_WALL))
+    return NewmarkScratch(
+        g, ga, np.empty((nm, 2)), np.empty((nm, 2)), np.empty((nm, 2)), np.empty(nm),
+        np.empty(nm), np.zeros(K.nt, np.bool_), cache, wcache, cache[:0], wcache[:0],
+        np.empty(na, np.int64), np.empty(na, np.int64), np.empty(na, np.int64),
+        np.full(na, -1, np.int64), np.full(na, -1, np.int64), np.zeros(na + 1, np.int64),
+        np.empty(L.nb_j.shape[0] if active else 0, np.int64), ctr, active,
+    )  # fmt: skip
+
+
+@jit_inline
+def newmark_step(t, lc, whole, C, S, M, O, bufs, K, W, books, mt, mr):
+    """Newmark linear acceleration by fixed-point iteration (module docstring), with
+    the active set: after a step's first force evaluation, a particle within its
+    tolerance keeps its guess and only the contacts of the others are evaluated again
+    (incremental evaluation; docs/integrators.md).  Every step ends whole (``whole``
+    is not needed)."""
+    x, v, a, b, th, w, al, bb = S.x, S.v, S.a, S.b, S.th, S.w, S.al, S.bb
+    radius, force, torque, pstat = S.radius, O.force, O.torque, O.pstat
+    nb_start, nb_j = lc.nb_start, lc.nb_j
+    dt, inv_dt, h3, h6, nt, inv_m, inv_i = K.dt, K.inv_dt, K.h3, K.h6, K.nt, K.inv_m, K.inv_i
+    g, ga, xp, vp, dx, dth, wp = W.g, W.ga, W.xp, W.vp, W.dx, W.dth, W.wp
+    mlist, rows, touch, ctr, moved, stats = W.mlist, W.rows, W.touch, W.ctr, K.moved, K.stats
+    atol, rtol, max_iter, gmag = C.atol, C.rtol, C.max_iter, K.gmag
+    n = x.shape[0]
+    t1 = t + dt
+    p_newmark = Particles(xp, vp, wp, dx, dth, radius, S.mass, S.inertia, S.mat)
+    # the active set pays for its caches only where steps take several evaluations
+    # (a bed at rest converges in one or two)
+    use = W.active and ctr[NM_LAST] > 2
+    evals = 0
+    converged = False
+    while evals < max_iter and not converged:
+        nmv = ctr[NM_MOVED]
+        if use and evals > 0 and SPARSE_FROM * nmv <= n:
+            # a later evaluation with few moved: only the contacts of the moved
+            # particles (``active_rows``), and the prediction and the test only for the
+            # particles whose forces that can change: O(moved), not O(N)
+            ctr[NM_STAMP] += 1
+            nr, ntc = active_rows(mlist[:nmv], nb_start, nb_j, W.tr_start, W.tr_i,
+                                  ctr[NM_STAMP], W.mark_r, W.mark_t, rows, touch)  # fmt: skip
+            tv = touch[:ntc]
+            _predict_list(tv, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
+            evaluate_rows(t1, t, p_newmark, lc, M, O, moved, rows[:nr], W.cache, W.wcache, mt,
+                          mr)  # fmt: skip
+            converged, ctr[NM_MOVED] = _correct_list(tv, force, torque, pstat, inv_m, inv_i,
+                                                    radius, g, ga, gmag, atol, rtol, moved,
+                                                    mlist)  # fmt: skip
+            evals += 1
+            continue
+        # over all N: a step's first evaluation, every one without the active set, and
+        # a later one while many moved, spread through the charge (passes over all N
+        # then cost less than lists of nearly all of them)
+        if nt > 1:
+            _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
+        else:
+            _predict(0, n, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
+        if use:  # (the first writes the caches, the later ones add changes)
+            forces_at(t1, t, p_newmark, lc, M, O, bufs, moved, np.bool_(evals > 0), W.cache,
+                      W.wcache, mt, mr, MODE_CACHED)  # fmt: skip
+        else:
+            forces_at(t1, t, p_newmark, lc, M, O, bufs, moved, np.bool_(False), W.cache0,
+                      W.wcache0, mt, mr, MODE_STAT)  # fmt: skip
+        if nt > 1:
+            converged = _correct_par(nt, force, torque, pstat, inv_m, inv_i, radius, g, ga,
+                                     gmag, atol, rtol, moved, use, W.conv)  # fmt: skip
+        else:
+            converged = _correct(0, n, force, torque, pstat, inv_m, inv_i, radius, g, ga,
+                                 gmag, atol, rtol, moved, use)  # fmt: skip
+        evals += 1
+        if use and not converged:
+            ctr[NM_MOVED] = moved_list(moved, mlist)
+            if ctr[NM_TRANS] != stats[S_REBUILDS]:  # the lists changed: transpose anew
+                transpose_pairs(nb_start, nb_j, W.tr_start, W.tr_i)
+                ctr[NM_TRANS] = int(stats[S_REBUILDS])
+    ctr[NM_LAST] = evals
+    stats[S_LAST_EVALS] = evals
+    ended = K.track and book_ended(lc.hist, lc.hist_t, lc.whist, lc.whist_t, books)
+    if not converged:
+        stats[S_UNCONVERGED] += 1
+    wout = K.wout
+    if nt > 1:
+        _commit_par(nt, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b, g, th, w,
+                    al, bb, ga, K.x_build, K.bounds, wout)  # fmt: skip
+    else:
+        _commit(0, n, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b, g, th, w,
+                al, bb, ga, K.x_build, K.bounds, wout[0])  # fmt: skip
+    _merge_watch(K.watch, wout, nt)
+    return evals, ended
+
+
+@jit_inline
+def verlet_begin(t, S, K):
+    """Velocity Verlet drifts each step's positions in the pass that kicks the step
+    before (``_kick_drift``), so between them the state is mid-step: x at t + dt, v and
+    ω at the half step (``stats[S_DRIFTED]`` = 1).  A call's first step drifts here
+    unless the call before returned mid-step (a list to grow, a failure), where the
+    state is drifted already.  Returns t + dt, the time of x."""
+    if K.stats[S_DRIFTED] == 0:
+        n, nt, wout = S.x.shape[0], K.nt, K.wout
+        if nt > 1:
+            _drift_par(nt, K.dt, S.x, S.v, S.a, S.w, S.al, S.th, K.x_build, K.bounds, wout)
+        else:
+            _drift(0, n, K.dt, S.x, S.v, S.a, S.w, S.al, S.th, K.x_build, K.bounds, wout[0])
+        _merge_watch(K.watch, wout, nt)
+        K.stats[S_DRIFTED] = 1
+    return t + K.dt
+
+
+@jit_inline
+def verlet_step(t, lc, whole, C, S, M, O, bufs, K, W, books, mt, mr):
+    """Velocity Verlet (module docstring) from the drifted state: the forces at
+    x(t + dt), then the kick; with ``whole`` (the driver returns or samples after this
+    step), an event, or an overlap the driver will stop for, the state is left whole
+    at t + dt (the kick alone: ``stats[S_DRIFTED]`` = 0), else the kick and the next
+    step's drift in one pass."""
+    x, v, a, b, th, w, al, bb = S.x, S.v, S.a, S.b, S.th, S.w, S.al, S.bb
+    force, torque = O.force, O.torque
+    dt, inv_dt, nt, inv_m, inv_i, wout = K.dt, K.inv_dt, K.nt, K.inv_m, K.inv_i, K.wout
+    n = x.shape[0]
+    # the force loop's state (MODE_VERLET): the half-step state and a_n, α_n, from
+    # which it forms the dashpots' velocities and the displacements (``forces.motion``)
+    p_verlet = Particles(x, v, w, a, al, S.radius, S.mass, S.inertia, S.mat)
+    # (np.bool_: a literal False would compile the force loop once more)
+    forces_at(t + dt, t, p_verlet, lc, M, O, bufs, K.moved, np.bool_(False), W.cache0,
+              W.wcache0, mt, mr, MODE_VERLET)  # fmt: skip
+    ended = K.track and book_ended(lc.hist, lc.hist_t, lc.whist, lc.whist_t, books)
+    if whole or ended or O.diag[D_OVERLAP] > C.max_overlap:
+        if nt > 1:
+            _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb)
+        else:
+            _kick(0, n, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb)
+        K.stats[S_DRIFTED] = 0
+    else:
+        if nt > 1:
+            _kick_drift_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al,
+                            bb, th, K.x_build, K.bounds, wout)  # fmt: skip
+        else:
+            _kick_drift(0, n, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al,
+                        bb, th, K.x_build, K.bounds, wout[0])  # fmt: skip
+        _merge_watch(K.watch, wout, nt)
+    return 1, ended
 
 
 # ------------------------------------------------------------------ update loops

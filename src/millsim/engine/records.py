@@ -224,3 +224,59 @@ class Events(NamedTuple):
     energy: np.ndarray
     ev_buf: np.ndarray
     ev_count: np.ndarray
+
+
+class StepConsts(NamedTuple):
+    """What a call of the driver (``integrators.advance``) makes once for its steps:
+    dt [s], 1/dt, dt²/3, dt²/6, |g| [m/s²], the threads of the update loops, 1/m,
+    1/I, the list check's ``watch`` (``integrators.W_*``), the update loops' per-chunk
+    watch ``wout`` (nt, 4), newmark's ``moved`` (N,) bool, the build positions and the
+    bounds (``Rebuild``), ``stats`` and whether ended contacts are booked (``track``)."""
+
+    dt: float
+    inv_dt: float
+    h3: float
+    h6: float
+    gmag: float
+    nt: int
+    inv_m: np.ndarray
+    inv_i: np.ndarray
+    watch: np.ndarray
+    wout: np.ndarray
+    moved: np.ndarray
+    x_build: np.ndarray
+    bounds: np.ndarray
+    stats: np.ndarray
+    track: bool
+
+
+class NewmarkScratch(NamedTuple):
+    """Newmark's scratch for a driver call (``integrators.newmark_scratch``; no rows for
+    another integrator): the guesses g (N,2), ga (N,), the predicted state xp, vp, the
+    displacements dx, dth and the spin wp, per-thread convergence ``conv``, the
+    active set's caches (``forces.N_CACHE_*`` columns; ``cache0``, ``wcache0``: views
+    of no rows, made once), its index scratch (moved list, rows, touched particles,
+    their marks, the pair list by its second particle ``tr_start``, ``tr_i``), the
+    counters ``ctr`` (``integrators.NM_*``) and whether the active set is on."""
+
+    g: np.ndarray
+    ga: np.ndarray
+    xp: np.ndarray
+    vp: np.ndarray
+    dx: np.ndarray
+    dth: np.ndarray
+    wp: np.ndarray
+    conv: np.ndarray
+    cache: np.ndarray
+    wcache: np.ndarray
+    cache0: np.ndarray
+    wcache0: np.ndarray
+    mlist: np.ndarray
+    rows: np.ndarray
+    touch: np.ndarray
+    mark_r: np.ndarray
+    mark_t: np.ndarray
+    tr_start: np.ndarray
+    tr_i: np.ndarray
+    ctr: np.ndarray
+    active: bool
