@@ -26,7 +26,7 @@ import numpy as np
 
 from millsim import Material, Particle, Scenario, Simulation, SimulationSettings, Wall
 from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL
-from millsim.mill import cache_dir
+from millsim.mill.settling import cache_dir
 from millsim.scenario import ContactSettings
 
 ROWS_MAX = 100

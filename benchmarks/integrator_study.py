@@ -18,8 +18,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from helpers import collide, head_on, mass, overlap_pair, steel  # noqa: E402
 from test_conservation import energy_error, gas  # noqa: E402
 
-from millsim.materials import effective_young  # noqa: E402
-from millsim.timestep import hertz_contact_time  # noqa: E402
+from millsim.contact.pairs import effective_young  # noqa: E402
+from millsim.engine.timestep import hertz_contact_time  # noqa: E402
 
 INTEGRATORS = ["newmark-iterative", "velocity-verlet"]
 

@@ -89,7 +89,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=10000)
     ap.add_argument("--steps", type=int, default=40)
     args = ap.parse_args()
-    from millsim import integrators as integ
+    from millsim.engine import integrators as integ
 
     for kind in ("bed", "mill"):
         sim, what = scene(kind, args.n)

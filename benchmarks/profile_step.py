@@ -18,7 +18,7 @@ import numba
 import numpy as np
 from bench_engine import packing, settled_bed
 
-import millsim.integrators as integ
+import millsim.engine.integrators as integ
 from millsim.contact.forces import MODE_VERLET, N_CACHE_PAIR, N_CACHE_WALL, SPECIALISED
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from bench_engine import packing, settled_bed
 from profile_step import repeat_forces_at, timed
 
-import millsim.integrators as integ
+import millsim.engine.integrators as integ
 from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL
 
 

@@ -7,8 +7,8 @@ import math
 import numpy as np
 
 from millsim import Material, Particle, Scenario, Simulation, SimulationSettings, Wall
-from millsim.integrators import INTEGRATORS as _INTEGRATORS
 from millsim.scenario import ContactSettings
+from millsim.scenario.choices import INTEGRATORS as _INTEGRATORS
 
 # every integrator by name: the tests parametrised over them pick up a new one
 INTEGRATORS = list(_INTEGRATORS)

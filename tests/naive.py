@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from millsim.contact import models
-from millsim.materials import P_CN, P_CT, P_DF, P_ESTAR, P_GSTAR, P_KN, P_MD, P_MU_R, P_MU_S
+from millsim.contact.pairs import P_CN, P_CT, P_DF, P_ESTAR, P_GSTAR, P_KN, P_MD, P_MU_R, P_MU_S
 
 
 def all_pairs_within(x: np.ndarray, radius: np.ndarray, gap: float) -> set[tuple[int, int]]:

@@ -12,8 +12,8 @@ from test_threads import crowd
 from millsim import Particle, Simulation
 from millsim.contact.cells import transpose_pairs
 from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL, compute_forces, compute_rows
+from millsim.engine.integrators import S_EVALS, S_MAX_EVALS, active_rows, moved_list
 from millsim.engine.records import Outputs
-from millsim.integrators import S_EVALS, S_MAX_EVALS, active_rows, moved_list
 
 
 def evaluate(sim, x, v, w, dx, dth, moved, rd, cache, wcache):

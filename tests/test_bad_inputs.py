@@ -147,8 +147,9 @@ def test_head_on_impact_in_any_scene_follows_hertz(kind, tmp_path):
     the scene runs through ``millsim.run`` with its outputs, giving the same rebound."""
     from helpers import collide, contact_duration, mass, overlap_pair
 
-    from millsim.materials import Material, effective_young
-    from millsim.timestep import hertz_contact_time
+    from millsim.contact.pairs import effective_young
+    from millsim.engine.timestep import hertz_contact_time
+    from millsim.scenario.materials import Material
 
     v, r = 1.0, 0.01
     sim = Simulation(two_ball_scene(kind))
@@ -259,7 +260,7 @@ def test_a_max_speed_below_a_walls_tip_speed_is_refused(tmp_path, capsys):
 
 
 def test_check_motion_shortens_an_automatic_step_and_refuses_a_given_one():
-    from millsim.start_checks import check_motion
+    from millsim.engine.start_checks import check_motion
 
     assert check_motion(1e-3, True, 100.0, 0.01) == pytest.approx(1e-5)
     assert check_motion(1e-6, False, 100.0, 0.01) == 1e-6
@@ -270,7 +271,7 @@ def test_check_motion_shortens_an_automatic_step_and_refuses_a_given_one():
 def test_the_step_follows_a_fast_wall_and_the_wall_holds_the_balls():
     """Ω = 300 rad/s (tip 42 m/s): no wall point moves more than 0.1 r_min per step, and
     after five turns every ball is still inside the box."""
-    from millsim.start_checks import MAX_MOTION_PER_STEP
+    from millsim.engine.start_checks import MAX_MOTION_PER_STEP
 
     sim = Simulation(Scenario.from_dict(fast_box(300.0, "auto")))
     tip = 300.0 * float(sim.model.wall_rmax[0])
@@ -753,7 +754,7 @@ def test_random_scenario_edits_run_right_or_are_refused_in_one_line(edits, tmp_p
     summary.json with status ok.
     A scene accepted but long (over 10⁵ steps) is not run; it must carry a warning when
     it is longer than the warning's threshold."""
-    from millsim.start_checks import STEPS_WARNING
+    from millsim.engine.start_checks import STEPS_WARNING
 
     d = BASE
     for path, value in edits:

@@ -230,7 +230,7 @@ def test_report_shows_the_size_distribution_and_the_breakage_rate(tmp_path):
 
 
 def test_ore_by_mass_and_by_ore_to_voids_ratio():
-    from millsim.mill import PACKING_2D, charge_counts
+    from millsim.scenario.mill import PACKING_2D, charge_counts
 
     def mill(ore: dict) -> Scenario:
         return Scenario.from_dict({

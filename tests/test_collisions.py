@@ -13,8 +13,8 @@ from helpers import (
 )
 
 from millsim.contact.forces import impact_bin
-from millsim.materials import effective_young
-from millsim.timestep import hertz_contact_time, hertz_max_overlap
+from millsim.contact.pairs import effective_young
+from millsim.engine.timestep import hertz_contact_time, hertz_max_overlap
 
 
 def wall_overlap(sim):

@@ -9,7 +9,7 @@ from helpers import box, scenario, steel
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-import millsim.integrators as integ
+import millsim.engine.integrators as integ
 from millsim import Particle, Simulation, Wall
 from millsim.contact.cells import build_pair_list
 from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL, compute_forces
@@ -103,7 +103,7 @@ def scene_sim(seed, n, tangential, rolling, with_wall, omega=0.0, normal="hertz"
     # The scene is built from placeholders and then overlapped on purpose, particles
     # poking through the walls: the start checks, which refuse such a scene from a
     # user, are skipped for the placeholders.
-    with mock.patch("millsim.simulation.check_particles_in_scene"):
+    with mock.patch("millsim.engine.simulation.check_particles_in_scene"):
         sim = Simulation(scenario(mats, ps, walls, gravity=(0.3, -9.81), tangential=tangential,
                                   rolling=rolling, normal=normal,
                                   normal_stiffness=3e4 if normal == "hooke" else None))  # fmt: skip
@@ -255,8 +255,8 @@ def test_lists_keep_their_pair_constants_valid(tmp_path):
     checkpoint (written without it) is restored, it equals the constants made anew
     from the lists, for every listed pair."""
     from millsim.contact.forces import N_PAIRK, pair_constants
+    from millsim.engine.scene import ContactLists
     from millsim.io import checkpoint
-    from millsim.scene import ContactLists
 
     def fresh(sim):
         c, s = sim.lists, sim.state

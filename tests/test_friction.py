@@ -8,7 +8,7 @@ from helpers import box, overlap_pair, scenario, steel
 
 from millsim import Particle, Simulation, Wall
 from millsim.contact.models import H_DMAX, H_UT
-from millsim.materials import effective_young
+from millsim.contact.pairs import effective_young
 
 G = 9.81
 R = 0.01

@@ -8,16 +8,9 @@ import pytest
 import millsim
 from millsim import Material, Particle, Scenario, ScenarioError, Simulation, SimulationSettings
 from millsim.contact.walls import place_segments
-from millsim.mill import (
-    Charge,
-    Lifters,
-    MillSpec,
-    charge_count,
-    charge_radii,
-    default_segments,
-    shell_polygon,
-)
+from millsim.mill.geometry import charge_radii, default_segments, shell_polygon
 from millsim.scenario import check_polygon
+from millsim.scenario.mill import Charge, Lifters, MillSpec, charge_count
 
 G = 9.81
 STEEL = Material("steel", 7800.0, 1e8, 0.3, 0.5, 0.3, 5e-4)
@@ -320,7 +313,7 @@ def test_long_values_are_cut_in_messages():
     ((0, 360), (math.nan, math.nan)),  # the whole shell lined: centrifuging
 ])  # fmt: skip
 def test_shoulder_and_toe_from_band_occupancy(arc, expected):
-    from millsim.observers_mill import BIN_DEG, MillObserver
+    from millsim.mill.observers import BIN_DEG, MillObserver
 
     obs = MillObserver.__new__(MillObserver)
     obs.nbins = int(360 / BIN_DEG)

@@ -18,10 +18,11 @@ from helpers import (
 )
 
 from millsim import Particle, Simulation
-from millsim.contact.models import DAMPING, NORMAL, contact_time, damping_factor, max_overlap
+from millsim.contact.models import contact_time, damping_factor, max_overlap
+from millsim.contact.pairs import damping_ratio, effective_young
 from millsim.errors import ScenarioError
-from millsim.materials import damping_ratio, effective_young
 from millsim.scenario import Scenario
+from millsim.scenario.choices import DAMPING, NORMAL
 
 R = 0.01
 KN = 2.0e5  # N/m: a contact of 2 balls of 1 cm lasts π sqrt(m*/k) ≈ 4.5 ms
@@ -133,7 +134,7 @@ def test_hooke_compression_energy_of_an_impact(integrator):
 def test_hooke_in_a_box_loses_no_energy_undamped():
     """Twenty undamped, frictionless Hooke balls in a rotating-free box under gravity:
     kinetic + potential + spring energy stays within 0.5 % over 4 000 steps."""
-    from millsim.observers import energies
+    from millsim.engine.observers import energies
 
     rng = np.random.default_rng(3)
     mats = [steel(e=1.0, mu=0.0), steel("wall", e=1.0, mu=0.0)]

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from helpers import collide, head_on, overlap_pair
 
-import millsim.integrators as integ
+import millsim.engine.integrators as integ
 
 SKIN = 1e-3
 DT = 1e-4

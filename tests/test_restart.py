@@ -10,7 +10,7 @@ from helpers import INTEGRATORS
 
 import millsim
 from millsim import Material, Scenario, Simulation, SimulationSettings
-from millsim.mill import Charge, Lifters, MillSpec
+from millsim.scenario.mill import Charge, Lifters, MillSpec
 
 
 @pytest.fixture(autouse=True)

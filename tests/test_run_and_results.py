@@ -11,9 +11,9 @@ import pytest
 from helpers import INTEGRATORS, box, scenario, steel
 
 import millsim
-import millsim.integrators as integ
+import millsim.engine.integrators as integ
 from millsim import Particle, Scenario, Simulation, SimulationError
-from millsim.scene import ContactLists
+from millsim.engine.scene import ContactLists
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 SUMMARY_KEYS = {"dt", "steps", "integrator", "mean_iterations", "max_iterations", "wall_time_s",

@@ -163,9 +163,9 @@ def _defaults_base() -> dict:
 
 def _sections():
     from millsim.breakage.spec import Breakage
-    from millsim.materials import Interaction
-    from millsim.mill import Charge, Lifters, MillSpec
     from millsim.scenario import ContactSettings, OutputSettings, Wall
+    from millsim.scenario.materials import Interaction
+    from millsim.scenario.mill import Charge, Lifters, MillSpec
 
     return {  # (table in the TOML layout, dataclass, how to reach the object)
         "simulation": (lambda d: d["simulation"], SimulationSettings, lambda s: s.simulation),
@@ -195,9 +195,9 @@ def test_api_and_toml_agree_on_every_default():
     import copy
     import dataclasses
 
-    from millsim.materials import Interaction
-    from millsim.mill import Charge, Lifters, MillSpec
     from millsim.scenario import Wall
+    from millsim.scenario.materials import Interaction
+    from millsim.scenario.mill import Charge, Lifters, MillSpec
 
     checked = 0
     for name, (table, cls, obj) in _sections().items():

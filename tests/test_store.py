@@ -15,8 +15,8 @@ from naive import all_pairs_within
 
 from millsim import Particle, Simulation
 from millsim.contact.models import H_DMAX, H_MR
+from millsim.engine.integrators import S_REBUILDS
 from millsim.engine.store import morton_order, row_order
-from millsim.integrators import S_REBUILDS
 
 R = 0.01
 
@@ -255,7 +255,7 @@ def test_a_removal_books_the_contacts_it_ends():
 def test_every_change_of_the_set_books_the_energy_it_takes_out():
     """removed_energy gains what a removal takes (kinetic, gravitational, elastic) and
     loses what an append or a growth puts in, so that energy + removed stays put."""
-    from millsim.observers import energies
+    from millsim.engine.observers import energies
 
     sim = crowd(speed=0.05)
     sim.advance(200)

@@ -12,7 +12,7 @@ import pytest
 import millsim
 from millsim import Material, Scenario, Simulation, SimulationSettings
 from millsim.io.vtk import export
-from millsim.mill import Charge, Lifters, MillSpec
+from millsim.scenario.mill import Charge, Lifters, MillSpec
 from millsim.viz import plot
 from millsim.viz.animate import animate
 from millsim.viz.report import report

@@ -1,13 +1,16 @@
 """millsim: 2D discrete-element simulation of the charge in a tumbling ball mill."""
 
-__version__ = "0.1.0"
-
-from millsim import results  # noqa: E402
-from millsim.errors import MillsimError, ScenarioError, SimulationError  # noqa: E402
-from millsim.materials import Interaction, Material  # noqa: E402
-from millsim.mill import Charge, Lifters, MillSpec  # noqa: E402
-from millsim.scenario import (  # noqa: E402
+from millsim import results
+from millsim.engine.simulation import Simulation, run
+from millsim.errors import MillsimError, ScenarioError, SimulationError
+from millsim.mill.settling import MillRun
+from millsim.scenario import (
+    Charge,
     ContactSettings,
+    Interaction,
+    Lifters,
+    Material,
+    MillSpec,
     OutputSettings,
     Particle,
     Scenario,
@@ -15,11 +18,15 @@ from millsim.scenario import (  # noqa: E402
     Wall,
     load_scenario,
 )
-from millsim.simulation import Simulation, run  # noqa: E402
+from millsim.version import __version__
+
+# the layers' one upward link: settling a mill's charge runs a Simulation, so the engine
+# takes the mill's setup from here instead of importing the mill package
+Simulation.mill_setup = MillRun.from_scenario
 
 __all__ = [
     "Charge", "ContactSettings", "Interaction", "Lifters", "Material", "MillSpec", "MillsimError",
     "OutputSettings", "Particle",
     "Scenario", "ScenarioError", "Simulation", "SimulationError", "SimulationSettings", "Wall",
-    "load_scenario", "results", "run",
+    "__version__", "load_scenario", "results", "run",
 ]

@@ -42,9 +42,9 @@ def _positive_float(text: str) -> float:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from millsim.engine.simulation import Simulation
     from millsim.io.outdir import check_out_dir
     from millsim.scenario import Scenario
-    from millsim.simulation import Simulation
 
     if args.resume:
         from millsim.io import checkpoint
@@ -86,8 +86,8 @@ def _run(args: argparse.Namespace) -> int:
           f"{summary['particle_steps_per_s']:.3g} particle-steps/s, "
           f"mean iterations {summary['mean_iterations']:.2f}; results in {out}")  # fmt: skip
     if "power_W" in summary:
-        from millsim.observers_mill import format_angle as deg
-        from millsim.observers_mill import format_value as _num
+        from millsim.mill.observers import format_angle as deg
+        from millsim.mill.observers import format_value as _num
 
         print(f"mill: {_num(summary['speed_fraction'], '.0f', 100)} % of critical "
               f"({summary['rpm']:.1f} rpm), power {_num(summary['power_W'], '.2f')} W "
@@ -128,9 +128,9 @@ def parse_speeds(text: str) -> list[float]:
 def _speed_runs(scenario: str | None, speeds: list[float], out: Path, quiet: bool,
                 duration: float | None) -> list[dict]:  # fmt: skip
     """Every speed's simulation is built (and so checked) before the first one runs."""
+    from millsim.engine.simulation import Simulation
     from millsim.io.outdir import check_out_dir
     from millsim.scenario import Scenario
-    from millsim.simulation import Simulation
 
     check_out_dir(out, "--out")
     path = Path(scenario) if scenario else Path(__file__).parent / "data" / "regimes.toml"

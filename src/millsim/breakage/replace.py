@@ -50,7 +50,7 @@ from millsim.io.jsonfile import UNDEFINED
 
 if TYPE_CHECKING:
     from millsim.breakage.spec import Breakage
-    from millsim.simulation import Simulation
+    from millsim.engine.simulation import Simulation
 
 GROWTH_STEP = 0.01  # a daughter's radius grows by at most this fraction at a time
 GROWTH_AUTO = 0.01  # growth_speed = "auto": this fraction of the highest expected speed
@@ -373,7 +373,7 @@ class BreakageObserver:
     def from_rows(self, rows: np.ndarray, sim: Simulation) -> dict[str, np.ndarray]:
         """The size distribution at the samples' times: it changes at events only, and a
         sample taken in the loop at an event's step comes before the event."""
-        from millsim.sampling import ROW_TIME
+        from millsim.engine.sampling import ROW_TIME
 
         k = np.searchsorted(np.asarray(self.psd["time"]), rows[:, ROW_TIME], side="left") - 1
         return {"ore_p50_m": np.asarray(self.psd["p50"])[k],

@@ -28,24 +28,13 @@ from millsim.contact.models import (
     H_MR,
     H_UT,
     H_VIMP,
-    NORMAL,
-    ROLLING,
-    TANGENTIAL,
     normal_energy,
     normal_force,
     rolling_moment,
     tangential_force,
     tangential_stiffness,
 )
-from millsim.contact.walls import (
-    contact_point,
-    place_segments,
-    segment_distance2,
-    wall_angle,
-    wall_omega,
-)
-from millsim.engine.records import Outputs
-from millsim.materials import (
+from millsim.contact.pairs import (
     P_CN,
     P_CT,
     P_DF,
@@ -57,6 +46,15 @@ from millsim.materials import (
     P_MU_R,
     P_MU_S,
 )
+from millsim.contact.walls import (
+    contact_point,
+    place_segments,
+    segment_distance2,
+    wall_angle,
+    wall_omega,
+)
+from millsim.engine.records import Outputs
+from millsim.scenario.choices import NORMAL, ROLLING, TANGENTIAL
 
 # Rates written by every evaluation (``rates``); the integrator integrates them over
 # the step into its accumulators.

@@ -16,7 +16,8 @@ rolling (``ROLLING``, ``rolling_moment``).  ``forces.contact_law`` calls the fou
 one contact; pair and wall contacts both go through it.
 
 To add a model: write its kernel here, add a branch to the slot's dispatcher, one row
-to the slot's registry and its analytic test (docs/adding_a_model.md).
+to the slot's registry (``scenario/choices.py``, where a scenario's names are checked
+without loading any kernel) and its analytic test (docs/adding_a_model.md).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from __future__ import annotations
 import math
 
 from millsim.config import jit, jit_inline
+from millsim.scenario.choices import DAMPING, NORMAL
 
 SQRT_5_6 = math.sqrt(5.0 / 6.0)
 
@@ -38,9 +40,6 @@ N_HIST = 4
 # ----------------------------------------------------------------- damping slot
 # How the dashpot of a spring of tangent stiffness S follows from the restitution:
 # c = f(β) sqrt(S m*), f the law's factor, β = ln e / sqrt(ln² e + π²) ≤ 0.
-DAMPING = {"tsuji": 0, "viscous": 1, "none": 2}
-# The damping that gives each normal law its restitution exactly (``damping = "auto"``).
-EXACT_DAMPING = {"hertz": "tsuji", "hooke": "viscous"}
 
 
 def damping_factor(law: int, beta: float) -> float:
@@ -68,9 +67,6 @@ def dashpot(factor: float, stiffness: float, mstar: float) -> float:
 
 
 # ------------------------------------------------------------------ normal slot
-NORMAL = {"hertz": 0, "hooke": 1}
-
-
 @jit
 def normal_hertz(delta, vn, a, sam, estar, cn):
     """Hertz spring with its dashpot (docs/model.md §2).
@@ -210,9 +206,6 @@ def tangential_mindlin_deresiewicz(ut, dut, vt, fn, delta, mstar, df, mu, md):
     return ft, math.copysign(ua, u)
 
 
-TANGENTIAL = {"mindlin": 0, "coulomb": 1, "mindlin-deresiewicz": 2}
-
-
 @jit_inline
 def tangential_force(model, ut, dut, vt, fn, delta, a, sam, mstar, gstar, ct, df, mu, md,
                      v_reg, mt, dt):  # fmt: skip
@@ -265,9 +258,6 @@ def rolling_epsd(mr, dthr, wr, fn, sn, mu_r, irol, eta_r):
     if abs(mk) >= mmax:
         return math.copysign(mmax, mk), math.copysign(mmax, mk)
     return mk - 2.0 * eta_r * math.sqrt(irol * kr) * wr, mk
-
-
-ROLLING = {"none": 0, "constant": 1, "epsd": 2}
 
 
 @jit_inline

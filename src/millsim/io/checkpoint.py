@@ -20,12 +20,12 @@ from typing import TYPE_CHECKING, Any
 import h5py
 import numpy as np
 
+from millsim.engine.integrators import N_STATS
 from millsim.errors import ScenarioError
-from millsim.integrators import N_STATS
 from millsim.io.jsonfile import read_json
 
 if TYPE_CHECKING:
-    from millsim.simulation import Simulation
+    from millsim.engine.simulation import Simulation
 
 FORMAT = "millsim-checkpoint-6"  # 6: HDF5 (1-5 were pickles, checkpoint.pkl)
 NAME = "checkpoint.h5"

@@ -37,7 +37,7 @@ from millsim.contact.walls import wall_angle
 from millsim.io.jsonfile import write_json
 
 if TYPE_CHECKING:
-    from millsim.simulation import Simulation
+    from millsim.engine.simulation import Simulation
 
 FORMAT = "millsim-results-1"
 FLUSH_FRAMES = 256
@@ -82,7 +82,7 @@ def _git_commit() -> str:
 def provenance(sim: Simulation) -> dict:
     import numba
 
-    from millsim import __version__
+    from millsim.version import __version__
 
     return {
         "millsim_version": __version__,
@@ -116,7 +116,7 @@ class ResultsWriter:
     """Appends series samples and frames to ``results.h5``."""
 
     def __init__(self, path: Path, sim: Simulation):
-        from millsim import __version__
+        from millsim.version import __version__
 
         tmp = path.with_suffix(".h5.part")
         self.path = path
@@ -265,7 +265,7 @@ class ResultsWriter:
 
     def write_totals(self, sim: Simulation) -> None:
         """Collision spectra, wear per segment and the mill's description (end of run)."""
-        from millsim.observers_mill import impact_bin_edges
+        from millsim.mill.observers import impact_bin_edges
 
         f = self.f
         for name in ("collisions", "wear", "mill", "breakage"):

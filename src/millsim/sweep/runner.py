@@ -46,7 +46,7 @@ def settle_task(scenario: dict, cache: str | None) -> str:
     """Settle the charge of a mill scenario into the cache (a Dask task); its path."""
     if cache:
         os.environ["MILLSIM_CACHE"] = cache
-    from millsim.mill import MillRun
+    from millsim.mill.settling import MillRun
     from millsim.scenario import Scenario
 
     return MillRun.from_scenario(Scenario.from_dict(scenario)).charge.path
@@ -57,8 +57,8 @@ def case_task(case: Case, out: str, cache: str | None, settled: str | None = Non
     after its charge's settling).  Returns {case, status, error, wall_time_s}."""
     if cache:
         os.environ["MILLSIM_CACHE"] = cache
+    from millsim.engine.simulation import Simulation
     from millsim.scenario import Scenario
-    from millsim.simulation import Simulation
 
     final = case_dir(Path(out), case)
     part = final.with_name(f"{final.name}.part-{uuid.uuid4().hex[:8]}")
@@ -87,7 +87,7 @@ def case_task(case: Case, out: str, cache: str | None, settled: str | None = Non
 
 def _settle_groups(cases: list[Case]) -> dict[str, tuple[dict, list[Case]]]:
     """Cases of mills with a charge, by the key of their settled charge."""
-    from millsim.mill import settle_key
+    from millsim.mill.settling import settle_key
     from millsim.scenario import Scenario
 
     groups: dict[str, tuple[dict, list[Case]]] = {}

@@ -12,7 +12,7 @@ import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import EllipseCollection  # noqa: E402
 
-from millsim.observers_mill import format_angle, format_value  # noqa: E402
+from millsim.mill.observers import format_angle, format_value  # noqa: E402
 from millsim.results import Frame, Results, load  # noqa: E402
 
 

@@ -18,11 +18,18 @@ from typing import Any
 import numpy as np
 
 from millsim.breakage.spec import BREAKAGE_MODELS, ENERGY_UNITS, SPLITS, TAVARES_KEYS, Breakage
-from millsim.contact.models import DAMPING, EXACT_DAMPING, NORMAL, ROLLING, TANGENTIAL
 from millsim.errors import ScenarioError
-from millsim.integrators import INTEGRATORS
-from millsim.materials import Interaction, Material
-from millsim.mill import (
+from millsim.resources import BYTES_PER_PARTICLE, available_memory, gib
+from millsim.scenario.choices import (
+    DAMPING,
+    EXACT_DAMPING,
+    INTEGRATORS,
+    NORMAL,
+    ROLLING,
+    TANGENTIAL,
+)
+from millsim.scenario.materials import Interaction, Material
+from millsim.scenario.mill import (
     Charge,
     Lifters,
     MillSpec,
@@ -30,7 +37,6 @@ from millsim.mill import (
     check_lifters,
     particle_diameters,
 )
-from millsim.resources import BYTES_PER_PARTICLE, available_memory, gib
 
 _REQUIRED = object()
 

@@ -8,9 +8,9 @@ import math
 import numpy as np
 
 from millsim.contact.forces import contact_energy
+from millsim.engine.scene import Model, State
 from millsim.errors import ScenarioError
 from millsim.geometry import BLOCK, inside_polygon, point_segment_distance
-from millsim.scene import Model, State
 
 # No point of the scene may move more than this fraction of the smallest radius in one
 # step: a wall turning faster would pass through particles between two steps.

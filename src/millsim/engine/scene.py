@@ -10,14 +10,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from millsim.contact.forces import N_PAIRK
-from millsim.contact.models import N_HIST, NORMAL, ROLLING, TANGENTIAL
-from millsim.materials import pair_table
-from millsim.mill import MillRun
+from millsim.contact.models import N_HIST
+from millsim.contact.pairs import pair_table
 from millsim.scenario import Scenario, Wall
+from millsim.scenario.choices import NORMAL, ROLLING, TANGENTIAL
+
+if TYPE_CHECKING:
+    from millsim.mill.settling import MillRun
 
 
 @dataclass

@@ -60,12 +60,10 @@ from millsim.contact.forces import (
 )
 from millsim.contact.walls import place_segments, wall_angle
 from millsim.engine.records import Lists, NewmarkScratch, Particles, StepConsts, ThreadBuffers
+from millsim.engine.sampling import sample_row
 from millsim.engine.store import book_ended
-from millsim.sampling import sample_row
+from millsim.scenario.choices import INTEGRATORS
 
-# The integrators by name (a code each): a step function each (``newmark_step``,
-# ``verlet_step``), dispatched by the driver ``advance`` (``_begin``, ``_step``).
-INTEGRATORS = {"newmark-iterative": 0, "velocity-verlet": 1}
 NEWMARK = INTEGRATORS["newmark-iterative"]
 VERLET = INTEGRATORS["velocity-verlet"]
 

@@ -14,11 +14,11 @@ import os
 import time as _time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
 
-from millsim import integrators as integ
 from millsim.config import PARALLEL_MIN_PARTICLES
 from millsim.contact.cells import wall_segment_grid
 from millsim.contact.forces import (
@@ -36,8 +36,18 @@ from millsim.contact.forces import (
     n_rates,
     pair_constants,
 )
-from millsim.contact.models import H_DMAX, NORMAL
+from millsim.contact.models import H_DMAX
 from millsim.contact.walls import place_segments
+from millsim.engine import integrators as integ
+from millsim.engine.observers import (
+    ContactObserver,
+    EnergyObserver,
+    Observer,
+    elastic_energy_of,
+    energies,
+    first_row,
+    warm_kernels,
+)
 from millsim.engine.records import (
     Accumulators,
     Control,
@@ -51,30 +61,24 @@ from millsim.engine.records import (
     Rebuild,
     Samples,
 )
-from millsim.engine.store import ended_by_removal, map_of, remap_pairs, remap_walls, row_order
-from millsim.errors import ScenarioError, SimulationError
-from millsim.io.jsonfile import UNDEFINED, strict, write_json
-from millsim.io.outdir import check_free_space, check_out_dir, make_out_dir
-from millsim.mill import MillRun
-from millsim.observers import (
-    ContactObserver,
-    EnergyObserver,
-    Observer,
-    elastic_energy_of,
-    energies,
-    first_row,
-    warm_kernels,
-)
-from millsim.sampling import ROW_TIME, row_width, sample_row
-from millsim.scenario import MAX_SPEED, Scenario
-from millsim.scene import ContactLists, State, build
-from millsim.start_checks import (
+from millsim.engine.sampling import ROW_TIME, row_width, sample_row
+from millsim.engine.scene import ContactLists, State, build
+from millsim.engine.start_checks import (
     check_motion,
     check_particles_in_scene,
     check_wall_speeds,
     steps_warning,
 )
-from millsim.timestep import choose_dt, deepest_impact, shortest_contact
+from millsim.engine.store import ended_by_removal, map_of, remap_pairs, remap_walls, row_order
+from millsim.engine.timestep import choose_dt, deepest_impact, shortest_contact
+from millsim.errors import ScenarioError, SimulationError
+from millsim.io.jsonfile import UNDEFINED, strict, write_json
+from millsim.io.outdir import check_free_space, check_out_dir, make_out_dir
+from millsim.scenario import MAX_SPEED, Scenario
+from millsim.scenario.choices import NORMAL
+
+if TYPE_CHECKING:
+    from millsim.mill.settling import MillRun
 
 MAX_OVERLAP_RATIO = 0.5  # an overlap beyond half the smaller radius means dt is unresolved
 # With checkpoint_interval = "auto" a checkpoint (a pickle and an fsync, a few ms) is
@@ -94,13 +98,21 @@ REORDER_MIN_PARTICLES = 20000
 class Simulation:
     """A run of one scenario."""
 
+    # How a scenario with a [mill] gets its shell wall, speed and settled charge: a
+    # function Scenario -> ``mill.settling.MillRun``.  Settling runs a Simulation of the
+    # charge, so the mill package sits above this module; ``millsim`` (the package, the
+    # one place that wires the layers) sets it to ``MillRun.from_scenario``.
+    mill_setup: Callable[[Scenario], MillRun] | None = None
+
     def __init__(self, scenario: Scenario, observers: list[Observer] | None = None,
                  default_observers: bool = True):  # fmt: skip
         """``observers`` are sampled after the default ones (energies, contacts and, with
         a mill, the mill's measurements), which ``default_observers=False`` leaves out."""
         self.scenario = scenario.validate()
         scn = self.scenario
-        self.mill = MillRun.from_scenario(scn) if scn.mill is not None else None
+        if scn.mill is not None and Simulation.mill_setup is None:
+            raise RuntimeError("a [mill] scenario needs millsim.mill.settling: import millsim")
+        self.mill = Simulation.mill_setup(scn) if scn.mill is not None else None
         self.model, self.state = build(scn, self.mill)
         m, s = self.model, self.state
         n = len(s.radius)
@@ -170,7 +182,7 @@ class Simulation:
             if default_observers else []  # fmt: skip
         self.mill_observer = None
         if self.mill is not None and default_observers:
-            from millsim.observers_mill import MillObserver
+            from millsim.mill.observers import MillObserver
 
             self.mill_observer = MillObserver(self)
             self.observers.append(self.mill_observer)

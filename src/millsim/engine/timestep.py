@@ -15,9 +15,11 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-from millsim.contact.models import NORMAL, contact_time, max_overlap
+from millsim.contact.models import contact_time, max_overlap
+from millsim.contact.pairs import effective_young
 from millsim.errors import ScenarioError
-from millsim.materials import Material, effective_young
+from millsim.scenario.choices import NORMAL
+from millsim.scenario.materials import Material
 
 MIN_STEPS_PER_CONTACT = 10.0
 

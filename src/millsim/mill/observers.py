@@ -46,11 +46,9 @@ from millsim.contact.forces import (
     R_TANG,
     R_WALL,
 )
+from millsim.engine.observers import energies, first_row
 from millsim.engine.records import MillSample
-from millsim.io.jsonfile import UNDEFINED
-from millsim.mill import PACKING_2D
-from millsim.observers import energies, first_row
-from millsim.sampling import (
+from millsim.engine.sampling import (
     ROW_ACC,
     ROW_EEL,
     ROW_EKIN,
@@ -62,9 +60,11 @@ from millsim.sampling import (
     ROW_MY,
     ROW_TIME,
 )
+from millsim.io.jsonfile import UNDEFINED
+from millsim.scenario.mill import PACKING_2D
 
 if TYPE_CHECKING:
-    from millsim.simulation import Simulation
+    from millsim.engine.simulation import Simulation
 
 BIN_DEG = 2.0
 CATARACT_FLIGHT = 0.05

@@ -15,12 +15,12 @@ the two materials' values unless an ``[[interactions]]`` entry sets them.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-from millsim.breakage.spec import Breakage
-from millsim.contact.models import DAMPING, NORMAL, damping_factor
+from millsim.contact.models import damping_factor
+from millsim.scenario.choices import DAMPING, NORMAL
+from millsim.scenario.materials import Interaction, Material
 
 # Columns of the pair-parameter table ``pair[mi, mj, :]``.
 P_ESTAR = 0  # effective Young's modulus E* [Pa]
@@ -37,35 +37,6 @@ P_CT = 9  # tangential dashpot factor f sqrt(8G*): c_t = P_CT sqrt(a m*) [Pa^½]
 P_KN = 10  # Hooke's normal stiffness k_n [N/m] (0 for Hertz)
 P_LAW = 11  # the normal law's code (``models.NORMAL``)
 N_PAIR = 12
-
-
-@dataclass(frozen=True)
-class Material:
-    """A particle or wall material.
-
-    Attributes: name; density ρ [kg/m³]; youngs_modulus E [Pa]; poisson_ratio ν [-];
-    restitution e in (0, 1] [-]; sliding_friction μ_s [-]; rolling_friction μ_r [m];
-    breakage (``breakage.spec.Breakage``), None for a material that does not break.
-    """
-
-    name: str
-    density: float
-    youngs_modulus: float
-    poisson_ratio: float
-    restitution: float
-    sliding_friction: float = 0.0
-    rolling_friction: float = 0.0
-    breakage: Breakage | None = None  # [materials.breakage]: how it breaks (None: never)
-
-
-@dataclass(frozen=True)
-class Interaction:
-    """Per-pair overrides of restitution, sliding and rolling friction (None: mixed)."""
-
-    materials: tuple[str, str]
-    restitution: float | None = None
-    sliding_friction: float | None = None
-    rolling_friction: float | None = None
 
 
 def damping_ratio(e: float) -> float:

@@ -20,7 +20,7 @@ from millsim.contact.forces import (
     elastic_energy,
 )
 from millsim.contact.walls import place_segments
-from millsim.sampling import (
+from millsim.engine.sampling import (
     ROW_ACC,
     ROW_CONTACTS,
     ROW_EEL,
@@ -33,7 +33,7 @@ from millsim.sampling import (
 )
 
 if TYPE_CHECKING:
-    from millsim.simulation import Simulation
+    from millsim.engine.simulation import Simulation
 
 
 class Observer(Protocol):
