@@ -20,6 +20,7 @@ from bench_engine import packing, settled_bed
 
 import millsim.engine.integrators as integ
 from millsim.contact.forces import MODE_VERLET, N_CACHE_PAIR, N_CACHE_WALL, SPECIALISED
+from millsim.engine.records import Motion, Rebuild
 
 
 @functools.cache
@@ -77,14 +78,14 @@ def main() -> None:
         repeat_forces_at(reps, sim.time, sim.time, *fargs, serial, np.ones(n, np.bool_), False,
                          np.empty((0, N_CACHE_PAIR)), np.empty((0, N_CACHE_WALL)))  # fmt: skip
 
+    motion = Motion(x=s.x, v=s.v, a=s.a, b=s.b, th=s.th, w=s.w, al=s.al, bb=s.bb,
+                    radius=s.radius, mass=s.mass, inertia=s.inertia, mat=s.mat)
+    rec_r = Rebuild(float(sim.skin), sim.x_build, sim.phi_build, sim.bounds, m.wall_rmax,
+                    *sim.wall_grid)  # fmt: skip
+
     def check():
-        integ.maybe_rebuild(
-            sim.time, sim.dt, s.x, s.v, s.a, s.radius, s.mass, s.inertia, m.model_r,
-            sim.skin, sim.x_build, sim.phi_build, sim.bounds, c.nb_start, c.nb_j, c.hist,
-            c.pk, c.wnb_start, c.wnb_s, c.whist,
-            m.seg_local, m.seg_wall, sim.seg_world, m.wall_center, m.wall_w, m.wall_ramp,
-            m.wall_rmax, *sim.wall_grid, sim.stats, False, np.zeros(integ.N_WATCH),
-            1)  # fmt: skip
+        integ.maybe_rebuild(sim.time, sim.dt, motion, fargs[1], fargs[2], rec_r, sim.stats,
+                            False, np.zeros(integ.N_WATCH), 1)  # fmt: skip
 
     def rebuild():
         sim._kernel(0, force_build=True)

@@ -15,6 +15,7 @@ import pytest
 from helpers import collide, head_on, overlap_pair
 
 import millsim.engine.integrators as integ
+from millsim.engine.records import Rebuild
 
 SKIN = 1e-3
 DT = 1e-4
@@ -25,8 +26,10 @@ def check(x, v, a, x_build, *, t=0.0, wall_w=(), rmax=(), bounds=(-1.0, 1.0, -1.
     n_w = len(wall_w)
     stats = np.zeros(integ.N_STATS)
     watch = np.zeros(integ.N_WATCH)
-    status = integ.check_lists(t, DT, x, v, a, x_build, np.zeros(n_w), np.array(bounds), SKIN,
-                               np.array(wall_w, float), np.zeros(n_w), np.array(rmax, float),
+    none = np.zeros(0)
+    R = Rebuild(SKIN, x_build, np.zeros(n_w), np.array(bounds), np.array(rmax, float), none,
+                none.astype(np.int64), none.astype(np.int64), none.astype(np.int64))
+    status = integ.check_lists(t, DT, x, v, a, R, np.array(wall_w, float), np.zeros(n_w),
                                stats, watch, exact)  # fmt: skip
     return status, stats, watch
 

@@ -243,23 +243,26 @@ def build_pair_list_parallel(x, radius, skin, start, nbr, hist, s_start, s_nbr, 
     return _finish_parallel(n, nt, cap, cnt, s_start, s_nbr, s_hist, start, nbr, hist, n)
 
 
-@jit
+@jit_kernel
 def transpose_pairs(nb_start, nb_j, tr_start, tr_i):
     """The pair list by its second particle: for every particle p, the rows i < p whose
     list holds p, in ``tr_i[tr_start[p]:tr_start[p + 1]]`` (ascending i; ``tr_start``
-    (N+1,), ``tr_i`` at least as long as the listed pairs).  A counting sort: O(N + K)."""
+    (N+1,), ``tr_i`` at least as long as the listed pairs).  A counting sort: O(N + K),
+    in place (``tr_start[p]`` is p's fill cursor, then shifted back to its start)."""
     n = nb_start.shape[0] - 1
     tr_start[:] = 0
     for k in range(nb_start[n]):
         tr_start[nb_j[k] + 1] += 1
     for p in range(n):
         tr_start[p + 1] += tr_start[p]
-    fill = tr_start[:n].copy()
     for i in range(n):
         for k in range(nb_start[i], nb_start[i + 1]):
             j = nb_j[k]
-            tr_i[fill[j]] = i
-            fill[j] += 1
+            tr_i[tr_start[j]] = i
+            tr_start[j] += 1
+    for p in range(n, 0, -1):  # (each cursor ended at the next one's start)
+        tr_start[p] = tr_start[p - 1]
+    tr_start[0] = 0
 
 
 @jit_kernel

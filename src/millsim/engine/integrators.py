@@ -133,13 +133,15 @@ def _set_watch(watch, bad, d2max, v2max, a2max):
 
 
 REBUILD = -1  # ``check_lists``: the lists must be rebuilt
+SAMPLE = -2  # ``_steps``: a series sample is due after the step just done
 
 
 @jit_kernel
-def check_lists(t, dt, x, v, a, x_build, phi_build, bounds, skin, wall_w, wall_ramp,
-                wall_rmax, stats, watch, exact):  # fmt: skip
+def check_lists(t, dt, x, v, a, R, wall_w, wall_ramp, stats, watch, exact):
     """Whether the lists are still valid for the step from t to t+dt: OK, REBUILD, or a
-    failure (NOT_FINITE, ESCAPED; the particle in ``stats[S_BAD]``).
+    failure (NOT_FINITE, ESCAPED; the particle in ``stats[S_BAD]``).  ``R``: the
+    ``Rebuild`` record (skin, build positions and angles, bounds, the walls' radii);
+    ``wall_w``, ``wall_ramp`` the walls' speeds and ramps.
 
     ``watch`` (N_WATCH,) holds the state's largest displacement, speed and acceleration
     (and any particle out of bounds) if W_VALID is set, else it is filled here;
@@ -148,8 +150,9 @@ def check_lists(t, dt, x, v, a, x_build, phi_build, bounds, skin, wall_w, wall_r
     twice their largest displacement since the build is below the skin; else this
     step's motion v dt + a dt² is added to it (a bound).
     """
+    x_build, phi_build, skin, wall_rmax = R.x_build, R.phi_build, R.skin, R.wall_rmax
     if watch[W_VALID] == 0.0:
-        scan_state(x, v, a, x_build, bounds, watch)
+        scan_state(x, v, a, x_build, R.bounds, watch)
     watch[W_VALID] = 0.0
     bad = int(watch[W_BAD])
     if bad >= 0:
@@ -176,14 +179,20 @@ def check_lists(t, dt, x, v, a, x_build, phi_build, bounds, skin, wall_w, wall_r
 
 
 @jit
-def build_lists(t, x, radius, mass, inertia, model_r, skin, x_build, phi_build,
-                nb_start, nb_j, hist, pk,
-                wnb_start, wnb_s, whist,
-                seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp,
-                wgrid_f, wgrid_i, cell_start, cell_seg, stats, nt):  # fmt: skip
-    """Rebuild the pair and wall lists with ``skin`` [m] (history carried over) and the
-    pair constants ``pk`` of the new pair list (``forces.pair_constants``), on ``nt``
-    threads (the same lists as on one); OK or OVERFLOW_* (the sizes needed in ``stats``)."""
+def build_lists(t, skin, S, L, M, R, stats, nt):
+    """Rebuild the pair and wall lists of ``L`` (``Lists``: their history ``L.hist``,
+    ``L.whist`` carried over) with ``skin`` [m] at the positions of ``S`` (``Motion``)
+    and time t (the walls of ``M``, ``ForceModel``; the build positions and the wall
+    grid of ``R``, ``Rebuild``), and the pair constants ``L.pk`` of the new pair list
+    (``forces.pair_constants``), on ``nt`` threads (the same lists as on one); OK or
+    OVERFLOW_* (the sizes needed in ``stats``)."""
+    x, radius, mass, inertia, model_r = S.x, S.radius, S.mass, S.inertia, M.model_r
+    nb_start, nb_j, hist, pk = L.nb_start, L.nb_j, L.hist, L.pk
+    wnb_start, wnb_s, whist = L.wnb_start, L.wnb_s, L.whist
+    seg_local, seg_wall, seg_world = M.seg_local, M.seg_wall, M.seg_world
+    wall_center, wall_w, wall_ramp = M.wall_center, M.wall_w, M.wall_ramp
+    x_build, phi_build = R.x_build, R.phi_build
+    wgrid_f, wgrid_i, cell_start, cell_seg = R.wgrid_f, R.wgrid_i, R.cell_start, R.cell_seg
     # scratch for the new lists, only while building (not kept: memory per particle)
     s_start, s_nbr, s_hist = np.empty_like(nb_start), np.empty_like(nb_j), np.empty_like(hist)
     if nt > 1:
@@ -228,26 +237,17 @@ def _pair_constants_par(nt, nb_start, nb_j, radius, mass, inertia, model_r, pk):
 
 
 @jit
-def maybe_rebuild(t, dt, x, v, a, radius, mass, inertia, model_r, skin, x_build, phi_build,
-                  bounds, nb_start, nb_j, hist, pk,
-                  wnb_start, wnb_s, whist,
-                  seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp, wall_rmax,
-                  wgrid_f, wgrid_i, cell_start, cell_seg, stats, force_build, watch,
-                  nt):  # fmt: skip
-    """Check positions and rebuild the lists if anything may have moved ``skin``
+def maybe_rebuild(t, dt, S, L, M, R, stats, force_build, watch, nt):
+    """Check positions and rebuild the lists if anything may have moved ``R.skin``
     (``check_lists`` then ``build_lists``, on ``nt`` threads; always with ``force_build``).
     Returns a status code; on OK the lists are valid for the step from t to t+dt.
     """
-    status = check_lists(t, dt, x, v, a, x_build, phi_build, bounds, skin, wall_w, wall_ramp,
-                         wall_rmax, stats, watch, False)  # fmt: skip
+    status = check_lists(t, dt, S.x, S.v, S.a, R, M.wall_w, M.wall_ramp, stats, watch, False)
     if status == OK and not force_build:
         return OK
     if status != OK and status != REBUILD:
         return status
-    return build_lists(t, x, radius, mass, inertia, model_r, watch[W_SKIN], x_build,
-                       phi_build, nb_start, nb_j, hist, pk, wnb_start, wnb_s, whist,
-                       seg_local, seg_wall, seg_world, wall_center, wall_w, wall_ramp,
-                       wgrid_f, wgrid_i, cell_start, cell_seg, stats, nt)  # fmt: skip
+    return build_lists(t, watch[W_SKIN], S, L, M, R, stats, nt)
 
 
 @functools.cache
@@ -292,72 +292,113 @@ def advance(mt, mr, args):
     again as it is, mid-step or not) or a failure.
     """
     C, S, L, M, R, O, A, bufs, samp, ev = args
-    integrator, nsteps, step0, dt = C.integrator, C.nsteps, C.step0, M.dt
-    x, v, a, radius, mass, inertia = S.x, S.v, S.a, S.radius, S.mass, S.inertia
-    nb_start, nb_j, hist, hist_t, pk = L.nb_start, L.nb_j, L.hist, L.hist_t, L.pk
-    wnb_start, wnb_s, whist, whist_t, newk = L.wnb_start, L.wnb_s, L.whist, L.whist_t, L.newk
-    wall_w, wall_ramp = M.wall_w, M.wall_ramp
-    rates, seg_rate, seg_imp, imp_pend, diag = O.rates, O.seg_rate, O.seg_imp, O.imp_pend, \
-        O.diag  # fmt: skip
-    stats, acc, imp_hist, seg_wear = A.stats, A.acc, A.imp_hist, A.seg_wear
-    # series samples taken here (``sampling.sample_row``) every ``every`` steps counted
-    # from ``first``, and at step ``last`` (the run's end), into the rows of ``sbuf``
-    # (``scount[0]`` of them filled)
-    every, first, last, sbuf, scount = samp.every, samp.first, samp.last, samp.sbuf, \
-        samp.scount  # fmt: skip
-    # events: stop (status EVENT) after the whole step ``stop_at`` (absolute; -1: none),
-    # after a step whose list build made ``stats[S_REBUILDS]`` reach ``rebuild_stop``,
-    # or, with ``track``, after a step in which a contact ended of a particle whose
-    # energy reached its material's ``gate`` (``engine.store.book_ended``: every ended
-    # contact's compression energy into ``energy``, the gated ones' rows into ``ev_buf``)
-    stop_at, rebuild_stop, track = ev.stop_at, ev.rebuild_stop, ev.track
-    n = x.shape[0]
+    integrator, step0, dt, stats = C.integrator, C.step0, M.dt, A.stats
+    nb_start, hist, hist_t = L.nb_start, L.hist, L.hist_t
+    wnb_start, whist, whist_t = L.wnb_start, L.whist, L.whist_t
+    n = S.x.shape[0]
     nt = max(C.nthreads, 1) if n >= 2 * C.nthreads else 1  # threads of the update loops
     # reciprocals once per call: the update loops multiply instead of dividing
     K = StepConsts(dt, 1.0 / dt, dt * dt / 3.0, dt * dt / 6.0,
-                   math.hypot(M.gravity[0], M.gravity[1]), nt, 1.0 / mass, 1.0 / inertia,
+                   math.hypot(M.gravity[0], M.gravity[1]), nt, 1.0 / S.mass, 1.0 / S.inertia,
                    np.zeros(N_WATCH), np.zeros((nt, 4)), np.ones(n, np.bool_), R.x_build,
-                   R.bounds, stats, track)  # fmt: skip
+                   R.bounds, stats, ev.track)  # fmt: skip
     W = newmark_scratch(C, S, L, K)
-    # the lists with (committed, trial) history.  The committed and trial history swap
-    # roles after every step instead of being copied; ``swapped`` says whether the
-    # committed one is in the caller's trial array.  An integrator with one evaluation
-    # a step (``_in_place``) updates it in place (half the history traffic), unless
-    # ``track`` must find the contacts that ended by comparing the two.
-    # ``pk``: the pair constants of the lists (``forces.pair_constants``), made by
-    # every build (kept with the lists: at 10⁶ particles making them anew at every
-    # call took 54 ms, more than a step).
+    # The lists with (committed, trial) history: they swap roles after every step
+    # instead of being copied; ``swapped`` says whether the committed one is in the
+    # caller's trial array.  An integrator with one evaluation a step (``_in_place``)
+    # updates it in place (half the history traffic), unless ``ev.track`` must find the
+    # contacts that ended by comparing the two.  ``L.pk``: the pair constants of the
+    # lists (``forces.pair_constants``), made by every build (kept with the lists: at
+    # 10⁶ particles making them anew at every call took 54 ms, more than a step).
+    l_caller = Lists(nb_start, L.nb_j, hist, hist_t, wnb_start, L.wnb_s, whist, whist_t, L.pk,
+                     L.newk)  # fmt: skip
+    l_swapped = Lists(nb_start, L.nb_j, hist_t, hist, wnb_start, L.wnb_s, whist_t, whist, L.pk,
+                      L.newk)  # fmt: skip
+    # Events (``ev``): stop (status EVENT) after the whole step ``stop_at`` (absolute;
+    # -1: none), after a step whose list build made ``stats[S_REBUILDS]`` reach
+    # ``rebuild_stop``, or, with ``track``, after a step in which a contact ended of a
+    # particle whose energy reached its material's ``gate`` (``engine.store.book_ended``:
+    # every ended contact's compression energy into ``energy``, the gated ones' rows into
+    # ``ev_buf``; ``books``: what it reads and writes besides the history).  Series
+    # samples (``samp``, ``sampling.sample_row``) every ``every`` steps counted from
+    # ``first``, and at step ``last`` (the run's end), into the rows of ``sbuf``
+    # (``scount[0]`` of them filled).
+    books = (nb_start, L.nb_j, L.pk, wnb_start, L.wnb_s, S.radius, S.mass, S.mat, M.pair,
+             M.wall_mat, M.seg_wall, ev.compliance, ev.gate, ev.energy, ev.ev_buf,
+             ev.ev_count)  # fmt: skip
+    # The steps run in ``_steps``, compiled without reference counting (each array read
+    # from a record in a function that counts references costs an increment and a
+    # decrement: with the step functions inlined here the lab mill ran at 0.83x); it
+    # returns for what allocates, a list build or a series sample, done here before
+    # going on.
+    step = 0
+    swapped = False
+    rebuilt = False
+    while True:
+        status, step, swapped, stop = _steps(step, swapped, rebuilt, C, S, L, M, R, O, A,
+                                             bufs, samp, ev, K, W, books, mt, mr)  # fmt: skip
+        rebuilt = False
+        if status == SAMPLE:  # (after ``step`` steps; then EVENT if ``stop``)
+            sample_row(samp.sbuf[samp.scount[0]], (step0 + step) * dt, S.x, S.v, S.w,
+                       S.radius, S.mass, S.inertia, S.mat,
+                       (M.seg_local, M.seg_wall, M.seg_next, M.seg_world, M.wall_center,
+                        M.wall_w, M.wall_ramp, M.wall_mat),
+                       (nb_start, L.nb_j, wnb_start, L.wnb_s), (M.pair, M.gravity),
+                       (A.acc, O.diag, O.wall_torque), samp.mill)  # fmt: skip
+            samp.scount[0] += 1
+            if not stop:
+                continue
+            status = EVENT
+        elif status == REBUILD:  # (at step ``step``, after its start and list check)
+            lc = l_swapped if swapped else l_caller
+            t = (step0 + step) * dt
+            status = build_lists(t + dt if _moves_first(integrator) else t, K.watch[W_SKIN],
+                                 S, lc, M, R, stats, nt)  # fmt: skip
+            if status == OK:
+                rebuilt = True  # (the step goes on from its list check)
+                continue
+        _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
+        return status, step
+
+
+@jit_kernel
+def _steps(step_from, swapped, rebuilt, C, S, L, M, R, O, A, bufs, samp, ev, K, W, books, mt,
+           mr):  # fmt: skip
+    """The driver's steps from ``step_from`` of the call (``advance``'s records; with
+    ``rebuilt`` that step's lists were just built for it).  Returns (status, steps done,
+    ``swapped``, stop): OK, EVENT, OVERLAP or a failure; REBUILD at step ``steps done``,
+    after its start and its list check, for ``advance`` to build the lists; SAMPLE
+    after a step whose series sample ``advance`` takes (then EVENT if ``stop``)."""
+    integrator, nsteps, step0, dt = C.integrator, C.nsteps, C.step0, K.dt
+    x, v, a = S.x, S.v, S.a
+    nb_start, nb_j, hist, hist_t, pk = L.nb_start, L.nb_j, L.hist, L.hist_t, L.pk
+    wnb_start, wnb_s, whist, whist_t, newk = L.wnb_start, L.wnb_s, L.whist, L.whist_t, L.newk
+    rates, seg_rate, seg_imp, imp_pend, diag = O.rates, O.seg_rate, O.seg_imp, O.imp_pend, \
+        O.diag  # fmt: skip
+    stats, acc, imp_hist, seg_wear = A.stats, A.acc, A.imp_hist, A.seg_wear
+    every, first, last, sbuf, scount = samp.every, samp.first, samp.last, samp.sbuf, \
+        samp.scount  # fmt: skip
     l_inplace = Lists(nb_start, nb_j, hist, hist, wnb_start, wnb_s, whist, whist, pk, newk)
     l_caller = Lists(nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk, newk)
     l_swapped = Lists(nb_start, nb_j, hist_t, hist, wnb_start, wnb_s, whist_t, whist, pk, newk)
-    swapped = False
-    swaps = not _in_place(integrator) or track
-    # what ``engine.store.book_ended`` reads and writes besides the history
-    books = (nb_start, nb_j, pk, wnb_start, wnb_s, radius, mass, S.mat, M.pair, M.wall_mat,
-             M.seg_wall, ev.compliance, ev.gate, ev.energy, ev.ev_buf, ev.ev_count)  # fmt: skip
-    for step in range(nsteps):
+    swaps = not _in_place(integrator) or K.track
+    for step in range(step_from, nsteps):
         t = (step0 + step) * dt
         lc = l_swapped if swapped else l_caller
         s_abs = step0 + step + 1
         sample_now = every > 0 and ((s_abs - first) % every == 0 or s_abs == last)
-        stop_here = s_abs == stop_at
-        # the integrator's start of a step: the time its positions x are at now, where
-        # the lists are checked and built (t; Verlet's drift: t + dt)
-        t_x = _begin(integrator, t, S, K)
-        status = check_lists(t, dt, x, v, a, R.x_build, R.phi_build, R.bounds, R.skin, wall_w,
-                             wall_ramp, R.wall_rmax, stats, K.watch, t_x > t)  # fmt: skip
-        if status == REBUILD:  # (build_lists allocates: kept out of the per-step kernels)
-            status = build_lists(
-                t_x, x, radius, mass, inertia, M.model_r, K.watch[W_SKIN], R.x_build,
-                R.phi_build, nb_start, nb_j, lc.hist, pk, wnb_start, wnb_s, lc.whist,
-                M.seg_local, M.seg_wall, M.seg_world, M.wall_center, wall_w, wall_ramp,
-                R.wgrid_f, R.wgrid_i, R.cell_start, R.cell_seg, stats, nt,
-            )  # fmt: skip
-            if stats[S_REBUILDS] >= rebuild_stop:
+        stop_here = s_abs == ev.stop_at
+        if rebuilt and step == step_from:  # (its lists were built for it by ``advance``)
+            if stats[S_REBUILDS] >= ev.rebuild_stop:
                 stop_here = True
-        if status != OK:
-            _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
-            return status, step
+        else:
+            # the integrator's start of a step: the time its positions x are at now,
+            # where the lists are checked and built (t; Verlet's drift: t + dt)
+            t_x = _begin(integrator, t, S, K)
+            status = check_lists(t, dt, x, v, a, R, M.wall_w, M.wall_ramp, stats, K.watch,
+                                 t_x > t)  # fmt: skip
+            if status != OK:  # REBUILD (``advance`` builds and calls again) or a failure
+                return status, step, swapped, False
         # the step: its state whole at t + dt if the call returns or samples after it
         whole = step == nsteps - 1 or sample_now or stop_here
         evals, ended = _step(integrator, t, lc if swaps else l_inplace, whole, C, S, M, O,
@@ -380,25 +421,19 @@ def advance(mt, mr, args):
         if evals > stats[S_MAX_EVALS]:
             stats[S_MAX_EVALS] = evals
         if diag[D_OVERLAP] > C.max_overlap:
-            _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
-            return OVERLAP, step + 1
-        if sample_now and scount[0] < sbuf.shape[0]:
-            sample_row(sbuf[scount[0]], s_abs * dt, x, v, S.w, radius, mass, inertia, S.mat,
-                       (M.seg_local, M.seg_wall, M.seg_next, M.seg_world, M.wall_center,
-                        wall_w, wall_ramp, M.wall_mat), (nb_start, nb_j, wnb_start, wnb_s),
-                       (M.pair, M.gravity), (acc, diag, O.wall_torque), samp.mill)  # fmt: skip
-            scount[0] += 1
+            return OVERLAP, step + 1, swapped, False
+        if sample_now and scount[0] < sbuf.shape[0]:  # (sample_row allocates: in advance)
+            return SAMPLE, step + 1, swapped, stop_here
         if stop_here:
-            _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
-            return EVENT, step + 1
-    _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
-    return OK, nsteps
+            return EVENT, step + 1, swapped, False
+    return OK, nsteps, swapped, False
 
 
 # ------------------------------------------------------------------ integrators
-# An integrator is a step function and a row of INTEGRATORS; ``_begin``, ``_step`` and
-# ``_in_place`` dispatch on its code (inlined into the driver, as the contact slots
-# are into the force loop).  A step function advances the state from t to t + dt,
+# An integrator is a step function and a row of INTEGRATORS; ``_begin``, ``_step``,
+# ``_moves_first`` and ``_in_place`` dispatch on its code (inlined into the driver's
+# steps, as the contact slots are into the force loop).  A step function advances the
+# state from t to t + dt,
 # leaves the forces of its last evaluation in the outputs (whose rates the driver
 # integrates) and its trial history in ``lc``, and returns (force evaluations, whether
 # a tracked contact ended: ``engine.store.book_ended``).
@@ -408,6 +443,13 @@ def advance(mt, mr, args):
 def _in_place(integrator):
     """Whether the integrator writes the contact history in place (one evaluation a
     step reads each contact's history before writing it), not into a trial copy."""
+    return integrator == VERLET
+
+
+@jit_inline
+def _moves_first(integrator):
+    """Whether the integrator's ``_begin`` moves the positions to t + dt (the lists are
+    then checked and built there)."""
     return integrator == VERLET
 
 

@@ -340,28 +340,23 @@ class Simulation:
 
     def _kernel(self, nsteps: int, force_build: bool = False) -> tuple[int, int]:
         s, m, c = self.state, self.model, self.lists
-        if force_build:
-            return integ.maybe_rebuild(
-                self.time, self.dt, s.x, s.v, s.a, s.radius, s.mass, s.inertia, m.model_r,
-                self.skin, self.x_build, self.phi_build, self.bounds, c.nb_start, c.nb_j,
-                c.hist, c.pk, c.wnb_start, c.wnb_s, c.whist,
-                m.seg_local, m.seg_wall, self.seg_world, m.wall_center, m.wall_w, m.wall_ramp,
-                m.wall_rmax, *self.wall_grid, self.stats, True,
-                np.zeros(integ.N_WATCH), self.kernel_threads()), 0  # fmt: skip
-        sim = self.scenario.simulation
         p, lists, model, out = self.force_args(s.x, s.v, s.w, s.a, s.al, self._pstat(),
                                                pk=c.pk)  # fmt: skip
+        motion = Motion(x=s.x, v=s.v, a=s.a, b=s.b, th=s.th, w=s.w, al=s.al, bb=s.bb,
+                        radius=s.radius, mass=s.mass, inertia=s.inertia, mat=s.mat)
+        rebuild = Rebuild(float(self.skin), self.x_build, self.phi_build, self.bounds,
+                          m.wall_rmax, *self.wall_grid)  # fmt: skip
+        if force_build:
+            return integ.maybe_rebuild(self.time, self.dt, motion, lists, model, rebuild,
+                                       self.stats, True, np.zeros(integ.N_WATCH),
+                                       self.kernel_threads()), 0  # fmt: skip
+        sim = self.scenario.simulation
         return integ.advance_kernel(*model_codes(m))(
             Control(integrator=integ.INTEGRATORS[self.integrator], nsteps=int(nsteps),
                     step0=int(s.step), max_overlap=MAX_OVERLAP_RATIO, rtol=float(sim.rtol),
                     atol=float(sim.atol), max_iter=int(sim.max_iterations),
                     nthreads=int(self.kernel_threads()), active_set=bool(self.active_set)),
-            Motion(x=s.x, v=s.v, a=s.a, b=s.b, th=s.th, w=s.w, al=s.al, bb=s.bb,
-                   radius=s.radius, mass=s.mass, inertia=s.inertia, mat=s.mat),
-            lists, model,
-            Rebuild(float(self.skin), self.x_build, self.phi_build, self.bounds, m.wall_rmax,
-                    *self.wall_grid),
-            out,
+            motion, lists, model, rebuild, out,
             Accumulators(stats=self.stats, acc=self.acc, imp_hist=self.imp_hist,
                          seg_wear=self.seg_wear),
             self._thread_buffers(), self._samp or self._no_samples(), self._events(nsteps),
