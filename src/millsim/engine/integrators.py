@@ -319,13 +319,10 @@ def advance(mt, mr, args):
     # ``rebuild_stop``, or, with ``track``, after a step in which a contact ended of a
     # particle whose energy reached its material's ``gate`` (``engine.store.book_ended``:
     # every ended contact's compression energy into ``energy``, the gated ones' rows into
-    # ``ev_buf``; ``books``: what it reads and writes besides the history).  Series
+    # ``ev_buf``).  Series
     # samples (``samp``, ``sampling.sample_row``) every ``every`` steps counted from
     # ``first``, and at step ``last`` (the run's end), into the rows of ``sbuf``
     # (``scount[0]`` of them filled).
-    books = (nb_start, L.nb_j, L.pk, wnb_start, L.wnb_s, S.radius, S.mass, S.mat, M.pair,
-             M.wall_mat, M.seg_wall, ev.compliance, ev.gate, ev.energy, ev.ev_buf,
-             ev.ev_count)  # fmt: skip
     # The steps run in ``_steps``, compiled without reference counting (each array read
     # from a record in a function that counts references costs an increment and a
     # decrement: with the step functions inlined here the lab mill ran at 0.83x); it
@@ -336,15 +333,11 @@ def advance(mt, mr, args):
     rebuilt = False
     while True:
         status, step, swapped, stop = _steps(step, swapped, rebuilt, C, S, L, M, R, O, A,
-                                             bufs, samp, ev, K, W, books, mt, mr)  # fmt: skip
+                                             bufs, samp, ev, K, W, mt, mr)  # fmt: skip
         rebuilt = False
         if status == SAMPLE:  # (after ``step`` steps; then EVENT if ``stop``)
-            sample_row(samp.sbuf[samp.scount[0]], (step0 + step) * dt, S.x, S.v, S.w,
-                       S.radius, S.mass, S.inertia, S.mat,
-                       (M.seg_local, M.seg_wall, M.seg_next, M.seg_world, M.wall_center,
-                        M.wall_w, M.wall_ramp, M.wall_mat),
-                       (nb_start, L.nb_j, wnb_start, L.wnb_s), (M.pair, M.gravity),
-                       (A.acc, O.diag, O.wall_torque), samp.mill)  # fmt: skip
+            sample_row(samp.sbuf[samp.scount[0]], (step0 + step) * dt, S, L, M, O, A.acc,
+                       samp.mill)  # fmt: skip
             samp.scount[0] += 1
             if not stop:
                 continue
@@ -362,8 +355,7 @@ def advance(mt, mr, args):
 
 
 @jit_kernel
-def _steps(step_from, swapped, rebuilt, C, S, L, M, R, O, A, bufs, samp, ev, K, W, books, mt,
-           mr):  # fmt: skip
+def _steps(step_from, swapped, rebuilt, C, S, L, M, R, O, A, bufs, samp, ev, K, W, mt, mr):
     """The driver's steps from ``step_from`` of the call (``advance``'s records; with
     ``rebuilt`` that step's lists were just built for it).  Returns (status, steps done,
     ``swapped``, stop): OK, EVENT, OVERLAP or a failure; REBUILD at step ``steps done``,
@@ -402,7 +394,7 @@ def _steps(step_from, swapped, rebuilt, C, S, L, M, R, O, A, bufs, samp, ev, K, 
         # the step: its state whole at t + dt if the call returns or samples after it
         whole = step == nsteps - 1 or sample_now or stop_here
         evals, ended = _step(integrator, t, lc if swaps else l_inplace, whole, C, S, M, O,
-                             bufs, K, W, books, mt, mr)  # fmt: skip
+                             bufs, K, W, ev, mt, mr)  # fmt: skip
         if ended:
             stop_here = True
         if swaps:  # commit the trial history
@@ -463,11 +455,11 @@ def _begin(integrator, t, S, K):
 
 
 @jit_inline
-def _step(integrator, t, lc, whole, C, S, M, O, bufs, K, W, books, mt, mr):
+def _step(integrator, t, lc, whole, C, S, M, O, bufs, K, W, ev, mt, mr):
     """One step of the integrator (``newmark_step``, ``verlet_step``)."""
     if integrator == VERLET:
-        return verlet_step(t, lc, whole, C, S, M, O, bufs, K, W, books, mt, mr)
-    return newmark_step(t, lc, whole, C, S, M, O, bufs, K, W, books, mt, mr)
+        return verlet_step(t, lc, whole, C, S, M, O, bufs, K, W, ev, mt, mr)
+    return newmark_step(t, lc, whole, C, S, M, O, bufs, K, W, ev, mt, mr)
 
 
 @jit
@@ -507,7 +499,7 @@ def newmark_scratch(C, S, L, K):
 
 
 @jit_inline
-def newmark_step(t, lc, whole, C, S, M, O, bufs, K, W, books, mt, mr):
+def newmark_step(t, lc, whole, C, S, M, O, bufs, K, W, ev, mt, mr):
     """Newmark linear acceleration by fixed-point iteration (module docstring), with
     the active set: after a step's first force evaluation, a particle within its
     tolerance keeps its guess and only the contacts of the others are evaluated again
@@ -573,7 +565,7 @@ def newmark_step(t, lc, whole, C, S, M, O, bufs, K, W, books, mt, mr):
                 ctr[NM_TRANS] = int(stats[S_REBUILDS])
     ctr[NM_LAST] = evals
     stats[S_LAST_EVALS] = evals
-    ended = K.track and book_ended(lc.hist, lc.hist_t, lc.whist, lc.whist_t, books)
+    ended = K.track and book_ended(lc.hist, lc.hist_t, lc.whist, lc.whist_t, lc, S, M, ev)
     if not converged:
         stats[S_UNCONVERGED] += 1
     wout = K.wout
@@ -606,7 +598,7 @@ def verlet_begin(t, S, K):
 
 
 @jit_inline
-def verlet_step(t, lc, whole, C, S, M, O, bufs, K, W, books, mt, mr):
+def verlet_step(t, lc, whole, C, S, M, O, bufs, K, W, ev, mt, mr):
     """Velocity Verlet (module docstring) from the drifted state: the forces at
     x(t + dt), then the kick; with ``whole`` (the driver returns or samples after this
     step), an event, or an overlap the driver will stop for, the state is left whole
@@ -622,7 +614,7 @@ def verlet_step(t, lc, whole, C, S, M, O, bufs, K, W, books, mt, mr):
     # (np.bool_: a literal False would compile the force loop once more)
     forces_at(t + dt, t, p_verlet, lc, M, O, bufs, K.moved, np.bool_(False), W.cache0,
               W.wcache0, mt, mr, MODE_VERLET)  # fmt: skip
-    ended = K.track and book_ended(lc.hist, lc.hist_t, lc.whist, lc.whist_t, books)
+    ended = K.track and book_ended(lc.hist, lc.hist_t, lc.whist, lc.whist_t, lc, S, M, ev)
     if whole or ended or O.diag[D_OVERLAP] > C.max_overlap:
         if nt > 1:
             _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb)

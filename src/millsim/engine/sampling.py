@@ -88,19 +88,22 @@ def bin_occupancy(x, radius, cx, cy, r_band, r_shell, bin_deg, occ):
 
 
 @jit
-def sample_row(row, t, x, v, w, radius, mass, inertia, mat, S, L, M, O, mill):
-    """Fill ``row`` with the sample at time ``t`` [s] of the state (x, v, ω and the
-    particles' constants).  S = (seg_local, seg_wall, seg_next, seg_world, wall_center,
-    wall_w, wall_ramp, wall_mat): the walls, ``seg_world`` placed at t here; L =
-    (nb_start, nb_j, wnb_start, wnb_s): the lists; M = (pair, gravity); O = (acc, diag,
-    wall_torque); mill = (on, cx, cy, gap, t_avg, r_band, r_shell, bin_deg, occ): with
-    ``on`` the flight fraction (``gap`` [m]) and, from ``t_avg`` on, the occupancy of
-    the band r_band..r_shell about (cx, cy) added into ``occ``."""
-    seg_local, seg_wall, seg_next, seg_world, wall_center, wall_w, wall_ramp, wall_mat = S
-    nb_start, nb_j, wnb_start, wnb_s = L
-    pair, gravity = M
-    acc, diag, wall_torque = O
-    on, cx, cy, gap, t_avg, r_band, r_shell, bin_deg, occ = mill
+def sample_row(row, t, S, L, M, O, acc, mill):
+    """Fill ``row`` with the sample at time ``t`` [s] of the state ``S`` (``Motion``: x,
+    v, ω and the particles' constants), the lists ``L`` (``Lists``), the walls and model
+    ``M`` (``ForceModel``; ``seg_world`` placed at t here), the last evaluation's
+    ``O`` (``Outputs``: diag, wall torques) and the integrated rates ``acc`` [J];
+    ``mill`` (``MillSample``): with ``on`` the flight fraction (``gap`` [m]) and, from
+    ``t_avg`` on, the occupancy of the band r_band..r_shell about (cx, cy) added into
+    ``occ``."""
+    x, v, w, radius, mass, inertia, mat = S.x, S.v, S.w, S.radius, S.mass, S.inertia, S.mat
+    seg_local, seg_wall, seg_next, seg_world = M.seg_local, M.seg_wall, M.seg_next, M.seg_world
+    wall_center, wall_w, wall_ramp, wall_mat = M.wall_center, M.wall_w, M.wall_ramp, M.wall_mat
+    nb_start, nb_j, wnb_start, wnb_s = L.nb_start, L.nb_j, L.wnb_start, L.wnb_s
+    pair, gravity = M.pair, M.gravity
+    diag, wall_torque = O.diag, O.wall_torque
+    on, cx, cy, gap, t_avg = mill.on, mill.cx, mill.cy, mill.gap, mill.t_avg
+    r_band, r_shell, bin_deg, occ = mill.r_band, mill.r_shell, mill.bin_deg, mill.occ
     ek, ep, px, py, ms, mx, my, lz = state_sums(x, v, w, mass, inertia, gravity, cx, cy)
     place_segments(t, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
     row[ROW_TIME] = t

@@ -726,21 +726,21 @@ class Simulation:
         return MillSample(False, 0.0, 0.0, 0.0, math.inf, 0.0, 0.0, 1.0, self._no_occ)
 
     def _row_args(self, bins: bool = True) -> tuple:
-        m, c = self.model, self.lists
-        return ((m.seg_local, m.seg_wall, m.seg_next, self.seg_world, m.wall_center, m.wall_w,
-                 m.wall_ramp, m.wall_mat), (c.nb_start, c.nb_j, c.wnb_start, c.wnb_s),
-                (m.pair, m.gravity), (self.acc, self.diag, self.wall_torque),
-                self._mill_params(bins))  # fmt: skip
+        """``sampling.sample_row``'s records for the state now: (S, L, M, O, acc, mill)."""
+        s, c = self.state, self.lists
+        _, lists, model, out = self.force_args(s.x, s.v, s.w, s.a, s.al, self.pstat[:0],
+                                               pk=c.pk)  # fmt: skip
+        motion = Motion(x=s.x, v=s.v, a=s.a, b=s.b, th=s.th, w=s.w, al=s.al, bb=s.bb,
+                        radius=s.radius, mass=s.mass, inertia=s.inertia, mat=s.mat)
+        return motion, lists, model, out, self.acc, self._mill_params(bins)
 
     def sample_row(self, bins: bool = True) -> np.ndarray:
         """One row of ``sampling.sample_row`` for the state now.  With ``bins`` the mill
         observer's occupancy takes this sample (once per sample: ``sample`` does it)."""
         if not self._started:
             self._start()
-        s = self.state
         row = np.empty(row_width(len(self.acc), len(self.model.wall_w)))
-        sample_row(row, self.time, s.x, s.v, s.w, s.radius, s.mass, s.inertia, s.mat,
-                   *self._row_args(bins))  # fmt: skip
+        sample_row(row, self.time, *self._row_args(bins))
         return row
 
     def _no_samples(self) -> tuple:

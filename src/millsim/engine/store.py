@@ -163,11 +163,11 @@ def map_of(perm: np.ndarray, n_old: int) -> np.ndarray:
 
 
 @jit_kernel
-def book_ended(committed, trial, wcommitted, wtrial, books):
-    """``books`` = (nb_start, nb_j, pk, wnb_start, wnb_s, radius, mass, mat, pair,
-    wall_mat, seg_wall, compliance, gate, energy, ev_buf, ev_count): the lists, the
-    particles and the accumulators, the same at every step (``integrators.advance``
-    makes it once a call).  At the end of a step, book every contact that ended in it
+def book_ended(committed, trial, wcommitted, wtrial, L, S, M, ev):
+    """The records ``L`` (``Lists``: the pair and wall lists and the pair constants),
+    ``S`` (``Motion``: radius, mass, material), ``M`` (``ForceModel``: the pair table, the
+    walls' materials and segments) and ``ev`` (``Events``: compliance, gate, energy,
+    ev_buf, ev_count).  At the end of a step, book every contact that ended in it
     (largest overlap H_DMAX > 0 in the ``committed`` history, 0 in the ``trial`` one):
     each body's share
     of its compression energy (``contact_shares``) is added to ``energy`` (N,) [J];
@@ -177,8 +177,11 @@ def book_ended(committed, trial, wcommitted, wtrial, books):
     ``ev_buf`` for each of its contacts that ended (``ev_count[0]``
     rows filled; rows beyond its length are counted, not kept).  Returns whether a
     row was added."""
-    (nb_start, nb_j, pk, wnb_start, wnb_s, radius, mass, mat, pair, wall_mat, seg_wall,
-     compliance, gate, energy, ev_buf, ev_count) = books  # fmt: skip
+    nb_start, nb_j, pk, wnb_start, wnb_s = L.nb_start, L.nb_j, L.pk, L.wnb_start, L.wnb_s
+    radius, mass, mat = S.radius, S.mass, S.mat
+    pair, wall_mat, seg_wall = M.pair, M.wall_mat, M.seg_wall
+    compliance, gate, energy, ev_buf, ev_count = ev.compliance, ev.gate, ev.energy, \
+        ev.ev_buf, ev.ev_count  # fmt: skip
     q0 = ev_count[0]
     for i in range(nb_start.shape[0] - 1):
         mi = mat[i]
