@@ -122,7 +122,7 @@ def pair_constants(nb_start, nb_j, radius, mass, inertia, model_r, pk):
 
     Must run after every list build and whenever a radius, mass or inertia changes
     (the force loop reads these instead of the particles' own).  ``model_r``: the
-    rolling model's code (``models.ROLLING``).  ``pair_constants_rows``: of some rows.
+    rolling model's code (``scenario.choices.ROLLING``).  ``pair_constants_rows``: of some rows.
     """
     pair_constants_rows(0, nb_start.shape[0] - 1, nb_start, nb_j, radius, mass, inertia,
                         model_r, pk)  # fmt: skip
@@ -221,7 +221,7 @@ def contact_law(model_n, model_t, model_r, pair, mi, mj, delta, vn, vt, dut, dth
                 rstar, mstar, mt, ieff, irol, ut_old, mr_old, v_reg, eta_r, dt, stat):  # fmt: skip
     """The four slots for one contact, pair or wall alike (a wall: R* = r_i, m* = m_i).
 
-    ``pair[mi, mj]`` the pair parameters (``materials.P_*``); δ [m], v_n, v_t [m/s],
+    ``pair[mi, mj]`` the pair parameters (``contact.pairs.P_*``); δ [m], v_n, v_t [m/s],
     Δu_t [m] and Δθ_rel [rad] since the committed state, ω_rel [rad/s]; m_t [kg] the
     tangential mass (``tangential_coulomb``), I_eff, I_r [kg m²] the rolling inertias
     (``rolling_constant``, ``rolling_epsd``); the committed spring u_t [m] and rolling
@@ -290,15 +290,16 @@ def evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mo
     particles flagged in ``moved`` (N,) bool are evaluated again, their change added
     (the others' inputs are the same as at the last evaluation).
     The arguments P, L, M, O are the records above.  ``mt``, ``mr``: the tangential and
-    rolling model codes (``models.TANGENTIAL``, ``ROLLING``; -1: read M[10], M[11] at
-    run time) and ``mode`` (MODE_*): passed as literals they are compile-time constants,
-    each combination its own compiled loop (see SPECIALISED); from Python call
-    ``compute_forces``.
+    rolling model codes (``scenario.choices.TANGENTIAL``, ``ROLLING``; -1: read
+    ``M.model_t``, ``M.model_r`` and ``M.model_n`` at run time) and ``mode`` (MODE_*):
+    passed as literals they are compile-time constants, each combination its own
+    compiled loop (see SPECIALISED); from Python call ``compute_forces``.
     """
     x, mass = P.x, P.mass
     gravity, seg_local, seg_wall, seg_world = M.gravity, M.seg_local, M.seg_wall, M.seg_world
     wall_center, wall_w, wall_ramp = M.wall_center, M.wall_w, M.wall_ramp
-    force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp = O
+    force, torque, wall_torque, diag, rates = O.force, O.torque, O.wall_torque, O.diag, O.rates
+    pstat, imp_pend, seg_rate, seg_imp = O.pstat, O.imp_pend, O.seg_rate, O.seg_imp
     n = x.shape[0]
     if not rd:
         _start_sums(force, torque, mass, gravity)
@@ -388,8 +389,10 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
     x, mass = P.x, P.mass
     gravity, seg_local, seg_wall, seg_world = M.gravity, M.seg_local, M.seg_wall, M.seg_world
     wall_center, wall_w, wall_ramp = M.wall_center, M.wall_w, M.wall_ramp
-    force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp = O
-    fb, tb, wtb, db, rb, cb, ib, srb, sib, span = bufs
+    force, torque, wall_torque, diag, rates = O.force, O.torque, O.wall_torque, O.diag, O.rates
+    pstat, imp_pend, seg_rate, seg_imp = O.pstat, O.imp_pend, O.seg_rate, O.seg_imp
+    fb, tb, wtb, db, rb = bufs.fb, bufs.tb, bufs.wtb, bufs.db, bufs.rb
+    cb, ib, srb, sib, span = bufs.cb, bufs.ib, bufs.srb, bufs.sib, bufs.span
     n = x.shape[0]
     nt = wtb.shape[0]
     if seg_local.shape[0] > 0:
@@ -503,14 +506,17 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     models and modes from the loop (the generic loop, with the codes read at run time,
     was 1.2x slower on a settled bed).  In MODE_SPARSE the rows visited are those in
     ``rows`` (int64; i0, i1 unused), incrementally as with ``rd``."""
-    x, v, w, dx, dth, radius, mass, inertia, mat = P
-    nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk, newk = L
+    x, v, w, dx, dth = P.x, P.v, P.w, P.dx, P.dth
+    radius, mass, inertia, mat = P.radius, P.mass, P.inertia, P.mat
+    nb_start, nb_j, hist, hist_t, pk, newk = L.nb_start, L.nb_j, L.hist, L.hist_t, L.pk, L.newk
+    wnb_start, wnb_s, whist, whist_t = L.wnb_start, L.wnb_s, L.whist, L.whist_t
     pair = M.pair
     seg_wall, seg_next, seg_world, wall_center = M.seg_wall, M.seg_next, M.seg_world, \
         M.wall_center  # fmt: skip
     wall_w, wall_ramp, wall_mat = M.wall_w, M.wall_ramp, M.wall_mat
     v_reg, eta_r, dt = M.v_reg, M.eta_r, M.dt
-    force, torque, wall_torque, diag, rates, pstat, imp_pend, seg_rate, seg_imp = O
+    force, torque, wall_torque, diag, rates = O.force, O.torque, O.wall_torque, O.diag, O.rates
+    pstat, imp_pend, seg_rate, seg_imp = O.pstat, O.imp_pend, O.seg_rate, O.seg_imp
     model_t = M.model_t if t_code < 0 else t_code  # (a constant: LLVM keeps one)
     model_r = M.model_r if r_code < 0 else r_code
     model_n = M.model_n if t_code < 0 else NORMAL_HERTZ  # (the specialised loops: Hertz)

@@ -35,7 +35,7 @@ P_CN = 8  # normal dashpot factor: Hertz f sqrt(2E*), c_n = P_CN sqrt(a m*) [Pa^
 #           Hooke f sqrt(k_n), c_n = P_CN sqrt(m*) [(N/m)^½]
 P_CT = 9  # tangential dashpot factor f sqrt(8G*): c_t = P_CT sqrt(a m*) [Pa^½]
 P_KN = 10  # Hooke's normal stiffness k_n [N/m] (0 for Hertz)
-P_LAW = 11  # the normal law's code (``models.NORMAL``)
+P_LAW = 11  # the normal law's code (``scenario.choices.NORMAL``)
 N_PAIR = 12
 
 
@@ -65,8 +65,8 @@ def effective_shear(a: Material, b: Material) -> float:
 def pair_table(materials: list[Material], interactions: list[Interaction], normal: str = "hertz",
                damping: str = "tsuji", normal_stiffness: float = 0.0) -> np.ndarray:
     """Build ``pair[nm, nm, N_PAIR]`` (symmetric) from materials and overrides for the
-    normal law ``normal`` (``models.NORMAL``; Hooke's stiffness ``normal_stiffness``
-    [N/m]) and the damping law ``damping`` (``models.DAMPING``)."""
+    normal law ``normal`` (``scenario.choices.NORMAL``; Hooke's stiffness ``normal_stiffness``
+    [N/m]) and the damping law ``damping`` (``scenario.choices.DAMPING``)."""
     law, dlaw = NORMAL[normal], DAMPING[damping]
     nm = len(materials)
     index = {m.name: k for k, m in enumerate(materials)}

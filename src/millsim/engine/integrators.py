@@ -303,26 +303,14 @@ def advance(mt, mr, args):
                    np.zeros(N_WATCH), np.zeros((nt, 4)), np.ones(n, np.bool_), R.x_build,
                    R.bounds, stats, ev.track)  # fmt: skip
     W = newmark_scratch(C, S, L, K)
-    # The lists with (committed, trial) history: they swap roles after every step
-    # instead of being copied; ``swapped`` says whether the committed one is in the
-    # caller's trial array.  An integrator with one evaluation a step (``_in_place``)
-    # updates it in place (half the history traffic), unless ``ev.track`` must find the
-    # contacts that ended by comparing the two.  ``L.pk``: the pair constants of the
-    # lists (``forces.pair_constants``), made by every build (kept with the lists: at
-    # 10⁶ particles making them anew at every call took 54 ms, more than a step).
-    l_caller = Lists(nb_start, L.nb_j, hist, hist_t, wnb_start, L.wnb_s, whist, whist_t, L.pk,
-                     L.newk)  # fmt: skip
-    l_swapped = Lists(nb_start, L.nb_j, hist_t, hist, wnb_start, L.wnb_s, whist_t, whist, L.pk,
-                      L.newk)  # fmt: skip
     # Events (``ev``): stop (status EVENT) after the whole step ``stop_at`` (absolute;
     # -1: none), after a step whose list build made ``stats[S_REBUILDS]`` reach
     # ``rebuild_stop``, or, with ``track``, after a step in which a contact ended of a
     # particle whose energy reached its material's ``gate`` (``engine.store.book_ended``:
     # every ended contact's compression energy into ``energy``, the gated ones' rows into
-    # ``ev_buf``).  Series
-    # samples (``samp``, ``sampling.sample_row``) every ``every`` steps counted from
-    # ``first``, and at step ``last`` (the run's end), into the rows of ``sbuf``
-    # (``scount[0]`` of them filled).
+    # ``ev_buf``).  Series samples (``samp``, ``sampling.sample_row``) every ``every``
+    # steps counted from ``first``, and at step ``last`` (the run's end), into the rows
+    # of ``sbuf`` (``scount[0]`` of them filled).
     # The steps run in ``_steps``, compiled without reference counting (each array read
     # from a record in a function that counts references costs an increment and a
     # decrement: with the step functions inlined here the lab mill ran at 0.83x); it
@@ -343,15 +331,27 @@ def advance(mt, mr, args):
                 continue
             status = EVENT
         elif status == REBUILD:  # (at step ``step``, after its start and list check)
-            lc = l_swapped if swapped else l_caller
             t = (step0 + step) * dt
             status = build_lists(t + dt if _moves_first(integrator) else t, K.watch[W_SKIN],
-                                 S, lc, M, R, stats, nt)  # fmt: skip
+                                 S, _history_lists(L, swapped), M, R, stats, nt)  # fmt: skip
             if status == OK:
                 rebuilt = True  # (the step goes on from its list check)
                 continue
         _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
         return status, step
+
+
+@jit_inline
+def _history_lists(L, swapped):
+    """The lists with their (committed, trial) history in the roles ``swapped`` says.
+    The two swap roles after every step instead of being copied; ``swapped``: the
+    committed one is in the caller's trial array.  (``L.pk``: the pair constants of the
+    lists, ``forces.pair_constants``, made by every build: kept with the lists, as at
+    10⁶ particles making them anew at every call took 54 ms, more than a step.)"""
+    if swapped:
+        return Lists(L.nb_start, L.nb_j, L.hist_t, L.hist, L.wnb_start, L.wnb_s, L.whist_t,
+                     L.whist, L.pk, L.newk)  # fmt: skip
+    return L
 
 
 @jit_kernel
@@ -363,20 +363,21 @@ def _steps(step_from, swapped, rebuilt, C, S, L, M, R, O, A, bufs, samp, ev, K, 
     after a step whose series sample ``advance`` takes (then EVENT if ``stop``)."""
     integrator, nsteps, step0, dt = C.integrator, C.nsteps, C.step0, K.dt
     x, v, a = S.x, S.v, S.a
-    nb_start, nb_j, hist, hist_t, pk = L.nb_start, L.nb_j, L.hist, L.hist_t, L.pk
-    wnb_start, wnb_s, whist, whist_t, newk = L.wnb_start, L.wnb_s, L.whist, L.whist_t, L.newk
+    nb_start, nb_j, hist, pk = L.nb_start, L.nb_j, L.hist, L.pk
+    wnb_start, wnb_s, whist, newk = L.wnb_start, L.wnb_s, L.whist, L.newk
     rates, seg_rate, seg_imp, imp_pend, diag = O.rates, O.seg_rate, O.seg_imp, O.imp_pend, \
         O.diag  # fmt: skip
     stats, acc, imp_hist, seg_wear = A.stats, A.acc, A.imp_hist, A.seg_wear
     every, first, last, sbuf, scount = samp.every, samp.first, samp.last, samp.sbuf, \
         samp.scount  # fmt: skip
+    # An integrator with one evaluation a step (``_in_place``) updates the history in
+    # place (half the history traffic), unless ``K.track`` must find the contacts that
+    # ended by comparing the committed and the trial one.
     l_inplace = Lists(nb_start, nb_j, hist, hist, wnb_start, wnb_s, whist, whist, pk, newk)
-    l_caller = Lists(nb_start, nb_j, hist, hist_t, wnb_start, wnb_s, whist, whist_t, pk, newk)
-    l_swapped = Lists(nb_start, nb_j, hist_t, hist, wnb_start, wnb_s, whist_t, whist, pk, newk)
     swaps = not _in_place(integrator) or K.track
     for step in range(step_from, nsteps):
         t = (step0 + step) * dt
-        lc = l_swapped if swapped else l_caller
+        lc = _history_lists(L, swapped)
         s_abs = step0 + step + 1
         sample_now = every > 0 and ((s_abs - first) % every == 0 or s_abs == last)
         stop_here = s_abs == ev.stop_at
@@ -425,10 +426,9 @@ def _steps(step_from, swapped, rebuilt, C, S, L, M, R, O, A, bufs, samp, ev, K, 
 # An integrator is a step function and a row of INTEGRATORS; ``_begin``, ``_step``,
 # ``_moves_first`` and ``_in_place`` dispatch on its code (inlined into the driver's
 # steps, as the contact slots are into the force loop).  A step function advances the
-# state from t to t + dt,
-# leaves the forces of its last evaluation in the outputs (whose rates the driver
-# integrates) and its trial history in ``lc``, and returns (force evaluations, whether
-# a tracked contact ended: ``engine.store.book_ended``).
+# state from t to t + dt, leaves the forces of its last evaluation in the outputs
+# (whose rates the driver integrates) and its trial history in ``lc``, and returns
+# (force evaluations, whether a tracked contact ended: ``engine.store.book_ended``).
 
 
 @jit_inline

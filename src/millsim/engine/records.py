@@ -55,7 +55,7 @@ class ForceModel(NamedTuple):
     """The contact model and the walls: the pair table ``pair`` (M, M, P_*), gravity
     (2,) [m/s²], the wall segments (local and world coordinates, owning wall, next
     vertex), each wall's centre [m], speed [rad/s], ramp [s] and material, the
-    normal, tangential and rolling model codes (``models.NORMAL``, ``TANGENTIAL``,
+    normal, tangential and rolling model codes (``scenario.choices.NORMAL``, ``TANGENTIAL``,
     ``ROLLING``; the damping law is in the pair table's dashpot factors), the
     regularisation speed v_reg [m/s], the rolling damping ratio eta_r and dt [s]."""
 
@@ -115,7 +115,7 @@ class ThreadBuffers(NamedTuple):
 
 class Control(NamedTuple):
     """What a call of the time loop does (``integrators.advance``): the integrator
-    (``integrators.INTEGRATORS`` code), how many steps from step ``step0``, the largest
+    (``scenario.choices.INTEGRATORS`` code), how many steps from step ``step0``, the largest
     overlap / smaller radius it accepts, newmark's rtol, atol [m/s²] and iteration
     limit, the threads and whether newmark uses its active set."""
 

@@ -1,7 +1,7 @@
 """Series samples as rows of numbers, computed by one compiled function.
 
 A sample of the default observers (``observers.EnergyObserver``, ``ContactObserver``,
-``observers_mill.MillObserver``) needs a few passes over the state: sums of energy,
+``mill.observers.MillObserver``) needs a few passes over the state: sums of energy,
 momentum and mass moments, the elastic energy of the contacts, the particles in
 flight and the occupancy of the shell band.  ``sample_row`` computes them into one
 row of ``ROW_*`` columns; the observers turn a row into their named values.  The time

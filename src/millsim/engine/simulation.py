@@ -226,7 +226,8 @@ class Simulation:
 
     # ------------------------------------------------------------ helpers
     def _normal_law(self) -> tuple[int, float]:
-        """The normal law's code (``models.NORMAL``) and Hooke's stiffness [N/m] (0: none)."""
+        """The normal law's code (``scenario.choices.NORMAL``) and Hooke's stiffness [N/m]
+        (0: none)."""
         c = self.scenario.contact
         return NORMAL[c.normal], float(c.normal_stiffness or 0.0)
 

@@ -68,7 +68,8 @@ def shortest_contact(materials: list[Material], smallest: dict[int, float],
                      wall_materials: set[int], speed: float, normal: int = HERTZ,
                      kn: float = 0.0) -> ShortestContact:  # fmt: skip
     """Shortest contact among particle materials (index → smallest radius) and walls
-    under the normal law ``normal`` (``models.NORMAL``; Hooke's stiffness ``kn`` [N/m])."""
+    under the normal law ``normal`` (``scenario.choices.NORMAL``; Hooke's stiffness
+    ``kn`` [N/m])."""
     best = ShortestContact(math.inf, "no contact", speed)
     for mstar, rstar, estar, _, what in contact_cases(materials, smallest, wall_materials):
         tc = contact_time(normal, mstar, rstar, estar, kn, speed)

@@ -81,7 +81,7 @@ class SimulationSettings:
 
 @dataclass
 class ContactSettings:
-    """[contact]: model per slot (``models.NORMAL``, ``DAMPING``, ``TANGENTIAL``,
+    """[contact]: model per slot (``choices.NORMAL``, ``DAMPING``, ``TANGENTIAL``,
     ``ROLLING``), Hooke's stiffness [N/m], regularisations."""
 
     normal: str = "hertz"
