@@ -79,10 +79,9 @@ def test_no_import_circle():
 
 
 def test_reading_a_scenario_loads_no_kernel():
-    """The scenario package's modules, and all they import at module level, import
-    neither Numba nor a module that does: a scenario is read and checked before any
-    kernel is loaded.  (The one lazy exception: the overlap check of explicit particles
-    loads the compiled pair search when there are two or more, ``spec._check_overlaps``.)"""
+    """The scenario package's modules, and all they import (inside functions too),
+    import neither Numba nor a module that does: a scenario is read and checked,
+    explicit particles' overlaps included, before any kernel is loaded."""
     mods = _modules()
     seen: set[str] = set()
     todo = [m for m in mods if m == "millsim.scenario" or m.startswith("millsim.scenario.")]
@@ -91,8 +90,23 @@ def test_reading_a_scenario_loads_no_kernel():
         if m in seen:
             continue
         seen.add(m)
-        inner, outer = _imports(mods[m], mods, lazy=False)
+        inner, outer = _imports(mods[m], mods, lazy=True)
         assert "numba" not in outer, f"{m} imports numba"
         todo += [d for d in inner if d != "millsim"]
     assert "millsim.scenario.spec" in seen and not any(
         m.startswith(("millsim.engine", "millsim.contact")) for m in seen), sorted(seen)
+
+
+def test_the_engine_imports_nothing_above_it():
+    """The engine and the contact package import neither the mill, breakage (but its
+    spec, which the scenario reads), the viewers nor the sweeps, not even inside a
+    function: what they need of the layers above reaches them through ``millsim``'s
+    own wiring (``Simulation.mill_setup``, ``mill_observer_type``,
+    ``breakage_observer_type``)."""
+    mods = _modules()
+    above = ("millsim.mill", "millsim.breakage", "millsim.viz", "millsim.sweep")
+    for m, p in mods.items():
+        if m.startswith(("millsim.engine", "millsim.contact")):
+            deps = _imports(p, mods, lazy=True)[0]
+            bad = {d for d in deps if d.startswith(above) and d != "millsim.breakage.spec"}
+            assert not bad, f"{m} imports {sorted(bad)}"

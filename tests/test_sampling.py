@@ -64,6 +64,55 @@ def test_samples_taken_in_the_loop_equal_those_taken_from_python(integrator, tmp
     assert sa["shoulder_angle_deg"] is not None and sa["fraction_in_flight"] is not None
 
 
+def _states_at(scn, steps, handler=None):
+    """The state read from Python after each of ``steps`` (a fresh simulation advanced
+    from one to the next; ``handler`` scheduled as in the run)."""
+    sim = Simulation(scn)
+    if handler is not None:
+        sim.schedule(*handler)
+    out = []
+    for k in steps:
+        sim.advance(int(k) - sim.state.step)
+        s = sim.state
+        out.append({"id": s.ids.copy(), "position": s.x.copy(), "velocity": s.v.copy(),
+                    "spin": s.w.copy(), "angle": s.th.copy(), "radius": s.radius.copy(),
+                    "damage": s.damage.copy(), "mass": s.mass.copy()})  # fmt: skip
+    return out
+
+
+def _drop_one(sim):
+    sim.remove_particles(np.arange(sim.n_particles) == 3)
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+@pytest.mark.parametrize("per_call", ["one frame", "many frames"])
+def test_frames_kept_by_the_loop_are_the_states_at_their_steps(integrator, per_call, tmp_path,
+                                                              monkeypatch):  # fmt: skip
+    """Each frame the time loop keeps equals, bit for bit, the state read from Python
+    after that step, whether the loop returns at every frame or keeps many (the
+    buffer made anew when a scheduled handler removes a particle between two frames,
+    mid-stretch); the frames' time, step and offsets agree."""
+    import millsim.engine.simulation as simulation
+
+    monkeypatch.setattr(simulation, "STRETCH_S", 0.0 if per_call == "one frame" else 1e9)
+    scn = small_mill(integrator)
+    scn.output.frame_interval = 0.02
+    handler = (0.131, _drop_one)  # (between the frames at 0.12 and 0.14 s)
+    sim = Simulation(scn)
+    sim.schedule(*handler)
+    sim.run(out=tmp_path / "run")
+    _, frames = contents(tmp_path / "run" / "results.h5")
+    steps, off = frames["step"], frames["offset"]
+    assert len(steps) == 21 and np.array_equal(frames["time"], steps * sim.dt)
+    ref = _states_at(small_mill(integrator), steps, handler)
+    for f, want in enumerate(ref):
+        rows = slice(off[f], off[f + 1])
+        for key, val in want.items():
+            assert np.array_equal(frames[key][rows], val), (f, key)
+    # (the frame at 0.12 s holds all, the one at 0.14 s one less)
+    assert off[7] - off[6] == off[6] - off[5] == off[8] - off[7] + 1
+
+
 class Count:
     """An observer of the user's: how many samples it saw."""
 
@@ -106,25 +155,34 @@ def polygon_segments(cx, cy, r, k, phase=0.0):
 
 
 def test_isolated_equals_the_brute_force_test():
-    """``forces.isolated`` (cell grid for pairs, each wall skipped when its segments are
-    out of reach) marks the same particles free as testing every pair and every segment:
-    a 96-gon shell and a square obstacle with its own centre, 600 particles inside and
-    outside both, some of them touching a wall."""
+    """``forces.isolated`` (cell grid for pairs, each wall's segment grid in its body
+    frame for segments) marks the same particles free as testing every pair and every
+    segment: a 96-gon shell and a square obstacle with its own centre, both turning and
+    seen at t = 0.37 s, 600 particles inside and outside both, some touching a wall."""
+    from millsim.contact.cells import wall_segment_grid
     from millsim.contact.forces import isolated
-    from millsim.contact.walls import segment_distance2
+    from millsim.contact.walls import place_segments, segment_distance2
+    from millsim.engine.records import ForceModel, Rebuild
 
     rng = np.random.default_rng(3)
-    seg = np.vstack([polygon_segments(0.0, 0.0, 0.25, 96), polygon_segments(0.08, -0.05, 0.03, 4,
-                                                                          0.3)])  # fmt: skip
+    seg_local = np.vstack([polygon_segments(0.0, 0.0, 0.25, 96),
+                           polygon_segments(0.0, 0.0, 0.03, 4, 0.3)])  # fmt: skip
     seg_wall = np.array([0] * 96 + [1] * 4, np.int64)
     center = np.array([[0.0, 0.0], [0.08, -0.05]])
+    wall_w, wall_ramp, t = np.array([4.0, -7.0]), np.array([0.1, 0.0]), 0.37
+    seg = np.zeros_like(seg_local)
+    place_segments(t, seg_local, seg_wall, center, wall_w, wall_ramp, seg)
     n = 600
     x = rng.uniform(-0.3, 0.3, (n, 2))
     radius = rng.uniform(0.002, 0.008, n)
     # a few placed on the walls: touching, or just out of reach
     x[:20] = seg[rng.integers(0, 100, 20), :2] * rng.uniform(0.92, 1.08, (20, 1))
     gap = 0.004
-    got = isolated(x, radius, gap, seg, seg_wall, center)
+    model = ForceModel(**dict.fromkeys(ForceModel._fields, 0.0) | {
+        "seg_world": seg, "wall_center": center, "wall_w": wall_w, "wall_ramp": wall_ramp})
+    grid = Rebuild(0.0, x, np.zeros(2), np.zeros(4), np.zeros(2),
+                   *wall_segment_grid(seg_local, seg_wall, 2, 2 * radius.max() + gap))
+    got = isolated(t, x, radius, gap, model, grid)
     d2 = ((x[:, None, :] - x[None, :, :]) ** 2).sum(-1)
     cut = radius[:, None] + radius[None, :] + gap
     near = (d2 < cut**2) & ~np.eye(n, dtype=bool)

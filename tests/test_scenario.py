@@ -1,15 +1,20 @@
 """Scenario files: every bad input gives one clear message naming key and value (check 8)."""
 
 import copy
+import math
 import subprocess
 import sys
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from tomli_w import dumps
 
 from millsim import Material, Particle, Scenario, ScenarioError, Simulation, SimulationSettings
+from millsim.scenario import overlap
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 
@@ -307,3 +312,49 @@ def test_docs_scenario_tables_state_the_code_defaults():
                 assert stated in (None,), (name, f.name, rows[f.name])
             else:
                 assert _plain(stated) == _plain(f.default), (name, f.name, rows[f.name])
+
+
+def _brute_overlaps(x, r, gap):
+    n = len(r)
+    return [(i, j) for i in range(n) for j in range(i + 1, n)
+            if math.hypot(*(x[i] - x[j])) - r[i] - r[j] < gap]  # fmt: skip
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(2, 40), st.sampled_from([0.01, 0.1, 1.0]), st.sampled_from([1.0, 0.1]),
+       st.booleans(), st.sampled_from([3, 50, 1 << 20]), st.integers(0, 2**32 - 1))  # fmt: skip
+def test_validator_overlap_search_equals_all_pairs(n, box, scale, crowd, block, seed):
+    """The validator's NumPy search (cells of side 2 r_max, half stencil, candidate
+    blocks) against testing every pair: it finds an overlap exactly when one exists,
+    and what it reports is one; at blocks of 3 and 50 candidates too."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(0.0, box, (n, 2))
+    r = rng.uniform(0.001, 0.02, n) * scale
+    if crowd:
+        x[: n // 2] = x[0]
+    gap = -1e-9 * r.min()
+    old, overlap.BLOCK = overlap.BLOCK, block
+    try:
+        i, j = overlap.first_overlap(x, r, gap)
+    finally:
+        overlap.BLOCK = old
+    pairs = _brute_overlaps(x, r, gap)
+    assert (i >= 0) == bool(pairs)
+    if pairs:
+        assert (i, j) in pairs
+
+
+def test_validator_overlap_search_visits_every_pair_of_a_cell():
+    """In one cell of c small discs (a large one far off sets the cells' side) exactly
+    one pair overlaps, for every pair in turn: the search's enumeration of a cell's
+    c (c − 1) / 2 pairs misses none."""
+    for c in (2, 3, 7, 12):
+        ang = np.linspace(0.0, 2 * np.pi, c, endpoint=False)
+        ring = 1.0 + 0.5 * np.stack([np.cos(ang), np.sin(ang)], 1)
+        x0 = np.vstack([ring, [[10.0, 10.0]]])
+        r = np.append(np.full(c, 0.2 * np.sin(np.pi / c)), 1.0)  # cells of side 2
+        for a in range(c):
+            for b in range(a + 1, c):
+                x = x0.copy()
+                x[b] = x[a] + [1e-3, 0.0]
+                assert overlap.first_overlap(x, r, 0.0) == (a, b)

@@ -1,8 +1,10 @@
 """millsim: 2D discrete-element simulation of the charge in a tumbling ball mill."""
 
 from millsim import results
+from millsim.breakage.replace import BreakageObserver
 from millsim.engine.simulation import Simulation, run
 from millsim.errors import MillsimError, ScenarioError, SimulationError
+from millsim.mill.observers import MillObserver
 from millsim.mill.settling import MillRun
 from millsim.scenario import (
     Charge,
@@ -20,9 +22,12 @@ from millsim.scenario import (
 )
 from millsim.version import __version__
 
-# the layers' one upward link: settling a mill's charge runs a Simulation, so the engine
-# takes the mill's setup from here instead of importing the mill package
+# the layers' upward links, made here and nowhere else: settling a mill's charge runs a
+# Simulation, and the mill's and breakage's observers read one, so the engine takes the
+# mill's setup and those observers from here instead of importing the packages above it
 Simulation.mill_setup = MillRun.from_scenario
+Simulation.mill_observer_type = MillObserver
+Simulation.breakage_observer_type = BreakageObserver
 
 __all__ = [
     "Charge", "ContactSettings", "Interaction", "Lifters", "Material", "MillSpec", "MillsimError",

@@ -314,6 +314,30 @@ def _search_wall_rows(i0, i1, x, radius, skin, seg_world, cs, sns, wall_center, 
 
 
 @jit_kernel
+def near_segment(px, py, cut, seg_world, c, sn, w, wall_center, wgrid_f, wgrid_i, cell_start,
+                 cell_seg):  # fmt: skip
+    """Whether a segment of wall ``w`` (at angle φ: c = cos φ, sn = sin φ) lies closer
+    than ``cut`` [m] to the point (px, py): the cells of the wall's segment grid
+    (``wall_segment_grid``) within ``cut`` of the point, moved into the body frame."""
+    rx = px - wall_center[w, 0]
+    ry = py - wall_center[w, 1]
+    bx = c * rx + sn * ry  # rotate by -phi into the body frame
+    by = -sn * rx + c * ry
+    h = wgrid_f[w, 2]
+    nx, ny, off = wgrid_i[w, 0], wgrid_i[w, 1], wgrid_i[w, 2]
+    m = int(math.ceil(cut / h))
+    cx = int(math.floor((bx - wgrid_f[w, 0]) / h))
+    cy = int(math.floor((by - wgrid_f[w, 1]) / h))
+    for jy in range(max(cy - m, 0), min(cy + m + 1, ny)):
+        for jx in range(max(cx - m, 0), min(cx + m + 1, nx)):
+            cell = off + jy * nx + jx
+            for q in range(cell_start[cell], cell_start[cell + 1]):
+                if segment_distance2(px, py, seg_world, cell_seg[q]) < cut * cut:
+                    return True
+    return False
+
+
+@jit_kernel
 def _wall_frames(t, wall_w, wall_ramp, cs, sns):
     for w in range(wall_w.shape[0]):
         phi = wall_angle(t, wall_w[w], wall_ramp[w])
@@ -408,22 +432,3 @@ def wall_segment_grid(seg_local: np.ndarray, seg_wall: np.ndarray, n_walls: int,
     cell_start[1:] = np.cumsum(counts)
     cell_seg = np.concatenate(entries).astype(np.int64) if entries else np.zeros(0, np.int64)
     return wf, wi, cell_start, cell_seg
-
-
-@jit
-def first_overlap(x, radius, gap):
-    """The first pair (i, j > i) of particles closer than ``gap`` (negative: overlapping
-    by more than −gap), or (-1, -1): the pair search of a list build with room for one
-    entry, so that a crowd of coincident particles costs no memory."""
-    n = x.shape[0]
-    if n < 2:
-        return -1, -1
-    nx, ny, head, nxt, cx, cy = cell_grid(x, radius, max(gap, 0.0))
-    row_end = np.empty(n + 1, np.int64)
-    found = np.empty(1, np.int64)
-    if _search_rows(0, n, x, radius, gap, nx, ny, head, nxt, cx, cy, row_end, found, 0, 1) == 0:
-        return -1, -1
-    for i in range(n):
-        if row_end[i] > 0:
-            return i, found[0]
-    return -1, -1

@@ -22,7 +22,7 @@ import numpy as np
 from numba import prange
 
 from millsim.config import jit, jit_inline, jit_kernel, jit_parallel
-from millsim.contact.cells import cell_grid
+from millsim.contact.cells import cell_grid, near_segment
 from millsim.contact.models import (
     H_DMAX,
     H_MR,
@@ -49,7 +49,6 @@ from millsim.contact.pairs import (
 from millsim.contact.walls import (
     contact_point,
     place_segments,
-    segment_distance2,
     wall_angle,
     wall_omega,
 )
@@ -926,54 +925,44 @@ def largest_overlap(x, radius, nb_start, nb_j, wnb_start, wnb_s, seg_world, seg_
 
 
 @jit
-def isolated(x, radius, gap, seg_world, seg_wall, wall_center):
-    """True for particles farther than ``gap`` [m] from every other particle and segment.
+def isolated(t, x, radius, gap, M, R):
+    """True for particles farther than ``gap`` [m] from every other particle and segment
+    at time ``t`` [s] (``M``: ``ForceModel``, its ``seg_world`` placed at t; ``R``:
+    ``Rebuild``, its wall-segment grid).
 
-    All pairs via a cell grid (cells at least 2 r_max + gap wide).  Segments: a wall
-    whose segments all lie between r_min and r_max of its centre (found here, O(S)) is
-    out of reach of a particle at distance d from it when d + r + gap < r_min or
-    d - r - gap > r_max (so the free particles in a mill's interior test none of the
-    shell's segments); the others' segments are tested one by one.
+    Pairs via a cell grid (cells at least 2 r_max + gap wide), a particle found near
+    another marking both; segments via each wall's segment grid in its body frame
+    (``cells.near_segment``), for the particles no other particle is near.
     """
     n = x.shape[0]
     out = np.ones(n, np.bool_)
     if n == 0:
         return out
-    nw, ns = wall_center.shape[0], seg_world.shape[0]
-    lo = np.full(nw, ns, np.int64)  # each wall's segments lie in lo..hi-1
-    hi = np.zeros(nw, np.int64)
-    rmin = np.full(nw, np.inf)
-    rmax = np.zeros(nw)
-    for sgm in range(ns):
-        wl = seg_wall[sgm]
-        cx, cy = wall_center[wl, 0], wall_center[wl, 1]
-        lo[wl] = min(lo[wl], sgm)
-        hi[wl] = max(hi[wl], sgm + 1)
-        rmin[wl] = min(rmin[wl], math.sqrt(segment_distance2(cx, cy, seg_world, sgm)))
-        rmax[wl] = max(rmax[wl], math.hypot(seg_world[sgm, 0] - cx, seg_world[sgm, 1] - cy),
-                       math.hypot(seg_world[sgm, 2] - cx, seg_world[sgm, 3] - cy))  # fmt: skip
     nx, ny, head, nxt, cxs, cys = cell_grid(x, radius, gap)
+    nw = M.wall_center.shape[0]
+    cs, sns = np.empty(nw), np.empty(nw)
+    for w in range(nw):
+        phi = wall_angle(t, M.wall_w[w], M.wall_ramp[w])
+        cs[w], sns[w] = math.cos(phi), math.sin(phi)
     for i in range(n):
+        if not out[i]:  # (found near an earlier particle: the test is symmetric)
+            continue
         cx, cy = cxs[i], cys[i]
         for jy in range(max(cy - 1, 0), min(cy + 2, ny)):
             for jx in range(max(cx - 1, 0), min(cx + 2, nx)):
                 j = head[jy * nx + jx]
-                while j >= 0:
+                while j >= 0 and out[i]:
                     if j != i:
                         cut = radius[i] + radius[j] + gap
                         if (x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2 < cut * cut:
                             out[i] = False
+                            out[j] = False
                     j = nxt[j]
-        reach = radius[i] + gap
-        for wl in range(nw):
+        for w in range(nw):
             if not out[i]:
                 break
-            d = math.hypot(x[i, 0] - wall_center[wl, 0], x[i, 1] - wall_center[wl, 1])
-            if d + reach < rmin[wl] or d - reach > rmax[wl]:
-                continue
-            for sgm in range(lo[wl], hi[wl]):
-                if seg_wall[sgm] == wl and segment_distance2(x[i, 0], x[i, 1], seg_world,
-                                                             sgm) < reach * reach:  # fmt: skip
-                    out[i] = False
-                    break
+            if near_segment(x[i, 0], x[i, 1], radius[i] + gap, M.seg_world, cs[w], sns[w], w,
+                            M.wall_center, R.wgrid_f, R.wgrid_i, R.cell_start,
+                            R.cell_seg):  # fmt: skip
+                out[i] = False
     return out

@@ -133,7 +133,7 @@ def _set_watch(watch, bad, d2max, v2max, a2max):
 
 
 REBUILD = -1  # ``check_lists``: the lists must be rebuilt
-SAMPLE = -2  # ``_steps``: a series sample is due after the step just done
+SAMPLE = -2  # ``_steps``: a series sample or a frame is due after the step just done
 
 
 @jit_kernel
@@ -310,12 +310,12 @@ def advance(mt, mr, args):
     # every ended contact's compression energy into ``energy``, the gated ones' rows into
     # ``ev_buf``).  Series samples (``samp``, ``sampling.sample_row``) every ``every``
     # steps counted from ``first``, and at step ``last`` (the run's end), into the rows
-    # of ``sbuf`` (``scount[0]`` of them filled).
+    # of ``sbuf`` (``scount[0]`` of them filled); frames (``samp.frames``) likewise.
     # The steps run in ``_steps``, compiled without reference counting (each array read
     # from a record in a function that counts references costs an increment and a
     # decrement: with the step functions inlined here the lab mill ran at 0.83x); it
-    # returns for what allocates, a list build or a series sample, done here before
-    # going on.
+    # returns for what allocates, a list build or a series sample (and a frame), done
+    # here before going on.
     step = 0
     swapped = False
     rebuilt = False
@@ -324,9 +324,15 @@ def advance(mt, mr, args):
                                              bufs, samp, ev, K, W, mt, mr)  # fmt: skip
         rebuilt = False
         if status == SAMPLE:  # (after ``step`` steps; then EVENT if ``stop``)
-            sample_row(samp.sbuf[samp.scount[0]], (step0 + step) * dt, S, L, M, O, A.acc,
-                       samp.mill)  # fmt: skip
-            samp.scount[0] += 1
+            s_abs = step0 + step
+            if _due(s_abs, samp.every, samp.first, samp.last) \
+                    and samp.scount[0] < samp.sbuf.shape[0]:  # fmt: skip
+                sample_row(samp.sbuf[samp.scount[0]], s_abs * dt, S, L, M, R, O, A.acc,
+                           samp.mill)  # fmt: skip
+                samp.scount[0] += 1
+            fr = samp.frames
+            if _due(s_abs, fr.every, samp.first, samp.last) and fr.count[0] < fr.step.shape[0]:
+                keep_frame(fr, s_abs, S, ev.energy)
             if not stop:
                 continue
             status = EVENT
@@ -339,6 +345,30 @@ def advance(mt, mr, args):
                 continue
         _settle_history(swapped, hist, hist_t, whist, whist_t, nb_start, wnb_start)
         return status, step
+
+
+@jit_inline
+def _due(s_abs, every, first, last):
+    """Whether a series sample or a frame taken every ``every`` steps from ``first``
+    (0: none) and at ``last`` is due after the step that reaches ``s_abs``."""
+    return every > 0 and ((s_abs - first) % every == 0 or s_abs == last)
+
+
+@jit
+def keep_frame(fr, s_abs, S, damage):
+    """Copy the state at step ``s_abs`` (whole) into the next slot of the frames ``fr``
+    (``records.Frames``)."""
+    k = fr.count[0]
+    fr.step[k] = s_abs
+    for i in range(S.x.shape[0]):
+        fr.x[k, i, 0] = S.x[i, 0]
+        fr.x[k, i, 1] = S.x[i, 1]
+        fr.v[k, i, 0] = S.v[i, 0]
+        fr.v[k, i, 1] = S.v[i, 1]
+        fr.w[k, i] = S.w[i]
+        fr.th[k, i] = S.th[i]
+        fr.damage[k, i] = damage[i]
+    fr.count[0] = k + 1
 
 
 @jit_inline
@@ -370,6 +400,7 @@ def _steps(step_from, swapped, rebuilt, C, S, L, M, R, O, A, bufs, samp, ev, K, 
     stats, acc, imp_hist, seg_wear = A.stats, A.acc, A.imp_hist, A.seg_wear
     every, first, last, sbuf, scount = samp.every, samp.first, samp.last, samp.sbuf, \
         samp.scount  # fmt: skip
+    fevery, fcount, fcap = samp.frames.every, samp.frames.count, samp.frames.step.shape[0]
     # An integrator with one evaluation a step (``_in_place``) updates the history in
     # place (half the history traffic), unless ``K.track`` must find the contacts that
     # ended by comparing the committed and the trial one.
@@ -379,7 +410,8 @@ def _steps(step_from, swapped, rebuilt, C, S, L, M, R, O, A, bufs, samp, ev, K, 
         t = (step0 + step) * dt
         lc = _history_lists(L, swapped)
         s_abs = step0 + step + 1
-        sample_now = every > 0 and ((s_abs - first) % every == 0 or s_abs == last)
+        sample_now = _due(s_abs, every, first, last) and scount[0] < sbuf.shape[0]
+        frame_now = _due(s_abs, fevery, first, last) and fcount[0] < fcap
         stop_here = s_abs == ev.stop_at
         if rebuilt and step == step_from:  # (its lists were built for it by ``advance``)
             if stats[S_REBUILDS] >= ev.rebuild_stop:
@@ -393,7 +425,7 @@ def _steps(step_from, swapped, rebuilt, C, S, L, M, R, O, A, bufs, samp, ev, K, 
             if status != OK:  # REBUILD (``advance`` builds and calls again) or a failure
                 return status, step, swapped, False
         # the step: its state whole at t + dt if the call returns or samples after it
-        whole = step == nsteps - 1 or sample_now or stop_here
+        whole = step == nsteps - 1 or sample_now or frame_now or stop_here
         evals, ended = _step(integrator, t, lc if swaps else l_inplace, whole, C, S, M, O,
                              bufs, K, W, ev, mt, mr)  # fmt: skip
         if ended:
@@ -415,7 +447,7 @@ def _steps(step_from, swapped, rebuilt, C, S, L, M, R, O, A, bufs, samp, ev, K, 
             stats[S_MAX_EVALS] = evals
         if diag[D_OVERLAP] > C.max_overlap:
             return OVERLAP, step + 1, swapped, False
-        if sample_now and scount[0] < sbuf.shape[0]:  # (sample_row allocates: in advance)
+        if sample_now or frame_now:  # (sample_row allocates: in advance)
             return SAMPLE, step + 1, swapped, stop_here
         if stop_here:
             return EVENT, step + 1, swapped, False

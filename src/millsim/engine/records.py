@@ -195,10 +195,28 @@ class MillSample(NamedTuple):
     occ: np.ndarray
 
 
+class Frames(NamedTuple):
+    """The frames the time loop keeps itself: the state after every ``every`` steps
+    counted from ``Samples.first`` and at ``Samples.last`` (0: none), into the slots of
+    the buffers (``count[0]`` of them filled; ``step`` (F,) the absolute step of each,
+    ``x``, ``v`` (F, N, 2), ``w``, ``th``, ``damage`` (F, N)).  Python takes them out at
+    every return of the loop, before the particle set can change."""
+
+    every: int
+    step: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+    th: np.ndarray
+    damage: np.ndarray
+    count: np.ndarray
+
+
 class Samples(NamedTuple):
-    """The series samples the time loop takes itself: every ``every`` steps counted from
-    step ``first`` and at step ``last`` (0: none), into the rows of ``sbuf``
-    (``scount[0]`` of them filled), with the mill's part ``mill``."""
+    """What the time loop records without returning to Python: series samples every
+    ``every`` steps counted from step ``first`` and at step ``last`` (0: none), into the
+    rows of ``sbuf`` (``scount[0]`` of them filled), with the mill's part ``mill``; and
+    the ``frames``."""
 
     every: int
     first: int
@@ -206,6 +224,7 @@ class Samples(NamedTuple):
     sbuf: np.ndarray
     scount: np.ndarray
     mill: MillSample
+    frames: Frames
 
 
 class Events(NamedTuple):

@@ -88,10 +88,11 @@ def bin_occupancy(x, radius, cx, cy, r_band, r_shell, bin_deg, occ):
 
 
 @jit
-def sample_row(row, t, S, L, M, O, acc, mill):
+def sample_row(row, t, S, L, M, R, O, acc, mill):
     """Fill ``row`` with the sample at time ``t`` [s] of the state ``S`` (``Motion``: x,
     v, ω and the particles' constants), the lists ``L`` (``Lists``), the walls and model
-    ``M`` (``ForceModel``; ``seg_world`` placed at t here), the last evaluation's
+    ``M`` (``ForceModel``; ``seg_world`` placed at t here) with their segment grid in
+    ``R`` (``Rebuild``), the last evaluation's
     ``O`` (``Outputs``: diag, wall torques) and the integrated rates ``acc`` [J];
     ``mill`` (``MillSample``): with ``on`` the flight fraction (``gap`` [m]) and, from
     ``t_avg`` on, the occupancy of the band r_band..r_shell about (cx, cy) added into
@@ -120,7 +121,7 @@ def sample_row(row, t, S, L, M, O, acc, mill):
     flight = 0.0
     n = x.shape[0]
     if on and n > 0:
-        free = isolated(x, radius, gap, seg_world, seg_wall, wall_center)
+        free = isolated(t, x, radius, gap, M, R)
         count = 0
         for i in range(n):
             if free[i]:

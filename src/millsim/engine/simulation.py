@@ -53,6 +53,7 @@ from millsim.engine.records import (
     Control,
     Events,
     ForceModel,
+    Frames,
     Lists,
     MillSample,
     Motion,
@@ -93,6 +94,13 @@ NEVER = 2**62  # (a step or rebuild count no run reaches)
 # sort costs more than the order saves; docs/benchmarks.md)
 REORDER_REBUILDS = 20
 REORDER_MIN_PARTICLES = 20000
+# A run's time loop keeps its frames and returns to Python about every STRETCH_S of wall
+# time (the results file's batches are written from there: the window a killed run
+# loses is FLUSH_SECONDS plus this), with at most FRAMES_PER_CALL frames and about
+# FRAME_BUFFER_BYTES of them (at least one) waiting in its buffer.
+STRETCH_S = 0.5
+FRAMES_PER_CALL = 256
+FRAME_BUFFER_BYTES = 32 * 2**20
 
 
 class Simulation:
@@ -103,6 +111,11 @@ class Simulation:
     # charge, so the mill package sits above this module; ``millsim`` (the package, the
     # one place that wires the layers) sets it to ``MillRun.from_scenario``.
     mill_setup: Callable[[Scenario], MillRun] | None = None
+    # The default observers of the layers above, set there likewise (Simulation ->
+    # observer): the mill's measurements (``mill.observers.MillObserver``) with a
+    # [mill], breakage's (``breakage.replace.BreakageObserver``) with breakable materials.
+    mill_observer_type: Callable[[Simulation], Observer] | None = None
+    breakage_observer_type: Callable[[Simulation], Observer] | None = None
 
     def __init__(self, scenario: Scenario, observers: list[Observer] | None = None,
                  default_observers: bool = True):  # fmt: skip
@@ -110,8 +123,11 @@ class Simulation:
         a mill, the mill's measurements), which ``default_observers=False`` leaves out."""
         self.scenario = scenario.validate()
         scn = self.scenario
-        if scn.mill is not None and Simulation.mill_setup is None:
-            raise RuntimeError("a [mill] scenario needs millsim.mill.settling: import millsim")
+        if (scn.mill is not None and Simulation.mill_setup is None) or (any(
+                mat.breakage is not None for mat in scn.materials)
+                and Simulation.breakage_observer_type is None):  # fmt: skip
+            raise RuntimeError("a scenario with a [mill] or breakage needs the layers above "
+                               "the engine: import millsim")  # fmt: skip
         self.mill = Simulation.mill_setup(scn) if scn.mill is not None else None
         self.model, self.state = build(scn, self.mill)
         m, s = self.model, self.state
@@ -182,9 +198,7 @@ class Simulation:
             if default_observers else []  # fmt: skip
         self.mill_observer = None
         if self.mill is not None and default_observers:
-            from millsim.mill.observers import MillObserver
-
-            self.mill_observer = MillObserver(self)
+            self.mill_observer = Simulation.mill_observer_type(self)
             self.observers.append(self.mill_observer)
         self.observers.extend(observers or [])
         # mechanical energy (kinetic, gravitational, elastic) that changes of the set took
@@ -196,6 +210,8 @@ class Simulation:
         self._samp: tuple | None = None  # the time loop's samples (``run``), or none
         self._samp_off: tuple | None = None
         self._sbuf: np.ndarray | None = None
+        # the frames the time loop keeps (``run``), and where they go at each return
+        self._frame_sink: Callable[..., None] | None = None
         self._no_occ = np.zeros(1)
         self._scenario_sha = ""  # of the run's scenario.toml, kept in its checkpoints
         self._bufs_key: tuple | None = None  # (``_thread_buffers``)
@@ -219,9 +235,7 @@ class Simulation:
         self._rebuild_stop = NEVER
         self.reorders = 0
         if any(mat.breakage is not None for mat in scn.materials):
-            from millsim.breakage.replace import BreakageObserver
-
-            self.breakage = BreakageObserver(self)
+            self.breakage = Simulation.breakage_observer_type(self)
             self.observers.append(self.breakage)
 
     # ------------------------------------------------------------ helpers
@@ -345,8 +359,7 @@ class Simulation:
                                                pk=c.pk)  # fmt: skip
         motion = Motion(x=s.x, v=s.v, a=s.a, b=s.b, th=s.th, w=s.w, al=s.al, bb=s.bb,
                         radius=s.radius, mass=s.mass, inertia=s.inertia, mat=s.mat)
-        rebuild = Rebuild(float(self.skin), self.x_build, self.phi_build, self.bounds,
-                          m.wall_rmax, *self.wall_grid)  # fmt: skip
+        rebuild = self._rebuild_record()
         if force_build:
             return integ.maybe_rebuild(self.time, self.dt, motion, lists, model, rebuild,
                                        self.stats, True, np.zeros(integ.N_WATCH),
@@ -362,6 +375,11 @@ class Simulation:
                          seg_wear=self.seg_wear),
             self._thread_buffers(), self._samp or self._no_samples(), self._events(nsteps),
         )  # fmt: skip
+
+    def _rebuild_record(self) -> Rebuild:
+        """The list check's and build's record (``records.Rebuild``) for the state now."""
+        return Rebuild(float(self.skin), self.x_build, self.phi_build, self.bounds,
+                       self.model.wall_rmax, *self.wall_grid)  # fmt: skip
 
     def _events(self, nsteps: int) -> tuple:
         """The time loop's ``ev`` tuple (``integrators.advance``) for a call of
@@ -495,10 +513,15 @@ class Simulation:
             status, done = self._kernel(left)
             self.state.step += done
             left -= done
+            self._take_frames()
             if status in (integ.OVERFLOW_PAIRS, integ.OVERFLOW_WALLS):
                 self._grow(status)
             elif status == integ.EVENT:
                 self._handle_events()
+                fr = self._samp.frames if self._samp is not None else None
+                if fr is not None and fr.every and fr.x.shape[1] != self.n_particles:
+                    self._samp = self._samp._replace(  # (for the set as it is now)
+                        frames=self._frame_buffer(fr.every, fr.step.shape[0]))  # fmt: skip
             elif status != integ.OK:
                 self._fail(status)
 
@@ -727,13 +750,13 @@ class Simulation:
         return MillSample(False, 0.0, 0.0, 0.0, math.inf, 0.0, 0.0, 1.0, self._no_occ)
 
     def _row_args(self, bins: bool = True) -> tuple:
-        """``sampling.sample_row``'s records for the state now: (S, L, M, O, acc, mill)."""
+        """``sampling.sample_row``'s records for the state now: (S, L, M, R, O, acc, mill)."""
         s, c = self.state, self.lists
         _, lists, model, out = self.force_args(s.x, s.v, s.w, s.a, s.al, self.pstat[:0],
                                                pk=c.pk)  # fmt: skip
         motion = Motion(x=s.x, v=s.v, a=s.a, b=s.b, th=s.th, w=s.w, al=s.al, bb=s.bb,
                         radius=s.radius, mass=s.mass, inertia=s.inertia, mat=s.mat)
-        return motion, lists, model, out, self.acc, self._mill_params(bins)
+        return motion, lists, model, self._rebuild_record(), out, self.acc, self._mill_params(bins)
 
     def sample_row(self, bins: bool = True) -> np.ndarray:
         """One row of ``sampling.sample_row`` for the state now.  With ``bins`` the mill
@@ -748,8 +771,25 @@ class Simulation:
         """The time loop's ``samp`` when it takes no samples."""
         if self._samp_off is None:
             self._samp_off = Samples(0, 0, 0, np.zeros((1, 1)), np.zeros(1, np.int64),
-                                     self._mill_params())  # fmt: skip
+                                     self._mill_params(), self._frame_buffer(0, 0))  # fmt: skip
         return self._samp_off
+
+    def _frame_buffer(self, every: int, capacity: int) -> Frames:
+        """The time loop's ``Frames`` for a frame every ``every`` steps (0: none), with
+        room for ``capacity`` frames of the particle set now."""
+        n = self.n_particles if every else 0
+        return Frames(int(every), np.zeros(capacity, np.int64), np.empty((capacity, n, 2)),
+                      np.empty((capacity, n, 2)), np.empty((capacity, n)),
+                      np.empty((capacity, n)), np.empty((capacity, n)),
+                      np.zeros(1, np.int64))  # fmt: skip
+
+    def _take_frames(self) -> None:
+        """Hand the frames the loop kept to ``_frame_sink`` (before the set can change)."""
+        fr = self._samp.frames if self._samp is not None else None
+        if fr is not None and fr.count[0] > 0:
+            k = int(fr.count[0])
+            fr.count[0] = 0
+            self._frame_sink(self, fr.step[:k], fr.x, fr.v, fr.w, fr.th, fr.damage)
 
     def iteration_stats(self) -> dict[str, float]:
         steps = max(self.state.step, 1)
@@ -797,7 +837,7 @@ class Simulation:
         the same results bit for bit as a run that never stopped.
         """
         from millsim.io import checkpoint
-        from millsim.io.hdf5 import ResultsWriter, write_run_files
+        from millsim.io.hdf5 import FRAME_BYTES, ResultsWriter, write_run_files
 
         scn = self.scenario
         duration = scn.simulation.duration if duration is None else duration
@@ -841,40 +881,48 @@ class Simulation:
         status, error = "ok", None
         values: dict[str, float] = {}
         skip = resume  # the checkpoint's own step was sampled and written before it
-        # observers that all read rows are sampled inside the compiled loop
+        # observers that all read rows are sampled inside the compiled loop; frames are
+        # always kept there: the loop returns to Python for checkpoints, for samples of
+        # other observers and about every STRETCH_S of wall time
         inloop = bool(self.observers) and all(hasattr(o, "from_rows") for o in self.observers)
         ck_auto = self.scenario.output.checkpoint_interval == "auto"
         last_ck = t_wall
+        frames_per_call = 1  # (until the speed is known)
         try:
             while True:
                 k = self.state.step - start
                 if not skip:
-                    # (in the loop's mode it took the samples after the first itself)
-                    if (k % ssteps == 0 or self.state.step == end) and (not inloop or k == 0):
+                    if (k == 0 or not inloop) and (k % ssteps == 0 or self.state.step == end):
                         values = self.sample()  # observers sample with or without output
                         if writer is not None:
                             writer.write_series(values)
-                    if writer is not None and (k % fsteps == 0 or self.state.step == end):
-                        writer.write_frame(self)
-                        now = _time.perf_counter()
-                        if (k % csteps == 0 and self.state.step < end
-                                and (not ck_auto or now - last_ck >= CHECKPOINT_WALL_S)):
-                            last_ck = now
-                            wall = wall_before + now - t_wall
-                            checkpoint.save(self, out / checkpoint.NAME, {
-                                "start": start, "total": total, "wall": wall,
-                                "counts": writer.counts(), "pending": writer.pending()},
-                                self._scenario_sha)  # fmt: skip
+                    if writer is not None and k == 0:
+                        writer.write_frame(self)  # (the loop keeps the later ones)
+                    now = _time.perf_counter()
+                    if (writer is not None and k % csteps == 0 and self.state.step < end
+                            and (not ck_auto or now - last_ck >= CHECKPOINT_WALL_S)):
+                        last_ck = now
+                        wall = wall_before + now - t_wall
+                        checkpoint.save(self, out / checkpoint.NAME, {
+                            "start": start, "total": total, "wall": wall,
+                            "counts": writer.counts(), "pending": writer.pending()},
+                            self._scenario_sha)  # fmt: skip
                 skip = False
                 if self.state.step >= end:
                     break
-                if inloop:  # to the next frame, the samples up to it taken in the loop
-                    nxt = min(end, start + (k // fsteps + 1) * fsteps)
-                    values = self._advance_sampling(nxt, start, end, ssteps, writer) or values
-                else:  # to the next sample or frame
-                    nxt = min(end, start + (k // ssteps + 1) * ssteps,
-                              start + (k // fsteps + 1) * fsteps)  # fmt: skip
-                    self.advance(nxt - self.state.step)
+                # to the next checkpoint step, at most frames_per_call frames on (and,
+                # with observers that sample in Python, to the next sample)
+                nxt = min(end, start + (k // csteps + 1) * csteps,
+                          start + (k // fsteps + frames_per_call) * fsteps)  # fmt: skip
+                if not inloop:
+                    nxt = min(nxt, start + (k // ssteps + 1) * ssteps)
+                t0, s0 = _time.perf_counter(), self.state.step
+                values = self._advance_output(nxt, start, end, ssteps if inloop else 0,
+                                              fsteps if writer is not None else 0,
+                                              writer) or values  # fmt: skip
+                rate = (self.state.step - s0) / max(_time.perf_counter() - t0, 1e-9)
+                room = FRAME_BUFFER_BYTES // max(FRAME_BYTES * self.n_particles, 1)
+                frames_per_call = max(1, min(FRAMES_PER_CALL, room, int(STRETCH_S * rate / fsteps)))
                 if progress is not None:
                     el = _time.perf_counter() - t_wall
                     progress(self.time, end * self.dt, (self.state.step - step_in) / max(el, 1e-9))
@@ -901,24 +949,30 @@ class Simulation:
             raise SimulationError(error)
         return summary
 
-    def _advance_sampling(self, nxt: int, start: int, end: int, ssteps: int,
-                          writer) -> dict[str, float] | None:  # fmt: skip
-        """Advance to step ``nxt``, the loop taking the samples due up to it (every
-        ``ssteps`` from ``start``, and at ``end``) into a buffer; their values go to
-        ``writer`` in order, also when the stretch ends in a failure or an interrupt.
-        Returns the last sample's values (None if none was due)."""
+    def _advance_output(self, nxt: int, start: int, end: int, ssteps: int, fsteps: int,
+                        writer) -> dict[str, float] | None:  # fmt: skip
+        """Advance to step ``nxt``, the loop keeping the series samples (every ``ssteps``
+        from ``start``, and at ``end``; 0: none) and the frames (every ``fsteps``, and at
+        ``end``; 0: none) due up to it; they go to ``writer`` in order, also when the
+        stretch ends in a failure or an interrupt.  Returns the last sample's values
+        (None if none was due)."""
         step = self.state.step
-        due = (nxt - start) // ssteps - (step - start) // ssteps + 1  # (at most; the end too)
-        if self._sbuf is None or self._sbuf.shape[0] < due:
-            self._sbuf = np.empty((due, row_width(len(self.acc), len(self.model.wall_w))))
+
+        def due(every: int) -> int:  # (at most: the end too)
+            return (nxt - start) // every - (step - start) // every + 1 if every else 0
+
+        if self._sbuf is None or self._sbuf.shape[0] < due(ssteps):
+            self._sbuf = np.empty((due(ssteps), row_width(len(self.acc), len(self.model.wall_w))))
         count = np.zeros(1, np.int64)
         self._samp = Samples(int(ssteps), int(start), int(end), self._sbuf, count,
-                             self._mill_params())  # fmt: skip
+                             self._mill_params(), self._frame_buffer(fsteps, due(fsteps)))
+        self._frame_sink = writer.write_frames if writer is not None else None
         last = None
         try:
             self.advance(nxt - step)
         finally:
-            self._samp = None
+            self._take_frames()  # (kept before an interrupt, say, between two returns)
+            self._samp, self._frame_sink = None, None
             rows = self._sbuf[: int(count[0])]
             if len(rows):
                 values = {"time": rows[:, ROW_TIME].copy()}

@@ -11,11 +11,13 @@ Layout:
 Every dataset is chunked and extendable.  Frames and series samples are kept in
 memory and written in batches, one append per dataset per batch: when FLUSH_FRAMES
 frames or FLUSH_BYTES of rows are waiting, when FLUSH_SECONDS of wall time have passed
-since the last batch (checked at each frame), and at an interrupt, a failure and the
-end; the first frame (the start) at once.  A checkpoint does not write them: it
-keeps what is waiting, and a resume takes it back.  A run killed at any moment leaves
-a readable file whose last batch is at most FLUSH_SECONDS (plus one frame interval)
-of wall time old.
+since the last batch (checked whenever frames come: the time loop keeps them and
+hands them over at each of its returns, about every ``simulation.STRETCH_S``), and
+at an interrupt, a failure and the end; the first frame (the start) at once.  A
+checkpoint does not write them: it keeps what is waiting, and a resume takes it
+back.  A run killed at any moment leaves a readable file whose last batch is at most
+FLUSH_SECONDS plus one return of the loop (STRETCH_S, or one frame interval where a
+frame takes longer) of wall time old.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from typing import TYPE_CHECKING
 import h5py
 import numpy as np
 import tomli_w
+from h5py import h5s
 
 from millsim.contact.walls import wall_angle
 from millsim.io.jsonfile import write_json
@@ -156,15 +159,21 @@ class ResultsWriter:
         self._tmp.replace(self.path)
 
     def _init_buffers(self) -> None:
-        self._buffer: dict[str, list[float]] = {}
+        self._buffer: dict[str, list[np.ndarray]] = {}  # series samples not yet in the file
         self._pending: list[dict[str, np.ndarray]] = []  # frames not yet in the file
         self._pending_bytes = 0
+        self._pending_frames = 0
         self._last_flush = time.monotonic()
         self._ds = {name: self.frames[name] for name in (*_FRAME_FIELDS, "time", "step",
                                                           "offset", "wall_angle")}  # fmt: skip
         self._end = int(self._ds["offset"][-1])  # rows in the file
         self._n_frames = int(self._ds["time"].shape[0])
-        lengths = {ds.shape[0] for ds in self.series.values()}
+        # the datasets' handles and lengths, kept here: h5py's lookups by name and its
+        # shape queries cost ~0.1 ms each, a few hundred of them a batch
+        self._series_ds = dict(self.series.items())
+        self._len = {id(ds): ds.shape[0] for ds in (*self._ds.values(),
+                                                    *self._series_ds.values())}  # fmt: skip
+        lengths = {ds.shape[0] for ds in self._series_ds.values()}
         self._n_series = lengths.pop() if lengths else 0
 
     @classmethod
@@ -197,52 +206,79 @@ class ResultsWriter:
 
     def pending(self) -> dict:
         """The frames and series samples waiting for the next batch (copies)."""
-        return {"frames": list(self._pending), "series": {k: list(v) for k, v in
+        return {"frames": list(self._pending), "series": {k: np.concatenate(v) for k, v in
                                                           self._buffer.items()}}  # fmt: skip
 
     def restore_pending(self, pending: dict) -> None:
         """Take back the waiting frames and samples of a checkpoint (after ``reopen``)."""
         self._pending = list(pending["frames"])
         self._pending_bytes = sum(FRAME_BYTES * len(f["id"]) for f in self._pending)
-        self._buffer = {k: list(v) for k, v in pending["series"].items()}
+        self._pending_frames = sum(len(f["time"]) for f in self._pending)
+        self._buffer = {k: [np.asarray(v, float).reshape(-1)] for k, v in
+                        pending["series"].items()}  # fmt: skip
 
-    @staticmethod
-    def _append(ds: h5py.Dataset, values: np.ndarray) -> None:
-        n = ds.shape[0]
-        ds.resize(n + len(values), axis=0)
-        ds[n:] = values
+    def _append(self, ds: h5py.Dataset, values: np.ndarray) -> None:
+        """Extend ``ds`` along its first axis by ``values`` (its dtype), through h5py's
+        low-level calls: a third of the time of ``resize`` and a slice assignment."""
+        n = self._len[id(ds)]  # (the handles live as long as the writer)
+        values = np.ascontiguousarray(values, ds.dtype)
+        if len(values):
+            ds.id.set_extent((n + len(values),) + values.shape[1:])
+        if values.size:  # (a scene without walls: wall_angle rows of width 0)
+            space = ds.id.get_space()
+            space.select_hyperslab((n,) + (0,) * (values.ndim - 1), values.shape)
+            ds.id.write(h5s.create_simple(values.shape), space, values)
+        self._len[id(ds)] = n + len(values)
 
     def write_series(self, sample: dict[str, float]) -> None:
         """Keep one sample of every series; they go to the file with the frames' batches."""
         for key, val in sample.items():
-            self._buffer.setdefault(key, []).append(float(val))
+            self._buffer.setdefault(key, []).append(np.array([float(val)]))
 
     def write_columns(self, samples: dict[str, np.ndarray]) -> None:
         """Keep several samples of every series at once (equal-length arrays)."""
         for key, vals in samples.items():
-            self._buffer.setdefault(key, []).extend(np.asarray(vals, float).tolist())
+            self._buffer.setdefault(key, []).append(np.array(vals, float).reshape(-1))
 
     def _flush_series(self) -> None:
         for key, vals in self._buffer.items():
-            if key not in self.series:
-                self.series.create_dataset(key, (0,), np.float64, maxshape=(None,), chunks=(1024,))
-            self._append(self.series[key], np.asarray(vals, float))
-            self._n_series = self.series[key].shape[0]
+            ds = self._series_ds.get(key)
+            if ds is None:
+                ds = self.series.create_dataset(key, (0,), np.float64, maxshape=(None,),
+                                                chunks=(1024,))  # fmt: skip
+                self._series_ds[key], self._len[id(ds)] = ds, 0
+            self._append(ds, np.concatenate(vals))
+            self._n_series = self._len[id(ds)]
         self._buffer = {}
 
     def write_frame(self, sim: Simulation) -> None:
-        """Keep a copy of the state as a frame; a batch is written when one is due."""
+        """Keep a copy of the state now as a frame (``write_frames``)."""
+        s = sim.state
+        self.write_frames(sim, np.array([s.step], np.int64), s.x[None], s.v[None], s.w[None],
+                          s.th[None], s.damage[None])  # fmt: skip
+
+    def write_frames(self, sim: Simulation, step: np.ndarray, x: np.ndarray, v: np.ndarray,
+                     w: np.ndarray, th: np.ndarray, damage: np.ndarray) -> None:
+        """Keep copies of F frames of the particle set now (ids, radii, masses and
+        materials of ``sim``'s state): ``step`` (F,) the steps, ``x``, ``v`` (F, N, 2),
+        ``w``, ``th``, ``damage`` (F, N); a batch is written when one is due."""
         s, m = sim.state, self.model
-        angles = [wall_angle(sim.time, m.wall_w[k], m.wall_ramp[k]) for k in range(len(m.wall_w))]
-        frame = {"time": np.array([sim.time]), "step": np.array([s.step], np.int64),
-                 "wall_angle": np.array([angles], float).reshape(1, -1),
-                 "id": s.ids.copy(), "position": s.x.copy(), "velocity": s.v.copy(),
-                 "spin": s.w.copy(), "angle": s.th.copy(), "radius": s.radius.copy(),
-                 "material": s.mat.astype(np.int32), "damage": s.damage.copy(),
-                 "mass": s.mass.copy()}  # fmt: skip
+        nf, n = len(step), len(s.ids)
+        time_s = np.asarray(step, np.int64) * sim.dt
+        angles = np.array([[wall_angle(float(t), m.wall_w[k], m.wall_ramp[k])
+                            for k in range(len(m.wall_w))] for t in time_s], float)
+        frame = {"time": time_s, "step": np.array(step, np.int64),
+                 "wall_angle": angles.reshape(nf, len(m.wall_w)),
+                 "rows": np.full(nf, n, np.int64), "id": np.tile(s.ids, nf),
+                 "position": x[:nf].reshape(nf * n, 2).copy(),
+                 "velocity": v[:nf].reshape(nf * n, 2).copy(),
+                 "spin": w[:nf].reshape(-1).copy(), "angle": th[:nf].reshape(-1).copy(),
+                 "radius": np.tile(s.radius, nf), "material": np.tile(s.mat.astype(np.int32), nf),
+                 "damage": damage[:nf].reshape(-1).copy(), "mass": np.tile(s.mass, nf)}  # fmt: skip
         self._pending.append(frame)
-        self._pending_bytes += FRAME_BYTES * len(s.ids)
-        if (self._n_frames == 0 or len(self._pending) >= FLUSH_FRAMES  # (the first at once)
+        self._pending_frames += nf
+        self._pending_bytes += FRAME_BYTES * nf * n
+        if (self._n_frames == 0 or self._pending_frames >= FLUSH_FRAMES  # (the first at once)
                 or self._pending_bytes >= FLUSH_BYTES
                 or time.monotonic() - self._last_flush >= FLUSH_SECONDS):  # fmt: skip
             self.flush()
@@ -251,13 +287,15 @@ class ResultsWriter:
         """Write the frames and series samples waiting, one append per dataset."""
         if self._pending:
             frames, ds = self._pending, self._ds
-            rows = np.cumsum([len(f["id"]) for f in frames]) + self._end
+            # (a frame of a checkpoint written before batches of frames had no "rows")
+            counts = np.concatenate([f.get("rows", np.array([len(f["id"])])) for f in frames])
+            rows = np.cumsum(counts) + self._end
             for name in ("time", "step", "wall_angle", *_FRAME_FIELDS):
                 self._append(ds[name], np.concatenate([f[name] for f in frames]))
             self._append(ds["offset"], rows.astype(np.int64))  # (last: a cut batch reads)
             self._end = int(rows[-1])
-            self._n_frames += len(frames)
-            self._pending, self._pending_bytes = [], 0
+            self._n_frames += len(counts)
+            self._pending, self._pending_bytes, self._pending_frames = [], 0, 0
         if self._buffer:
             self._flush_series()
         self.f.flush()

@@ -37,6 +37,7 @@ from millsim.scenario.mill import (
     check_lifters,
     particle_diameters,
 )
+from millsim.scenario.overlap import first_overlap
 
 _REQUIRED = object()
 
@@ -597,11 +598,9 @@ def _particle(d: dict, path: str, names: list[str]) -> Particle:
 
 def _check_overlaps(particles: list[Particle]) -> None:
     """Explicit particles may touch but not overlap (by more than 1e-9 of the smallest
-    radius).  The search keeps one pair: a crowd of coincident particles costs no memory."""
+    radius); the search (``overlap.first_overlap``) is NumPy's, no kernel is loaded."""
     if len(particles) < 2:
         return
-    from millsim.contact.cells import first_overlap
-
     x = np.array([p.position for p in particles], float)
     r = np.array([p.radius for p in particles], float)
     i, j = first_overlap(x, r, -1e-9 * float(r.min()))
