@@ -19,7 +19,7 @@ from millsim.contact.forces import (
     R_WALL,
     elastic_energy,
 )
-from millsim.contact.walls import place_segments
+from millsim.contact.walls import place_segments, wall_angle
 from millsim.engine.sampling import (
     ROW_ACC,
     ROW_CONTACTS,
@@ -64,12 +64,16 @@ def energies(sim: Simulation) -> tuple[float, float, float]:
     return ekin, epot, sim.elastic_energy()
 
 
-def warm_kernels() -> None:
-    """Load ``sampling.state_sums`` from Numba's cache (or compile it) on tiny inputs, so
-    that a run's first sample does not pay for it (``sample_row`` is loaded by the
-    simulation's first sample, before the first step)."""
+def warm_kernels(sim: Simulation) -> None:
+    """Load from Numba's cache (or compile) what a run calls from Python after its
+    first step, so that its loop does not pay for it: ``sampling.state_sums`` on tiny
+    inputs, the elastic energy of ``sim``'s contacts now (the mill's summary) and the
+    wall angle (the frames).  ``sample_row`` is loaded by the simulation's first
+    sample, before the first step."""
     z2, z1 = np.zeros((1, 2)), np.ones(1)
     state_sums(z2, z2, z1, z1, z1, np.zeros(2), 0.0, 0.0)
+    elastic_energy_of(sim)
+    wall_angle(0.0, 0.0, 0.0)
 
 
 class EnergyObserver:

@@ -500,7 +500,7 @@ class Simulation:
         self._started = True
         self._kernel(0)  # loads the time loop's machine code (a call of 0 steps does nothing)
         if self.observers:  # and the samples' (without the occupancy: no side effect)
-            warm_kernels()
+            warm_kernels(self)
             self.sample_row(bins=False)
 
     # ------------------------------------------------------------ public API
