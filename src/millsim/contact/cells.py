@@ -17,7 +17,7 @@ import math
 import numpy as np
 from numba import prange
 
-from millsim.config import jit, jit_kernel, jit_parallel
+from millsim.config import jit, jit_inline, jit_kernel, jit_parallel
 from millsim.contact.models import N_HIST
 from millsim.contact.walls import segment_distance2, wall_angle
 
@@ -278,6 +278,24 @@ def _swap_keys(key, m, p):
     key[p] = t
 
 
+@jit_inline
+def _body_cells(px, py, cut, c, sn, w, wall_center, wgrid_f, wgrid_i):
+    """The cells of wall ``w``'s segment grid within ``cut`` [m] of the point (px, py),
+    the point moved into the wall's body frame (at angle φ: c = cos φ, sn = sin φ):
+    (jx0, jx1, jy0, jy1, nx, first cell), the cells jx0 ≤ jx < jx1, jy0 ≤ jy < jy1
+    numbered first + jy nx + jx."""
+    rx = px - wall_center[w, 0]
+    ry = py - wall_center[w, 1]
+    bx = c * rx + sn * ry  # rotate by -phi into the body frame
+    by = -sn * rx + c * ry
+    h = wgrid_f[w, 2]
+    nx, ny, off = wgrid_i[w, 0], wgrid_i[w, 1], wgrid_i[w, 2]
+    m = int(math.ceil(cut / h))
+    cx = int(math.floor((bx - wgrid_f[w, 0]) / h))
+    cy = int(math.floor((by - wgrid_f[w, 1]) / h))
+    return max(cx - m, 0), min(cx + m + 1, nx), max(cy - m, 0), min(cy + m + 1, ny), nx, off
+
+
 @jit_kernel
 def _search_wall_rows(i0, i1, x, radius, skin, seg_world, cs, sns, wall_center, wgrid_f,
                       wgrid_i, cell_start, cell_seg, seen, row_end, s_seg, k0, k1):  # fmt: skip
@@ -287,18 +305,10 @@ def _search_wall_rows(i0, i1, x, radius, skin, seg_world, cs, sns, wall_center, 
     for i in range(i0, i1):
         cut = radius[i] + skin
         for w in range(wall_center.shape[0]):
-            c, sn = cs[w], sns[w]
-            rx = x[i, 0] - wall_center[w, 0]
-            ry = x[i, 1] - wall_center[w, 1]
-            bx = c * rx + sn * ry  # rotate by -phi into the body frame
-            by = -sn * rx + c * ry
-            h = wgrid_f[w, 2]
-            nx, ny, off = wgrid_i[w, 0], wgrid_i[w, 1], wgrid_i[w, 2]
-            m = int(math.ceil(cut / h))
-            cx = int(math.floor((bx - wgrid_f[w, 0]) / h))
-            cy = int(math.floor((by - wgrid_f[w, 1]) / h))
-            for jy in range(max(cy - m, 0), min(cy + m + 1, ny)):
-                for jx in range(max(cx - m, 0), min(cx + m + 1, nx)):
+            jx0, jx1, jy0, jy1, nx, off = _body_cells(x[i, 0], x[i, 1], cut, cs[w], sns[w], w,
+                                                      wall_center, wgrid_f, wgrid_i)  # fmt: skip
+            for jy in range(jy0, jy1):
+                for jx in range(jx0, jx1):
                     cell = off + jy * nx + jx
                     for q in range(cell_start[cell], cell_start[cell + 1]):
                         sg = cell_seg[q]
@@ -319,17 +329,10 @@ def near_segment(px, py, cut, seg_world, c, sn, w, wall_center, wgrid_f, wgrid_i
     """Whether a segment of wall ``w`` (at angle φ: c = cos φ, sn = sin φ) lies closer
     than ``cut`` [m] to the point (px, py): the cells of the wall's segment grid
     (``wall_segment_grid``) within ``cut`` of the point, moved into the body frame."""
-    rx = px - wall_center[w, 0]
-    ry = py - wall_center[w, 1]
-    bx = c * rx + sn * ry  # rotate by -phi into the body frame
-    by = -sn * rx + c * ry
-    h = wgrid_f[w, 2]
-    nx, ny, off = wgrid_i[w, 0], wgrid_i[w, 1], wgrid_i[w, 2]
-    m = int(math.ceil(cut / h))
-    cx = int(math.floor((bx - wgrid_f[w, 0]) / h))
-    cy = int(math.floor((by - wgrid_f[w, 1]) / h))
-    for jy in range(max(cy - m, 0), min(cy + m + 1, ny)):
-        for jx in range(max(cx - m, 0), min(cx + m + 1, nx)):
+    jx0, jx1, jy0, jy1, nx, off = _body_cells(px, py, cut, c, sn, w, wall_center, wgrid_f,
+                                              wgrid_i)  # fmt: skip
+    for jy in range(jy0, jy1):
+        for jx in range(jx0, jx1):
             cell = off + jy * nx + jx
             for q in range(cell_start[cell], cell_start[cell + 1]):
                 if segment_distance2(px, py, seg_world, cell_seg[q]) < cut * cut:
@@ -338,7 +341,8 @@ def near_segment(px, py, cut, seg_world, c, sn, w, wall_center, wgrid_f, wgrid_i
 
 
 @jit_kernel
-def _wall_frames(t, wall_w, wall_ramp, cs, sns):
+def wall_frames(t, wall_w, wall_ramp, cs, sns):
+    """cos φ, sin φ of every wall's angle at time ``t`` [s] into ``cs``, ``sns`` (W,)."""
     for w in range(wall_w.shape[0]):
         phi = wall_angle(t, wall_w[w], wall_ramp[w])
         cs[w], sns[w] = math.cos(phi), math.sin(phi)
@@ -360,7 +364,7 @@ def build_wall_list(x, radius, skin, seg_world, start, seg, hist, s_start, s_seg
     nseg = seg_world.shape[0]
     cs = np.empty(wall_center.shape[0])
     sns = np.empty(wall_center.shape[0])
-    _wall_frames(t, wall_w, wall_ramp, cs, sns)
+    wall_frames(t, wall_w, wall_ramp, cs, sns)
     cnt = np.zeros(1, np.int64)
     cnt[0] = _search_wall_rows(0, n, x, radius, skin, seg_world, cs, sns, wall_center, wgrid_f,
                                wgrid_i, cell_start, cell_seg, np.full(nseg, -1, np.int64),
@@ -378,7 +382,7 @@ def build_wall_list_parallel(x, radius, skin, seg_world, start, seg, hist, s_sta
     nseg = seg_world.shape[0]
     cs = np.empty(wall_center.shape[0])
     sns = np.empty(wall_center.shape[0])
-    _wall_frames(t, wall_w, wall_ramp, cs, sns)
+    wall_frames(t, wall_w, wall_ramp, cs, sns)
     cnt = np.zeros(nt, np.int64)
     seen = np.full((nt, nseg), -1, np.int64)
     for c in prange(nt):

@@ -22,7 +22,7 @@ import numpy as np
 from numba import prange
 
 from millsim.config import jit, jit_inline, jit_kernel, jit_parallel
-from millsim.contact.cells import cell_grid, near_segment
+from millsim.contact.cells import cell_grid, near_segment, wall_frames
 from millsim.contact.models import (
     H_DMAX,
     H_MR,
@@ -941,9 +941,7 @@ def isolated(t, x, radius, gap, M, R):
     nx, ny, head, nxt, cxs, cys = cell_grid(x, radius, gap)
     nw = M.wall_center.shape[0]
     cs, sns = np.empty(nw), np.empty(nw)
-    for w in range(nw):
-        phi = wall_angle(t, M.wall_w[w], M.wall_ramp[w])
-        cs[w], sns[w] = math.cos(phi), math.sin(phi)
+    wall_frames(t, M.wall_w, M.wall_ramp, cs, sns)
     for i in range(n):
         if not out[i]:  # (found near an earlier particle: the test is symmetric)
             continue
