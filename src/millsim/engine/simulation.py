@@ -958,8 +958,11 @@ class Simulation:
         (None if none was due)."""
         step = self.state.step
 
-        def due(every: int) -> int:  # (at most: the end too)
-            return (nxt - start) // every - (step - start) // every + 1 if every else 0
+        def due(every: int) -> int:  # after the steps step+1 .. nxt, the end's included
+            if not every:
+                return 0
+            end_extra = nxt == end and (end - start) % every != 0
+            return (nxt - start) // every - (step - start) // every + int(end_extra)
 
         if self._sbuf is None or self._sbuf.shape[0] < due(ssteps):
             self._sbuf = np.empty((due(ssteps), row_width(len(self.acc), len(self.model.wall_w))))
