@@ -205,3 +205,36 @@ def test_resume_without_checkpoint_is_refused(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "millsim.cli", "run", "--resume", str(tmp_path)],
                           capture_output=True, text=True, timeout=120)  # fmt: skip
     assert proc.returncode == 2 and "no checkpoint.h5" in proc.stderr
+
+
+_WAITS_FOR_THE_LOCK = """
+import sys
+from millsim import Scenario, Simulation
+scn = Scenario.from_toml(sys.argv[1])
+print("ready", flush=True)
+Simulation(scn).advance(1)  # (its set-up and start load the kernels under the lock)
+print("started", flush=True)
+"""
+
+
+def test_a_second_process_loads_its_kernels_after_the_first_is_done():
+    """While one process holds ``config.compile_lock`` (a simulation loading or
+    compiling its kernels), another one's simulation waits at its set-up: two processes
+    never write Numba's cache at once (numba/numba#4807)."""
+    import time
+
+    from millsim.config import compile_lock
+
+    with compile_lock():
+        proc = subprocess.Popen([sys.executable, "-c", _WAITS_FOR_THE_LOCK,
+                                 str(EXAMPLES / "box.toml")], stdout=subprocess.PIPE,
+                                text=True)  # fmt: skip
+        try:
+            assert proc.stdout.readline().strip() == "ready"
+            time.sleep(2.0)
+            assert proc.poll() is None  # waiting at the lock, not "started" and gone
+        except BaseException:
+            proc.kill()
+            raise
+    out, _ = proc.communicate(timeout=600)
+    assert proc.returncode == 0 and out.strip() == "started"

@@ -12,7 +12,12 @@ regions cost a few µs here, against 50–100 µs for TBB; PERFORMANCE.md), else
 own workqueue.
 """
 
+import contextlib
+import hashlib
 import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
 
 import numba
 from numba import njit as _njit
@@ -72,3 +77,47 @@ def jit_inline(func):
     """``jit`` with Numba-level inlining into every caller (``inline="always"``): for the
     model dispatchers, which LLVM would otherwise leave as a call per contact."""
     return _njit(inline="always", **NUMBA_OPTIONS)(func)
+
+
+def compile_lock_path() -> Path:
+    """The lock file of ``compile_lock``: one per installed copy of the package."""
+    tag = hashlib.sha1(str(Path(__file__).resolve().parent).encode()).hexdigest()[:12]
+    return Path(tempfile.gettempdir()) / f"millsim-compile-{tag}.lock"
+
+
+@contextlib.contextmanager
+def compile_lock() -> Iterator[None]:
+    """Hold a lock shared by every process of this copy of the package while the body
+    runs (``Simulation`` loads its kernels in one).  Numba's disk cache is not safe
+    when two processes compile the same functions at once (numba/numba#4807, #10128:
+    a cache written so segfaults when loaded, from then on) — the first ``millsim
+    sweep`` on a fresh install starts several workers together.  With the lock the
+    second process waits for the first and loads what it compiled.  Where no lock can
+    be taken (no ``fcntl``, no writable temporary folder) the body runs unlocked.
+    Re-entrant within a process (a nested one holds nothing more)."""
+    if _LOCK_DEPTH[0] > 0:
+        _LOCK_DEPTH[0] += 1
+        try:
+            yield
+        finally:
+            _LOCK_DEPTH[0] -= 1
+        return
+    try:
+        import fcntl
+
+        fh = open(compile_lock_path(), "a")  # noqa: SIM115 (held across the yield)
+    except (ImportError, OSError):
+        yield
+        return
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        _LOCK_DEPTH[0] = 1
+        yield
+    finally:
+        _LOCK_DEPTH[0] = 0
+        fcntl.flock(fh, fcntl.LOCK_UN)
+        fh.close()
+
+
+_LOCK_DEPTH = [0]  # (``compile_lock``'s nesting in this process)
+
