@@ -133,7 +133,7 @@ def _set_watch(watch, bad, d2max, v2max, a2max):
 
 
 REBUILD = -1  # ``check_lists``: the lists must be rebuilt
-SAMPLE = -2  # ``_steps``: a series sample or a frame is due after the step just done
+SAMPLE = -2  # ``_steps``: a series sample is due after the step just done
 
 
 @jit_kernel
@@ -314,8 +314,8 @@ def advance(mt, mr, args):
     # The steps run in ``_steps``, compiled without reference counting (each array read
     # from a record in a function that counts references costs an increment and a
     # decrement: with the step functions inlined here the lab mill ran at 0.83x); it
-    # returns for what allocates, a list build or a series sample (and a frame), done
-    # here before going on.
+    # returns for what allocates, a list build or a series sample, done here before
+    # going on (the frames it keeps itself).
     step = 0
     swapped = False
     rebuilt = False
@@ -324,15 +324,9 @@ def advance(mt, mr, args):
                                              bufs, samp, ev, K, W, mt, mr)  # fmt: skip
         rebuilt = False
         if status == SAMPLE:  # (after ``step`` steps; then EVENT if ``stop``)
-            s_abs = step0 + step
-            if _due(s_abs, samp.every, samp.first, samp.last) \
-                    and samp.scount[0] < samp.sbuf.shape[0]:  # fmt: skip
-                sample_row(samp.sbuf[samp.scount[0]], s_abs * dt, S, L, M, R, O, A.acc,
-                           samp.mill)  # fmt: skip
-                samp.scount[0] += 1
-            fr = samp.frames
-            if _due(s_abs, fr.every, samp.first, samp.last) and fr.count[0] < fr.step.shape[0]:
-                keep_frame(fr, s_abs, S, ev.energy)
+            sample_row(samp.sbuf[samp.scount[0]], (step0 + step) * dt, S, L, M, R, O, A.acc,
+                       samp.mill)  # fmt: skip
+            samp.scount[0] += 1
             if not stop:
                 continue
             status = EVENT
@@ -354,7 +348,7 @@ def _due(s_abs, every, first, last):
     return every > 0 and ((s_abs - first) % every == 0 or s_abs == last)
 
 
-@jit
+@jit_kernel
 def keep_frame(fr, s_abs, S, damage):
     """Copy the state at step ``s_abs`` (whole) into the next slot of the frames ``fr``
     (``records.Frames``)."""
@@ -390,7 +384,8 @@ def _steps(step_from, swapped, rebuilt, C, S, L, M, R, O, A, bufs, samp, ev, K, 
     ``rebuilt`` that step's lists were just built for it).  Returns (status, steps done,
     ``swapped``, stop): OK, EVENT, OVERLAP or a failure; REBUILD at step ``steps done``,
     after its start and its list check, for ``advance`` to build the lists; SAMPLE
-    after a step whose series sample ``advance`` takes (then EVENT if ``stop``)."""
+    after a step whose series sample ``advance`` takes (then EVENT if ``stop``).  The
+    frames due (``samp.frames``) it keeps itself (``keep_frame``)."""
     integrator, nsteps, step0, dt = C.integrator, C.nsteps, C.step0, K.dt
     x, v, a = S.x, S.v, S.a
     nb_start, nb_j, hist, pk = L.nb_start, L.nb_j, L.hist, L.pk
@@ -447,7 +442,9 @@ def _steps(step_from, swapped, rebuilt, C, S, L, M, R, O, A, bufs, samp, ev, K, 
             stats[S_MAX_EVALS] = evals
         if diag[D_OVERLAP] > C.max_overlap:
             return OVERLAP, step + 1, swapped, False
-        if sample_now or frame_now:  # (sample_row allocates: in advance)
+        if frame_now:
+            keep_frame(samp.frames, s_abs, S, ev.energy)
+        if sample_now:  # (sample_row allocates: in advance)
             return SAMPLE, step + 1, swapped, stop_here
         if stop_here:
             return EVENT, step + 1, swapped, False

@@ -92,8 +92,8 @@ def sample_row(row, t, S, L, M, R, O, acc, mill):
     """Fill ``row`` with the sample at time ``t`` [s] of the state ``S`` (``Motion``: x,
     v, ω and the particles' constants), the lists ``L`` (``Lists``), the walls and model
     ``M`` (``ForceModel``; ``seg_world`` placed at t here) with their segment grid in
-    ``R`` (``Rebuild``), the last evaluation's
-    ``O`` (``Outputs``: diag, wall torques) and the integrated rates ``acc`` [J];
+    ``R`` (``Rebuild``), the last evaluation's ``O`` (``Outputs``: diag, wall torques)
+    and the integrated rates ``acc`` [J];
     ``mill`` (``MillSample``): with ``on`` the flight fraction (``gap`` [m]) and, from
     ``t_avg`` on, the occupancy of the band r_band..r_shell about (cx, cy) added into
     ``occ``."""

@@ -129,117 +129,122 @@ class Simulation:
             raise RuntimeError("a scenario with a [mill] or breakage needs the layers above "
                                "the engine: import millsim")  # fmt: skip
         self.mill = Simulation.mill_setup(scn) if scn.mill is not None else None
-        # (the rest calls compiled functions: under the lock, as the start, below;
-        # the settling above runs a simulation of its own, which takes it itself)
+        # the set-up calls compiled functions: under the lock, as the start (the settling
+        # above runs a simulation of its own, which takes the lock itself)
         with compile_lock():
-            self.model, self.state = build(scn, self.mill)
-            m, s = self.model, self.state
-            n = len(s.radius)
-            self.integrator = scn.simulation.integrator
-            # newmark: later iterations evaluate only the contacts of unconverged particles
-            self.active_set = True
-            self.warnings: list[str] = []
-            th = scn.simulation.threads
-            cores = min(numba.config.NUMBA_NUM_THREADS, os.cpu_count() or 1)
-            self.threads = cores if th == "auto" else min(int(th), numba.config.NUMBA_NUM_THREADS)
-            if th != "auto" and int(th) > self.threads:
-                self.warnings.append(f"simulation.threads = {th}: this machine runs at most "
-                                     f"{self.threads}; using {self.threads}")  # fmt: skip
-            self.wall_names = [f"walls[{k}]" for k in range(len(scn.walls))] + (
-                ["the mill shell"] if self.mill is not None else [])  # fmt: skip
-            check_wall_speeds(m, self.wall_names, MAX_SPEED)
-            self.expected_speed = self._expected_speed()
-            smallest: dict[int, float] = {}
-            for k, r in zip(s.mat.tolist(), s.radius.tolist(), strict=True):
-                smallest[k] = min(r, smallest.get(k, math.inf))
-            for k, mat in enumerate(scn.materials):  # the smallest daughter a breakage can make
-                if mat.breakage is not None and k in smallest:
-                    smallest[k] = min(smallest[k], 0.5 * mat.breakage.min_size)
-            self.shortest = shortest_contact(scn.materials, smallest, set(m.wall_mat.tolist()),
-                                             self.expected_speed, *self._normal_law())  # fmt: skip
-            self._check_impacts(smallest)
-            self.dt = choose_dt(scn.simulation.dt, self.shortest, scn.simulation.steps_per_contact)
-            r_min = float(s.radius.min()) if n else math.inf
-            self.dt = check_motion(self.dt, scn.simulation.dt == "auto", self.expected_speed, r_min)
-            if scn.simulation.dt != "auto" and self.dt > self.shortest.t_c / 20.0:
-                self.warnings.append(
-                    f"simulation.dt = {self.dt:.3g} s resolves the shortest contact "
-                    f"({self.shortest.what}, t_c = {self.shortest.t_c:.3g} s) with only "
-                    f"{self.shortest.t_c / self.dt:.1f} steps; 20 are usual (restitution and "
-                    "contact times lose accuracy, docs/integrators.md)")  # fmt: skip
-            sk = scn.simulation.skin
-            self.skin = 0.5 * float(s.radius.mean()) if sk == "auto" and n else float(
-                sk if sk != "auto" else 1e-3)  # fmt: skip
-            self.bounds = self._bounds()
-            n_charge = len(self.mill.charge.radius) if self.mill is not None else 0
-            check_particles_in_scene(m, s, n_charge, self.bounds, self.wall_names,
-                                     len(m.wall_w) - 1 if self.mill is not None else None)
-            long_run = steps_warning(scn.simulation.duration / self.dt, n, self.dt)
-            if long_run:
-                self.warnings.append(long_run)
-            self._make_wall_grid()
-            # start small (a dense 2D bed lists ~3 pairs per particle); overflow grows them
-            self.lists = ContactLists.empty(n, 4 * n + 16, n // 4 + 16)
-            self.seg_world = np.zeros_like(m.seg_local)
-            self.force = np.zeros((n, 2))
-            self.torque = np.zeros(n)
-            self.wall_torque = np.zeros(len(m.wall_w))
-            self.diag = np.zeros(N_DIAG)
-            nw, nseg = len(m.wall_w), len(m.seg_local)
-            self.rates = np.zeros(n_rates(nw))
-            self.acc = np.zeros(n_rates(nw))  # time integrals of the rates since t = 0
-            self.pstat = np.zeros((n, 2))  # contacts and Σ|F| [N] per particle
-            self.imp_pend = np.zeros((2, IMP_BINS))
-            self.imp_hist = np.zeros((2, IMP_BINS))  # collisions by impact energy since t = 0
-            self.seg_rate = np.zeros(nseg)
-            self.seg_imp = np.zeros(nseg)
-            self.seg_wear = np.zeros((nseg, 2))  # abrasive work, impact energy per segment [J]
-            self.stats = np.zeros(integ.N_STATS, np.int64)
-            self.x_build = s.x.copy()
-            self.phi_build = np.zeros(len(m.wall_w))
-            self.observers: list[Observer] = [EnergyObserver(), ContactObserver()] \
-                if default_observers else []  # fmt: skip
-            self.mill_observer = None
-            if self.mill is not None and default_observers:
-                self.mill_observer = Simulation.mill_observer_type(self)
-                self.observers.append(self.mill_observer)
-            self.observers.extend(observers or [])
-            # mechanical energy (kinetic, gravitational, elastic) that changes of the set took
-            # out, less what they put in [J] (breakage: the parent's contacts, spin energy,
-            # fines, the growth of daughters); the mill's energy balance counts it as dissipated
-            self.removed_energy = 0.0
-            self.breakage = None
-            self._started = False
-            self._samp: tuple | None = None  # the time loop's samples (``run``), or none
-            self._samp_off: tuple | None = None
-            self._sbuf: np.ndarray | None = None
-            # the frames the time loop keeps (``run``), and where they go at each return
-            self._frame_sink: Callable[..., None] | None = None
-            self._no_occ = np.zeros(1)
-            self._scenario_sha = ""  # of the run's scenario.toml, kept in its checkpoints
-            self._bufs_key: tuple | None = None  # (``_thread_buffers``)
-            self._bufs: tuple = ()
-            # events (``advance``): the loop stops between two whole steps for Python
-            self.track_contacts = False  # book every ended contact's energy (State.damage)
-            # materials whose ended contacts call ``contact_end_handlers`` (and track), for
-            # particles whose damage is at least track_threshold [J, or J/kg with
-            # track_specific] (below it a breakage law has nothing to decide)
-            self.tracked = np.zeros(len(m.material_names), np.bool_)
-            self.track_threshold = np.zeros(len(m.material_names))
-            self.track_specific = np.zeros(len(m.material_names), np.bool_)
-            self.contact_end_handlers: list[Callable[[Simulation, dict], None]] = []
-            self._scheduled: list[tuple[int, Callable[[Simulation], None]]] = []
-            self._ev_buf = np.zeros((0, 4))
-            self._ev_count = np.zeros(1, np.int64)
-            ro = scn.simulation.reorder_every
-            # rebuilds between two sorts of the store by the contact grid's cells (0: never)
-            self.reorder_every = (REORDER_REBUILDS if n >= REORDER_MIN_PARTICLES else 0) \
-                if ro == "auto" else int(ro)  # fmt: skip
-            self._rebuild_stop = NEVER
-            self.reorders = 0
-            if any(mat.breakage is not None for mat in scn.materials):
-                self.breakage = Simulation.breakage_observer_type(self)
-                self.observers.append(self.breakage)
+            self._set_up(scn, observers, default_observers)
+
+    def _set_up(self, scn: Scenario, observers: list[Observer] | None,
+                default_observers: bool) -> None:  # fmt: skip
+        """The model, state, time step, checks, buffers and observers of ``scn``."""
+        self.model, self.state = build(scn, self.mill)
+        m, s = self.model, self.state
+        n = len(s.radius)
+        self.integrator = scn.simulation.integrator
+        # newmark: later iterations evaluate only the contacts of unconverged particles
+        self.active_set = True
+        self.warnings: list[str] = []
+        th = scn.simulation.threads
+        cores = min(numba.config.NUMBA_NUM_THREADS, os.cpu_count() or 1)
+        self.threads = cores if th == "auto" else min(int(th), numba.config.NUMBA_NUM_THREADS)
+        if th != "auto" and int(th) > self.threads:
+            self.warnings.append(f"simulation.threads = {th}: this machine runs at most "
+                                 f"{self.threads}; using {self.threads}")  # fmt: skip
+        self.wall_names = [f"walls[{k}]" for k in range(len(scn.walls))] + (
+            ["the mill shell"] if self.mill is not None else [])  # fmt: skip
+        check_wall_speeds(m, self.wall_names, MAX_SPEED)
+        self.expected_speed = self._expected_speed()
+        smallest: dict[int, float] = {}
+        for k, r in zip(s.mat.tolist(), s.radius.tolist(), strict=True):
+            smallest[k] = min(r, smallest.get(k, math.inf))
+        for k, mat in enumerate(scn.materials):  # the smallest daughter a breakage can make
+            if mat.breakage is not None and k in smallest:
+                smallest[k] = min(smallest[k], 0.5 * mat.breakage.min_size)
+        self.shortest = shortest_contact(scn.materials, smallest, set(m.wall_mat.tolist()),
+                                         self.expected_speed, *self._normal_law())  # fmt: skip
+        self._check_impacts(smallest)
+        self.dt = choose_dt(scn.simulation.dt, self.shortest, scn.simulation.steps_per_contact)
+        r_min = float(s.radius.min()) if n else math.inf
+        self.dt = check_motion(self.dt, scn.simulation.dt == "auto", self.expected_speed, r_min)
+        if scn.simulation.dt != "auto" and self.dt > self.shortest.t_c / 20.0:
+            self.warnings.append(
+                f"simulation.dt = {self.dt:.3g} s resolves the shortest contact "
+                f"({self.shortest.what}, t_c = {self.shortest.t_c:.3g} s) with only "
+                f"{self.shortest.t_c / self.dt:.1f} steps; 20 are usual (restitution and "
+                "contact times lose accuracy, docs/integrators.md)")  # fmt: skip
+        sk = scn.simulation.skin
+        self.skin = 0.5 * float(s.radius.mean()) if sk == "auto" and n else float(
+            sk if sk != "auto" else 1e-3)  # fmt: skip
+        self.bounds = self._bounds()
+        n_charge = len(self.mill.charge.radius) if self.mill is not None else 0
+        check_particles_in_scene(m, s, n_charge, self.bounds, self.wall_names,
+                                 len(m.wall_w) - 1 if self.mill is not None else None)
+        long_run = steps_warning(scn.simulation.duration / self.dt, n, self.dt)
+        if long_run:
+            self.warnings.append(long_run)
+        self._make_wall_grid()
+        # start small (a dense 2D bed lists ~3 pairs per particle); overflow grows them
+        self.lists = ContactLists.empty(n, 4 * n + 16, n // 4 + 16)
+        self.seg_world = np.zeros_like(m.seg_local)
+        self.force = np.zeros((n, 2))
+        self.torque = np.zeros(n)
+        self.wall_torque = np.zeros(len(m.wall_w))
+        self.diag = np.zeros(N_DIAG)
+        nw, nseg = len(m.wall_w), len(m.seg_local)
+        self.rates = np.zeros(n_rates(nw))
+        self.acc = np.zeros(n_rates(nw))  # time integrals of the rates since t = 0
+        self.pstat = np.zeros((n, 2))  # contacts and Σ|F| [N] per particle
+        self.imp_pend = np.zeros((2, IMP_BINS))
+        self.imp_hist = np.zeros((2, IMP_BINS))  # collisions by impact energy since t = 0
+        self.seg_rate = np.zeros(nseg)
+        self.seg_imp = np.zeros(nseg)
+        self.seg_wear = np.zeros((nseg, 2))  # abrasive work, impact energy per segment [J]
+        self.stats = np.zeros(integ.N_STATS, np.int64)
+        self.x_build = s.x.copy()
+        self.phi_build = np.zeros(len(m.wall_w))
+        self.observers: list[Observer] = [EnergyObserver(), ContactObserver()] \
+            if default_observers else []  # fmt: skip
+        self.mill_observer = None
+        if self.mill is not None and default_observers:
+            self.mill_observer = Simulation.mill_observer_type(self)
+            self.observers.append(self.mill_observer)
+        self.observers.extend(observers or [])
+        # mechanical energy (kinetic, gravitational, elastic) that changes of the set took
+        # out, less what they put in [J] (breakage: the parent's contacts, spin energy,
+        # fines, the growth of daughters); the mill's energy balance counts it as dissipated
+        self.removed_energy = 0.0
+        self.breakage = None
+        self._started = False
+        self._samp: tuple | None = None  # the time loop's samples (``run``), or none
+        self._samp_off: tuple | None = None
+        self._sbuf: np.ndarray | None = None
+        # the frames the time loop keeps (``run``), and where they go at each return
+        self._frame_sink: Callable[..., None] | None = None
+        self._no_occ = np.zeros(1)
+        self._scenario_sha = ""  # of the run's scenario.toml, kept in its checkpoints
+        self._bufs_key: tuple | None = None  # (``_thread_buffers``)
+        self._bufs: tuple = ()
+        # events (``advance``): the loop stops between two whole steps for Python
+        self.track_contacts = False  # book every ended contact's energy (State.damage)
+        # materials whose ended contacts call ``contact_end_handlers`` (and track), for
+        # particles whose damage is at least track_threshold [J, or J/kg with
+        # track_specific] (below it a breakage law has nothing to decide)
+        self.tracked = np.zeros(len(m.material_names), np.bool_)
+        self.track_threshold = np.zeros(len(m.material_names))
+        self.track_specific = np.zeros(len(m.material_names), np.bool_)
+        self.contact_end_handlers: list[Callable[[Simulation, dict], None]] = []
+        self._scheduled: list[tuple[int, Callable[[Simulation], None]]] = []
+        self._ev_buf = np.zeros((0, 4))
+        self._ev_count = np.zeros(1, np.int64)
+        ro = scn.simulation.reorder_every
+        # rebuilds between two sorts of the store by the contact grid's cells (0: never)
+        self.reorder_every = (REORDER_REBUILDS if n >= REORDER_MIN_PARTICLES else 0) \
+            if ro == "auto" else int(ro)  # fmt: skip
+        self._rebuild_stop = NEVER
+        self.reorders = 0
+        if any(mat.breakage is not None for mat in scn.materials):
+            self.breakage = Simulation.breakage_observer_type(self)
+            self.observers.append(self.breakage)
 
     # ------------------------------------------------------------ helpers
     def _normal_law(self) -> tuple[int, float]:

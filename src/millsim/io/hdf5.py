@@ -173,7 +173,7 @@ class ResultsWriter:
         self._series_ds = dict(self.series.items())
         self._len = {id(ds): ds.shape[0] for ds in (*self._ds.values(),
                                                     *self._series_ds.values())}  # fmt: skip
-        lengths = {ds.shape[0] for ds in self._series_ds.values()}
+        lengths = {self._len[id(ds)] for ds in self._series_ds.values()}
         self._n_series = lengths.pop() if lengths else 0
 
     @classmethod
