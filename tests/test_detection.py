@@ -14,6 +14,7 @@ from millsim import Particle, Simulation, Wall
 from millsim.contact.cells import build_pair_list
 from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL, compute_forces
 from millsim.contact.models import N_HIST
+from millsim.engine.records import Incremental, ListArrays, WallGrid
 
 SETTINGS = settings(max_examples=25, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])  # fmt: skip
@@ -35,7 +36,8 @@ def pair_set(x, r, skin, cap=None):
     start, s_start = np.zeros(n + 1, np.int64), np.zeros(n + 1, np.int64)
     nbr, s_nbr = np.zeros(cap, np.int64), np.zeros(cap, np.int64)
     hist, s_hist = np.zeros((cap, N_HIST)), np.zeros((cap, N_HIST))
-    ok, k = build_pair_list(x, r, skin, start, nbr, hist, s_start, s_nbr, s_hist)
+    ok, k = build_pair_list(x, r, skin, ListArrays(start, nbr, hist),
+                            ListArrays(s_start, s_nbr, s_hist))  # fmt: skip
     if not ok:
         return None, k
     return {(i, int(nbr[m])) for i in range(n) for m in range(start[i], start[i + 1])}, k
@@ -61,14 +63,15 @@ def test_rows_list_their_contacts_first_and_keep_each_history(seed, n, ratio, sk
     start, s_start = np.zeros(n + 1, np.int64), np.zeros(n + 1, np.int64)
     nbr, s_nbr = np.zeros(cap, np.int64), np.zeros(cap, np.int64)
     hist, s_hist = np.zeros((cap, N_HIST)), np.zeros((cap, N_HIST))
-    assert build_pair_list(x, r, skin, start, nbr, hist, s_start, s_nbr, s_hist)[0]
+    lst, scr = ListArrays(start, nbr, hist), ListArrays(s_start, s_nbr, s_hist)
+    assert build_pair_list(x, r, skin, lst, scr)[0]
     before = set()
     for i in range(n):
         for m in range(start[i], start[i + 1]):
             hist[m] = (i, nbr[m], i * nbr[m] + 0.5, 1.0)  # a row that names its pair
             before.add((i, int(nbr[m])))
     x2 = x + np.random.default_rng(seed).normal(0.0, 0.2 * r.min(), x.shape)
-    assert build_pair_list(x2, r, skin, start, nbr, hist, s_start, s_nbr, s_hist)[0]
+    assert build_pair_list(x2, r, skin, lst, scr)[0]
     for i in range(n):
         js = nbr[start[i]:start[i + 1]]
         e = x2[js] - x2[i]
@@ -167,8 +170,8 @@ def test_wall_candidates_equal_brute_force(seed, n, skin, t, omega):
     cap = n * len(m.seg_local) + 1
     z = [np.zeros(n + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, N_HIST))]
     zs = [np.zeros(n + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, N_HIST))]
-    ok, k = build_wall_list(s.x, s.radius, skin, world, *z, *zs, t, m.wall_center, m.wall_w,
-                            m.wall_ramp, *grid)  # fmt: skip
+    wg = WallGrid(world, m.wall_center, m.wall_w, m.wall_ramp, *grid)
+    ok, k = build_wall_list(s.x, s.radius, skin, t, ListArrays(*z), ListArrays(*zs), wg)
     assert ok
     start, segs = z[0], z[1]
     fast = {(i, int(segs[q])) for i in range(n) for q in range(start[i], start[i + 1])}
@@ -198,8 +201,8 @@ def test_wall_candidates_keep_each_history_through_a_rebuild(seed, n, skin):
     zs = [np.zeros(n + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, N_HIST))]
 
     def build(x):
-        ok, _ = build_wall_list(x, s.radius, skin, world, *z, *zs, 0.0, m.wall_center,
-                                m.wall_w, m.wall_ramp, *grid)  # fmt: skip
+        wg = WallGrid(world, m.wall_center, m.wall_w, m.wall_ramp, *grid)
+        ok, _ = build_wall_list(x, s.radius, skin, 0.0, ListArrays(*z), ListArrays(*zs), wg)
         assert ok
         start, segs = z[0], z[1]
         return [(i, int(segs[q]), q) for i in range(n) for q in range(start[i], start[i + 1])]
@@ -305,8 +308,9 @@ def test_threaded_builds_equal_the_serial_ones(seed, n, ratio, skin, nt, tight):
     x, r = random_scene(seed, n, ratio)
     x2 = x + np.random.default_rng(seed).normal(0.0, 0.2 * r.min(), x.shape)
 
-    def lists(cap, width):  # (start, keys, history) and the scratch of the same shapes
-        return [np.zeros(n + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, width))]
+    def lists(cap, width):  # (start, keys, history), or the scratch of the same shapes
+        return ListArrays(np.zeros(n + 1, np.int64), np.zeros(cap, np.int64),
+                          np.zeros((cap, width)))  # fmt: skip
 
     def tag(z):  # history rows that name their entry
         start, key, hist = z
@@ -314,26 +318,26 @@ def test_threaded_builds_equal_the_serial_ones(seed, n, ratio, skin, nt, tight):
             for q in range(start[i], start[i + 1]):
                 hist[q] = (i, key[q], i * key[q] + 0.5, 1.0)
 
-    need = build_pair_list(x, r, skin, *lists(1, N_HIST), *lists(1, N_HIST))[1]
+    need = build_pair_list(x, r, skin, lists(1, N_HIST), lists(1, N_HIST))[1]
     if tight:  # room for exactly the list: a range may outgrow its part
         threaded = lists(max(need, 1), N_HIST)
-        ok_t, k_t = build_pair_list_parallel(x, r, skin, *threaded, *lists(max(need, 1), N_HIST),
+        ok_t, k_t = build_pair_list_parallel(x, r, skin, threaded, lists(max(need, 1), N_HIST),
                                              nt)  # fmt: skip
         if ok_t:
             assert k_t == need
         else:  # nothing written, and enough asked for: the build fits once grown
             assert k_t >= need and not threaded[1].any()
             grown = lists(int(1.25 * k_t), N_HIST)
-            assert build_pair_list_parallel(x, r, skin, *grown, *lists(int(1.25 * k_t), N_HIST),
+            assert build_pair_list_parallel(x, r, skin, grown, lists(int(1.25 * k_t), N_HIST),
                                             nt) == (True, need)  # fmt: skip
     cap = nt * (40 * n + 16)  # (room in every part for the builds below)
     serial, threaded = lists(cap, N_HIST), lists(cap, N_HIST)
-    assert build_pair_list(x, r, skin, *serial, *lists(cap, N_HIST)) == (True, need)
-    assert build_pair_list_parallel(x, r, skin, *threaded, *lists(cap, N_HIST), nt) == (True, need)
+    assert build_pair_list(x, r, skin, serial, lists(cap, N_HIST)) == (True, need)
+    assert build_pair_list_parallel(x, r, skin, threaded, lists(cap, N_HIST), nt) == (True, need)
     tag(serial)
     tag(threaded)
-    assert build_pair_list(x2, r, skin, *serial, *lists(cap, N_HIST))[0]
-    assert build_pair_list_parallel(x2, r, skin, *threaded, *lists(cap, N_HIST), nt)[0]
+    assert build_pair_list(x2, r, skin, serial, lists(cap, N_HIST))[0]
+    assert build_pair_list_parallel(x2, r, skin, threaded, lists(cap, N_HIST), nt)[0]
     k = serial[0][n]
     assert np.array_equal(serial[0], threaded[0])
     assert np.array_equal(serial[1][:k], threaded[1][:k])
@@ -350,20 +354,21 @@ def test_threaded_builds_equal_the_serial_ones(seed, n, ratio, skin, nt, tight):
     wcap = nt * nw * len(m.seg_local) + 1  # (room for every candidate in each range's part)
 
     def wl(cap):
-        return [np.zeros(nw + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, N_HIST))]
+        return ListArrays(np.zeros(nw + 1, np.int64), np.zeros(cap, np.int64),
+                          np.zeros((cap, N_HIST)))  # fmt: skip
 
     ws, wt = wl(wcap), wl(wcap)
-    args = (0.3, m.wall_center, m.wall_w, m.wall_ramp, *grid)
-    assert build_wall_list(xw, s.radius, skin, world, *ws, *wl(wcap), *args)[0]
-    assert build_wall_list_parallel(xw, s.radius, skin, world, *wt, *wl(wcap), *args, nt)[0]
+    wg = WallGrid(world, m.wall_center, m.wall_w, m.wall_ramp, *grid)
+    assert build_wall_list(xw, s.radius, skin, 0.3, ws, wl(wcap), wg)[0]
+    assert build_wall_list_parallel(xw, s.radius, skin, 0.3, wt, wl(wcap), wg, nt)[0]
     for z in (ws, wt):
         start, key, hist = z
         for i in range(nw):
             for q in range(start[i], start[i + 1]):
                 hist[q] = (i, key[q], i * key[q] + 0.5, 1.0)
     xw2 = xw + np.random.default_rng(seed + 1).normal(0, 0.005, xw.shape)
-    assert build_wall_list(xw2, s.radius, skin, world, *ws, *wl(wcap), *args)[0]
-    assert build_wall_list_parallel(xw2, s.radius, skin, world, *wt, *wl(wcap), *args, nt)[0]
+    assert build_wall_list(xw2, s.radius, skin, 0.3, ws, wl(wcap), wg)[0]
+    assert build_wall_list_parallel(xw2, s.radius, skin, 0.3, wt, wl(wcap), wg, nt)[0]
     kw = ws[0][nw]
     assert np.array_equal(ws[0], wt[0])
     assert np.array_equal(ws[1][:kw], wt[1][:kw]) and np.array_equal(ws[2][:kw], wt[2][:kw])
@@ -395,8 +400,8 @@ def test_verlet_mode_forms_the_motion_the_plain_loop_is_given(seed, n, tangentia
                          (MODE_VERLET, (v, w, a, al))):  # fmt: skip
         args = sim.force_args(s.x, *motion, sim.pstat[:0])
         _forces_kernel(*model_codes(sim.model), mode)(
-            t + dt, t, *args, np.ones(n, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
-            np.empty((0, N_CACHE_WALL)))  # fmt: skip
+            t + dt, t, *args, Incremental(np.ones(n, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
+                                          np.empty((0, N_CACHE_WALL)), np.zeros(0, np.int64)))
         out.append((sim.force.copy(), sim.torque.copy(), sim.wall_torque.copy(),
                     c.hist_t.copy(), c.whist_t.copy()))  # fmt: skip
     scale = float(np.abs(out[0][0]).max()) + 1e-30

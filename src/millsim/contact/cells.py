@@ -20,16 +20,23 @@ from numba import prange
 from millsim.config import jit, jit_inline, jit_kernel, jit_parallel
 from millsim.contact.models import N_HIST
 from millsim.contact.walls import segment_distance2, wall_angle
+from millsim.engine.records import CellGrid, WallGrid
+
+# The builds take the lists as ``engine.records.ListArrays`` (the list ``lst`` and the
+# scratch ``scr`` of the same shapes), the grids as ``CellGrid`` and ``WallGrid``.
 
 
 @jit_kernel
-def _row_history(i, q0, q1, new_key, new_hist, old_start, old_key, old_hist, slot):
-    """History rows q0 ≤ q < q1 of the new list (row i, keys ``new_key[q]``): each
-    contact's row of the old list, zero for a pair new to it.  ``slot`` (one entry per
-    possible key, all -1) finds a key's old entry at once and is left all -1.  (A search
+def _row_history(i, q0, q1, scr, lst, slot):
+    """History rows q0 ≤ q < q1 of the new list in the scratch ``scr`` (row i, keys
+    ``scr.key[q]``): each contact's row of the old list ``lst``, zero for a pair new to
+    it.  ``slot`` (one entry per possible key, all -1) finds a key's old entry at once
+    and is left all -1.  (A search
     of the old row per pair, copying by slices, with the history rows swapped along by
     the partition, took 1.1 ms of a 10⁴ build's 1.85; the search for pairs alone takes
     0.72, the whole build now ~1.3.)"""
+    new_key, new_hist = scr.key, scr.hist
+    old_start, old_key, old_hist = lst.start, lst.key, lst.hist
     for m in range(old_start[i], old_start[i + 1]):
         slot[old_key[m]] = m
     for q in range(q0, q1):
@@ -47,9 +54,7 @@ def _row_history(i, q0, q1, new_key, new_hist, old_start, old_key, old_hist, slo
 @jit
 def cell_grid(x, radius, gap):
     """Linked-cell grid over the particles' bounding box: cells at least 2 r_max + gap
-    wide and at most ~4N of them (memory linear in N).  Returns (nx, ny, head, next,
-    cell x index, cell y index): head[c] is the first particle of cell c, next[i] the
-    one after i (-1 ends a cell)."""
+    wide and at most ~4N of them (memory linear in N).  Returns the ``CellGrid``."""
     n = x.shape[0]
     rmax = radius.max()
     xmin, xmax = x[:, 0].min(), x[:, 0].max()
@@ -71,14 +76,17 @@ def cell_grid(x, radius, gap):
         c = iy * nx + ix
         nxt[i] = head[c]
         head[c] = i
-    return nx, ny, head, nxt, cx, cy
+    return CellGrid(nx, ny, head, nxt, cx, cy)
 
 
 @jit_kernel
-def _search_rows(i0, i1, x, radius, skin, nx, ny, head, nxt, cx, cy, row_end, s_nbr, k0, k1):
-    """The pairs (i, j > i) closer than ``skin`` of rows i0 ≤ i < i1, into s_nbr[k0:k1]
-    from k0 (a row's pairs in contact first: ``_swap_keys``); ``row_end[i]`` gets the end
-    of row i.  Returns the entries the rows need (counting on past k1)."""
+def _search_rows(i0, i1, x, radius, skin, G, scr, k0, k1):
+    """The pairs (i, j > i) closer than ``skin`` of rows i0 ≤ i < i1 (grid ``G``), into
+    the scratch's keys ``scr.key[k0:k1]`` from k0 (a row's pairs in contact first:
+    ``_swap_keys``); ``scr.start[i]`` gets the end of row i.  Returns the entries the
+    rows need (counting on past k1)."""
+    nx, ny, head, nxt, cx, cy = G.nx, G.ny, G.head, G.nxt, G.cx, G.cy
+    row_end, s_nbr = scr.start, scr.key
     k = k0
     for i in range(i0, i1):
         xi, yi, ri = x[i, 0], x[i, 1], radius[i]
@@ -128,13 +136,13 @@ def _room(c, nt, cap):
 
 
 @jit_kernel
-def _history_rows(i0, i1, k0, row_end, s_key, s_hist, start, key, hist, slot):
-    """The history of rows i0 ≤ i < i1 of a new list (row i0 from k0, row i up to
-    ``row_end[i]``): each entry's row of the old list (start, key, hist), or zero."""
+def _history_rows(i0, i1, k0, scr, lst, slot):
+    """The history of rows i0 ≤ i < i1 of a new list in the scratch (row i0 from k0,
+    row i up to ``scr.start[i]``): each entry's row of the old list ``lst``, or zero."""
     q0 = k0
     for i in range(i0, i1):
-        _row_history(i, q0, row_end[i], s_key, s_hist, start, key, hist, slot)
-        q0 = row_end[i]
+        _row_history(i, q0, scr.start[i], scr, lst, slot)
+        q0 = scr.start[i]
 
 
 @jit_kernel
@@ -154,9 +162,11 @@ def _fits(nt, cap, cnt):
 
 
 @jit_kernel
-def _place_rows(i0, i1, k0, kc, row_end, s_key, s_hist, start, key, hist):
-    """Rows i0 ≤ i < i1 of a new list, found from k0 in the scratch, into the list from
-    entry kc: keys, history and the CSR starts."""
+def _place_rows(i0, i1, k0, kc, scr, lst):
+    """Rows i0 ≤ i < i1 of a new list, found from k0 in the scratch ``scr``, into the
+    list ``lst`` from entry kc: keys, history and the CSR starts."""
+    row_end, s_key, s_hist = scr.start, scr.key, scr.hist
+    start, key, hist = lst.start, lst.key, lst.hist
     m = row_end[i1 - 1] - k0 if i1 > i0 else 0
     for q in range(m):
         key[kc + q] = s_key[k0 + q]
@@ -169,78 +179,78 @@ def _place_rows(i0, i1, k0, kc, row_end, s_key, s_hist, start, key, hist):
 
 
 @jit
-def _finish(n, cap, cnt, s_start, s_key, s_hist, start, key, hist, nkeys):
-    """The end of a build in one range (``cnt`` (1,) entries found): (ok, entries
-    needed); on ok the history is filled (keys below ``nkeys``) and the list placed."""
-    ok, need = _fits(1, cap, cnt)
+def _finish(n, cnt, scr, lst, nkeys):
+    """The end of a build in one range (``cnt`` (1,) entries found in the scratch
+    ``scr``): (ok, entries needed); on ok the history is filled (keys below ``nkeys``)
+    and the list ``lst`` placed."""
+    ok, need = _fits(1, lst.key.shape[0], cnt)
     if not ok:
         return False, need
-    _history_rows(0, n, 0, s_start, s_key, s_hist, start, key, hist,
-                  np.full(nkeys, -1, np.int64))  # (``_row_history``'s slot table)  # fmt: skip
-    _place_rows(0, n, 0, 0, s_start, s_key, s_hist, start, key, hist)
-    start[n] = cnt[0]
+    _history_rows(0, n, 0, scr, lst, np.full(nkeys, -1, np.int64))  # (the slot table)
+    _place_rows(0, n, 0, 0, scr, lst)
+    lst.start[n] = cnt[0]
     return True, need
 
 
 @jit_parallel
-def _finish_parallel(n, nt, cap, cnt, s_start, s_key, s_hist, start, key, hist, nkeys):
+def _finish_parallel(n, nt, cnt, scr, lst, nkeys):
     """``_finish`` for nt ranges, on as many threads."""
+    cap = lst.key.shape[0]
     ok, need = _fits(nt, cap, cnt)
     if not ok:
         return False, need
     slot = np.full((nt, nkeys), -1, np.int64)
     for c in prange(nt):
         i0, i1 = chunk(c, nt, n)
-        _history_rows(i0, i1, _room(c, nt, cap)[0], s_start, s_key, s_hist, start, key, hist,
-                      slot[c])  # fmt: skip
+        _history_rows(i0, i1, _room(c, nt, cap)[0], scr, lst, slot[c])
     kc = np.zeros(nt + 1, np.int64)
     for c in range(nt):
         kc[c + 1] = kc[c] + cnt[c]
     for c in prange(nt):  # (after every range's history: it reads the old list)
         i0, i1 = chunk(c, nt, n)
-        _place_rows(i0, i1, _room(c, nt, cap)[0], kc[c], s_start, s_key, s_hist, start, key,
-                    hist)  # fmt: skip
-    start[n] = kc[nt]
+        _place_rows(i0, i1, _room(c, nt, cap)[0], kc[c], scr, lst)
+    lst.start[n] = kc[nt]
     return True, need
 
 
 @jit
-def build_pair_list(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist):
-    """Rebuild the pair list into the scratch arrays, then copy it back.
+def build_pair_list(x, radius, skin, lst, scr):
+    """Rebuild the pair list into the scratch, then copy it back.
 
-    x (N,2) [m], radius (N,) [m], skin [m]; start (N+1,), nbr (cap,), hist (cap,H)
-    hold the current list and are replaced; s_* are scratch of the same shapes
-    (s_start takes the rows' ends).  Returns (ok, number of entries needed).
-    ``build_pair_list_parallel``: the same list, on threads.
+    x (N,2) [m], radius (N,) [m], skin [m]; ``lst`` (``ListArrays``: start (N+1,),
+    keys (cap,), history (cap,H)) holds the current list and is replaced; ``scr`` is
+    scratch of the same shapes (its start takes the rows' ends).  Returns (ok, number
+    of entries needed).  ``build_pair_list_parallel``: the same list, on threads.
     """
     n = x.shape[0]
-    cap = nbr.shape[0]
     if n == 0:
-        start[:] = 0
+        lst.start[:] = 0
         return True, 0
-    nx, ny, head, nxt, cx, cy = cell_grid(x, radius, skin)
+    G = cell_grid(x, radius, skin)
     cnt = np.zeros(1, np.int64)
-    cnt[0] = _search_rows(0, n, x, radius, skin, nx, ny, head, nxt, cx, cy, s_start, s_nbr, 0,
-                          cap)  # fmt: skip
-    return _finish(n, cap, cnt, s_start, s_nbr, s_hist, start, nbr, hist, n)
+    cnt[0] = _search_rows(0, n, x, radius, skin, G, scr, 0, lst.key.shape[0])
+    return _finish(n, cnt, scr, lst, n)
 
 
 @jit_parallel
-def build_pair_list_parallel(x, radius, skin, start, nbr, hist, s_start, s_nbr, s_hist, nt):
+def build_pair_list_parallel(x, radius, skin, lst, scr, nt):
     """``build_pair_list`` in ``nt`` ranges of rows on as many threads (see ``chunk``)."""
     n = x.shape[0]
-    cap = nbr.shape[0]
+    cap = lst.key.shape[0]
     if n == 0:
-        start[:] = 0
+        lst.start[:] = 0
         return True, 0
-    nx, ny, head, nxt, cx, cy = cell_grid(x, radius, skin)
+    G = cell_grid(x, radius, skin)
+    nx, ny, head, nxt, cx, cy = G.nx, G.ny, G.head, G.nxt, G.cx, G.cy
     cnt = np.zeros(nt, np.int64)
     for c in prange(nt):
         i0, i1 = chunk(c, nt, n)
         k0, k1 = _room(c, nt, cap)
-        cnt[c] = _search_rows(i0, i1, x, radius, skin, nx, ny, head, nxt, cx, cy, s_start,
-                              s_nbr, k0, k1)  # fmt: skip
-    return _finish_parallel(n, nt, cap, cnt, s_start, s_nbr, s_hist, start, nbr, hist, n)
+        # (the grid's arrays, not the record made by ``cell_grid``, enter the parallel
+        # region: Numba's parfor lowering cannot rebuild a record returned by a call)
+        cnt[c] = _search_rows(i0, i1, x, radius, skin, CellGrid(nx, ny, head, nxt, cx, cy),
+                              scr, k0, k1)  # fmt: skip
+    return _finish_parallel(n, nt, cnt, scr, lst, n)
 
 
 @jit_kernel
@@ -279,13 +289,15 @@ def _swap_keys(key, m, p):
 
 
 @jit_inline
-def _body_cells(px, py, cut, c, sn, w, wall_center, wgrid_f, wgrid_i):
-    """The cells of wall ``w``'s segment grid within ``cut`` [m] of the point (px, py),
-    the point moved into the wall's body frame (at angle φ: c = cos φ, sn = sin φ):
-    (jx0, jx1, jy0, jy1, nx, first cell), the cells jx0 ≤ jx < jx1, jy0 ≤ jy < jy1
-    numbered first + jy nx + jx."""
-    rx = px - wall_center[w, 0]
-    ry = py - wall_center[w, 1]
+def _body_cells(px, py, cut, w, frames, WG):
+    """The cells of wall ``w``'s segment grid (``WG``) within ``cut`` [m] of the point
+    (px, py), the point moved into the wall's body frame (at angle φ:
+    ``frames[w]`` = (cos φ, sin φ)): (jx0, jx1, jy0, jy1, nx, first cell), the cells
+    jx0 ≤ jx < jx1, jy0 ≤ jy < jy1 numbered first + jy nx + jx."""
+    wgrid_f, wgrid_i = WG.wgrid_f, WG.wgrid_i
+    c, sn = frames[w, 0], frames[w, 1]
+    rx = px - WG.wall_center[w, 0]
+    ry = py - WG.wall_center[w, 1]
     bx = c * rx + sn * ry  # rotate by -phi into the body frame
     by = -sn * rx + c * ry
     h = wgrid_f[w, 2]
@@ -297,16 +309,17 @@ def _body_cells(px, py, cut, c, sn, w, wall_center, wgrid_f, wgrid_i):
 
 
 @jit_kernel
-def _search_wall_rows(i0, i1, x, radius, skin, seg_world, cs, sns, wall_center, wgrid_f,
-                      wgrid_i, cell_start, cell_seg, seen, row_end, s_seg, k0, k1):  # fmt: skip
-    """The segments closer than ``skin`` to particles i0 ≤ i < i1, into s_seg[k0:k1] as
+def _search_wall_rows(i0, i1, x, radius, skin, WG, frames, seen, scr, k0, k1):
+    """The segments of ``WG`` (at the angles ``frames``, ``wall_frames``) closer than
+    ``skin`` to particles i0 ≤ i < i1, into the scratch's keys from k0 as
     ``_search_rows``; ``seen`` (S,) marks the segments met for the current particle."""
+    seg_world, cell_start, cell_seg = WG.seg_world, WG.cell_start, WG.cell_seg
+    row_end, s_seg = scr.start, scr.key
     k = k0
     for i in range(i0, i1):
         cut = radius[i] + skin
-        for w in range(wall_center.shape[0]):
-            jx0, jx1, jy0, jy1, nx, off = _body_cells(x[i, 0], x[i, 1], cut, cs[w], sns[w], w,
-                                                      wall_center, wgrid_f, wgrid_i)  # fmt: skip
+        for w in range(WG.wall_center.shape[0]):
+            jx0, jx1, jy0, jy1, nx, off = _body_cells(x[i, 0], x[i, 1], cut, w, frames, WG)
             for jy in range(jy0, jy1):
                 for jx in range(jx0, jx1):
                     cell = off + jy * nx + jx
@@ -324,35 +337,42 @@ def _search_wall_rows(i0, i1, x, radius, skin, seg_world, cs, sns, wall_center, 
 
 
 @jit_kernel
-def near_segment(px, py, cut, seg_world, c, sn, w, wall_center, wgrid_f, wgrid_i, cell_start,
-                 cell_seg):  # fmt: skip
-    """Whether a segment of wall ``w`` (at angle φ: c = cos φ, sn = sin φ) lies closer
-    than ``cut`` [m] to the point (px, py): the cells of the wall's segment grid
-    (``wall_segment_grid``) within ``cut`` of the point, moved into the body frame."""
-    jx0, jx1, jy0, jy1, nx, off = _body_cells(px, py, cut, c, sn, w, wall_center, wgrid_f,
-                                              wgrid_i)  # fmt: skip
+def near_segment(px, py, cut, w, frames, WG):
+    """Whether a segment of wall ``w`` of ``WG`` (at the angle of ``frames[w]``,
+    ``wall_frames``) lies closer than ``cut`` [m] to the point (px, py): the cells of
+    the wall's segment grid within ``cut`` of the point, moved into the body frame."""
+    jx0, jx1, jy0, jy1, nx, off = _body_cells(px, py, cut, w, frames, WG)
     for jy in range(jy0, jy1):
         for jx in range(jx0, jx1):
             cell = off + jy * nx + jx
-            for q in range(cell_start[cell], cell_start[cell + 1]):
-                if segment_distance2(px, py, seg_world, cell_seg[q]) < cut * cut:
+            for q in range(WG.cell_start[cell], WG.cell_start[cell + 1]):
+                if segment_distance2(px, py, WG.seg_world, WG.cell_seg[q]) < cut * cut:
                     return True
     return False
 
 
-@jit_kernel
-def wall_frames(t, wall_w, wall_ramp, cs, sns):
-    """cos φ, sin φ of every wall's angle at time ``t`` [s] into ``cs``, ``sns`` (W,)."""
-    for w in range(wall_w.shape[0]):
-        phi = wall_angle(t, wall_w[w], wall_ramp[w])
-        cs[w], sns[w] = math.cos(phi), math.sin(phi)
+@jit_inline
+def wall_grid(M, R):
+    """The ``WallGrid`` of the walls of ``M`` (``ForceModel``) and the segment grid of
+    ``R`` (``Rebuild``)."""
+    return WallGrid(M.seg_world, M.wall_center, M.wall_w, M.wall_ramp, R.wgrid_f, R.wgrid_i,
+                    R.cell_start, R.cell_seg)  # fmt: skip
 
 
 @jit
-def build_wall_list(x, radius, skin, seg_world, start, seg, hist, s_start, s_seg, s_hist,
-                    t, wall_center, wall_w, wall_ramp, wgrid_f, wgrid_i, cell_start,
-                    cell_seg):  # fmt: skip
-    """Rebuild the particle–segment candidate list (gap below ``skin``).
+def wall_frames(t, WG):
+    """(cos φ, sin φ) of every wall's angle φ at time ``t`` [s]: (W, 2)."""
+    frames = np.empty((WG.wall_w.shape[0], 2))
+    for w in range(WG.wall_w.shape[0]):
+        phi = wall_angle(t, WG.wall_w[w], WG.wall_ramp[w])
+        frames[w, 0], frames[w, 1] = math.cos(phi), math.sin(phi)
+    return frames
+
+
+@jit
+def build_wall_list(x, radius, skin, t, lst, scr, WG):
+    """Rebuild the particle–segment candidate list (gap below ``skin``) of the walls
+    ``WG`` (``WallGrid``, its segments placed at time ``t`` [s]).
 
     Segments are binned once in a grid fixed in each wall's body frame
     (``wall_segment_grid``); a particle is moved into that frame and tested only
@@ -360,38 +380,28 @@ def build_wall_list(x, radius, skin, seg_world, start, seg, hist, s_start, s_seg
     ``build_pair_list``; ``build_wall_list_parallel``: the same list, on threads.
     """
     n = x.shape[0]
-    cap = seg.shape[0]
-    nseg = seg_world.shape[0]
-    cs = np.empty(wall_center.shape[0])
-    sns = np.empty(wall_center.shape[0])
-    wall_frames(t, wall_w, wall_ramp, cs, sns)
+    nseg = WG.seg_world.shape[0]
+    frames = wall_frames(t, WG)
     cnt = np.zeros(1, np.int64)
-    cnt[0] = _search_wall_rows(0, n, x, radius, skin, seg_world, cs, sns, wall_center, wgrid_f,
-                               wgrid_i, cell_start, cell_seg, np.full(nseg, -1, np.int64),
-                               s_start, s_seg, 0, cap)  # fmt: skip
-    return _finish(n, cap, cnt, s_start, s_seg, s_hist, start, seg, hist, nseg)
+    cnt[0] = _search_wall_rows(0, n, x, radius, skin, WG, frames, np.full(nseg, -1, np.int64),
+                               scr, 0, lst.key.shape[0])  # fmt: skip
+    return _finish(n, cnt, scr, lst, nseg)
 
 
 @jit_parallel
-def build_wall_list_parallel(x, radius, skin, seg_world, start, seg, hist, s_start, s_seg,
-                             s_hist, t, wall_center, wall_w, wall_ramp, wgrid_f, wgrid_i,
-                             cell_start, cell_seg, nt):  # fmt: skip
+def build_wall_list_parallel(x, radius, skin, t, lst, scr, WG, nt):
     """``build_wall_list`` in ``nt`` ranges of rows on as many threads (``chunk``)."""
     n = x.shape[0]
-    cap = seg.shape[0]
-    nseg = seg_world.shape[0]
-    cs = np.empty(wall_center.shape[0])
-    sns = np.empty(wall_center.shape[0])
-    wall_frames(t, wall_w, wall_ramp, cs, sns)
+    cap = lst.key.shape[0]
+    nseg = WG.seg_world.shape[0]
+    frames = wall_frames(t, WG)
     cnt = np.zeros(nt, np.int64)
     seen = np.full((nt, nseg), -1, np.int64)
     for c in prange(nt):
         i0, i1 = chunk(c, nt, n)
         k0, k1 = _room(c, nt, cap)
-        cnt[c] = _search_wall_rows(i0, i1, x, radius, skin, seg_world, cs, sns, wall_center,
-                                   wgrid_f, wgrid_i, cell_start, cell_seg, seen[c], s_start,
-                                   s_seg, k0, k1)  # fmt: skip
-    return _finish_parallel(n, nt, cap, cnt, s_start, s_seg, s_hist, start, seg, hist, nseg)
+        cnt[c] = _search_wall_rows(i0, i1, x, radius, skin, WG, frames, seen[c], scr, k0, k1)
+    return _finish_parallel(n, nt, cnt, scr, lst, nseg)
 
 
 def wall_segment_grid(seg_local: np.ndarray, seg_wall: np.ndarray, n_walls: int,

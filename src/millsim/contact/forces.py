@@ -22,7 +22,7 @@ import numpy as np
 from numba import prange
 
 from millsim.config import jit, jit_inline, jit_kernel, jit_parallel
-from millsim.contact.cells import cell_grid, near_segment, wall_frames
+from millsim.contact.cells import cell_grid, near_segment, wall_frames, wall_grid
 from millsim.contact.models import (
     H_DMAX,
     H_MR,
@@ -52,7 +52,7 @@ from millsim.contact.walls import (
     wall_angle,
     wall_omega,
 )
-from millsim.engine.records import Outputs
+from millsim.engine.records import Incremental, Outputs, Spill
 from millsim.scenario.choices import NORMAL, ROLLING, TANGENTIAL
 
 # Rates written by every evaluation (``rates``); the integrator integrates them over
@@ -267,7 +267,7 @@ def motion(verlet, v, w, dx, dth, i, dt):
 
 
 @jit_kernel
-def evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mode):
+def evaluate_forces(t_eval, t0, P, L, M, O, I, mt, mr, mode):
     """Fill ``force`` (N,2) [N], ``torque`` (N,) [N m] and ``wall_torque`` (W,) [N m].
 
     ``wall_torque[w]`` is the moment about the wall's centre of the forces and
@@ -283,11 +283,11 @@ def evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mo
     ``seg_rate`` (S,) abrasive wear rate μ F_n abs(v_t) [W] and ``seg_imp`` (S,)
     impact energy [J] of the contacts beginning now, per wall segment.
 
-    Incremental evaluation (``mode`` MODE_CACHED): with caches ``cache``
-    (K, N_CACHE_PAIR) and ``wcache`` (KW, N_CACHE_WALL) every contact's contribution
-    is stored; with ``rd`` set the outputs are not cleared and only the contacts of
-    particles flagged in ``moved`` (N,) bool are evaluated again, their change added
-    (the others' inputs are the same as at the last evaluation).
+    Incremental evaluation (``mode`` MODE_CACHED; ``I``, ``records.Incremental``): with
+    caches ``I.cache`` (K, N_CACHE_PAIR) and ``I.wcache`` (KW, N_CACHE_WALL) every
+    contact's contribution is stored; with ``I.rd`` set the outputs are not cleared and
+    only the contacts of particles flagged in ``I.moved`` (N,) bool are evaluated again,
+    their change added (the others' inputs are the same as at the last evaluation).
     The arguments P, L, M, O are the records above.  ``mt``, ``mr``: the tangential and
     rolling model codes (``scenario.choices.TANGENTIAL``, ``ROLLING``; -1: read
     ``M.model_t``, ``M.model_r`` and ``M.model_n`` at run time) and ``mode`` (MODE_*):
@@ -300,37 +300,41 @@ def evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mo
     force, torque, wall_torque, diag, rates = O.force, O.torque, O.wall_torque, O.diag, O.rates
     pstat, imp_pend, seg_rate, seg_imp = O.pstat, O.imp_pend, O.seg_rate, O.seg_imp
     n = x.shape[0]
-    if not rd:
+    if not I.rd:
         _start_sums(force, torque, mass, gravity)
         _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp, diag)
         _clear_diag(diag)
     if seg_local.shape[0] > 0:
         place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
-    contact_range(np.int64(0), n, t_eval, t0, P, L, M, O, n, force[:0], torque[:0], pstat[:0],
-                  moved, rd, cache, wcache, L.newk[:0], mt, mr, mode)  # fmt: skip
+    contact_range(np.int64(0), n, t_eval, t0, P, L, M, O, _no_spill(n, O), I, mt, mr, mode)
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
 
 
 @jit_kernel
-def evaluate_rows(t_eval, t0, P, L, M, O, moved, rows, cache, wcache, mt, mr):
+def evaluate_rows(t_eval, t0, P, L, M, O, I, mt, mr):
     """The incremental evaluation of ``evaluate_forces`` (MODE_CACHED with ``rd``) over
-    the rows ``rows`` (int64) only, on one thread: every contact of a row's particle i
+    the rows ``I.rows`` (int64) only, on one thread: every contact of a row's particle i
     with a particle j > i where i or j is ``moved``, and the wall contacts of the moved
     ones.  Gives the outputs of the incremental evaluation over all rows when ``rows``
     holds every moved particle and every particle whose row lists one
     (``integrators.active_rows``); costs O(rows) instead of O(N)."""
     seg_local, seg_wall, seg_world = M.seg_local, M.seg_wall, M.seg_world
-    force, torque, pstat = O.force, O.torque, O.pstat
     if seg_local.shape[0] > 0:
         place_segments(t_eval, seg_local, seg_wall, M.wall_center, M.wall_w, M.wall_ramp,
                        seg_world)  # fmt: skip
-    n = force.shape[0]
-    contact_range(np.int64(0), n, t_eval, t0, P, L, M, O, n, force[:0], torque[:0], pstat[:0],
-                  moved, True, cache, wcache, rows, mt, mr, MODE_SPARSE)  # fmt: skip
+    n = O.force.shape[0]
+    contact_range(np.int64(0), n, t_eval, t0, P, L, M, O, _no_spill(n, O), I, mt, mr,
+                  MODE_SPARSE)  # fmt: skip
     rates, wall_torque = O.rates, O.wall_torque
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
+
+
+@jit_inline
+def _no_spill(n, O):
+    """The ``Spill`` of a force loop over all N particles on one thread: none."""
+    return Spill(n, O.force[:0], O.torque[:0], O.pstat[:0])
 
 
 @jit_kernel
@@ -370,8 +374,7 @@ def _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp, diag):
 
 
 @jit_parallel
-def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, bufs, mt, mr,
-                             mode):  # fmt: skip
+def evaluate_forces_parallel(t_eval, t0, P, L, M, O, I, bufs, mt, mr, mode):
     """``evaluate_forces`` on ``wtb.shape[0]`` threads, race free: thread c takes a
     contiguous range of particles i (with their pairs i < j and their wall contacts;
     ``range_start``) and writes the forces on its own particles directly; a pair's share for a j
@@ -382,9 +385,9 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
     small per-thread outputs (wtb (T,W), db (T,N_DIAG), rb (T,R), ib (T,2,B), srb (T,S),
     sib (T,S)) are summed in a fixed order; ``span`` (T,2) int64 is scratch.  Allocates
     nothing (the per-step kernels are compiled without reference counting).
-    Results equal the serial ones to round-off.  ``moved``, ``rd``, ``cache``,
-    ``wcache``, ``mt``, ``mr``, ``mode`` as in ``evaluate_forces``; ``bufs`` =
-    (fb, tb, wtb, db, rb, cb, ib, srb, sib, span) from ``integrators.thread_buffers``."""
+    Results equal the serial ones to round-off.  ``I``, ``mt``, ``mr``, ``mode`` as in
+    ``evaluate_forces``; ``bufs``: the ``ThreadBuffers`` (fb, tb, wtb, db, rb, cb, ib,
+    srb, sib, span) from ``integrators.thread_buffers``."""
     x, mass = P.x, P.mass
     gravity, seg_local, seg_wall, seg_world = M.gravity, M.seg_local, M.seg_wall, M.seg_world
     wall_center, wall_w, wall_ramp = M.wall_center, M.wall_w, M.wall_ramp
@@ -398,6 +401,7 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
         place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
     nb_start, wnb_start = L.nb_start, L.wnb_start
     stat = pstat.shape[0] > 0
+    rd = I.rd
     for c in prange(nt):
         i0, i1 = range_start(nb_start, wnb_start, c, nt), range_start(nb_start, wnb_start,
                                                                       c + 1, nt)  # fmt: skip
@@ -410,9 +414,9 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, b
         cs = min(np.int64(c), np.int64(nt - 2))
         _clear_diag(db[c])
         oc = Outputs(force, torque, wtb[c], db[c], rb[c], pstat, ib[c], srb[c], sib[c])  # its own
-        span[c, 0], span[c, 1] = contact_range(i0, i1, t_eval, t0, P, L, M, oc, i1, fb[cs],
-                                               tb[cs], cb[cs], moved, rd, cache, wcache,
-                                               L.newk[:0], mt, mr, mode)  # fmt: skip
+        span[c, 0], span[c, 1] = contact_range(i0, i1, t_eval, t0, P, L, M, oc,
+                                               Spill(i1, fb[cs], tb[cs], cb[cs]), I, mt, mr,
+                                               mode)  # fmt: skip
     lo, hi = n, 0
     for c in range(nt):
         if span[c, 0] < span[c, 1]:  # (an empty span is (split, split): the last one's
@@ -490,21 +494,22 @@ def range_start(nb_start, wnb_start, c, nt):
 
 
 @jit_kernel
-def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, cache, wcache,
-                  rows, t_code, r_code, mode):  # fmt: skip
+def contact_range(i0, i1, t_eval, t0, P, L, M, O, sp, I, t_code, r_code, mode):
     """Add the contacts of particles i0 ≤ i < i1 (their pairs with j > i and their wall
     contacts) into the output arrays; ``seg_world`` holds the walls at ``t_eval``.
     ``pstat`` is filled in MODE_STAT and MODE_CACHED only (the newmark tolerance needs it).
-    The share of a particle j ≥ ``split`` goes to the spill arrays sf (N,2), st (N,),
-    sc (as pstat) instead of force, torque, pstat.  Returns the range [lo, hi) of the
-    j spilled to (lo = hi = split if none).  Incremental evaluation (``moved``,
-    ``rd``, ``cache``, ``wcache``) as in ``evaluate_forces``: every output gets the
+    The share of a particle j ≥ ``sp.split`` goes to the spill arrays of ``sp``
+    (``records.Spill``) instead of force, torque, pstat.  Returns the range [lo, hi) of
+    the j spilled to (lo = hi = split if none).  Incremental evaluation (``I``,
+    ``records.Incremental``) as in ``evaluate_forces``: every output gets the
     change of a contact's contribution, ``diag`` the change of the count and the
     largest overlap seen.  ``t_code``, ``r_code``, ``mode``: ``mt``, ``mr``, ``mode`` of
     ``evaluate_forces``; as compile-time constants LLVM drops every branch of the other
     models and modes from the loop (the generic loop, with the codes read at run time,
     was 1.2x slower on a settled bed).  In MODE_SPARSE the rows visited are those in
-    ``rows`` (int64; i0, i1 unused), incrementally as with ``rd``."""
+    ``I.rows`` (int64; i0, i1 unused), incrementally as with ``rd``."""
+    split, sf, st, sc = sp.split, sp.force, sp.torque, sp.pstat
+    moved, cache, wcache, rows = I.moved, I.cache, I.wcache, I.rows
     x, v, w, dx, dth = P.x, P.v, P.w, P.dx, P.dth
     radius, mass, inertia, mat = P.radius, P.mass, P.inertia, P.mat
     nb_start, nb_j, hist, hist_t, pk, newk = L.nb_start, L.nb_j, L.hist, L.hist_t, L.pk, L.newk
@@ -523,7 +528,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, split, sf, st, sc, moved, rd, 
     stat = mode == MODE_STAT or mode == MODE_CACHED or sparse  # the per-particle sums in pstat
     wr = mode == MODE_CACHED or sparse  # store every contact's contribution
     verlet = mode == MODE_VERLET  # (P as ``motion`` says)
-    rd = (rd and wr) or sparse  # and evaluate only what moved
+    rd = (I.rd and wr) or sparse  # and evaluate only what moved
     if sparse:  # (the loops below run over ir in i0..i1, the row i = rows[ir])
         i0, i1 = np.int64(0), np.int64(rows.shape[0])
     slo = split
@@ -834,8 +839,8 @@ def _forces_kernel(mt: int, mr: int, mode: int):
     else -1: read at run time) and mode, callable from Python; kept in Numba's disk
     cache."""
 
-    def run(t_eval, t0, P, L, M, O, moved, rd, cache, wcache):
-        evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mode)
+    def run(t_eval, t0, P, L, M, O, I):
+        evaluate_forces(t_eval, t0, P, L, M, O, I, mt, mr, mode)
 
     return jit_kernel(run)
 
@@ -850,22 +855,24 @@ def compute_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache) -> None:
         raise ValueError("an incremental evaluation needs pstat rows and a cache row for "
                          "every listed pair and wall candidate")
     mode = MODE_CACHED if cached else (MODE_STAT if stat else MODE_PLAIN)
-    _forces_kernel(*model_codes(M), mode)(t_eval, t0, P, L, M, O, moved, rd, cache, wcache)
+    I = Incremental(moved, bool(rd), cache, wcache, np.zeros(0, np.int64))
+    _forces_kernel(*model_codes(M), mode)(t_eval, t0, P, L, M, O, I)
 
 
 @functools.cache
 def _rows_kernel(mt: int, mr: int):
     """``evaluate_rows`` for the codes of ``loop_codes`` (as ``_forces_kernel``)."""
 
-    def run(t_eval, t0, P, L, M, O, moved, rows, cache, wcache):
-        evaluate_rows(t_eval, t0, P, L, M, O, moved, rows, cache, wcache, mt, mr)
+    def run(t_eval, t0, P, L, M, O, I):
+        evaluate_rows(t_eval, t0, P, L, M, O, I, mt, mr)
 
     return jit_kernel(run)
 
 
 def compute_rows(t_eval, t0, P, L, M, O, moved, rows, cache, wcache) -> None:
     """``evaluate_rows`` from Python (the caches as ``compute_forces`` with ``rd``)."""
-    _rows_kernel(*model_codes(M))(t_eval, t0, P, L, M, O, moved, rows, cache, wcache)
+    I = Incremental(moved, True, cache, wcache, rows)
+    _rows_kernel(*model_codes(M))(t_eval, t0, P, L, M, O, I)
 
 
 @jit
@@ -938,10 +945,11 @@ def isolated(t, x, radius, gap, M, R):
     out = np.ones(n, np.bool_)
     if n == 0:
         return out
-    nx, ny, head, nxt, cxs, cys = cell_grid(x, radius, gap)
+    G = cell_grid(x, radius, gap)
+    nx, ny, head, nxt, cxs, cys = G.nx, G.ny, G.head, G.nxt, G.cx, G.cy
     nw = M.wall_center.shape[0]
-    cs, sns = np.empty(nw), np.empty(nw)
-    wall_frames(t, M.wall_w, M.wall_ramp, cs, sns)
+    WG = wall_grid(M, R)
+    frames = wall_frames(t, WG)
     for i in range(n):
         if not out[i]:  # (found near an earlier particle: the test is symmetric)
             continue
@@ -959,8 +967,6 @@ def isolated(t, x, radius, gap, M, R):
         for w in range(nw):
             if not out[i]:
                 break
-            if near_segment(x[i, 0], x[i, 1], radius[i] + gap, M.seg_world, cs[w], sns[w], w,
-                            M.wall_center, R.wgrid_f, R.wgrid_i, R.cell_start,
-                            R.cell_seg):  # fmt: skip
+            if near_segment(x[i, 0], x[i, 1], radius[i] + gap, w, frames, WG):
                 out[i] = False
     return out

@@ -42,6 +42,7 @@ from millsim.contact.cells import (
     build_wall_list_parallel,
     chunk,
     transpose_pairs,
+    wall_grid,
 )
 from millsim.contact.forces import (
     D_IMPACTS,
@@ -59,7 +60,16 @@ from millsim.contact.forces import (
     pair_constants_rows,
 )
 from millsim.contact.walls import place_segments, wall_angle
-from millsim.engine.records import Lists, NewmarkScratch, Particles, StepConsts, ThreadBuffers
+from millsim.engine.records import (
+    Incremental,
+    ListArrays,
+    Lists,
+    NewmarkScratch,
+    NewmarkTest,
+    Particles,
+    StepConsts,
+    ThreadBuffers,
+)
 from millsim.engine.sampling import sample_row
 from millsim.engine.store import book_ended
 from millsim.scenario.choices import INTEGRATORS
@@ -186,39 +196,32 @@ def build_lists(t, skin, S, L, M, R, stats, nt):
     grid of ``R``, ``Rebuild``), and the pair constants ``L.pk`` of the new pair list
     (``forces.pair_constants``), on ``nt`` threads (the same lists as on one); OK or
     OVERFLOW_* (the sizes needed in ``stats``)."""
-    x, radius, mass, inertia, model_r = S.x, S.radius, S.mass, S.inertia, M.model_r
+    x, radius, model_r = S.x, S.radius, M.model_r
     nb_start, nb_j, hist, pk = L.nb_start, L.nb_j, L.hist, L.pk
-    wnb_start, wnb_s, whist = L.wnb_start, L.wnb_s, L.whist
-    seg_local, seg_wall, seg_world = M.seg_local, M.seg_wall, M.seg_world
     wall_center, wall_w, wall_ramp = M.wall_center, M.wall_w, M.wall_ramp
     x_build, phi_build = R.x_build, R.phi_build
-    wgrid_f, wgrid_i, cell_start, cell_seg = R.wgrid_f, R.wgrid_i, R.cell_start, R.cell_seg
     # scratch for the new lists, only while building (not kept: memory per particle)
-    s_start, s_nbr, s_hist = np.empty_like(nb_start), np.empty_like(nb_j), np.empty_like(hist)
+    lst = ListArrays(nb_start, nb_j, hist)
+    scr = ListArrays(np.empty_like(nb_start), np.empty_like(nb_j), np.empty_like(hist))
     if nt > 1:
-        ok, k = build_pair_list_parallel(x, radius, skin, nb_start, nb_j, hist, s_start, s_nbr,
-                                         s_hist, nt)  # fmt: skip
+        ok, k = build_pair_list_parallel(x, radius, skin, lst, scr, nt)
     else:
-        ok, k = build_pair_list(x, radius, skin, nb_start, nb_j, hist, s_start, s_nbr, s_hist)
+        ok, k = build_pair_list(x, radius, skin, lst, scr)
     stats[S_PAIRS_NEEDED] = k
     if not ok:
         return OVERFLOW_PAIRS
     if nt > 1:
-        _pair_constants_par(nt, nb_start, nb_j, radius, mass, inertia, model_r, pk)
+        _pair_constants_par(nt, nb_start, nb_j, radius, S.mass, S.inertia, model_r, pk)
     else:
-        pair_constants(nb_start, nb_j, radius, mass, inertia, model_r, pk)
-    if seg_local.shape[0] > 0:
-        place_segments(t, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
-    s_start, s_seg, s_hist = np.empty_like(wnb_start), np.empty_like(wnb_s), np.empty_like(whist)
+        pair_constants(nb_start, nb_j, radius, S.mass, S.inertia, model_r, pk)
+    if M.seg_local.shape[0] > 0:
+        place_segments(t, M.seg_local, M.seg_wall, wall_center, wall_w, wall_ramp, M.seg_world)
+    wlst = ListArrays(L.wnb_start, L.wnb_s, L.whist)
+    wscr = ListArrays(np.empty_like(L.wnb_start), np.empty_like(L.wnb_s), np.empty_like(L.whist))
     if nt > 1:
-        ok, k = build_wall_list_parallel(x, radius, skin, seg_world, wnb_start, wnb_s, whist,
-                                         s_start, s_seg, s_hist, t, wall_center, wall_w,
-                                         wall_ramp, wgrid_f, wgrid_i, cell_start, cell_seg,
-                                         nt)  # fmt: skip
+        ok, k = build_wall_list_parallel(x, radius, skin, t, wlst, wscr, wall_grid(M, R), nt)
     else:
-        ok, k = build_wall_list(x, radius, skin, seg_world, wnb_start, wnb_s, whist, s_start,
-                                s_seg, s_hist, t, wall_center, wall_w, wall_ramp,
-                                wgrid_f, wgrid_i, cell_start, cell_seg)  # fmt: skip
+        ok, k = build_wall_list(x, radius, skin, t, wlst, wscr, wall_grid(M, R))
     stats[S_WALLS_NEEDED] = k
     if not ok:
         return OVERFLOW_WALLS
@@ -253,23 +256,22 @@ def maybe_rebuild(t, dt, S, L, M, R, stats, force_build, watch, nt):
 @functools.cache
 def advance_kernel(mt: int, mr: int):
     """``advance`` for the model codes of ``forces.loop_codes`` (``model_codes``), called
-    with ``advance``'s ``args`` spread out: the codes reach the force loop as
-    compile-time constants (a closure's, so kept in Numba's disk cache, one entry per
-    pair)."""
+    with ``advance``'s ``D``: the codes reach the force loop as compile-time constants (a
+    closure's, so kept in Numba's disk cache, one entry per pair)."""
 
-    def run(*args):  # (Numba cannot spread *args into a compiled call: one tuple)
-        return advance(mt, mr, args)
+    def run(D):
+        return advance(mt, mr, D)
 
     return jit(run)
 
 
 @jit
-def advance(mt, mr, args):
-    """The driver: ``args`` = (C, S, L, M, R, O, A, bufs, samp, ev), the records of
-    ``engine.records`` (``Simulation._kernel`` passes them): ``Control``, ``Motion``,
-    ``Lists``, ``ForceModel``, ``Rebuild``, ``Outputs``, ``Accumulators``,
-    ``ThreadBuffers``, ``Samples``, ``Events``; ``mt``, ``mr``: the model codes as
-    compile-time constants, or -1 (``advance_kernel``).
+def advance(mt, mr, D):
+    """The driver: ``D`` the call's ``records.Run`` (``Simulation._kernel`` makes it),
+    whose records are named below C (``Control``), S (``Motion``), L (``Lists``), M
+    (``ForceModel``), R (``Rebuild``), O (``Outputs``), A (``Accumulators``), bufs
+    (``ThreadBuffers``), samp (``Samples``) and ev (``Events``); ``mt``, ``mr``: the
+    model codes as compile-time constants, or -1 (``advance_kernel``).
 
     Advance the state (x, v, a, jerk b, θ, ω, α, angular jerk; (N,2) or (N,)) by
     ``C.nsteps`` steps of the integrator ``C.integrator`` (``INTEGRATORS``).  The driver
@@ -291,7 +293,8 @@ def advance(mt, mr, args):
     for Python to change the set), OVERFLOW_* (a list to grow; the call can be made
     again as it is, mid-step or not) or a failure.
     """
-    C, S, L, M, R, O, A, bufs, samp, ev = args
+    C, S, L, M, R, A = D.control, D.motion, D.lists, D.model, D.rebuild, D.acc
+    O, samp, ev = D.outputs, D.samples, D.events
     integrator, step0, dt, stats = C.integrator, C.step0, M.dt, A.stats
     nb_start, hist, hist_t = L.nb_start, L.hist, L.hist_t
     wnb_start, whist, whist_t = L.wnb_start, L.whist, L.whist_t
@@ -320,8 +323,7 @@ def advance(mt, mr, args):
     swapped = False
     rebuilt = False
     while True:
-        status, step, swapped, stop = _steps(step, swapped, rebuilt, C, S, L, M, R, O, A,
-                                             bufs, samp, ev, K, W, mt, mr)  # fmt: skip
+        status, step, swapped, stop = _steps(step, swapped, rebuilt, D, K, W, mt, mr)
         rebuilt = False
         if status == SAMPLE:  # (after ``step`` steps; then EVENT if ``stop``)
             sample_row(samp.sbuf[samp.scount[0]], (step0 + step) * dt, S, L, M, R, O, A.acc,
@@ -379,13 +381,15 @@ def _history_lists(L, swapped):
 
 
 @jit_kernel
-def _steps(step_from, swapped, rebuilt, C, S, L, M, R, O, A, bufs, samp, ev, K, W, mt, mr):
+def _steps(step_from, swapped, rebuilt, D, K, W, mt, mr):
     """The driver's steps from ``step_from`` of the call (``advance``'s records; with
     ``rebuilt`` that step's lists were just built for it).  Returns (status, steps done,
     ``swapped``, stop): OK, EVENT, OVERLAP or a failure; REBUILD at step ``steps done``,
     after its start and its list check, for ``advance`` to build the lists; SAMPLE
     after a step whose series sample ``advance`` takes (then EVENT if ``stop``).  The
     frames due (``samp.frames``) it keeps itself (``keep_frame``)."""
+    C, S, L, M, R, O, A = D.control, D.motion, D.lists, D.model, D.rebuild, D.outputs, D.acc
+    samp, ev = D.samples, D.events
     integrator, nsteps, step0, dt = C.integrator, C.nsteps, C.step0, K.dt
     x, v, a = S.x, S.v, S.a
     nb_start, nb_j, hist, pk = L.nb_start, L.nb_j, L.hist, L.pk
@@ -421,8 +425,7 @@ def _steps(step_from, swapped, rebuilt, C, S, L, M, R, O, A, bufs, samp, ev, K, 
                 return status, step, swapped, False
         # the step: its state whole at t + dt if the call returns or samples after it
         whole = step == nsteps - 1 or sample_now or frame_now or stop_here
-        evals, ended = _step(integrator, t, lc if swaps else l_inplace, whole, C, S, M, O,
-                             bufs, K, W, ev, mt, mr)  # fmt: skip
+        evals, ended = _step(integrator, t, lc if swaps else l_inplace, whole, D, K, W, mt, mr)
         if ended:
             stop_here = True
         if swaps:  # commit the trial history
@@ -484,11 +487,11 @@ def _begin(integrator, t, S, K):
 
 
 @jit_inline
-def _step(integrator, t, lc, whole, C, S, M, O, bufs, K, W, ev, mt, mr):
+def _step(integrator, t, lc, whole, D, K, W, mt, mr):
     """One step of the integrator (``newmark_step``, ``verlet_step``)."""
     if integrator == VERLET:
-        return verlet_step(t, lc, whole, C, S, M, O, bufs, K, W, ev, mt, mr)
-    return newmark_step(t, lc, whole, C, S, M, O, bufs, K, W, ev, mt, mr)
+        return verlet_step(t, lc, whole, D, K, W, mt, mr)
+    return newmark_step(t, lc, whole, D, K, W, mt, mr)
 
 
 @jit
@@ -528,22 +531,19 @@ def newmark_scratch(C, S, L, K):
 
 
 @jit_inline
-def newmark_step(t, lc, whole, C, S, M, O, bufs, K, W, ev, mt, mr):
+def newmark_step(t, lc, whole, D, K, W, mt, mr):
     """Newmark linear acceleration by fixed-point iteration (module docstring), with
     the active set: after a step's first force evaluation, a particle within its
     tolerance keeps its guess and only the contacts of the others are evaluated again
     (incremental evaluation; docs/integrators.md).  Every step ends whole (``whole``
     is not needed)."""
-    x, v, a, b, th, w, al, bb = S.x, S.v, S.a, S.b, S.th, S.w, S.al, S.bb
-    radius, force, torque, pstat = S.radius, O.force, O.torque, O.pstat
+    C, S, M, O, bufs, ev = D.control, D.motion, D.model, D.outputs, D.bufs, D.events
     nb_start, nb_j = lc.nb_start, lc.nb_j
-    dt, inv_dt, h3, h6, nt, inv_m, inv_i = K.dt, K.inv_dt, K.h3, K.h6, K.nt, K.inv_m, K.inv_i
-    g, ga, xp, vp, dx, dth, wp = W.g, W.ga, W.xp, W.vp, W.dx, W.dth, W.wp
+    dt, nt, max_iter = K.dt, K.nt, C.max_iter
     mlist, rows, touch, ctr, moved, stats = W.mlist, W.rows, W.touch, W.ctr, K.moved, K.stats
-    atol, rtol, max_iter, gmag = C.atol, C.rtol, C.max_iter, K.gmag
-    n = x.shape[0]
+    n = S.x.shape[0]
     t1 = t + dt
-    p_newmark = Particles(xp, vp, wp, dx, dth, radius, S.mass, S.inertia, S.mat)
+    p_newmark = Particles(W.xp, W.vp, W.wp, W.dx, W.dth, S.radius, S.mass, S.inertia, S.mat)
     # the active set pays for its caches only where steps take several evaluations
     # (a bed at rest converges in one or two)
     use = W.active and ctr[NM_LAST] > 2
@@ -559,33 +559,30 @@ def newmark_step(t, lc, whole, C, S, M, O, bufs, K, W, ev, mt, mr):
             nr, ntc = active_rows(mlist[:nmv], nb_start, nb_j, W.tr_start, W.tr_i,
                                   ctr[NM_STAMP], W.mark_r, W.mark_t, rows, touch)  # fmt: skip
             tv = touch[:ntc]
-            _predict_list(tv, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
-            evaluate_rows(t1, t, p_newmark, lc, M, O, moved, rows[:nr], W.cache, W.wcache, mt,
+            _predict_list(tv, S, K, W)
+            evaluate_rows(t1, t, p_newmark, lc, M, O,
+                          Incremental(moved, np.bool_(True), W.cache, W.wcache, rows[:nr]), mt,
                           mr)  # fmt: skip
-            converged, ctr[NM_MOVED] = _correct_list(tv, force, torque, pstat, inv_m, inv_i,
-                                                    radius, g, ga, gmag, atol, rtol, moved,
-                                                    mlist)  # fmt: skip
+            converged, ctr[NM_MOVED] = _correct_list(tv, S, O, K, W, C)
             evals += 1
             continue
         # over all N: a step's first evaluation, every one without the active set, and
         # a later one while many moved, spread through the charge (passes over all N
         # then cost less than lists of nearly all of them)
         if nt > 1:
-            _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
+            _predict_par(S, K, W)
         else:
-            _predict(0, n, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
+            _predict(0, n, S, K, W)
         if use:  # (the first writes the caches, the later ones add changes)
-            forces_at(t1, t, p_newmark, lc, M, O, bufs, moved, np.bool_(evals > 0), W.cache,
-                      W.wcache, mt, mr, MODE_CACHED)  # fmt: skip
+            forces_at(t1, t, p_newmark, lc, M, O, bufs,
+                      Incremental(moved, np.bool_(evals > 0), W.cache, W.wcache, rows[:0]), mt,
+                      mr, MODE_CACHED)  # fmt: skip
         else:
-            forces_at(t1, t, p_newmark, lc, M, O, bufs, moved, np.bool_(False), W.cache0,
-                      W.wcache0, mt, mr, MODE_STAT)  # fmt: skip
+            forces_at(t1, t, p_newmark, lc, M, O, bufs, _whole(K, W), mt, mr, MODE_STAT)
         if nt > 1:
-            converged = _correct_par(nt, force, torque, pstat, inv_m, inv_i, radius, g, ga,
-                                     gmag, atol, rtol, moved, use, W.conv)  # fmt: skip
+            converged = _correct_par(S, O, K, W, C, use)
         else:
-            converged = _correct(0, n, force, torque, pstat, inv_m, inv_i, radius, g, ga,
-                                 gmag, atol, rtol, moved, use)  # fmt: skip
+            converged = _correct(0, n, S, O, K, W, C, use)
         evals += 1
         if use and not converged:
             ctr[NM_MOVED] = moved_list(moved, mlist)
@@ -597,14 +594,11 @@ def newmark_step(t, lc, whole, C, S, M, O, bufs, K, W, ev, mt, mr):
     ended = K.track and book_ended(lc.hist, lc.hist_t, lc.whist, lc.whist_t, lc, S, M, ev)
     if not converged:
         stats[S_UNCONVERGED] += 1
-    wout = K.wout
     if nt > 1:
-        _commit_par(nt, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b, g, th, w,
-                    al, bb, ga, K.x_build, K.bounds, wout)  # fmt: skip
+        _commit_par(S, O, K, W)
     else:
-        _commit(0, n, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b, g, th, w,
-                al, bb, ga, K.x_build, K.bounds, wout[0])  # fmt: skip
-    _merge_watch(K.watch, wout, nt)
+        _commit(0, n, S, O, K, W, K.wout[0])
+    _merge_watch(K.watch, K.wout, nt)
     return evals, ended
 
 
@@ -616,55 +610,53 @@ def verlet_begin(t, S, K):
     unless the call before returned mid-step (a list to grow, a failure), where the
     state is drifted already.  Returns t + dt, the time of x."""
     if K.stats[S_DRIFTED] == 0:
-        n, nt, wout = S.x.shape[0], K.nt, K.wout
-        if nt > 1:
-            _drift_par(nt, K.dt, S.x, S.v, S.a, S.w, S.al, S.th, K.x_build, K.bounds, wout)
+        if K.nt > 1:
+            _drift_par(S, K)
         else:
-            _drift(0, n, K.dt, S.x, S.v, S.a, S.w, S.al, S.th, K.x_build, K.bounds, wout[0])
-        _merge_watch(K.watch, wout, nt)
+            _drift(0, S.x.shape[0], S, K, K.wout[0])
+        _merge_watch(K.watch, K.wout, K.nt)
         K.stats[S_DRIFTED] = 1
     return t + K.dt
 
 
 @jit_inline
-def verlet_step(t, lc, whole, C, S, M, O, bufs, K, W, ev, mt, mr):
+def verlet_step(t, lc, whole, D, K, W, mt, mr):
     """Velocity Verlet (module docstring) from the drifted state: the forces at
     x(t + dt), then the kick; with ``whole`` (the driver returns or samples after this
     step), an event, or an overlap the driver will stop for, the state is left whole
     at t + dt (the kick alone: ``stats[S_DRIFTED]`` = 0), else the kick and the next
     step's drift in one pass."""
-    x, v, a, b, th, w, al, bb = S.x, S.v, S.a, S.b, S.th, S.w, S.al, S.bb
-    force, torque = O.force, O.torque
-    dt, inv_dt, nt, inv_m, inv_i, wout = K.dt, K.inv_dt, K.nt, K.inv_m, K.inv_i, K.wout
-    n = x.shape[0]
+    C, S, M, O, bufs, ev = D.control, D.motion, D.model, D.outputs, D.bufs, D.events
+    dt, nt, n = K.dt, K.nt, S.x.shape[0]
     # the force loop's state (MODE_VERLET): the half-step state and a_n, α_n, from
     # which it forms the dashpots' velocities and the displacements (``forces.motion``)
-    p_verlet = Particles(x, v, w, a, al, S.radius, S.mass, S.inertia, S.mat)
-    # (np.bool_: a literal False would compile the force loop once more)
-    forces_at(t + dt, t, p_verlet, lc, M, O, bufs, K.moved, np.bool_(False), W.cache0,
-              W.wcache0, mt, mr, MODE_VERLET)  # fmt: skip
+    p_verlet = Particles(S.x, S.v, S.w, S.a, S.al, S.radius, S.mass, S.inertia, S.mat)
+    forces_at(t + dt, t, p_verlet, lc, M, O, bufs, _whole(K, W), mt, mr, MODE_VERLET)
     ended = K.track and book_ended(lc.hist, lc.hist_t, lc.whist, lc.whist_t, lc, S, M, ev)
     if whole or ended or O.diag[D_OVERLAP] > C.max_overlap:
         if nt > 1:
-            _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb)
+            _kick_par(S, O, K)
         else:
-            _kick(0, n, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb)
+            _kick(0, n, S, O, K)
         K.stats[S_DRIFTED] = 0
     else:
         if nt > 1:
-            _kick_drift_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al,
-                            bb, th, K.x_build, K.bounds, wout)  # fmt: skip
+            _kick_drift_par(S, O, K)
         else:
-            _kick_drift(0, n, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al,
-                        bb, th, K.x_build, K.bounds, wout[0])  # fmt: skip
-        _merge_watch(K.watch, wout, nt)
+            _kick_drift(0, n, S, O, K, K.wout[0])
+        _merge_watch(K.watch, K.wout, nt)
     return 1, ended
 
 
 # ------------------------------------------------------------------ update loops
-# Each works on particles i0 ≤ i < i1; the *_par forms split 0..N into ``nt`` chunks
-# on as many threads (the loops are independent per particle, so race free and equal
-# to the serial ones exactly).
+# Each works on particles i0 ≤ i < i1 of the records S (``Motion``), O (``Outputs``),
+# K (``StepConsts``) and W (``NewmarkScratch``); the *_par forms split 0..N into
+# ``K.nt`` chunks on as many threads (the loops are independent per particle, so race
+# free and equal to the serial ones exactly).
+# (A parallel region takes every field of each record it names as an argument of its
+# own, Numba's parfor lowering expanding the tuples: no cost measurable against
+# passing only the arrays used.  A record made by a call, not passed in, cannot enter
+# a parallel region: ``contact.cells.build_pair_list_parallel``.)
 # FLAT: the (N, 2) C-ordered arrays through flat views, indexed k = 2 i + c: a loop
 # over the 2N entries (drift, prediction) LLVM vectorises, which it did not do over
 # [i, c] (the Verlet drift 2.4x faster alone); the kick loops over particles, reading
@@ -679,7 +671,7 @@ def verlet_step(t, lc, whole, C, S, M, O, bufs, K, W, ev, mt, mr):
 
 
 @jit_update
-def _drift(i0, i1, dt, x, v, a, w, al, th, x_build, bounds, out):
+def _drift(i0, i1, S, K, out):
     """Verlet: half kick and drift, v += a dt/2, x += v dt (and the spin); ``out`` as
     ``_watch_range`` for the drifted state.  The force loop forms the dashpots'
     v_n + a_n dt = v + a dt/2 and the displacement v dt itself (MODE_VERLET; writing
@@ -687,25 +679,28 @@ def _drift(i0, i1, dt, x, v, a, w, al, th, x_build, bounds, out):
     drifts here; the others in ``_kick_drift``.
     The (N, 2) arrays as flat views (``FLAT``), all cut to the range (``FROM0``)."""
     k0, k1 = 2 * i0, 2 * i1
-    xf, vf, af = x.reshape(-1)[k0:k1], v.reshape(-1)[k0:k1], a.reshape(-1)[k0:k1]
+    dt = K.dt
+    xf, vf, af = S.x.reshape(-1)[k0:k1], S.v.reshape(-1)[k0:k1], S.a.reshape(-1)[k0:k1]
     h = 0.5 * dt
     for k in range(xf.shape[0]):
         vk = vf[k] + h * af[k]
         vf[k] = vk
         xf[k] += dt * vk
-    wr, alr, thr = w[i0:i1], al[i0:i1], th[i0:i1]
+    wr, alr, thr = S.w[i0:i1], S.al[i0:i1], S.th[i0:i1]
     for i in range(wr.shape[0]):
         wi = wr[i] + h * alr[i]
         wr[i] = wi
         thr[i] += dt * wi
-    _watch_range(i0, i1, x, v, a, x_build, bounds, out)
+    _watch_range(i0, i1, S.x, S.v, S.a, K.x_build, K.bounds, out)
 
 
 @jit_parallel
-def _drift_par(nt, dt, x, v, a, w, al, th, x_build, bounds, wout):
+def _drift_par(S, K):
+    """``_drift`` on ``K.nt`` threads."""
+    nt = K.nt
     for c in prange(nt):
-        i0, i1 = chunk(c, nt, x.shape[0])
-        _drift(i0, i1, dt, x, v, a, w, al, th, x_build, bounds, wout[c])
+        i0, i1 = chunk(c, nt, S.x.shape[0])
+        _drift(i0, i1, S, K, K.wout[c])
 
 
 @jit_kernel
@@ -745,14 +740,15 @@ def _merge_watch(watch, wout, nt):
 
 
 @jit_update
-def _kick(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb):
+def _kick(i0, i1, S, O, K):
     """Verlet: new accelerations and jerks, second half kick (a call's last step; the
     others kick in ``_kick_drift``).  The (N, 2) arrays as flat views, per particle
     (``FLAT``), cut to the range (``FROM0``)."""
     k0, k1 = 2 * i0, 2 * i1
-    ff, vf = force.reshape(-1)[k0:k1], v.reshape(-1)[k0:k1]
-    af, bf = a.reshape(-1)[k0:k1], b.reshape(-1)[k0:k1]
-    im_ = inv_m[i0:i1]
+    dt, inv_dt = K.dt, K.inv_dt
+    ff, vf = O.force.reshape(-1)[k0:k1], S.v.reshape(-1)[k0:k1]
+    af, bf = S.a.reshape(-1)[k0:k1], S.b.reshape(-1)[k0:k1]
+    im_ = K.inv_m[i0:i1]
     h = 0.5 * dt
     for i in range(im_.shape[0]):  # (13 µs at 10⁴ alone; a loop over k with inv_m[k >> 1]: 21.5)
         im = im_[i]
@@ -762,7 +758,8 @@ def _kick(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb):
             bf[k] = (an - af[k]) * inv_dt
             af[k] = an
             vf[k] += h * an
-    tq, ii, bb_, al_, w_ = torque[i0:i1], inv_i[i0:i1], bb[i0:i1], al[i0:i1], w[i0:i1]
+    tq, ii, bb_, al_, w_ = O.torque[i0:i1], K.inv_i[i0:i1], S.bb[i0:i1], S.al[i0:i1], \
+        S.w[i0:i1]  # fmt: skip
     for i in range(tq.shape[0]):
         aa = tq[i] * ii[i]
         bb_[i] = (aa - al_[i]) * inv_dt
@@ -771,15 +768,16 @@ def _kick(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb):
 
 
 @jit_parallel
-def _kick_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb):
+def _kick_par(S, O, K):
+    """``_kick`` on ``K.nt`` threads."""
+    nt = K.nt
     for c in prange(nt):
-        i0, i1 = chunk(c, nt, v.shape[0])
-        _kick(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, v, a, b, w, al, bb)
+        i0, i1 = chunk(c, nt, S.v.shape[0])
+        _kick(i0, i1, S, O, K)
 
 
 @jit_update
-def _kick_drift(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb, th,
-                x_build, bounds, out):  # fmt: skip
+def _kick_drift(i0, i1, S, O, K, out):
     """Verlet: ``_kick`` of this step and ``_drift`` of the next in one pass (the same
     arithmetic, bit for bit: v_{n+1} = v + a_{n+1} dt/2, then v_{n+3/2} = v_{n+1} +
     a_{n+1} dt/2 and x += v_{n+3/2} dt); ``out`` as ``_watch_range`` for the drifted
@@ -788,9 +786,10 @@ def _kick_drift(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, 
     builds: 0.993x at 10⁴, 1.007x at 10⁶ on two threads; not kept.)  The (N, 2) arrays
     as flat views, per particle (``FLAT``), cut to the range (``FROM0``)."""
     k0, k1 = 2 * i0, 2 * i1
-    ff, vf, xf = force.reshape(-1)[k0:k1], v.reshape(-1)[k0:k1], x.reshape(-1)[k0:k1]
-    af, bf = a.reshape(-1)[k0:k1], b.reshape(-1)[k0:k1]
-    im_ = inv_m[i0:i1]
+    dt, inv_dt = K.dt, K.inv_dt
+    ff, vf, xf = O.force.reshape(-1)[k0:k1], S.v.reshape(-1)[k0:k1], S.x.reshape(-1)[k0:k1]
+    af, bf = S.a.reshape(-1)[k0:k1], S.b.reshape(-1)[k0:k1]
+    im_ = K.inv_m[i0:i1]
     h = 0.5 * dt
     for i in range(im_.shape[0]):
         im = im_[i]
@@ -802,8 +801,8 @@ def _kick_drift(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, 
             vk = (vf[k] + h * an) + h * an
             vf[k] = vk
             xf[k] += dt * vk
-    tq, ii, bb_, al_, w_, th_ = torque[i0:i1], inv_i[i0:i1], bb[i0:i1], al[i0:i1], w[i0:i1], \
-        th[i0:i1]  # fmt: skip
+    tq, ii, bb_, al_, w_, th_ = O.torque[i0:i1], K.inv_i[i0:i1], S.bb[i0:i1], S.al[i0:i1], \
+        S.w[i0:i1], S.th[i0:i1]  # fmt: skip
     for i in range(tq.shape[0]):
         aa = tq[i] * ii[i]
         bb_[i] = (aa - al_[i]) * inv_dt
@@ -811,48 +810,54 @@ def _kick_drift(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, 
         wi = (w_[i] + h * aa) + h * aa
         w_[i] = wi
         th_[i] += dt * wi
-    _watch_range(i0, i1, x, v, a, x_build, bounds, out)
+    _watch_range(i0, i1, S.x, S.v, S.a, K.x_build, K.bounds, out)
 
 
 @jit_parallel
-def _kick_drift_par(nt, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb, th,
-                    x_build, bounds, wout):  # fmt: skip
+def _kick_drift_par(S, O, K):
+    """``_kick_drift`` on ``K.nt`` threads."""
+    nt = K.nt
     for c in prange(nt):
-        i0, i1 = chunk(c, nt, x.shape[0])
-        _kick_drift(i0, i1, dt, inv_dt, force, torque, inv_m, inv_i, x, v, a, b, w, al, bb,
-                    th, x_build, bounds, wout[c])  # fmt: skip
+        i0, i1 = chunk(c, nt, S.x.shape[0])
+        _kick_drift(i0, i1, S, O, K, K.wout[c])
 
 
 @jit_update
-def _predict(i0, i1, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp):
+def _predict(i0, i1, S, K, W):
     """Newmark: the state at t + dt for the guess g (translation) and ga (rotation).
     The (N, 2) arrays as flat views (``FLAT``), cut to the range (``FROM0``)."""
     k0, k1 = 2 * i0, 2 * i1
-    xf, vf, af, gf = x.reshape(-1)[k0:k1], v.reshape(-1)[k0:k1], a.reshape(-1)[k0:k1], \
-        g.reshape(-1)[k0:k1]  # fmt: skip
-    dxf, xpf, vpf = dx.reshape(-1)[k0:k1], xp.reshape(-1)[k0:k1], vp.reshape(-1)[k0:k1]
+    dt, h3, h6 = K.dt, K.h3, K.h6
+    xf, vf, af, gf = S.x.reshape(-1)[k0:k1], S.v.reshape(-1)[k0:k1], S.a.reshape(-1)[k0:k1], \
+        W.g.reshape(-1)[k0:k1]  # fmt: skip
+    dxf, xpf, vpf = W.dx.reshape(-1)[k0:k1], W.xp.reshape(-1)[k0:k1], W.vp.reshape(-1)[k0:k1]
     for k in range(xf.shape[0]):
         dk = dt * vf[k] + h3 * af[k] + h6 * gf[k]
         dxf[k] = dk
         xpf[k] = xf[k] + dk
         vpf[k] = vf[k] + 0.5 * dt * (af[k] + gf[k])
-    w, al, ga, dth, wp = w[i0:i1], al[i0:i1], ga[i0:i1], dth[i0:i1], wp[i0:i1]
+    w, al, ga, dth, wp = S.w[i0:i1], S.al[i0:i1], W.ga[i0:i1], W.dth[i0:i1], W.wp[i0:i1]
     for i in range(w.shape[0]):
         dth[i] = dt * w[i] + h3 * al[i] + h6 * ga[i]
         wp[i] = w[i] + 0.5 * dt * (al[i] + ga[i])
 
 
 @jit_parallel
-def _predict_par(nt, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp):
+def _predict_par(S, K, W):
+    """``_predict`` on ``K.nt`` threads."""
+    nt = K.nt
     for c in prange(nt):
-        i0, i1 = chunk(c, nt, x.shape[0])
-        _predict(i0, i1, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp)
+        i0, i1 = chunk(c, nt, S.x.shape[0])
+        _predict(i0, i1, S, K, W)
 
 
 @jit_update
-def _predict_list(idx, dt, h3, h6, x, v, a, g, w, al, ga, dx, xp, vp, dth, wp):
+def _predict_list(idx, S, K, W):
     """``_predict`` for the particles ``idx`` only (the same arithmetic, bit for bit; per
     particle, where ``_predict``'s flat loop vectorises)."""
+    dt, h3, h6 = K.dt, K.h3, K.h6
+    x, v, a, g, w, al, ga = S.x, S.v, S.a, W.g, S.w, S.al, W.ga
+    dx, xp, vp, dth, wp = W.dx, W.xp, W.vp, W.dth, W.wp
     for q in range(idx.shape[0]):
         i = idx[q]
         for c in range(2):
@@ -909,33 +914,40 @@ def _take(p, mark, stamp, out, cnt):
     return cnt + 1
 
 
+@jit_inline
+def _test_view(i0, i1, S, O, K, W):
+    """What newmark's test of particles i0 ≤ i < i1 reads and writes, cut to their range
+    (``records.NewmarkTest``; ``FROM0``)."""
+    return NewmarkTest(O.force[i0:i1], O.torque[i0:i1], O.pstat[i0:i1], K.inv_m[i0:i1],
+                       K.inv_i[i0:i1], S.radius[i0:i1], W.g[i0:i1], W.ga[i0:i1],
+                       K.moved[i0:i1])  # fmt: skip
+
+
 @jit_update
-def _correct(i0, i1, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol, rtol,
-             moved, active):  # fmt: skip
+def _correct(i0, i1, S, O, K, W, C, active):
     """Newmark: compare the guess with F/m; True if every particle i0 ≤ i < i1 met its
-    tolerance (``_correct_one``).  Cut to the range (``FROM0``)."""
+    tolerance (``_correct_one``; ``C``: the ``Control`` record's atol, rtol).  Cut to
+    the range (``FROM0``)."""
     converged = True
-    force, torque, pstat, inv_m, inv_i, radius = force[i0:i1], torque[i0:i1], pstat[i0:i1], \
-        inv_m[i0:i1], inv_i[i0:i1], radius[i0:i1]  # fmt: skip
-    g, ga, moved = g[i0:i1], ga[i0:i1], moved[i0:i1]
-    for i in range(g.shape[0]):
-        if not _correct_one(i, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol,
-                            rtol, moved, active):  # fmt: skip
+    T = _test_view(i0, i1, S, O, K, W)
+    gmag, atol, rtol = K.gmag, C.atol, C.rtol
+    for i in range(T.g.shape[0]):
+        if not _correct_one(i, T, gmag, atol, rtol, active):
             converged = False
     return converged
 
 
 @jit_update
-def _correct_list(idx, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol, rtol,
-                  moved, mlist):  # fmt: skip
+def _correct_list(idx, S, O, K, W, C):
     """``_correct`` (with the active set) over the particles ``idx`` only; the moved ones
-    into ``mlist``.  Returns (converged, how many moved)."""
+    into ``W.mlist``.  Returns (converged, how many moved)."""
     converged = True
     nm = 0
+    T = _test_view(0, S.x.shape[0], S, O, K, W)
+    gmag, atol, rtol, moved, mlist = K.gmag, C.atol, C.rtol, K.moved, W.mlist
     for q in range(idx.shape[0]):
         i = idx[q]
-        if not _correct_one(i, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol,
-                            rtol, moved, True):  # fmt: skip
+        if not _correct_one(i, T, gmag, atol, rtol, True):
             converged = False
         if moved[i]:
             mlist[nm] = i
@@ -944,13 +956,15 @@ def _correct_list(idx, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, 
 
 
 @jit_inline
-def _correct_one(i, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol, rtol,
-                 moved, active):  # fmt: skip
-    """Newmark: compare particle i's guess with F/m; True if it met its tolerance
-    |Δa| + |Δα| r ≤ atol + rtol (max(|a|, |g|, Σ|F_c|/m) + |α| r).  ``moved[i]`` says
-    whether its contacts must be evaluated again: always, unless ``active``, where a
-    particle whose guess moved by less than FREEZE of its tolerance keeps the forces of
-    its contacts with other such particles."""
+def _correct_one(i, T, gmag, atol, rtol, active):
+    """Newmark: compare particle i's guess with F/m (``T``: ``records.NewmarkTest``);
+    True if it met its tolerance |Δa| + |Δα| r ≤ atol + rtol (max(|a|, |g|, Σ|F_c|/m) +
+    |α| r) (|g| = ``gmag`` [m/s²]).  ``moved[i]`` says whether its contacts must be
+    evaluated again: always, unless ``active``, where a particle whose guess moved by
+    less than FREEZE of its tolerance keeps the forces of its contacts with other such
+    particles."""
+    force, torque, pstat, inv_m, inv_i = T.force, T.torque, T.pstat, T.inv_m, T.inv_i
+    radius, g, ga, moved = T.radius, T.g, T.ga, T.moved
     ax = force[i, 0] * inv_m[i]
     ay = force[i, 1] * inv_m[i]
     aa = torque[i] * inv_i[i]
@@ -982,25 +996,25 @@ def _correct_one(i, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, ato
 
 
 @jit_parallel
-def _correct_par(nt, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag, atol, rtol,
-                 moved, active, conv):  # fmt: skip
+def _correct_par(S, O, K, W, C, active):
+    """``_correct`` on ``K.nt`` threads (each range's result in ``W.conv``)."""
+    nt, conv = K.nt, W.conv
     for c in prange(nt):
-        i0, i1 = chunk(c, nt, g.shape[0])
-        conv[c] = _correct(i0, i1, force, torque, pstat, inv_m, inv_i, radius, g, ga, gmag,
-                           atol, rtol, moved, active)  # fmt: skip
+        i0, i1 = chunk(c, nt, S.x.shape[0])
+        conv[c] = _correct(i0, i1, S, O, K, W, C, active)
     return conv.all()
 
 
 @jit_kernel
-def _commit(i0, i1, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b, g, th, w,
-            al, bb, ga, x_build, bounds, out):  # fmt: skip
+def _commit(i0, i1, S, O, K, W, out):
     """Newmark: take the step with a_{n+1} = F/m of the last evaluation (for a particle
     frozen by the active set too, so that pair forces still cancel: momentum is kept to
     round-off), set the jerk, and make the next step's first guess a_{n+1} + b dt;
     ``out`` as ``_watch_range``.  Cut to the range (``FROM0``)."""
-    fo, to, im_, ii_ = force[i0:i1], torque[i0:i1], inv_m[i0:i1], inv_i[i0:i1]
-    xr, vr, ar, br, gr = x[i0:i1], v[i0:i1], a[i0:i1], b[i0:i1], g[i0:i1]
-    thr, wr, alr, bbr, gar = th[i0:i1], w[i0:i1], al[i0:i1], bb[i0:i1], ga[i0:i1]
+    dt, inv_dt, h3, h6 = K.dt, K.inv_dt, K.h3, K.h6
+    fo, to, im_, ii_ = O.force[i0:i1], O.torque[i0:i1], K.inv_m[i0:i1], K.inv_i[i0:i1]
+    xr, vr, ar, br, gr = S.x[i0:i1], S.v[i0:i1], S.a[i0:i1], S.b[i0:i1], W.g[i0:i1]
+    thr, wr, alr, bbr, gar = S.th[i0:i1], S.w[i0:i1], S.al[i0:i1], S.bb[i0:i1], W.ga[i0:i1]
     for i in range(gr.shape[0]):
         gr[i, 0] = fo[i, 0] * im_[i]
         gr[i, 1] = fo[i, 1] * im_[i]
@@ -1016,16 +1030,16 @@ def _commit(i0, i1, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b,
         bbr[i] = (gar[i] - alr[i]) * inv_dt
         alr[i] = gar[i]
         gar[i] = alr[i] + dt * bbr[i]
-    _watch_range(i0, i1, x, v, a, x_build, bounds, out)
+    _watch_range(i0, i1, S.x, S.v, S.a, K.x_build, K.bounds, out)
 
 
 @jit_parallel
-def _commit_par(nt, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b, g, th, w,
-                al, bb, ga, x_build, bounds, wout):  # fmt: skip
+def _commit_par(S, O, K, W):
+    """``_commit`` on ``K.nt`` threads."""
+    nt = K.nt
     for c in prange(nt):
-        i0, i1 = chunk(c, nt, x.shape[0])
-        _commit(i0, i1, dt, inv_dt, h3, h6, force, torque, inv_m, inv_i, x, v, a, b, g, th,
-                w, al, bb, ga, x_build, bounds, wout[c])  # fmt: skip
+        i0, i1 = chunk(c, nt, S.x.shape[0])
+        _commit(i0, i1, S, O, K, W, K.wout[c])
 
 
 @jit
@@ -1041,15 +1055,21 @@ def thread_buffers(nt, n, nw, nr, nb, ns, nstat):
 
 
 @jit_kernel
-def forces_at(t_eval, t0, P, L, M, O, bufs, moved, rd, cache, wcache, mt, mr, mode):
+def forces_at(t_eval, t0, P, L, M, O, bufs, I, mt, mr, mode):
     """One force evaluation (the records of ``forces.evaluate_forces``), on the threads
-    ``bufs`` were made for (serial if none); incremental (``moved``, ``rd``, ``cache``,
-    ``wcache``), models and mode (compile-time constants) as ``evaluate_forces``."""
+    ``bufs`` were made for (serial if none); incremental (``I``, ``Incremental``), models
+    and mode (compile-time constants) as ``evaluate_forces``."""
     if bufs.wtb.shape[0] > 1:
-        evaluate_forces_parallel(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, bufs, mt,
-                                 mr, mode)  # fmt: skip
+        evaluate_forces_parallel(t_eval, t0, P, L, M, O, I, bufs, mt, mr, mode)
     else:
-        evaluate_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache, mt, mr, mode)
+        evaluate_forces(t_eval, t0, P, L, M, O, I, mt, mr, mode)
+
+
+@jit_inline
+def _whole(K, W):
+    """The ``Incremental`` of an evaluation that is not incremental (no caches read or
+    written).  (np.bool_: a literal False would compile the force loop once more.)"""
+    return Incremental(K.moved, np.bool_(False), W.cache0, W.wcache0, W.rows[:0])
 
 
 @jit

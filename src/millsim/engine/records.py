@@ -32,6 +32,46 @@ class Particles(NamedTuple):
     mat: np.ndarray  # material index
 
 
+class ListArrays(NamedTuple):
+    """One contact list in CSR form, as its build takes it: the rows' starts ``start``
+    (N+1,) int64, the ``key`` of each entry (the partner particle or the wall segment)
+    and its ``hist`` (``models.H_*`` columns).  A build's scratch of the same shapes
+    holds the rows' ends in ``start``."""
+
+    start: np.ndarray
+    key: np.ndarray
+    hist: np.ndarray
+
+
+class CellGrid(NamedTuple):
+    """A linked-cell grid over the particles (``contact.cells.cell_grid``): nx × ny
+    cells, ``head[c]`` the first particle of cell c = iy nx + ix, ``nxt[i]`` the one
+    after i (-1 ends a cell), each particle's cell ``cx``, ``cy``."""
+
+    nx: int
+    ny: int
+    head: np.ndarray
+    nxt: np.ndarray
+    cx: np.ndarray
+    cy: np.ndarray
+
+
+class WallGrid(NamedTuple):
+    """The walls as the wall-list search sees them: the segments in world coordinates
+    ``seg_world`` (S, 4) [m], each wall's centre [m], speed [rad/s] and ramp [s], and
+    the segment grid fixed in each wall's body frame (``contact.cells.wall_segment_grid``:
+    ``wgrid_f``, ``wgrid_i``, ``cell_start``, ``cell_seg``)."""
+
+    seg_world: np.ndarray
+    wall_center: np.ndarray
+    wall_w: np.ndarray
+    wall_ramp: np.ndarray
+    wgrid_f: np.ndarray
+    wgrid_i: np.ndarray
+    cell_start: np.ndarray
+    cell_seg: np.ndarray
+
+
 class Lists(NamedTuple):
     """The pair list (CSR rows ``nb_start`` (N+1,), partners ``nb_j``), the wall list
     (``wnb_start``, segments ``wnb_s``), each with its committed and trial history
@@ -92,6 +132,32 @@ class Outputs(NamedTuple):
     imp_pend: np.ndarray
     seg_rate: np.ndarray
     seg_imp: np.ndarray
+
+
+class Incremental(NamedTuple):
+    """Newmark's incremental force evaluation (``forces.MODE_CACHED``, ``MODE_SPARSE``):
+    the particles whose contacts are evaluated again ``moved`` (N,) bool, whether the
+    caches are read ``rd`` (else the evaluation is whole and only writes them), every
+    contact's last contribution ``cache`` (K, N_CACHE_PAIR) and ``wcache`` (KW,
+    N_CACHE_WALL), and in MODE_SPARSE the rows visited ``rows`` (int64).  An evaluation
+    that is not incremental passes empty caches and rows."""
+
+    moved: np.ndarray
+    rd: bool
+    cache: np.ndarray
+    wcache: np.ndarray
+    rows: np.ndarray
+
+
+class Spill(NamedTuple):
+    """Where one range of the threaded force loop (``forces.contact_range``) writes the
+    shares of the particles j ≥ ``split``: force (N,2) [N], torque (N,) [N m] and pstat
+    (as ``Outputs.pstat``), its thread's spill buffers (none: ``split`` = N)."""
+
+    split: int
+    force: np.ndarray
+    torque: np.ndarray
+    pstat: np.ndarray
 
 
 class ThreadBuffers(NamedTuple):
@@ -245,6 +311,24 @@ class Events(NamedTuple):
     ev_count: np.ndarray
 
 
+class Run(NamedTuple):
+    """One call of the time loop (``integrators.advance``), as ``Simulation._kernel``
+    makes it: its ``Control``, the state ``Motion``, the ``Lists``, the ``ForceModel``,
+    the ``Rebuild`` record, the ``Outputs`` of the force loop, the ``Accumulators``, the
+    ``ThreadBuffers``, the ``Samples`` and the ``Events``."""
+
+    control: Control
+    motion: Motion
+    lists: Lists
+    model: ForceModel
+    rebuild: Rebuild
+    outputs: Outputs
+    acc: Accumulators
+    bufs: ThreadBuffers
+    samples: Samples
+    events: Events
+
+
 class StepConsts(NamedTuple):
     """What a call of the driver (``integrators.advance``) makes once for its steps:
     dt [s], 1/dt, dt²/3, dt²/6, |g| [m/s²], the threads of the update loops, 1/m,
@@ -299,3 +383,20 @@ class NewmarkScratch(NamedTuple):
     tr_i: np.ndarray
     ctr: np.ndarray
     active: bool
+
+
+class NewmarkTest(NamedTuple):
+    """What newmark's per-particle convergence test (``integrators._correct_one``) reads
+    and writes, as views of the time loop's records over a range of particles: force
+    (N,2) [N], torque [N m], pstat (N,2), 1/m, 1/I, radius [m], the guesses g (N,2)
+    [m/s²] and ga [1/s²], and ``moved``."""
+
+    force: np.ndarray
+    torque: np.ndarray
+    pstat: np.ndarray
+    inv_m: np.ndarray
+    inv_i: np.ndarray
+    radius: np.ndarray
+    g: np.ndarray
+    ga: np.ndarray
+    moved: np.ndarray

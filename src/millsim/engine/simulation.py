@@ -60,6 +60,7 @@ from millsim.engine.records import (
     Outputs,
     Particles,
     Rebuild,
+    Run,
     Samples,
 )
 from millsim.engine.sampling import ROW_TIME, row_width, sample_row
@@ -373,16 +374,19 @@ class Simulation:
                                        self.stats, True, np.zeros(integ.N_WATCH),
                                        self.kernel_threads()), 0  # fmt: skip
         sim = self.scenario.simulation
-        return integ.advance_kernel(*model_codes(m))(
-            Control(integrator=integ.INTEGRATORS[self.integrator], nsteps=int(nsteps),
-                    step0=int(s.step), max_overlap=MAX_OVERLAP_RATIO, rtol=float(sim.rtol),
-                    atol=float(sim.atol), max_iter=int(sim.max_iterations),
-                    nthreads=int(self.kernel_threads()), active_set=bool(self.active_set)),
-            motion, lists, model, rebuild, out,
-            Accumulators(stats=self.stats, acc=self.acc, imp_hist=self.imp_hist,
-                         seg_wear=self.seg_wear),
-            self._thread_buffers(), self._samp or self._no_samples(), self._events(nsteps),
-        )  # fmt: skip
+        return integ.advance_kernel(*model_codes(m))(Run(
+            control=Control(integrator=integ.INTEGRATORS[self.integrator], nsteps=int(nsteps),
+                            step0=int(s.step), max_overlap=MAX_OVERLAP_RATIO,
+                            rtol=float(sim.rtol), atol=float(sim.atol),
+                            max_iter=int(sim.max_iterations),
+                            nthreads=int(self.kernel_threads()),
+                            active_set=bool(self.active_set)),
+            motion=motion, lists=lists, model=model, rebuild=rebuild, outputs=out,
+            acc=Accumulators(stats=self.stats, acc=self.acc, imp_hist=self.imp_hist,
+                             seg_wear=self.seg_wear),
+            bufs=self._thread_buffers(), samples=self._samp or self._no_samples(),
+            events=self._events(nsteps),
+        ))  # fmt: skip
 
     def _rebuild_record(self) -> Rebuild:
         """The list check's and build's record (``records.Rebuild``) for the state now."""
