@@ -52,7 +52,7 @@ from millsim.contact.walls import (
     wall_angle,
     wall_omega,
 )
-from millsim.engine.records import Incremental, Outputs, Spill
+from millsim.engine.records import Contact, Incremental, Outputs, Spill
 from millsim.scenario.choices import NORMAL, ROLLING, TANGENTIAL
 
 # Rates written by every evaluation (``rates``); the integrator integrates them over
@@ -216,29 +216,26 @@ def model_codes(model) -> tuple[int, int]:
 
 
 @jit_inline
-def contact_law(model_n, model_t, model_r, pair, mi, mj, delta, vn, vt, dut, dthr, wrel,
-                rstar, mstar, mt, ieff, irol, ut_old, mr_old, v_reg, eta_r, dt, stat):  # fmt: skip
-    """The four slots for one contact, pair or wall alike (a wall: R* = r_i, m* = m_i).
+def contact_law(model_n, model_t, model_r, pair, mi, mj, c, M, stat):
+    """The four slots for one contact ``c`` (``records.Contact``), pair or wall alike.
 
-    ``pair[mi, mj]`` the pair parameters (``contact.pairs.P_*``); δ [m], v_n, v_t [m/s],
-    Δu_t [m] and Δθ_rel [rad] since the committed state, ω_rel [rad/s]; m_t [kg] the
-    tangential mass (``tangential_coulomb``), I_eff, I_r [kg m²] the rolling inertias
-    (``rolling_constant``, ``rolling_epsd``); the committed spring u_t [m] and rolling
-    moment [N m].  With ``stat``, also the contact's coupling weight
-    D = (S_n + S_t) dt²/6 + (c_n + c_t) dt/2 [kg] (newmark's relaxation and
+    ``pair[mi, mj]`` the pair parameters (``contact.pairs.P_*``); ``M`` the
+    ``ForceModel`` (v_reg, eta_r, dt).  With ``stat``, also the contact's coupling
+    weight D = (S_n + S_t) dt²/6 + (c_n + c_t) dt/2 [kg] (newmark's relaxation and
     tolerance; else 0).  Returns (F_n, F_el [N], F_t [N], u_t [m], M [N m], M_k [N m], D).
     """
-    ca = math.sqrt(rstar * delta)  # Hertz contact radius a
+    delta, mstar, dt = c.delta, c.mstar, M.dt
+    ca = math.sqrt(c.rstar * delta)  # Hertz contact radius a
     sam = math.sqrt(ca * mstar)  # the dashpots of Hertz and Mindlin go with sqrt(a m*)
-    fn, fel, sn, cn = normal_force(model_n, delta, vn, ca, sam, mstar, pair[mi, mj, P_ESTAR],
+    fn, fel, sn, cn = normal_force(model_n, delta, c.vn, ca, sam, mstar, pair[mi, mj, P_ESTAR],
                                    pair[mi, mj, P_KN], pair[mi, mj, P_CN])  # fmt: skip
     ft, ut = tangential_force(
-        model_t, ut_old, dut, vt, fn, delta, ca, sam, mstar, pair[mi, mj, P_GSTAR],
+        model_t, c.ut_old, c.dut, c.vt, fn, delta, ca, sam, mstar, pair[mi, mj, P_GSTAR],
         pair[mi, mj, P_CT], pair[mi, mj, P_DF], pair[mi, mj, P_MU_S], pair[mi, mj, P_MD],
-        v_reg, mt, dt,
+        M.v_reg, c.mt, dt,
     )  # fmt: skip
-    mr, mk = rolling_moment(model_r, mr_old, dthr, wrel, fn, sn, pair[mi, mj, P_MU_R], ieff,
-                            irol, eta_r, dt)  # fmt: skip
+    mr, mk = rolling_moment(model_r, c.mr_old, c.dthr, c.wrel, fn, sn, pair[mi, mj, P_MU_R],
+                            c.ieff, c.irol, M.eta_r, dt)  # fmt: skip
     wgt = 0.0
     if stat:  # how strongly the contact ties the particles' accelerations
         st, ctc = tangential_stiffness(model_t, ca, sam, pair[mi, mj, P_GSTAR],
@@ -518,7 +515,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, sp, I, t_code, r_code, mode):
     seg_wall, seg_next, seg_world, wall_center = M.seg_wall, M.seg_next, M.seg_world, \
         M.wall_center  # fmt: skip
     wall_w, wall_ramp, wall_mat = M.wall_w, M.wall_ramp, M.wall_mat
-    v_reg, eta_r, dt = M.v_reg, M.eta_r, M.dt
+    dt = M.dt
     force, torque, wall_torque, diag, rates = O.force, O.torque, O.wall_torque, O.diag, O.rates
     pstat, imp_pend, seg_rate, seg_imp = O.pstat, O.imp_pend, O.seg_rate, O.seg_imp
     model_t = M.model_t if t_code < 0 else t_code  # (a constant: LLVM keeps one)
@@ -592,13 +589,13 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, sp, I, t_code, r_code, mode):
                 li = ri - 0.5 * delta
                 lj = rj - 0.5 * delta
                 vt = rvx * tx + rvy * ty + wri * li + wrj * lj
-                fn, fel, ft, ut, mr, mk, wgt = contact_law(
-                    model_n, model_t, model_r, pair, mati, mj_, delta, vn, vt,
-                    (dxi - dxj) * tx + (dyi - dyj) * ty + (dthi * li + dthj * lj),
-                    dthi - dthj, wri - wrj, rstar, mstar, mstar * TANGENTIAL_MASS,
-                    iroll, iroll,  # (iroll is the inertia the rolling model in use takes)
-                    hist[k, H_UT], hist[k, H_MR], v_reg, eta_r, dt, stat,
-                )  # fmt: skip
+                cp = Contact(delta, vn, vt,
+                             (dxi - dxj) * tx + (dyi - dyj) * ty + (dthi * li + dthj * lj),
+                             dthi - dthj, wri - wrj, rstar, mstar, mstar * TANGENTIAL_MASS,
+                             iroll, iroll,  # (the inertia the rolling model in use takes)
+                             hist[k, H_UT], hist[k, H_MR])  # fmt: skip
+                fn, fel, ft, ut, mr, mk, wgt = contact_law(model_n, model_t, model_r, pair,
+                                                           mati, mj_, cp, M, stat)  # fmt: skip
                 b = -1
                 if trial_history(hist, hist_t, k, ut, mk, delta, vn):
                     if wr:  # (the cache keeps each contact's bin)
@@ -703,12 +700,13 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, sp, I, t_code, r_code, mode):
                 rvy = vyi - om * lx
                 vn = rvx * nx + rvy * ny
                 vt = rvx * tx + rvy * ty + wri * d
-                fn, fel, ft, ut, mr, mk, wgt = contact_law(
-                    model_n, model_t, model_r, pair, mati, wm, delta, vn, vt,
-                    (dxi + dphi * ly) * tx + (dyi - dphi * lx) * ty + dthi * d, dthi - dphi,
-                    wri - om, ri, mi, mi * 2.0 / 7.0, inertia[i], inertia[i] + mi * ri * ri,
-                    whist[k, H_UT], whist[k, H_MR], v_reg, eta_r, dt, stat,
-                )  # fmt: skip
+                cw = Contact(delta, vn, vt,
+                             (dxi + dphi * ly) * tx + (dyi - dphi * lx) * ty + dthi * d,
+                             dthi - dphi, wri - om, ri, mi, mi * 2.0 / 7.0, inertia[i],
+                             inertia[i] + mi * ri * ri, whist[k, H_UT],
+                             whist[k, H_MR])  # fmt: skip
+                fn, fel, ft, ut, mr, mk, wgt = contact_law(model_n, model_t, model_r, pair,
+                                                           mati, wm, cw, M, stat)  # fmt: skip
                 b = -1
                 eimp = 0.0
                 if trial_history(whist, whist_t, k, ut, mk, delta, vn):

@@ -117,6 +117,30 @@ class ForceModel(NamedTuple):
     dt: float
 
 
+class Contact(NamedTuple):
+    """One contact as the contact law takes it (``forces.contact_law``), pair or wall
+    alike: the overlap δ [m], the normal and tangential relative speeds v_n, v_t [m/s],
+    the tangential displacement Δu_t [m] and relative rotation Δθ_rel [rad] since the
+    committed state, the relative spin ω_rel [rad/s]; the effective radius R* [m] and
+    mass m* [kg], the tangential mass m_t [kg] (``tangential_coulomb``), the rolling
+    inertias I_eff, I_r [kg m²] (``rolling_constant``, ``rolling_epsd``); the committed
+    spring u_t [m] and rolling moment [N m] (a wall: R* = r_i, m* = m_i)."""
+
+    delta: float
+    vn: float
+    vt: float
+    dut: float
+    dthr: float
+    wrel: float
+    rstar: float
+    mstar: float
+    mt: float
+    ieff: float
+    irol: float
+    ut_old: float
+    mr_old: float
+
+
 class Outputs(NamedTuple):
     """What a force evaluation writes (``forces.evaluate_forces``): force (N,2) [N],
     torque (N,) [N m], wall_torque (W,) [N m], diag (``forces.D_*``), rates
