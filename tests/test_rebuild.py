@@ -15,7 +15,7 @@ import pytest
 from helpers import collide, head_on, overlap_pair
 
 import millsim.engine.integrators as integ
-from millsim.engine.records import Rebuild
+from millsim.engine.records import Motion, Rebuild
 
 SKIN = 1e-3
 DT = 1e-4
@@ -29,8 +29,10 @@ def check(x, v, a, x_build, *, t=0.0, wall_w=(), rmax=(), bounds=(-1.0, 1.0, -1.
     none = np.zeros(0)
     R = Rebuild(SKIN, x_build, np.zeros(n_w), np.array(bounds), np.array(rmax, float), none,
                 none.astype(np.int64), none.astype(np.int64), none.astype(np.int64))
-    status = integ.check_lists(t, DT, x, v, a, R, np.array(wall_w, float), np.zeros(n_w),
-                               stats, watch, exact)  # fmt: skip
+    n, z1 = len(x), np.zeros(len(x))
+    S = Motion(x, v, a, np.zeros_like(x), z1, z1, z1, z1, z1, z1, z1, np.zeros(n, np.int64))
+    status = integ.check_lists(t, DT, S, R, np.array(wall_w, float), np.zeros(n_w), stats,
+                               watch, exact)  # fmt: skip
     return status, stats, watch
 
 

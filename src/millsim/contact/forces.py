@@ -621,7 +621,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, sp, I, t_code, r_code, mode):
             if wr:  # keep this contribution; add only its change
                 on, wgt = _store_bin_weight(cache, k, rd, b, on, wgt, imp_pend[0])
                 fx, fy, ti, tj, pd, pt, pr, fmag = _store8(
-                    cache, k, rd, fx, fy, ti, tj, pd, pt, pr, fmag)  # fmt: skip
+                    cache, k, rd, (fx, fy, ti, tj, pd, pt, pr, fmag))  # fmt: skip
             fxi += fx
             fyi += fy
             tqi += ti
@@ -740,7 +740,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, sp, I, t_code, r_code, mode):
                 wcache[k, C_WEAR] = wear
                 wcache[k, C_EIMP] = eimp
                 fx, fy, ti, tw, pd, pt, pr, fmag = _store8(
-                    wcache, k, rd, fx, fy, ti, tw, pd, pt, pr, fmag)  # fmt: skip
+                    wcache, k, rd, (fx, fy, ti, tw, pd, pt, pr, fmag))  # fmt: skip
                 pw -= pw_old
                 wear -= wear_old
                 eimp -= e_old
@@ -812,9 +812,10 @@ def _store_bin_weight(cache, k, rd, b, on, wgt, imp_row):
 
 
 @jit_kernel
-def _store8(cache, k, rd, a0, a1, a2, a3, a4, a5, a6, a7):
-    """Store a contact's contributions in columns 0-7 of ``cache[k]``; return them less
-    the values stored there before if ``rd`` (else as they are)."""
+def _store8(cache, k, rd, vals):
+    """Store a contact's contributions ``vals`` (8 floats) in columns 0-7 of ``cache[k]``;
+    return them less the values stored there before if ``rd`` (else as they are)."""
+    a0, a1, a2, a3, a4, a5, a6, a7 = vals
     if rd:
         o0, o1, o2, o3 = cache[k, 0], cache[k, 1], cache[k, 2], cache[k, 3]
         o4, o5, o6, o7 = cache[k, 4], cache[k, 5], cache[k, 6], cache[k, 7]
@@ -882,10 +883,14 @@ def contact_energy(pair, mi, mj, delta, rstar):
 
 
 @jit
-def elastic_energy(x, radius, mat, pair, nb_start, nb_j, wnb_start, wnb_s, seg_world, seg_next,
-                   wall_mat, seg_wall):  # fmt: skip
+def elastic_energy(P, L, M):
     """Σ of the normal springs' energy (``contact_energy``; Hertz 8/15 E* sqrt(R*) δ^{5/2})
-    over all current contacts [J]."""
+    over all current contacts [J]: the particles' x, radius and material of ``P``, the
+    lists of ``L``, the pair table and the walls of ``M`` (``ForceModel``, ``seg_world``
+    placed at this time)."""
+    x, radius, mat, pair = P.x, P.radius, P.mat, M.pair
+    nb_start, nb_j, wnb_start, wnb_s = L.nb_start, L.nb_j, L.wnb_start, L.wnb_s
+    seg_world, seg_next, wall_mat, seg_wall = M.seg_world, M.seg_next, M.wall_mat, M.seg_wall
     e = 0.0
     for i in range(x.shape[0]):
         for k in range(nb_start[i], nb_start[i + 1]):

@@ -147,11 +147,12 @@ SAMPLE = -2  # ``_steps``: a series sample is due after the step just done
 
 
 @jit_kernel
-def check_lists(t, dt, x, v, a, R, wall_w, wall_ramp, stats, watch, exact):
+def check_lists(t, dt, S, R, wall_w, wall_ramp, stats, watch, exact):
     """Whether the lists are still valid for the step from t to t+dt: OK, REBUILD, or a
-    failure (NOT_FINITE, ESCAPED; the particle in ``stats[S_BAD]``).  ``R``: the
-    ``Rebuild`` record (skin, build positions and angles, bounds, the walls' radii);
-    ``wall_w``, ``wall_ramp`` the walls' speeds and ramps.
+    failure (NOT_FINITE, ESCAPED; the particle in ``stats[S_BAD]``).  ``S``: the state
+    (``Motion``: x, v, a); ``R``: the ``Rebuild`` record (skin, build positions and
+    angles, bounds, the walls' radii); ``wall_w``, ``wall_ramp`` the walls' speeds and
+    ramps.
 
     ``watch`` (N_WATCH,) holds the state's largest displacement, speed and acceleration
     (and any particle out of bounds) if W_VALID is set, else it is filled here;
@@ -160,6 +161,7 @@ def check_lists(t, dt, x, v, a, R, wall_w, wall_ramp, stats, watch, exact):
     twice their largest displacement since the build is below the skin; else this
     step's motion v dt + a dt² is added to it (a bound).
     """
+    x, v, a = S.x, S.v, S.a
     x_build, phi_build, skin, wall_rmax = R.x_build, R.phi_build, R.skin, R.wall_rmax
     if watch[W_VALID] == 0.0:
         scan_state(x, v, a, x_build, R.bounds, watch)
@@ -245,7 +247,7 @@ def maybe_rebuild(t, dt, S, L, M, R, stats, force_build, watch, nt):
     (``check_lists`` then ``build_lists``, on ``nt`` threads; always with ``force_build``).
     Returns a status code; on OK the lists are valid for the step from t to t+dt.
     """
-    status = check_lists(t, dt, S.x, S.v, S.a, R, M.wall_w, M.wall_ramp, stats, watch, False)
+    status = check_lists(t, dt, S, R, M.wall_w, M.wall_ramp, stats, watch, False)
     if status == OK and not force_build:
         return OK
     if status != OK and status != REBUILD:
@@ -391,7 +393,6 @@ def _steps(step_from, swapped, rebuilt, D, K, W, mt, mr):
     C, S, L, M, R, O, A = D.control, D.motion, D.lists, D.model, D.rebuild, D.outputs, D.acc
     samp, ev = D.samples, D.events
     integrator, nsteps, step0, dt = C.integrator, C.nsteps, C.step0, K.dt
-    x, v, a = S.x, S.v, S.a
     nb_start, nb_j, hist, pk = L.nb_start, L.nb_j, L.hist, L.pk
     wnb_start, wnb_s, whist, newk = L.wnb_start, L.wnb_s, L.whist, L.newk
     rates, seg_rate, seg_imp, imp_pend, diag = O.rates, O.seg_rate, O.seg_imp, O.imp_pend, \
@@ -419,8 +420,7 @@ def _steps(step_from, swapped, rebuilt, D, K, W, mt, mr):
             # the integrator's start of a step: the time its positions x are at now,
             # where the lists are checked and built (t; Verlet's drift: t + dt)
             t_x = _begin(integrator, t, S, K)
-            status = check_lists(t, dt, x, v, a, R, M.wall_w, M.wall_ramp, stats, K.watch,
-                                 t_x > t)  # fmt: skip
+            status = check_lists(t, dt, S, R, M.wall_w, M.wall_ramp, stats, K.watch, t_x > t)
             if status != OK:  # REBUILD (``advance`` builds and calls again) or a failure
                 return status, step, swapped, False
         # the step: its state whole at t + dt if the call returns or samples after it

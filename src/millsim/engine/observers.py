@@ -131,5 +131,5 @@ def elastic_energy_of(sim: Simulation) -> float:
     s, m, c = sim.state, sim.model, sim.lists
     place_segments(sim.time, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp,
                    sim.seg_world)  # fmt: skip
-    return float(elastic_energy(s.x, s.radius, s.mat, m.pair, c.nb_start, c.nb_j, c.wnb_start,
-                                c.wnb_s, sim.seg_world, m.seg_next, m.wall_mat, m.seg_wall))
+    P, L, M, _ = sim.force_args(s.x, s.v, s.w, s.a, s.al, sim.pstat[:0], pk=c.pk)
+    return float(elastic_energy(P, L, M))

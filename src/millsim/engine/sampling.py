@@ -97,11 +97,9 @@ def sample_row(row, t, S, L, M, R, O, acc, mill):
     ``mill`` (``MillSample``): with ``on`` the flight fraction (``gap`` [m]) and, from
     ``t_avg`` on, the occupancy of the band r_band..r_shell about (cx, cy) added into
     ``occ``."""
-    x, v, w, radius, mass, inertia, mat = S.x, S.v, S.w, S.radius, S.mass, S.inertia, S.mat
-    seg_local, seg_wall, seg_next, seg_world = M.seg_local, M.seg_wall, M.seg_next, M.seg_world
-    wall_center, wall_w, wall_ramp, wall_mat = M.wall_center, M.wall_w, M.wall_ramp, M.wall_mat
-    nb_start, nb_j, wnb_start, wnb_s = L.nb_start, L.nb_j, L.wnb_start, L.wnb_s
-    pair, gravity = M.pair, M.gravity
+    x, v, w, radius, mass, inertia = S.x, S.v, S.w, S.radius, S.mass, S.inertia
+    seg_local, seg_wall, seg_world = M.seg_local, M.seg_wall, M.seg_world
+    wall_center, wall_w, wall_ramp, gravity = M.wall_center, M.wall_w, M.wall_ramp, M.gravity
     diag, wall_torque = O.diag, O.wall_torque
     on, cx, cy, gap, t_avg = mill.on, mill.cx, mill.cy, mill.gap, mill.t_avg
     r_band, r_shell, bin_deg, occ = mill.r_band, mill.r_shell, mill.bin_deg, mill.occ
@@ -116,8 +114,7 @@ def sample_row(row, t, S, L, M, R, O, acc, mill):
     row[ROW_MX] = mx
     row[ROW_MY] = my
     row[ROW_LZ] = lz
-    row[ROW_EEL] = elastic_energy(x, radius, mat, pair, nb_start, nb_j, wnb_start, wnb_s,
-                                  seg_world, seg_next, wall_mat, seg_wall)  # fmt: skip
+    row[ROW_EEL] = elastic_energy(S, L, M)
     flight = 0.0
     n = x.shape[0]
     if on and n > 0:
