@@ -12,6 +12,7 @@ import numpy as np
 
 from millsim.contact import models
 from millsim.contact.pairs import P_CN, P_CT, P_DF, P_ESTAR, P_GSTAR, P_KN, P_MD, P_MU_R, P_MU_S
+from millsim.engine.records import Contact
 
 
 def all_pairs_within(x: np.ndarray, radius: np.ndarray, gap: float) -> set[tuple[int, int]]:
@@ -46,6 +47,11 @@ def wall_points(px, py, segs):
     return pts
 
 
+def tparams(p):
+    """The tangential slot's parameters of a pair-table row (``models.tangential_force``)."""
+    return p[P_GSTAR], p[P_CT], p[P_DF], p[P_MU_S], p[P_MD]
+
+
 def forces(sim, t=0.0):
     """Force (N,2), torque (N,) and wall torques at the current state, fresh contacts
     (no spring history, no displacement in the step), walls at angle φ(t)."""
@@ -78,14 +84,13 @@ def forces(sim, t=0.0):
                               p[P_KN], p[P_CN])  # fmt: skip
             mt = 1 / (1 / s.mass[i] + 1 / s.mass[j] + s.radius[i] ** 2 / s.inertia[i]
                       + s.radius[j] ** 2 / s.inertia[j])  # fmt: skip
-            ft, _ = tf(m.model_t, 0.0, 0.0, vt, fn, delta, ca, math.sqrt(ca * mstar), mstar,
-                       p[P_GSTAR], p[P_CT], p[P_DF], p[P_MU_S], p[P_MD], m.v_reg, mt,
-                       dt)  # fmt: skip
             ieff = 1 / (1 / s.inertia[i] + 1 / s.inertia[j])
             ai = s.inertia[i] + s.mass[i] * s.radius[i] ** 2
             aj = s.inertia[j] + s.mass[j] * s.radius[j] ** 2
-            mr, _ = rf(m.model_r, 0.0, 0.0, s.w[i] - s.w[j], fn, sn, p[P_MU_R], ieff,
-                       1 / (1 / ai + 1 / aj), m.eta_r, dt)  # fmt: skip
+            cc = Contact(delta, vn, vt, 0.0, 0.0, s.w[i] - s.w[j], rstar, mstar, mt, ieff,
+                         1 / (1 / ai + 1 / aj), 0.0, 0.0)  # fmt: skip
+            ft, _ = tf(m.model_t, cc, fn, ca, math.sqrt(ca * mstar), tparams(p), m.v_reg, dt)
+            mr, _ = rf(m.model_r, cc, fn, sn, p[P_MU_R], m.eta_r, dt)
             fi = -fn * nn + ft * tt
             f[i] += fi
             f[j] -= fi
@@ -119,11 +124,10 @@ def forces(sim, t=0.0):
                 ca = math.sqrt(r * delta)
                 fn, _, sn, _ = nf(m.model_n, delta, vn, ca, math.sqrt(ca * mi), mi, p[P_ESTAR],
                                   p[P_KN], p[P_CN])  # fmt: skip
-                ft, _ = tf(m.model_t, 0.0, 0.0, vt, fn, delta, ca, math.sqrt(ca * mi), mi,
-                           p[P_GSTAR], p[P_CT], p[P_DF], p[P_MU_S], p[P_MD], m.v_reg,
-                           1 / (1 / mi + r * r / ii), dt)  # fmt: skip
-                mr, _ = rf(m.model_r, 0.0, 0.0, s.w[i] - om, fn, sn, p[P_MU_R], ii,
-                           ii + mi * r * r, m.eta_r, dt)  # fmt: skip
+                cc = Contact(delta, vn, vt, 0.0, 0.0, s.w[i] - om, r, mi,
+                             1 / (1 / mi + r * r / ii), ii, ii + mi * r * r, 0.0, 0.0)
+                ft, _ = tf(m.model_t, cc, fn, ca, math.sqrt(ca * mi), tparams(p), m.v_reg, dt)
+                mr, _ = rf(m.model_r, cc, fn, sn, p[P_MU_R], m.eta_r, dt)
                 fi = -fn * nn + ft * tt
                 f[i] += fi
                 tq[i] += d * ft + mr

@@ -216,6 +216,14 @@ def model_codes(model) -> tuple[int, int]:
 
 
 @jit_inline
+def tangential_params(pair, mi, mj):
+    """The tangential slot's parameters of the pair (mi, mj) (``models.tangential_force``):
+    (G*, the Mindlin dashpot factor, the damping law's factor, μ_s, the M–D limit factor)."""
+    return (pair[mi, mj, P_GSTAR], pair[mi, mj, P_CT], pair[mi, mj, P_DF],
+            pair[mi, mj, P_MU_S], pair[mi, mj, P_MD])  # fmt: skip
+
+
+@jit_inline
 def contact_law(model_n, model_t, model_r, pair, mi, mj, c, M, stat):
     """The four slots for one contact ``c`` (``records.Contact``), pair or wall alike.
 
@@ -229,13 +237,9 @@ def contact_law(model_n, model_t, model_r, pair, mi, mj, c, M, stat):
     sam = math.sqrt(ca * mstar)  # the dashpots of Hertz and Mindlin go with sqrt(a m*)
     fn, fel, sn, cn = normal_force(model_n, delta, c.vn, ca, sam, mstar, pair[mi, mj, P_ESTAR],
                                    pair[mi, mj, P_KN], pair[mi, mj, P_CN])  # fmt: skip
-    ft, ut = tangential_force(
-        model_t, c.ut_old, c.dut, c.vt, fn, delta, ca, sam, mstar, pair[mi, mj, P_GSTAR],
-        pair[mi, mj, P_CT], pair[mi, mj, P_DF], pair[mi, mj, P_MU_S], pair[mi, mj, P_MD],
-        M.v_reg, c.mt, dt,
-    )  # fmt: skip
-    mr, mk = rolling_moment(model_r, c.mr_old, c.dthr, c.wrel, fn, sn, pair[mi, mj, P_MU_R],
-                            c.ieff, c.irol, M.eta_r, dt)  # fmt: skip
+    ft, ut = tangential_force(model_t, c, fn, ca, sam, tangential_params(pair, mi, mj), M.v_reg,
+                              dt)  # fmt: skip
+    mr, mk = rolling_moment(model_r, c, fn, sn, pair[mi, mj, P_MU_R], M.eta_r, dt)
     wgt = 0.0
     if stat:  # how strongly the contact ties the particles' accelerations
         st, ctc = tangential_stiffness(model_t, ca, sam, pair[mi, mj, P_GSTAR],

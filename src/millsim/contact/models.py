@@ -207,14 +207,19 @@ def tangential_mindlin_deresiewicz(ut, dut, vt, fn, delta, mstar, df, mu, md):
 
 
 @jit_inline
-def tangential_force(model, ut, dut, vt, fn, delta, a, sam, mstar, gstar, ct, df, mu, md,
-                     v_reg, mt, dt):  # fmt: skip
-    """Dispatch on the tangential model code of ``TANGENTIAL`` (inlined into the loop)."""
+def tangential_force(model, c, fn, a, sam, prm, v_reg, dt):
+    """Dispatch on the tangential model code of ``TANGENTIAL`` (inlined into the loop):
+    the contact ``c`` (``engine.records.Contact``: u_t, Δu_t, v_t, δ, m*, m_t), F_n [N],
+    the contact radius a [m], sam = sqrt(a m*), the pair's parameters ``prm`` = (G*,
+    the Mindlin dashpot factor, the damping law's factor, μ, δ_t,max/(μ δ_n)), v_reg
+    [m/s] and dt [s]."""
+    gstar, ct, df, mu, md = prm
     if model == 0:
-        return tangential_mindlin(ut, dut, vt, fn, a, sam, gstar, ct, mu)
+        return tangential_mindlin(c.ut_old, c.dut, c.vt, fn, a, sam, gstar, ct, mu)
     if model == 1:
-        return tangential_coulomb(vt, fn, mu, v_reg, mt, dt)
-    return tangential_mindlin_deresiewicz(ut, dut, vt, fn, delta, mstar, df, mu, md)
+        return tangential_coulomb(c.vt, fn, mu, v_reg, c.mt, dt)
+    return tangential_mindlin_deresiewicz(c.ut_old, c.dut, c.vt, fn, c.delta, c.mstar, df, mu,
+                                          md)  # fmt: skip
 
 
 @jit_inline
@@ -261,11 +266,13 @@ def rolling_epsd(mr, dthr, wr, fn, sn, mu_r, irol, eta_r):
 
 
 @jit_inline
-def rolling_moment(model, mr, dthr, wr, fn, sn, mu_r, ieff, irol, eta_r, dt):
-    """Dispatch on the rolling model code of ``ROLLING`` (inlined into the loop)."""
+def rolling_moment(model, c, fn, sn, mu_r, eta_r, dt):
+    """Dispatch on the rolling model code of ``ROLLING`` (inlined into the loop): the
+    contact ``c`` (``engine.records.Contact``: the committed moment, Δθ_rel, ω_rel,
+    I_eff, I_r), F_n [N], S_n [N/m], μ_r [m], η_r and dt [s]."""
     if model == 1:
-        return rolling_constant(wr, fn, mu_r, ieff, dt)
+        return rolling_constant(c.wrel, fn, mu_r, c.ieff, dt)
     if model == 2:
-        return rolling_epsd(mr, dthr, wr, fn, sn, mu_r, irol, eta_r)
+        return rolling_epsd(c.mr_old, c.dthr, c.wrel, fn, sn, mu_r, c.irol, eta_r)
     return 0.0, 0.0
 
