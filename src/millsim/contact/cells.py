@@ -31,10 +31,9 @@ def _row_history(i, q0, q1, scr, lst, slot):
     """History rows q0 ≤ q < q1 of the new list in the scratch ``scr`` (row i, keys
     ``scr.key[q]``): each contact's row of the old list ``lst``, zero for a pair new to
     it.  ``slot`` (one entry per possible key, all -1) finds a key's old entry at once
-    and is left all -1.  (A search
-    of the old row per pair, copying by slices, with the history rows swapped along by
-    the partition, took 1.1 ms of a 10⁴ build's 1.85; the search for pairs alone takes
-    0.72, the whole build now ~1.3.)"""
+    and is left all -1.  (A search of the old row per pair, copying by slices, with the
+    history rows swapped along by the partition, took 1.1 ms of a 10⁴ build's 1.85; the
+    search for pairs alone takes 0.72, the whole build now ~1.3.)"""
     new_key, new_hist = scr.key, scr.hist
     old_start, old_key, old_hist = lst.start, lst.key, lst.hist
     for m in range(old_start[i], old_start[i + 1]):

@@ -237,6 +237,9 @@ class Simulation:
         self._scheduled: list[tuple[int, Callable[[Simulation], None]]] = []
         self._ev_buf = np.zeros((0, 4))
         self._ev_count = np.zeros(1, np.int64)
+        # the force loop's int64 scratch as long as the pair list (``Lists.newk``), kept
+        # between calls and made anew only when the list's capacity changes
+        self._newk = np.empty(0, np.int64)
         ro = scn.simulation.reorder_every
         # rebuilds between two sorts of the store by the contact grid's cells (0: never)
         self.reorder_every = (REORDER_REBUILDS if n >= REORDER_MIN_PARTICLES else 0) \
@@ -350,7 +353,7 @@ class Simulation:
                       inertia=s.inertia, mat=s.mat),
             Lists(nb_start=c.nb_start, nb_j=c.nb_j, hist=c.hist, hist_t=c.hist_t,
                   wnb_start=c.wnb_start, wnb_s=c.wnb_s, whist=c.whist, whist_t=c.whist_t,
-                  pk=pk, newk=np.empty(c.nb_j.shape[0], np.int64)),
+                  pk=pk, newk=self._newk_scratch()),
             ForceModel(pair=m.pair, gravity=m.gravity, seg_local=m.seg_local,
                        seg_wall=m.seg_wall, seg_next=m.seg_next, seg_world=self.seg_world,
                        wall_center=m.wall_center, wall_w=m.wall_w, wall_ramp=m.wall_ramp,
@@ -361,6 +364,12 @@ class Simulation:
                     pstat=self.pstat if pstat is None else pstat, imp_pend=self.imp_pend,
                     seg_rate=self.seg_rate, seg_imp=self.seg_imp),
         )  # fmt: skip
+
+    def _newk_scratch(self) -> np.ndarray:
+        """``Lists.newk`` for the pair list's capacity now (scratch of each evaluation)."""
+        if self._newk.shape[0] != self.lists.nb_j.shape[0]:
+            self._newk = np.empty(self.lists.nb_j.shape[0], np.int64)
+        return self._newk
 
     def _kernel(self, nsteps: int, force_build: bool = False) -> tuple[int, int]:
         s, m, c = self.state, self.model, self.lists
