@@ -96,7 +96,33 @@ def _run(args: argparse.Namespace) -> int:
               f"shoulder {deg(summary['shoulder_angle_deg'])}, "
               f"toe {deg(summary['toe_angle_deg'])}, {summary['regime'] or 'regime –'}, "
               f"energy balance error {_num(summary['energy_balance_error'], '.2f', 100)} %")
+    if "breakage_events" in summary:
+        print(ore_line(summary))
+    for w in summary.get("warnings", [])[len(sim.warnings):]:
+        print(f"millsim: warning: {w}", file=sys.stderr)
     return 0
+
+
+def ore_line(summary: dict) -> str:
+    """``ore: 1167 events, P80 16.0 → 6.5 mm, fines 61 %, 0.10 kWh/t (Bond 0.55 kWh/t at
+    Wi 13.1)``: what happened to the ore, from a run's summary."""
+
+    def mm(v: float | None) -> str:
+        return "–" if v is None else f"{1e3 * v:.1f}"
+
+    feed = summary.get("ore_feed_mass_kg") or 0.0
+    fines = 100 * summary["fines_mass_kg"] / feed if feed > 0 else None
+    kwh = summary.get("specific_energy_kWh_per_t")
+    text = (f"ore: {summary['breakage_events']} events, P80 {mm(summary.get('f80_m'))} → "
+            f"{mm(summary.get('p80_m'))} mm, fines {'–' if fines is None else f'{fines:.0f}'} %, "
+            f"{'–' if kwh is None else f'{kwh:.3g}'} kWh/t")  # fmt: skip
+    absorbed = summary.get("ore_absorbed_kWh_per_t")
+    if absorbed is not None and kwh:
+        text += f", absorbed {absorbed:.2g} kWh/t ({100 * absorbed / kwh:.2g} %)"
+    bond = summary.get("bond_energy_kWh_per_t")
+    if bond is not None:
+        text += f" (Bond {bond:.3g} kWh/t at Wi {summary['bond_work_index_kWh_per_t']:.3g})"
+    return text
 
 
 MAX_SPEEDS = 200

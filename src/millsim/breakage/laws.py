@@ -3,6 +3,8 @@ daughters it breaks into (docs/model.md §6).  Plain NumPy, called at events."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from millsim.breakage.spec import Breakage
@@ -13,6 +15,20 @@ def probability(spec: Breakage, energy: np.ndarray) -> np.ndarray:
     ``energy`` E in the spec's unit (J/kg or J)."""
     excess = np.maximum(np.asarray(energy, float) - spec.min_energy, 0.0)
     return -np.expm1(-spec.selection * excess)
+
+
+def vogel_peukert_probability(spec: Breakage, x: float, w: float) -> float:
+    """P = 1 − exp(−f_mat x (W − x W_min / x)) for W > x W_min / x, else 0: one stressing
+    event of specific energy ``w`` W [J/kg] of a particle of size ``x`` [m] (Vogel &
+    Peukert 2003, Powder Technol. 129, 101–110; f_mat [kg/(J m)], x W_min [J m/kg])."""
+    excess = w - spec.x_w_min / x
+    return -math.expm1(-spec.f_mat * x * excess) if excess > 0.0 else 0.0
+
+
+def bond_energy(work_index: float, f80: float, p80: float) -> float:
+    """Bond's law, W = 10 Wi (1/√P80 − 1/√F80) [kWh/t], ``work_index`` Wi [kWh/t],
+    ``f80``, ``p80`` [m] (taken in µm, as the law is written; Bond 1952)."""
+    return 10.0 * work_index * (1.0 / math.sqrt(p80 * 1e6) - 1.0 / math.sqrt(f80 * 1e6))
 
 
 def fragment_count(spec: Breakage, rng: np.random.Generator) -> int:

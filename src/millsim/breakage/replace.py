@@ -16,11 +16,15 @@ replaces a broken parent between two steps:
   smaller still if needed so that their contacts with the parent's neighbours hold
   no more elastic energy than the parent's did (computed with the force loop's own
   contact geometry); the event never raises kinetic plus elastic energy;
-* their contact radii then grow to their own, the surfaces advancing at
-  ``growth_speed``, in increments of 1 % of the radius, each taken only while the
-  daughter is pressed less than 2 % of its radius into any neighbour (a jammed one
-  waits for the tumbling charge to make room): each presses them a little into each
-  other and their neighbours, which the run measures (``breakage_growth_energy_J``).
+* their contact radii then grow to their own into free space only: the daughters of
+  one event grow as one family, radii and offsets from their centre of mass scaled by
+  one factor (at most 1 % of the radius at a time, the surfaces advancing at
+  ``growth_speed`` on average), so that their own gaps scale and their centre of mass
+  stays; a step that would make or deepen a contact with any other particle or a wall
+  is not taken: growth stores no elastic energy and makes no stressing event
+  (``breakage_growth_energy_J`` measures what it stored, zero to round-off).  A
+  daughter pressed into its neighbours waits for the tumbling charge to free it; it
+  keeps its full mass, and does not break until it has grown.
 
 Its attributes are plain data: a checkpoint holds them, and a resumed run breaks the
 same particles at the same steps (the draws of a step come from a generator seeded by
@@ -35,6 +39,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from millsim.breakage.laws import (
+    bond_energy,
     fragment_count,
     probability,
     tavares_damage,
@@ -42,10 +47,12 @@ from millsim.breakage.laws import (
     tavares_fractions,
     tavares_strength,
     tavares_t10,
+    vogel_peukert_probability,
     volume_fractions,
 )
 from millsim.contact.forces import R_WALL, contact_energy
 from millsim.contact.walls import contact_point, place_segments
+from millsim.engine.observers import energies
 from millsim.io.jsonfile import UNDEFINED
 
 if TYPE_CHECKING:
@@ -54,13 +61,12 @@ if TYPE_CHECKING:
 
 GROWTH_STEP = 0.01  # a daughter's radius grows by at most this fraction at a time
 GROWTH_AUTO = 0.01  # growth_speed = "auto": this fraction of the highest expected speed
-# a growing daughter pressed deeper than this fraction of its radius into a neighbour
-# waits (a few times the overlap of a ball resting in a bed)
-GROWTH_MAX_OVERLAP = 0.02
+GROWTH_TRIES = 4  # a family's growth step is halved this many times before it waits
 RING = 0.5  # the daughters' centres on a ring of this fraction of the parent's radius
 STREAM = 0xB2EA  # the breakage draws' stream of the scenario's seed
 EVENT_FIELDS = ("time", "parent_id", "parent_diameter_m", "parent_material", "daughters",
-                "fines", "energy_J", "x", "y", "fines_kg", "shrink", "t10")  # fmt: skip
+                "fines", "energy_J", "x", "y", "fines_kg", "shrink", "t10",
+                "event_energy_J_per_kg")  # fmt: skip
 
 
 class BreakageObserver:
@@ -83,21 +89,29 @@ class BreakageObserver:
         self.events: dict[str, list[float]] = {k: [] for k in EVENT_FIELDS}
         self.daughter_ids: list[float] = []  # the events' daughters, one after the other
         # daughters growing to their radii: id, own radius, first radius, start, end [s]
+        # (family: the event that made it; a family grows together)
         self.growing: dict[str, list[float]] = {k: [] for k in ("id", "target", "first",
-                                                                "t0", "t1")}  # fmt: skip
+                                                                "t0", "t1", "family")}  # fmt: skip
         self.grow_every = 1  # steps between two growth increments
         self.next_growth = -1  # the step of the next increment (-1: none)
         self.growth_energy_J = 0.0  # elastic energy the growth put into contacts
         self.removed_energy_J = 0.0  # elastic and spin energy the events took out, fines'
+        # compression energy the broken parents had taken up, less what daughters inherit
+        # [J] (with the damage of the ore in the scene: what the ore absorbed)
+        self.absorbed_broken_J = 0.0
+        self.absorbed_start_J = float(s.damage[np.isin(s.mat, self.mats)].sum())
+        self.feed_p80 = math.nan  # F80 [m], the ore's P80 at the start
         self.psd: dict[str, list[float]] = {k: [] for k in ("time", "p50", "p80", "fines",
                                                             "events")}  # fmt: skip
         self._record(sim, -math.inf)
+        self.feed_p80 = self.psd["p80"][0]
         sim.track_contacts = True
         sim.tracked[self.mats] = True
-        for k in self.mats:  # (below E_min the law has nothing to decide: P = 0)
+        for k in self.mats:  # (below the thresholds the law has nothing to decide: P = 0)
             spec = self.spec(sim, k)
             sim.track_threshold[k] = spec.min_energy if spec.model == "exponential" else 0.0
             sim.track_specific[k] = spec.energy == "specific"
+            sim.track_event[k] = spec.x_w_min if spec.model == "vogel-peukert" else 0.0
         sim.contact_end_handlers.append(self.on_contact_end)
 
     # ---------------------------------------------------------------- decisions
@@ -107,21 +121,25 @@ class BreakageObserver:
     def on_contact_end(self, sim: Simulation, ended: dict) -> None:
         """Each ended contact of a breakable particle is one chance to break it:
         ``exponential``, a draw against P(E) of its accumulated energy
-        (``laws.probability``); ``tavares``, the contact's specific energy E_k against
-        the particle's fracture energy (drawn at its first contact end), which an
-        impact below it lowers (``laws.tavares_damage``).  The parents are then
-        replaced, one after the other, in the order of the contacts."""
+        (``laws.probability``); ``vogel-peukert``, a draw against P(W, x) of the
+        contact's own specific energy W (``laws.vogel_peukert_probability``);
+        ``tavares``, the contact's specific energy E_k against the particle's fracture
+        energy (drawn at its first contact end), which an impact below it lowers
+        (``laws.tavares_damage``).  The parents are then replaced, one after the
+        other, in the order of the contacts."""
         s = sim.state
         rng = np.random.default_rng([self.seed, STREAM, s.step])
         growing = set(int(q) for q in self.growing["id"])
-        parents: dict[int, float] = {}  # id: the breaking contact's E_k [J/kg] (tavares)
+        parents: dict[int, float] = {}  # id: the breaking contact's E_k [J/kg]
         for r, i in enumerate(ended["particle"].tolist()):
             pid = int(s.ids[i])
-            if pid in parents or pid in growing:  # (a growing daughter does not break)
+            # (a growing daughter does not break: at its shrunk contact radius with its
+            # full mass its own daughters would be shrunk again, and press deeper)
+            if pid in parents or pid in growing:
                 continue
             spec = self.spec(sim, int(s.mat[i]))
+            e_k = float(ended["energy_J"][r]) / s.mass[i]
             if spec.model == "tavares":
-                e_k = float(ended["energy_J"][r]) / s.mass[i]
                 if s.strength[i] <= 0.0:
                     s.strength[i] = tavares_strength(spec, self.size(sim, i), rng)
                 if e_k >= s.strength[i]:
@@ -129,10 +147,13 @@ class BreakageObserver:
                 else:
                     s.strength[i] *= 1.0 - tavares_damage(spec, e_k, s.strength[i])
                 continue
-            e = s.damage[i] / s.mass[i] if spec.energy == "specific" else s.damage[i]
-            p = float(probability(spec, e))
+            if spec.model == "vogel-peukert":
+                p = vogel_peukert_probability(spec, self.size(sim, i), e_k)
+            else:
+                e = s.damage[i] / s.mass[i] if spec.energy == "specific" else s.damage[i]
+                p = float(probability(spec, e))
             if p > 0.0 and rng.random() < p:
-                parents[pid] = math.nan
+                parents[pid] = e_k
         for pid, e_k in parents.items():
             self.replace(sim, int(np.flatnonzero(s.ids == pid)[0]), rng, e_k)
         if parents:
@@ -160,7 +181,9 @@ class BreakageObserver:
         spec = self.spec(sim, mat)
         material = sim.scenario.materials[mat]
         n = fragment_count(spec, rng)
-        r_p, m_p, x_p = float(s.radius[i]), float(s.mass[i]), s.x[i].copy()
+        # r_p its own radius (by mass), r_c its contact radius (smaller while it grows)
+        r_p, r_c = 0.5 * self.size(sim, i), float(s.radius[i])
+        m_p, x_p = float(s.mass[i]), s.x[i].copy()
         v_p, w_p = s.v[i].copy(), float(s.w[i])
         t10 = math.nan
         forced = np.zeros(n, bool)
@@ -187,20 +210,21 @@ class BreakageObserver:
             pos = x_p[None, :]
         else:
             ang = rng.uniform(0.0, 2.0 * math.pi) + 2.0 * math.pi * np.arange(k) / max(k, 1)
-            pos = x_p + RING * r_p * np.column_stack([np.cos(ang), np.sin(ang)])
+            pos = x_p + RING * r_c * np.column_stack([np.cos(ang), np.sin(ang)])
         rk = radius[keep]
-        shrink = 1.0
+        shrink = min(1.0, r_c / float(rk.max())) if k else 1.0
         if k >= 2:
-            chord = 2.0 * RING * r_p * math.sin(math.pi / k)
+            chord = 2.0 * RING * r_c * math.sin(math.pi / k)
             pairs = rk + np.roll(rk, -1)
-            shrink = min(1.0, (1.0 - RING) * r_p / float(rk.max()), chord / float(pairs.max()))
-        before = self._contact_energy(sim, i, x_p[None, :], np.array([r_p]))
+            shrink = min(1.0, (1.0 - RING) * r_c / float(rk.max()), chord / float(pairs.max()))
+        before = self._contact_energy(sim, i, x_p[None, :], np.array([r_c]))
         after = self._contact_energy(sim, i, pos, shrink * rk)
         while after > before and shrink > 1e-3:  # no more elastic energy than the parent's
             shrink = max(0.8 * shrink, 1e-3)
             after = self._contact_energy(sim, i, pos, shrink * rk)
         inertia = 0.4 * mass[keep] * rk**2
         damage = float(s.damage[i])
+        self.absorbed_broken_J += damage
         ev = self.events
         ev["time"].append(sim.time)
         ev["parent_id"].append(float(s.ids[i]))
@@ -213,6 +237,7 @@ class BreakageObserver:
         ev["y"].append(float(x_p[1]))
         ev["fines_kg"].append(fines)
         ev["shrink"].append(shrink)
+        ev["event_energy_J_per_kg"].append(e_k)
         ev["t10"].append(t10)
         mask = np.zeros(sim.n_particles, bool)
         mask[i] = True
@@ -220,6 +245,7 @@ class BreakageObserver:
         sim.remove_particles(mask)
         if k > 0:
             share = mass[keep] / m_p if spec.inherit_damage else np.zeros(k)
+            self.absorbed_broken_J -= damage * float(share.sum())
             ids = sim.append_particles(material.name, pos, shrink * rk, v=np.tile(v_p, (k, 1)),
                                        w=np.full(k, w_p), damage=damage * share,
                                        mass=mass[keep], inertia=inertia)  # fmt: skip
@@ -238,6 +264,7 @@ class BreakageObserver:
                 self.growing["first"].append(shrink * r)
                 self.growing["t0"].append(sim.time)
                 self.growing["t1"].append(sim.time + span)
+                self.growing["family"].append(float(len(self.events["time"]) - 1))
                 # increments of at most GROWTH_STEP of the radius
                 everys.append(max(1, int(span / sim.dt * GROWTH_STEP / (1.0 - shrink))))
             every = min(everys)
@@ -284,56 +311,109 @@ class BreakageObserver:
         return self.next_growth
 
     def on_step(self, sim: Simulation) -> None:
-        """Grow each growing daughter's contact radius by GROWTH_STEP of its own, unless
-        it is pressed into a neighbour deeper than GROWTH_MAX_OVERLAP of its radius
-        (jammed: it waits for the charge to make room); measure the elastic energy the
-        growth adds."""
+        """Grow the growing daughters, each family (the daughters of one event) as one:
+        radii and the offsets from the family's centre of mass scaled by one factor
+        g ≤ 1 + GROWTH_STEP / (r / r_own), so that the family's own gaps scale with it
+        and its centre of mass stays (gravity's energy is unchanged).  A g is taken only
+        if no daughter's new disc deepens a contact with a particle outside the family
+        or a wall segment (``fits``; g halved up to GROWTH_TRIES times, else the family
+        waits).  The elastic energy the growth adds (from the contacts' R* only) is
+        measured and booked."""
         g = self.growing
         s = sim.state
         where = {int(q): k for k, q in enumerate(s.ids.tolist())}
         alive = [k for k, q in enumerate(g["id"]) if int(q) in where]
-        index = np.asarray([where[int(g["id"][k])] for k in alive], np.int64)
-        deep = self._largest_overlap(sim, index)
-        grow = [k for k, d in zip(alive, deep.tolist(), strict=True) if d < GROWTH_MAX_OVERLAP]
-        if grow:
-            rows = np.asarray([where[int(g["id"][k])] for k in grow], np.int64)
-            radius = np.minimum(s.radius[rows] + GROWTH_STEP * np.asarray(g["target"])[grow],
-                                np.asarray(g["target"])[grow])  # fmt: skip
-            booked = sim.removed_energy  # (a resize books the elastic energy it adds)
-            sim.resize(rows, radius)
-            self.growth_energy_J += booked - sim.removed_energy
-        keep = [k for k in alive
-                if s.radius[where[int(g["id"][k])]] < g["target"][k]]  # fmt: skip
+        families: dict[int, list[int]] = {}
+        for k in alive:
+            families.setdefault(int(g["family"][k]), []).append(k)
+        groups = [c for members in families.values()
+                  for c in self._clusters(sim, [where[int(g["id"][k])] for k in members],
+                                          members)]  # fmt: skip
+        new_x, new_r = [], []
+        rows_all = []
+        place_segments(sim.time, sim.model.seg_local, sim.model.seg_wall, sim.model.wall_center,
+                       sim.model.wall_w, sim.model.wall_ramp, sim.seg_world)  # fmt: skip
+        for members in groups:
+            rows = np.asarray([where[int(g["id"][k])] for k in members], np.int64)
+            target = np.asarray([g["target"][k] for k in members])
+            r = s.radius[rows]
+            cap = float(np.min(target / r))
+            if cap <= 1.0:
+                continue
+            m = s.mass[rows]
+            com = (m @ s.x[rows]) / m.sum()
+            step = GROWTH_STEP * float(np.max(target / r))
+            for tries in range(GROWTH_TRIES):
+                f = min(1.0 + step / 2**tries, cap)
+                x = com + f * (s.x[rows] - com)
+                if self.fits(sim, rows, x, f * r):
+                    new_x.append(x)
+                    new_r.append(np.minimum(f * r, target))
+                    rows_all.append(rows)
+                    break
+        if rows_all:
+            rows = np.concatenate(rows_all)
+            before = sum(energies(sim))
+            s.x[rows] = np.concatenate(new_x)
+            sim.removed_energy += before - sum(energies(sim))  # (the lists' contacts)
+            sim.resize(rows, np.concatenate(new_r))  # (books what it adds)
+            self.growth_energy_J += sum(energies(sim)) - before
+        keep = [k for k in alive if s.radius[where[int(g["id"][k])]] < g["target"][k]]
         for key in g:
             g[key] = [g[key][k] for k in keep]
         self.next_growth = s.step + self.grow_every if g["id"] else -1
 
-    def _largest_overlap(self, sim: Simulation, index: np.ndarray) -> np.ndarray:
-        """The largest overlap of each particle ``index`` with a listed partner or wall
-        segment, as a fraction of its radius."""
-        s, m, c = sim.state, sim.model, sim.lists
-        out = np.zeros(len(index))
-        if not len(index):
-            return out
-        row, key = c.pairs()
-        pos = {int(i): q for q, i in enumerate(index.tolist())}
-        mine = np.isin(row, index) | np.isin(key, index)
-        a, b = row[mine], key[mine]
-        over = s.radius[a] + s.radius[b] - np.hypot(*(s.x[a] - s.x[b]).T)
-        for i, j, o in zip(a.tolist(), b.tolist(), over.tolist(), strict=True):
-            for p in (i, j):
-                if p in pos:
-                    out[pos[p]] = max(out[pos[p]], o / s.radius[p])
-        place_segments(sim.time, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp,
-                       sim.seg_world)  # fmt: skip
-        for i, q in pos.items():
-            for sg in c.wnb_s[c.wnb_start[i]:c.wnb_start[i + 1]].tolist():
-                ok, qx, qy = contact_point(float(s.x[i, 0]), float(s.x[i, 1]), sim.seg_world,
-                                           sg, m.seg_next)  # fmt: skip
-                if ok:
-                    o = s.radius[i] - math.hypot(qx - s.x[i, 0], qy - s.x[i, 1])
-                    out[q] = max(out[q], o / s.radius[i])
-        return out
+    @staticmethod
+    def _clusters(sim: Simulation, rows: list[int], members: list[int]) -> list[list[int]]:
+        """``members`` (of one family, at particles ``rows``) in clusters that grow as
+        one: two belong together when their gap is below GROWTH_STEP of their radii
+        (growing alone, they would close it); a member far from its siblings grows
+        about its own centre."""
+        s = sim.state
+        x, r = s.x[rows], s.radius[rows]
+        gap = np.hypot(*(x[:, None, :] - x[None, :, :]).transpose(2, 0, 1)) \
+            - (r[:, None] + r[None, :])  # fmt: skip
+        near = gap < 2.0 * GROWTH_STEP * (r[:, None] + r[None, :])
+        label = list(range(len(rows)))
+        for a in range(len(rows)):  # (a handful of members: plain label spreading)
+            for b in range(a + 1, len(rows)):
+                if near[a, b] and label[a] != label[b]:
+                    old, new = label[b], label[a]
+                    label = [new if q == old else q for q in label]
+        out: dict[int, list[int]] = {}
+        for q, k in zip(label, members, strict=True):
+            out.setdefault(q, []).append(k)
+        return list(out.values())
+
+    def fits(self, sim: Simulation, rows: np.ndarray, x: np.ndarray, radius: np.ndarray) -> bool:
+        """Whether the particles ``rows`` moved to ``x`` (k, 2) [m] at contact radii
+        ``radius`` [m] deepen no contact with a particle outside ``rows`` or a wall
+        segment (``sim.seg_world`` placed at the time now): each gap to them is ≥ 0 or,
+        where they touch already, no smaller than now.  Every particle and segment is
+        looked at, not only the listed ones, so that no growth outruns the lists."""
+        s = sim.state
+        others = np.ones(sim.n_particles, bool)
+        others[rows] = False
+        xo, ro = s.x[others], s.radius[others]
+        sw = sim.seg_world
+        a, e = sw[:, :2], sw[:, 2:] - sw[:, :2]
+        ee = np.maximum(np.einsum("ij,ij->i", e, e), 1e-300)
+
+        def wall_distance(p: np.ndarray) -> np.ndarray:
+            u = np.clip(np.einsum("ij,ij->i", p - a, e) / ee, 0.0, 1.0)
+            return np.hypot(*(p - a - u[:, None] * e).T)
+
+        for q, i in enumerate(rows.tolist()):
+            old = np.hypot(*(xo - s.x[i]).T) - ro - s.radius[i]
+            new = np.hypot(*(xo - x[q]).T) - ro - radius[q]
+            if np.any(new < np.minimum(old, 0.0)):
+                return False
+            if len(sw):
+                old = wall_distance(s.x[i]) - s.radius[i]
+                new = wall_distance(x[q]) - radius[q]
+                if np.any(new < np.minimum(old, 0.0)):
+                    return False
+        return True
 
     # ---------------------------------------------------------------- measurements
     def ore_sizes(self, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
@@ -381,27 +461,65 @@ class BreakageObserver:
                 "fines_mass_kg": np.asarray(self.psd["fines"])[k],
                 "breakage_events": np.asarray(self.psd["events"])[k]}  # fmt: skip
 
+    def absorbed_J(self, sim: Simulation) -> float:
+        """The compression energy [J] the ore has taken up since the start: its share of
+        every ended contact (``State.damage``), the broken parents' included."""
+        s = sim.state
+        now = float(s.damage[np.isin(s.mat, self.mats)].sum())
+        return now + self.absorbed_broken_J - self.absorbed_start_J
+
+    def bond_work_index(self, sim: Simulation) -> float:
+        """Wi [kWh/t] of the breakable materials (their mass-weighted mean where several
+        give one; NaN if none does)."""
+        wi = [(self.feed_kg[k], self.spec(sim, k).bond_work_index) for k in self.mats
+              if self.spec(sim, k).bond_work_index is not None]  # fmt: skip
+        if not wi or sum(w for w, _ in wi) <= 0.0:
+            return math.nan
+        return sum(w * v for w, v in wi) / sum(w for w, _ in wi)
+
     def summary(self, sim: Simulation) -> dict:
+        """The ore's books: events, sizes, masses and energies per tonne of feed
+        (docs/mill.md)."""
         d, w = self.ore_sizes(sim)
         feed = float(self.feed_kg[self.mats].sum())
         fines = float(self.fines_kg[self.mats].sum())
         work = float(sum(sim.acc[R_WALL + 2 * k] for k in range(len(sim.model.wall_w))))
+        tonnes = feed / 1e3
+        per_t = work / 3.6e6 / tonnes if feed > 0 else math.nan
+        absorbed = self.absorbed_J(sim) / 3.6e6 / tonnes if feed > 0 else math.nan
+        p80 = self.passing(sim, 0.8)
+        wi = self.bond_work_index(sim)
+        bond = bond_energy(wi, self.feed_p80, p80) if math.isfinite(wi) and p80 > 0 \
+            and self.feed_p80 > 0 else math.nan  # fmt: skip
+        reasons = {
+            "p50_m": "no particles of a breakable material in the scene",
+            "p80_m": "no particles of a breakable material in the scene",
+            "f80_m": "no particles of a breakable material at the start",
+            "specific_energy_kWh_per_t": "no particles of a breakable material at the start",
+            "ore_absorbed_kWh_per_t": "no particles of a breakable material at the start",
+            "breakage_energy_fraction": "the walls did no work",
+            "energy_per_fines_kWh_per_t": "no fines made yet",
+            "bond_work_index_kWh_per_t": "no bond_work_index given",
+            "bond_energy_kWh_per_t": "no bond_work_index given" if not math.isfinite(wi)
+            else "no P80 or F80",
+        }
         return {
             "breakage_events": len(self.events["time"]),
             "ore_mass_kg": float(w.sum()),
             "fines_mass_kg": fines,
             "ore_feed_mass_kg": feed,
+            "f80_m": self.feed_p80,
             "p50_m": self.passing(sim, 0.5),
-            "p80_m": self.passing(sim, 0.8),
-            "specific_energy_kWh_per_t": work / 3.6e6 / (feed / 1e3) if feed > 0 else math.nan,
+            "p80_m": p80,
+            "specific_energy_kWh_per_t": per_t,
+            "ore_absorbed_kWh_per_t": absorbed,
+            "breakage_energy_fraction": absorbed / per_t if per_t > 0 else math.nan,
             "energy_per_fines_kWh_per_t": work / 3.6e6 / (fines / 1e3) if fines > 0
             else math.nan,
+            "bond_work_index_kWh_per_t": wi,
+            "bond_energy_kWh_per_t": bond,
             "breakage_growth_energy_J": self.growth_energy_J,
             "breakage_removed_energy_J": self.removed_energy_J,
-            UNDEFINED: {  # (for the values that are NaN)
-                "p50_m": "no particles of a breakable material in the scene",
-                "p80_m": "no particles of a breakable material in the scene",
-                "specific_energy_kWh_per_t": "no particles of a breakable material at the start",
-                "energy_per_fines_kWh_per_t": "no fines made yet",
-            },
+            "wall_work_J": work,
+            UNDEFINED: reasons,
         }

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-BREAKAGE_MODELS = ("exponential", "tavares")
+BREAKAGE_MODELS = ("exponential", "vogel-peukert", "tavares")
+EXPONENTIAL_KEYS = ("min_energy", "selection")
+VOGEL_PEUKERT_KEYS = ("f_mat", "x_w_min")
 TAVARES_KEYS = ("e_inf", "d0", "phi", "sigma", "e_max_ratio", "gamma", "t10_a", "t10_b")
 ENERGY_UNITS = ("specific", "absolute")
 SPLITS = ("equal", "random")
@@ -14,10 +16,19 @@ SPLITS = ("equal", "random")
 class Breakage:
     """How a particle of the material breaks (docs/model.md §6).
 
-    ``exponential`` (Vogel & Peukert 2003): at the end of each contact the particle
-    breaks with probability P = 1 − exp(−S (E − E_min)) for E > E_min (else 0), E its
-    accumulated compression energy, ``specific`` [J/kg] or ``absolute`` [J];
-    ``min_energy`` E_min in that unit, ``selection`` S per unit of E.  The number of
+    ``exponential`` (the seed's law, after Vogel & Peukert 2003): at the end of each
+    contact the particle breaks with probability P = 1 − exp(−S (E − E_min)) for
+    E > E_min (else 0), E its accumulated compression energy, ``specific`` [J/kg] or
+    ``absolute`` [J]; ``min_energy`` E_min in that unit, ``selection`` S per unit of
+    E.  E sums every contact, those below E_min too, so it calibrates differently
+    from the published laws.
+
+    ``vogel-peukert`` (Vogel & Peukert 2003, as published): each ended contact is one
+    stressing event of specific energy W [J/kg] (the particle's share of the contact's
+    compression energy over its mass); the particle breaks with probability
+    P = 1 − exp(−f_mat x (W − x W_min / x)) for W > x W_min / x, else 0, x its diameter
+    [m]; ``f_mat`` [kg/(J m)], ``x_w_min`` x W_min [J m/kg].  Events are independent
+    draws, so k equal impacts give 1 − exp(−f_mat x k (W − W_min)).  The number of
     daughters is a normal draw (``fragments_mean``, ``fragments_sd``) rounded and
     clipped to [``fragments_min``, ``fragments_max``]; their volumes add up to the
     parent's, ``equal`` or ``random`` (uniform on the simplex: Dirichlet(1, …, 1)).
@@ -35,6 +46,10 @@ class Breakage:
     particle, one below weakens it, E_m ← E_m (1 − D) with
     D = [2γ/(5 − 2γ + 5D) · E_k/E_m]^{2γ/5} (``gamma`` γ); the progeny passes
     t10 = ``t10_a`` (1 − exp(−``t10_b`` E_k/E50)) at a tenth of the parent's size.
+
+    ``bond_work_index`` Wi [kWh/t] (optional, any model): the run's summary gives Bond's
+    energy for its own reduction, W = 10 Wi (1/√P80 − 1/√F80), sizes in µm, beside
+    the simulated one.
     """
 
     min_energy: float | None = None
@@ -57,3 +72,6 @@ class Breakage:
     gamma: float | None = None
     t10_a: float | None = None
     t10_b: float | None = None
+    f_mat: float | None = None
+    x_w_min: float | None = None
+    bond_work_index: float | None = None

@@ -71,7 +71,19 @@ from millsim.engine.start_checks import (
     check_wall_speeds,
     steps_warning,
 )
-from millsim.engine.store import ended_by_removal, map_of, remap_pairs, remap_walls, row_order
+from millsim.engine.store import (
+    G_ABS,
+    G_EVENT,
+    G_RHO,
+    G_SPEC,
+    N_EVENT,
+    N_GATE,
+    ended_by_removal,
+    map_of,
+    remap_pairs,
+    remap_walls,
+    row_order,
+)
 from millsim.engine.timestep import choose_dt, deepest_impact, shortest_contact
 from millsim.errors import ScenarioError, SimulationError
 from millsim.io.jsonfile import UNDEFINED, strict, write_json
@@ -89,6 +101,10 @@ CHECKPOINT_WALL_S = 60.0
 # A scene whose fastest impact would press an undamped Hertz overlap deeper than this
 # fraction of the radius is refused before it runs (it would end on MAX_OVERLAP_RATIO).
 MAX_IMPACT_OVERLAP = 0.25
+# a summary whose energy balance is off by more than this share of the wall work, or
+# whose breakage growth stored more than GROWTH_WARN of it, carries a warning
+BALANCE_WARN = 0.03
+GROWTH_WARN = 1e-3
 NEVER = 2**62  # (a step or rebuild count no run reaches)
 # simulation.reorder_every = "auto": the store is sorted by the cells of the contact grid
 # every this many list rebuilds, in scenes of at least this many particles (below, one
@@ -233,9 +249,12 @@ class Simulation:
         self.tracked = np.zeros(len(m.material_names), np.bool_)
         self.track_threshold = np.zeros(len(m.material_names))
         self.track_specific = np.zeros(len(m.material_names), np.bool_)
+        # and whose share of the ended contact is at least track_event × mass / x [J]
+        # (x the size by mass; Vogel & Peukert's x W_min per event [J m/kg]; 0: any)
+        self.track_event = np.zeros(len(m.material_names))
         self.contact_end_handlers: list[Callable[[Simulation, dict], None]] = []
         self._scheduled: list[tuple[int, Callable[[Simulation], None]]] = []
-        self._ev_buf = np.zeros((0, 4))
+        self._ev_buf = np.zeros((0, N_EVENT))
         self._ev_count = np.zeros(1, np.int64)
         # the force loop's int64 scratch as long as the pair list (``Lists.newk``), kept
         # between calls and made anew only when the list's capacity changes
@@ -410,7 +429,7 @@ class Simulation:
         s, c = self.state, self.lists
         track = bool(self.track_contacts or self.tracked.any())
         if track and self._ev_buf.shape[0] < 2 * len(c.nb_j) + len(c.wnb_s):
-            self._ev_buf = np.zeros((2 * len(c.nb_j) + len(c.wnb_s), 4))
+            self._ev_buf = np.zeros((2 * len(c.nb_j) + len(c.wnb_s), N_EVENT))
         due = [k for k, _ in self._scheduled]
         if self.breakage is not None and self.breakage.due_step() >= 0:
             due.append(self.breakage.due_step())
@@ -421,13 +440,17 @@ class Simulation:
                       energy=s.damage, ev_buf=self._ev_buf, ev_count=self._ev_count)
 
     def _gate(self) -> np.ndarray:
-        """``engine.store.book_ended``'s gate (nm, 2): a contact end of a particle of
-        material m is recorded when its damage ≥ gate[m, 0] + gate[m, 1] × its mass."""
-        gate = np.zeros((len(self.tracked), 2))
-        gate[:, 0] = np.where(self.track_specific, 0.0, self.track_threshold)
-        gate[:, 1] = np.where(self.track_specific, self.track_threshold, 0.0)
-        gate[~self.tracked, 0] = np.inf
-        gate[~self.tracked, 1] = 0.0
+        """``engine.store.book_ended``'s gate (nm, N_GATE): a contact end of a particle
+        of material m is recorded when its damage ≥ gate[m, G_ABS] + gate[m, G_SPEC] ×
+        its mass and its share of the contact ≥ gate[m, G_EVENT] × mass / size."""
+        gate = np.zeros((len(self.tracked), N_GATE))
+        gate[:, G_ABS] = np.where(self.track_specific, 0.0, self.track_threshold)
+        gate[:, G_SPEC] = np.where(self.track_specific, self.track_threshold, 0.0)
+        gate[:, G_EVENT] = self.track_event
+        gate[:, G_RHO] = [mat.density for mat in self.scenario.materials]
+        gate[~self.tracked, G_ABS] = np.inf
+        gate[~self.tracked, G_SPEC] = 0.0
+        gate[~self.tracked, G_EVENT] = 0.0
         return gate
 
     def _thread_buffers(self) -> tuple:
@@ -569,7 +592,8 @@ class Simulation:
             partner = rows[:, 1].astype(np.int64)
             ended = {"particle": i, "id": s.ids[i], "partner": partner,
                      "partner_id": np.where(partner >= 0, s.ids[np.maximum(partner, 0)], -1),
-                     "energy_J": rows[:, 2], "max_overlap_m": rows[:, 3]}  # fmt: skip
+                     "energy_J": rows[:, 2], "max_overlap_m": rows[:, 3],
+                     "impact_J": rows[:, 4]}  # fmt: skip
             for handler in list(self.contact_end_handlers):
                 handler(self, ended)
         due = [h for k, h in self._scheduled if k <= s.step]
@@ -1040,7 +1064,26 @@ class Simulation:
             mill = self.mill_observer.summary(self)
             reasons.update(mill.pop(UNDEFINED, {}))
             summary.update(mill)
+        summary["warnings"] += self._book_warnings(summary)
         return strict(summary, reasons)
+
+    @staticmethod
+    def _book_warnings(summary: dict) -> list[str]:
+        """Warnings for books that do not close: an energy balance off by more than
+        BALANCE_WARN, growth energy above GROWTH_WARN of the walls' work."""
+        out = []
+        err = summary.get("energy_balance_error")
+        if err is not None and math.isfinite(err) and abs(err) > BALANCE_WARN:
+            out.append(f"the energy balance is off by {100 * err:.1f} % of the shell's work "
+                       f"(more than {100 * BALANCE_WARN:.0f} %): the time step may not resolve "
+                       "every contact; try a smaller simulation.dt or the newmark-iterative "
+                       "integrator (docs/integrators.md)")  # fmt: skip
+        grow, work = summary.get("breakage_growth_energy_J"), summary.get("wall_work_J")
+        if grow is not None and work and abs(grow) > GROWTH_WARN * abs(work):
+            out.append(f"the daughters' growth stored {grow:.3g} J, more than "
+                       f"{GROWTH_WARN:g} of the walls' work ({work:.3g} J): the breakage "
+                       "results carry energy of the method's making")  # fmt: skip
+        return out
 
 
 def run(scenario: Scenario | str | Path, out: str | Path | None = None, **kw) -> dict:

@@ -22,8 +22,19 @@ import math
 import numpy as np
 
 from millsim.config import jit, jit_kernel
-from millsim.contact.forces import K_RSTAR, contact_energy
-from millsim.contact.models import H_DMAX, H_MR, N_HIST
+from millsim.contact.forces import K_MSTAR, K_RSTAR, contact_energy
+from millsim.contact.models import H_DMAX, H_MR, H_VIMP, N_HIST
+
+# the columns of ``Events.gate`` (one row a material): a contact end is recorded for a
+# particle whose accumulated energy is at least G_ABS + G_SPEC × its mass [J] (inf: not
+# tracked), and whose share of that contact is at least G_EVENT × mass / x [J], x its
+# size by mass (diameter of a sphere of density G_RHO): Vogel & Peukert's threshold
+# x W_min [J m/kg] per stressing event
+G_ABS, G_SPEC, G_EVENT, G_RHO = 0, 1, 2, 3
+N_GATE = 4
+# the columns of ``Events.ev_buf``: the particle, its partner (j, or -1 - segment), its
+# share of the compression energy [J], δ_max [m], its share of ½ m* v_n² at first touch [J]
+N_EVENT = 5
 
 
 @jit
@@ -169,14 +180,12 @@ def book_ended(committed, trial, wcommitted, wtrial, L, S, M, ev):
     walls' materials and segments) and ``ev`` (``Events``: compliance, gate, energy,
     ev_buf, ev_count).  At the end of a step, book every contact that ended in it
     (largest overlap H_DMAX > 0 in the ``committed`` history, 0 in the ``trial`` one):
-    each body's share
-    of its compression energy (``contact_shares``) is added to ``energy`` (N,) [J];
-    for a particle whose energy at the end of the step is at least its material's
-    gate, ``gate[m, 0] + gate[m, 1] * mass`` [J] ((nm, 2); inf: not tracked), a row
-    (particle, partner: j or -1 - segment, its share [J], δ_max [m]) is added to
-    ``ev_buf`` for each of its contacts that ended (``ev_count[0]``
-    rows filled; rows beyond its length are counted, not kept).  Returns whether a
-    row was added."""
+    each body's share of its compression energy (``contact_shares``) is added to
+    ``energy`` (N,) [J]; for a particle whose energy at the end of the step is at
+    least its material's gate (``G_ABS``, ``G_SPEC``) and whose share of the contact
+    passes the per-event gate (``G_EVENT``), a row (``N_EVENT`` columns) is added to
+    ``ev_buf`` for each of its contacts that ended (``ev_count[0]`` rows filled; rows
+    beyond its length are counted, not kept).  Returns whether a row was added."""
     nb_start, nb_j, pk, wnb_start, wnb_s = L.nb_start, L.nb_j, L.pk, L.wnb_start, L.wnb_s
     radius, mass, mat = S.radius, S.mass, S.mat
     pair, wall_mat, seg_wall = M.pair, M.wall_mat, M.seg_wall
@@ -194,27 +203,31 @@ def book_ended(committed, trial, wcommitted, wtrial, L, S, M, ev):
                                         compliance[mi], compliance[mj])  # fmt: skip
                 energy[i] += ei
                 energy[j] += ej
-                if gate[mi, 0] < math.inf:
-                    _record(ev_buf, ev_count, i, j, ei, dm)
-                if gate[mj, 0] < math.inf:
-                    _record(ev_buf, ev_count, j, i, ej, dm)
+                imp = 0.5 * pk[k, K_MSTAR] * committed[k, H_VIMP] ** 2
+                share = ei / (ei + ej) if ei + ej > 0.0 else 0.5
+                if _passes(gate, mi, mass[i], ei):
+                    _record(ev_buf, ev_count, i, j, ei, dm, share * imp)
+                if _passes(gate, mj, mass[j], ej):
+                    _record(ev_buf, ev_count, j, i, ej, dm, (1.0 - share) * imp)
         for k in range(wnb_start[i], wnb_start[i + 1]):
             dm = wcommitted[k, H_DMAX]
             if dm > 0.0 and wtrial[k, H_DMAX] == 0.0:
                 s = wnb_s[k]
                 mw = wall_mat[seg_wall[s]]
-                ei, _ = contact_shares(pair, mi, mw, dm, radius[i], compliance[mi],
-                                       compliance[mw])  # fmt: skip
+                ei, ew = contact_shares(pair, mi, mw, dm, radius[i], compliance[mi],
+                                        compliance[mw])  # fmt: skip
                 energy[i] += ei
-                if gate[mi, 0] < math.inf:
-                    _record(ev_buf, ev_count, i, -1 - s, ei, dm)
+                if _passes(gate, mi, mass[i], ei):
+                    share = ei / (ei + ew) if ei + ew > 0.0 else 1.0
+                    imp = 0.5 * mass[i] * wcommitted[k, H_VIMP] ** 2
+                    _record(ev_buf, ev_count, i, -1 - s, ei, dm, share * imp)
     # keep the rows of particles whose energy, now that every ended contact of the
     # step is booked, has reached the gate (a breakage law decides nothing below it)
     q = q0
     for r in range(q0, min(ev_count[0], ev_buf.shape[0])):
         i = int(ev_buf[r, 0])
-        if energy[i] >= gate[mat[i], 0] + gate[mat[i], 1] * mass[i]:
-            for c in range(4):
+        if energy[i] >= gate[mat[i], G_ABS] + gate[mat[i], G_SPEC] * mass[i]:
+            for c in range(N_EVENT):
                 ev_buf[q, c] = ev_buf[r, c]
             q += 1
     if ev_count[0] <= ev_buf.shape[0]:
@@ -223,11 +236,24 @@ def book_ended(committed, trial, wcommitted, wtrial, L, S, M, ev):
 
 
 @jit_kernel
-def _record(ev_buf, ev_count, i, partner, e, dm):
+def _passes(gate, m, mass, e):
+    """Whether a contact end whose share is ``e`` [J] of a particle of material m and
+    ``mass`` [kg] passes the per-event gate: tracked, and e ≥ G_EVENT m / x."""
+    if gate[m, G_ABS] == math.inf:
+        return False
+    if gate[m, G_EVENT] <= 0.0:
+        return True
+    x = (6.0 * mass / (math.pi * gate[m, G_RHO])) ** (1.0 / 3.0)
+    return e >= gate[m, G_EVENT] * mass / x
+
+
+@jit_kernel
+def _record(ev_buf, ev_count, i, partner, e, dm, imp):
     q = ev_count[0]
     if q < ev_buf.shape[0]:
         ev_buf[q, 0] = i
         ev_buf[q, 1] = partner
         ev_buf[q, 2] = e
         ev_buf[q, 3] = dm
+        ev_buf[q, 4] = imp
     ev_count[0] = q + 1

@@ -17,7 +17,15 @@ from typing import Any
 
 import numpy as np
 
-from millsim.breakage.spec import BREAKAGE_MODELS, ENERGY_UNITS, SPLITS, TAVARES_KEYS, Breakage
+from millsim.breakage.spec import (
+    BREAKAGE_MODELS,
+    ENERGY_UNITS,
+    EXPONENTIAL_KEYS,
+    SPLITS,
+    TAVARES_KEYS,
+    VOGEL_PEUKERT_KEYS,
+    Breakage,
+)
 from millsim.errors import ScenarioError
 from millsim.resources import BYTES_PER_PARTICLE, available_memory, gib
 from millsim.scenario.choices import (
@@ -416,14 +424,16 @@ def _breakage(d: Any, path: str) -> Breakage:
         raise ScenarioError(_join(path, "fragments_min"), fmin,
                             f"must not exceed fragments_max = {fmax}")  # fmt: skip
     model = _choice(d, "model", path, BREAKAGE_MODELS, dflt("model"))
-    own = ("min_energy", "selection") if model == "exponential" else TAVARES_KEYS
-    for key in (k for k in ("min_energy", "selection", *TAVARES_KEYS) if k not in own):
+    own = {"exponential": EXPONENTIAL_KEYS, "vogel-peukert": VOGEL_PEUKERT_KEYS,
+           "tavares": TAVARES_KEYS}[model]  # fmt: skip
+    every = (*EXPONENTIAL_KEYS, *VOGEL_PEUKERT_KEYS, *TAVARES_KEYS)
+    for key in (k for k in every if k not in own):
         if key in d:
             raise ScenarioError(_join(path, key), d[key], f"is not a key of model {model!r} "
                                 f"(its keys: {', '.join(own)})")  # fmt: skip
-    if model == "tavares" and d.get("energy", "specific") != "specific":
+    if model != "exponential" and d.get("energy", "specific") != "specific":
         raise ScenarioError(_join(path, "energy"), d["energy"],
-                            "the tavares model's energies are specific (J/kg)")
+                            f"the {model} model's energies are specific (J/kg)")
 
     def num(key: str, **kw: Any) -> float | None:
         return _number(d, key, path, **kw) if key in own else None
@@ -436,6 +446,10 @@ def _breakage(d: Any, path: str) -> Breakage:
         energy=_choice(d, "energy", path, ENERGY_UNITS, dflt("energy")),
         min_energy=num("min_energy", lo=0.0, hi=1e12),
         selection=num("selection", lo=0.0, lo_open=True, hi=1e12),
+        f_mat=num("f_mat", lo=0.0, lo_open=True, hi=1e12),
+        x_w_min=num("x_w_min", lo=0.0, hi=1e12),
+        bond_work_index=_number(d, "bond_work_index", path, None, lo=0.0, lo_open=True,
+                                hi=1e4),  # fmt: skip
         e_inf=num("e_inf", lo=0.0, lo_open=True, hi=1e12),
         d0=num("d0", lo=0.0, hi=100.0),
         phi=num("phi", lo=0.0, hi=10.0),
