@@ -62,6 +62,9 @@ if TYPE_CHECKING:
 GROWTH_STEP = 0.01  # a daughter's radius grows by at most this fraction at a time
 GROWTH_AUTO = 0.01  # growth_speed = "auto": this fraction of the highest expected speed
 GROWTH_TRIES = 4  # a family's growth step is halved this many times before it waits
+# daughters of one cluster that overlap by more than this fraction of a radius (more
+# than the round-off of their placement, side by side) wait: scaling would press them
+SIBLING_TOUCH = 1e-9
 RING = 0.5  # the daughters' centres on a ring of this fraction of the parent's radius
 STREAM = 0xB2EA  # the breakage draws' stream of the scenario's seed
 EVENT_FIELDS = ("time", "parent_id", "parent_diameter_m", "parent_material", "daughters",
@@ -329,11 +332,12 @@ class BreakageObserver:
         groups = [c for members in families.values()
                   for c in self._clusters(sim, [where[int(g["id"][k])] for k in members],
                                           members)]  # fmt: skip
-        new_x, new_r = [], []
-        rows_all = []
+        new_r, rows_all = [], []
+        before = sum(energies(sim))
+        r0 = s.radius.copy()
         place_segments(sim.time, sim.model.seg_local, sim.model.seg_wall, sim.model.wall_center,
                        sim.model.wall_w, sim.model.wall_ramp, sim.seg_world)  # fmt: skip
-        for members in groups:
+        for members in groups:  # (each sees the clusters grown before it)
             rows = np.asarray([where[int(g["id"][k])] for k in members], np.int64)
             target = np.asarray([g["target"][k] for k in members])
             r = s.radius[rows]
@@ -347,15 +351,15 @@ class BreakageObserver:
                 f = min(1.0 + step / 2**tries, cap)
                 x = com + f * (s.x[rows] - com)
                 if self.fits(sim, rows, x, f * r):
-                    new_x.append(x)
-                    new_r.append(np.minimum(f * r, target))
+                    s.x[rows] = x
+                    s.radius[rows] = np.minimum(f * r, target)
+                    new_r.append(s.radius[rows].copy())
                     rows_all.append(rows)
                     break
         if rows_all:
             rows = np.concatenate(rows_all)
-            before = sum(energies(sim))
-            s.x[rows] = np.concatenate(new_x)
-            sim.removed_energy += before - sum(energies(sim))  # (the lists' contacts)
+            s.radius[:] = r0  # (the resize applies them, with the lists' constants)
+            sim.removed_energy += before - sum(energies(sim))  # (the moves: none)
             sim.resize(rows, np.concatenate(new_r))  # (books what it adds)
             self.growth_energy_J += sum(energies(sim)) - before
         keep = [k for k in alive if s.radius[where[int(g["id"][k])]] < g["target"][k]]
@@ -386,11 +390,12 @@ class BreakageObserver:
         return list(out.values())
 
     def fits(self, sim: Simulation, rows: np.ndarray, x: np.ndarray, radius: np.ndarray) -> bool:
-        """Whether the particles ``rows`` moved to ``x`` (k, 2) [m] at contact radii
-        ``radius`` [m] deepen no contact with a particle outside ``rows`` or a wall
-        segment (``sim.seg_world`` placed at the time now): each gap to them is ≥ 0 or,
-        where they touch already, no smaller than now.  Every particle and segment is
-        looked at, not only the listed ones, so that no growth outruns the lists."""
+        """Whether the particles ``rows`` (a cluster that touches itself nowhere) moved
+        to ``x`` (k, 2) [m] at contact radii ``radius`` [m] deepen no contact with a
+        particle outside ``rows`` or a wall segment (``sim.seg_world`` placed at the
+        time now): each gap to them is ≥ 0 or, where they touch already, no smaller.
+        Every particle and segment is looked at, not only the listed ones, so that no
+        growth outruns the lists."""
         s = sim.state
         others = np.ones(sim.n_particles, bool)
         others[rows] = False
@@ -403,6 +408,13 @@ class BreakageObserver:
             u = np.clip(np.einsum("ij,ij->i", p - a, e) / ee, 0.0, 1.0)
             return np.hypot(*(p - a - u[:, None] * e).T)
 
+        if len(rows) > 1:  # scaled about their centre, touching members press deeper
+            xr, rr = s.x[rows], s.radius[rows]
+            gap = np.hypot(*(xr[:, None, :] - xr[None, :, :]).transpose(2, 0, 1)) \
+                - (rr[:, None] + rr[None, :])  # fmt: skip
+            np.fill_diagonal(gap, math.inf)
+            if gap.min() < -SIBLING_TOUCH * rr.min():
+                return False
         for q, i in enumerate(rows.tolist()):
             old = np.hypot(*(xo - s.x[i]).T) - ro - s.radius[i]
             new = np.hypot(*(xo - x[q]).T) - ro - radius[q]
@@ -485,7 +497,7 @@ class BreakageObserver:
         fines = float(self.fines_kg[self.mats].sum())
         work = float(sum(sim.acc[R_WALL + 2 * k] for k in range(len(sim.model.wall_w))))
         tonnes = feed / 1e3
-        per_t = work / 3.6e6 / tonnes if feed > 0 else math.nan
+        per_t = work / 3.6e6 / tonnes if feed > 0 else math.nan  # (0 where no wall works)
         absorbed = self.absorbed_J(sim) / 3.6e6 / tonnes if feed > 0 else math.nan
         p80 = self.passing(sim, 0.8)
         wi = self.bond_work_index(sim)

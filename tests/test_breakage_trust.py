@@ -1,0 +1,165 @@
+"""Breakage results an engineer can trust (docs/model.md §6): growth that stores no
+energy at any stiffness, elastic impacts whose energy never rises through breakage,
+Vogel & Peukert's law with its size effect, and the ore's energy books."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from helpers import box, scenario, steel
+
+from millsim import Particle, Scenario, ScenarioError, Simulation
+from millsim.breakage.laws import bond_energy, vogel_peukert_probability
+from millsim.breakage.spec import Breakage
+from millsim.cli import ore_line
+from millsim.engine.observers import energies
+
+
+def ore_material(E: float = 5e7, e: float = 0.5, mu: float = 0.3, **bk):
+    spec = {"min_energy": 0.01, "selection": 50.0, "min_size": 0.006, **bk}
+    if spec.get("model") == "vogel-peukert":
+        spec = {k: v for k, v in spec.items() if k not in ("min_energy", "selection")}
+    return dataclasses.replace(steel("ore", e=e, mu=mu, rho=2700.0, E=E, nu=0.25),
+                               breakage=Breakage(**spec))  # fmt: skip
+
+
+def crowd(E: float, duration: float = 0.06, **bk) -> Simulation:
+    """20 ore balls of 20 mm flying about at 3 m/s in a box without gravity."""
+    rng = np.random.default_rng(0)
+    ps = [Particle("ore", 0.01, (-0.12 + 0.06 * (k % 5), -0.12 + 0.06 * (k // 5)),
+                   tuple(rng.normal(0, 3.0, 2))) for k in range(20)]  # fmt: skip
+    return Simulation(scenario([ore_material(E, **bk), steel("wall", E=E)], ps,
+                               [box(half=0.16)], duration=duration))  # fmt: skip
+
+
+def kinetic(sim: Simulation) -> float:
+    s = sim.state
+    return 0.5 * float(np.sum(s.mass * np.sum(s.v**2, axis=1)) + np.sum(s.inertia * s.w**2))
+
+
+@pytest.mark.parametrize("E", [5e7, 5e9])
+def test_growth_stores_no_energy_at_softened_and_real_stiffness(E):
+    """The daughters grow into free space only: the energy the growth stores stays
+    below 1e-6 of the crowd's kinetic energy whether the moduli are 5e7 or 5e9 Pa
+    (the measured shares are 0 to round-off), and the daughters do grow."""
+    sim = crowd(E)
+    ke0 = kinetic(sim)
+    sim.run()
+    b = sim.breakage
+    assert len(b.events["time"]) > 20
+    assert abs(b.growth_energy_J) <= 1e-6 * ke0, (b.growth_energy_J, ke0)
+    born = len(b.daughter_ids)
+    assert len(b.growing["id"]) < 0.7 * born  # most daughters have reached their size
+
+
+def test_elastic_impacts_on_an_anvil_never_raise_the_energy():
+    """Rows of ore particles thrown at a stiff anvil, restitution 1, no friction, no
+    gravity: kinetic + elastic energy plus what the events took out (fines, the
+    parent's contacts: ``removed_energy``) never rises above its start by more than
+    1e-4 of itself, through every breakage event and every growth step."""
+    ps = [Particle("ore", 0.01, (-0.12 + 0.03 * (k % 9), -0.05 + 0.03 * (k // 9)),
+                   (0.0, -1.0 - 0.04 * k)) for k in range(27)]  # fmt: skip
+    mats = [ore_material(5e8, e=1.0, mu=0.0, min_energy=0.2, selection=5.0),
+            steel("anvil", e=1.0, mu=0.0, E=5e9)]  # fmt: skip
+    sim = Simulation(scenario(mats, ps, [box("anvil", half=0.16)], duration=0.2,
+                              rolling="none"))  # fmt: skip
+    e0 = sum(energies(sim))
+    worst = -math.inf
+    while sim.time < 0.2:
+        sim.advance(25)
+        worst = max(worst, sum(energies(sim)) + sim.removed_energy - e0)
+    assert len(sim.breakage.events["time"]) > 10
+    assert worst <= 1e-4 * e0, (worst / e0)
+
+
+def impacts(x: float, w: float, n: int, seed: int, **bk) -> int:
+    """How many of n fresh ore particles of diameter ``x`` [m] one stressing event of
+    specific energy ``w`` [J/kg] each breaks."""
+    r = 0.5 * x
+    ps = [Particle("ore", r, (-0.14 + 0.028 * (k % 11), -0.14 + 0.028 * (k // 11)))
+          for k in range(n)]  # fmt: skip
+    mat = ore_material(model="vogel-peukert", min_size=0.5 * x, **bk)
+    sim = Simulation(scenario([mat, steel("wall")], ps, [box(half=0.16)], seed=seed))
+    sim.advance(1)
+    s = sim.state
+    i = np.arange(n)
+    sim.breakage.on_contact_end(sim, {"particle": i, "id": s.ids[i],
+                                      "energy_J": w * s.mass[i]})  # fmt: skip
+    return len(sim.breakage.events["time"])
+
+
+@pytest.mark.parametrize("x", [0.01, 0.02])
+def test_vogel_peukert_fractions_for_two_sizes_follow_the_law(x):
+    """At one specific energy (60 J/kg) the larger particle breaks more often (its
+    threshold x_w_min/x is lower, its f_mat x higher): each fraction within the
+    binomial 3 σ of P = 1 − exp(−f_mat x (W − x_w_min/x))."""
+    kw = {"f_mat": 1.0, "x_w_min": 0.3}
+    n, w = 121, 60.0
+    broken = sum(impacts(x, w, n, seed, **kw) for seed in range(3))
+    p = vogel_peukert_probability(Breakage(model="vogel-peukert", **kw), x, w)
+    assert p == pytest.approx(-math.expm1(-1.0 * x * (w - 0.3 / x)))
+    total = 3 * n
+    sigma = math.sqrt(total * p * (1 - p))
+    assert abs(broken - total * p) <= 3 * sigma, (broken, total * p, sigma)
+
+
+def test_vogel_peukert_events_below_their_threshold_never_break():
+    """Many stressing events below W_min = x_w_min / x add nothing (the seed's
+    exponential law would sum them and break every particle)."""
+    kw = {"f_mat": 1.0, "x_w_min": 0.3}  # W_min = 30 J/kg at 10 mm
+    assert sum(impacts(0.01, 29.0, 121, seed, **kw) for seed in range(5)) == 0
+    sim = crowd(5e7, duration=0.03, model="vogel-peukert", f_mat=1.0, x_w_min=1e6)
+    sim.run()
+    assert sim.breakage.events["time"] == [] and sim.state.damage.sum() > 0
+
+
+def test_bond_energy_and_the_ore_books():
+    # W = 10 Wi (1/sqrt(P80) - 1/sqrt(F80)), sizes in µm
+    assert bond_energy(12.8, 0.012, 0.006) == pytest.approx(
+        10 * 12.8 * (1 / math.sqrt(6000) - 1 / math.sqrt(12000)), rel=1e-12)
+    sim = crowd(5e7, duration=0.04, bond_work_index=12.8)
+    s = sim.run()
+    b = sim.breakage
+    feed = s["ore_feed_mass_kg"]
+    assert s["f80_m"] <= 0.02 and s["p80_m"] < s["f80_m"]
+    assert s["bond_energy_kWh_per_t"] == pytest.approx(bond_energy(12.8, s["f80_m"],
+                                                                   s["p80_m"]))  # fmt: skip
+    # absorbed: the ore's share of every ended contact, the broken parents' included
+    absorbed = float(sim.state.damage.sum()) + b.absorbed_broken_J
+    assert s["ore_absorbed_kWh_per_t"] == pytest.approx(absorbed / 3.6e6 / (feed / 1e3))
+    assert b.absorbed_broken_J >= sum(b.events["energy_J"]) - 1e-15 > 0
+    # a static box does no work: no energy per tonne, no fraction
+    assert s["specific_energy_kWh_per_t"] == 0.0 and s["breakage_energy_fraction"] is None
+    text = ore_line(s)
+    assert text.startswith(f"ore: {s['breakage_events']} events, P80 20.0 → ")
+    assert "Bond" in text and "Wi 12.8" in text
+
+
+BAD = [
+    ({"model": "vogel-peukert", "f_mat": 1.0}, "breakage.x_w_min"),
+    ({"model": "vogel-peukert", "f_mat": 0.0, "x_w_min": 1.0}, "breakage.f_mat"),
+    ({"model": "vogel-peukert", "f_mat": 1.0, "x_w_min": 1.0, "min_energy": 2.0},
+     "breakage.min_energy"),
+    ({"f_mat": 1.0}, "breakage.f_mat"),
+    ({"model": "vogel-peukert", "f_mat": 1.0, "x_w_min": 1.0, "energy": "absolute"},
+     "breakage.energy"),
+    ({"bond_work_index": -3.0}, "breakage.bond_work_index"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("change,key", BAD)
+def test_bad_vogel_peukert_and_bond_keys_are_refused_in_one_line(change, key):
+    base = {} if change.get("model") == "vogel-peukert" else {"min_energy": 2.0,
+                                                               "selection": 0.5}  # fmt: skip
+    d = {
+        "materials": [{"name": "ore", "density": 2700.0, "youngs_modulus": 5e7,
+                       "poisson_ratio": 0.25, "restitution": 0.3,
+                       "breakage": {**base, **change}}],
+        "particles": [{"material": "ore", "radius": 0.01, "position": [0.0, 0.0]}],
+    }  # fmt: skip
+    with pytest.raises(ScenarioError) as err:
+        Scenario.from_dict(d)
+    assert key in str(err.value) and "\n" not in str(err.value)
