@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import matplotlib
@@ -324,6 +325,37 @@ def size_distribution(res: Results, out: str | Path, times: int = 4) -> Path:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, out)
+
+
+def top_size_kinetics(res: Results, out: str | Path) -> tuple[Path, float]:
+    """The ore's mass left in its top size class (sizes down to the feed's largest /
+    √2, a √2 sieve class) as a fraction of the class's mass at the start, against time,
+    on a log scale, with the first-order fit m(t)/m(0) = exp(−S t) through the origin
+    (least squares on ln m).  Batch grinding of a normal feed is close to first order
+    (Austin, Klimpel & Luckie 1984).  Returns (the figure, S [1/s])."""
+    ore = _ore_names(res)
+    frames = res.frames
+    d0, _ = _sizes(res, frames[0], np.isin(frames[0].materials, ore))
+    top = float(d0.max()) / math.sqrt(2.0) * (1.0 - 1e-9)
+    t, left = [], []
+    for fr in frames:
+        d, w = _sizes(res, fr, np.isin(fr.materials, ore))
+        t.append(fr.time - frames[0].time)
+        left.append(float(w[d >= top].sum()))
+    t, left = np.asarray(t), np.asarray(left) / max(left[0], 1e-300)
+    ok = left > 0
+    rate = -float(np.sum(t[ok] * np.log(left[ok])) / np.sum(t[ok] ** 2)) if np.any(t[ok] > 0) \
+        else math.nan  # fmt: skip
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.semilogy(t, left, "o-", ms=3, label="simulated")
+    if math.isfinite(rate):
+        ax.semilogy(t, np.exp(-rate * t), "--", label=f"exp(−S t), S = {60 * rate:.2g} /min")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("mass left in the top size class")
+    ax.set_title(f"top size class ≥ {1e3 * top:.3g} mm: first-order kinetics", fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, out), rate
 
 
 def breakage_rate(res: Results, out: str | Path, classes: int = 8) -> Path:

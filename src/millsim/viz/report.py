@@ -46,6 +46,8 @@ def report(run_dir: str | Path, out: str | Path | None = None, animation: bool =
         if res.breakage and len(res.breakage.get("parent_id", [])):
             figs.append((plot.size_distribution(res, t / "psd.png"), "ore size distribution"))
             figs.append((plot.breakage_rate(res, t / "rate.png"), "breakage rate by size"))
+            figs.append((plot.top_size_kinetics(res, t / "kinetics.png")[0],
+                         "mass left in the top size class"))  # fmt: skip
             figs.append((plot.snapshot(run_dir, t / "damage.png", color_by="damage"),
                          "last frame coloured by damage"))  # fmt: skip
         if res.mill:
