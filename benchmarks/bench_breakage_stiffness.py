@@ -6,13 +6,14 @@ Runs ``examples/ore_grinding.toml`` with every Young's modulus at the real value
 (×1: steel 200 GPa, limestone 50 GPa), ×0.1 (the example's own) and ×0.01, each with
 ``--seeds`` seeds, and prints per stiffness the mean ± standard deviation over the
 seeds of: breakage events, P80, fines (% of the feed), the energy the ore absorbed
-(kWh/t), the shell's work (kWh/t), the growth energy over the shell's work, and the
-share of the ore's absorbed energy that came from quasi-static contacts (contacts
-whose compression energy exceeds twice their share of ½ m* v_n² at first touch: their
-energy comes from a sustained load, not from the impact, and grows as E^(-2/3) when
-the modulus is softened).  Every ore contact end is recorded for that last figure
-(the per-event gate lifted; the law still decides only above its threshold).  Wall
-times are the runs' own (``wall_time_s``), on this machine, one thread each.
+(kWh/t), the shell's work (kWh/t), the growth energy over the shell's work, the
+energy balance error, the run's wall time and the share of it spent outside the time
+loop on its events (``event_time_s``).
+
+The absorbed energy is then split by its stiffness scaling: impacts store about
+½ m* v² whatever the modulus, resting (quasi-static) contacts store 2/5 F δ ∝ E^(-2/3)
+under a given load, so absorbed(f) = A + B f^(-2/3) over the factors f (least
+squares on the means); B f^(-2/3) / absorbed(f) is the quasi-static share at f.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ EXAMPLE_FACTOR = 0.1  # the example's moduli are the real ones × this
 def one(args: tuple[float, int, float]) -> dict:
     factor, seed, duration = args
     from millsim import Scenario, Simulation
+    from millsim.errors import SimulationError
 
     with open(ROOT / "examples" / "ore_grinding.toml", "rb") as fh:
         d = tomllib.load(fh)
@@ -39,20 +41,10 @@ def one(args: tuple[float, int, float]) -> dict:
     for m in d["materials"]:
         m["youngs_modulus"] *= factor / EXAMPLE_FACTOR
     sim = Simulation(Scenario.from_dict(d))
-    ore = [k for k, m in enumerate(sim.scenario.materials) if m.breakage is not None]
-    books = {"all": 0.0, "static": 0.0, "ends": 0, "static_ends": 0}
-
-    def on_end(sim_, ended):
-        e, imp = ended["energy_J"], ended["impact_J"]
-        static = e > 2.0 * imp
-        books["all"] += float(e.sum())
-        books["static"] += float(e[static].sum())
-        books["ends"] += len(e)
-        books["static_ends"] += int(static.sum())
-
-    sim.contact_end_handlers.insert(0, on_end)
-    sim.track_event[ore] = 0.0  # every ore contact end comes to Python
-    s = sim.run()
+    try:
+        s = sim.run()
+    except SimulationError as exc:  # (an unresolved overlap: reported, not averaged)
+        return {"factor": factor, "seed": seed, "failed": str(exc)[:120], "dt": sim.dt}
     feed = s["ore_feed_mass_kg"]
     return {
         "factor": factor, "seed": seed, "events": s["breakage_events"],
@@ -60,8 +52,8 @@ def one(args: tuple[float, int, float]) -> dict:
         "absorbed_kwh_t": s["ore_absorbed_kWh_per_t"],
         "work_kwh_t": s["specific_energy_kWh_per_t"],
         "growth_share": s["breakage_growth_energy_J"] / s["shell_work_J"],
-        "static_share": books["static"] / books["all"] if books["all"] else float("nan"),
         "balance_pct": 100 * s["energy_balance_error"], "wall_s": s["wall_time_s"],
+        "events_share": s.get("event_time_s", float("nan")) / s["wall_time_s"],
         "dt": s["dt"], "warnings": len(s["warnings"]),
     }  # fmt: skip
 
@@ -81,13 +73,35 @@ def main() -> None:
         print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
                        for k, v in r.items()))  # fmt: skip
     keys = ("events", "p80_mm", "fines_pct", "absorbed_kwh_t", "work_kwh_t", "growth_share",
-            "static_share", "balance_pct", "wall_s")  # fmt: skip
+            "balance_pct", "wall_s", "events_share")  # fmt: skip
     print("\n| moduli | dt [s] | " + " | ".join(keys) + " |")
     print("|---|---|" + "---|" * len(keys))
     for f in factors:
-        sel = [r for r in rows if r["factor"] == f]
-        cells = " | ".join(mean_sd([r[k] for r in sel]) for k in keys)
-        print(f"| ×{f:g} | {sel[0]['dt']:.3g} | {cells} |")
+        every = [r for r in rows if r["factor"] == f]
+        sel = [r for r in every if "failed" not in r]
+        cells = " | ".join(mean_sd([r[k] for r in sel]) for k in keys) if sel else "–"
+        failed = len(every) - len(sel)
+        note = f" ({failed} of {len(every)} runs stopped)" if failed else ""
+        print(f"| ×{f:g}{note} | {every[0]['dt']:.3g} | {cells} |")
+    quasi_static_split(rows, factors)
+
+
+def quasi_static_split(rows: list[dict], factors: list[float]) -> None:
+    """Fit absorbed(f) = A + B f^(-2/3) to the means and print the quasi-static share."""
+    import numpy as np
+
+    fs, ab = [], []
+    for f in factors:
+        sel = [r["absorbed_kwh_t"] for r in rows if r["factor"] == f and "failed" not in r]
+        if sel:
+            fs.append(f)
+            ab.append(statistics.mean(sel))
+    if len(fs) < 2:
+        return
+    m = np.column_stack([np.ones(len(fs)), np.asarray(fs) ** (-2.0 / 3.0)])
+    (a, b), *_ = np.linalg.lstsq(m, np.asarray(ab), rcond=None)
+    print(f"\nabsorbed = {a:.4g} + {b:.3g} f^(-2/3) kWh/t; quasi-static share: " + ", ".join(
+        f"×{f:g} {b * f ** (-2 / 3) / (a + b * f ** (-2 / 3)):.1%}" for f in fs))
 
 
 def mean_sd(v: list[float]) -> str:

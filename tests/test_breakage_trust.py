@@ -26,13 +26,18 @@ def ore_material(E: float = 5e7, e: float = 0.5, mu: float = 0.3, **bk):
                                breakage=Breakage(**spec))  # fmt: skip
 
 
-def crowd(E: float, duration: float = 0.06, **bk) -> Simulation:
-    """20 ore balls of 20 mm flying about at 3 m/s in a box without gravity."""
+def crowd(E: float, duration: float = 0.06, frames: float | None = None, **bk) -> Simulation:
+    """20 ore balls of 20 mm flying about at 3 m/s in a box without gravity (a frame
+    every ``frames`` s if given)."""
     rng = np.random.default_rng(0)
     ps = [Particle("ore", 0.01, (-0.12 + 0.06 * (k % 5), -0.12 + 0.06 * (k // 5)),
                    tuple(rng.normal(0, 3.0, 2))) for k in range(20)]  # fmt: skip
-    return Simulation(scenario([ore_material(E, **bk), steel("wall", E=E)], ps,
-                               [box(half=0.16)], duration=duration))  # fmt: skip
+    scn = scenario([ore_material(E, **bk), steel("wall", E=E)], ps, [box(half=0.16)],
+                   duration=duration)  # fmt: skip
+    if frames is not None:
+        scn = dataclasses.replace(scn, output=dataclasses.replace(scn.output,
+                                                                  frame_interval=frames))
+    return Simulation(scn)
 
 
 def kinetic(sim: Simulation) -> float:
@@ -163,3 +168,25 @@ def test_bad_vogel_peukert_and_bond_keys_are_refused_in_one_line(change, key):
     with pytest.raises(ScenarioError) as err:
         Scenario.from_dict(d)
     assert key in str(err.value) and "\n" not in str(err.value)
+
+
+def test_top_size_kinetics_fits_first_order_decay(tmp_path):
+    """The mass left in the top size class, from the frames, and its first-order rate
+    S by least squares on ln m through the origin (m(0) = 1)."""
+    import millsim
+    from millsim.viz.plot import top_size_kinetics
+
+    sim = crowd(5e7, duration=0.05, frames=0.005)
+    sim.run(out=tmp_path / "run")
+    res = millsim.results.load(tmp_path / "run")
+    fig, rate = top_size_kinetics(res, tmp_path / "k.png")
+    assert fig.exists() and rate > 0
+    t = np.array([fr.time - res.frames[0].time for fr in res.frames])
+    left = []
+    for fr in res.frames:
+        d = np.cbrt(6.0 * fr.masses / (np.pi * 2700.0))
+        left.append(fr.masses[d >= 0.02 / math.sqrt(2.0) * (1 - 1e-9)].sum())
+    left = np.array(left) / left[0]
+    ok = left > 0
+    assert rate == pytest.approx(-np.sum(t[ok] * np.log(left[ok])) / np.sum(t[ok] ** 2))
+    assert left[-1] < 1.0

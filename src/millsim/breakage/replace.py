@@ -333,7 +333,7 @@ class BreakageObserver:
                   for c in self._clusters(sim, [where[int(g["id"][k])] for k in members],
                                           members)]  # fmt: skip
         new_r, rows_all = [], []
-        before = sum(energies(sim))
+        before = math.nan  # (the energy before the first step taken)
         r0 = s.radius.copy()
         place_segments(sim.time, sim.model.seg_local, sim.model.seg_wall, sim.model.wall_center,
                        sim.model.wall_w, sim.model.wall_ramp, sim.seg_world)  # fmt: skip
@@ -351,6 +351,8 @@ class BreakageObserver:
                 f = min(1.0 + step / 2**tries, cap)
                 x = com + f * (s.x[rows] - com)
                 if self.fits(sim, rows, x, f * r):
+                    if not rows_all:
+                        before = sum(energies(sim))
                     s.x[rows] = x
                     s.radius[rows] = np.minimum(f * r, target)
                     new_r.append(s.radius[rows].copy())

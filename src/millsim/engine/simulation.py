@@ -253,6 +253,7 @@ class Simulation:
         # (x the size by mass; Vogel & Peukert's x W_min per event [J m/kg]; 0: any)
         self.track_event = np.zeros(len(m.material_names))
         self.contact_end_handlers: list[Callable[[Simulation, dict], None]] = []
+        self.event_time_s = 0.0  # wall time spent handling the loop's events [s]
         self._scheduled: list[tuple[int, Callable[[Simulation], None]]] = []
         self._ev_buf = np.zeros((0, N_EVENT))
         self._ev_count = np.zeros(1, np.int64)
@@ -563,7 +564,9 @@ class Simulation:
             if status in (integ.OVERFLOW_PAIRS, integ.OVERFLOW_WALLS):
                 self._grow(status)
             elif status == integ.EVENT:
+                t_event = _time.perf_counter()
                 self._handle_events()
+                self.event_time_s += _time.perf_counter() - t_event
                 fr = self._samp.frames if self._samp is not None else None
                 if fr is not None and fr.every and fr.x.shape[1] != self.n_particles:
                     self._samp = self._samp._replace(  # (for the set as it is now)
@@ -1054,6 +1057,7 @@ class Simulation:
             "expected_speed_m_s": self.expected_speed,
             "skin_m": self.skin,
             "warnings": list(self.warnings),
+            "event_time_s": self.event_time_s,
         }
         reasons: dict[str, str] = {}
         if self.breakage is not None:

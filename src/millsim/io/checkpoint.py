@@ -34,7 +34,9 @@ _SIM_ARRAYS = ("force", "torque", "wall_torque", "diag", "stats", "x_build", "ph
                "rates", "acc", "pstat", "imp_pend", "imp_hist", "seg_rate", "seg_imp",
                "seg_wear", "seg_world")  # fmt: skip
 _LISTS = ("nb_start", "nb_j", "hist", "hist_t", "wnb_start", "wnb_s", "whist", "whist_t")
-_SIM_SCALARS = {"reorders": int, "_rebuild_stop": int, "removed_energy": float}
+_SIM_SCALARS = {"reorders": int, "_rebuild_stop": int, "removed_energy": float,
+                "event_time_s": float}
+_OPTIONAL = {"event_time_s": 0.0}  # (scalars a checkpoint of an earlier version lacks)
 
 
 # ------------------------------------------------------------------ plain data
@@ -266,7 +268,10 @@ def restore(sim: Simulation, path: Path) -> dict:
             step, next_id = int(g.attrs["step"]), int(g.attrs["next_id"])
             lists = {name: f["lists"][name][()] for name in _LISTS}
             sims = {name: f["arrays"][name][()] for name in _SIM_ARRAYS}
-            scalars = {name: kind(f["arrays"].attrs[name]) for name, kind in _SIM_SCALARS.items()}
+            attrs = f["arrays"].attrs
+            scalars = {name: kind(attrs[name] if name in attrs or name not in _OPTIONAL
+                                  else _OPTIONAL[name])
+                       for name, kind in _SIM_SCALARS.items()}  # fmt: skip
             observers = [_get(f["observers"][str(k)]) for k in range(len(f["observers"]))]
             extra = _get(f["extra"])
     except KeyError as exc:
