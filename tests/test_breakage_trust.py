@@ -190,3 +190,38 @@ def test_top_size_kinetics_fits_first_order_decay(tmp_path):
     ok = left > 0
     assert rate == pytest.approx(-np.sum(t[ok] * np.log(left[ok])) / np.sum(t[ok] ** 2))
     assert left[-1] < 1.0
+
+
+def test_books_that_do_not_close_carry_warnings():
+    """An energy balance off by more than 3 % of the shell's work, and a growth energy
+    above 1e-3 of the walls' work, each give a warning naming the figure; books that
+    close give none."""
+    warn = Simulation._book_warnings
+    assert warn({"energy_balance_error": -0.029, "breakage_growth_energy_J": 1e-4,
+                 "wall_work_J": 1.0}) == []  # fmt: skip
+    (w,) = warn({"energy_balance_error": -0.83})
+    assert "-83.0 %" in w and "newmark-iterative" in w
+    (w,) = warn({"breakage_growth_energy_J": 2.1, "wall_work_J": 0.9})
+    assert "2.1 J" in w and "0.001" in w
+    assert warn({"energy_balance_error": None, "wall_work_J": 0.0,
+                 "breakage_growth_energy_J": 1.0}) == []  # fmt: skip
+
+
+def test_the_vogel_peukert_gate_changes_nothing_but_the_stops():
+    """The kernel sends Python only the contact ends above x_w_min / x; with the gate
+    lifted every ore contact end comes, and the run is the same bit for bit."""
+    runs = []
+    for lift in (False, True):
+        sim = crowd(5e7, duration=0.06, model="vogel-peukert", f_mat=50.0, x_w_min=0.02)
+        seen: list[int] = []
+        sim.contact_end_handlers.insert(0, lambda s_, ended, seen=seen: seen.append(
+            len(ended["id"])))  # fmt: skip
+        if lift:
+            sim.track_event[:] = 0.0
+        sim.run()
+        runs.append((sim, sum(seen)))
+    (a, ends_a), (b, ends_b) = runs
+    assert len(a.breakage.events["time"]) > 5 and ends_b > ends_a
+    assert a.breakage.events == b.breakage.events
+    for k in ("ids", "x", "v", "radius", "mass", "damage"):
+        assert np.array_equal(getattr(a.state, k), getattr(b.state, k)), k

@@ -29,6 +29,51 @@ NUMBA_OPTIONS = {
     "error_model": "numpy",
 }
 
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def kernel_sources_stamp() -> str:
+    """A digest of every source file of the package that compiles kernels (holds
+    ``@jit``): the stamp of each kernel's disk cache (``_PackageStampLocator``)."""
+    digest = hashlib.sha1()
+    for path in sorted(_PACKAGE.rglob("*.py")):
+        text = path.read_bytes()
+        if b"@jit" in text:
+            digest.update(str(path.relative_to(_PACKAGE)).encode() + b"\0" + text)
+    return digest.hexdigest()
+
+
+def _install_cache_locator() -> None:
+    """Numba stamps a cached kernel with its own source file only, so a kernel that
+    inlines a function of another module kept the old version after that module
+    changed (a changed ``engine/store.py`` left ``integrators.advance`` running the old
+    ``book_ended``).  The kernels of this package are stamped instead with
+    ``kernel_sources_stamp``: any change to a kernel module recompiles them all.  On a
+    Numba whose caching internals differ, its own locators stay."""
+    try:
+        from numba.core.caching import CacheImpl, InTreeCacheLocator
+    except ImportError:
+        return
+    stamp: list[str] = []
+
+    class _PackageStampLocator(InTreeCacheLocator):
+        def get_source_stamp(self) -> str:
+            if not stamp:
+                stamp.append(kernel_sources_stamp())
+            return stamp[0]
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            if not str(Path(py_file).resolve()).startswith(str(_PACKAGE)):
+                return None
+            return super().from_function(py_func, py_file)
+
+    if not any(c.__name__ == "_PackageStampLocator" for c in CacheImpl._locator_classes):
+        CacheImpl._locator_classes.insert(0, _PackageStampLocator)
+
+
+_install_cache_locator()
+
 if "NUMBA_THREADING_LAYER" not in os.environ:
     try:
         from numba.np.ufunc import omppool  # noqa: F401
