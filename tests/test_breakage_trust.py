@@ -69,8 +69,9 @@ def test_elastic_impacts_on_an_anvil_never_raise_the_energy():
                    (0.0, -1.0 - 0.04 * k)) for k in range(27)]  # fmt: skip
     mats = [ore_material(5e8, e=1.0, mu=0.0, min_energy=0.2, selection=5.0),
             steel("anvil", e=1.0, mu=0.0, E=5e9)]  # fmt: skip
-    sim = Simulation(scenario(mats, ps, [box("anvil", half=0.16)], duration=0.2,
-                              rolling="none"))  # fmt: skip
+    # (the default contact models, with no friction and no rolling friction: no other
+    # kernel to compile)
+    sim = Simulation(scenario(mats, ps, [box("anvil", half=0.16)], duration=0.2))
     e0 = sum(energies(sim))
     worst = -math.inf
     while sim.time < 0.2:

@@ -5,15 +5,13 @@ from __future__ import annotations
 
 import shutil
 
-from numba.core.caching import CacheImpl
-
 from millsim import config
 from millsim.engine import integrators, store
 
 
 def test_a_kernel_cache_is_stamped_with_every_kernel_source():
     for kernel in (store.book_ended, integrators.advance, integrators.build_lists):
-        locator = CacheImpl(kernel.py_func).locator
+        locator = kernel._cache._impl.locator
         assert type(locator).__name__ == "_PackageStampLocator"
         assert locator.get_source_stamp() == config.kernel_sources_stamp()
 
