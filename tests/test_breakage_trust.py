@@ -226,3 +226,27 @@ def test_the_vogel_peukert_gate_changes_nothing_but_the_stops():
     assert a.breakage.events == b.breakage.events
     for k in ("ids", "x", "v", "radius", "mass", "damage"):
         assert np.array_equal(getattr(a.state, k), getattr(b.state, k)), k
+
+
+def test_velocity_verlet_with_breakage_resolves_the_nip_of_the_smallest_daughter():
+    """dt "auto" with velocity Verlet and breakage covers a daughter of min_size nipped
+    between two of the heaviest particles: half the period π √(m / 2k) of the daughter
+    between two Hertz springs as stiff as the heavy pair's overlap makes them;
+    newmark-iterative keeps the impact time."""
+    from millsim.engine.timestep import hertz_max_overlap, hertz_nip_time
+
+    m, M, R, E, v = 1e-4, 0.25, 0.0018, 2e9, 3.0
+    delta = (15 * (M / 2) * v**2 / (16 * E * math.sqrt(R))) ** 0.4
+    assert hertz_max_overlap(M / 2, R, E, v) == pytest.approx(delta, rel=1e-12)
+    k = 2 * E * math.sqrt(R * delta)
+    assert hertz_nip_time(m, R, E, M, v) == pytest.approx(math.pi * math.sqrt(m / (2 * k)))
+    ball = steel("ball", E=5e8)
+    ps = [Particle("ball", 0.02, (-0.05, 0.0)), Particle("ball", 0.02, (0.05, 0.0)),
+          Particle("ore", 0.005, (0.0, 0.0))]  # fmt: skip
+    sims = {}
+    for integrator in ("velocity-verlet", "newmark-iterative"):
+        sims[integrator] = Simulation(scenario([ore_material(5e8), ball, steel("wall")], ps,
+                                               [box(half=0.16)], integrator=integrator))
+    vv, nm = sims["velocity-verlet"], sims["newmark-iterative"]
+    assert "nipped between two ball" in vv.shortest.what
+    assert "nipped" not in nm.shortest.what and vv.dt < nm.dt

@@ -84,7 +84,7 @@ from millsim.engine.store import (
     remap_walls,
     row_order,
 )
-from millsim.engine.timestep import choose_dt, deepest_impact, shortest_contact
+from millsim.engine.timestep import HERTZ, choose_dt, deepest_impact, nip_contact, shortest_contact
 from millsim.errors import ScenarioError, SimulationError
 from millsim.io.jsonfile import UNDEFINED, strict, write_json
 from millsim.io.outdir import check_free_space, check_out_dir, make_out_dir
@@ -179,6 +179,14 @@ class Simulation:
                 smallest[k] = min(smallest[k], 0.5 * mat.breakage.min_size)
         self.shortest = shortest_contact(scn.materials, smallest, set(m.wall_mat.tolist()),
                                          self.expected_speed, *self._normal_law())  # fmt: skip
+        breaks = {k: r for k, r in smallest.items() if scn.materials[k].breakage is not None}
+        if breaks and self.integrator == "velocity-verlet" and self._normal_law()[0] == HERTZ:
+            largest: dict[int, float] = {}
+            for k, r in zip(s.mat.tolist(), s.radius.tolist(), strict=True):
+                largest[k] = max(r, largest.get(k, 0.0))
+            nip = nip_contact(scn.materials, breaks, largest, self.expected_speed)
+            if nip.t_c < self.shortest.t_c:
+                self.shortest = nip
         self._check_impacts(smallest)
         self.dt = choose_dt(scn.simulation.dt, self.shortest, scn.simulation.steps_per_contact)
         r_min = float(s.radius.min()) if n else math.inf

@@ -6,7 +6,10 @@ t_c = 2.87 (m*² / (R* E*² v))^{1/5} at speed v (Johnson 1985, §11.4), Hooke
 shortest contact the scene can meet: the smallest particle of each material
 against the smallest of every other and against every wall material, at the
 highest expected speed.  A given dt above t_c/10 cannot resolve contacts and is
-refused.
+refused.  With velocity Verlet and breakage, the nip of the smallest daughter between
+two of the heaviest particles counts too (``hertz_nip_time``): squeezed by their
+mass, a small daughter's contacts stiffen beyond what its own impact time resolves,
+and the explicit scheme makes energy there.
 """
 
 from __future__ import annotations
@@ -75,6 +78,40 @@ def shortest_contact(materials: list[Material], smallest: dict[int, float],
         tc = contact_time(normal, mstar, rstar, estar, kn, speed)
         if tc < best.t_c:
             best = ShortestContact(tc, what, speed)
+    return best
+
+
+def hertz_nip_time(m_small: float, rstar: float, estar: float, m_heavy: float,
+                   v: float) -> float:  # fmt: skip
+    """The half period [s] of a small particle (mass ``m_small`` [kg]) nipped between two
+    heavy ones (mass ``m_heavy``) that meet at ``v`` [m/s]: the pair's reduced mass
+    m_heavy/2 presses it to δ_n = (15 (m_heavy/2) v² / (16 E* √R*))^{2/5}, where each of
+    its two Hertz contacts is as stiff as k = dF/dδ = 2 E* √(R* δ_n); between them it
+    rings at ω = √(2k/m_small): π/ω.  Deeper than a binary impact's overlap by
+    (m_heavy/m_small)^{2/5}, the contact is stiffer and this period shorter than the
+    small particle's impact time by about (m_heavy/m_small)^{1/10}."""
+    delta = hertz_max_overlap(0.5 * m_heavy, rstar, estar, v)
+    k = 2.0 * estar * math.sqrt(rstar * delta)
+    return math.pi * math.sqrt(m_small / (2.0 * k))
+
+
+def nip_contact(materials: list[Material], small: dict[int, float], heavy: dict[int, float],
+                speed: float) -> ShortestContact:  # fmt: skip
+    """The shortest nip (``hertz_nip_time``) of the particles ``small`` (material →
+    radius) between two of the heaviest of each material in ``heavy`` (material →
+    largest radius), at ``speed`` [m/s]."""
+    best = ShortestContact(math.inf, "no nip", speed)
+    for a, ra in small.items():
+        ma = 4.0 / 3.0 * math.pi * materials[a].density * ra**3
+        for b, rb in heavy.items():
+            mb = 4.0 / 3.0 * math.pi * materials[b].density * rb**3
+            if mb <= ma:
+                continue
+            tc = hertz_nip_time(ma, ra * rb / (ra + rb),
+                                effective_young(materials[a], materials[b]), mb, speed)
+            if tc < best.t_c:
+                best = ShortestContact(tc, f"{materials[a].name} (r = {ra:g} m) nipped between "
+                                       f"two {materials[b].name} (r = {rb:g} m)", speed)
     return best
 
 
