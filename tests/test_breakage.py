@@ -196,6 +196,15 @@ BAD = [
     ({"min_size": 0.05}, "breakage.min_size"),
     ({"split": "halves"}, "breakage.split"),
     ({"colour": 1}, "breakage"),
+    # Vogel & Peukert's law and Bond's work index (the other law's keys dropped)
+    ({"model": "vogel-peukert", "f_mat": 1.0}, "breakage.x_w_min"),
+    ({"model": "vogel-peukert", "f_mat": 0.0, "x_w_min": 1.0}, "breakage.f_mat"),
+    ({"model": "vogel-peukert", "f_mat": 1.0, "x_w_min": 1.0, "min_energy": 2.0},
+     "breakage.min_energy"),
+    ({"f_mat": 1.0}, "breakage.f_mat"),
+    ({"model": "vogel-peukert", "f_mat": 1.0, "x_w_min": 1.0, "energy": "absolute"},
+     "breakage.energy"),
+    ({"bond_work_index": -3.0}, "breakage.bond_work_index"),
 ]
 
 
@@ -204,7 +213,8 @@ def test_bad_breakage_parameters_are_refused_in_one_line(change, key):
     d = {
         "materials": [{"name": "ore", "density": 2700.0, "youngs_modulus": 5e7,
                        "poisson_ratio": 0.25, "restitution": 0.3,
-                       "breakage": {"min_energy": 2.0, "selection": 0.5, **change}}],
+                       "breakage": {**({} if change.get("model") == "vogel-peukert" else
+                                       {"min_energy": 2.0, "selection": 0.5}), **change}}],
         "particles": [{"material": "ore", "radius": 0.01, "position": [0.0, 0.0]}],
     }  # fmt: skip
     with pytest.raises(ScenarioError) as err:

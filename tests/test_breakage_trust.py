@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from helpers import box, scenario, steel
 
-from millsim import Particle, Scenario, ScenarioError, Simulation
+from millsim import Particle, Simulation
 from millsim.breakage.laws import bond_energy, vogel_peukert_probability
 from millsim.breakage.spec import Breakage
 from millsim.cli import ore_line
@@ -142,33 +142,6 @@ def test_bond_energy_and_the_ore_books():
     text = ore_line(s)
     assert text.startswith(f"ore: {s['breakage_events']} events, P80 20.0 → ")
     assert "Bond" in text and "Wi 12.8" in text
-
-
-BAD = [
-    ({"model": "vogel-peukert", "f_mat": 1.0}, "breakage.x_w_min"),
-    ({"model": "vogel-peukert", "f_mat": 0.0, "x_w_min": 1.0}, "breakage.f_mat"),
-    ({"model": "vogel-peukert", "f_mat": 1.0, "x_w_min": 1.0, "min_energy": 2.0},
-     "breakage.min_energy"),
-    ({"f_mat": 1.0}, "breakage.f_mat"),
-    ({"model": "vogel-peukert", "f_mat": 1.0, "x_w_min": 1.0, "energy": "absolute"},
-     "breakage.energy"),
-    ({"bond_work_index": -3.0}, "breakage.bond_work_index"),
-]  # fmt: skip
-
-
-@pytest.mark.parametrize("change,key", BAD)
-def test_bad_vogel_peukert_and_bond_keys_are_refused_in_one_line(change, key):
-    base = {} if change.get("model") == "vogel-peukert" else {"min_energy": 2.0,
-                                                               "selection": 0.5}  # fmt: skip
-    d = {
-        "materials": [{"name": "ore", "density": 2700.0, "youngs_modulus": 5e7,
-                       "poisson_ratio": 0.25, "restitution": 0.3,
-                       "breakage": {**base, **change}}],
-        "particles": [{"material": "ore", "radius": 0.01, "position": [0.0, 0.0]}],
-    }  # fmt: skip
-    with pytest.raises(ScenarioError) as err:
-        Scenario.from_dict(d)
-    assert key in str(err.value) and "\n" not in str(err.value)
 
 
 def test_top_size_kinetics_fits_first_order_decay(tmp_path):
