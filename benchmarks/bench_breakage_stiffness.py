@@ -3,7 +3,7 @@
     python benchmarks/bench_breakage_stiffness.py [--seeds 4] [--duration 5] [--workers 2]
 
 Runs ``examples/ore_grinding.toml`` with every Young's modulus at the real value
-(×1: steel 200 GPa, limestone 50 GPa), ×0.1 (the example's own) and ×0.01, each with
+(×1: steel 200 GPa, limestone 50 GPa: the example's own), ×0.1 and ×0.01, each with
 ``--seeds`` seeds, and prints per stiffness the mean ± standard deviation over the
 seeds of: breakage events, P80, fines (% of the feed), the energy the ore absorbed
 (kWh/t), the shell's work (kWh/t), the growth energy over the shell's work, the
@@ -26,7 +26,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-EXAMPLE_FACTOR = 0.1  # the example's moduli are the real ones × this
+EXAMPLE_FACTOR = 1.0  # the example's moduli are the real ones × this
 
 
 def one(args: tuple[float, int, float]) -> dict:
