@@ -84,7 +84,14 @@ from millsim.engine.store import (
     remap_walls,
     row_order,
 )
-from millsim.engine.timestep import HERTZ, choose_dt, deepest_impact, nip_contact, shortest_contact
+from millsim.engine.timestep import (
+    HERTZ,
+    choose_dt,
+    deepest_impact,
+    nip_contact,
+    nip_overlap,
+    shortest_contact,
+)
 from millsim.errors import ScenarioError, SimulationError
 from millsim.io.jsonfile import UNDEFINED, strict, write_json
 from millsim.io.outdir import check_free_space, check_out_dir, make_out_dir
@@ -180,14 +187,25 @@ class Simulation:
         self.shortest = shortest_contact(scn.materials, smallest, set(m.wall_mat.tolist()),
                                          self.expected_speed, *self._normal_law())  # fmt: skip
         breaks = {k: r for k, r in smallest.items() if scn.materials[k].breakage is not None}
-        if breaks and self.integrator == "velocity-verlet" and self._normal_law()[0] == HERTZ:
-            largest: dict[int, float] = {}
-            for k, r in zip(s.mat.tolist(), s.radius.tolist(), strict=True):
-                largest[k] = max(r, largest.get(k, 0.0))
+        largest: dict[int, float] = {}
+        for k, r in zip(s.mat.tolist(), s.radius.tolist(), strict=True):
+            largest[k] = max(r, largest.get(k, 0.0))
+        hertz = self._normal_law()[0] == HERTZ
+        if breaks and self.integrator == "velocity-verlet" and hertz:
             nip = nip_contact(scn.materials, breaks, largest, self.expected_speed)
             if nip.t_c < self.shortest.t_c:
                 self.shortest = nip
         self._check_impacts(smallest)
+        deep = nip_overlap(scn.materials, breaks, largest, self.expected_speed) if hertz \
+            and breaks else None  # fmt: skip
+        if deep is not None and deep.ratio > MAX_IMPACT_OVERLAP:
+            self.warnings.append(
+                f"at the estimated highest speed, {self.expected_speed:.3g} m/s, the "
+                f"smallest daughter a breakage can make, {deep.what}, would be pressed by "
+                f"{deep.ratio:.0%} of its radius (the contact laws hold to about "
+                f"{MAX_IMPACT_OVERLAP:.0%}); a run that reaches 50 % stops with an "
+                "unresolved overlap: stiffer materials (less softening) or a larger "
+                "min_size avoid it")
         self.dt = choose_dt(scn.simulation.dt, self.shortest, scn.simulation.steps_per_contact)
         r_min = float(s.radius.min()) if n else math.inf
         self.dt = check_motion(self.dt, scn.simulation.dt == "auto", self.expected_speed, r_min)

@@ -115,6 +115,28 @@ def nip_contact(materials: list[Material], small: dict[int, float], heavy: dict[
     return best
 
 
+def nip_overlap(materials: list[Material], small: dict[int, float], heavy: dict[int, float],
+                speed: float) -> DeepestImpact:  # fmt: skip
+    """The deepest nip of the particles ``small`` (material → radius) between two of the
+    heaviest of each material in ``heavy``: the overlap δ_n the heavy pair's reduced
+    mass drives at ``speed`` [m/s] (``hertz_nip_time``), over the small radius."""
+    best = DeepestImpact(0.0, "no nip")
+    for a, ra in small.items():
+        ma = 4.0 / 3.0 * math.pi * materials[a].density * ra**3
+        for b, rb in heavy.items():
+            mb = 4.0 / 3.0 * math.pi * materials[b].density * rb**3
+            if mb <= ma:
+                continue
+            rstar = ra * rb / (ra + rb)
+            ratio = hertz_max_overlap(0.5 * mb, rstar, effective_young(materials[a],
+                                                                       materials[b]),
+                                      speed) / ra  # fmt: skip
+            if ratio > best.ratio:
+                best = DeepestImpact(ratio, f"{materials[a].name} (r = {ra:g} m) nipped "
+                                     f"between two {materials[b].name} (r = {rb:g} m)")
+    return best
+
+
 @dataclass(frozen=True)
 class DeepestImpact:
     """The impact the scene can press deepest, as a fraction of the smaller radius."""
