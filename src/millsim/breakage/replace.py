@@ -17,8 +17,8 @@ replaces a broken parent between two steps:
   no more elastic energy than the parent's did (computed with the force loop's own
   contact geometry); the event never raises kinetic plus elastic energy;
 * their contact radii then grow to their own into free space only: the daughters of
-  one event grow as one family, radii and offsets from their centre of mass scaled by
-  one factor (at most 1 % of the radius at a time, the surfaces advancing at
+  one event that lie together grow as one cluster, radii and offsets from its centre
+  of mass scaled by one factor (at most 1 % of the radius at a time, the surfaces advancing at
   ``growth_speed`` on average), so that their own gaps scale and their centre of mass
   stays; a step that would make or deepen a contact with any other particle or a wall
   is not taken: growth stores no elastic energy and makes no stressing event
@@ -314,14 +314,15 @@ class BreakageObserver:
         return self.next_growth
 
     def on_step(self, sim: Simulation) -> None:
-        """Grow the growing daughters, each family (the daughters of one event) as one:
-        radii and the offsets from the family's centre of mass scaled by one factor
-        g ≤ 1 + GROWTH_STEP / (r / r_own), so that the family's own gaps scale with it
-        and its centre of mass stays (gravity's energy is unchanged).  A g is taken only
-        if no daughter's new disc deepens a contact with a particle outside the family
-        or a wall segment (``fits``; g halved up to GROWTH_TRIES times, else the family
-        waits).  The elastic energy the growth adds (from the contacts' R* only) is
-        measured and booked."""
+        """Grow the growing daughters, each cluster (``_clusters``: the daughters of one
+        event that lie together) as one: radii and the offsets from the cluster's
+        centre of mass scaled by one factor g ≤ 1 + GROWTH_STEP / (r / r_own), so that
+        its own gaps scale with it and its centre of mass stays (gravity's energy is
+        unchanged).  A g is taken only if no daughter's new disc makes or deepens a
+        contact with a particle outside the cluster or a wall segment (``fits``; g
+        halved up to GROWTH_TRIES times, else the cluster waits); clusters are grown
+        one after the other, each against those grown before it.  The elastic energy
+        the growth adds (zero to round-off) is measured and booked."""
         g = self.growing
         s = sim.state
         where = {int(q): k for k, q in enumerate(s.ids.tolist())}
