@@ -95,45 +95,42 @@ def hertz_nip_time(m_small: float, rstar: float, estar: float, m_heavy: float,
     return math.pi * math.sqrt(m_small / (2.0 * k))
 
 
-def nip_contact(materials: list[Material], small: dict[int, float], heavy: dict[int, float],
-                speed: float) -> ShortestContact:  # fmt: skip
-    """The shortest nip (``hertz_nip_time``) of the particles ``small`` (material →
-    radius) between two of the heaviest of each material in ``heavy`` (material →
-    largest radius), at ``speed`` [m/s]."""
-    best = ShortestContact(math.inf, "no nip", speed)
+def nip_cases(materials: list[Material], small: dict[int, float],
+              heavy: dict[int, float]) -> Iterator[tuple[float, float, float, float, float, str]]:
+    """(m_small [kg], m_heavy [kg], R* [m], E* [Pa], small radius [m], description) of
+    every nip of the particles ``small`` (material → radius) between two of the
+    heaviest of each material in ``heavy`` (material → largest radius) heavier than
+    them."""
     for a, ra in small.items():
         ma = 4.0 / 3.0 * math.pi * materials[a].density * ra**3
         for b, rb in heavy.items():
             mb = 4.0 / 3.0 * math.pi * materials[b].density * rb**3
-            if mb <= ma:
-                continue
-            tc = hertz_nip_time(ma, ra * rb / (ra + rb),
-                                effective_young(materials[a], materials[b]), mb, speed)
-            if tc < best.t_c:
-                best = ShortestContact(tc, f"{materials[a].name} (r = {ra:g} m) nipped between "
-                                       f"two {materials[b].name} (r = {rb:g} m)", speed)
+            if mb > ma:
+                yield (ma, mb, ra * rb / (ra + rb), effective_young(materials[a], materials[b]),
+                       ra, f"{materials[a].name} (r = {ra:g} m) nipped between two "
+                       f"{materials[b].name} (r = {rb:g} m)")  # fmt: skip
+
+
+def nip_contact(materials: list[Material], small: dict[int, float], heavy: dict[int, float],
+                speed: float) -> ShortestContact:  # fmt: skip
+    """The shortest nip (``hertz_nip_time``) among ``nip_cases`` at ``speed`` [m/s]."""
+    best = ShortestContact(math.inf, "no nip", speed)
+    for ma, mb, rstar, estar, _, what in nip_cases(materials, small, heavy):
+        tc = hertz_nip_time(ma, rstar, estar, mb, speed)
+        if tc < best.t_c:
+            best = ShortestContact(tc, what, speed)
     return best
 
 
 def nip_overlap(materials: list[Material], small: dict[int, float], heavy: dict[int, float],
                 speed: float) -> DeepestImpact:  # fmt: skip
-    """The deepest nip of the particles ``small`` (material → radius) between two of the
-    heaviest of each material in ``heavy``: the overlap δ_n the heavy pair's reduced
-    mass drives at ``speed`` [m/s] (``hertz_nip_time``), over the small radius."""
+    """The deepest nip among ``nip_cases``: the overlap δ_n the heavy pair's reduced mass
+    drives at ``speed`` [m/s] (``hertz_nip_time``), over the small radius."""
     best = DeepestImpact(0.0, "no nip")
-    for a, ra in small.items():
-        ma = 4.0 / 3.0 * math.pi * materials[a].density * ra**3
-        for b, rb in heavy.items():
-            mb = 4.0 / 3.0 * math.pi * materials[b].density * rb**3
-            if mb <= ma:
-                continue
-            rstar = ra * rb / (ra + rb)
-            ratio = hertz_max_overlap(0.5 * mb, rstar, effective_young(materials[a],
-                                                                       materials[b]),
-                                      speed) / ra  # fmt: skip
-            if ratio > best.ratio:
-                best = DeepestImpact(ratio, f"{materials[a].name} (r = {ra:g} m) nipped "
-                                     f"between two {materials[b].name} (r = {rb:g} m)")
+    for _, mb, rstar, estar, ra, what in nip_cases(materials, small, heavy):
+        ratio = hertz_max_overlap(0.5 * mb, rstar, estar, speed) / ra
+        if ratio > best.ratio:
+            best = DeepestImpact(ratio, what)
     return best
 
 
