@@ -19,7 +19,6 @@ squares on the means); B f^(-2/3) / absorbed(f) is the quasi-static share at f.
 from __future__ import annotations
 
 import argparse
-import copy
 import statistics
 import tomllib
 from concurrent.futures import ProcessPoolExecutor
@@ -36,7 +35,6 @@ def one(args: tuple[float, int, float]) -> dict:
 
     with open(ROOT / "examples" / "ore_grinding.toml", "rb") as fh:
         d = tomllib.load(fh)
-    d = copy.deepcopy(d)
     d["simulation"].update(seed=seed, duration=duration, threads=1)
     for m in d["materials"]:
         m["youngs_modulus"] *= factor / EXAMPLE_FACTOR

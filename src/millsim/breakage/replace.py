@@ -362,9 +362,11 @@ class BreakageObserver:
         if rows_all:
             rows = np.concatenate(rows_all)
             s.radius[:] = r0  # (the resize applies them, with the lists' constants)
-            sim.removed_energy += before - sum(energies(sim))  # (the moves: none)
-            sim.resize(rows, np.concatenate(new_r))  # (books what it adds)
-            self.growth_energy_J += sum(energies(sim)) - before
+            booked = sim.removed_energy
+            sim.resize(rows, np.concatenate(new_r))
+            added = sum(energies(sim)) - before  # (the moves' and the resize's together)
+            sim.removed_energy = booked - added
+            self.growth_energy_J += added
         keep = [k for k in alive if s.radius[where[int(g["id"][k])]] < g["target"][k]]
         for key in g:
             g[key] = [g[key][k] for k in keep]
@@ -376,11 +378,8 @@ class BreakageObserver:
         one: two belong together when their gap is below GROWTH_STEP of their radii
         (growing alone, they would close it); a member far from its siblings grows
         about its own centre."""
-        s = sim.state
-        x, r = s.x[rows], s.radius[rows]
-        gap = np.hypot(*(x[:, None, :] - x[None, :, :]).transpose(2, 0, 1)) \
-            - (r[:, None] + r[None, :])  # fmt: skip
-        near = gap < 2.0 * GROWTH_STEP * (r[:, None] + r[None, :])
+        r = sim.state.radius[rows]
+        near = _gaps(sim, rows) < 2.0 * GROWTH_STEP * (r[:, None] + r[None, :])
         label = list(range(len(rows)))
         for a in range(len(rows)):  # (a handful of members: plain label spreading)
             for b in range(a + 1, len(rows)):
@@ -412,11 +411,9 @@ class BreakageObserver:
             return np.hypot(*(p - a - u[:, None] * e).T)
 
         if len(rows) > 1:  # scaled about their centre, touching members press deeper
-            xr, rr = s.x[rows], s.radius[rows]
-            gap = np.hypot(*(xr[:, None, :] - xr[None, :, :]).transpose(2, 0, 1)) \
-                - (rr[:, None] + rr[None, :])  # fmt: skip
+            gap = _gaps(sim, rows)
             np.fill_diagonal(gap, math.inf)
-            if gap.min() < -SIBLING_TOUCH * rr.min():
+            if gap.min() < -SIBLING_TOUCH * s.radius[rows].min():
                 return False
         for q, i in enumerate(rows.tolist()):
             old = np.hypot(*(xo - s.x[i]).T) - ro - s.radius[i]
@@ -538,3 +535,10 @@ class BreakageObserver:
             "wall_work_J": work,
             UNDEFINED: reasons,
         }
+
+
+def _gaps(sim: Simulation, rows: np.ndarray | list[int]) -> np.ndarray:
+    """The gaps d_ij − r_i − r_j [m] between the particles ``rows``, (k, k)."""
+    x, r = sim.state.x[rows], sim.state.radius[rows]
+    d = np.hypot(*(x[:, None, :] - x[None, :, :]).transpose(2, 0, 1))
+    return d - (r[:, None] + r[None, :])

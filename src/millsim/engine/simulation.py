@@ -186,18 +186,19 @@ class Simulation:
                 smallest[k] = min(smallest[k], 0.5 * mat.breakage.min_size)
         self.shortest = shortest_contact(scn.materials, smallest, set(m.wall_mat.tolist()),
                                          self.expected_speed, *self._normal_law())  # fmt: skip
+        # a breakage's smallest daughter nipped between two of the heaviest particles
         breaks = {k: r for k, r in smallest.items() if scn.materials[k].breakage is not None}
-        largest: dict[int, float] = {}
-        for k, r in zip(s.mat.tolist(), s.radius.tolist(), strict=True):
-            largest[k] = max(r, largest.get(k, 0.0))
-        hertz = self._normal_law()[0] == HERTZ
-        if breaks and self.integrator == "velocity-verlet" and hertz:
-            nip = nip_contact(scn.materials, breaks, largest, self.expected_speed)
-            if nip.t_c < self.shortest.t_c:
-                self.shortest = nip
+        deep = None
+        if breaks and self._normal_law()[0] == HERTZ:
+            largest: dict[int, float] = {}
+            for k, r in zip(s.mat.tolist(), s.radius.tolist(), strict=True):
+                largest[k] = max(r, largest.get(k, 0.0))
+            if self.integrator == "velocity-verlet":
+                nip = nip_contact(scn.materials, breaks, largest, self.expected_speed)
+                if nip.t_c < self.shortest.t_c:
+                    self.shortest = nip
+            deep = nip_overlap(scn.materials, breaks, largest, self.expected_speed)
         self._check_impacts(smallest)
-        deep = nip_overlap(scn.materials, breaks, largest, self.expected_speed) if hertz \
-            and breaks else None  # fmt: skip
         if deep is not None and deep.ratio > MAX_IMPACT_OVERLAP:
             self.warnings.append(
                 f"at the estimated highest speed, {self.expected_speed:.3g} m/s, the "
