@@ -471,7 +471,7 @@ def test_resume_refuses_a_scenario_or_out_beside_it(extra, stopped_run, tmp_path
     args = [str(EXAMPLES / "box.toml") if a == "SCENARIO" else str(tmp_path / "o")
             if a == "OTHER" else a for a in extra]  # fmt: skip
     rc, err = cli(capsys, "run", *args, "--resume", run, "--quiet")
-    assert_refused(rc, err, "--resume", "give no")
+    assert_refused(rc, err, "--resume", "do not give")
     assert files_of(run) == before and not (tmp_path / "o").exists()
 
 
@@ -558,7 +558,7 @@ def test_a_results_file_being_written_is_reported_as_locked(stopped_run, tmp_pat
     try:
         assert holder.stdout.readline().strip() == "open"
         rc, err = cli(capsys, "plot", run)
-        assert rc == 1 and len(err) == 1 and "locked" in err[0], err
+        assert rc == 2 and len(err) == 1 and "locked" in err[0], err
         assert not (run / "snapshot.png").exists()
     finally:
         holder.kill()
@@ -568,7 +568,7 @@ def test_a_results_file_being_written_is_reported_as_locked(stopped_run, tmp_pat
 def test_a_frame_out_of_range_is_refused(stopped_run, tmp_path, capsys):
     run = copy_run(stopped_run, tmp_path / "run")
     rc, err = cli(capsys, "plot", run, "--frame", "999")
-    assert rc == 1 and len(err) == 1 and "frame 999" in err[0] and "0 to" in err[0], err
+    assert rc == 2 and len(err) == 1 and "frame 999" in err[0] and "0 to" in err[0], err
     assert not (run / "snapshot.png").exists()
 
 
@@ -612,6 +612,10 @@ def test_a_checkpoint_with_an_unknown_entry_is_refused(stopped_run, tmp_path):
     sim = Simulation(Scenario.from_toml(run / "scenario.toml"))
     with h5py.File(run / "checkpoint.h5", "a") as f:
         f["observers/0"].create_group("x").attrs["kind"] = "pickle"
+    with pytest.raises(ValueError, match="does not match its digest"):
+        checkpoint.restore(sim, run / "checkpoint.h5")
+    with h5py.File(run / "checkpoint.h5", "a") as f:  # (crafted: without its digest)
+        del f.attrs[checkpoint.DIGEST]
     with pytest.raises(ValueError, match="unknown entry"):
         checkpoint.restore(sim, run / "checkpoint.h5")
     with h5py.File(run / "checkpoint.h5", "a") as f:

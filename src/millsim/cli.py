@@ -8,7 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-from millsim.errors import MillsimError, ScenarioError
+from millsim.errors import MillsimError, ResultsError, ScenarioError
 from millsim.progress import Counter, RunProgress
 
 
@@ -54,8 +54,8 @@ def _run(args: argparse.Namespace) -> int:
             if given is not None:
                 raise ScenarioError("--resume", str(out),
                                     f"continues the run in that folder with its own "
-                                    f"scenario.toml; give no {what} with it")  # fmt: skip
-        checkpoint.check_resumable(out)
+                                    f"scenario.toml; do not give {what} with it")  # fmt: skip
+        head = checkpoint.check_resumable(out)
         if checkpoint.is_complete(out):
             print(f"millsim: the run in {out} is complete (summary.json: status ok); nothing "
                   "to resume", file=sys.stderr)  # fmt: skip
@@ -70,10 +70,15 @@ def _run(args: argparse.Namespace) -> int:
     if args.threads is not None:
         scn.simulation.threads = args.threads
     sim = Simulation(scn)
-    print(f"millsim: {sim.n_particles} particles, dt = {sim.dt:.3g} s "
-          f"({sim.integrator}, {sim.kernel_threads()} thread"
-          f"{'s' if sim.kernel_threads() > 1 else ''}), writing to {out}",
-          file=sys.stderr)  # fmt: skip
+    if args.resume:
+        checkpoint.check_fits(sim, out)
+    threads = sim.kernel_threads()
+    how = f"dt = {sim.dt:.3g} s ({sim.integrator}, {threads} thread{'s' if threads > 1 else ''})"
+    if args.resume and head.get("particles") is not None:  # (the fresh scene's are not the run's)
+        print(f"millsim: resuming at t = {head['time']:.4g} s with {head['particles']} "
+              f"particles, {how}, writing to {out}", file=sys.stderr)  # fmt: skip
+    else:
+        print(f"millsim: {sim.n_particles} particles, {how}, writing to {out}", file=sys.stderr)
     for w in sim.warnings:
         print(f"millsim: warning: {w}", file=sys.stderr)
     bar = RunProgress() if not args.quiet else None
@@ -375,7 +380,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except ScenarioError as exc:
+    except (ScenarioError, ResultsError) as exc:  # refused: the input or the run folder
         print(f"millsim: error: {exc}", file=sys.stderr)
         return 2
     except MillsimError as exc:

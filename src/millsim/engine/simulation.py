@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import os
 import time as _time
+import uuid
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -266,6 +267,7 @@ class Simulation:
         self._frame_sink: Callable[..., None] | None = None
         self._no_occ = np.zeros(1)
         self._scenario_sha = ""  # of the run's scenario.toml, kept in its checkpoints
+        self._run_id = ""  # the run's identity, in provenance.json, results.h5, checkpoints
         self._bufs_key: tuple | None = None  # (``_thread_buffers``)
         self._bufs: tuple = ()
         # events (``advance``): the loop stops between two whole steps for Python
@@ -926,8 +928,13 @@ class Simulation:
             if out is None:
                 raise ScenarioError("resume", None, "resuming needs the run directory (out)")
             out = Path(out)
-            checkpoint.check_resumable(out)
-            extra = checkpoint.restore(self, out / checkpoint.NAME)
+            head = checkpoint.check_resumable(out)
+            try:
+                extra = checkpoint.restore(self, out / checkpoint.NAME)
+            except ValueError as exc:
+                raise ScenarioError("--resume", str(out), f"its {checkpoint.NAME} cannot be "
+                                    f"used: {exc}; rerun it from the start") from None
+            self._run_id = head.get("run_id", "")
             start, total, wall_before = extra["start"], extra["total"], extra["wall"]
             writer = ResultsWriter.reopen(out / "results.h5", self, extra["counts"])
             if "pending" in extra:  # what the checkpoint kept of the next batch
@@ -947,8 +954,9 @@ class Simulation:
                                         f"{exc}: give the observer numbers, strings, arrays, "
                                         "lists and dicts only, or run without out") from None
                 make_out_dir(out, "out")
-                self._scenario_sha = write_run_files(out, self)
-                writer = ResultsWriter(out / "results.h5", self)
+                self._run_id = uuid.uuid4().hex
+                self._scenario_sha = write_run_files(out, self, self._run_id)
+                writer = ResultsWriter(out / "results.h5", self, self._run_id)
                 for stale in (out / checkpoint.NAME, out / checkpoint.OLD_NAME):
                     if stale.exists():
                         stale.unlink()
@@ -983,7 +991,7 @@ class Simulation:
                         checkpoint.save(self, out / checkpoint.NAME, {
                             "start": start, "total": total, "wall": wall,
                             "counts": writer.counts(), "pending": writer.pending()},
-                            self._scenario_sha)  # fmt: skip
+                            self._scenario_sha, self._run_id)  # fmt: skip
                 skip = False
                 if self.state.step >= end:
                     break

@@ -21,6 +21,7 @@ import h5py
 import numpy as np
 
 from millsim.engine.integrators import N_STATS
+from millsim.engine.scene import State
 from millsim.errors import ScenarioError
 from millsim.io.jsonfile import read_json
 
@@ -136,16 +137,23 @@ def _get(node: h5py.Group | h5py.Dataset) -> Any:
 
 
 # ------------------------------------------------------------------ write and read
-def save(sim: Simulation, path: Path, extra: dict, scenario_sha: str = "") -> None:
+def save(sim: Simulation, path: Path, extra: dict, scenario_sha: str = "",
+         run_id: str = "") -> None:  # fmt: skip
     """Write the checkpoint of ``sim`` (and ``extra``: run bookkeeping, plain data)
-    atomically; ``scenario_sha`` is the SHA-256 of the run's scenario.toml.  The pair
-    constants are left out (as large as the history; remade from the state)."""
+    atomically; ``scenario_sha`` is the SHA-256 of the run's scenario.toml, ``run_id``
+    the run's identity (as in its results.h5).  The file's content digest
+    (``content_sha256``, over every dataset and attribute) lets a resume refuse a file
+    damaged since.  The pair constants are left out (as large as the history; remade
+    from the state)."""
     s, c = sim.state, sim.lists
     tmp = path.with_name(path.name + ".tmp")
     with h5py.File(tmp, "w") as f:
         f.attrs["format"] = FORMAT
         f.attrs["scenario_sha256"] = scenario_sha
+        f.attrs["run_id"] = run_id
         f.attrs["counts"] = json.dumps(extra.get("counts"))
+        f.attrs["particles"] = sim.n_particles
+        f.attrs["time"] = sim.time
         g = f.create_group("state")
         for name in s.PER_PARTICLE:
             g.create_dataset(name, data=getattr(s, name))
@@ -163,23 +171,58 @@ def save(sim: Simulation, path: Path, extra: dict, scenario_sha: str = "") -> No
         for k, obs in enumerate(sim.observers):
             _put(g, str(k), obs)
         _put(f, "extra", extra)
+        f.attrs[DIGEST] = content_digest(f)
         f.flush()
     with open(tmp, "rb+") as fh:
         os.fsync(fh.fileno())
     os.replace(tmp, path)
 
 
+DIGEST = "content_sha256"
+
+
+def content_digest(f: h5py.File) -> str:
+    """SHA-256 over every dataset (name, dtype, shape, bytes) and every attribute (name
+    and value) of ``f`` but the digest itself, in name order: what bytes a damage
+    (zeros written over the middle of the file, say) changes without breaking HDF5's
+    own structure."""
+    digest = hashlib.sha256()
+
+    def attrs(name: str, node: h5py.HLObject) -> None:
+        for key in sorted(node.attrs):
+            if name == "/" and key == DIGEST:
+                continue
+            value = node.attrs[key]
+            data = np.asarray(value).tobytes() if not isinstance(value, str) else value.encode()
+            digest.update(f"{name}@{key}:".encode() + data)
+
+    names: list[str] = []
+    f.visit(names.append)
+    attrs("/", f)
+    for name in sorted(names):
+        node = f[name]
+        attrs(name, node)
+        if isinstance(node, h5py.Dataset):
+            a = np.ascontiguousarray(node[()])
+            digest.update(f"{name}:{a.dtype.str}:{a.shape}:".encode() + a.tobytes())
+    return digest.hexdigest()
+
+
 def header_of(path: Path) -> dict | None:
-    """The header of a checkpoint file (format, scenario_sha256, counts), or None if it
-    is not an HDF5 checkpoint.  Reads the header only."""
+    """The header of a checkpoint file (format, scenario_sha256, run_id, counts,
+    particles, time), or None if it is not an HDF5 checkpoint.  Reads the header only."""
     try:
         with h5py.File(path, "r") as f:
             fmt = f.attrs.get("format")
             if not isinstance(fmt, str):
                 return None
-            return {"format": fmt, "scenario_sha256": str(f.attrs.get("scenario_sha256", "")),
-                    "counts": json.loads(f.attrs.get("counts", "null"))}
-    except (OSError, ValueError):
+            a = f.attrs
+            return {"format": fmt, "scenario_sha256": str(a.get("scenario_sha256", "")),
+                    "run_id": str(a.get("run_id", "")),
+                    "counts": json.loads(a.get("counts", "null")),
+                    "particles": int(a["particles"]) if "particles" in a else None,
+                    "time": float(a["time"]) if "time" in a else None}  # fmt: skip
+    except (OSError, ValueError, TypeError):
         return None
 
 
@@ -198,8 +241,9 @@ def is_complete(out: Path) -> bool:
 def check_resumable(out: Path) -> dict:
     """Refuse, with one line naming what is wrong, a folder whose run cannot be continued:
     not a run folder, no or a foreign checkpoint (an old pickle is refused unread: it
-    could run code), an edited scenario.toml, a results.h5 missing, unreadable or
-    shorter than the checkpoint.  Returns the checkpoint's header.  Reads only."""
+    could run code), a checkpoint of another run or damaged (``read``), an edited
+    scenario.toml, a results.h5 missing, unreadable or shorter than the checkpoint.
+    Returns the checkpoint's header.  Reads only."""
     from millsim.io.hdf5 import FORMAT as RESULTS_FORMAT
     from millsim.io.hdf5 import open_error_reason
 
@@ -226,10 +270,6 @@ def check_resumable(out: Path) -> dict:
     scn = out / "scenario.toml"
     if not scn.is_file():
         raise refuse("no scenario.toml here (deleted?): the run cannot be rebuilt")
-    sha = head.get("scenario_sha256")
-    if sha and file_sha256(scn) != sha:
-        raise refuse("its scenario.toml was edited after the run started (it no longer "
-                     "matches the checkpoint): restore it, or start a new run with --out")
     res = out / "results.h5"
     if not res.is_file():
         raise refuse("no results.h5 here (deleted?): the run's output cannot be continued")
@@ -237,6 +277,16 @@ def check_resumable(out: Path) -> dict:
         with h5py.File(res, "r") as f:
             if f.attrs.get("format") != RESULTS_FORMAT:
                 raise refuse("its results.h5 is not a millsim results file")
+            run_id = str(f.attrs.get("run_id", ""))
+            if run_id and head["run_id"] and run_id != head["run_id"]:
+                raise refuse(f"its {NAME} is of another run (run {head['run_id'][:8]}) than "
+                             f"its results.h5 (run {run_id[:8]}): copied from another "
+                             "folder? rerun it from the start")  # fmt: skip
+            sha = head.get("scenario_sha256")
+            if sha and file_sha256(scn) != sha:
+                raise refuse("its scenario.toml was edited after the run started (it no "
+                             "longer matches the checkpoint): restore it, or start a new "
+                             "run with --out")  # fmt: skip
             counts = head.get("counts")
             if counts and (f["frames/time"].shape[0] < counts["frames"]
                            or f["frames/id"].shape[0] < counts["rows"]):  # fmt: skip
@@ -247,54 +297,168 @@ def check_resumable(out: Path) -> dict:
     except KeyError as exc:
         raise refuse(f"its results.h5 is incomplete ({str(exc)[:100]}): rerun it from the "
                      "start") from None
+    try:
+        extra = read(ck)["extra"]
+        if not {"start", "total", "wall", "counts"} <= set(extra):
+            raise ValueError("its extra entry lacks the run's bookkeeping")
+    except ValueError as exc:
+        raise refuse(f"its {NAME} cannot be used: {exc}; rerun it from the start") from None
     return head
 
 
-def restore(sim: Simulation, path: Path) -> dict:
-    """Put a checkpoint's state into ``sim`` (built from the same scenario, with
-    observers of the same classes); returns extra.  A file that is not a checkpoint of
-    this format, or whose schema differs, raises ValueError naming what."""
+def read(path: Path) -> dict:
+    """Everything a checkpoint holds, read and checked: its digest (when it has one:
+    files of earlier versions do not), every entry of the schema present, the
+    per-particle arrays of one length, the lists a CSR of that many rows whose
+    history fits them, the observers' and bookkeeping entries plain data.  Raises
+    ValueError naming the first thing wrong (a damaged file's HDF5 errors included)."""
     head = header_of(path)
     if head is None:
         raise ValueError(f"{path} is not a millsim checkpoint")
     if head["format"] != FORMAT:
         raise ValueError(f"{path} was written by another version of millsim ({head['format']}; "
                          f"this one reads {FORMAT}): rerun from the start")  # fmt: skip
-    s, c = sim.state, sim.lists
     try:
         with h5py.File(path, "r") as f:
+            stored = f.attrs.get(DIGEST)
+            if stored is not None and str(stored) != content_digest(f):
+                raise ValueError("its content does not match its digest (the file was "
+                                 "damaged after it was written)")
             g = f["state"]
-            arrays = {name: g[name][()] for name in s.PER_PARTICLE}
-            step, next_id = int(g.attrs["step"]), int(g.attrs["next_id"])
-            lists = {name: f["lists"][name][()] for name in _LISTS}
-            sims = {name: f["arrays"][name][()] for name in _SIM_ARRAYS}
+            data = {
+                "arrays": {name: g[name][()] for name in State.PER_PARTICLE},
+                "step": int(g.attrs["step"]), "next_id": int(g.attrs["next_id"]),
+                "lists": {name: f["lists"][name][()] for name in _LISTS},
+                "sims": {name: f["arrays"][name][()] for name in _SIM_ARRAYS},
+            }
             attrs = f["arrays"].attrs
-            scalars = {name: kind(attrs[name] if name in attrs or name not in _OPTIONAL
-                                  else _OPTIONAL[name])
-                       for name, kind in _SIM_SCALARS.items()}  # fmt: skip
-            observers = [_get(f["observers"][str(k)]) for k in range(len(f["observers"]))]
-            extra = _get(f["extra"])
+            data["scalars"] = {name: kind(attrs[name] if name in attrs or name not in _OPTIONAL
+                                          else _OPTIONAL[name])
+                               for name, kind in _SIM_SCALARS.items()}  # fmt: skip
+            obs = f["observers"]
+            data["observers"] = [_get(obs[str(k)]) for k in range(len(obs))]
+            data["extra"] = _get(f["extra"])
     except KeyError as exc:
-        raise ValueError(f"{path} lacks {exc} (not a complete {FORMAT} file)") from None
+        raise ValueError(f"it lacks {str(exc)[:120]} (not a complete {FORMAT} file)") from None
+    except (OSError, RuntimeError, TypeError) as exc:  # HDF5's own: a damaged structure
+        raise ValueError(f"it is damaged ({str(exc)[:120]})") from None
+    _check_fit(data)
+    return data
+
+
+def _check_fit(data: dict) -> None:
+    """The checkpoint's arrays fit together (ValueError naming the first that does not)."""
+    arrays, lists, sims = data["arrays"], data["lists"], data["sims"]
     n = len(arrays["ids"])
-    if any(len(a) != n for a in arrays.values()) or len(lists["nb_start"]) != n + 1 \
-            or len(sims["stats"]) != N_STATS:  # fmt: skip
-        raise ValueError(f"{path}: its arrays do not fit together")
-    names = [type(o).__name__ for o in sim.observers]
-    held = [getattr(o, "cls", None) for o in observers]
-    if held != names:
-        raise ValueError(f"{path} holds the observers {held}, this run has {names}")
+    for name, a in arrays.items():
+        if a.ndim == 0 or len(a) != n:
+            raise ValueError(f"its state/{name} holds {a.shape} values for {n} particles")
+    for start, keys, rows in (("nb_start", "nb_j", ("hist", "hist_t")),
+                              ("wnb_start", "wnb_s", ("whist", "whist_t"))):  # fmt: skip
+        csr = lists[start]
+        if csr.ndim != 1 or len(csr) != n + 1 or (n >= 0 and len(csr) and (
+                csr[0] != 0 or np.any(np.diff(csr) < 0) or csr[-1] > len(lists[keys]))):
+            raise ValueError(f"its lists/{start} is not the list of {n} particles")
+        for name in rows:
+            if len(lists[name]) != len(lists[keys]):
+                raise ValueError(f"its lists/{name} has {len(lists[name])} rows, "
+                                 f"lists/{keys} {len(lists[keys])}")  # fmt: skip
+    if len(sims["stats"]) != N_STATS:
+        raise ValueError(f"its arrays/stats has {len(sims['stats'])} entries, not {N_STATS}")
+    if not isinstance(data["extra"], dict):
+        raise ValueError("its extra entry is not the run's bookkeeping")
+
+
+def _check_state(live: Any, held: Any, where: str) -> None:
+    """A checkpoint's observer entry fits the live observer it is to be put into: the
+    same class, each attribute one the observer has, of the same kind (arrays of the
+    same dimensions and kind of number, numbers, strings, lists, dicts).  None on
+    either side passes (attributes made on first use)."""
+    if isinstance(held, _State):
+        if type(live).__name__ != held.cls:
+            raise ValueError(f"{where} holds the state of a {held.cls}, this run has a "
+                             f"{type(live).__name__}")  # fmt: skip
+        for k, v in held.items():
+            if not hasattr(live, k):
+                raise ValueError(f"{where} has an entry {k!r} that the run's "
+                                 f"{held.cls} does not have")  # fmt: skip
+            _check_state(getattr(live, k), v, f"{where}.{k}")
+        return
+    if live is None or held is None:
+        return
+
+    def kind(v: Any) -> str:
+        if isinstance(v, np.ndarray):
+            return f"{v.ndim}-d array of {'numbers' if v.dtype.kind in 'iuf' else v.dtype.kind}"
+        if isinstance(v, (bool, np.bool_)):
+            return "bool"
+        if isinstance(v, (int, float, np.integer, np.floating)):
+            return "number"
+        for t, name in ((str, "string"), (dict, "dict"), ((list, tuple), "list")):
+            if isinstance(v, t):
+                return name
+        return "object"
+
+    if isinstance(live, np.ndarray) and isinstance(held, np.ndarray) and live.size == 0:
+        return  # (an empty array of the fresh run: its shape is not yet the run's)
+    if kind(live) != kind(held):
+        raise ValueError(f"{where} holds a {kind(held)}, the run's observer a {kind(live)}")
+
+
+def restore(sim: Simulation, path: Path) -> dict:
+    """Put a checkpoint's state into ``sim`` (built from the same scenario, with
+    observers of the same classes); returns extra.  A file that is not a checkpoint of
+    this format, damaged, or whose entries do not fit ``sim`` raises ValueError naming
+    what, before anything of ``sim`` is changed."""
+    data = read(path)
+    _check_fits(sim, data)
+    s, c = sim.state, sim.lists
+    arrays, lists, sims = data["arrays"], data["lists"], data["sims"]
+    observers = data["observers"]
     for name, a in arrays.items():
         setattr(s, name, a)
-    s.step, s.next_id = step, next_id
+    s.step, s.next_id = data["step"], data["next_id"]
     for name, a in lists.items():
         setattr(c, name, a)
     c.pk = sim._pair_constants(c)  # (after the state)
     for name, a in sims.items():
         setattr(sim, name, a)
-    for name, v in scalars.items():
+    for name, v in data["scalars"].items():
         setattr(sim, name, v)
     for k, (obs, state) in enumerate(zip(sim.observers, observers, strict=True)):
         _apply(obs, state, f"{path.name}: observers[{k}]")
     sim._started = True
-    return extra
+    return data["extra"]
+
+
+def check_fits(sim: Simulation, out: Path) -> None:
+    """Refuse, in one line, the checkpoint of ``out`` if its entries do not fit ``sim``
+    (built from the run's scenario.toml): what ``restore`` would find, before it runs."""
+    try:
+        _check_fits(sim, read(out / NAME))
+    except ValueError as exc:
+        raise ScenarioError("--resume", str(out), f"its {NAME} cannot be used: {exc}; rerun "
+                                                  "it from the start") from None  # fmt: skip
+
+
+def _check_fits(sim: Simulation, data: dict) -> None:
+    """ValueError naming the first entry of ``data`` (``read``) that does not fit ``sim``:
+    an array of other dimensions or kind, other observers, an observer's entry the live
+    observer does not have or of another kind (``_check_state``)."""
+    s, c = sim.state, sim.lists
+    arrays, lists, sims = data["arrays"], data["lists"], data["sims"]
+    for group, live_of, held in (("state", s, arrays), ("lists", c, lists),
+                                 ("arrays", sim, sims)):  # fmt: skip
+        for name, a in held.items():
+            live = getattr(live_of, name)
+            if a.ndim != live.ndim or a.shape[1:] != live.shape[1:] \
+                    or (a.dtype.kind in "iu") != (live.dtype.kind in "iu"):  # fmt: skip
+                raise ValueError(f"its {group}/{name} is {a.dtype}{a.shape}, the run's "
+                                 f"{live.dtype}{live.shape}")  # fmt: skip
+    observers = data["observers"]
+    names = [type(o).__name__ for o in sim.observers]
+    held = [getattr(o, "cls", None) for o in observers]
+    if held != names:
+        raise ValueError(f"it holds the observers {held}, this run has {names}")
+    for k, (obs, state) in enumerate(zip(sim.observers, observers, strict=True)):
+        _check_state(obs, state, f"observers[{k}]")

@@ -25,6 +25,7 @@ from __future__ import annotations
 import hashlib
 import json
 import platform
+import re
 import subprocess
 import time
 from datetime import UTC, datetime
@@ -62,13 +63,19 @@ _FRAME_FIELDS = {
 
 
 def open_error_reason(exc: OSError) -> str:
-    """Why h5py could not open a results file, for people: locked by a writer, not HDF5
-    (truncated or damaged), or h5py's own words."""
+    """Why h5py could not open a results file, for people: cut short, locked by a
+    writer, not HDF5 (damaged), or h5py's own words.  The truncation is looked for first
+    and the lock as HDF5's own phrase: a truncated file's message speaks of "sblock"."""
     text = str(exc).lower()
-    if "lock" in text:
+    if "truncated file" in text:
+        m = re.search(r"eof = (\d+).*stored_eof = (\d+)", text)
+        size = f" ({int(m[1]):,} of its {int(m[2]):,} bytes)" if m else ""
+        return (f"cut short{size}: the file is truncated (a copy or a disk that stopped "
+                "half way?); rerun the scenario")
+    if "unable to lock file" in text or re.search(r"\block(ed)?\b", text):
         return ("locked by another process (is a run still writing it?); wait for it to "
                 "finish")
-    if "signature" in text or "truncated" in text or "eof" in text:
+    if "signature" in text or "eof" in text:
         return "not a readable HDF5 file (truncated or damaged); rerun the scenario"
     return f"cannot be read ({str(exc)[:120]})"
 
@@ -82,12 +89,13 @@ def _git_commit() -> str:
         return "unknown"
 
 
-def provenance(sim: Simulation) -> dict:
+def provenance(sim: Simulation, run_id: str = "") -> dict:
     import numba
 
     from millsim.version import __version__
 
     return {
+        "run_id": run_id,
         "millsim_version": __version__,
         "git_commit": _git_commit(),
         "seed": sim.scenario.simulation.seed,
@@ -99,10 +107,12 @@ def provenance(sim: Simulation) -> dict:
     }
 
 
-def write_run_files(out: Path, sim: Simulation) -> str:
+def write_run_files(out: Path, sim: Simulation, run_id: str = "") -> str:
     """``scenario.toml`` (fully resolved: dt, skin, max_speed, threads, reorder_every as used) and
-    ``provenance.json``; returns the SHA-256 of the scenario file (kept in checkpoints,
-    so that a resume refuses an edited one)."""
+    ``provenance.json`` (with the run's ``run_id``, also in results.h5 and the checkpoint:
+    a resume tells a checkpoint of another run from an edited scenario); returns the
+    SHA-256 of the scenario file (kept in checkpoints, so that a resume refuses an edited
+    one)."""
     resolved = sim.scenario.to_dict()
     resolved["simulation"]["dt"] = sim.dt
     resolved["simulation"]["skin"] = sim.skin
@@ -111,14 +121,14 @@ def write_run_files(out: Path, sim: Simulation) -> str:
     resolved["simulation"]["reorder_every"] = sim.reorder_every
     data = tomli_w.dumps(resolved).encode()
     (out / "scenario.toml").write_bytes(data)
-    write_json(out / "provenance.json", provenance(sim))
+    write_json(out / "provenance.json", provenance(sim, run_id))
     return hashlib.sha256(data).hexdigest()
 
 
 class ResultsWriter:
     """Appends series samples and frames to ``results.h5``."""
 
-    def __init__(self, path: Path, sim: Simulation):
+    def __init__(self, path: Path, sim: Simulation, run_id: str = ""):
         from millsim.version import __version__
 
         tmp = path.with_suffix(".h5.part")
@@ -128,6 +138,7 @@ class ResultsWriter:
         f, m = self.f, sim.model
         f.attrs["format"] = FORMAT
         f.attrs["millsim_version"] = __version__
+        f.attrs["run_id"] = run_id
         f.attrs["dt"] = sim.dt
         f.attrs["integrator"] = sim.integrator
         f.attrs["material_names"] = json.dumps(m.material_names)

@@ -114,6 +114,8 @@ class MillObserver:
         self.acc0: np.ndarray | None = None
         self.t0 = math.nan
         self.energy0: float | None = None
+        self.removed_start: float | None = None  # (these two set by the first sample)
+        self.acc_start: np.ndarray | None = None
         self.window: dict[str, list[float]] = {"flight": [], "mgx": [], "com_r": []}
         rel0 = sim.state.x - self.center
         m0 = float(sim.state.mass.sum())

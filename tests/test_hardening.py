@@ -1,0 +1,219 @@
+"""Hardening, round 2: run folders that cannot be mixed, damaged checkpoints, sweeps'
+failures, honest plots and summaries.  Each test failed before its fix."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tomllib
+from pathlib import Path
+
+import h5py
+import pytest
+import tomli_w
+
+from millsim.cli import main
+from millsim.io import checkpoint
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
+
+
+@pytest.fixture(autouse=True)
+def _cache(tmp_path_factory, monkeypatch):
+    monkeypatch.setenv("MILLSIM_CACHE", str(tmp_path_factory.getbasetemp() / "millsim-cache"))
+    monkeypatch.delenv("MILLSIM_DEBUG", raising=False)
+
+
+def cli(capsys, *args) -> tuple[int, list[str]]:
+    """``millsim ARGS`` here: (exit status, non-empty stderr lines); never an internal error."""
+    capsys.readouterr()
+    try:
+        rc = main([str(a) for a in args])
+    except SystemExit as exc:
+        rc = exc.code
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert rc != 3 and not any("internal error" in ln for ln in err), err
+    return rc, err
+
+
+def refused(rc: int, err: list[str], key: str, *words: str) -> None:
+    assert rc == 2, err
+    assert len(err) == 1 and err[0].startswith(f"millsim: error: {key} = "), err
+    for w in words:
+        assert w in err[0], (w, err[0])
+
+
+def box(duration: float = 0.05) -> dict:
+    with open(EXAMPLES / "box.toml", "rb") as fh:
+        d = tomllib.load(fh)
+    d["simulation"]["duration"] = duration
+    d["output"]["frame_interval"] = duration / 4
+    d["output"]["checkpoint_interval"] = duration / 4
+    return d
+
+
+def write(path: Path, d: dict) -> Path:
+    path.write_text(tomli_w.dumps(d))
+    return path
+
+
+def files_of(d: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file()}
+
+
+def small_mill(duration: float = 0.1) -> dict:
+    """A 0.3 m mill with 6 lifters and ~25 balls (its observers have state to damage)."""
+    return {
+        "simulation": {"duration": duration, "integrator": "velocity-verlet"},
+        "materials": [{"name": "steel", "density": 7800.0, "youngs_modulus": 1e8,
+                       "poisson_ratio": 0.3, "restitution": 0.5, "sliding_friction": 0.3,
+                       "rolling_friction": 5e-4}],
+        "mill": {"diameter": 0.3, "material": "steel", "speed_fraction": 0.8, "ramp_time": 0.05,
+                 "settle_time": 0.3, "lifters": {"count": 6, "height": 0.02, "width": 0.02}},
+        "charge": [{"material": "steel", "fill_fraction": 0.2, "diameters": [0.02]}],
+        "output": {"frame_interval": duration / 4, "checkpoint_interval": duration / 4},
+    }  # fmt: skip
+
+
+def interrupted(out: Path) -> Path:
+    summary = json.loads((out / "summary.json").read_text())
+    summary["status"] = "interrupted"
+    (out / "summary.json").write_text(json.dumps(summary))
+    return out
+
+
+@pytest.fixture(scope="module")
+def stopped_mill(tmp_path_factory):
+    """A small mill run with checkpoints, marked interrupted: resumable."""
+    base = tmp_path_factory.mktemp("stopped_mill")
+    out = base / "run"
+    scn = write(base / "mill.toml", small_mill())
+    assert main(["run", str(scn), "--out", str(out), "--quiet"]) == 0
+    return interrupted(out)
+
+
+@pytest.fixture(scope="module")
+def stopped(tmp_path_factory):
+    """A box run with checkpoints whose summary says it was interrupted: resumable."""
+    base = tmp_path_factory.mktemp("stopped")
+    out = base / "run"
+    assert main(["run", str(write(base / "box.toml", box())), "--out", str(out), "--quiet"]) == 0
+    return interrupted(out)
+
+
+def copy(src: Path, dst: Path) -> Path:
+    shutil.copytree(src, dst)
+    return dst
+
+
+# ------------------------------------------------------------------ 2: damaged checkpoints
+MILL_OBS = "observers/2"  # (the MillObserver of a mill run)
+
+
+def damage(ck: Path, kind: str, keep_digest: bool) -> None:
+    """Damage checkpoint.h5 one way, its header left intact."""
+    if kind == "zeros in the middle":
+        data = bytearray(ck.read_bytes())
+        n = min(64 * 1024, len(data) // 2)
+        mid = len(data) // 2 - n // 2
+        data[mid: mid + n] = bytes(n)
+        ck.write_bytes(bytes(data))
+        return
+    if kind == "header only":
+        with h5py.File(ck, "r") as f:
+            attrs = dict(f.attrs)
+        ck.unlink()
+        with h5py.File(ck, "w") as f:
+            f.attrs.update(attrs)
+        return
+    with h5py.File(ck, "a") as f:
+        if kind == "missing dataset":
+            del f["state/v"]
+        elif kind == "unequal lengths":
+            v = f["state/v"][()]
+            del f["state/v"]
+            f["state/v"] = v[:-1]
+        elif kind == "observer entry renamed":
+            f.move(f"{MILL_OBS}/prev_t", f"{MILL_OBS}/previous_t")
+        elif kind == "observer entry of the wrong kind":
+            del f[f"{MILL_OBS}/occ"]
+            g = f[MILL_OBS].create_group("occ")
+            g.attrs.update({"kind": "scalar", "type": "str", "value": "nonsense"})
+        elif kind == "observer of another class":
+            f[MILL_OBS].attrs["class"] = "ContactObserver"
+        elif kind == "one number changed":
+            x = f["state/x"]
+            x[0, 0] = x[0, 0] + 1e-3
+        if not keep_digest:
+            del f.attrs[checkpoint.DIGEST]
+
+
+DAMAGE = ["zeros in the middle", "header only", "missing dataset", "unequal lengths",
+          "observer entry renamed", "observer entry of the wrong kind",
+          "observer of another class", "one number changed"]  # fmt: skip
+
+
+@pytest.mark.parametrize("keep_digest", [True, False], ids=["with digest", "without"])
+@pytest.mark.parametrize("kind", DAMAGE)
+def test_a_damaged_checkpoint_is_refused_in_one_line(kind, keep_digest, stopped_mill,
+                                                     tmp_path, capsys):  # fmt: skip
+    if not keep_digest and kind in ("zeros in the middle", "header only", "one number changed"):
+        pytest.skip("damage of the file itself, not of one entry")
+    run = copy(stopped_mill, tmp_path / "run")
+    with h5py.File(run / checkpoint.NAME, "r") as f:
+        assert f[MILL_OBS].attrs["class"] == "MillObserver"
+    damage(run / checkpoint.NAME, kind, keep_digest)
+    if kind != "zeros in the middle":
+        assert checkpoint.header_of(run / checkpoint.NAME) is not None  # (header intact)
+    before = files_of(run)
+    rc, err = cli(capsys, "run", "--resume", run, "--quiet")
+    refused(rc, err, "--resume", "rerun it from the start")
+    assert files_of(run) == before  # nothing written
+
+
+def test_the_digest_covers_every_entry(stopped, tmp_path):
+    """Without its digest, one changed number is taken (a file of an earlier version):
+    that is what the digest is for; with it, the same change is named."""
+    run = copy(stopped, tmp_path / "run")
+    with h5py.File(run / checkpoint.NAME, "r") as f:
+        assert f.attrs[checkpoint.DIGEST] == checkpoint.content_digest(f)
+    damage(run / checkpoint.NAME, "one number changed", keep_digest=True)
+    with pytest.raises(ValueError, match="does not match its digest"):
+        checkpoint.read(run / checkpoint.NAME)
+    with h5py.File(run / checkpoint.NAME, "a") as f:
+        del f.attrs[checkpoint.DIGEST]
+    checkpoint.read(run / checkpoint.NAME)
+
+
+def test_a_checkpoint_of_another_run_is_named_as_such(stopped, tmp_path, capsys):
+    """A checkpoint copied in from another run of the same scenario is not "an edited
+    scenario.toml": the run ids differ."""
+    other = tmp_path / "other"
+    rc, _ = cli(capsys, "run", stopped / "scenario.toml", "--out", other, "--quiet")
+    assert rc == 0
+    run = copy(stopped, tmp_path / "run")
+    shutil.copy(other / checkpoint.NAME, run / checkpoint.NAME)
+    rc, err = cli(capsys, "run", "--resume", run, "--quiet")
+    refused(rc, err, "--resume", "of another run")
+    assert "edited" not in err[0]
+
+
+def test_a_resumed_run_names_the_checkpoints_particles_and_time(stopped, tmp_path, capsys):
+    run = copy(stopped, tmp_path / "run")
+    head = checkpoint.header_of(run / checkpoint.NAME)
+    assert head["particles"] == 4 and head["time"] > 0
+    rc, err = cli(capsys, "run", "--resume", run, "--quiet")
+    assert rc == 0, err
+    assert f"resuming at t = {head['time']:.4g} s with 4 particles" in err[0], err
+
+
+# ------------------------------------------------------------------ 3, 7: readers' messages
+def test_a_truncated_results_file_is_named_truncated_not_locked(stopped, tmp_path, capsys):
+    run = copy(stopped, tmp_path / "run")
+    with open(run / "results.h5", "r+b") as fh:
+        fh.truncate(100000)
+    for command in (["plot"], ["export-vtk", "--quiet"], ["report", "--no-animation"],
+                    ["animate", "--quiet"], ["run", "--resume"]):  # fmt: skip
+        rc, err = cli(capsys, *command, run)
+        assert rc == 2 and len(err) == 1, (command, err)
+        assert "truncated" in err[0] and "locked" not in err[0], (command, err)
