@@ -217,3 +217,67 @@ def test_a_truncated_results_file_is_named_truncated_not_locked(stopped, tmp_pat
         rc, err = cli(capsys, *command, run)
         assert rc == 2 and len(err) == 1, (command, err)
         assert "truncated" in err[0] and "locked" not in err[0], (command, err)
+
+
+# ------------------------------------------------------------------ 1: one run, one folder
+def test_a_second_run_into_a_running_folder_is_refused(tmp_path, capsys):
+    """Two real processes: while the first runs into D, a second ``run --out D`` and a
+    ``--resume D`` are refused naming the holder and D's files stay the first run's;
+    once the first is killed the folder is free."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from millsim.io.outdir import LOCK_NAME
+
+    d = box(30.0)
+    d["output"]["checkpoint_interval"] = 0.05
+    first = write(tmp_path / "first.toml", d)
+    second = write(tmp_path / "second.toml", box(0.02))
+    out = tmp_path / "D"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "millsim", "run", str(first), "--out",
+                             str(out), "--quiet"], env=env, stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            try:
+                if json.loads((out / LOCK_NAME).read_text())["pid"] == proc.pid:
+                    break
+            except (OSError, ValueError, KeyError):
+                pass
+            assert proc.poll() is None, "the first run ended early"
+            time.sleep(0.1)
+        else:
+            pytest.fail("the first run never locked its folder")
+        scenario_before = (out / "scenario.toml").read_bytes()
+        rc, err = cli(capsys, "run", second, "--out", out, "--quiet")
+        refused(rc, err, "--out", "in use by another run", f"process {proc.pid}", str(out))
+        rc, err = cli(capsys, "run", "--resume", out, "--quiet")
+        refused(rc, err, "--resume", "in use by another run", f"process {proc.pid}")
+        assert (out / "scenario.toml").read_bytes() == scenario_before
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    rc, err = cli(capsys, "run", second, "--out", out, "--quiet")  # a dead holder holds nothing
+    assert rc == 0, err
+    assert json.loads((out / "summary.json").read_text())["status"] == "ok"
+
+
+def test_the_lock_is_held_for_the_runs_life_in_one_process_too(tmp_path):
+    """The Python API: a folder held by a RunLock refuses a run into it (the same
+    process), and is free once the lock is released."""
+    from millsim import Scenario, Simulation
+    from millsim.errors import ScenarioError
+    from millsim.io.outdir import RunLock
+
+    out = tmp_path / "D"
+    out.mkdir()
+    scn = Scenario.from_dict(box(0.01))
+    with RunLock(out, "out"):
+        with pytest.raises(ScenarioError, match="in use by another run"):
+            Simulation(scn).run(out=out)
+        assert not (out / "results.h5").exists()
+    assert Simulation(scn).run(out=out)["status"] == "ok"

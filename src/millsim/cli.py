@@ -43,7 +43,7 @@ def _positive_float(text: str) -> float:
 
 def _run(args: argparse.Namespace) -> int:
     from millsim.engine.simulation import Simulation
-    from millsim.io.outdir import check_out_dir
+    from millsim.io.outdir import check_out_dir, check_unlocked
     from millsim.scenario import Scenario
 
     if args.resume:
@@ -55,6 +55,7 @@ def _run(args: argparse.Namespace) -> int:
                 raise ScenarioError("--resume", str(out),
                                     f"continues the run in that folder with its own "
                                     f"scenario.toml; do not give {what} with it")  # fmt: skip
+        check_unlocked(out, "--resume")
         head = checkpoint.check_resumable(out)
         if checkpoint.is_complete(out):
             print(f"millsim: the run in {out} is complete (summary.json: status ok); nothing "
@@ -66,6 +67,7 @@ def _run(args: argparse.Namespace) -> int:
             raise ScenarioError("scenario", None, "give a scenario file (or --resume DIR)")
         out = Path(args.out) if args.out else Path("results") / Path(args.scenario).stem
         check_out_dir(out, "--out")
+        check_unlocked(out, "--out")
         scn = Scenario.from_toml(args.scenario)
     if args.threads is not None:
         scn.simulation.threads = args.threads

@@ -95,7 +95,7 @@ from millsim.engine.timestep import (
 )
 from millsim.errors import ScenarioError, SimulationError
 from millsim.io.jsonfile import UNDEFINED, strict, write_json
-from millsim.io.outdir import check_free_space, check_out_dir, make_out_dir
+from millsim.io.outdir import RunLock, check_free_space, check_out_dir, make_out_dir
 from millsim.scenario import MAX_SPEED, Scenario
 from millsim.scenario.choices import NORMAL
 
@@ -913,8 +913,20 @@ class Simulation:
         steps_per_s)`` is called after every stretch of steps.  With ``out``, checkpoints
         are written to ``out/checkpoint.h5`` at ``[output] checkpoint_interval``;
         ``resume=True`` continues the run of ``out`` from its last checkpoint, giving
-        the same results bit for bit as a run that never stopped.
+        the same results bit for bit as a run that never stopped.  The run holds
+        ``out`` locked (``io.outdir.RunLock``) from before it writes there until it
+        ends: a second run into the same folder is refused.
         """
+        lock = RunLock(Path(out), "--resume" if resume else "out") if out is not None else None
+        try:
+            return self._run(out, duration, progress, resume, lock)
+        finally:
+            if lock is not None:
+                lock.release()
+
+    def _run(self, out: str | Path | None, duration: float | None,
+             progress: Callable[[float, float, float], None] | None, resume: bool,
+             lock: RunLock | None) -> dict:  # fmt: skip
         from millsim.io import checkpoint
         from millsim.io.hdf5 import FRAME_BYTES, ResultsWriter, write_run_files
 
@@ -928,6 +940,8 @@ class Simulation:
             if out is None:
                 raise ScenarioError("resume", None, "resuming needs the run directory (out)")
             out = Path(out)
+            if out.is_dir():
+                lock.acquire()
             head = checkpoint.check_resumable(out)
             try:
                 extra = checkpoint.restore(self, out / checkpoint.NAME)
@@ -954,6 +968,7 @@ class Simulation:
                                         f"{exc}: give the observer numbers, strings, arrays, "
                                         "lists and dicts only, or run without out") from None
                 make_out_dir(out, "out")
+                lock.acquire()
                 self._run_id = uuid.uuid4().hex
                 self._scenario_sha = write_run_files(out, self, self._run_id)
                 writer = ResultsWriter(out / "results.h5", self, self._run_id)
