@@ -9,6 +9,7 @@ import tomllib
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 import tomli_w
 
@@ -281,3 +282,148 @@ def test_the_lock_is_held_for_the_runs_life_in_one_process_too(tmp_path):
             Simulation(scn).run(out=out)
         assert not (out / "results.h5").exists()
     assert Simulation(scn).run(out=out)["status"] == "ok"
+
+
+# ------------------------------------------------------------------ 4: sweeps
+def mill_sweep(tmp: Path, grid: dict, count: bool = False, **top) -> Path:
+    base = small_mill(0.05)
+    base["output"] = {"frame_interval": 0.025}
+    if count:  # (the charge by count instead of fill)
+        base["charge"][0] = {"material": "steel", "count": 10, "diameters": [0.02]}
+    path = tmp / "sweep.toml"
+    path.write_text(tomli_w.dumps({"base": base, "grid": grid, **top}))
+    return path
+
+
+def test_a_case_whose_charge_cannot_be_made_fails_with_its_reason_once(tmp_path, capsys):
+    """A charge that does not fit is refused by ``millsim run`` (exit 2); in a sweep the
+    case is ``failed`` with the same reason (not a lost task, ``error``), the sweep
+    exits 0 and a rerun does not try it again."""
+    import millsim.sweep
+
+    path = mill_sweep(tmp_path, {"charge.0.count": [10, 400]}, count=True)
+    out = tmp_path / "out"
+    rc, err = cli(capsys, "sweep", path, "--out", out, "--workers", "1", "--quiet")
+    assert rc == 0, err
+    table = millsim.sweep.load(out).set_index("charge.0.count")
+    assert table.loc[10, "status"] == "ok"
+    assert table.loc[400, "status"] == "failed"
+    assert "does not fit in the mill" in table.loc[400, "error"]
+    failed = out / "cases" / table.loc[400, "case"] / "summary.json"
+    stamp = failed.stat().st_mtime_ns
+    rc, err = cli(capsys, "sweep", path, "--out", out, "--workers", "1", "--quiet")
+    assert rc == 0, err
+    assert failed.stat().st_mtime_ns == stamp  # not run again
+
+
+@pytest.mark.parametrize("address, words", [
+    ("not-a-url", "is not a scheduler's address"),
+    ("http://127.0.0.1:8786", "is not a scheduler's address"),
+    ("tcp://127.0.0.1:1", "no Dask scheduler answers there"),
+])  # fmt: skip
+def test_a_bad_scheduler_is_refused_at_once_before_anything_is_written(address, words, tmp_path,
+                                                                        capsys):  # fmt: skip
+    import time
+
+    path = mill_sweep(tmp_path, {"mill.speed_fraction": [0.5]})
+    out = tmp_path / "out"
+    t0 = time.monotonic()
+    rc, err = cli(capsys, "sweep", path, "--out", out, "--scheduler", address, "--quiet")
+    refused(rc, [e for e in err if "error" in e], "--scheduler", words)
+    assert time.monotonic() - t0 < 5
+    assert not out.exists()
+
+
+def test_workers_beyond_the_cores_are_capped_with_a_warning(capsys):
+    import os
+
+    from millsim.errors import ScenarioError
+    from millsim.sweep.runner import check_workers
+
+    cores = os.cpu_count() or 1
+    assert check_workers(1000, None) == cores
+    assert "--workers = 1000 is more than the" in capsys.readouterr().err
+    assert check_workers(1, None) == 1 and check_workers(None, None) is None
+    with pytest.raises(ScenarioError, match="a --scheduler's has its own"):
+        check_workers(2, "tcp://127.0.0.1:8786")
+
+
+@pytest.mark.parametrize("where", ["set", "grid", "cases"])
+def test_a_case_seed_beside_the_sweeps_seeds_is_refused(where, tmp_path):
+    from millsim.errors import ScenarioError
+    from millsim.sweep import load_sweep
+
+    top = {"seeds": [1, 2], "grid": {"mill.speed_fraction": [0.5, 0.6]}}
+    if where == "set":
+        top["set"] = {"simulation.seed": 7}
+    elif where == "grid":
+        top["grid"]["simulation.seed"] = [7, 8]
+    else:
+        top["cases"] = [{"mill.speed_fraction": 0.7, "simulation.seed": 7}]
+    grid = top.pop("grid")
+    with pytest.raises(ScenarioError, match="is set by the sweep's seeds"):
+        load_sweep(mill_sweep(tmp_path, grid, **top))
+    top.pop("seeds")  # without seeds, a case's own seed is the case's
+    assert load_sweep(mill_sweep(tmp_path, grid, **top)).cases
+
+
+def test_one_value_given_as_int_and_float_is_one_case(tmp_path):
+    from millsim.errors import ScenarioError
+    from millsim.sweep import load_sweep
+
+    with pytest.raises(ScenarioError, match="one value twice"):
+        load_sweep(mill_sweep(tmp_path, {"mill.speed_fraction": [1, 1.0]}))
+    with pytest.raises(ScenarioError, match="is the same scenario as case 0"):
+        load_sweep(mill_sweep(tmp_path, {"mill.speed_fraction": [1]},
+                              cases=[{"mill.speed_fraction": 1.0}]))  # fmt: skip
+
+
+# ------------------------------------------------------------------ 5: colours by material
+def test_material_colours_are_by_name_the_same_in_every_frame(stopped, tmp_path, capsys):
+    """Once one material is gone from a frame the others keep their colours (the old
+    colouring by each frame's own sorted set turned the steel balls another colour
+    when the ore had become fines), and the figure carries a legend of names."""
+    import dataclasses
+
+    import matplotlib.pyplot as plt
+
+    import millsim.results
+    from millsim.viz.plot import draw_frame, material_colors
+
+    res = millsim.results.load(stopped)
+    fr = res.frames[-1]
+    mixed = dataclasses.replace(fr, materials=np.array(["liner"] + ["steel"] * (len(fr.ids) - 1),
+                                                       dtype=object))  # fmt: skip
+    only = dataclasses.replace(fr, materials=np.array(["steel"] * len(fr.ids), dtype=object))
+    steel = []
+    for frame in (mixed, only):
+        fig, ax = plt.subplots()
+        coll = draw_frame(ax, res, frame, "material")
+        steel.append(tuple(coll.get_facecolors()[-1]))
+        plt.close(fig)
+    assert steel[0] == steel[1] == tuple(material_colors(res)["steel"])
+    assert material_colors(res)["steel"] != material_colors(res)["liner"]
+    rc, err = cli(capsys, "plot", stopped, "--color", "material", "--out", tmp_path / "m.png")
+    assert rc == 0, err
+    rc, err = cli(capsys, "animate", stopped, "--color", "material", "--out",
+                  tmp_path / "m.gif", "--quiet", "--size", "120")  # fmt: skip
+    assert rc == 0 and (tmp_path / "m.gif").stat().st_size > 0, err
+
+
+def test_the_snapshot_by_material_has_a_legend_of_names(stopped, tmp_path, monkeypatch):
+    import matplotlib.figure
+
+    from millsim.viz.plot import snapshot
+
+    seen = {}
+    real = matplotlib.figure.Figure.savefig
+
+    def spy(fig, *a, **kw):
+        seen["legend"] = [t.get_text() for ax in fig.axes if ax.get_legend()
+                          for t in ax.get_legend().get_texts()]  # fmt: skip
+        seen["axes"] = len(fig.axes)
+        return real(fig, *a, **kw)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", spy)
+    snapshot(stopped, tmp_path / "s.png", color_by="material")
+    assert seen["legend"] == ["steel"] and seen["axes"] == 1  # names, no numeric colour bar

@@ -275,7 +275,8 @@ def _animate(args: argparse.Namespace) -> int:
     if args.out:
         _check_out_file(Path(args.out), "--out")
     out = animate(args.dir, args.out, fps=args.fps, stride=args.stride, size_px=args.size,
-                  progress=None if args.quiet else Counter("rendering frames"))  # fmt: skip
+                  progress=None if args.quiet else Counter("rendering frames"),
+                  color_by=args.color)  # fmt: skip
     print(out)
     return 0
 
@@ -358,6 +359,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fps", type=_positive_int, default=20)
     p.add_argument("--stride", type=_positive_int, default=1, help="use every n-th frame")
     p.add_argument("--size", type=_positive_int, default=480, help="picture size in pixels")
+    p.add_argument("--color", choices=("speed", "material", "size"), default="speed")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_animate)
     p = sub.add_parser("export-vtk", help="ParaView files of a run (one per frame, run.pvd)")

@@ -20,7 +20,7 @@ from typing import Any
 
 from millsim.errors import MillsimError, ScenarioError
 from millsim.io.jsonfile import read_json, write_json
-from millsim.io.outdir import check_out_dir, make_out_dir
+from millsim.io.outdir import RunLock, check_out_dir, check_unlocked, make_out_dir
 from millsim.progress import Counter
 from millsim.sweep.spec import Case, Sweep, load_sweep
 
@@ -42,19 +42,26 @@ def completed(out: Path, case: Case) -> dict | None:
     return s if isinstance(s, dict) and s.get("status") in DONE else None
 
 
-def settle_task(scenario: dict, cache: str | None) -> str:
-    """Settle the charge of a mill scenario into the cache (a Dask task); its path."""
+def settle_task(scenario: dict, cache: str | None) -> dict:
+    """Settle the charge of a mill scenario into the cache (a Dask task): {"path"}, or
+    {"error"} with the refusal when the charge cannot be made (it does not fit, say),
+    which fails the cases of that charge as ``millsim run`` refuses them: not an error
+    of the cluster, so they are not run again."""
     if cache:
         os.environ["MILLSIM_CACHE"] = cache
     from millsim.mill.settling import MillRun
     from millsim.scenario import Scenario
 
-    return MillRun.from_scenario(Scenario.from_dict(scenario)).charge.path
+    try:
+        return {"path": MillRun.from_scenario(Scenario.from_dict(scenario)).charge.path}
+    except MillsimError as exc:
+        return {"error": str(exc)}
 
 
-def case_task(case: Case, out: str, cache: str | None, settled: str | None = None) -> dict:
-    """Run one case into ``out/cases/<id>`` (a Dask task; ``settled`` only orders it
-    after its charge's settling).  Returns {case, status, error, wall_time_s}."""
+def case_task(case: Case, out: str, cache: str | None, settled: dict | None = None) -> dict:
+    """Run one case into ``out/cases/<id>`` (a Dask task after its charge's settling,
+    ``settled``: a charge that could not be made fails the case with its reason).
+    Returns {case, status, error, wall_time_s}."""
     if cache:
         os.environ["MILLSIM_CACHE"] = cache
     from millsim.engine.simulation import Simulation
@@ -66,6 +73,8 @@ def case_task(case: Case, out: str, cache: str | None, settled: str | None = Non
     (part / "worker.pid").write_text(f"{os.getpid()}\n")
     t0 = time.perf_counter()
     try:
+        if settled is not None and settled.get("error"):
+            raise ScenarioError("charge", None, settled["error"])
         scn = Scenario.from_dict(case.scenario)
         scn.simulation.threads = 1  # one single-threaded worker per core
         summary = Simulation(scn).run(out=part)
@@ -104,9 +113,10 @@ def make_client(scheduler: str | None, workers: int | None):
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
+        check_scheduler(scheduler)
         try:
             return Client(scheduler, timeout=10), None
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:
             raise ScenarioError("--scheduler", scheduler, f"no Dask scheduler answers there "
                                                           f"({exc})") from None  # fmt: skip
     n = workers or os.cpu_count() or 1
@@ -116,28 +126,97 @@ def make_client(scheduler: str | None, workers: int | None):
     return Client(cluster), cluster
 
 
+SCHEMES = ("tcp", "tls")
+
+
+def check_scheduler(address: str) -> None:
+    """Refuse, in one line and at once, a scheduler address that is not ``tcp://HOST:PORT``
+    (or ``tls://``, or ``HOST:PORT``) or where nothing accepts a connection (3 s at
+    most); Dask's own client would wait its whole timeout first."""
+    import socket
+
+    from distributed.comm import parse_address, parse_host_port
+
+    try:
+        scheme, where = parse_address(address)
+        host, port = parse_host_port(where)
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError("--scheduler", address, f"is not a scheduler's address ({exc}); "
+                                                    "give tcp://HOST:PORT") from None  # fmt: skip
+    if scheme not in SCHEMES or not host or not 0 < int(port) < 65536:
+        raise ScenarioError("--scheduler", address, "is not a scheduler's address; give "
+                                                    "tcp://HOST:PORT (or tls://)")  # fmt: skip
+    try:
+        socket.create_connection((host, int(port)), timeout=3).close()
+    except OSError as exc:
+        why = exc.strerror or exc
+        raise ScenarioError("--scheduler", address,
+                            f"no Dask scheduler answers there ({why})") from None
+
+
+def check_workers(workers: int | None, scheduler: str | None) -> int | None:
+    """``--workers``: for the local cluster only, at most one per core (more is capped,
+    with a warning on stderr, as ``--threads`` is).  Returns the count to start."""
+    import sys
+
+    if workers is None:
+        return None
+    if workers < 1:
+        raise ScenarioError("--workers", workers, "must be an integer ≥ 1")
+    if scheduler:
+        raise ScenarioError("--workers", workers,
+                            "sets the local cluster's workers; a --scheduler's has its own")
+    cores = os.cpu_count() or 1
+    if workers > cores:
+        print(f"millsim: warning: --workers = {workers} is more than the {cores} cores of "
+              f"this machine; starting {cores}", file=sys.stderr)  # fmt: skip
+        return cores
+    return workers
+
+
 def run_sweep(sweep: Sweep | str | Path, out: str | Path, scheduler: str | None = None,
               workers: int | None = None, progress: bool = True, cache: str | None = None,
               figures: bool = True):
     """Run every case of ``sweep`` not yet complete in ``out``, then write
     ``out/sweep.parquet`` and ``out/sweep.csv`` (and, for mills, ``power.png``,
-    ``angles.png`` and ``regimes.png``: ``viz.sweep``); returns the table (pandas)."""
-    from dask.distributed import as_completed
-
+    ``angles.png`` and ``regimes.png``: ``viz.sweep``); returns the table (pandas).
+    The scheduler's address and ``workers`` are checked, and the cluster reached,
+    before anything is written; ``out`` is locked while the sweep runs."""
     if not isinstance(sweep, Sweep):
         sweep = load_sweep(sweep)
     out = Path(out)
     check_out_dir(out, "--out")
-    if workers is not None and workers < 1:
-        raise ScenarioError("--workers", workers, "must be an integer ≥ 1")
+    check_unlocked(out, "--out")
+    workers = check_workers(workers, scheduler)
     cache = cache or os.environ.get("MILLSIM_CACHE")
     todo = [c for c in sweep.cases if completed(out, c) is None]
-    make_out_dir(out / "cases", "--out")
-    if sweep.path is not None:
-        shutil.copyfile(sweep.path, out / "sweep.toml")
+    # the cluster is reached before anything is written: a wrong address leaves no folder
+    client, cluster = make_client(scheduler, workers) if todo else (None, None)
+    try:
+        make_out_dir(out / "cases", "--out")
+        with RunLock(out, "--out"):  # (one sweep at a time in a folder)
+            if sweep.path is not None:
+                shutil.copyfile(sweep.path, out / "sweep.toml")
+            table = _run_cases(sweep, out, todo, client, cache, progress)
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    if figures and "power_W_per_m" in table and (table["status"] == "ok").any():
+        from millsim.viz.sweep import sweep_figures
+
+        sweep_figures(table, out)
+    return table
+
+
+def _run_cases(sweep: Sweep, out: Path, todo: list[Case], client, cache: str | None,
+               progress: bool):  # fmt: skip
+    """Submit ``todo`` (each after its charge's settling), follow them, write the table."""
+    from dask.distributed import as_completed
+
     errors: dict[str, str] = {}
     if todo:
-        client, cluster = make_client(scheduler, workers)
         total, done = len(sweep.cases), len(sweep.cases) - len(todo)
         bar = Counter("cases") if progress else None
         if bar is not None:
@@ -167,15 +246,8 @@ def run_sweep(sweep: Sweep | str | Path, out: str | Path, scheduler: str | None 
         finally:
             if bar is not None:
                 bar.close()
-            client.close()
-            if cluster is not None:
-                cluster.close()
     table = collect(sweep, out, errors)
     _write_table(table, out)
-    if figures and "power_W_per_m" in table and (table["status"] == "ok").any():
-        from millsim.viz.sweep import sweep_figures
-
-        sweep_figures(table, out)
     return table
 
 

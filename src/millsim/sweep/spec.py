@@ -130,9 +130,21 @@ def expand(data: dict, root: Path, path: Path | None = None) -> Sweep:
     if not isinstance(listed, list) or not all(isinstance(c, dict) and c for c in listed):
         raise ScenarioError("cases", listed, "must be an array of tables [[cases]], each "
                                              "setting at least one key")  # fmt: skip
+    for key, values in grid.items():
+        for a, b in itertools.combinations(values, 2):
+            if _canonical(a) == _canonical(b):
+                raise ScenarioError(f"grid.{key}", values,
+                                    f"gives {a!r} and {b!r}, one value twice; give each once")
     keys = list(grid)
     for c in listed:
         keys += [k for k in c if k not in keys]
+    if seeds is not None:
+        for where, table in (("set", common), ("grid", grid),
+                             *((f"cases[{k}]", c) for k, c in enumerate(listed))):  # fmt: skip
+            if "simulation.seed" in table:
+                raise ScenarioError(f"{where}.simulation.seed", table["simulation.seed"],
+                                    "is set by the sweep's seeds (every case runs once per "
+                                    "seed); give the seeds there, or drop seeds")  # fmt: skip
     points = [dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())
               ] if grid else []  # fmt: skip
     points += [dict(c) for c in listed]
@@ -157,13 +169,27 @@ def expand(data: dict, root: Path, path: Path | None = None) -> Sweep:
                 raise ScenarioError(f"case {case.index} ({_show(params)}) {err.key}", err.value,
                                     err.allowed) from None  # fmt: skip
             cases.append(case)
-    ids = [c.id for c in cases]
-    if len(set(ids)) != len(ids):
-        dup = next(c for c in cases if ids.count(c.id) > 1)
-        raise ScenarioError(f"case {dup.index}", _show(dup.params),
-                            "another case of the sweep is the same scenario (same "
-                            "parameters and seed)")  # fmt: skip
+    seen: dict[str, Case] = {}
+    for c in cases:  # (1 and 1.0 are one value: canonical JSON, integral floats as ints)
+        text = json.dumps(_canonical(c.scenario), sort_keys=True, default=str)
+        if text in seen:
+            raise ScenarioError(f"case {c.index}", _show(c.params),
+                                f"is the same scenario as case {seen[text].index} "
+                                f"({_show(seen[text].params)}): same parameters and seed")
+        seen[text] = c
     return Sweep(base, keys, cases, path)
+
+
+def _canonical(value: Any) -> Any:
+    """``value`` with integral floats as ints, through lists and tables: what makes two
+    cases one scenario (``1`` and ``1.0`` are one speed)."""
+    if isinstance(value, dict):
+        return {k: _canonical(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_canonical(v) for v in value]
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
 
 
 def _show(params: dict) -> str:

@@ -28,10 +28,9 @@ def draw_frame(ax, res: Results, frame: Frame, color_by: str = "speed", vmax: fl
         mass = np.array([rho[m] for m in frame.materials]) * 4.0 / 3.0 * np.pi * frame.radii**3
         values = (frame.damage if frame.damage is not None else np.zeros(len(mass))) / mass
         cmap = "inferno"
-    elif color_by == "material":
-        names = sorted(set(frame.materials))
-        values = np.array([names.index(m) for m in frame.materials], float)
-        cmap = "tab10"
+    elif color_by == "material":  # by name, the same colour in every frame (no colour bar)
+        colors = material_colors(res)
+        values, cmap = None, None
     else:
         values = 2 * frame.radii
         cmap = "plasma"
@@ -39,9 +38,12 @@ def draw_frame(ax, res: Results, frame: Frame, color_by: str = "speed", vmax: fl
     coll = EllipseCollection(d, d, np.zeros_like(d), units="xy", offsets=frame.positions,
                              offset_transform=ax.transData, cmap=cmap, edgecolors="k",
                              linewidths=0.2)  # fmt: skip
-    coll.set_array(values)
-    if vmax is not None:
-        coll.set_clim(0.0, vmax)
+    if values is None:
+        coll.set_facecolors([colors[m] for m in frame.materials])
+    else:
+        coll.set_array(values)
+        if vmax is not None:
+            coll.set_clim(0.0, vmax)
     ax.add_collection(coll)
     polygons = [res.wall_vertices(frame, w) for w in range(len(res.walls["center"]))]
     for w, v in enumerate(polygons):
@@ -60,6 +62,25 @@ def draw_frame(ax, res: Results, frame: Frame, color_by: str = "speed", vmax: fl
     return coll
 
 
+def material_colors(res: Results) -> dict[str, tuple]:
+    """One colour per material of the scenario, by its place in ``[[materials]]``: the
+    same in every frame and every figure of a run, whatever is left of each."""
+    names = [m["name"] for m in res.scenario["materials"]]
+    cmap = plt.get_cmap("tab10" if len(names) <= 10 else "tab20")
+    return {name: cmap(k % cmap.N) for k, name in enumerate(names)}
+
+
+def material_legend(ax, res: Results, present) -> None:
+    """A legend of the materials' names (those in ``present``), in their colours."""
+    from matplotlib.patches import Patch
+
+    colors = material_colors(res)
+    handles = [Patch(facecolor=colors[n], edgecolor="k", linewidth=0.3, label=n)
+               for n in colors if n in set(present)]  # fmt: skip
+    if handles:
+        ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.8)
+
+
 def snapshot(directory: str | Path, out: str | Path, frame: int = -1,
              color_by: str = "speed") -> Path:  # fmt: skip
     """One frame of a run as a PNG, with time, speed and power in the title."""
@@ -72,8 +93,11 @@ def snapshot(directory: str | Path, out: str | Path, frame: int = -1,
         title += (f", {format_value(res.summary['speed_fraction'], '.0f', 100)} % critical, "
                   f"P = {format_value(res.summary.get('power_W'), '.1f')} W")  # fmt: skip
     ax.set_title(title, fontsize=9)
-    label = {"speed": "speed [m/s]", "damage": "damage [J/kg]"}.get(color_by, color_by)
-    fig.colorbar(coll, ax=ax, shrink=0.7, label=label)
+    if color_by == "material":
+        material_legend(ax, res, fr.materials)
+    else:
+        label = {"speed": "speed [m/s]", "damage": "damage [J/kg]", "size": "diameter [m]"}
+        fig.colorbar(coll, ax=ax, shrink=0.7, label=label.get(color_by, color_by))
     out = Path(out)
     fig.savefig(out, dpi=120, bbox_inches="tight")
     plt.close(fig)

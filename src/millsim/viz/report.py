@@ -50,6 +50,9 @@ def report(run_dir: str | Path, out: str | Path | None = None, animation: bool =
                          "mass left in the top size class"))  # fmt: skip
             figs.append((plot.snapshot(run_dir, t / "damage.png", color_by="damage"),
                          "last frame coloured by damage"))  # fmt: skip
+        if len({m for fr in (res.frames[0], res.frames[-1]) for m in fr.materials}) > 1:
+            figs.append((plot.snapshot(run_dir, t / "materials.png", color_by="material"),
+                         "last frame coloured by material"))  # fmt: skip
         if res.mill:
             figs.append((plot.average_field(res, t / "field.png"),
                          "time-averaged charge (lab frame)"))  # fmt: skip
