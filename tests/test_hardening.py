@@ -427,3 +427,89 @@ def test_the_snapshot_by_material_has_a_legend_of_names(stopped, tmp_path, monke
     monkeypatch.setattr(matplotlib.figure.Figure, "savefig", spy)
     snapshot(stopped, tmp_path / "s.png", color_by="material")
     assert seen["legend"] == ["steel"] and seen["axes"] == 1  # names, no numeric colour bar
+
+
+# ------------------------------------------------------------------ 6: silent nonsense
+def emptied_mill() -> dict:
+    """A mill of ore only, every daughter below min_size: the first breakage of each
+    ball sends all of it to the fines, and the mill is soon empty."""
+    d = small_mill(0.3)
+    d["materials"].append({"name": "ore", "density": 2700.0, "youngs_modulus": 1e8,
+                           "poisson_ratio": 0.25, "restitution": 0.3, "sliding_friction": 0.3,
+                           "breakage": {"min_energy": 0.0, "selection": 1e6,
+                                        "min_size": 0.019}})  # fmt: skip
+    d["charge"] = [{"material": "ore", "fill_fraction": 0.2, "diameters": [0.02]}]
+    d["output"] = {"frame_interval": 0.05}
+    return d
+
+
+def test_an_emptied_mill_has_no_regime_shoulder_or_toe_and_says_why(tmp_path, capsys):
+    import warnings
+
+    out = tmp_path / "E"
+    rc, err = cli(capsys, "run", write(tmp_path / "e.toml", emptied_mill()), "--out", out,
+                  "--quiet")  # fmt: skip
+    assert rc == 0, err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["n_particles"] == 0 and s["fines_mass_kg"] > 0
+    for key in ("regime", "shoulder_angle_deg", "toe_angle_deg", "top_to_bottom_occupancy"):
+        assert s[key] is None, key
+        assert "the mill is empty" in s["undefined"][key], (key, s["undefined"][key])
+        assert "centrifuging" not in s["undefined"][key]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # (a NumPy RuntimeWarning leaked from the report)
+        rc, err = cli(capsys, "report", out, "--no-animation")
+    assert rc == 0 and not err, err
+
+
+def test_tavares_refuses_the_keys_it_does_not_use():
+    from millsim import Scenario
+    from millsim.errors import ScenarioError
+
+    tavares = {"model": "tavares", "e_inf": 20.0, "d0": 0.01, "phi": 1.0, "sigma": 0.6,
+               "e_max_ratio": 8.0, "gamma": 2.0, "t10_a": 0.45, "t10_b": 0.8,
+               "min_size": 0.002}  # fmt: skip
+
+    def scene(**extra) -> dict:
+        return {"materials": [{"name": "ore", "density": 2700.0, "youngs_modulus": 5e7,
+                               "poisson_ratio": 0.25, "restitution": 0.3,
+                               "breakage": {**tavares, **extra}}],
+                "particles": [{"material": "ore", "radius": 0.01, "position": [0.0, 0.0]}]}
+
+    Scenario.from_dict(scene())
+    for key, value in (("split", "random"), ("inherit_damage", True)):
+        with pytest.raises(ScenarioError, match=f"breakage.{key} = .*is not used by model "
+                                                "'tavares'"):  # fmt: skip
+            Scenario.from_dict(scene(**{key: value}))
+
+
+@pytest.mark.parametrize("entry, key", [
+    ({"fill_fraction": 1e-6}, "charge[0].fill_fraction"),
+    ({"mass": 1e-9}, "charge[0].mass"),
+    ({"mass": 0.003}, "charge[0].mass"),  # (a quarter of one 20 mm ball)
+])  # fmt: skip
+def test_a_charge_of_less_than_half_a_particle_is_refused(entry, key, tmp_path, capsys):
+    d = small_mill()
+    d["charge"] = [{"material": "steel", "diameters": [0.02], **entry}]
+    out = tmp_path / "out"
+    rc, err = cli(capsys, "run", write(tmp_path / "s.toml", d), "--out", out, "--quiet")
+    refused(rc, err, key, "particles of the entry's mean size", "one particle needs")
+    assert not out.exists()
+    d["charge"] = [{"material": "steel", "diameters": [0.02], "count": 1}]  # (one, asked for)
+    from millsim import Scenario
+
+    Scenario.from_dict(d)
+
+
+# ------------------------------------------------------------------ 7: messages
+def test_resume_beside_a_scenario_speaks_plainly(stopped, tmp_path, capsys):
+    run = copy(stopped, tmp_path / "run")
+    rc, err = cli(capsys, "run", EXAMPLES / "box.toml", "--resume", run, "--quiet")
+    refused(rc, err, "--resume", "do not give a scenario file with it")
+    assert "give no a" not in err[0]
+
+
+def test_readers_refuse_with_exit_2_like_the_rest_of_the_cli(tmp_path, capsys):
+    for command in (["plot"], ["report"], ["export-vtk"], ["animate"]):
+        rc, err = cli(capsys, *command, tmp_path / "nowhere")
+        assert rc == 2 and len(err) == 1 and err[0].startswith("millsim: error: "), err

@@ -197,7 +197,7 @@ def test_cli_run(tmp_path):
 def test_commands_on_a_folder_without_results_say_so(command, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "millsim.cli", command, str(tmp_path)],
                           capture_output=True, text=True, timeout=120)  # fmt: skip
-    assert proc.returncode == 1
+    assert proc.returncode == 2  # (refused: the folder, like every other refusal)
     assert "Traceback" not in proc.stderr and "no results.h5 here" in proc.stderr
 
 

@@ -181,7 +181,7 @@ class MillObserver:
 
     def shape(self) -> tuple[float, float, float]:
         """(shoulder, toe, top/bottom occupancy ratio) from the averaged occupancy."""
-        if self.n_occ == 0:
+        if self.n_occ == 0 or not self.occ.any():  # (no sample, or an empty mill)
             return math.nan, math.nan, math.nan
         occ = self.occ / self.n_occ
         nb = self.nbins
@@ -223,8 +223,9 @@ class MillObserver:
         com = float(np.mean(self.window["com_r"])) if self.window["com_r"] else math.nan
         dl = (self.l1 - self.l0) / (sim.time - self.t0) if self.acc0 is not None else math.nan
         shoulder, toe, ratio = self.shape()
-        if self.n_occ == 0:
-            regime = None  # no sample in the averaging window
+        empty = self.n_occ > 0 and not self.occ.any()  # (no particle near the shell at all)
+        if self.n_occ == 0 or empty:
+            regime = None  # no sample in the averaging window, or nothing in the mill
         elif ratio >= CENTRIFUGE_OCCUPANCY:
             regime = "centrifuging"
         elif flight > CATARACT_FLIGHT:
@@ -246,6 +247,12 @@ class MillObserver:
         if self.n_occ:
             edge = "the charge covers every angle of the shell band (centrifuging): no edge"
             reasons.update(shoulder_angle_deg=edge, toe_angle_deg=edge)
+        if empty:
+            gone = ("the mill is empty: no particle in the shell band during the averaging "
+                    + ("window (every particle was ground to fines)" if sim.n_particles == 0
+                       else "window"))  # fmt: skip
+            reasons.update(shoulder_angle_deg=gone, toe_angle_deg=gone, regime=gone,
+                           top_to_bottom_occupancy=gone)  # fmt: skip
             if not self.com_r0:
                 reasons["com_offset_ratio"] = "the charge's centre of mass started on the axis"
         reasons["energy_balance_error"] = "the shell did no work (a mill at rest)"
@@ -286,5 +293,5 @@ class MillObserver:
             "dissipated_J": diss,
             "energy_balance_error": err,
             "settled_charge": mill.charge.path,
-            UNDEFINED: {**reasons, "regime": window},  # (for the values that are NaN/None)
+            UNDEFINED: {"regime": window, **reasons},  # (for the values that are NaN/None)
         }

@@ -110,10 +110,20 @@ def charge_count(charge: Charge, area: float, density: float = 0.0,
         return charge.count
     mean_area = _mean_area(charge)
     if charge.mass is not None:
-        return max(1, round(charge.mass / (density * math.pi / 6 * _mean_cube(charge))))
-    if charge.voids_filling is not None:
-        return max(1, round(charge.voids_filling * (1.0 - PACKING_2D) * bed_area / mean_area))
-    return max(1, round(PACKING_2D * charge.fill_fraction * area / mean_area))
+        key, value, per = "mass", charge.mass, density * math.pi / 6 * _mean_cube(charge)
+        unit = "kg"
+    elif charge.voids_filling is not None:
+        key, value, unit = "voids_filling", charge.voids_filling, ""
+        per = mean_area / ((1.0 - PACKING_2D) * bed_area) if bed_area > 0 else math.inf
+    else:
+        key, value, per, unit = "fill_fraction", charge.fill_fraction, \
+            mean_area / (PACKING_2D * area), ""  # fmt: skip
+    n = value / per
+    if n < 0.5:  # (it would round to no particle; one would be far more than was asked)
+        raise ScenarioError(key, value, f"is {n:.3g} particles of the entry's mean size; "
+                            f"one particle needs {per:.3g}{' ' + unit if unit else ''} (give "
+                            "at least half that, or count = 1)")  # fmt: skip
+    return round(n)
 
 
 
@@ -133,11 +143,18 @@ def charge_counts(scn: Scenario) -> list[int]:
     ``voids_filling`` after the others, whose bed they fill)."""
     area = math.pi * (0.5 * scn.mill.diameter) ** 2
     rho = {m.name: m.density for m in scn.materials}
-    counts = [0 if c.voids_filling is not None else charge_count(c, area, rho[c.material])
-              for c in scn.charge]  # fmt: skip
+
+    def count(k: int, bed: float = 0.0) -> int:
+        c = scn.charge[k]
+        try:
+            return charge_count(c, area, rho[c.material], bed)
+        except ScenarioError as exc:  # (named by the entry)
+            raise ScenarioError(f"charge[{k}].{exc.key}", exc.value, exc.allowed) from None
+
+    counts = [0 if c.voids_filling is not None else count(k) for k, c in enumerate(scn.charge)]
     bed = sum(n * _mean_area(c) for n, c in zip(counts, scn.charge, strict=True))
-    return [charge_count(c, area, rho[c.material], bed) if c.voids_filling is not None else n
-            for n, c in zip(counts, scn.charge, strict=True)]  # fmt: skip
+    return [count(k, bed) if c.voids_filling is not None else counts[k]
+            for k, c in enumerate(scn.charge)]  # fmt: skip
 
 
 

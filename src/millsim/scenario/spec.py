@@ -23,6 +23,7 @@ from millsim.breakage.spec import (
     EXPONENTIAL_KEYS,
     SPLITS,
     TAVARES_KEYS,
+    UNUSED_BY,
     VOGEL_PEUKERT_KEYS,
     Breakage,
 )
@@ -218,6 +219,10 @@ class Scenario:
                 "particles": [asdict(p) for p in self.particles],
             }
         )
+        for m in out["materials"]:  # (the keys its law does not use are not its keys)
+            bk = m.get("breakage")
+            for key in UNUSED_BY.get(bk["model"], ()) if bk else ():
+                bk.pop(key, None)
         if self.mill is not None:
             out["mill"] = clean(asdict(self.mill))
             if self.mill.liner is not None:  # the file's layout: [mill.liner] vertices = [...]
@@ -431,6 +436,10 @@ def _breakage(d: Any, path: str) -> Breakage:
         if key in d:
             raise ScenarioError(_join(path, key), d[key], f"is not a key of model {model!r} "
                                 f"(its keys: {', '.join(own)})")  # fmt: skip
+    for key in UNUSED_BY.get(model, ()):
+        if key in d:
+            raise ScenarioError(_join(path, key), d[key], f"is not used by model {model!r} "
+                                f"({UNUSED_BY[model][key]}); leave it out")  # fmt: skip
     if model != "exponential" and d.get("energy", "specific") != "specific":
         raise ScenarioError(_join(path, "energy"), d["energy"],
                             f"the {model} model's energies are specific (J/kg)")

@@ -277,7 +277,8 @@ def average_field(res: Results, out: str | Path, start: float | None = None,
     xx, yy = np.meshgrid(xs, ys)
     ok = cnt > 0
     ax.quiver(xx[ok], yy[ok], vx[ok], vy[ok], color="C0", scale_units="xy", angles="xy",
-              scale=max(float(np.nanmax(np.hypot(vx, vy))), 1e-9) / h, width=0.003)  # fmt: skip
+              scale=max(float(np.hypot(vx[ok], vy[ok]).max(initial=0.0)), 1e-9) / h,
+              width=0.003)  # fmt: skip
     v = np.vstack([allv, allv[:1]])
     ax.plot(v[:, 0], v[:, 1], color="0.3", lw=0.8)
     for key, col in (("shoulder_angle_deg", "C3"), ("toe_angle_deg", "C2")):
