@@ -66,8 +66,8 @@ class RunLock:
     ``DIR/.millsim.lock``, which holds the holder's process id, host, start time and
     command.  The kernel drops the lock when its process ends, however it ends, so a
     folder left by a dead run is free again; the file itself stays (removing it would
-    let two runs lock two different files).  Where ``fcntl`` is missing (Windows) runs
-    are not locked."""
+    let two runs lock two different files).  Where ``fcntl`` is missing (Windows) or
+    the file system has no locks (some network mounts), runs are not locked."""
 
     def __init__(self, out: Path, key: str):
         self.out, self.key = Path(out), key
@@ -80,9 +80,12 @@ class RunLock:
         fh = open(self.out / LOCK_NAME, "a+")  # noqa: SIM115 (held open for the run's life)
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
+        except BlockingIOError:
             fh.close()
             raise _in_use(self.out, self.key) from None
+        except OSError:  # a file system without locks (some network mounts): run unlocked
+            fh.close()
+            return
         fh.seek(0)
         fh.truncate()
         fh.write(json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
@@ -129,6 +132,8 @@ def check_unlocked(out: Path, key: str) -> None:
     with fh:
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
+        except BlockingIOError:
             raise _in_use(Path(out), key) from None
+        except OSError:  # (no locks on this file system)
+            return
         fcntl.flock(fh, fcntl.LOCK_UN)
