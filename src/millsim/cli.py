@@ -96,10 +96,14 @@ def _run(args: argparse.Namespace) -> int:
         from millsim.mill.observers import format_angle as deg
         from millsim.mill.observers import format_value as _num
 
+        def pm(key: str, spec: str) -> str:  # "18.72 ± 0.31": the value and its error
+            se = summary.get(f"{key}_stderr")
+            return _num(summary[key], spec) + ("" if se is None else f" ± {se:{spec}}")
+
         print(f"mill: {_num(summary['speed_fraction'], '.0f', 100)} % of critical "
-              f"({summary['rpm']:.1f} rpm), power {_num(summary['power_W'], '.2f')} W "
-              f"({_num(summary['power_W_per_m'], '.0f')} W/m), torque "
-              f"{_num(summary['torque_Nm'], '.3f')} N m, "
+              f"({summary['rpm']:.1f} rpm), power {pm('power_W', '.2f')} W "
+              f"({pm('power_W_per_m', '.0f')} W/m), torque "
+              f"{pm('torque_Nm', '.3f')} N m, "
               f"shoulder {deg(summary['shoulder_angle_deg'])}, "
               f"toe {deg(summary['toe_angle_deg'])}, {summary['regime'] or 'regime –'}, "
               f"energy balance error {_num(summary['energy_balance_error'], '.2f', 100)} %")

@@ -272,7 +272,9 @@ class Accumulators(NamedTuple):
 class MillSample(NamedTuple):
     """The mill's part of a series sample (``sampling.sample_row``): whether to take it,
     the axis (cx, cy) [m], the flight gap [m], the time the occupancy starts [s], the
-    shell band r_band..r_shell [m], its bin width [deg] and the occupancy it adds to."""
+    shell band r_band..r_shell [m], its bin width [deg], the occupancy it adds to, (B,
+    bins): one row per block of ``block_dt`` [s] of the averaging window (the last row
+    takes what comes after), so that the charge's shape has a standard error."""
 
     on: bool
     cx: float
@@ -283,6 +285,7 @@ class MillSample(NamedTuple):
     r_shell: float
     bin_deg: float
     occ: np.ndarray
+    block_dt: float
 
 
 class Frames(NamedTuple):

@@ -71,9 +71,9 @@ def state_sums(x, v, w, mass, inertia, gravity, cx, cy):
 
 @jit
 def bin_occupancy(x, radius, cx, cy, r_band, r_shell, bin_deg, occ):
-    """Add to ``occ`` (one entry per ``bin_deg`` [deg] of angle about (cx, cy)) the area
-    fraction the discs whose centres lie in the band r_band ≤ r ≤ r_shell [m] cover:
-    π r² / bin area, bin area = ½ Δφ (r_shell² − r_band²)."""
+    """Add to ``occ`` (one entry per ``bin_deg`` [deg] of angle about (cx, cy), a row of
+    the blocks' occupancy) the area fraction the discs whose centres lie in the band
+    r_band ≤ r ≤ r_shell [m] cover: π r² / bin area, bin area = ½ Δφ (r_shell² − r_band²)."""
     nb = occ.shape[0]
     area = np.zeros(nb)
     for i in range(x.shape[0]):
@@ -96,13 +96,14 @@ def sample_row(row, t, S, L, M, R, O, acc, mill):
     and the integrated rates ``acc`` [J];
     ``mill`` (``MillSample``): with ``on`` the flight fraction (``gap`` [m]) and, from
     ``t_avg`` on, the occupancy of the band r_band..r_shell about (cx, cy) added into
-    ``occ``."""
+    the row of ``occ`` of its block (``block_dt`` [s] from ``t_avg``)."""
     x, v, w, radius, mass, inertia = S.x, S.v, S.w, S.radius, S.mass, S.inertia
     seg_local, seg_wall, seg_world = M.seg_local, M.seg_wall, M.seg_world
     wall_center, wall_w, wall_ramp, gravity = M.wall_center, M.wall_w, M.wall_ramp, M.gravity
     diag, wall_torque = O.diag, O.wall_torque
     on, cx, cy, gap, t_avg = mill.on, mill.cx, mill.cy, mill.gap, mill.t_avg
     r_band, r_shell, bin_deg, occ = mill.r_band, mill.r_shell, mill.bin_deg, mill.occ
+    block_dt = mill.block_dt
     ek, ep, px, py, ms, mx, my, lz = state_sums(x, v, w, mass, inertia, gravity, cx, cy)
     place_segments(t, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
     row[ROW_TIME] = t
@@ -125,7 +126,8 @@ def sample_row(row, t, S, L, M, R, O, acc, mill):
                 count += 1
         flight = count / n
         if t >= t_avg:
-            bin_occupancy(x, radius, cx, cy, r_band, r_shell, bin_deg, occ)
+            kb = min(int((t - t_avg) / block_dt), occ.shape[0] - 1) if block_dt > 0 else 0
+            bin_occupancy(x, radius, cx, cy, r_band, r_shell, bin_deg, occ[kb])
     row[ROW_FLIGHT] = flight
     row[ROW_CONTACTS] = diag[D_CONTACTS]
     row[ROW_OVERLAP] = diag[D_OVERLAP]

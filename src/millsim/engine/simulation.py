@@ -265,7 +265,7 @@ class Simulation:
         self._sbuf: np.ndarray | None = None
         # the frames the time loop keeps (``run``), and where they go at each return
         self._frame_sink: Callable[..., None] | None = None
-        self._no_occ = np.zeros(1)
+        self._no_occ = np.zeros((1, 1))
         self._scenario_sha = ""  # of the run's scenario.toml, kept in its checkpoints
         self._run_id = ""  # the run's identity, in provenance.json, results.h5, checkpoints
         self._bufs_key: tuple | None = None  # (``_thread_buffers``)
@@ -826,7 +826,7 @@ class Simulation:
         if self.mill_observer is not None:
             p = self.mill_observer.row_params()
             return p if bins else p._replace(t_avg=math.inf)
-        return MillSample(False, 0.0, 0.0, 0.0, math.inf, 0.0, 0.0, 1.0, self._no_occ)
+        return MillSample(False, 0.0, 0.0, 0.0, math.inf, 0.0, 0.0, 1.0, self._no_occ, 0.0)
 
     def _row_args(self, bins: bool = True) -> tuple:
         """``sampling.sample_row``'s records for the state now: (S, L, M, R, O, acc, mill)."""
@@ -1117,6 +1117,7 @@ class Simulation:
         if self.mill_observer is not None and status != "interrupted":
             mill = self.mill_observer.summary(self)
             reasons.update(mill.pop(UNDEFINED, {}))
+            summary["warnings"] += mill.pop("warnings", [])
             summary.update(mill)
         summary["warnings"] += self._book_warnings(summary)
         return strict(summary, reasons)

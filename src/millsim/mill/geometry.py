@@ -122,10 +122,18 @@ def charge_radii(charge: Charge, total: int, rng: np.random.Generator) -> np.nda
 
 
 def place_charge(radii: np.ndarray, geom: MillGeometry, gravity: np.ndarray,
-                 obstacles: list[np.ndarray] = ()) -> np.ndarray:  # fmt: skip
+                 obstacles: list[np.ndarray] = (),
+                 rng: np.random.Generator | None = None) -> np.ndarray:  # fmt: skip
     """Positions (relative to the axis) on a hexagonal grid, lowest first, clear of the
     liner and outside the ``obstacles`` (polygons relative to the axis: the scenario's
-    [[walls]] inside the mill)."""
+    [[walls]] inside the mill).
+
+    With ``rng`` (the run's seed) the placement is a draw, so that seeds give
+    independent replicas of one charge however many sizes it has: the grid is shifted
+    sideways by a uniform fraction of its pitch (kept only if the charge still fits;
+    the room on the grid changes with the shift) and every particle is moved by a
+    uniform draw within its grid cell's slack, 0.45 (pitch − 2 r_max), which keeps every
+    pair and every wall clear."""
     if len(radii) == 0:
         return np.zeros((0, 2))
     pitch = 2.0 * radii.max() * 1.02
@@ -133,26 +141,44 @@ def place_charge(radii: np.ndarray, geom: MillGeometry, gravity: np.ndarray,
     if not np.any(gravity):
         down = np.array([0.0, -1.0])
     side = np.array([-down[1], down[0]])
-    r = geom.radius
-    n_side = int(2 * r / pitch) + 2
-    rows = int(2 * r / (pitch * math.sqrt(3) / 2)) + 2
-    jj, ii = np.meshgrid(np.arange(rows), np.arange(-n_side, n_side + 1), indexing="ij")
-    h = (-r + jj * pitch * math.sqrt(3) / 2).reshape(-1, 1)  # height along -down
-    s = ((ii + 0.5 * (jj % 2)) * pitch).reshape(-1, 1)
-    pts = -down * h + side * s
-    pts = pts[np.linalg.norm(pts, axis=1) < r]
-    ok = inside_polygon(pts, geom.vertices)
-    pts = pts[ok]
-    pts = pts[distance_to_polygon(pts, geom.vertices) > radii.max() * 1.02]
-    for poly in obstacles:
-        pts = pts[~inside_polygon(pts, poly)]
-        pts = pts[distance_to_polygon(pts, poly) > radii.max() * 1.02]
+    shifts = [0.0] if rng is None else [float(rng.uniform(0.0, pitch)), 0.0]
+    for shift in shifts:
+        pts = _grid_points(geom, obstacles, radii.max(), pitch, down, side, shift)
+        if len(pts) >= len(radii):
+            break
     order = np.lexsort((pts @ side, -(pts @ down)))
     if len(order) < len(radii):
         raise ScenarioError("charge", f"{len(radii)} particles",
                             f"the charge does not fit in the mill: room for {len(order)} on the "
                             "placement grid; lower fill_fraction or count")  # fmt: skip
-    return pts[order[: len(radii)]]
+    pos = pts[order[: len(radii)]]
+    if rng is not None:
+        slack = 0.45 * (pitch - 2.0 * radii.max())
+        ang = rng.uniform(0.0, 2.0 * math.pi, len(pos))
+        rad = slack * np.sqrt(rng.uniform(0.0, 1.0, len(pos)))
+        pos = pos + rad[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+    return pos
+
+
+def _grid_points(geom: MillGeometry, obstacles: list[np.ndarray], r_max: float, pitch: float,
+                 down: np.ndarray, side: np.ndarray, shift: float) -> np.ndarray:  # fmt: skip
+    """The hexagonal grid's points (pitch [m], shifted by ``shift`` [m] sideways) inside
+    the shell, clear of the liner and the obstacles by 1.02 r_max."""
+    r = geom.radius
+    n_side = int(2 * r / pitch) + 2
+    rows = int(2 * r / (pitch * math.sqrt(3) / 2)) + 2
+    jj, ii = np.meshgrid(np.arange(rows), np.arange(-n_side, n_side + 1), indexing="ij")
+    h = (-r + jj * pitch * math.sqrt(3) / 2).reshape(-1, 1)  # height along -down
+    s = ((ii + 0.5 * (jj % 2)) * pitch + shift).reshape(-1, 1)
+    pts = -down * h + side * s
+    pts = pts[np.linalg.norm(pts, axis=1) < r]
+    ok = inside_polygon(pts, geom.vertices)
+    pts = pts[ok]
+    pts = pts[distance_to_polygon(pts, geom.vertices) > r_max * 1.02]
+    for poly in obstacles:
+        pts = pts[~inside_polygon(pts, poly)]
+        pts = pts[distance_to_polygon(pts, poly) > r_max * 1.02]
+    return pts
 
 
 

@@ -62,11 +62,13 @@ from millsim.engine.sampling import (
 )
 from millsim.io.jsonfile import UNDEFINED
 from millsim.scenario.mill import PACKING_2D
+from millsim.stats import FEW_INDEPENDENT, time_average
 
 if TYPE_CHECKING:
     from millsim.engine.simulation import Simulation
 
 BIN_DEG = 2.0
+OCC_BLOCKS = 64  # blocks of the averaging window with an occupancy of their own
 CATARACT_FLIGHT = 0.05
 CENTRIFUGE_OCCUPANCY = 0.8
 
@@ -84,6 +86,47 @@ def format_value(v: float | None, spec: str, scale: float = 1.0) -> str:
 def impact_bin_edges() -> np.ndarray:
     """Edges [J] of the collision-energy histogram bins."""
     return 10.0 ** (IMP_LOG_MIN + np.arange(IMP_BINS + 1) / IMP_PER_DECADE)
+
+
+
+def charge_edges(occ: np.ndarray) -> tuple[float, float, float]:
+    """(shoulder, toe [deg], top/bottom occupancy ratio) of an occupancy by angle
+    (BIN_DEG bins from 0°): the bins at or above half the largest that join the bottom
+    (or, if the bottom is not dense, the densest bin of the lower half) are the
+    charge's arc; each end is where the occupancy crosses that half, interpolated
+    linearly between the centres of the last bin in and the first out (not quantised to
+    the bins).  NaN ends when the charge covers every angle."""
+    nb = len(occ)
+    bottom = int(270 / BIN_DEG)
+    top = int(90 / BIN_DEG)
+    span = int(10 / BIN_DEG)
+    idx = np.arange(-span, span + 1)
+    ratio = float(occ[(top + idx) % nb].mean() / max(occ[(bottom + idx) % nb].mean(), 1e-12))
+    half = 0.5 * occ.max()
+    dense = occ >= half
+    if dense.all():
+        return math.nan, math.nan, ratio
+    seed = bottom
+    if not dense[bottom]:  # a charge carried off the bottom: start from its densest bin
+        lower = np.arange(int(180 / BIN_DEG), nb)
+        seed = int(lower[np.argmax(occ[lower])])
+
+    def crossing(k: int, step: int) -> float:
+        """The angle [deg] between the centres of bin k (in) and k + step (out)."""
+        a, b = occ[k % nb], occ[(k + step) % nb]
+        frac = (a - half) / (a - b) if a > b else 0.5
+        return ((k + 0.5 + step * frac) * BIN_DEG) % 360.0
+
+    k = seed
+    while dense[(k + 1) % nb]:
+        k += 1
+    shoulder = crossing(k, 1)
+    shoulder = shoulder - 360.0 if shoulder > 270.0 else shoulder
+    k = seed
+    while dense[(k - 1) % nb]:
+        k -= 1
+    toe = crossing(k, -1)
+    return shoulder, toe, ratio
 
 
 class MillObserver:
@@ -107,7 +150,9 @@ class MillObserver:
         # in flight: farther than half the mean radius from every particle and segment
         self.gap = 0.5 * float(np.mean(sim.state.radius)) if sim.n_particles else 0.0
         self.nbins = int(round(360 / BIN_DEG))
-        self.occ = np.zeros(self.nbins)
+        t_end = sim.time + dur
+        self.block_dt = (t_end - self.t_avg) / OCC_BLOCKS if t_end > self.t_avg else 0.0
+        self.occ = np.zeros((OCC_BLOCKS, self.nbins))  # (one row per block of the window)
         self.n_occ = 0
         self.prev_t: float | None = None
         self.prev_acc: np.ndarray | None = None
@@ -116,7 +161,8 @@ class MillObserver:
         self.energy0: float | None = None
         self.removed_start: float | None = None  # (these two set by the first sample)
         self.acc_start: np.ndarray | None = None
-        self.window: dict[str, list[float]] = {"flight": [], "mgx": [], "com_r": []}
+        self.window: dict[str, list[float]] = {"flight": [], "mgx": [], "com_r": [],
+                                               "torque": [], "power": []}  # fmt: skip
         rel0 = sim.state.x - self.center
         m0 = float(sim.state.mass.sum())
         self.com_r0 = float(np.hypot(*(sim.state.mass @ rel0))) / m0 if m0 else 0.0
@@ -128,7 +174,7 @@ class MillObserver:
         mean radius, occupancy of the shell band from the averaging window on."""
         return MillSample(True, float(self.center[0]), float(self.center[1]), float(self.gap),
                           float(self.t_avg), float(self.r_band), float(self.r_shell),
-                          float(BIN_DEG), self.occ)  # fmt: skip
+                          float(BIN_DEG), self.occ, float(self.block_dt))  # fmt: skip
 
     def sample(self, sim: Simulation) -> dict[str, float]:
         return first_row(self.from_rows(sim.sample_row()[None, :], sim))
@@ -166,9 +212,15 @@ class MillObserver:
         mgx = mass * g * xbar
         inside = np.flatnonzero(t >= self.t_avg)  # (sample_row binned these)
         if len(inside):
+            spans = inside[~now[inside]]
             if self.acc0 is None:
                 k = inside[0]
                 self.acc0, self.t0, self.l0 = acc[k].copy(), float(t[k]), float(lz[k])
+                spans = spans[spans != k]  # (its span lies before the window)
+            # the torque and power of each span inside the window: the series behind the
+            # window's averages (``torque_Nm`` is their time-weighted mean)
+            self.window["torque"].extend(torque[spans].tolist())
+            self.window["power"].extend(power[spans].tolist())
             self.l1 = float(lz[inside[-1]])
             self.window["flight"].extend(flight[inside].tolist())
             self.window["com_r"].extend(com_r[inside].tolist())
@@ -180,33 +232,54 @@ class MillObserver:
         return out
 
     def shape(self) -> tuple[float, float, float]:
-        """(shoulder, toe, top/bottom occupancy ratio) from the averaged occupancy."""
+        """(shoulder, toe, top/bottom occupancy ratio) from the occupancy averaged over
+        the window."""
         if self.n_occ == 0 or not self.occ.any():  # (no sample, or an empty mill)
             return math.nan, math.nan, math.nan
-        occ = self.occ / self.n_occ
-        nb = self.nbins
-        bottom = int(270 / BIN_DEG)
-        top = int(90 / BIN_DEG)
-        span = int(10 / BIN_DEG)
-        idx = np.arange(-span, span + 1)
-        ratio = float(occ[(top + idx) % nb].mean() / max(occ[(bottom + idx) % nb].mean(), 1e-12))
-        dense = occ >= 0.5 * occ.max()
-        if dense.all():
-            return math.nan, math.nan, ratio
-        seed = bottom
-        if not dense[bottom]:  # a charge carried off the bottom: start from its densest bin
-            lower = np.arange(int(180 / BIN_DEG), nb)
-            seed = int(lower[np.argmax(occ[lower])])
-        k = seed
-        while dense[(k + 1) % nb]:
-            k += 1
-        shoulder = ((k + 1) * BIN_DEG) % 360.0
-        shoulder = shoulder - 360.0 if shoulder > 270.0 else shoulder
-        k = seed
-        while dense[(k - 1) % nb]:
-            k -= 1
-        toe = (k * BIN_DEG) % 360.0
-        return shoulder, toe, ratio
+        return charge_edges(self.occ.sum(axis=0) / self.n_occ)
+
+    def block_shapes(self) -> np.ndarray:
+        """(B, 3): ``charge_edges`` of each block of the window that has samples: the
+        series behind the shape's standard errors."""
+        rows = [charge_edges(row) for row in self.occ if row.any()]
+        return np.array(rows, float).reshape(-1, 3)
+
+    def _stderrs(self, length: float) -> dict[str, float]:
+        """``<name>_stderr`` of every time average of the window (``stats.time_average``:
+        the integrated autocorrelation time of its series), and the independent samples
+        of the power's series (``power_W_independent``)."""
+        w = self.window
+        shapes = self.block_shapes()
+        est = {"torque_Nm": time_average(w["torque"]), "power_W": time_average(w["power"]),
+               "mgx_Nm": time_average(w["mgx"]),
+               "shoulder_angle_deg": time_average(shapes[:, 0]),
+               "toe_angle_deg": time_average(shapes[:, 1]),
+               "fraction_in_flight": time_average(w["flight"])}  # fmt: skip
+        out = {f"{k}_stderr": e.stderr for k, e in est.items()}
+        out["power_W_per_m_stderr"] = est["power_W"].stderr / length
+        out["power_W_independent"] = est["power_W"].independent
+        return out
+
+    def _length_warnings(self, errors: dict[str, float], power: float) -> list[str]:
+        """A warning when the averaging window holds fewer than FEW_INDEPENDENT
+        independent blocks of the power's series, or fewer revolutions: the charge's
+        slow changes (its load on the lifters, its shoulder) are then seen a few times
+        only and the standard errors are rough (docs/mill.md)."""
+        if self.acc0 is None:
+            return []
+        n, se = errors["power_W_independent"], errors["power_W_stderr"]
+        window = (self.prev_t or self.t0) - self.t0
+        revs = window * self.omega / (2 * math.pi)
+        if n >= FEW_INDEPENDENT and revs >= FEW_INDEPENDENT:
+            return []
+        what = (f"{n:.1f} independent blocks of the power" if n < FEW_INDEPENDENT
+                else f"{revs:.2g} revolutions")  # fmt: skip
+        text = (f"the averaging window ({window:.3g} s) holds only {what}: the standard "
+                f"errors are rough")  # fmt: skip
+        need = window * FEW_INDEPENDENT / max(min(n, revs), 1e-9)
+        if math.isfinite(se) and power and math.isfinite(power):
+            need = max(need, window * (se / abs(power) / 0.01) ** 2)
+        return [text + f"; average over about {need:.2g} s for a 1 % power"]
 
     def summary(self, sim: Simulation) -> dict:
         acc = sim.acc
@@ -223,6 +296,7 @@ class MillObserver:
         com = float(np.mean(self.window["com_r"])) if self.window["com_r"] else math.nan
         dl = (self.l1 - self.l0) / (sim.time - self.t0) if self.acc0 is not None else math.nan
         shoulder, toe, ratio = self.shape()
+        errors = self._stderrs(mill.length)
         empty = self.n_occ > 0 and not self.occ.any()  # (no particle near the shell at all)
         if self.n_occ == 0 or empty:
             regime = None  # no sample in the averaging window, or nothing in the mill
@@ -283,6 +357,7 @@ class MillObserver:
             "com_offset_ratio": com / self.com_r0 if self.com_r0 else math.nan,
             "shoulder_angle_deg": shoulder,
             "toe_angle_deg": toe,
+            **errors,
             "top_to_bottom_occupancy": ratio,
             "fraction_in_flight": flight,
             "regime": regime,
@@ -293,5 +368,8 @@ class MillObserver:
             "dissipated_J": diss,
             "energy_balance_error": err,
             "settled_charge": mill.charge.path,
-            UNDEFINED: {"regime": window, **reasons},  # (for the values that are NaN/None)
+            "warnings": self._length_warnings(errors, power),
+            UNDEFINED: {"regime": window, **reasons,  # (for the values that are NaN/None)
+                        **{k: "fewer than two samples in the averaging window (or none "
+                              "defined): no standard error" for k in errors}},  # fmt: skip
         }

@@ -22,6 +22,7 @@ import numpy as np
 
 from millsim.engine.simulation import Simulation
 from millsim.errors import ScenarioError
+from millsim.geometry import inside_polygon
 from millsim.mill.geometry import (
     MillGeometry,
     charge_radii,
@@ -135,8 +136,11 @@ def settle(scn: Scenario, geom: MillGeometry) -> SettledCharge:
     radii, mats = radii[perm], mats[perm]
     gravity = np.asarray(scn.simulation.gravity, float)
     c = scn.mill.center
-    obstacles = [np.asarray(w.vertices, float) - np.asarray(c) for w in scn.walls]
-    pos = place_charge(radii, geom, gravity, obstacles) + np.asarray(c)
+    # walls inside the mill are obstacles; a wall around the whole shell is a container
+    obstacles = [poly for poly in (np.asarray(w.vertices, float) - np.asarray(c)
+                                   for w in scn.walls)
+                 if not inside_polygon(geom.vertices, poly).all()]  # fmt: skip
+    pos = place_charge(radii, geom, gravity, obstacles, rng) + np.asarray(c)
     wall = Wall(scn.mill.material, [tuple(map(float, v + np.asarray(c))) for v in geom.vertices],
                 c, 0.0)  # fmt: skip
     # the scenario's other walls settle with the charge, at rest
