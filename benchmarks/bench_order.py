@@ -7,10 +7,12 @@ particles at 10⁶) is timed with velocity Verlet on one thread in three orders,
 alternating in the same run: as built, randomly shuffled (each particle's
 neighbours anywhere in memory: a feed or a run of breakage that appends particles
 comes to this), the shuffled bed after one ``Simulation.reorder`` along the
-Morton curve (``engine.store.morton_order``), and after one by the cell grid's rows
+Morton curve (``engine.store.morton_order``), after one by the cell grid's rows
 (``engine.store.row_order``, what ``simulation.reorder_every`` does every so many
-rebuilds).  Prints a Markdown table with medians of particle-steps/s
-and their ratios to the bed as built; the cost of one reorder is timed too.
+rebuilds), and shuffled before the run starts (a scene given in a poor order: the
+start sorts it by the cell rows when ``reorder_every`` is on).  Prints a Markdown
+table with medians of particle-steps/s and their ratios to the bed as built; the cost
+of one reorder is timed too.
 """
 
 from __future__ import annotations
@@ -31,6 +33,14 @@ def bed(n: int, order: str):
     for k in ("x", "v", "w"):
         getattr(sim.state, k)[:] = z[k]
     sim.threads = 1
+    if order == "start":  # given shuffled, as a user's scene may be: the start sorts it
+        perm = np.random.default_rng(0).permutation(n)
+        for k in sim.state.PER_PARTICLE:
+            setattr(sim.state, k, getattr(sim.state, k)[perm].copy())
+        sim.advance(1)
+        sim.reorder_every = 0
+        sim.advance(5)
+        return sim, 0.0
     sim.reorder_every = 0
     sim.advance(1)
     cost = 0.0
@@ -51,10 +61,10 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--steps", type=float, default=2e6, help="particle-steps per timed run")
     args = ap.parse_args()
-    orders = ("built", "shuffled", "morton", "rows")
-    print("| N | as built [M p-steps/s] | shuffled | Morton-ordered | cell rows | one reorder "
-          "[ms] (Morton, rows) |")
-    print("|---|---|---|---|---|---|")
+    orders = ("built", "shuffled", "morton", "rows", "start")
+    print("| N | as built [M p-steps/s] | shuffled | Morton-ordered | cell rows | shuffled "
+          "before the start | one reorder [ms] (Morton, rows) |")
+    print("|---|---|---|---|---|---|---|")
     for n in args.sizes:
         sims = {o: bed(n, o) for o in orders}
         steps = max(5, round(args.steps / n))
@@ -70,6 +80,7 @@ def main() -> None:
         print(f"| {n:.0e} | {base:.2f} | {med['shuffled']:.2f} ({med['shuffled'] / base:.2f}x) "
               f"| {med['morton']:.2f} ({med['morton'] / base:.2f}x) "
               f"| {med['rows']:.2f} ({med['rows'] / base:.2f}x) "
+              f"| {med['start']:.2f} ({med['start'] / base:.2f}x) "
               f"| {1e3 * sims['morton'][1]:.1f}, {1e3 * sims['rows'][1]:.1f} |",
               flush=True)  # fmt: skip
 

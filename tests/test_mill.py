@@ -313,13 +313,31 @@ def test_long_values_are_cut_in_messages():
     ((0, 360), (math.nan, math.nan)),  # the whole shell lined: centrifuging
 ])  # fmt: skip
 def test_shoulder_and_toe_from_band_occupancy(arc, expected):
-    from millsim.mill.observers import BIN_DEG, MillObserver
+    from millsim.mill.observers import BIN_DEG, OCC_BLOCKS, MillObserver
 
     obs = MillObserver.__new__(MillObserver)
     obs.nbins = int(360 / BIN_DEG)
     ang = (np.arange(obs.nbins) + 0.5) * BIN_DEG
     inside = ((ang - arc[0]) % 360) < (arc[1] - arc[0])
-    obs.occ = np.where(inside, 0.8, 0.05) * 10
+    obs.occ = np.zeros((OCC_BLOCKS, obs.nbins))
+    obs.occ[:10] = np.where(inside, 0.8, 0.05)  # (ten blocks with samples, the rest none)
     obs.n_occ = 10
     shoulder, toe, _ = obs.shape()
     np.testing.assert_allclose([shoulder, toe], expected, atol=BIN_DEG)
+    shapes = obs.block_shapes()
+    assert shapes.shape == (10, 3)
+    np.testing.assert_allclose(shapes[:, :2], np.tile([shoulder, toe], (10, 1)))
+
+
+@pytest.mark.parametrize("edge", [40.0, 41.3, 42.9, -17.7])
+def test_the_shoulder_is_interpolated_between_bins_not_quantised(edge):
+    """An occupancy that falls linearly from 0.8 to 0 over 6° about the true edge: the
+    half-occupancy crossing is found to a small fraction of the 2° bins (the bin edge
+    it replaced was off by up to a whole bin)."""
+    from millsim.mill.observers import BIN_DEG, charge_edges
+
+    ang = (np.arange(int(360 / BIN_DEG)) + 0.5) * BIN_DEG
+    rel = (ang - edge + 180.0) % 360.0 - 180.0  # (degrees past the shoulder, signed)
+    occ = np.clip(0.4 - 0.4 * rel / 3.0, 0.0, 0.8) * (((ang - 180.0) % 360.0) < 250.0)
+    shoulder, _, _ = charge_edges(occ)
+    assert abs(shoulder - edge) < 0.05 * BIN_DEG

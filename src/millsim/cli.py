@@ -1,4 +1,5 @@
-"""Command line: ``millsim run | regimes | scan | sweep | plot | animate | export-vtk | report``."""
+"""Command line: ``millsim run | regimes | scan | sweep | compare | plot | animate |
+export-vtk | report``."""
 
 from __future__ import annotations
 
@@ -323,6 +324,25 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0 if set(counts) <= {"ok", "failed"} else 1
 
 
+def _compare(args: argparse.Namespace) -> int:
+    import csv
+    import dataclasses
+
+    from millsim.compare import compare, format_table
+
+    rows = compare(args.a, args.b)
+    if args.out:
+        out = Path(args.out)
+        _check_out_file(out, "--out")
+        with out.open("w", newline="") as fh:
+            wr = csv.DictWriter(fh, fieldnames=[f.name for f in dataclasses.fields(rows[0])]
+                                if rows else ["name"])  # fmt: skip
+            wr.writeheader()
+            wr.writerows(dataclasses.asdict(r) for r in rows)
+    print(format_table(rows, args.a, args.b))
+    return 0
+
+
 def _speed_run_args(p: argparse.ArgumentParser, speeds: str, out: str) -> None:
     """Options shared by the commands that run one mill at several speeds."""
     p.add_argument("--speeds", default=speeds,
@@ -376,6 +396,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", help="HTML file (default DIR/report.html)")
     p.add_argument("--no-animation", action="store_true")
     p.set_defaults(func=_report)
+    p = sub.add_parser("compare", help="two runs' figures, differences against their errors")
+    p.add_argument("a", help="a run folder (or a sweep's cases/<case>)")
+    p.add_argument("b", help="another run folder")
+    p.add_argument("--out", help="also write the comparison as CSV")
+    p.set_defaults(func=_compare)
     p = sub.add_parser("sweep", help="run a parameter study on Dask (local or a cluster)")
     p.add_argument("sweep", help="sweep file (TOML): base scenario, [grid], [[cases]], seeds")
     p.add_argument("--out", help="output folder (default results/<sweep name>)")

@@ -25,8 +25,8 @@ MIN_BLOCKS = 32  # the coarsest blocking level keeps at least this many blocks
 
 
 class Estimate(NamedTuple):
-    """A time average with its standard error, the correlation time ``tau`` [samples]
-    and the number of independent samples (or blocks) N/τ behind the error."""
+    """A time average with its standard error, its statistical inefficiency ``tau``
+    [samples] and the number of independent blocks behind the error."""
 
     mean: float
     stderr: float
@@ -53,13 +53,16 @@ def time_average(x) -> Estimate:
 
     The series is averaged in blocks of 1, 2, 4, … samples (Flyvbjerg & Petersen's
     blocking) as long as at least MIN_BLOCKS blocks remain; on each level the error is
-    s_B √(τ_B / n_B) with τ_B the blocks' integrated autocorrelation time, and the
-    largest of the levels is taken.  The blocking matters where fast noise hides a slow
+    s_B √(τ_B / n_B) with τ_B the blocks' integrated autocorrelation time, known to a
+    relative 1/√(2(k − 1)) with k = n_B/τ_B independent blocks.  The level taken is
+    the one whose error is largest at that lower bound: a real rise on coarse levels
+    wins, the noise of the coarsest does not.  The blocking matters where fast noise hides a slow
     mode: the torque of a mill sampled every 2 ms is nearly white at its own spacing
     (impacts), while the charge's load on the lifters wanders over seconds; the
-    autocorrelation of the raw samples sees only the first.  ``independent`` is the
-    number of independent blocks of the level taken (its blocks over their τ_B), ``tau``
-    N over it [samples].  NaN errors for fewer than two samples."""
+    autocorrelation of the raw samples sees only the first.  ``tau`` is the statistical
+    inefficiency N (se/s)² [samples]; ``independent`` the number of independent blocks
+    behind the error (the level's blocks over their τ_B), the count a slow mode is seen
+    with.  NaN errors for fewer than two samples."""
     x = np.asarray(x, float)
     x = x[np.isfinite(x)]
     n = len(x)
@@ -67,18 +70,21 @@ def time_average(x) -> Estimate:
         return Estimate(math.nan, math.nan, math.nan, 0.0)
     if n < 2:
         return Estimate(float(x[0]), math.nan, math.nan, 1.0)
-    tau0 = integrated_time(x)
-    se, independent = float(np.std(x, ddof=1)) * math.sqrt(tau0 / n), n / tau0
-    size = 2
-    while n // size >= MIN_BLOCKS:
+    sd = float(np.std(x, ddof=1))
+    se, independent, best = math.nan, 0.0, -math.inf
+    size = 1
+    while size == 1 or n // size >= MIN_BLOCKS:
         m = n // size
         blocks = x[: m * size].reshape(m, size).mean(axis=1)
         tau_b = integrated_time(blocks)
         se_b = float(np.std(blocks, ddof=1)) * math.sqrt(tau_b / m)
-        if se_b > se:
-            se, independent = se_b, m / tau_b
+        k = m / tau_b  # (independent blocks: se_b is known to 1/√(2(k − 1)) of itself)
+        low = se_b * (1.0 - 1.0 / math.sqrt(2.0 * max(k - 1.0, 1.0)))
+        if low > best:  # the level whose error is largest even at its own lower bound
+            se, independent, best = se_b, k, low
         size *= 2
-    return Estimate(float(np.mean(x)), se, n / independent, independent)
+    tau = n * (se / sd) ** 2 if sd > 0 else 1.0
+    return Estimate(float(np.mean(x)), se, max(tau, 1.0), independent)
 
 
 def blocking_stderr(x) -> float:

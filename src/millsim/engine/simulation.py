@@ -119,6 +119,7 @@ NEVER = 2**62  # (a step or rebuild count no run reaches)
 # sort costs more than the order saves; docs/benchmarks.md)
 REORDER_REBUILDS = 20
 REORDER_MIN_PARTICLES = 20000
+POOR_ORDER = 0.05  # (of N: the median index distance of the pairs that sorts at the start)
 # A run's time loop keeps its frames and returns to Python about every STRETCH_S of wall
 # time (the results file's batches are written from there: the window a killed run
 # loses is FLUSH_SECONDS plus this), with at most FRAMES_PER_CALL frames and about
@@ -574,10 +575,27 @@ class Simulation:
             self._build_now()
             self._set_accelerations(np.arange(self.n_particles))
             self._started = True
+            if self.reorder_every:  # a poor order at the start is not left for 20 rebuilds
+                perm = row_order(self.state.x, self.wall_grid_cell())
+                if self._order_is_poor(perm):
+                    self.reorder(perm)
             self._kernel(0)  # loads the time loop's machine code (0 steps do nothing)
             if self.observers:  # and the samples' (without the occupancy: no side effect)
                 warm_kernels(self)
                 self.sample_row(bins=False)
+
+    def _order_is_poor(self, perm: np.ndarray) -> bool:
+        """Whether the store's order is poor: the median index distance of the listed
+        pairs above POOR_ORDER of the particle count (a store in random order has it near
+        a third; one in rows of the bed, of order √N) and more than twice what it would be
+        in the cell rows' order ``perm``."""
+        row, key = self.lists.pairs()
+        if len(row) == 0:
+            return False
+        new = map_of(perm, self.n_particles)
+        now = float(np.median(np.abs(key - row)))
+        ordered = float(np.median(np.abs(new[key] - new[row])))
+        return now > POOR_ORDER * self.n_particles and now > 2.0 * max(ordered, 1.0)
 
     # ------------------------------------------------------------ public API
     def advance(self, nsteps: int) -> None:

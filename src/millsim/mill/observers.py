@@ -33,6 +33,7 @@ rises (+x), so the bottom is -90° and the top +90°.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -367,7 +368,8 @@ class MillObserver:
             "energy_change_J": de,
             "dissipated_J": diss,
             "energy_balance_error": err,
-            "settled_charge": mill.charge.path,
+            # (the cache's name for it, not the machine's path: a summary is sent on)
+            "settled_charge": Path(mill.charge.path).stem if mill.charge.path else "",
             "warnings": self._length_warnings(errors, power),
             UNDEFINED: {"regime": window, **reasons,  # (for the values that are NaN/None)
                         **{k: "fewer than two samples in the averaging window (or none "

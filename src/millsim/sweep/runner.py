@@ -248,7 +248,44 @@ def _run_cases(sweep: Sweep, out: Path, todo: list[Case], client, cache: str | N
                 bar.close()
     table = collect(sweep, out, errors)
     _write_table(table, out)
+    _write_table(stats(sweep, table), out, "sweep_stats")
     return table
+
+
+# columns of the table that are not metrics to aggregate over seeds
+_BOOKKEEPING = {"case", "index", "seed", "status", "error"}
+
+
+def stats(sweep: Sweep, table):
+    """The table aggregated over seeds: one row per case without its seed (its varied
+    keys), ``n_seeds`` (the seeds that ran to ok), and for each numeric metric
+    ``<metric>_mean``, ``<metric>_sd`` and ``<metric>_ci95`` (the half-width of the 95 %
+    interval of the mean, Student t over the seeds; ``stats.over_replicas``)."""
+    import json
+
+    import pandas as pd
+
+    from millsim.stats import over_replicas
+
+    ok = table[table["status"] == "ok"]
+    metrics = [c for c in table.columns if c not in _BOOKKEEPING and c not in sweep.keys
+               and pd.api.types.is_numeric_dtype(table[c])
+               and not pd.api.types.is_bool_dtype(table[c])]  # fmt: skip
+    keys = [k for k in sweep.keys if k != "simulation.seed"]  # (a grid of seeds: replicas)
+    groups: dict[str, tuple[dict, list[int]]] = {}
+    for c in sweep.cases:
+        params = {k: c.params.get(k) for k in keys}
+        key = json.dumps(params, sort_keys=True, default=str)
+        groups.setdefault(key, (params, []))[1].append(c.index)
+    rows = []
+    for params, indices in groups.values():
+        sel = ok[ok["index"].isin(indices)]
+        row: dict[str, Any] = {**params, "n_cases": len(indices), "n_seeds": len(sel)}
+        for m in metrics:
+            r = over_replicas(sel[m].tolist())
+            row.update({f"{m}_mean": r.mean, f"{m}_sd": r.sd, f"{m}_ci95": r.ci95})
+        rows.append(row)
+    return pd.DataFrame(rows)
 
 
 def collect(sweep: Sweep, out: Path, errors: dict[str, str] | None = None):
@@ -272,27 +309,32 @@ def collect(sweep: Sweep, out: Path, errors: dict[str, str] | None = None):
     return pd.DataFrame(rows)
 
 
-def _write_table(table, out: Path) -> None:
-    for name, write in (("sweep.parquet", lambda p: table.to_parquet(p, index=False)),
-                        ("sweep.csv", lambda p: table.to_csv(p, index=False))):  # fmt: skip
+def _write_table(table, out: Path, stem: str = "sweep") -> None:
+    for name, write in ((f"{stem}.parquet", lambda p: table.to_parquet(p, index=False)),
+                        (f"{stem}.csv", lambda p: table.to_csv(p, index=False))):  # fmt: skip
         tmp = out / f".{name}.part"
         write(tmp)
         os.replace(tmp, out / name)
 
 
-def load(directory: str | Path):
+def load(directory: str | Path, stem: str = "sweep"):
     """The table of a sweep folder (``DIR/sweep.parquet``) as a pandas DataFrame."""
     import pandas as pd
 
     from millsim.errors import ResultsError
 
-    path = Path(directory) / "sweep.parquet"
+    path = Path(directory) / f"{stem}.parquet"
     if not path.is_file():
-        raise ResultsError(f"{directory}: no sweep.parquet here; give the --out folder of "
+        raise ResultsError(f"{directory}: no {stem}.parquet here; give the --out folder of "
                            "millsim sweep")  # fmt: skip
     try:
         return pd.read_parquet(path)
     except (OSError, ValueError) as exc:
         raise ResultsError(f"{path}: cannot be read ({str(exc)[:120]})") from None
+
+
+def load_stats(directory: str | Path):
+    """The seeds' aggregate of a sweep folder (``DIR/sweep_stats.parquet``, ``stats``)."""
+    return load(directory, "sweep_stats")
 
 

@@ -35,19 +35,39 @@ def _by_fill(rows):
         yield f"C{k}", fill, sel, grp, 100 * np.asarray(list(grp.groups))
 
 
+def _mean_ci(grp, column: str) -> tuple[np.ndarray, np.ndarray]:
+    """Per group (speed): the mean of ``column`` and the half-width of its 95 % interval:
+    Student t over the group's runs (seeds) when there are several, else 1.96 times the
+    one run's own standard error (``<column>_stderr``), else 0."""
+    from millsim.stats import over_replicas
+
+    means, halves = [], []
+    for _, sel in grp:
+        r = over_replicas(sel[column].tolist())
+        half = r.ci95
+        if r.n == 1 and f"{column}_stderr" in sel:
+            half = 1.96 * float(sel[f"{column}_stderr"].iloc[0])
+        means.append(r.mean)
+        halves.append(half if np.isfinite(half) else 0.0)
+    return np.asarray(means), np.asarray(halves)
+
+
 def power_figure(table, out: str | Path) -> Path:
     """Power against speed, one curve per fill: W of the slice, W per metre and kW per
-    tonne of charge, with the Hogg–Fuerstenau (dashed) and Morrell C-model (dotted)
-    predictions for the same mill and fill at the slice's bulk density."""
+    tonne of charge, the mean over seeds with its 95 % interval (``_mean_ci``), with
+    the Hogg–Fuerstenau (dashed) and Morrell C-model (dotted) predictions for the same
+    mill and fill at the slice's bulk density."""
     rows = _mill_rows(table)
     fig, axes = plt.subplots(1, 3, figsize=(13, 4))
     phi = np.linspace(0.3, 1.0, 60)
     for col, fill, sel, grp, x in _by_fill(rows):
-        per_m = grp["power_W_per_m"].mean().to_numpy()
-        watt = grp["power_W"].mean().to_numpy()
-        per_t = (grp["power_W"].mean() / grp["charge_mass_kg"].mean()).to_numpy()  # W/kg = kW/t
-        for ax, y in zip(axes, (watt, per_m, per_t), strict=True):
-            ax.plot(x, y, "o-", color=col, label=f"J = {fill:.2f}")
+        per_m, per_m_ci = _mean_ci(grp, "power_W_per_m")
+        watt, watt_ci = _mean_ci(grp, "power_W")
+        mass = grp["charge_mass_kg"].mean().to_numpy()
+        per_t, per_t_ci = watt / mass, watt_ci / mass  # W/kg = kW/t
+        for ax, y, ci in zip(axes, (watt, per_m, per_t), (watt_ci, per_m_ci, per_t_ci),
+                             strict=True):  # fmt: skip
+            ax.errorbar(x, y, yerr=ci, fmt="o-", color=col, capsize=3, label=f"J = {fill:.2f}")
         d = float(sel["diameter_m"].iloc[0])
         rho = float(sel["bulk_density_kg_m3"].mean())
         length = float(sel["slice_length_m"].mean())
@@ -76,10 +96,12 @@ def angles_figure(table, out: str | Path) -> Path:
     fig, ax = plt.subplots(figsize=(6, 4.5))
     phi = np.linspace(0.3, 1.0, 60)
     for col, fill, _, grp, x in _by_fill(rows):
-        ax.plot(x, grp["shoulder_angle_deg"].mean(), "o-", color=col,
-                label=f"shoulder, J = {fill:.2f}")  # fmt: skip
-        ax.plot(x, grp["toe_angle_deg"].mean(), "s-", color=col, mfc="none",
-                label=f"toe, J = {fill:.2f}")  # fmt: skip
+        y, ci = _mean_ci(grp, "shoulder_angle_deg")
+        ax.errorbar(x, y, yerr=ci, fmt="o-", color=col, capsize=3,
+                    label=f"shoulder, J = {fill:.2f}")  # fmt: skip
+        y, ci = _mean_ci(grp, "toe_angle_deg")
+        ax.errorbar(x, y, yerr=ci, fmt="s-", color=col, mfc="none", capsize=3,
+                    label=f"toe, J = {fill:.2f}")  # fmt: skip
         ang = np.degrees([reference.morrell_angles(fill, p) for p in phi])
         ax.plot(100 * phi, ang[:, 1], ":", color=col)
         ax.plot(100 * phi, ang[:, 0], ":", color=col)
