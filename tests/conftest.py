@@ -40,3 +40,11 @@ def _all_summaries_are_strict_json(tmp_path_factory):
     """The same for folders made by module- and session-scoped fixtures."""
     yield
     _check_summaries(tmp_path_factory.getbasetemp())
+
+
+@pytest.fixture
+def millsim_cache(tmp_path_factory, monkeypatch):
+    """Settled charges cached in the session's temporary folder, not the user's; no
+    debug tracebacks (the CLI's one-line messages are what is tested)."""
+    monkeypatch.setenv("MILLSIM_CACHE", str(tmp_path_factory.getbasetemp() / "millsim-cache"))
+    monkeypatch.delenv("MILLSIM_DEBUG", raising=False)

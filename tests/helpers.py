@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import re
+import tomllib
+from pathlib import Path
 
 import numpy as np
 
@@ -91,3 +94,47 @@ def contact_duration(ts: np.ndarray, ds: np.ndarray) -> float:
     t0 = ts[k0 - 1] + (ts[k0] - ts[k0 - 1]) * (-ds[k0 - 1]) / (ds[k0] - ds[k0 - 1])
     t1 = ts[k1 - 1] + (ts[k1] - ts[k1 - 1]) * ds[k1 - 1] / (ds[k1 - 1] - ds[k1])
     return t1 - t0
+
+
+# ------------------------------------------------------------------ the command line
+ONE_LINE = re.compile(r"^millsim: error: \S.* = .+: .+$")
+
+
+def cli(capsys, *args) -> tuple[int, list[str]]:
+    """Run ``millsim ARGS`` here; returns (exit status, non-empty stderr lines).  Never
+    an internal error."""
+    from millsim.cli import main
+
+    capsys.readouterr()
+    try:
+        rc = main([str(a) for a in args])
+    except SystemExit as exc:  # argparse
+        rc = exc.code
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert rc != 3 and not any("internal error" in ln for ln in err), err
+    return rc, err
+
+
+def assert_refused(rc: int, err: list[str], key: str, *words: str) -> None:
+    """A refusal: exit 2, one line ``millsim: error: KEY = VALUE: why`` with ``words``."""
+    assert rc == 2, err
+    assert len(err) == 1, err
+    assert ONE_LINE.match(err[0]), err[0]
+    assert err[0].startswith(f"millsim: error: {key} = "), err[0]
+    for w in words:
+        assert w in err[0], (w, err[0])
+
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
+
+
+def box_example(duration: float = 0.02, checkpoints: bool = False) -> dict:
+    """examples/box.toml (four balls in a turning square box), run briefly: four frames
+    (and four checkpoints)."""
+    with open(EXAMPLES / "box.toml", "rb") as fh:
+        d = tomllib.load(fh)
+    d["simulation"]["duration"] = duration
+    d["output"]["frame_interval"] = duration / 4
+    if checkpoints:
+        d["output"]["checkpoint_interval"] = duration / 4
+    return d

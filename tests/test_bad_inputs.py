@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 import tomli_w
 from conftest import BROKEN_ON_PURPOSE, strict_json
+from helpers import ONE_LINE, assert_refused, box_example, cli
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -33,7 +34,6 @@ from millsim.errors import ResultsError
 from millsim.io import checkpoint
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
-ONE_LINE = re.compile(r"^millsim: error: \S.* = .+: .+$")
 
 
 @pytest.fixture(autouse=True)
@@ -44,11 +44,7 @@ def _cache(tmp_path_factory, monkeypatch):
 
 def box(duration: float = 0.02) -> dict:
     """examples/box.toml (four balls in a turning square box), run briefly."""
-    with open(EXAMPLES / "box.toml", "rb") as fh:
-        d = tomllib.load(fh)
-    d["simulation"]["duration"] = duration
-    d["output"]["frame_interval"] = duration / 4
-    return d
+    return box_example(duration)
 
 
 def small_mill() -> dict:
@@ -69,27 +65,6 @@ def write(tmp: Path, d: dict, name: str = "scn.toml") -> Path:
     path = tmp / name
     path.write_text(tomli_w.dumps(d))
     return path
-
-
-def cli(capsys, *args: str) -> tuple[int, list[str]]:
-    """Run ``millsim ARGS`` here; returns (exit status, non-empty stderr lines)."""
-    capsys.readouterr()
-    try:
-        rc = main([str(a) for a in args])
-    except SystemExit as exc:  # argparse
-        rc = exc.code
-    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
-    assert rc != 3 and not any("internal error" in ln for ln in err), err
-    return rc, err
-
-
-def assert_refused(rc: int, err: list[str], key: str, *words: str) -> None:
-    assert rc == 2, err
-    assert len(err) == 1, err
-    assert ONE_LINE.match(err[0]), err[0]
-    assert err[0].startswith(f"millsim: error: {key} = "), err[0]
-    for w in words:
-        assert w in err[0], (w, err[0])
 
 
 def refuse_run(tmp_path, capsys, d: dict, key: str, *words: str) -> None:

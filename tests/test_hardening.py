@@ -5,13 +5,15 @@ from __future__ import annotations
 
 import json
 import shutil
-import tomllib
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
 import tomli_w
+from helpers import assert_refused as refused
+from helpers import box_example, cli
+from test_bad_inputs import small_mill as bad_inputs_mill
 
 from millsim.cli import main
 from millsim.io import checkpoint
@@ -19,38 +21,11 @@ from millsim.io import checkpoint
 EXAMPLES = Path(__file__).parent.parent / "examples"
 
 
-@pytest.fixture(autouse=True)
-def _cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("MILLSIM_CACHE", str(tmp_path_factory.getbasetemp() / "millsim-cache"))
-    monkeypatch.delenv("MILLSIM_DEBUG", raising=False)
-
-
-def cli(capsys, *args) -> tuple[int, list[str]]:
-    """``millsim ARGS`` here: (exit status, non-empty stderr lines); never an internal error."""
-    capsys.readouterr()
-    try:
-        rc = main([str(a) for a in args])
-    except SystemExit as exc:
-        rc = exc.code
-    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
-    assert rc != 3 and not any("internal error" in ln for ln in err), err
-    return rc, err
-
-
-def refused(rc: int, err: list[str], key: str, *words: str) -> None:
-    assert rc == 2, err
-    assert len(err) == 1 and err[0].startswith(f"millsim: error: {key} = "), err
-    for w in words:
-        assert w in err[0], (w, err[0])
+pytestmark = pytest.mark.usefixtures("millsim_cache")
 
 
 def box(duration: float = 0.05) -> dict:
-    with open(EXAMPLES / "box.toml", "rb") as fh:
-        d = tomllib.load(fh)
-    d["simulation"]["duration"] = duration
-    d["output"]["frame_interval"] = duration / 4
-    d["output"]["checkpoint_interval"] = duration / 4
-    return d
+    return box_example(duration, checkpoints=True)
 
 
 def write(path: Path, d: dict) -> Path:
@@ -63,17 +38,13 @@ def files_of(d: Path) -> dict[str, bytes]:
 
 
 def small_mill(duration: float = 0.1) -> dict:
-    """A 0.3 m mill with 6 lifters and ~25 balls (its observers have state to damage)."""
-    return {
-        "simulation": {"duration": duration, "integrator": "velocity-verlet"},
-        "materials": [{"name": "steel", "density": 7800.0, "youngs_modulus": 1e8,
-                       "poisson_ratio": 0.3, "restitution": 0.5, "sliding_friction": 0.3,
-                       "rolling_friction": 5e-4}],
-        "mill": {"diameter": 0.3, "material": "steel", "speed_fraction": 0.8, "ramp_time": 0.05,
-                 "settle_time": 0.3, "lifters": {"count": 6, "height": 0.02, "width": 0.02}},
-        "charge": [{"material": "steel", "fill_fraction": 0.2, "diameters": [0.02]}],
-        "output": {"frame_interval": duration / 4, "checkpoint_interval": duration / 4},
-    }  # fmt: skip
+    """A 0.3 m mill with 6 lifters and ~25 balls (its observers have state to damage),
+    with four frames and four checkpoints."""
+    d = bad_inputs_mill()
+    d["simulation"]["duration"] = duration
+    d["mill"].update(ramp_time=0.05, settle_time=0.3)
+    d["output"] = {"frame_interval": duration / 4, "checkpoint_interval": duration / 4}
+    return d
 
 
 def interrupted(out: Path) -> Path:
@@ -245,7 +216,8 @@ def test_a_second_run_into_a_running_folder_is_refused(tmp_path, capsys):
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
             try:
-                if json.loads((out / LOCK_NAME).read_text())["pid"] == proc.pid:
+                if json.loads((out / LOCK_NAME).read_text())["pid"] == proc.pid \
+                        and (out / "results.h5").exists():  # (locked, then written)
                     break
             except (OSError, ValueError, KeyError):
                 pass

@@ -20,9 +20,7 @@ EXAMPLES = Path(__file__).parent.parent / "examples"
 TIMINGS = {"wall_time_s", "particle_steps_per_s", "event_time_s"}
 
 
-@pytest.fixture(autouse=True)
-def _cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("MILLSIM_CACHE", str(tmp_path_factory.getbasetemp() / "millsim-cache"))
+pytestmark = pytest.mark.usefixtures("millsim_cache")
 
 
 def ar1(phi: float, n: int, rng) -> np.ndarray:
