@@ -2,10 +2,10 @@
 
 ``export(run_dir)`` writes ``run_dir/vtk/particles_NNNNN.vtu`` (particles as vertex
 cells with point data radius [m], velocity [m/s], speed [m/s], spin [rad/s], angle
-[rad], material, id), ``walls_NNNNN.vtu`` (each wall a closed poly-line at that
-frame's angle) and ``run.pvd`` with the frame times, so the run plays in ParaView
-as it is (File → Open → run.pvd; show particles as Point Gaussian with radius
-scaling).  Arrays are base64 binary, little endian, UInt64 headers.
+[rad], material, id, mass [kg] and damage [J/kg]), ``walls_NNNNN.vtu`` (each wall a
+closed poly-line at that frame's angle) and ``run.pvd`` with the frame times, so the
+run plays in ParaView as it is (File → Open → run.pvd; show particles as Point
+Gaussian with radius scaling).  Arrays are base64 binary, little endian, UInt64 headers.
 """
 
 from __future__ import annotations
@@ -49,16 +49,29 @@ def _grid(points: np.ndarray, conn: np.ndarray, offsets: np.ndarray, types: np.n
     return "".join(out)
 
 
-def particles_vtu(frame: Frame, material_names: list[str]) -> str:
+def particles_vtu(frame: Frame, material_names: list[str],
+                  densities: dict[str, float] | None = None) -> str:  # fmt: skip
+    """A frame's particles as vertex cells with their point data: radius [m], velocity
+    [m/s], speed [m/s], spin [rad/s], angle [rad], material (index into the run's
+    materials), id, mass [kg] (the frame's, else ρ 4/3 π r³ of ``densities``) and
+    damage, the accumulated compression energy per unit mass [J/kg]."""
     n = len(frame.ids)
     vel = np.zeros((n, 3))
     vel[:, :2] = frame.velocities
     names = list(material_names)
     mats = np.array([names.index(m) for m in frame.materials], np.int32)
+    if frame.masses is not None:
+        mass = np.asarray(frame.masses, float)
+    else:
+        rho = np.array([(densities or {}).get(m, np.nan) for m in frame.materials], float)
+        mass = rho * 4.0 / 3.0 * np.pi * frame.radii**3
+    energy = frame.damage if frame.damage is not None else np.zeros(n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        damage = np.where(mass > 0, energy / mass, 0.0)
     return _grid(frame.positions, np.arange(n), np.arange(1, n + 1), np.ones(n), {
         "radius": frame.radii, "velocity": vel, "speed": np.hypot(*frame.velocities.T),
         "spin": frame.spins, "angle": frame.angles, "material": mats,
-        "id": frame.ids.astype(np.int64)})  # fmt: skip
+        "id": frame.ids.astype(np.int64), "mass": mass, "damage": damage})  # fmt: skip
 
 
 def walls_vtu(res: Results, frame: Frame) -> str:
@@ -84,9 +97,10 @@ def export(run_dir: str | Path, out: str | Path | None = None, progress=None) ->
     out.mkdir(parents=True, exist_ok=True)
     entries = []
     nf = len(res.frames)
+    densities = {m["name"]: m["density"] for m in res.scenario["materials"]}
     for k, frame in enumerate(res.frames):
         p, w = f"particles_{k:05d}.vtu", f"walls_{k:05d}.vtu"
-        (out / p).write_text(particles_vtu(frame, res.material_names))
+        (out / p).write_text(particles_vtu(frame, res.material_names, densities))
         (out / w).write_text(walls_vtu(res, frame))
         entries.append(f'<DataSet timestep="{frame.time!r}" part="0" file="{p}"/>\n'
                        f'<DataSet timestep="{frame.time!r}" part="1" file="{w}"/>\n')  # fmt: skip
