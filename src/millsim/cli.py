@@ -299,7 +299,8 @@ def _export_vtk(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace) -> int:
     from millsim.viz.report import report
 
-    _load_frames(args.dir)
+    if not (Path(args.dir) / "sweep.parquet").is_file():  # (a sweep's folder has no frames)
+        _load_frames(args.dir)
     if args.out:
         _check_out_file(Path(args.out), "--out")
     print(report(args.dir, args.out, animation=not args.no_animation))
@@ -391,7 +392,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", help="folder (default DIR/vtk)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_export_vtk)
-    p = sub.add_parser("report", help="self-contained report.html of a run")
+    p = sub.add_parser("report", help="self-contained report.html of a run or a sweep")
     p.add_argument("dir")
     p.add_argument("--out", help="HTML file (default DIR/report.html)")
     p.add_argument("--no-animation", action="store_true")

@@ -208,11 +208,19 @@ def collision_spectrum(res: Results, out: str | Path) -> Path:
     edges = c["bin_edges_J"]
     mid = np.sqrt(edges[1:] * edges[:-1])
     fig, ax = plt.subplots(figsize=(6, 3.5))
+    xs, ys = [], []
     for key, label in (("particle_particle", "particle–particle"),
                        ("particle_wall", "particle–wall")):  # fmt: skip
         dens = c[key] / np.log10(edges[1:] / edges[:-1])
         ok = dens > 0
         ax.loglog(mid[ok], dens[ok], "o-", ms=3, label=label)
+        xs += mid[ok].tolist()
+        ys += dens[ok].tolist()
+    for values, limits in ((xs, ax.set_xlim), (ys, ax.set_ylim)):  # (one point: no range)
+        if values and max(values) <= min(values) * (1 + 1e-9):
+            limits(min(values) / 3, max(values) * 3)
+        elif not values:
+            limits(1e-6, 1.0)
     ax.set_xlabel("impact energy ½ m* v_n² [J]")
     ax.set_ylabel("collisions per decade")
     ax.legend(fontsize=8)
