@@ -77,6 +77,9 @@ def test_vtk_series_reads_back(run_dir, tmp_path):
     np.testing.assert_allclose(mesh.point_data["radius"].ravel(), fr.radii)
     np.testing.assert_array_equal(mesh.point_data["id"].ravel(), fr.ids)
     np.testing.assert_allclose(mesh.point_data["velocity"][:, :2], fr.velocities)
+    np.testing.assert_allclose(mesh.point_data["mass"].ravel(),
+                               7800.0 * 4 / 3 * np.pi * fr.radii**3)  # fmt: skip
+    np.testing.assert_allclose(mesh.point_data["damage"].ravel(), 0.0)  # (steel: none)
     walls = meshio.read(tmp_path / f"walls_{k:05d}.vtu")
     shell = res.wall_vertices(fr, 0)
     assert len(walls.points) == len(shell)
@@ -95,8 +98,18 @@ def test_report_is_self_contained_with_all_figures(run_dir):
         raw = base64.b64decode(data)
         assert raw[:4] == (b"\x89PNG" if mime == "image/png" else b"GIF8")
     summary = millsim.results.load(run_dir).summary
-    assert text.count("<tr>") == len(summary)
+    for key in summary:  # the whole summary, grouped, each key with its unit
+        if not key.endswith("_stderr") and key != "undefined":
+            assert f"<tr><td>{key}</td>" in text, key
+    assert re.search(r"<tr><td>power_W</td><td>[-0-9.e]+ ± [0-9.e-]+</td><td>W</td></tr>", text)
+    assert re.search(r"<tr><td>shoulder_angle_deg</td><td>[^<]*</td><td>°</td></tr>", text)
+    for group in ("Run", "Mill", "Energy books"):
+        assert f"<h3>{group}</h3>" in text
+    assert "A mill of 0.3 m with 6 lifters at 80 % of critical" in text  # the headline
+    assert "Morrell C-model" in text and "Hogg–Fuerstenau" in text
+    assert "window.MILLSIM_VIEW = {" in text and "<canvas id=\"mv-canvas\"" in text
     assert "[mill]" in text  # the resolved scenario
+    assert "/tmp/" not in text and "settled-" in text  # (the cache's name, not its path)
 
 
 def test_readers_cope_with_particles_that_appear_and_disappear(tmp_path):

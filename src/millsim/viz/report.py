@@ -6,7 +6,9 @@ Everything is in the file (images as base64, the viewer's script and its frames
 inline): it opens in a browser with no network and can be mailed as it is.  The
 viewer's frames are quantised (positions and radii to 16 bits of the scene's box and
 largest radius, speed and damage to 8 bits of their largest values) and subsampled to
-at most VIEWER_BYTES of data: docs/file_formats.md.
+at most VIEWER_BYTES of data, and the GIF animation is left out above
+GIF_MAX_PARTICLES particles, so that a page of 10⁴ particles stays under about 20 MB
+(docs/file_formats.md).
 """
 
 from __future__ import annotations
@@ -26,8 +28,9 @@ from millsim import reference
 from millsim.results import Results, load
 from millsim.viz import plot
 
-VIEWER_BYTES = 16_000_000  # the viewer's frames at most (base64 adds a third)
+VIEWER_BYTES = 12_000_000  # the viewer's frames at most (base64 adds a third: 16 MB)
 VIEWER_MAX_FRAMES = 400
+GIF_MAX_PARTICLES = 2000  # above, the viewer alone shows the motion (a GIF costs MBs)
 _BYTES_PER_PARTICLE = 9  # x, y, radius: 2 bytes each; speed, material, damage: 1
 
 
@@ -375,7 +378,8 @@ def report(run_dir: str | Path, out: str | Path | None = None, animation: bool =
         if res.mill:
             figs.append((plot.average_field(res, t / "field.png"),
                          "time-averaged charge (lab frame)"))  # fmt: skip
-        if animation and len(res.frames) > 1:
+        if animation and len(res.frames) > 1 and \
+                max(np.diff(res.frames._offset)) <= GIF_MAX_PARTICLES:  # fmt: skip
             stride = max(1, len(res.frames) // 100)
             figs.append((animate(run_dir, t / "animation.gif", fps=fps, size_px=360,
                                  stride=stride), "animation"))  # fmt: skip

@@ -46,18 +46,30 @@
     const pad = 10, s = (canvas.width - 2 * pad) / span;
     return [pad + (x - x0) * s, canvas.height - pad - (y - y0) * s, s];
   }
+  const PALETTE = Array.from({length: 256}, (_, q) => ramp(q / 255));
   function drawFrame(k) {
     ctx.fillStyle = "#fff";
     ctx.fillRect(0, 0, canvas.width, canvas.height);
     const by = colorSel.value;
+    // particles of one colour in one path: a fill per colour, not per particle
+    const buckets = new Map();
     for (let i = start[k]; i < start[k + 1]; i++) {
-      const x = x0 + X[2 * i] / 65535 * span, y = y0 + X[2 * i + 1] / 65535 * span;
-      const r = R[i] / 65535 * D.rmax;
-      const [px, py, s] = toPx(x, y);
+      const q = by === "material" ? M[i] : by === "speed" ? S[i] : by === "damage" ? DM[i]
+        : R[i] >> 8;
+      let list = buckets.get(q);
+      if (!list) { list = []; buckets.set(q, list); }
+      list.push(i);
+    }
+    const [ox, oy, s] = toPx(x0, y0);
+    for (const [q, list] of buckets) {
+      ctx.fillStyle = by === "material" ? MATERIAL_COLORS[q] : PALETTE[q];
       ctx.beginPath();
-      ctx.arc(px, py, Math.max(r * s, 0.5), 0, 2 * Math.PI);
-      ctx.fillStyle = by === "material" ? MATERIAL_COLORS[M[i]] : by === "speed" ? ramp(S[i] / 255)
-        : by === "damage" ? ramp(DM[i] / 255) : ramp(R[i] / 65535);
+      for (const i of list) {
+        const px = ox + X[2 * i] / 65535 * span * s, py = oy - X[2 * i + 1] / 65535 * span * s;
+        const pr = Math.max(R[i] / 65535 * D.rmax * s, 0.5);
+        ctx.moveTo(px + pr, py);
+        ctx.arc(px, py, pr, 0, 2 * Math.PI);
+      }
       ctx.fill();
     }
     ctx.strokeStyle = "#333";
