@@ -44,6 +44,7 @@ def _img(path: Path, alt: str) -> str:
 # ------------------------------------------------------------------ the summary, for people
 # (suffix of a summary key → its unit), longest first
 _UNITS = [("_kWh_per_t", "kWh/t"), ("_kg_m3", "kg/m³"), ("_W_per_m", "W/m"), ("_m_s", "m/s"),
+          ("_J_per_kg", "J/kg"), ("_per_s", "1/s"), ("_per_min", "1/min"),
           ("_rad_s", "rad/s"), ("_deg", "°"), ("_Nm", "N m"), ("_kg", "kg"), ("_W", "W"),
           ("_J", "J"), ("_s", "s"), ("_m", "m"), ("_rpm", "rpm")]  # fmt: skip
 _GROUPS = [
@@ -69,6 +70,8 @@ def unit_of(key: str) -> str:
     """The unit of a summary key, from its name (docs/mill.md, docs/file_formats.md)."""
     if key == "rpm" or key == "critical_rpm":
         return "rpm"
+    if key == "dt":
+        return "s"
     for suffix, unit in _UNITS:
         if key.endswith(suffix) or key.endswith(suffix + "_stderr"):
             return unit

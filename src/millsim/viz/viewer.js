@@ -51,25 +51,15 @@
     ctx.fillStyle = "#fff";
     ctx.fillRect(0, 0, canvas.width, canvas.height);
     const by = colorSel.value;
-    // particles of one colour in one path: a fill per colour, not per particle
-    const buckets = new Map();
+    // one arc and fill a particle (faster in Chromium's software drawing than one path
+    // a colour: benchmarks/bench_report.py), colours from a 256-entry palette
+    const [ox, oy, s] = toPx(x0, y0), f = span * s / 65535, fr = D.rmax * s / 65535;
     for (let i = start[k]; i < start[k + 1]; i++) {
       const q = by === "material" ? M[i] : by === "speed" ? S[i] : by === "damage" ? DM[i]
         : R[i] >> 8;
-      let list = buckets.get(q);
-      if (!list) { list = []; buckets.set(q, list); }
-      list.push(i);
-    }
-    const [ox, oy, s] = toPx(x0, y0);
-    for (const [q, list] of buckets) {
       ctx.fillStyle = by === "material" ? MATERIAL_COLORS[q] : PALETTE[q];
       ctx.beginPath();
-      for (const i of list) {
-        const px = ox + X[2 * i] / 65535 * span * s, py = oy - X[2 * i + 1] / 65535 * span * s;
-        const pr = Math.max(R[i] / 65535 * D.rmax * s, 0.5);
-        ctx.moveTo(px + pr, py);
-        ctx.arc(px, py, pr, 0, 2 * Math.PI);
-      }
+      ctx.arc(ox + X[2 * i] * f, oy - X[2 * i + 1] * f, Math.max(R[i] * fr, 0.5), 0, 2 * Math.PI);
       ctx.fill();
     }
     ctx.strokeStyle = "#333";
