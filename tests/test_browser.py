@@ -107,7 +107,8 @@ def test_the_colour_choice_changes_the_legend_and_the_picture(browser, box_repor
     before = canvas_pixels(page)
     page.locator("#mv-color").select_option("material")
     legend = page.locator("#mv-legend").inner_text()
-    assert "steel" in legend and "liner" in legend and "m/s" not in legend
+    assert "steel" in legend and "m/s" not in legend
+    assert "liner" not in legend  # (the walls' material: no particle of it)
     assert canvas_pixels(page) != before
     page.locator("#mv-color").select_option("size")
     assert "size [m]" in page.locator("#mv-legend").inner_text()

@@ -33,7 +33,7 @@
   function drawLegend() {
     const by = colorSel.value;
     if (by === "material") {
-      legend.innerHTML = D.materials.map((name, k) =>
+      legend.innerHTML = D.materials.map((name, k) => !D.present[k] ? "" :
         `<span class="mv-key"><i style="background:${MATERIAL_COLORS[k]}"></i>${name}</span>`).join(" ");
     } else {
       const [top, unit] = SCALES[by];
