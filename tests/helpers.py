@@ -138,3 +138,16 @@ def box_example(duration: float = 0.02, checkpoints: bool = False) -> dict:
     if checkpoints:
         d["output"]["checkpoint_interval"] = duration / 4
     return d
+
+
+def run_dict(d: dict, base: Path, name: str = "run") -> Path:
+    """Write the scenario ``d`` to ``base/<name>.toml`` and run it there with ``millsim
+    run --quiet`` into ``base/<name>``; returns the run folder."""
+    import tomli_w
+
+    from millsim.cli import main
+
+    path = base / f"{name}.toml"
+    path.write_text(tomli_w.dumps(d))
+    assert main(["run", str(path), "--out", str(base / name), "--quiet"]) == 0
+    return base / name

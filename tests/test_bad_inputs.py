@@ -23,13 +23,12 @@ import numpy as np
 import pytest
 import tomli_w
 from conftest import BROKEN_ON_PURPOSE, strict_json
-from helpers import ONE_LINE, assert_refused, box_example, cli
+from helpers import ONE_LINE, assert_refused, box_example, cli, run_dict
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import millsim
 from millsim import Scenario, ScenarioError, Simulation
-from millsim.cli import main
 from millsim.errors import ResultsError
 from millsim.io import checkpoint
 
@@ -406,13 +405,9 @@ def test_thread_counts_are_honoured_and_recorded(tmp_path, capsys):
 @pytest.fixture(scope="module")
 def stopped_run(tmp_path_factory):
     """A box run with checkpoints whose summary says it was interrupted: resumable."""
-    base = tmp_path_factory.mktemp("stopped")
     d = box(0.05)
     d["output"]["checkpoint_interval"] = 0.0125
-    path = base / "box.toml"
-    path.write_text(tomli_w.dumps(d))
-    out = base / "run"
-    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
+    out = run_dict(d, tmp_path_factory.mktemp("stopped"))
     summary = strict_json(out / "summary.json")
     summary["status"] = "interrupted"
     (out / "summary.json").write_text(__import__("json").dumps(summary))

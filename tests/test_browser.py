@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 import tomli_w
-from helpers import box_example
+from helpers import box_example, run_dict
 
 from millsim.cli import main
 
@@ -57,14 +57,11 @@ def open_page(browser, path: Path):
 @pytest.fixture(scope="module")
 def box_report(tmp_path_factory):
     """The box example (a steel ball set and a liner material, 12 frames) and its report."""
-    base = tmp_path_factory.mktemp("box_report")
     d = box_example(0.12)
     d["output"]["frame_interval"] = 0.01
-    scn = base / "box.toml"
-    scn.write_text(tomli_w.dumps(d))
-    assert main(["run", str(scn), "--out", str(base / "run"), "--quiet"]) == 0
-    assert main(["report", str(base / "run"), "--no-animation"]) == 0
-    return base / "run" / "report.html"
+    run = run_dict(d, tmp_path_factory.mktemp("box_report"))
+    assert main(["report", str(run), "--no-animation"]) == 0
+    return run / "report.html"
 
 
 def canvas_pixels(page) -> str:
