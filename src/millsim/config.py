@@ -8,8 +8,8 @@ the same machine and NaN checks keep working.  ``error_model="numpy"``: a float 
 zero gives inf/nan (caught by the integrators' finiteness checks) instead of a
 per-division test that raises ZeroDivisionError (7 % of the force loop).
 Parallel kernels use the OpenMP threading layer where it is available (its parallel
-regions cost a few µs here, against 50–100 µs for TBB; PERFORMANCE.md), else Numba's
-own workqueue.
+regions cost a few µs on these 2-core machines against 50–100 µs for TBB's, which a
+step with several parallel loops pays each time), else Numba's own workqueue.
 """
 
 import contextlib
