@@ -130,8 +130,12 @@ def test_the_seeds_spread_agrees_with_the_reported_errors(replicas):
     assert 1 / 3 < ratio < 3, (torque, se, ratio)
     for s, r in runs.items():
         for key in ("torque_Nm", "power_W", "power_W_per_m", "mgx_Nm", "shoulder_angle_deg",
-                    "toe_angle_deg", "fraction_in_flight"):  # fmt: skip
+                    "toe_angle_deg", "fraction_in_flight", "collision_rate_particle_wall_per_s",
+                    "collision_rate_particle_particle_per_s"):  # fmt: skip
             assert r[f"{key}_stderr"] > 0, (s, key)
+        window = r["time_s"] - r["average_from_s"]
+        assert 0 < r["collision_rate_particle_wall_per_s"] * window \
+            <= r["collisions_particle_wall"]  # (the window's share of the run's)
         assert math.isclose(r["power_W_stderr"] / r["slice_length_m"], r["power_W_per_m_stderr"])
         assert any("errors are rough" in w for w in r["warnings"])  # (1.6 revolutions)
         assert "/" not in r["settled_charge"]  # (the cache's name, not a machine's path)

@@ -329,7 +329,7 @@ def advance(mt, mr, D):
         rebuilt = False
         if status == SAMPLE:  # (after ``step`` steps; then EVENT if ``stop``)
             sample_row(samp.sbuf[samp.scount[0]], (step0 + step) * dt, S, L, M, R, O, A.acc,
-                       samp.mill)  # fmt: skip
+                       A.imp_hist, samp.mill)  # fmt: skip
             samp.scount[0] += 1
             if not stop:
                 continue

@@ -33,7 +33,9 @@ ROW_EEL = 9  # Σ 8/15 E* √R* δ^{5/2} [J]
 ROW_FLIGHT = 10  # fraction of particles farther than ``gap`` from everything
 ROW_CONTACTS = 11
 ROW_OVERLAP = 12
-ROW_ACC = 13  # then the accumulators (``Simulation.acc``), then the wall moments
+ROW_HITS_PP = 13  # collisions so far (the collision spectrum's counts): particle–particle
+ROW_HITS_PW = 14  # and particle–wall
+ROW_ACC = 15  # then the accumulators (``Simulation.acc``), then the wall moments
 
 
 def row_width(n_rates: int, n_walls: int) -> int:
@@ -88,12 +90,12 @@ def bin_occupancy(x, radius, cx, cy, r_band, r_shell, bin_deg, occ):
 
 
 @jit
-def sample_row(row, t, S, L, M, R, O, acc, mill):
+def sample_row(row, t, S, L, M, R, O, acc, imp_hist, mill):
     """Fill ``row`` with the sample at time ``t`` [s] of the state ``S`` (``Motion``: x,
     v, ω and the particles' constants), the lists ``L`` (``Lists``), the walls and model
     ``M`` (``ForceModel``; ``seg_world`` placed at t here) with their segment grid in
     ``R`` (``Rebuild``), the last evaluation's ``O`` (``Outputs``: diag, wall torques)
-    and the integrated rates ``acc`` [J];
+    the integrated rates ``acc`` [J] and the collision spectrum ``imp_hist`` (2, bins);
     ``mill`` (``MillSample``): with ``on`` the flight fraction (``gap`` [m]) and, from
     ``t_avg`` on, the occupancy of the band r_band..r_shell about (cx, cy) added into
     the row of ``occ`` of its block (``block_dt`` [s] from ``t_avg``)."""
@@ -131,6 +133,8 @@ def sample_row(row, t, S, L, M, R, O, acc, mill):
     row[ROW_FLIGHT] = flight
     row[ROW_CONTACTS] = diag[D_CONTACTS]
     row[ROW_OVERLAP] = diag[D_OVERLAP]
+    row[ROW_HITS_PP] = imp_hist[0].sum()
+    row[ROW_HITS_PW] = imp_hist[1].sum()
     na = acc.shape[0]
     for k in range(na):
         row[ROW_ACC + k] = acc[k]

@@ -847,13 +847,15 @@ class Simulation:
         return MillSample(False, 0.0, 0.0, 0.0, math.inf, 0.0, 0.0, 1.0, self._no_occ, 0.0)
 
     def _row_args(self, bins: bool = True) -> tuple:
-        """``sampling.sample_row``'s records for the state now: (S, L, M, R, O, acc, mill)."""
+        """``sampling.sample_row``'s records for the state now: (S, L, M, R, O, acc,
+        imp_hist, mill)."""
         s, c = self.state, self.lists
         _, lists, model, out = self.force_args(s.x, s.v, s.w, s.a, s.al, self.pstat[:0],
                                                pk=c.pk)  # fmt: skip
         motion = Motion(x=s.x, v=s.v, a=s.a, b=s.b, th=s.th, w=s.w, al=s.al, bb=s.bb,
                         radius=s.radius, mass=s.mass, inertia=s.inertia, mat=s.mat)
-        return motion, lists, model, self._rebuild_record(), out, self.acc, self._mill_params(bins)
+        return motion, lists, model, self._rebuild_record(), out, self.acc, self.imp_hist, \
+            self._mill_params(bins)  # fmt: skip
 
     def sample_row(self, bins: bool = True) -> np.ndarray:
         """One row of ``sampling.sample_row`` for the state now.  With ``bins`` the mill

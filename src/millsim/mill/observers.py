@@ -55,6 +55,8 @@ from millsim.engine.sampling import (
     ROW_EKIN,
     ROW_EPOT,
     ROW_FLIGHT,
+    ROW_HITS_PP,
+    ROW_HITS_PW,
     ROW_LZ,
     ROW_MASS,
     ROW_MX,
@@ -163,7 +165,10 @@ class MillObserver:
         self.removed_start: float | None = None  # (these two set by the first sample)
         self.acc_start: np.ndarray | None = None
         self.window: dict[str, list[float]] = {"flight": [], "mgx": [], "com_r": [],
-                                               "torque": [], "power": []}  # fmt: skip
+                                               "torque": [], "power": [], "hits_pp": [],
+                                               "hits_pw": []}  # fmt: skip
+        self.prev_hits: np.ndarray | None = None  # collisions at the sample before
+        self.hits0: np.ndarray | None = None  # and at the window's start
         rel0 = sim.state.x - self.center
         m0 = float(sim.state.mass.sum())
         self.com_r0 = float(np.hypot(*(sim.state.mass @ rel0))) / m0 if m0 else 0.0
@@ -204,6 +209,12 @@ class MillObserver:
             power = np.where(now, moment * sim.model.wall_w[self.wall],
                              (acc[:, iw] - prev_acc[:, iw]) / span)  # fmt: skip
         self.prev_t, self.prev_acc = float(t[-1]), acc[-1].copy()
+        hits = rows[:, [ROW_HITS_PP, ROW_HITS_PW]]
+        prev_hits = np.vstack([hits[:1] if self.prev_hits is None else self.prev_hits[None, :],
+                               hits[:-1]])  # fmt: skip
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rates = (hits - prev_hits) / span[:, None]  # collisions per second of each span
+        self.prev_hits = hits[-1].copy()
         mass, mx, my, lz = (rows[:, k] for k in (ROW_MASS, ROW_MX, ROW_MY, ROW_LZ))
         g = float(np.linalg.norm(sim.model.gravity))
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -217,11 +228,14 @@ class MillObserver:
             if self.acc0 is None:
                 k = inside[0]
                 self.acc0, self.t0, self.l0 = acc[k].copy(), float(t[k]), float(lz[k])
+                self.hits0 = hits[k].copy()
                 spans = spans[spans != k]  # (its span lies before the window)
             # the torque and power of each span inside the window: the series behind the
             # window's averages (``torque_Nm`` is their time-weighted mean)
             self.window["torque"].extend(torque[spans].tolist())
             self.window["power"].extend(power[spans].tolist())
+            self.window["hits_pp"].extend(rates[spans, 0].tolist())
+            self.window["hits_pw"].extend(rates[spans, 1].tolist())
             self.l1 = float(lz[inside[-1]])
             self.window["flight"].extend(flight[inside].tolist())
             self.window["com_r"].extend(com_r[inside].tolist())
@@ -255,11 +269,22 @@ class MillObserver:
                "mgx_Nm": time_average(w["mgx"]),
                "shoulder_angle_deg": time_average(shapes[:, 0]),
                "toe_angle_deg": time_average(shapes[:, 1]),
-               "fraction_in_flight": time_average(w["flight"])}  # fmt: skip
+               "fraction_in_flight": time_average(w["flight"]),
+               "collision_rate_particle_particle_per_s": time_average(w["hits_pp"]),
+               "collision_rate_particle_wall_per_s": time_average(w["hits_pw"])}  # fmt: skip
         out = {f"{k}_stderr": e.stderr for k, e in est.items()}
         out["power_W_per_m_stderr"] = est["power_W"].stderr / length
         out["power_W_independent"] = est["power_W"].independent
         return out
+
+    def _collision_rates(self, sim: Simulation) -> dict[str, float]:
+        """Contacts begun per second over the window, particle–particle and –wall."""
+        names = ("collision_rate_particle_particle_per_s", "collision_rate_particle_wall_per_s")
+        if self.hits0 is None or not sim.time > self.t0:
+            return dict.fromkeys(names, math.nan)
+        now = sim.imp_hist.sum(axis=1)
+        return {n: float(now[k] - self.hits0[k]) / (sim.time - self.t0)
+                for k, n in enumerate(names)}  # fmt: skip
 
     def _length_warnings(self, errors: dict[str, float], power: float) -> list[str]:
         """A warning when the averaging window holds fewer than FEW_INDEPENDENT
@@ -318,7 +343,9 @@ class MillObserver:
         reasons = {k: window for k in ("average_from_s", "torque_Nm", "power_W",
                                        "power_W_per_m", "mgx_Nm", "angular_momentum_rate_Nm",
                                        "com_offset_ratio", "shoulder_angle_deg", "toe_angle_deg",
-                                       "top_to_bottom_occupancy", "fraction_in_flight")}
+                                       "top_to_bottom_occupancy", "fraction_in_flight",
+                                       "collision_rate_particle_particle_per_s",
+                                       "collision_rate_particle_wall_per_s")}
         if self.n_occ:
             edge = "the charge covers every angle of the shell band (centrifuging): no edge"
             reasons.update(shoulder_angle_deg=edge, toe_angle_deg=edge)
@@ -364,6 +391,7 @@ class MillObserver:
             "regime": regime,
             "collisions_particle_particle": int(sim.imp_hist[0].sum()),
             "collisions_particle_wall": int(sim.imp_hist[1].sum()),
+            **self._collision_rates(sim),
             "shell_work_J": work,
             "energy_change_J": de,
             "dissipated_J": diss,
