@@ -485,3 +485,18 @@ def test_readers_refuse_with_exit_2_like_the_rest_of_the_cli(tmp_path, capsys):
     for command in (["plot"], ["report"], ["export-vtk"], ["animate"]):
         rc, err = cli(capsys, *command, tmp_path / "nowhere")
         assert rc == 2 and len(err) == 1 and err[0].startswith("millsim: error: "), err
+
+
+def test_a_speed_scan_holds_its_folder_too(tmp_path, capsys):
+    """``regimes`` and ``scan`` write their table beside the speeds' runs: a second one
+    into a folder held by a run is refused before it builds anything."""
+    from millsim.io.outdir import RunLock
+
+    out = tmp_path / "scan"
+    out.mkdir()
+    scn = write(tmp_path / "mill.toml", small_mill())
+    with RunLock(out, "--out"):
+        for command in ("regimes", "scan"):
+            rc, err = cli(capsys, command, scn, "--speeds", "0.5", "--out", out, "--quiet")
+            refused(rc, err, "--out", "in use by another run")
+    assert sorted(p.name for p in out.iterdir()) == [".millsim.lock"]

@@ -164,13 +164,16 @@ def parse_speeds(text: str) -> list[float]:
 
 
 def _speed_runs(scenario: str | None, speeds: list[float], out: Path, quiet: bool,
-                duration: float | None) -> list[dict]:  # fmt: skip
-    """Every speed's simulation is built (and so checked) before the first one runs."""
+                duration: float | None, lock) -> list[dict]:  # fmt: skip
+    """Every speed's simulation is built (and so checked) before the first one runs;
+    then ``out`` is made and ``lock`` (its ``RunLock``, which the caller releases after
+    the tables) taken, so that two scans cannot mix their speeds in one folder."""
     from millsim.engine.simulation import Simulation
-    from millsim.io.outdir import check_out_dir
+    from millsim.io.outdir import check_out_dir, check_unlocked, make_out_dir
     from millsim.scenario import Scenario
 
     check_out_dir(out, "--out")
+    check_unlocked(out, "--out")
     path = Path(scenario) if scenario else Path(__file__).parent / "data" / "regimes.toml"
     base = Scenario.from_toml(path)
     if base.mill is None:
@@ -182,6 +185,8 @@ def _speed_runs(scenario: str | None, speeds: list[float], out: Path, quiet: boo
         if duration is not None:
             scn.simulation.duration = duration
         sims.append(Simulation(scn))
+    make_out_dir(out, "--out")
+    lock.acquire()
     rows = []
     for phi, sim in zip(speeds, sims, strict=True):
         run_dir = out / f"speed_{phi:.3f}"
@@ -222,24 +227,35 @@ def _write_table(rows: list[dict], out: Path) -> None:
 
 
 def _regimes(args: argparse.Namespace) -> int:
+    from millsim.io.outdir import RunLock
     from millsim.viz.plot import regimes_figure
 
     out = Path(args.out or "results/regimes")
     speeds = parse_speeds(args.speeds)
-    rows = _speed_runs(args.scenario, speeds, out, args.quiet, args.duration)
-    _write_table(rows, out)
-    fig = regimes_figure([r["dir"] for r in rows], out / "regimes.png")
+    lock = RunLock(out, "--out")  # (taken by _speed_runs once the folder is made)
+    try:
+        rows = _speed_runs(args.scenario, speeds, out, args.quiet, args.duration, lock)
+        _write_table(rows, out)
+        fig = regimes_figure([r["dir"] for r in rows], out / "regimes.png")
+    finally:
+        lock.release()
     print(_table(rows) + f"\nfigure: {fig}")
     return 0
 
 
 def _scan(args: argparse.Namespace) -> int:
+    from millsim.io.outdir import RunLock
     from millsim.viz.plot import scan_plot
 
     out = Path(args.out or Path("results") / (Path(args.scenario).stem + "_scan"))
-    rows = _speed_runs(args.scenario, parse_speeds(args.speeds), out, args.quiet, args.duration)
-    _write_table(rows, out)
-    fig = scan_plot(rows, out / "scan.png")
+    lock = RunLock(out, "--out")  # (taken by _speed_runs once the folder is made)
+    try:
+        rows = _speed_runs(args.scenario, parse_speeds(args.speeds), out, args.quiet,
+                           args.duration, lock)  # fmt: skip
+        _write_table(rows, out)
+        fig = scan_plot(rows, out / "scan.png")
+    finally:
+        lock.release()
     print(_table(rows) + f"\ntable: {out / 'scan.csv'}, figure: {fig}")
     return 0
 
