@@ -14,7 +14,11 @@ rises (+x), so the bottom is -90° and the top +90°.
   window.  The bins at or above half the largest occupancy that join the bottom
   bin (or, if the bottom is not dense, the densest bin of the lower half) form the
   charge's contact arc on the shell; its end on the rising side is the shoulder
-  (in (-90°, 90°]), its other end the toe (in [90°, 270°)).
+  (in (-90°, 90°]), its other end the toe (in [90°, 270°)), each where the
+  occupancy crosses the half, interpolated between bin centres (``charge_edges``).
+* **Standard errors** (``<name>_stderr``, docs/mill.md): of the series behind each
+  average (each sample span's torque, power and collision rates, each sample's M g x̄
+  and flight, each of OCC_BLOCKS blocks' shoulder and toe) by ``stats.time_average``.
 * **In flight**: a particle farther than half the mean radius from every other
   particle and from the shell at the sample (a rattler inside the bed, briefly out
   of contact, is not in flight).
