@@ -90,10 +90,11 @@ def test_the_slider_moves_the_frame_and_play_plays(browser, box_report):
     page.keyboard.press("Home")
     assert canvas_pixels(page) == first
     page.locator("#mv-play").click()
-    page.wait_for_timeout(400)
     assert page.locator("#mv-play").inner_text() == "pause"
-    assert not page.locator("#mv-time").inner_text().startswith("frame 1 of")
+    # (playing moves the slider on; polled, since 13 frames at 30 a second wrap around)
+    page.wait_for_function("document.getElementById('mv-frame').value !== '0'", timeout=5000)
     page.locator("#mv-play").click()
+    assert page.locator("#mv-play").inner_text() == "play"
     assert errors == []
     page.close()
 
