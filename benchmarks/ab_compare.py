@@ -36,8 +36,9 @@ def snapshot(dest: Path, name: str, rev: str | None) -> None:
     src = ROOT / "src" / "millsim"
     if rev is not None:
         tmp = Path(tempfile.mkdtemp())
-        tar = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "src/millsim"],
-                             check=True, capture_output=True).stdout  # fmt: skip
+        tar = subprocess.run(
+            ["git", "-C", str(ROOT), "archive", rev, "src/millsim"], check=True, capture_output=True
+        ).stdout
         subprocess.run(["tar", "-x", "-C", str(tmp)], input=tar, check=True)
         src = tmp / "src" / "millsim"
     shutil.copytree(src, dest / name, ignore=shutil.ignore_patterns("__pycache__"))
@@ -86,8 +87,9 @@ def main() -> None:
         sims = [mill(k, args.integrator) for k in ("millsim_ref", "millsim_new")]
         args.n = sims[0].n_particles
     else:
-        sims = [bed(k, args.n, args.integrator, args.threads)
-                for k in ("millsim_ref", "millsim_new")]  # fmt: skip
+        sims = [
+            bed(k, args.n, args.integrator, args.threads) for k in ("millsim_ref", "millsim_new")
+        ]
     steps = max(20, round(3e6 / args.n))
     rates: list[list[float]] = [[], []]
     for _ in range(args.rounds):
@@ -97,13 +99,21 @@ def main() -> None:
             rates[s].append(args.n * steps / (time.perf_counter() - t))
     ratios = [b / a for a, b in zip(*rates, strict=True)]
     for name, r in zip((args.rev, "working tree"), rates, strict=True):
-        print(f"{name}: median {statistics.median(r) / 1e6:.2f} M, best {max(r) / 1e6:.2f} M "
-              "particle-steps/s" + (f"; {args.n / sims[0].dt / statistics.median(r):.3f} wall s "
-                                    "per simulated s" if args.mill else ""))
-    print(f"working tree / {args.rev}: median ratio {statistics.median(ratios):.3f} "
-          f"(range {min(ratios):.2f}-{max(ratios):.2f}); {'lab mill' if args.mill else 'bed'}, "
-          f"N = {args.n}, {args.integrator}, "
-          f"{args.threads} thread(s)")
+        print(
+            f"{name}: median {statistics.median(r) / 1e6:.2f} M, best {max(r) / 1e6:.2f} M "
+            "particle-steps/s"
+            + (
+                f"; {args.n / sims[0].dt / statistics.median(r):.3f} wall s per simulated s"
+                if args.mill
+                else ""
+            )
+        )
+    print(
+        f"working tree / {args.rev}: median ratio {statistics.median(ratios):.3f} "
+        f"(range {min(ratios):.2f}-{max(ratios):.2f}); {'lab mill' if args.mill else 'bed'}, "
+        f"N = {args.n}, {args.integrator}, "
+        f"{args.threads} thread(s)"
+    )
 
 
 if __name__ == "__main__":

@@ -45,15 +45,20 @@ def one(args: tuple[float, int, float]) -> dict:
         return {"factor": factor, "seed": seed, "failed": str(exc)[:120], "dt": sim.dt}
     feed = s["ore_feed_mass_kg"]
     return {
-        "factor": factor, "seed": seed, "events": s["breakage_events"],
-        "p80_mm": 1e3 * s["p80_m"], "fines_pct": 100 * s["fines_mass_kg"] / feed,
+        "factor": factor,
+        "seed": seed,
+        "events": s["breakage_events"],
+        "p80_mm": 1e3 * s["p80_m"],
+        "fines_pct": 100 * s["fines_mass_kg"] / feed,
         "absorbed_kwh_t": s["ore_absorbed_kWh_per_t"],
         "work_kwh_t": s["specific_energy_kWh_per_t"],
         "growth_share": s["breakage_growth_energy_J"] / s["shell_work_J"],
-        "balance_pct": 100 * s["energy_balance_error"], "wall_s": s["wall_time_s"],
+        "balance_pct": 100 * s["energy_balance_error"],
+        "wall_s": s["wall_time_s"],
         "events_share": s.get("event_time_s", float("nan")) / s["wall_time_s"],
-        "dt": s["dt"], "warnings": len(s["warnings"]),
-    }  # fmt: skip
+        "dt": s["dt"],
+        "warnings": len(s["warnings"]),
+    }
 
 
 def main() -> None:
@@ -68,10 +73,20 @@ def main() -> None:
     with ProcessPoolExecutor(a.workers) as pool:
         rows = list(pool.map(one, jobs))
     for r in rows:
-        print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
-                       for k, v in r.items()))  # fmt: skip
-    keys = ("events", "p80_mm", "fines_pct", "absorbed_kwh_t", "work_kwh_t", "growth_share",
-            "balance_pct", "wall_s", "events_share")  # fmt: skip
+        print(
+            " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in r.items())
+        )
+    keys = (
+        "events",
+        "p80_mm",
+        "fines_pct",
+        "absorbed_kwh_t",
+        "work_kwh_t",
+        "growth_share",
+        "balance_pct",
+        "wall_s",
+        "events_share",
+    )
     print("\n| moduli | dt [s] | " + " | ".join(keys) + " |")
     print("|---|---|" + "---|" * len(keys))
     for f in factors:
@@ -98,8 +113,10 @@ def quasi_static_split(rows: list[dict], factors: list[float]) -> None:
         return
     m = np.column_stack([np.ones(len(fs)), np.asarray(fs) ** (-2.0 / 3.0)])
     (a, b), *_ = np.linalg.lstsq(m, np.asarray(ab), rcond=None)
-    print(f"\nabsorbed = {a:.4g} + {b:.3g} f^(-2/3) kWh/t; quasi-static share: " + ", ".join(
-        f"×{f:g} {b * f ** (-2 / 3) / (a + b * f ** (-2 / 3)):.1%}" for f in fs))
+    print(
+        f"\nabsorbed = {a:.4g} + {b:.3g} f^(-2/3) kWh/t; quasi-static share: "
+        + ", ".join(f"×{f:g} {b * f ** (-2 / 3) / (a + b * f ** (-2 / 3)):.1%}" for f in fs)
+    )
 
 
 def mean_sd(v: list[float]) -> str:

@@ -68,8 +68,9 @@ def tiles(n: int) -> tuple[np.ndarray, np.ndarray]:
     return row * ct + np.where(t % 2 == 1, ct - 1 - c, c), t
 
 
-def place_tiles(n: int, x: np.ndarray, v: np.ndarray | None = None,
-                w: np.ndarray | None = None) -> tuple:
+def place_tiles(
+    n: int, x: np.ndarray, v: np.ndarray | None = None, w: np.ndarray | None = None
+) -> tuple:
     """Positions (and velocities, spins) of the tiled bed of n from those of the bed of
     n / TILES: copy t shifted by t box widths, the odd copies mirrored about their
     middle (v_x and ω change sign)."""
@@ -124,14 +125,19 @@ def packing(n: int, integrator: str, seed: int = 1) -> Simulation:
     w = box_width(n)
     h = float(pos[:, 1].max()) + 4 * R0
     box = Wall("steel", [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)])
-    ps = [Particle("steel", float(radius[k]), (float(pos[k, 0]), float(pos[k, 1])))
-          for k in range(n)]  # fmt: skip
+    ps = [
+        Particle("steel", float(radius[k]), (float(pos[k, 0]), float(pos[k, 1]))) for k in range(n)
+    ]
     # Softened steel (E = 1e8 Pa) so that the bed settles in a few thousand steps; the
     # cost of a step does not depend on the stiffness.
     steel = Material("steel", 7800.0, 1.0e8, 0.3, 0.5, 0.3, 5e-4)
-    scn = Scenario(materials=[steel], particles=ps, walls=[box],
-                   simulation=SimulationSettings(integrator=integrator, max_speed=1.0),
-                   contact=ContactSettings(tangential="mindlin", rolling="constant"))  # fmt: skip
+    scn = Scenario(
+        materials=[steel],
+        particles=ps,
+        walls=[box],
+        simulation=SimulationSettings(integrator=integrator, max_speed=1.0),
+        contact=ContactSettings(tangential="mindlin", rolling="constant"),
+    )
     return Simulation(scn)
 
 
@@ -146,8 +152,7 @@ def settled_bed(n: int, settle: float = 0.4) -> Path:
         sim = packing(n, "velocity-verlet")
         if tiled:
             z = np.load(settled_bed(n // TILES, settle))
-            sim.state.x[:], sim.state.v[:], sim.state.w[:] = place_tiles(n, z["x"], z["v"],
-                                                                         z["w"])  # fmt: skip
+            sim.state.x[:], sim.state.v[:], sim.state.w[:] = place_tiles(n, z["x"], z["v"], z["w"])
             settle /= 20
         sim.advance(round(settle / sim.dt))
         # by particle id, the order ``packing`` makes them in (from 20 000 particles a
@@ -184,20 +189,32 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000, 1000000])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
-    ap.add_argument("--settle", type=float, default=0.4,
-                    help="settling time [s] (a quarter of it from 1e6 particles); the settled "
-                         "bed is cached in $MILLSIM_CACHE")
-    ap.add_argument("--steps", type=float, default=2e6,
-                    help="particle-steps per timed run (steps = this / N, at least 20)")
+    ap.add_argument(
+        "--settle",
+        type=float,
+        default=0.4,
+        help="settling time [s] (a quarter of it from 1e6 particles); the settled "
+        "bed is cached in $MILLSIM_CACHE",
+    )
+    ap.add_argument(
+        "--steps",
+        type=float,
+        default=2e6,
+        help="particle-steps per timed run (steps = this / N, at least 20)",
+    )
     args = ap.parse_args()
     integrators = ["velocity-verlet", "newmark-iterative"]
     packing(50, integrators[0]).advance(5)  # compile (or load the cache) outside the timing
     packing(50, integrators[1]).advance(5)
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"load average {os.getloadavg()[0]:.2f} (1 min); python {platform.python_version()}")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"load average {os.getloadavg()[0]:.2f} (1 min); python {platform.python_version()}"
+    )
     print()
-    print("| N | integrator | threads | particle-steps/s (median) | min–max | vs Verlet | "
-          "force evals/step | contacts/particle | bytes/particle | settled mean KE [J] |")
+    print(
+        "| N | integrator | threads | particle-steps/s (median) | min–max | vs Verlet | "
+        "force evals/step | contacts/particle | bytes/particle | settled mean KE [J] |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for n in args.sizes:
         steps = max(20, round(args.steps / n))
@@ -227,10 +244,13 @@ def main() -> None:
             r = rates[k]
             med = statistics.median(r)
             ver = statistics.median(rates[(integrators[0], k[1])])
-            print(f"| {n:,} | {k[0]} | {sim.kernel_threads()} | {med / 1e6:.2f} M | "
-                  f"{min(r) / 1e6:.2f}–{max(r) / 1e6:.2f} M | {med / ver:.2f} | {evals[k]:.2f} | "
-                  f"{2 * sim.diag[0] / n:.2f} | {bytes_per_particle(sim):.0f} | "
-                  f"{ekin:.1e} |", flush=True)  # fmt: skip
+            print(
+                f"| {n:,} | {k[0]} | {sim.kernel_threads()} | {med / 1e6:.2f} M | "
+                f"{min(r) / 1e6:.2f}–{max(r) / 1e6:.2f} M | {med / ver:.2f} | {evals[k]:.2f} | "
+                f"{2 * sim.diag[0] / n:.2f} | {bytes_per_particle(sim):.0f} | "
+                f"{ekin:.1e} |",
+                flush=True,
+            )
     print(f"\nload average after: {os.getloadavg()[0]:.2f}")
 
 

@@ -33,8 +33,9 @@ def lab_mill(integrator: str, scale: float = 1.0, pkg=millsim):
     passes a renamed copy)."""
     scn = pkg.load_scenario(EXAMPLE)
     scn.simulation.integrator = integrator
-    scn.materials = [dataclasses.replace(m, youngs_modulus=m.youngs_modulus * scale)
-                     for m in scn.materials]  # fmt: skip
+    scn.materials = [
+        dataclasses.replace(m, youngs_modulus=m.youngs_modulus * scale) for m in scn.materials
+    ]
     try:
         sim = pkg.Simulation(scn, default_observers=False)
     except TypeError:  # (a baseline from before default_observers: observers=[] was it)
@@ -52,10 +53,11 @@ def main() -> None:
     for case, scale in (("lab mill, 75 % critical", 1.0), ("same, E = 0.35 GPa", SOFT)):
         for integ in ("velocity-verlet", "newmark-iterative"):
             sims[(case, integ)] = lab_mill(integ, scale)
-    print(f"load average {os.getloadavg()[0]:.2f}; "
-          f"{next(iter(sims.values())).n_particles} balls")
-    print("\n| case | integrator | dt [s] | wall s per simulated s (median) | min–max | "
-          "particle-steps/s | force evals/step |")
+    print(f"load average {os.getloadavg()[0]:.2f}; {next(iter(sims.values())).n_particles} balls")
+    print(
+        "\n| case | integrator | dt [s] | wall s per simulated s (median) | min–max | "
+        "particle-steps/s | force evals/step |"
+    )
     print("|---|---|---|---|---|---|---|")
     times: dict[tuple, list[float]] = {k: [] for k in sims}
     evals: dict[tuple, float] = {}
@@ -72,8 +74,10 @@ def main() -> None:
         sim = sims[k]
         med = statistics.median(ts)
         rate = sim.n_particles / sim.dt / med
-        print(f"| {k[0]} | {k[1]} | {sim.dt:.3g} | {med:.3f} | {min(ts):.3f}–{max(ts):.3f} | "
-              f"{rate / 1e6:.2f} M | {evals[k]:.2f} |")
+        print(
+            f"| {k[0]} | {k[1]} | {sim.dt:.3g} | {med:.3f} | {min(ts):.3f}–{max(ts):.3f} | "
+            f"{rate / 1e6:.2f} M | {evals[k]:.2f} |"
+        )
     print(f"\nload average after: {os.getloadavg()[0]:.2f}")
 
 

@@ -40,8 +40,14 @@ def millsim_case(diameter: float) -> millsim.Simulation:
 
 
 def milldem_case(diameter: float) -> milldem.MillDEM:
-    cfg = milldem.MillConfig(diameter_m=diameter, phi_c=0.75, fill=0.30, ball_diameter_m=0.02,
-                             n_lifters=8, lifter_height_m=0.03 * diameter / 0.5)  # fmt: skip
+    cfg = milldem.MillConfig(
+        diameter_m=diameter,
+        phi_c=0.75,
+        fill=0.30,
+        ball_diameter_m=0.02,
+        n_lifters=8,
+        lifter_height_m=0.03 * diameter / 0.5,
+    )
     sim = milldem.MillDEM(cfg)
     for _ in range(50):  # compile and start
         sim.step()
@@ -55,8 +61,10 @@ def main() -> None:
     ap.add_argument("--diameters", type=float, nargs="+", default=[0.5, 2.0])
     args = ap.parse_args()
     print(f"milldem {milldem.__version__}, load average {os.getloadavg()[0]:.2f}\n")
-    print("| mill D | code | particles | dt [s] | particle-steps/s (median) | min–max | "
-          "wall s per simulated s | millsim / milldem |")
+    print(
+        "| mill D | code | particles | dt [s] | particle-steps/s (median) | min–max | "
+        "wall s per simulated s | millsim / milldem |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for d in args.diameters:
         ms, md = millsim_case(d), milldem_case(d)
@@ -74,8 +82,10 @@ def main() -> None:
         for code, n, dt in (("millsim", ms.n_particles, ms.dt), ("milldem", md.n, md.dt)):
             r = rates[code]
             ratio = f"{med['millsim'] / med['milldem']:.1f}×" if code == "millsim" else ""
-            print(f"| {d:g} m | {code} | {n} | {dt:.3g} | {med[code] / 1e6:.2f} M | "
-                  f"{min(r) / 1e6:.2f}–{max(r) / 1e6:.2f} M | {n / dt / med[code]:.2f} | {ratio} |")
+            print(
+                f"| {d:g} m | {code} | {n} | {dt:.3g} | {med[code] / 1e6:.2f} M | "
+                f"{min(r) / 1e6:.2f}–{max(r) / 1e6:.2f} M | {n / dt / med[code]:.2f} | {ratio} |"
+            )
     print(f"\nload average after: {os.getloadavg()[0]:.2f}")
 
 

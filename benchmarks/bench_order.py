@@ -62,8 +62,10 @@ def main() -> None:
     ap.add_argument("--steps", type=float, default=2e6, help="particle-steps per timed run")
     args = ap.parse_args()
     orders = ("built", "shuffled", "morton", "rows", "start")
-    print("| N | as built [M p-steps/s] | shuffled | Morton-ordered | cell rows | shuffled "
-          "before the start | one reorder [ms] (Morton, rows) |")
+    print(
+        "| N | as built [M p-steps/s] | shuffled | Morton-ordered | cell rows | shuffled "
+        "before the start | one reorder [ms] (Morton, rows) |"
+    )
     print("|---|---|---|---|---|---|---|")
     for n in args.sizes:
         sims = {o: bed(n, o) for o in orders}
@@ -77,12 +79,14 @@ def main() -> None:
                 rates[o].append(n * steps / (time.perf_counter() - t) / 1e6)
         med = {o: statistics.median(rates[o]) for o in orders}
         base = med["built"]
-        print(f"| {n:.0e} | {base:.2f} | {med['shuffled']:.2f} ({med['shuffled'] / base:.2f}x) "
-              f"| {med['morton']:.2f} ({med['morton'] / base:.2f}x) "
-              f"| {med['rows']:.2f} ({med['rows'] / base:.2f}x) "
-              f"| {med['start']:.2f} ({med['start'] / base:.2f}x) "
-              f"| {1e3 * sims['morton'][1]:.1f}, {1e3 * sims['rows'][1]:.1f} |",
-              flush=True)  # fmt: skip
+        print(
+            f"| {n:.0e} | {base:.2f} | {med['shuffled']:.2f} ({med['shuffled'] / base:.2f}x) "
+            f"| {med['morton']:.2f} ({med['morton'] / base:.2f}x) "
+            f"| {med['rows']:.2f} ({med['rows'] / base:.2f}x) "
+            f"| {med['start']:.2f} ({med['start'] / base:.2f}x) "
+            f"| {1e3 * sims['morton'][1]:.1f}, {1e3 * sims['rows'][1]:.1f} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

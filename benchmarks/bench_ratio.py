@@ -46,14 +46,23 @@ def scene(n: int, ratio: float, large: float, seed: int = 0) -> Simulation:
                     radius.append(r_small)
     pos = np.asarray(pos) + rng.uniform(-0.02, 0.02, (len(pos), 2)) * np.asarray(radius)[:, None]
     w = side * pitch
-    box = Wall("steel", [(-pitch, -pitch), (w + pitch, -pitch), (w + pitch, w + pitch),
-                         (-pitch, w + pitch)])  # fmt: skip
+    box = Wall(
+        "steel",
+        [(-pitch, -pitch), (w + pitch, -pitch), (w + pitch, w + pitch), (-pitch, w + pitch)],
+    )
     steel = Material("steel", 7800.0, 1.0e8, 0.3, 0.5, 0.3, 5e-4)
-    ps = [Particle("steel", float(radius[q]), (float(pos[q, 0]), float(pos[q, 1])))
-          for q in range(len(pos))]  # fmt: skip
-    scn = Scenario(materials=[steel], particles=ps, walls=[box],
-                   simulation=SimulationSettings(gravity=(0.0, 0.0), max_speed=1.0,
-                                                 skin=0.5 * r_small, threads=1))  # fmt: skip
+    ps = [
+        Particle("steel", float(radius[q]), (float(pos[q, 0]), float(pos[q, 1])))
+        for q in range(len(pos))
+    ]
+    scn = Scenario(
+        materials=[steel],
+        particles=ps,
+        walls=[box],
+        simulation=SimulationSettings(
+            gravity=(0.0, 0.0), max_speed=1.0, skin=0.5 * r_small, threads=1
+        ),
+    )
     sim = Simulation(scn)
     sim.advance(1)
     return sim

@@ -39,9 +39,12 @@ def main() -> None:
             text = page.read_text()
             view = re.search(r"window\.MILLSIM_VIEW = (\{.*?\});</script>", text, re.S)
             kept = re.search(r"(\d+) of the run's (\d+) frames|all (\d+) frames", text)
-            print(f"| {args.n} | {args.frames} | {'yes' if animation else 'no'} | "
-                  f"{len(text) / 1e6:.1f} MB | {len(view.group(1)) / 1e6:.1f} MB | "
-                  f"{kept.group(0)} | {wall:.1f} s | {draw_ms(page)} |", flush=True)
+            print(
+                f"| {args.n} | {args.frames} | {'yes' if animation else 'no'} | "
+                f"{len(text) / 1e6:.1f} MB | {len(view.group(1)) / 1e6:.1f} MB | "
+                f"{kept.group(0)} | {wall:.1f} s | {draw_ms(page)} |",
+                flush=True,
+            )
 
 
 def draw_ms(page: Path) -> str:
@@ -57,8 +60,16 @@ def draw_ms(page: Path) -> str:
     path = shutil.which("chromium")
     if path is None:
         return "–"
-    args = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-            "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+    args = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+    ]
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=path, args=args)
         tab = b.new_page()

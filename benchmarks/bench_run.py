@@ -39,14 +39,26 @@ def scenes() -> dict[str, dict]:
         lab = tomllib.load(fh)
     mill150 = {
         "simulation": {"duration": 3.0, "dt": 3e-5, "integrator": "velocity-verlet"},
-        "materials": [{"name": "steel", "density": 7800.0, "youngs_modulus": 5e8,
-                       "poisson_ratio": 0.3, "restitution": 0.5, "sliding_friction": 0.3,
-                       "rolling_friction": 5e-4}],
-        "mill": {"diameter": 0.5, "material": "steel", "speed_fraction": 0.75,
-                 "lifters": {"count": 8, "height": 0.04, "width": 0.04}},
+        "materials": [
+            {
+                "name": "steel",
+                "density": 7800.0,
+                "youngs_modulus": 5e8,
+                "poisson_ratio": 0.3,
+                "restitution": 0.5,
+                "sliding_friction": 0.3,
+                "rolling_friction": 5e-4,
+            }
+        ],
+        "mill": {
+            "diameter": 0.5,
+            "material": "steel",
+            "speed_fraction": 0.75,
+            "lifters": {"count": 8, "height": 0.04, "width": 0.04},
+        },
         "charge": [{"material": "steel", "count": 150, "diameters": [0.02]}],
         "output": {"frame_interval": 0.05},
-    }  # fmt: skip
+    }
     out = {}
     for name, d in (("lab mill", lab), ("150-ball mill", mill150)):
         out[f"{name}, default output"] = d
@@ -59,9 +71,12 @@ def scenes() -> dict[str, dict]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--baseline", metavar="SRC",
-                    help="also run `millsim run` of another checkout's src/ (PYTHONPATH) in "
-                         "the same loop, against the same advance (the kernels must be alike)")
+    ap.add_argument(
+        "--baseline",
+        metavar="SRC",
+        help="also run `millsim run` of another checkout's src/ (PYTHONPATH) in "
+        "the same loop, against the same advance (the kernels must be alike)",
+    )
     args = ap.parse_args()
     from millsim import Scenario, Simulation
 
@@ -77,9 +92,10 @@ def main() -> None:
     if args.baseline:  # warm the baseline's kernel cache too
         for name in cases:
             _cli(paths[name], work / "out", args.baseline)
-    rows = {name: {k: [] for k in ("advance", *(f"{w}{c}" for c in codes
-                                                for w in ("run", "process")))}
-            for name in cases}  # fmt: skip
+    rows = {
+        name: {k: [] for k in ("advance", *(f"{w}{c}" for c in codes for w in ("run", "process")))}
+        for name in cases
+    }
     for _ in range(args.repeats):
         for name, d in cases.items():
             out = work / "out"
@@ -92,8 +108,10 @@ def main() -> None:
                 rows[name][f"run{tag}"].append(summary["wall_time_s"])
             # the loop alone, timed just before and just after the runs of this round
             rows[name]["advance"].append(0.5 * (before + _advance(d, summary["steps"])))
-    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; "
-          f"medians of {args.repeats}\n")
+    print(
+        f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; "
+        f"medians of {args.repeats}\n"
+    )
     print("| scene | frames | code | advance [s] | run [s] | overhead | process [s] |")
     print("|---|---|---|---|---|---|---|")
     for name, r in rows.items():
@@ -103,10 +121,13 @@ def main() -> None:
             run, proc = (statistics.median(r[f"{k}{tag}"]) for k in ("run", "process"))
             # the overhead: the median of each round's run / advance (the machine's speed
             # drifts between rounds; within one it is about the same for both)
-            ratio = statistics.median(a / b for a, b in zip(r[f"run{tag}"], r["advance"],
-                                                            strict=True))  # fmt: skip
-            print(f"| {scene} | {output} | {tag.strip(' ()') or 'this'} | {adv:.3f} | "
-                  f"{run:.3f} | {100 * (ratio - 1):+.1f} % | {proc:.2f} |")  # fmt: skip
+            ratio = statistics.median(
+                a / b for a, b in zip(r[f"run{tag}"], r["advance"], strict=True)
+            )
+            print(
+                f"| {scene} | {output} | {tag.strip(' ()') or 'this'} | {adv:.3f} | "
+                f"{run:.3f} | {100 * (ratio - 1):+.1f} % | {proc:.2f} |"
+            )
 
 
 _STEPS: dict[int, int] = {}
@@ -135,9 +156,24 @@ def _cli(scene: Path, out: Path, src: str | None) -> None:
     env = dict(os.environ)
     if src:
         env["PYTHONPATH"] = src
-    subprocess.run([sys.executable, "-m", "millsim.cli", "run", str(scene), "--out", str(out),
-                    "--threads", "1", "--quiet"], check=True, env=env,
-                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "millsim.cli",
+            "run",
+            str(scene),
+            "--out",
+            str(out),
+            "--threads",
+            "1",
+            "--quiet",
+        ],
+        check=True,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
 
 
 if __name__ == "__main__":

@@ -52,14 +52,20 @@ def main() -> None:
             rates[n].append(n * steps / (time.perf_counter() - t))
         small, large = args.sizes
         ratios.append(rates[small][-1] / rates[large][-1])
-    print(f"{args.integrator}, {args.threads} thread(s), {args.rounds} rounds of "
-          f"{args.steps:.0e} particle-steps a size; load average {os.getloadavg()[0]:.2f}")
+    print(
+        f"{args.integrator}, {args.threads} thread(s), {args.rounds} rounds of "
+        f"{args.steps:.0e} particle-steps a size; load average {os.getloadavg()[0]:.2f}"
+    )
     for n in args.sizes:
         r = rates[n]
-        print(f"N = {n:,}: median {statistics.median(r) / 1e6:.2f} M particle-steps/s "
-              f"({min(r) / 1e6:.2f}–{max(r) / 1e6:.2f} M), {sims[n].reorders} reorders")
-    print(f"cost per particle-step, {args.sizes[1]:,} / {args.sizes[0]:,}: median ratio "
-          f"{statistics.median(ratios):.3f} (range {min(ratios):.3f}–{max(ratios):.3f})")
+        print(
+            f"N = {n:,}: median {statistics.median(r) / 1e6:.2f} M particle-steps/s "
+            f"({min(r) / 1e6:.2f}–{max(r) / 1e6:.2f} M), {sims[n].reorders} reorders"
+        )
+    print(
+        f"cost per particle-step, {args.sizes[1]:,} / {args.sizes[0]:,}: median ratio "
+        f"{statistics.median(ratios):.3f} (range {min(ratios):.3f}–{max(ratios):.3f})"
+    )
 
 
 if __name__ == "__main__":

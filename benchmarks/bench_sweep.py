@@ -41,9 +41,11 @@ def main() -> None:
     work = Path(tempfile.mkdtemp(prefix="bench_sweep-"))
     os.environ.setdefault("MILLSIM_CACHE", str(work / "cache"))
     speeds = [round(0.5 + 0.45 * k / max(args.cases - 1, 1), 4) for k in range(args.cases)]
-    sweep = {"base": str(ROOT / "examples" / "lab_mill.toml"),
-             "set": {"simulation.duration": args.duration, "output.frame_interval": 0.05},
-             "grid": {"mill.speed_fraction": speeds}}  # fmt: skip
+    sweep = {
+        "base": str(ROOT / "examples" / "lab_mill.toml"),
+        "set": {"simulation.duration": args.duration, "output.frame_interval": 0.05},
+        "grid": {"mill.speed_fraction": speeds},
+    }
     path = work / "sweep.toml"
     path.write_text(tomli_w.dumps(sweep))
     with open(ROOT / "examples" / "lab_mill.toml", "rb") as fh:
@@ -53,10 +55,12 @@ def main() -> None:
     def serial() -> float:
         t0 = time.perf_counter()
         for k, phi in enumerate(speeds):
-            d = {**base, "simulation": {**base["simulation"], "duration": args.duration,
-                                        "threads": 1},
-                 "mill": {**base["mill"], "speed_fraction": phi},
-                 "output": {"frame_interval": 0.05}}  # fmt: skip
+            d = {
+                **base,
+                "simulation": {**base["simulation"], "duration": args.duration, "threads": 1},
+                "mill": {**base["mill"], "speed_fraction": phi},
+                "output": {"frame_interval": 0.05},
+            }
             Simulation(Scenario.from_dict(d)).run(out=work / f"serial-{k}")
         return time.perf_counter() - t0
 
@@ -67,13 +71,31 @@ def main() -> None:
         out = work / f"sweep-{n}"
         shutil.rmtree(out, ignore_errors=True)
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "millsim.cli", "sweep", str(sweep_file), "--out",
-                        str(out), "--workers", str(n), "--quiet"], check=True,
-                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "millsim.cli",
+                "sweep",
+                str(sweep_file),
+                "--out",
+                str(out),
+                "--workers",
+                str(n),
+                "--quiet",
+            ],
+            check=True,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         return time.perf_counter() - t0
 
-    times: dict[str, list[float]] = {"one after another": [], "sweep, 1 worker": [],
-                                     "sweep, 2 workers": [], "sweep of 1 case, 1 worker": []}
+    times: dict[str, list[float]] = {
+        "one after another": [],
+        "sweep, 1 worker": [],
+        "sweep, 2 workers": [],
+        "sweep of 1 case, 1 worker": [],
+    }
     for _ in range(args.repeats):
         times["one after another"].append(serial())
         times["sweep, 1 worker"].append(swept(1))
@@ -81,20 +103,27 @@ def main() -> None:
         times["sweep of 1 case, 1 worker"].append(swept(1, one_case))
     med = {k: statistics.median(v) for k, v in times.items()}
     base_t = med["one after another"]
-    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; "
-          f"{args.cases} cases of {args.duration} s (lab mill), {args.repeats} repeats\n")
+    print(
+        f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; "
+        f"{args.cases} cases of {args.duration} s (lab mill), {args.repeats} repeats\n"
+    )
     print("| how | wall s (median) | min–max | vs one after another |")
     print("|---|---|---|---|")
     for name, ts in times.items():
-        print(f"| {name} | {med[name]:.2f} | {min(ts):.2f}–{max(ts):.2f} | "
-              f"{base_t / med[name]:.2f}× |")  # fmt: skip
+        print(
+            f"| {name} | {med[name]:.2f} | {min(ts):.2f}–{max(ts):.2f} | "
+            f"{base_t / med[name]:.2f}× |"
+        )
     per_case = base_t / args.cases
     fixed = med["sweep of 1 case, 1 worker"] - per_case
-    extra = (med["sweep, 1 worker"] - med["sweep of 1 case, 1 worker"]) / (args.cases - 1) - \
-        per_case  # fmt: skip
-    print(f"\none case alone: {per_case:.2f} s; the sweep's fixed cost (process and cluster "
-          f"start, kernels loaded in the worker, table and figures): {fixed:.2f} s; its cost "
-          f"per further case: {extra:+.3f} s")
+    extra = (med["sweep, 1 worker"] - med["sweep of 1 case, 1 worker"]) / (
+        args.cases - 1
+    ) - per_case
+    print(
+        f"\none case alone: {per_case:.2f} s; the sweep's fixed cost (process and cluster "
+        f"start, kernels loaded in the worker, table and figures): {fixed:.2f} s; its cost "
+        f"per further case: {extra:+.3f} s"
+    )
     shutil.rmtree(work, ignore_errors=True)
 
 

@@ -52,10 +52,13 @@ def main() -> None:
         _two_units(out, args.reps)
         two = time.perf_counter() - t
         ratios.append(2 * one / two)
-        print(f"one unit on 1 thread {one * 1e3:.0f} ms, two units on 2 threads "
-              f"{two * 1e3:.0f} ms: {2 * one / two:.2f} cores")
-    print(f"median {statistics.median(ratios):.2f} cores "
-          f"(range {min(ratios):.2f}-{max(ratios):.2f})")
+        print(
+            f"one unit on 1 thread {one * 1e3:.0f} ms, two units on 2 threads "
+            f"{two * 1e3:.0f} ms: {2 * one / two:.2f} cores"
+        )
+    print(
+        f"median {statistics.median(ratios):.2f} cores (range {min(ratios):.2f}-{max(ratios):.2f})"
+    )
 
 
 if __name__ == "__main__":

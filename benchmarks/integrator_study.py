@@ -30,8 +30,10 @@ def evals_per_step(sim) -> float:
 
 def impact_table() -> None:
     print("### Head-on impact, e = 0.5 (rebound error) and e = 1 (contact-time error)\n")
-    print("| steps per contact | integrator | force evals/step in contact | "
-          "restitution error | contact time error |")
+    print(
+        "| steps per contact | integrator | force evals/step in contact | "
+        "restitution error | contact time error |"
+    )
     print("|---|---|---|---|---|")
     es = effective_young(steel(), steel())
     tc = hertz_contact_time(mass(7800, 0.01) / 2, 0.005, es, 1.0)
@@ -53,8 +55,10 @@ def impact_table() -> None:
 
 def energy_table() -> None:
     print("### Energy error, 30 undamped frictionless spheres in a box under gravity, 1 s\n")
-    print("| steps per contact | integrator | force evals/step | max abs(ΔE)/E | "
-          "force evals per simulated s |")
+    print(
+        "| steps per contact | integrator | force evals/step | max abs(ΔE)/E | "
+        "force evals per simulated s |"
+    )
     print("|---|---|---|---|---|")
     for spc in (10, 20, 40, 80):
         for integ in INTEGRATORS:
@@ -68,8 +72,10 @@ def energy_table() -> None:
 def stability_table() -> None:
     """Largest dt (in units of t_c at 1 m/s) for which the undamped gas keeps its energy."""
     print("### Largest stable step\n")
-    print("Undamped gas as above, run 0.3 s with dt = t_c / k (the scenario check that refuses "
-          "dt > t_c/10 bypassed); stable = energy error below 5 % and no failure.\n")
+    print(
+        "Undamped gas as above, run 0.3 s with dt = t_c / k (the scenario check that refuses "
+        "dt > t_c/10 bypassed); stable = energy error below 5 % and no failure.\n"
+    )
     print("| k = t_c/dt | " + " | ".join(INTEGRATORS) + " |")
     print("|---|---|---|")
     for k in (2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0):

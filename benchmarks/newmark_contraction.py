@@ -50,9 +50,15 @@ def replay(sim, iters: int = KMAX) -> list[tuple[float, float]]:
         dth = dt * s.w + h3 * s.al + h6 * ga
         wp = s.w + 0.5 * dt * (s.al + ga)
         pstat[:] = 0.0
-        compute_forces(sim.time + dt, sim.time, *sim.force_args(xp, vp, wp, dx, dth, pstat),
-                       np.ones(n, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
-                       np.empty((0, N_CACHE_WALL)))  # fmt: skip
+        compute_forces(
+            sim.time + dt,
+            sim.time,
+            *sim.force_args(xp, vp, wp, dx, dth, pstat),
+            np.ones(n, np.bool_),
+            False,
+            np.empty((0, N_CACHE_PAIR)),
+            np.empty((0, N_CACHE_WALL)),
+        )
         a_new = sim.force / s.mass[:, None]
         al_new = sim.torque / s.inertia
         err = np.hypot(*(a_new - g).T) + np.abs(al_new - ga) * s.radius
@@ -100,21 +106,28 @@ def main() -> None:
             runs.append(replay(sim))
             sim.advance(1)
         evals = (int(sim.stats[integ.S_EVALS]) - e0) / args.steps
-        print(f"\n{what}: {args.steps} steps, dt = {sim.dt:.3g} s, the compiled loop took "
-              f"{evals:.2f} evaluations a step (rtol {sim.scenario.simulation.rtol:g})\n")
-        print("| evaluation k | max e/tol (median, 90 %) | share above tol (median, 90 %) | "
-              "contraction (median) |")
+        print(
+            f"\n{what}: {args.steps} steps, dt = {sim.dt:.3g} s, the compiled loop took "
+            f"{evals:.2f} evaluations a step (rtol {sim.scenario.simulation.rtol:g})\n"
+        )
+        print(
+            "| evaluation k | max e/tol (median, 90 %) | share above tol (median, 90 %) | "
+            "contraction (median) |"
+        )
         print("|---|---|---|---|")
         for k in range(KMAX):
             r = [run[k][0] for run in runs]
             f = [run[k][1] for run in runs]
             c = [run[k][0] / run[k - 1][0] for run in runs if k and run[k - 1][0] > 0]
-            q = (lambda v: sorted(v)[min(len(v) - 1, math.ceil(0.9 * len(v)) - 1)])  # noqa: E731
-            print(f"| {k + 1} | {statistics.median(r):.3g}, {q(r):.3g} | "
-                  f"{statistics.median(f):.2%}, {q(f):.2%} | "
-                  f"{statistics.median(c):.3g} |" if c else
-                  f"| {k + 1} | {statistics.median(r):.3g}, {q(r):.3g} | "
-                  f"{statistics.median(f):.2%}, {q(f):.2%} | – |")  # fmt: skip
+            q = lambda v: sorted(v)[min(len(v) - 1, math.ceil(0.9 * len(v)) - 1)]  # noqa: E731
+            print(
+                f"| {k + 1} | {statistics.median(r):.3g}, {q(r):.3g} | "
+                f"{statistics.median(f):.2%}, {q(f):.2%} | "
+                f"{statistics.median(c):.3g} |"
+                if c
+                else f"| {k + 1} | {statistics.median(r):.3g}, {q(r):.3g} | "
+                f"{statistics.median(f):.2%}, {q(f):.2%} | – |"
+            )
 
 
 if __name__ == "__main__":

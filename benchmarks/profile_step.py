@@ -27,8 +27,22 @@ from millsim.engine.records import Motion, Rebuild
 def _repeat(mt: int, mr: int):
     def run(reps, t_eval, t0, p, lists, model, out, bufs, moved, rd, cache, wcache):
         for _ in range(reps):
-            integ.forces_at(t_eval, t0, p, lists, model, out, bufs, moved, rd, cache, wcache,
-                            mt, mr, MODE_VERLET)  # fmt: skip
+            integ.forces_at(
+                t_eval,
+                t0,
+                p,
+                lists,
+                model,
+                out,
+                bufs,
+                moved,
+                rd,
+                cache,
+                wcache,
+                mt,
+                mr,
+                MODE_VERLET,
+            )
 
     return numba.njit(cache=True)(run)
 
@@ -67,25 +81,64 @@ def main() -> None:
     sim.advance(200)
     s, m, c = sim.state, sim.model, sim.lists
     n = sim.n_particles
-    serial = integ.thread_buffers(1, n, sim.wall_torque.shape[0], sim.rates.shape[0],
-                                  sim.imp_pend.shape[1], sim.seg_rate.shape[0], 0)  # fmt: skip
+    serial = integ.thread_buffers(
+        1,
+        n,
+        sim.wall_torque.shape[0],
+        sim.rates.shape[0],
+        sim.imp_pend.shape[1],
+        sim.seg_rate.shape[0],
+        0,
+    )
 
     # (made once: force_args makes the pair constants, which a run makes at rebuilds only)
     # (in Verlet's mode: its v, ω and a, α, from which the loop forms the rest)
     fargs = sim.force_args(s.x, s.v, s.w, s.a, s.al, sim.pstat[:0])
 
     def force(reps=1):
-        repeat_forces_at(reps, sim.time, sim.time, *fargs, serial, np.ones(n, np.bool_), False,
-                         np.empty((0, N_CACHE_PAIR)), np.empty((0, N_CACHE_WALL)))  # fmt: skip
+        repeat_forces_at(
+            reps,
+            sim.time,
+            sim.time,
+            *fargs,
+            serial,
+            np.ones(n, np.bool_),
+            False,
+            np.empty((0, N_CACHE_PAIR)),
+            np.empty((0, N_CACHE_WALL)),
+        )
 
-    motion = Motion(x=s.x, v=s.v, a=s.a, b=s.b, th=s.th, w=s.w, al=s.al, bb=s.bb,
-                    radius=s.radius, mass=s.mass, inertia=s.inertia, mat=s.mat)
-    rec_r = Rebuild(float(sim.skin), sim.x_build, sim.phi_build, sim.bounds, m.wall_rmax,
-                    *sim.wall_grid)  # fmt: skip
+    motion = Motion(
+        x=s.x,
+        v=s.v,
+        a=s.a,
+        b=s.b,
+        th=s.th,
+        w=s.w,
+        al=s.al,
+        bb=s.bb,
+        radius=s.radius,
+        mass=s.mass,
+        inertia=s.inertia,
+        mat=s.mat,
+    )
+    rec_r = Rebuild(
+        float(sim.skin), sim.x_build, sim.phi_build, sim.bounds, m.wall_rmax, *sim.wall_grid
+    )
 
     def check():
-        integ.maybe_rebuild(sim.time, sim.dt, motion, fargs[1], fargs[2], rec_r, sim.stats,
-                            False, np.zeros(integ.N_WATCH), 1)  # fmt: skip
+        integ.maybe_rebuild(
+            sim.time,
+            sim.dt,
+            motion,
+            fargs[1],
+            fargs[2],
+            rec_r,
+            sim.stats,
+            False,
+            np.zeros(integ.N_WATCH),
+            1,
+        )
 
     def rebuild():
         sim._kernel(0, force_build=True)
@@ -97,15 +150,21 @@ def main() -> None:
     t_check = timed(check, args.repeats)
     t_build = timed(rebuild, max(args.repeats // 10, 5))
     t_step = timed(lambda: sim.advance(20), max(args.repeats // 10, 5)) / 20
-    print(f"N = {n}, listed pairs {npairs} ({npairs / n:.2f}/particle), "
-          f"wall candidates {int(c.wnb_start[n])}, contacts {ncont}")
-    print(f"force evaluation  {t_force:9.1f} us  ({t_force * 1e3 / npairs:.1f} ns per listed "
-          f"pair, {t_force * 1e3 / ncont:.1f} ns per contact)")
+    print(
+        f"N = {n}, listed pairs {npairs} ({npairs / n:.2f}/particle), "
+        f"wall candidates {int(c.wnb_start[n])}, contacts {ncont}"
+    )
+    print(
+        f"force evaluation  {t_force:9.1f} us  ({t_force * 1e3 / npairs:.1f} ns per listed "
+        f"pair, {t_force * 1e3 / ncont:.1f} ns per contact)"
+    )
     print(f"rebuild check     {t_check:9.1f} us")
     print(f"forced rebuild    {t_build:9.1f} us")
-    print(f"whole step        {t_step:9.1f} us  ({n / t_step:.2f} M particle-steps/s, "
-          f"{sim.kernel_threads()} thread(s); "
-          f"{sim.stats[integ.S_REBUILDS]:.0f} rebuilds so far)")
+    print(
+        f"whole step        {t_step:9.1f} us  ({n / t_step:.2f} M particle-steps/s, "
+        f"{sim.kernel_threads()} thread(s); "
+        f"{sim.stats[integ.S_REBUILDS]:.0f} rebuilds so far)"
+    )
 
 
 if __name__ == "__main__":

@@ -38,11 +38,25 @@ def main() -> None:
 
     def run(nt: int) -> float:
         numba.set_num_threads(nt)
-        bufs = integ.thread_buffers(nt, n, sim.wall_torque.shape[0], sim.rates.shape[0],
-                                    sim.imp_pend.shape[1], sim.seg_rate.shape[0], 0)  # fmt: skip
-        a = (sim.time, sim.time, *sim.force_args(s.x, s.v, s.w, s.a, s.al, sim.pstat[:0]),
-             bufs, np.ones(n, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
-             np.empty((0, N_CACHE_WALL)))  # fmt: skip
+        bufs = integ.thread_buffers(
+            nt,
+            n,
+            sim.wall_torque.shape[0],
+            sim.rates.shape[0],
+            sim.imp_pend.shape[1],
+            sim.seg_rate.shape[0],
+            0,
+        )
+        a = (
+            sim.time,
+            sim.time,
+            *sim.force_args(s.x, s.v, s.w, s.a, s.al, sim.pstat[:0]),
+            bufs,
+            np.ones(n, np.bool_),
+            False,
+            np.empty((0, N_CACHE_PAIR)),
+            np.empty((0, N_CACHE_WALL)),
+        )
         return timed(lambda: repeat_forces_at(args.reps, *a), 5) / args.reps
 
     run(1)
@@ -51,10 +65,14 @@ def main() -> None:
     for _ in range(args.pairs):
         one, two = run(1), run(2)
         ratios.append(one / two)
-        print(f"force evaluation: 1 thread {one:.0f} us, 2 threads {two:.0f} us, "
-              f"speed-up {one / two:.2f}")
-    print(f"median speed-up {statistics.median(ratios):.2f} "
-          f"(range {min(ratios):.2f}-{max(ratios):.2f}); N = {n}")
+        print(
+            f"force evaluation: 1 thread {one:.0f} us, 2 threads {two:.0f} us, "
+            f"speed-up {one / two:.2f}"
+        )
+    print(
+        f"median speed-up {statistics.median(ratios):.2f} "
+        f"(range {min(ratios):.2f}-{max(ratios):.2f}); N = {n}"
+    )
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ BROKEN_ON_PURPOSE = "BROKEN_ON_PURPOSE"
 
 def strict_json(path: Path):
     """Parse ``path`` refusing NaN and Infinity, as strict readers (JavaScript, jq) do."""
+
     def refuse(name: str):
         raise ValueError(f"{path}: non-standard JSON constant {name}")
 

@@ -20,29 +20,58 @@ E_SOFT = 1.0e8  # Pa: 2000x softer than steel, 4.6x longer contacts
 
 
 def steel(name="steel", e=0.5, mu=0.3, mu_r=0.0, E=E_SOFT, nu=0.3, rho=7800.0) -> Material:
-    return Material(name=name, density=rho, youngs_modulus=E, poisson_ratio=nu, restitution=e,
-                    sliding_friction=mu, rolling_friction=mu_r)  # fmt: skip
+    return Material(
+        name=name,
+        density=rho,
+        youngs_modulus=E,
+        poisson_ratio=nu,
+        restitution=e,
+        sliding_friction=mu,
+        rolling_friction=mu_r,
+    )
 
 
 def box(material="wall", half=0.2, center=(0.0, 0.0), omega=0.0) -> Wall:
     cx, cy = center
-    v = [(cx - half, cy - half), (cx + half, cy - half), (cx + half, cy + half),
-         (cx - half, cy + half)]  # fmt: skip
+    v = [
+        (cx - half, cy - half),
+        (cx + half, cy - half),
+        (cx + half, cy + half),
+        (cx - half, cy + half),
+    ]
     return Wall(material=material, vertices=v, center=center, angular_velocity=omega)
 
 
-def scenario(materials, particles, walls=(), *, gravity=(0.0, 0.0), dt="auto",
-             integrator="newmark-iterative", tangential="mindlin", rolling="constant",
-             duration=1.0, normal="hertz", damping="auto", normal_stiffness=None,
-             **sim) -> Scenario:  # fmt: skip
+def scenario(
+    materials,
+    particles,
+    walls=(),
+    *,
+    gravity=(0.0, 0.0),
+    dt="auto",
+    integrator="newmark-iterative",
+    tangential="mindlin",
+    rolling="constant",
+    duration=1.0,
+    normal="hertz",
+    damping="auto",
+    normal_stiffness=None,
+    **sim,
+) -> Scenario:
     return Scenario(
         materials=list(materials),
         particles=list(particles),
         walls=list(walls),
-        simulation=SimulationSettings(duration=duration, dt=dt, integrator=integrator,
-                                      gravity=gravity, **sim),  # fmt: skip
-        contact=ContactSettings(normal=normal, damping=damping, tangential=tangential,
-                                rolling=rolling, normal_stiffness=normal_stiffness),
+        simulation=SimulationSettings(
+            duration=duration, dt=dt, integrator=integrator, gravity=gravity, **sim
+        ),
+        contact=ContactSettings(
+            normal=normal,
+            damping=damping,
+            tangential=tangential,
+            rolling=rolling,
+            normal_stiffness=normal_stiffness,
+        ),
     )
 
 
@@ -53,13 +82,16 @@ def mass(rho: float, r: float) -> float:
 def head_on(e=1.0, v=1.0, r=0.01, dt="auto", integrator="newmark-iterative", **kw) -> Simulation:
     """Two equal spheres approaching head-on at relative speed v, no gravity."""
     gap = 1e-4
-    ps = [Particle("steel", r, (-r - gap, 0.0), (0.5 * v, 0.0)),
-          Particle("steel", r, (r + gap, 0.0), (-0.5 * v, 0.0))]  # fmt: skip
+    ps = [
+        Particle("steel", r, (-r - gap, 0.0), (0.5 * v, 0.0)),
+        Particle("steel", r, (r + gap, 0.0), (-0.5 * v, 0.0)),
+    ]
     return Simulation(scenario([steel(e=e, mu=0.0)], ps, dt=dt, integrator=integrator, **kw))
 
 
-def on_wall(e=1.0, v=1.0, r=0.01, dt="auto", integrator="newmark-iterative", vt=0.0,
-            mu=0.0, **kw) -> Simulation:  # fmt: skip
+def on_wall(
+    e=1.0, v=1.0, r=0.01, dt="auto", integrator="newmark-iterative", vt=0.0, mu=0.0, **kw
+) -> Simulation:
     """One sphere moving towards the floor of a box at speed v (and vt along it)."""
     gap = 1e-4
     mats = [steel(e=e, mu=mu), steel("wall", e=e, mu=mu)]

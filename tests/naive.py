@@ -39,9 +39,11 @@ def wall_points(px, py, segs):
     for s in range(n):  # vertex s+1: end of edge s, start of edge s+1
         a, b = segs[s], segs[(s + 1) % n]
         ua = ((px - a[0]) * (a[2] - a[0]) + (py - a[1]) * (a[3] - a[1])) / (
-            (a[2] - a[0]) ** 2 + (a[3] - a[1]) ** 2)  # fmt: skip
+            (a[2] - a[0]) ** 2 + (a[3] - a[1]) ** 2
+        )
         ub = ((px - b[0]) * (b[2] - b[0]) + (py - b[1]) * (b[3] - b[1])) / (
-            (b[2] - b[0]) ** 2 + (b[3] - b[1]) ** 2)  # fmt: skip
+            (b[2] - b[0]) ** 2 + (b[3] - b[1]) ** 2
+        )
         if ua >= 1.0 and ub <= 0.0:
             pts.append((a[2], a[3]))
     return pts
@@ -80,15 +82,33 @@ def forces(sim, t=0.0):
             mstar = s.mass[i] * s.mass[j] / (s.mass[i] + s.mass[j])
             p = m.pair[s.mat[i], s.mat[j]]
             ca = math.sqrt(rstar * delta)
-            fn, _, sn, _ = nf(m.model_n, delta, vn, ca, math.sqrt(ca * mstar), mstar, p[P_ESTAR],
-                              p[P_KN], p[P_CN])  # fmt: skip
-            mt = 1 / (1 / s.mass[i] + 1 / s.mass[j] + s.radius[i] ** 2 / s.inertia[i]
-                      + s.radius[j] ** 2 / s.inertia[j])  # fmt: skip
+            fn, _, sn, _ = nf(
+                m.model_n, delta, vn, ca, math.sqrt(ca * mstar), mstar, p[P_ESTAR], p[P_KN], p[P_CN]
+            )
+            mt = 1 / (
+                1 / s.mass[i]
+                + 1 / s.mass[j]
+                + s.radius[i] ** 2 / s.inertia[i]
+                + s.radius[j] ** 2 / s.inertia[j]
+            )
             ieff = 1 / (1 / s.inertia[i] + 1 / s.inertia[j])
             ai = s.inertia[i] + s.mass[i] * s.radius[i] ** 2
             aj = s.inertia[j] + s.mass[j] * s.radius[j] ** 2
-            cc = Contact(delta, vn, vt, 0.0, 0.0, s.w[i] - s.w[j], rstar, mstar, mt, ieff,
-                         1 / (1 / ai + 1 / aj), 0.0, 0.0)  # fmt: skip
+            cc = Contact(
+                delta,
+                vn,
+                vt,
+                0.0,
+                0.0,
+                s.w[i] - s.w[j],
+                rstar,
+                mstar,
+                mt,
+                ieff,
+                1 / (1 / ai + 1 / aj),
+                0.0,
+                0.0,
+            )
             ft, _ = tf(m.model_t, cc, fn, ca, math.sqrt(ca * mstar), tparams(p), m.v_reg, dt)
             mr, _ = rf(m.model_r, cc, fn, sn, p[P_MU_R], m.eta_r, dt)
             fi = -fn * nn + ft * tt
@@ -122,10 +142,24 @@ def forces(sim, t=0.0):
                 p = m.pair[s.mat[i], m.wall_mat[w]]
                 r, mi, ii = s.radius[i], s.mass[i], s.inertia[i]
                 ca = math.sqrt(r * delta)
-                fn, _, sn, _ = nf(m.model_n, delta, vn, ca, math.sqrt(ca * mi), mi, p[P_ESTAR],
-                                  p[P_KN], p[P_CN])  # fmt: skip
-                cc = Contact(delta, vn, vt, 0.0, 0.0, s.w[i] - om, r, mi,
-                             1 / (1 / mi + r * r / ii), ii, ii + mi * r * r, 0.0, 0.0)
+                fn, _, sn, _ = nf(
+                    m.model_n, delta, vn, ca, math.sqrt(ca * mi), mi, p[P_ESTAR], p[P_KN], p[P_CN]
+                )
+                cc = Contact(
+                    delta,
+                    vn,
+                    vt,
+                    0.0,
+                    0.0,
+                    s.w[i] - om,
+                    r,
+                    mi,
+                    1 / (1 / mi + r * r / ii),
+                    ii,
+                    ii + mi * r * r,
+                    0.0,
+                    0.0,
+                )
                 ft, _ = tf(m.model_t, cc, fn, ca, math.sqrt(ca * mi), tparams(p), m.v_reg, dt)
                 mr, _ = rf(m.model_r, cc, fn, sn, p[P_MU_R], m.eta_r, dt)
                 fi = -fn * nn + ft * tt

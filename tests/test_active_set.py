@@ -18,12 +18,22 @@ from millsim.engine.records import Outputs
 
 def evaluate(sim, x, v, w, dx, dth, moved, rd, cache, wcache):
     """One evaluation at (x, v, w) into fresh copies of the simulation's outputs."""
-    out = {k: np.array(getattr(sim, k)) for k in
-           ("force", "torque", "wall_torque", "diag", "rates", "pstat", "imp_pend",
-            "seg_rate", "seg_imp")}  # fmt: skip
+    out = {
+        k: np.array(getattr(sim, k))
+        for k in (
+            "force",
+            "torque",
+            "wall_torque",
+            "diag",
+            "rates",
+            "pstat",
+            "imp_pend",
+            "seg_rate",
+            "seg_imp",
+        )
+    }
     p, lists, model, _ = sim.force_args(x, v, w, dx, dth)
-    return out, (sim.time, sim.time, p, lists, model, Outputs(**out), moved, rd, cache,
-                 wcache)  # fmt: skip
+    return out, (sim.time, sim.time, p, lists, model, Outputs(**out), moved, rd, cache, wcache)
 
 
 def test_incremental_evaluation_equals_full_one():
@@ -67,8 +77,18 @@ def test_incremental_evaluation_equals_full_one():
     untouched[touch] = False
     np.testing.assert_array_equal(sparse["force"][untouched], first["force"][untouched])
     np.testing.assert_array_equal(sparse["torque"][untouched], first["torque"][untouched])
-    full, args = evaluate(sim, x2, v2, w2, dx2, dth, moved, False, np.zeros((0, N_CACHE_PAIR)),
-                          np.zeros((0, N_CACHE_WALL)))  # fmt: skip
+    full, args = evaluate(
+        sim,
+        x2,
+        v2,
+        w2,
+        dx2,
+        dth,
+        moved,
+        False,
+        np.zeros((0, N_CACHE_PAIR)),
+        np.zeros((0, N_CACHE_WALL)),
+    )
     compute_forces(*args)
     assert abs(full["diag"][0] - first["diag"][0]) > 10  # contacts did open or close
     assert full["imp_pend"].sum() > 0  # and new ones began
@@ -79,13 +99,14 @@ def test_incremental_evaluation_equals_full_one():
     for got in (inc, sparse):
         for k in ("force", "torque", "wall_torque"):
             np.testing.assert_allclose(got[k], full[k], rtol=0, atol=1e-11 * fscale, err_msg=k)
-        np.testing.assert_allclose(got["pstat"][:, 1], full["pstat"][:, 1], rtol=0,
-                                   atol=1e-11 * fscale)  # Σ|F|  # fmt: skip
-        np.testing.assert_allclose(got["pstat"][:, 0], full["pstat"][:, 0], rtol=0,
-                                   atol=1e-11 * wscale)  # fmt: skip
+        np.testing.assert_allclose(
+            got["pstat"][:, 1], full["pstat"][:, 1], rtol=0, atol=1e-11 * fscale
+        )  # Σ|F|
+        np.testing.assert_allclose(
+            got["pstat"][:, 0], full["pstat"][:, 0], rtol=0, atol=1e-11 * wscale
+        )
         np.testing.assert_allclose(got["rates"], full["rates"], rtol=0, atol=1e-11 * pscale)
-        np.testing.assert_allclose(got["seg_rate"], full["seg_rate"], rtol=0,
-                                   atol=1e-11 * pscale)  # fmt: skip
+        np.testing.assert_allclose(got["seg_rate"], full["seg_rate"], rtol=0, atol=1e-11 * pscale)
         np.testing.assert_allclose(got["seg_imp"], full["seg_imp"], rtol=1e-12, atol=1e-20)
         np.testing.assert_array_equal(got["imp_pend"], full["imp_pend"])
         assert got["diag"][0] == full["diag"][0]
@@ -103,11 +124,10 @@ def visited_rows(sim, moved):
     assert list(mlist[:nm]) == list(np.flatnonzero(moved))
     rows, touch = np.empty(n, np.int64), np.empty(n, np.int64)
     marks = np.full(n, -1, np.int64), np.full(n, -1, np.int64)
-    nr, nt = active_rows(mlist[:nm], c.nb_start, c.nb_j, tr_start, tr_i, 7, *marks, rows,
-                         touch)  # fmt: skip
+    nr, nt = active_rows(mlist[:nm], c.nb_start, c.nb_j, tr_start, tr_i, 7, *marks, rows, touch)
     want_rows, want_touch = set(np.flatnonzero(moved)), set(np.flatnonzero(moved))
     for i in range(n):
-        for j in c.nb_j[c.nb_start[i]:c.nb_start[i + 1]]:
+        for j in c.nb_j[c.nb_start[i] : c.nb_start[i + 1]]:
             if moved[i] or moved[j]:
                 want_rows.add(i)
                 want_touch.update((i, int(j)))
@@ -118,8 +138,9 @@ def visited_rows(sim, moved):
 
 def with_rtol(sim, rtol):
     sim.scenario = dataclasses.replace(
-        sim.scenario, simulation=dataclasses.replace(sim.scenario.simulation, rtol=rtol,
-                                                     max_iterations=50))  # fmt: skip
+        sim.scenario,
+        simulation=dataclasses.replace(sim.scenario.simulation, rtol=rtol, max_iterations=50),
+    )
     return sim
 
 
@@ -156,8 +177,9 @@ def resting_layers(rows=6, cols=30, r=0.004):
             x = -0.19 + r + 2 * r * i + (r if j % 2 else 0.0)
             ps.append(Particle("steel", r, (x, -0.2 + r + j * r * math.sqrt(3.0))))
     mats = [steel(e=0.5, mu=0.3, mu_r=5e-4), steel("wall", e=0.5, mu=0.3, mu_r=5e-4)]
-    return Simulation(scenario(mats, ps, [box(half=0.2)], gravity=(0.0, -9.81),
-                               integrator="newmark-iterative"))  # fmt: skip
+    return Simulation(
+        scenario(mats, ps, [box(half=0.2)], gravity=(0.0, -9.81), integrator="newmark-iterative")
+    )
 
 
 def test_run_does_not_depend_on_where_it_returns_to_python():

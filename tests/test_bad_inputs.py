@@ -50,14 +50,28 @@ def small_mill() -> dict:
     """A 0.3 m mill with 6 lifters and ~25 balls, for 0.3 s."""
     return {
         "simulation": {"duration": 0.3, "integrator": "velocity-verlet"},
-        "materials": [{"name": "steel", "density": 7800.0, "youngs_modulus": 1e8,
-                       "poisson_ratio": 0.3, "restitution": 0.5, "sliding_friction": 0.3,
-                       "rolling_friction": 5e-4}],
-        "mill": {"diameter": 0.3, "material": "steel", "speed_fraction": 0.8, "ramp_time": 0.1,
-                 "settle_time": 0.5, "lifters": {"count": 6, "height": 0.02, "width": 0.02}},
+        "materials": [
+            {
+                "name": "steel",
+                "density": 7800.0,
+                "youngs_modulus": 1e8,
+                "poisson_ratio": 0.3,
+                "restitution": 0.5,
+                "sliding_friction": 0.3,
+                "rolling_friction": 5e-4,
+            }
+        ],
+        "mill": {
+            "diameter": 0.3,
+            "material": "steel",
+            "speed_fraction": 0.8,
+            "ramp_time": 0.1,
+            "settle_time": 0.5,
+            "lifters": {"count": 6, "height": 0.02, "width": 0.02},
+        },
         "charge": [{"material": "steel", "fill_fraction": 0.2, "diameters": [0.02]}],
         "output": {"frame_interval": 0.05},
-    }  # fmt: skip
+    }
 
 
 def write(tmp: Path, d: dict, name: str = "scn.toml") -> Path:
@@ -90,20 +104,44 @@ def two_ball_scene(kind: str, e: float = 1.0, v: float = 1.0, r: float = 0.01) -
     no walls, two walls (a box and a turning triangle far from the balls), or a mill
     with an obstacle wall (gravity on: the balls fall together, the impact is
     horizontal)."""
-    mat = {"name": "steel", "density": 7800.0, "youngs_modulus": 1e8, "poisson_ratio": 0.3,
-           "restitution": e, "sliding_friction": 0.0}  # fmt: skip
+    mat = {
+        "name": "steel",
+        "density": 7800.0,
+        "youngs_modulus": 1e8,
+        "poisson_ratio": 0.3,
+        "restitution": e,
+        "sliding_friction": 0.0,
+    }
     y = 0.05 if kind == "mill with a wall" else 0.0
-    d = {"simulation": {"duration": 0.004, "gravity": [0.0, 0.0], "steps_per_contact": 400},
-         "materials": [mat],
-         "particles": [{"material": "steel", "radius": r, "position": [-r - 1e-4, y],
-                        "velocity": [0.5 * v, 0.0]},
-                       {"material": "steel", "radius": r, "position": [r + 1e-4, y],
-                        "velocity": [-0.5 * v, 0.0]}]}  # fmt: skip
-    triangle = {"material": "steel", "vertices": [[0.1, -0.15], [0.15, -0.15], [0.12, -0.1]],
-                "center": [0.12, -0.13], "angular_velocity": 3.0}  # fmt: skip
+    d = {
+        "simulation": {"duration": 0.004, "gravity": [0.0, 0.0], "steps_per_contact": 400},
+        "materials": [mat],
+        "particles": [
+            {
+                "material": "steel",
+                "radius": r,
+                "position": [-r - 1e-4, y],
+                "velocity": [0.5 * v, 0.0],
+            },
+            {
+                "material": "steel",
+                "radius": r,
+                "position": [r + 1e-4, y],
+                "velocity": [-0.5 * v, 0.0],
+            },
+        ],
+    }
+    triangle = {
+        "material": "steel",
+        "vertices": [[0.1, -0.15], [0.15, -0.15], [0.12, -0.1]],
+        "center": [0.12, -0.13],
+        "angular_velocity": 3.0,
+    }
     if kind == "two walls":
-        d["walls"] = [{"material": "steel", "vertices": [[-0.2, -0.2], [0.2, -0.2], [0.2, 0.2],
-                                                           [-0.2, 0.2]]}, triangle]  # fmt: skip
+        d["walls"] = [
+            {"material": "steel", "vertices": [[-0.2, -0.2], [0.2, -0.2], [0.2, 0.2], [-0.2, 0.2]]},
+            triangle,
+        ]
     elif kind == "mill with a wall":
         d["simulation"]["gravity"] = [0.0, -9.81]
         d["mill"] = {"diameter": 0.5, "material": "steel", "speed_fraction": 0.5}
@@ -153,8 +191,9 @@ def test_a_mill_charge_is_placed_and_settled_around_an_obstacle_wall(tmp_path):
     to be placed through them) and the run measures the mill."""
     d = small_mill()
     # (clear of the lifters' path, r > 0.13 m: the walls do not meet each other)
-    d["walls"] = [{"material": "steel", "vertices": [[-0.03, -0.095], [0.03, -0.095],
-                                                     [0.0, -0.055]]}]  # fmt: skip
+    d["walls"] = [
+        {"material": "steel", "vertices": [[-0.03, -0.095], [0.03, -0.095], [0.0, -0.055]]}
+    ]
     sim = Simulation(Scenario.from_dict(d))
     from millsim.geometry import distance_to_polygon, inside_polygon
 
@@ -170,8 +209,14 @@ def test_a_mill_charge_is_placed_and_settled_around_an_obstacle_wall(tmp_path):
 def test_particle_pressed_into_a_wall_is_refused(tmp_path, capsys):
     d = box()
     d["particles"][3]["position"] = [-0.05, -0.095]  # r = 0.01, floor at y = -0.1
-    refuse_run(tmp_path, capsys, d, "particles[3].position", "overlaps walls[0]",
-               "start it clear of the wall")
+    refuse_run(
+        tmp_path,
+        capsys,
+        d,
+        "particles[3].position",
+        "overlaps walls[0]",
+        "start it clear of the wall",
+    )
 
 
 def test_particle_resting_on_a_floor_may_start_at_its_equilibrium_overlap():
@@ -184,8 +229,14 @@ def test_particle_resting_on_a_floor_may_start_at_its_equilibrium_overlap():
 
     mat = steel()
     ps = [Particle("steel", 0.01, (0.0, resting_height(mat)))]
-    Simulation(scenario([mat, steel("wall")], ps, [box_wall("wall", half=2.0, center=(0, 2.0))],
-                        gravity=(0.0, -9.81)))  # fmt: skip
+    Simulation(
+        scenario(
+            [mat, steel("wall")],
+            ps,
+            [box_wall("wall", half=2.0, center=(0, 2.0))],
+            gravity=(0.0, -9.81),
+        )
+    )
 
 
 def test_particle_outside_the_domain_is_refused(tmp_path, capsys):
@@ -205,8 +256,9 @@ def test_a_crowd_of_coincident_particles_is_refused_in_one_line(tmp_path, capsys
     out = tmp_path / "out"
     rc, err = cli(capsys, "run", write(tmp_path, d), "--out", out, "--quiet")
     assert rc == 2 and len(err) == 1 and ONE_LINE.match(err[0]), err
-    assert re.match(r"millsim: error: particles\[\d+\]\.position = .*overlaps particles\[\d+\]",
-                    err[0]), err[0]
+    assert re.match(
+        r"millsim: error: particles\[\d+\]\.position = .*overlaps particles\[\d+\]", err[0]
+    ), err[0]
     assert not out.exists()
 
 
@@ -223,8 +275,14 @@ def fast_box(omega: float, dt, youngs: float = 2e11) -> dict:
 def test_a_wall_too_fast_for_its_contacts_is_refused(tmp_path, capsys):
     """Ω = 3000 rad/s on soft balls: the wall's tip (420 m/s) would press them far past
     any Hertz overlap."""
-    refuse_run(tmp_path, capsys, fast_box(3000.0, 1e-4, 1e4), "simulation.max_speed",
-               "would press", "of the smaller radius")
+    refuse_run(
+        tmp_path,
+        capsys,
+        fast_box(3000.0, 1e-4, 1e4),
+        "simulation.max_speed",
+        "would press",
+        "of the smaller radius",
+    )
 
 
 def test_a_max_speed_below_a_walls_tip_speed_is_refused(tmp_path, capsys):
@@ -255,8 +313,13 @@ def test_the_step_follows_a_fast_wall_and_the_wall_holds_the_balls():
 
 
 def test_a_wall_turning_a_million_radians_per_second_is_refused(tmp_path, capsys):
-    refuse_run(tmp_path, capsys, set_path(box(), "walls.0.angular_velocity", 1e6),
-               "walls[0].angular_velocity", "[-10000, 10000]")
+    refuse_run(
+        tmp_path,
+        capsys,
+        set_path(box(), "walls.0.angular_velocity", 1e6),
+        "walls[0].angular_velocity",
+        "[-10000, 10000]",
+    )
 
 
 # ------------------------------------------------------------------ 4: physical ranges
@@ -278,10 +341,10 @@ RANGES = [
 ]
 
 
-@pytest.mark.parametrize(("path", "value", "key", "words"), RANGES,
-                         ids=[f"{r[0]}={r[1]!r}"[:40] for r in RANGES])  # fmt: skip
-def test_values_outside_their_physical_range_are_refused(path, value, key, words, tmp_path,
-                                                          capsys):  # fmt: skip
+@pytest.mark.parametrize(
+    ("path", "value", "key", "words"), RANGES, ids=[f"{r[0]}={r[1]!r}"[:40] for r in RANGES]
+)
+def test_values_outside_their_physical_range_are_refused(path, value, key, words, tmp_path, capsys):
     refuse_run(tmp_path, capsys, set_path(box(), path, value), key, words)
 
 
@@ -289,20 +352,35 @@ MILL_RANGES = [
     ("charge.0.diameters", [math.inf], "charge[0].diameters", "[2e-06, 20] m"),
     ("mill.diameter", 1e-5, "mill.diameter", "[0.001, 100]"),
     ("mill.segments", 100000, "mill.segments", "[8, 20000]"),
-    ("charge.0", {"material": "steel", "count": 10**12, "diameters": [0.02]},
-     "charge[0].count", "[1, 1e8]"),
-    ("charge.0", {"material": "steel", "count": 90_000_000, "diameters": [0.0001]},
-     "charge[0].count", "of memory"),
-    ("charge.0", {"material": "steel", "fill_fraction": 0.3, "diameters": [2e-6]},
-     "charge[0].fill_fraction", "particles"),
+    (
+        "charge.0",
+        {"material": "steel", "count": 10**12, "diameters": [0.02]},
+        "charge[0].count",
+        "[1, 1e8]",
+    ),
+    (
+        "charge.0",
+        {"material": "steel", "count": 90_000_000, "diameters": [0.0001]},
+        "charge[0].count",
+        "of memory",
+    ),
+    (
+        "charge.0",
+        {"material": "steel", "fill_fraction": 0.3, "diameters": [2e-6]},
+        "charge[0].fill_fraction",
+        "particles",
+    ),
     ("mill.average_after", 5.0, "mill.average_after", "below simulation.duration"),
     ("simulation.gravity", [0.0, 0.0], "simulation.gravity", "needs gravity"),
     ("charge.0.diameters", [0.4], "mill.diameter", "largest particle diameter"),
 ]
 
 
-@pytest.mark.parametrize(("path", "value", "key", "words"), MILL_RANGES,
-                         ids=[f"{r[0]}={r[1]!r}"[:40] for r in MILL_RANGES])  # fmt: skip
+@pytest.mark.parametrize(
+    ("path", "value", "key", "words"),
+    MILL_RANGES,
+    ids=[f"{r[0]}={r[1]!r}"[:40] for r in MILL_RANGES],
+)
 def test_mill_values_outside_their_range_are_refused(path, value, key, words, tmp_path, capsys):
     refuse_run(tmp_path, capsys, set_path(small_mill(), path, value), key, words)
 
@@ -338,17 +416,25 @@ def brute_crossing(p: np.ndarray, q: np.ndarray):
         for j in range(i + 1, n):
             if j == i + 1 or (i == 0 and j == n - 1):
                 continue
-            boxes = all(min(p[i][k], q[i][k]) <= max(p[j][k], q[j][k]) and
-                        min(p[j][k], q[j][k]) <= max(p[i][k], q[i][k]) for k in (0, 1))
-            if boxes and orient(p[i], q[i], p[j]) * orient(p[i], q[i], q[j]) <= 0 and \
-                    orient(p[j], q[j], p[i]) * orient(p[j], q[j], q[i]) <= 0:  # fmt: skip
+            boxes = all(
+                min(p[i][k], q[i][k]) <= max(p[j][k], q[j][k])
+                and min(p[j][k], q[j][k]) <= max(p[i][k], q[i][k])
+                for k in (0, 1)
+            )
+            if (
+                boxes
+                and orient(p[i], q[i], p[j]) * orient(p[i], q[i], q[j]) <= 0
+                and orient(p[j], q[j], p[i]) * orient(p[j], q[j], q[i]) <= 0
+            ):
                 return (i, j)
     return None
 
 
 @settings(max_examples=300, deadline=None)
-@given(pts=st.lists(st.tuples(st.integers(0, 4), st.integers(0, 4)), min_size=3, max_size=12),
-       block=st.integers(1, 30))  # fmt: skip
+@given(
+    pts=st.lists(st.tuples(st.integers(0, 4), st.integers(0, 4)), min_size=3, max_size=12),
+    block=st.integers(1, 30),
+)
 def test_the_sweep_finds_the_crossing_the_obvious_search_finds(pts, block):
     """On small integer polygons (many collinear and touching edges) the sweep of
     ``first_crossing`` gives the pair of the all-pairs search, for any block size."""
@@ -438,8 +524,14 @@ def test_resume_continues_a_stopped_run(stopped_run, tmp_path, capsys):
 def test_resume_refuses_a_scenario_or_out_beside_it(extra, stopped_run, tmp_path, capsys):
     run = copy_run(stopped_run, tmp_path / "run")
     before = files_of(run)
-    args = [str(EXAMPLES / "box.toml") if a == "SCENARIO" else str(tmp_path / "o")
-            if a == "OTHER" else a for a in extra]  # fmt: skip
+    args = [
+        str(EXAMPLES / "box.toml")
+        if a == "SCENARIO"
+        else str(tmp_path / "o")
+        if a == "OTHER"
+        else a
+        for a in extra
+    ]
     rc, err = cli(capsys, "run", *args, "--resume", run, "--quiet")
     assert_refused(rc, err, "--resume", "do not give")
     assert files_of(run) == before and not (tmp_path / "o").exists()
@@ -487,17 +579,31 @@ def break_run(kind: str, good: Path, tmp: Path) -> Path:
     return run
 
 
-BROKEN = ["missing folder", "a file, not a folder", "garbage results.h5", "empty results.h5",
-          "truncated results.h5", "deleted results.h5", "corrupt summary.json",
-          "foreign results.h5", "no frames"]  # fmt: skip
-COMMANDS = [["plot"], ["animate", "--quiet"], ["export-vtk", "--quiet"],
-            ["report", "--no-animation"], ["run", "--resume"]]  # fmt: skip
+BROKEN = [
+    "missing folder",
+    "a file, not a folder",
+    "garbage results.h5",
+    "empty results.h5",
+    "truncated results.h5",
+    "deleted results.h5",
+    "corrupt summary.json",
+    "foreign results.h5",
+    "no frames",
+]
+COMMANDS = [
+    ["plot"],
+    ["animate", "--quiet"],
+    ["export-vtk", "--quiet"],
+    ["report", "--no-animation"],
+    ["run", "--resume"],
+]
 
 
 @pytest.mark.parametrize("kind", BROKEN)
 @pytest.mark.parametrize("command", COMMANDS, ids=lambda c: c[0])
-def test_every_command_on_a_broken_run_says_so_in_one_line(kind, command, stopped_run,
-                                                          tmp_path, capsys):  # fmt: skip
+def test_every_command_on_a_broken_run_says_so_in_one_line(
+    kind, command, stopped_run, tmp_path, capsys
+):
     run = break_run(kind, stopped_run, tmp_path)
     if command[0] == "run" and kind in ("corrupt summary.json", "no frames"):
         pytest.skip("resume reads neither summary.json nor the frames")
@@ -510,8 +616,9 @@ def test_every_command_on_a_broken_run_says_so_in_one_line(kind, command, stoppe
     assert not (tmp_path / "nowhere").exists()
 
 
-@pytest.mark.parametrize("kind", [k for k in BROKEN if k not in ("corrupt summary.json",
-                                                                  "no frames")])
+@pytest.mark.parametrize(
+    "kind", [k for k in BROKEN if k not in ("corrupt summary.json", "no frames")]
+)
 def test_results_load_names_the_broken_file(kind, stopped_run, tmp_path):
     run = break_run(kind, stopped_run, tmp_path)
     with pytest.raises(ResultsError) as err:
@@ -521,10 +628,18 @@ def test_results_load_names_the_broken_file(kind, stopped_run, tmp_path):
 
 def test_a_results_file_being_written_is_reported_as_locked(stopped_run, tmp_path, capsys):
     run = copy_run(stopped_run, tmp_path / "run")
-    holder = subprocess.Popen([sys.executable, "-c", "import h5py, sys, time; "
-                               "f = h5py.File(sys.argv[1], 'a'); print('open', flush=True); "
-                               "time.sleep(60)", str(run / "results.h5")],
-                              stdout=subprocess.PIPE, text=True)  # fmt: skip
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import h5py, sys, time; "
+            "f = h5py.File(sys.argv[1], 'a'); print('open', flush=True); "
+            "time.sleep(60)",
+            str(run / "results.h5"),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "open"
         rc, err = cli(capsys, "plot", run)
@@ -563,13 +678,15 @@ def test_a_pickle_checkpoint_is_refused_without_running_it(stopped_run, tmp_path
         def __reduce__(self):
             return (marker.write_text, ("it ran",))
 
-    (run / "checkpoint.pkl").write_bytes(pickle.dumps({"format": "millsim-checkpoint-5",
-                                                       "body": Payload()}))  # fmt: skip
+    (run / "checkpoint.pkl").write_bytes(
+        pickle.dumps({"format": "millsim-checkpoint-5", "body": Payload()})
+    )
     rc, err = cli(capsys, "run", "--resume", run, "--quiet")
     assert_refused(rc, err, "--resume", "pickle checkpoint of an older millsim")
     with pytest.raises(ValueError, match="not a millsim checkpoint"):
-        checkpoint.restore(Simulation(Scenario.from_toml(run / "scenario.toml")),
-                           run / "checkpoint.pkl")  # fmt: skip
+        checkpoint.restore(
+            Simulation(Scenario.from_toml(run / "scenario.toml")), run / "checkpoint.pkl"
+        )
     assert not marker.exists()
 
 
@@ -640,8 +757,9 @@ def test_regimes_out_a_file_is_refused(tmp_path, capsys):
 
 @pytest.mark.parametrize("speeds", ["nan", "inf", "0.3:nan:0.1", "-1", "0.3:1.3:0", ""])
 def test_bad_speeds_are_named_as_the_option(speeds, tmp_path, capsys):
-    rc, err = cli(capsys, "scan", EXAMPLES / "lab_mill.toml", "--speeds", speeds, "--out",
-                  tmp_path / "scan")  # fmt: skip
+    rc, err = cli(
+        capsys, "scan", EXAMPLES / "lab_mill.toml", "--speeds", speeds, "--out", tmp_path / "scan"
+    )
     assert_refused(rc, err, "--speeds")
     assert not (tmp_path / "scan").exists()
 
@@ -694,8 +812,26 @@ def leaves(d, prefix=()):
 
 BASE = box(0.01)
 PATHS = list(leaves(BASE))
-ODD = [None, "x", "auto", True, 0, -1, 1e300, -1e300, 1e-300, math.inf, -math.inf, math.nan,
-       [], [1.0], [0.0, 0.0], {}, {"a": 1}, 10**19]  # fmt: skip
+ODD = [
+    None,
+    "x",
+    "auto",
+    True,
+    0,
+    -1,
+    1e300,
+    -1e300,
+    1e-300,
+    math.inf,
+    -math.inf,
+    math.nan,
+    [],
+    [1.0],
+    [0.0, 0.0],
+    {},
+    {"a": 1},
+    10**19,
+]
 SCALE = [0.5, 2.0, 1e-3, 1e3, -1.0]  # plausible edits: the value found times a factor
 
 
@@ -717,10 +853,22 @@ def mutate(d: dict, path: tuple, value) -> dict:
     return d
 
 
-@settings(max_examples=80, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])  # fmt: skip
-@given(edits=st.lists(st.tuples(st.sampled_from(PATHS), st.sampled_from(ODD) | st.tuples(
-    st.just("scale"), st.sampled_from(SCALE))), min_size=1, max_size=3))  # fmt: skip
+@settings(
+    max_examples=80,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(
+    edits=st.lists(
+        st.tuples(
+            st.sampled_from(PATHS),
+            st.sampled_from(ODD) | st.tuples(st.just("scale"), st.sampled_from(SCALE)),
+        ),
+        min_size=1,
+        max_size=3,
+    )
+)
 def test_random_scenario_edits_run_right_or_are_refused_in_one_line(edits, tmp_path, capsys):
     """Random deletions, wrong types, extreme values and plausible rescalings (up to
     three at once) in the box scenario: ``millsim run`` either refuses it (exit 2, one

@@ -22,19 +22,36 @@ def ore(**bk) -> Material:
     spec = {"min_energy": 0.01, "selection": 50.0, "min_size": 0.006, **bk}
     if spec.get("model") == "tavares":
         spec = {k: v for k, v in spec.items() if k not in ("min_energy", "selection")}
-    return dataclasses.replace(steel("ore", e=0.5, mu=0.3, rho=2700.0, E=5e7, nu=0.25),
-                               breakage=Breakage(**spec))  # fmt: skip
+    return dataclasses.replace(
+        steel("ore", e=0.5, mu=0.3, rho=2700.0, E=5e7, nu=0.25), breakage=Breakage(**spec)
+    )
 
 
-def crowd(n=20, speed=3.0, duration=0.1, seed=0, integrator="newmark-iterative",
-          **bk) -> Simulation:  # fmt: skip
+def crowd(
+    n=20, speed=3.0, duration=0.1, seed=0, integrator="newmark-iterative", **bk
+) -> Simulation:
     """``n`` ore balls flying about in a box without gravity: hundreds of breakage events
     in 0.1 s (a low threshold, a high selection)."""
     rng = np.random.default_rng(0)
-    ps = [Particle("ore", 0.01, (-0.12 + 0.06 * (k % 5), -0.12 + 0.06 * (k // 5)),
-                   tuple(rng.normal(0, speed, 2))) for k in range(n)]  # fmt: skip
-    return Simulation(scenario([ore(**bk), steel("wall")], ps, [box(half=0.16)],
-                               duration=duration, seed=seed, integrator=integrator))  # fmt: skip
+    ps = [
+        Particle(
+            "ore",
+            0.01,
+            (-0.12 + 0.06 * (k % 5), -0.12 + 0.06 * (k // 5)),
+            tuple(rng.normal(0, speed, 2)),
+        )
+        for k in range(n)
+    ]
+    return Simulation(
+        scenario(
+            [ore(**bk), steel("wall")],
+            ps,
+            [box(half=0.16)],
+            duration=duration,
+            seed=seed,
+            integrator=integrator,
+        )
+    )
 
 
 def books(sim: Simulation) -> tuple[float, np.ndarray, float]:
@@ -42,8 +59,11 @@ def books(sim: Simulation) -> tuple[float, np.ndarray, float]:
     elastic energy [J]) now."""
     s, b = sim.state, sim.breakage
     ke = 0.5 * float(np.sum(s.mass * np.sum(s.v**2, axis=1)) + np.sum(s.inertia * s.w**2))
-    return (float(s.mass.sum()) + float(b.fines_kg.sum()),
-            s.mass @ s.v + b.fines_momentum, ke + sim.elastic_energy())  # fmt: skip
+    return (
+        float(s.mass.sum()) + float(b.fines_kg.sum()),
+        s.mass @ s.v + b.fines_momentum,
+        ke + sim.elastic_energy(),
+    )
 
 
 def test_every_event_keeps_mass_and_momentum_and_creates_no_energy(monkeypatch):
@@ -79,16 +99,18 @@ def test_every_event_keeps_mass_and_momentum_and_creates_no_energy(monkeypatch):
 def impacts(spec_kw: dict, energy: float, n: int = 121, seed: int = 0) -> Simulation:
     """n fresh ore particles of 20 mm (far apart, at rest) given the accumulated specific
     energy ``energy`` [J/kg] and one contact end each of that specific energy."""
-    ps = [Particle("ore", 0.01, (-0.14 + 0.028 * (k % 11), -0.14 + 0.028 * (k // 11)))
-          for k in range(n)]  # fmt: skip
-    sim = Simulation(scenario([ore(**spec_kw), steel("wall")], ps, [box(half=0.16)],
-                              seed=seed))  # fmt: skip
+    ps = [
+        Particle("ore", 0.01, (-0.14 + 0.028 * (k % 11), -0.14 + 0.028 * (k // 11)))
+        for k in range(n)
+    ]
+    sim = Simulation(scenario([ore(**spec_kw), steel("wall")], ps, [box(half=0.16)], seed=seed))
     sim.advance(1)
     s = sim.state
     s.damage[:] = energy * s.mass
     i = np.arange(n)
-    sim.breakage.on_contact_end(sim, {"particle": i, "id": s.ids[i],
-                                      "energy_J": energy * s.mass[i]})  # fmt: skip
+    sim.breakage.on_contact_end(
+        sim, {"particle": i, "id": s.ids[i], "energy_J": energy * s.mass[i]}
+    )
     return sim
 
 
@@ -109,8 +131,13 @@ def test_breakage_fraction_is_within_the_binomial_band_of_p(energy):
 
 
 def test_fragment_counts_follow_the_configured_distribution():
-    kw = {"min_energy": 0.0, "selection": 1e9, "fragments_mean": 4.0, "fragments_sd": 1.3,
-          "min_size": 0.001}  # fmt: skip
+    kw = {
+        "min_energy": 0.0,
+        "selection": 1e9,
+        "fragments_mean": 4.0,
+        "fragments_sd": 1.3,
+        "min_size": 0.001,
+    }
     counts = np.zeros(8)
     for seed in range(5):
         ev = impacts(kw, 1.0, seed=seed).breakage.events
@@ -167,8 +194,14 @@ def test_a_run_with_breakage_writes_its_events_and_summary(tmp_path):
 
     sim = crowd(duration=0.05)
     s = sim.run(out=tmp_path / "run")
-    for key in ("breakage_events", "ore_mass_kg", "fines_mass_kg", "p80_m", "p50_m",
-                "specific_energy_kWh_per_t"):  # fmt: skip
+    for key in (
+        "breakage_events",
+        "ore_mass_kg",
+        "fines_mass_kg",
+        "p80_m",
+        "p50_m",
+        "specific_energy_kWh_per_t",
+    ):
         assert key in s
     assert s["p50_m"] <= s["p80_m"] <= 0.02
     assert abs(s["ore_mass_kg"] + s["fines_mass_kg"] - s["ore_feed_mass_kg"]) < 1e-12
@@ -199,11 +232,15 @@ BAD = [
     # Vogel & Peukert's law and Bond's work index (the other law's keys dropped)
     ({"model": "vogel-peukert", "f_mat": 1.0}, "breakage.x_w_min"),
     ({"model": "vogel-peukert", "f_mat": 0.0, "x_w_min": 1.0}, "breakage.f_mat"),
-    ({"model": "vogel-peukert", "f_mat": 1.0, "x_w_min": 1.0, "min_energy": 2.0},
-     "breakage.min_energy"),
+    (
+        {"model": "vogel-peukert", "f_mat": 1.0, "x_w_min": 1.0, "min_energy": 2.0},
+        "breakage.min_energy",
+    ),
     ({"f_mat": 1.0}, "breakage.f_mat"),
-    ({"model": "vogel-peukert", "f_mat": 1.0, "x_w_min": 1.0, "energy": "absolute"},
-     "breakage.energy"),
+    (
+        {"model": "vogel-peukert", "f_mat": 1.0, "x_w_min": 1.0, "energy": "absolute"},
+        "breakage.energy",
+    ),
     ({"bond_work_index": -3.0}, "breakage.bond_work_index"),
 ]
 
@@ -211,12 +248,25 @@ BAD = [
 @pytest.mark.parametrize("change,key", BAD)
 def test_bad_breakage_parameters_are_refused_in_one_line(change, key):
     d = {
-        "materials": [{"name": "ore", "density": 2700.0, "youngs_modulus": 5e7,
-                       "poisson_ratio": 0.25, "restitution": 0.3,
-                       "breakage": {**({} if change.get("model") == "vogel-peukert" else
-                                       {"min_energy": 2.0, "selection": 0.5}), **change}}],
+        "materials": [
+            {
+                "name": "ore",
+                "density": 2700.0,
+                "youngs_modulus": 5e7,
+                "poisson_ratio": 0.25,
+                "restitution": 0.3,
+                "breakage": {
+                    **(
+                        {}
+                        if change.get("model") == "vogel-peukert"
+                        else {"min_energy": 2.0, "selection": 0.5}
+                    ),
+                    **change,
+                },
+            }
+        ],
         "particles": [{"material": "ore", "radius": 0.01, "position": [0.0, 0.0]}],
-    }  # fmt: skip
+    }
     with pytest.raises(ScenarioError) as err:
         Scenario.from_dict(d)
     assert key in str(err.value) and "\n" not in str(err.value)
@@ -243,16 +293,32 @@ def test_ore_by_mass_and_by_ore_to_voids_ratio():
     from millsim.scenario.mill import PACKING_2D, charge_counts
 
     def mill(ore: dict) -> Scenario:
-        return Scenario.from_dict({
-            "materials": [{"name": "steel", "density": 7800.0, "youngs_modulus": 2e9,
-                           "poisson_ratio": 0.3, "restitution": 0.5},
-                          {"name": "ore", "density": 2700.0, "youngs_modulus": 5e8,
-                           "poisson_ratio": 0.25, "restitution": 0.3,
-                           "breakage": {"min_energy": 20.0, "selection": 0.05,
-                                        "min_size": 0.004}}],
-            "mill": {"diameter": 0.5, "material": "steel", "speed_fraction": 0.75},
-            "charge": [{"material": "steel", "fill_fraction": 0.3, "diameters": [0.02]},
-                       {"material": "ore", "diameters": [0.012], **ore}]})  # fmt: skip
+        return Scenario.from_dict(
+            {
+                "materials": [
+                    {
+                        "name": "steel",
+                        "density": 7800.0,
+                        "youngs_modulus": 2e9,
+                        "poisson_ratio": 0.3,
+                        "restitution": 0.5,
+                    },
+                    {
+                        "name": "ore",
+                        "density": 2700.0,
+                        "youngs_modulus": 5e8,
+                        "poisson_ratio": 0.25,
+                        "restitution": 0.3,
+                        "breakage": {"min_energy": 20.0, "selection": 0.05, "min_size": 0.004},
+                    },
+                ],
+                "mill": {"diameter": 0.5, "material": "steel", "speed_fraction": 0.75},
+                "charge": [
+                    {"material": "steel", "fill_fraction": 0.3, "diameters": [0.02]},
+                    {"material": "ore", "diameters": [0.012], **ore},
+                ],
+            }
+        )
 
     balls, ore = charge_counts(mill({"mass": 0.5}))
     assert ore == round(0.5 / (2700.0 * math.pi / 6 * 0.012**3))
@@ -263,9 +329,12 @@ def test_ore_by_mass_and_by_ore_to_voids_ratio():
         with pytest.raises(ScenarioError, match="exactly one of"):
             mill(bad)
     with pytest.raises(ScenarioError, match="charge\\[0\\].voids_filling"):
-        Scenario.from_dict({**mill({"count": 3}).to_dict(),
-                            "charge": [{"material": "ore", "voids_filling": 1.0,
-                                        "diameters": [0.012]}]})  # fmt: skip
+        Scenario.from_dict(
+            {
+                **mill({"count": 3}).to_dict(),
+                "charge": [{"material": "ore", "voids_filling": 1.0, "diameters": [0.012]}],
+            }
+        )
 
 
 def test_contact_ends_below_the_threshold_do_not_stop_the_loop_and_change_nothing():
@@ -289,17 +358,27 @@ def test_contact_ends_below_the_threshold_do_not_stop_the_loop_and_change_nothin
 
 
 # ------------------------------------------------------------------ the Tavares law
-TAVARES = {"model": "tavares", "e_inf": 20.0, "d0": 0.01, "phi": 1.0, "sigma": 0.6,
-           "e_max_ratio": 8.0, "gamma": 2.0, "t10_a": 0.45, "t10_b": 0.8,
-           "min_size": 0.002}  # fmt: skip
+TAVARES = {
+    "model": "tavares",
+    "e_inf": 20.0,
+    "d0": 0.01,
+    "phi": 1.0,
+    "sigma": 0.6,
+    "e_max_ratio": 8.0,
+    "gamma": 2.0,
+    "t10_a": 0.45,
+    "t10_b": 0.8,
+    "min_size": 0.002,
+}
 
 
 @pytest.mark.parametrize("energy", [10.0, 30.0, 60.0, 150.0])
 def test_tavares_breaks_within_the_binomial_band_of_its_log_normal(energy):
     from millsim.breakage.laws import tavares_probability
 
-    broken = sum(len(impacts(TAVARES, energy, seed=seed).breakage.events["time"])
-                 for seed in range(3))  # fmt: skip
+    broken = sum(
+        len(impacts(TAVARES, energy, seed=seed).breakage.events["time"]) for seed in range(3)
+    )
     p = tavares_probability(Breakage(**TAVARES), 0.02, energy)
     total = 3 * 121
     sigma = math.sqrt(total * p * (1 - p))
@@ -334,41 +413,53 @@ def test_tavares_impacts_below_the_strength_weaken_the_particle():
     assert len(sim.breakage.events["time"]) == 0 and np.all(s.strength > 0)
     before = s.strength.copy()
     i = np.arange(sim.n_particles)
-    sim.breakage.on_contact_end(sim, {"particle": i, "id": s.ids[i],
-                                      "energy_J": 2.0 * s.mass})  # fmt: skip
+    sim.breakage.on_contact_end(sim, {"particle": i, "id": s.ids[i], "energy_J": 2.0 * s.mass})
     for e_m, after in zip(before, s.strength, strict=True):
         d = tavares_damage(spec, 2.0, e_m)
         g = spec.gamma
-        assert d == pytest.approx((2 * g / (5 - 2 * g + 5 * d) * 2.0 / e_m) ** (2 * g / 5),
-                                  abs=1e-12)  # fmt: skip
+        assert d == pytest.approx(
+            (2 * g / (5 - 2 * g + 5 * d) * 2.0 / e_m) ** (2 * g / 5), abs=1e-12
+        )
         assert after == pytest.approx(e_m * (1 - d), rel=1e-12) and 0 < d < 1
 
 
 def test_a_run_with_the_tavares_law_keeps_its_books():
     kw = {k: v for k, v in TAVARES.items() if k != "min_size"}
-    sim = crowd(duration=0.05, min_energy=None, selection=None, min_size=0.006,
-                **{**kw, "e_inf": 0.5})  # fmt: skip
+    sim = crowd(
+        duration=0.05, min_energy=None, selection=None, min_size=0.006, **{**kw, "e_inf": 0.5}
+    )
     m0 = float(sim.state.mass.sum())
     s = sim.run()
     assert s["breakage_events"] > 10
     assert abs(s["ore_mass_kg"] + s["fines_mass_kg"] - m0) <= 1e-12 * m0
 
 
-@pytest.mark.parametrize("change,key", [
-    ({"gamma": 2.5}, "breakage.gamma"),
-    ({"e_max_ratio": 1.0}, "breakage.e_max_ratio"),
-    ({"min_energy": 2.0}, "breakage.min_energy"),
-    ({"t10_b": None}, "breakage.t10_b"),
-    ({"energy": "absolute"}, "breakage.energy"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "change,key",
+    [
+        ({"gamma": 2.5}, "breakage.gamma"),
+        ({"e_max_ratio": 1.0}, "breakage.e_max_ratio"),
+        ({"min_energy": 2.0}, "breakage.min_energy"),
+        ({"t10_b": None}, "breakage.t10_b"),
+        ({"energy": "absolute"}, "breakage.energy"),
+    ],
+)
 def test_bad_tavares_parameters_are_refused_in_one_line(change, key):
     bk = {**TAVARES, **change}
     bk = {k: v for k, v in bk.items() if v is not None}
     d = {
-        "materials": [{"name": "ore", "density": 2700.0, "youngs_modulus": 5e7,
-                       "poisson_ratio": 0.25, "restitution": 0.3, "breakage": bk}],
+        "materials": [
+            {
+                "name": "ore",
+                "density": 2700.0,
+                "youngs_modulus": 5e7,
+                "poisson_ratio": 0.25,
+                "restitution": 0.3,
+                "breakage": bk,
+            }
+        ],
         "particles": [{"material": "ore", "radius": 0.01, "position": [0.0, 0.0]}],
-    }  # fmt: skip
+    }
     with pytest.raises(ScenarioError) as err:
         Scenario.from_dict(d)
     assert key in str(err.value) and "\n" not in str(err.value)

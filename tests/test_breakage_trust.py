@@ -22,21 +22,31 @@ def ore_material(E: float = 5e7, e: float = 0.5, mu: float = 0.3, **bk):
     spec = {"min_energy": 0.01, "selection": 50.0, "min_size": 0.006, **bk}
     if spec.get("model") == "vogel-peukert":
         spec = {k: v for k, v in spec.items() if k not in ("min_energy", "selection")}
-    return dataclasses.replace(steel("ore", e=e, mu=mu, rho=2700.0, E=E, nu=0.25),
-                               breakage=Breakage(**spec))  # fmt: skip
+    return dataclasses.replace(
+        steel("ore", e=e, mu=mu, rho=2700.0, E=E, nu=0.25), breakage=Breakage(**spec)
+    )
 
 
 def crowd(E: float, duration: float = 0.06, frames: float | None = None, **bk) -> Simulation:
     """20 ore balls of 20 mm flying about at 3 m/s in a box without gravity (a frame
     every ``frames`` s if given)."""
     rng = np.random.default_rng(0)
-    ps = [Particle("ore", 0.01, (-0.12 + 0.06 * (k % 5), -0.12 + 0.06 * (k // 5)),
-                   tuple(rng.normal(0, 3.0, 2))) for k in range(20)]  # fmt: skip
-    scn = scenario([ore_material(E, **bk), steel("wall", E=E)], ps, [box(half=0.16)],
-                   duration=duration)  # fmt: skip
+    ps = [
+        Particle(
+            "ore",
+            0.01,
+            (-0.12 + 0.06 * (k % 5), -0.12 + 0.06 * (k // 5)),
+            tuple(rng.normal(0, 3.0, 2)),
+        )
+        for k in range(20)
+    ]
+    scn = scenario(
+        [ore_material(E, **bk), steel("wall", E=E)], ps, [box(half=0.16)], duration=duration
+    )
     if frames is not None:
-        scn = dataclasses.replace(scn, output=dataclasses.replace(scn.output,
-                                                                  frame_interval=frames))
+        scn = dataclasses.replace(
+            scn, output=dataclasses.replace(scn.output, frame_interval=frames)
+        )
     return Simulation(scn)
 
 
@@ -65,10 +75,16 @@ def test_elastic_impacts_on_an_anvil_never_raise_the_energy():
     gravity: kinetic + elastic energy plus what the events took out (fines, the
     parent's contacts: ``removed_energy``) never rises above its start by more than
     1e-4 of itself, through every breakage event and every growth step."""
-    ps = [Particle("ore", 0.01, (-0.12 + 0.03 * (k % 9), -0.05 + 0.03 * (k // 9)),
-                   (0.0, -1.0 - 0.04 * k)) for k in range(27)]  # fmt: skip
-    mats = [ore_material(5e8, e=1.0, mu=0.0, min_energy=0.2, selection=5.0),
-            steel("anvil", e=1.0, mu=0.0, E=5e9)]  # fmt: skip
+    ps = [
+        Particle(
+            "ore", 0.01, (-0.12 + 0.03 * (k % 9), -0.05 + 0.03 * (k // 9)), (0.0, -1.0 - 0.04 * k)
+        )
+        for k in range(27)
+    ]
+    mats = [
+        ore_material(5e8, e=1.0, mu=0.0, min_energy=0.2, selection=5.0),
+        steel("anvil", e=1.0, mu=0.0, E=5e9),
+    ]
     # (the default contact models, with no friction and no rolling friction: no other
     # kernel to compile)
     sim = Simulation(scenario(mats, ps, [box("anvil", half=0.16)], duration=0.2))
@@ -78,22 +94,22 @@ def test_elastic_impacts_on_an_anvil_never_raise_the_energy():
         sim.advance(25)
         worst = max(worst, sum(energies(sim)) + sim.removed_energy - e0)
     assert len(sim.breakage.events["time"]) > 10
-    assert worst <= 1e-4 * e0, (worst / e0)
+    assert worst <= 1e-4 * e0, worst / e0
 
 
 def impacts(x: float, w: float, n: int, seed: int, **bk) -> int:
     """How many of n fresh ore particles of diameter ``x`` [m] one stressing event of
     specific energy ``w`` [J/kg] each breaks."""
     r = 0.5 * x
-    ps = [Particle("ore", r, (-0.14 + 0.028 * (k % 11), -0.14 + 0.028 * (k // 11)))
-          for k in range(n)]  # fmt: skip
+    ps = [
+        Particle("ore", r, (-0.14 + 0.028 * (k % 11), -0.14 + 0.028 * (k // 11))) for k in range(n)
+    ]
     mat = ore_material(model="vogel-peukert", min_size=0.5 * x, **bk)
     sim = Simulation(scenario([mat, steel("wall")], ps, [box(half=0.16)], seed=seed))
     sim.advance(1)
     s = sim.state
     i = np.arange(n)
-    sim.breakage.on_contact_end(sim, {"particle": i, "id": s.ids[i],
-                                      "energy_J": w * s.mass[i]})  # fmt: skip
+    sim.breakage.on_contact_end(sim, {"particle": i, "id": s.ids[i], "energy_J": w * s.mass[i]})
     return len(sim.breakage.events["time"])
 
 
@@ -125,14 +141,14 @@ def test_vogel_peukert_events_below_their_threshold_never_break():
 def test_bond_energy_and_the_ore_books():
     # W = 10 Wi (1/sqrt(P80) - 1/sqrt(F80)), sizes in µm
     assert bond_energy(12.8, 0.012, 0.006) == pytest.approx(
-        10 * 12.8 * (1 / math.sqrt(6000) - 1 / math.sqrt(12000)), rel=1e-12)
+        10 * 12.8 * (1 / math.sqrt(6000) - 1 / math.sqrt(12000)), rel=1e-12
+    )
     sim = crowd(5e7, duration=0.04, bond_work_index=12.8)
     s = sim.run()
     b = sim.breakage
     feed = s["ore_feed_mass_kg"]
     assert s["f80_m"] <= 0.02 and s["p80_m"] < s["f80_m"]
-    assert s["bond_energy_kWh_per_t"] == pytest.approx(bond_energy(12.8, s["f80_m"],
-                                                                   s["p80_m"]))  # fmt: skip
+    assert s["bond_energy_kWh_per_t"] == pytest.approx(bond_energy(12.8, s["f80_m"], s["p80_m"]))
     # absorbed: the ore's share of every ended contact, the broken parents' included
     absorbed = float(sim.state.damage.sum()) + b.absorbed_broken_J
     assert s["ore_absorbed_kWh_per_t"] == pytest.approx(absorbed / 3.6e6 / (feed / 1e3))
@@ -171,14 +187,18 @@ def test_books_that_do_not_close_carry_warnings():
     above 1e-3 of the walls' work, each give a warning naming the figure; books that
     close give none."""
     warn = Simulation._book_warnings
-    assert warn({"energy_balance_error": -0.029, "breakage_growth_energy_J": 1e-4,
-                 "wall_work_J": 1.0}) == []  # fmt: skip
+    assert (
+        warn({"energy_balance_error": -0.029, "breakage_growth_energy_J": 1e-4, "wall_work_J": 1.0})
+        == []
+    )
     (w,) = warn({"energy_balance_error": -0.83})
     assert "-83.0 %" in w and "newmark-iterative" in w
     (w,) = warn({"breakage_growth_energy_J": 2.1, "wall_work_J": 0.9})
     assert "2.1 J" in w and "0.001" in w
-    assert warn({"energy_balance_error": None, "wall_work_J": 0.0,
-                 "breakage_growth_energy_J": 1.0}) == []  # fmt: skip
+    assert (
+        warn({"energy_balance_error": None, "wall_work_J": 0.0, "breakage_growth_energy_J": 1.0})
+        == []
+    )
 
 
 def test_the_vogel_peukert_gate_changes_nothing_but_the_stops():
@@ -188,8 +208,9 @@ def test_the_vogel_peukert_gate_changes_nothing_but_the_stops():
     for lift in (False, True):
         sim = crowd(5e7, duration=0.06, model="vogel-peukert", f_mat=50.0, x_w_min=0.02)
         seen: list[int] = []
-        sim.contact_end_handlers.insert(0, lambda s_, ended, seen=seen: seen.append(
-            len(ended["id"])))  # fmt: skip
+        sim.contact_end_handlers.insert(
+            0, lambda s_, ended, seen=seen: seen.append(len(ended["id"]))
+        )
         if lift:
             sim.track_event[:] = 0.0
         sim.run()
@@ -214,12 +235,21 @@ def test_velocity_verlet_with_breakage_resolves_the_nip_of_the_smallest_daughter
     k = 2 * E * math.sqrt(R * delta)
     assert hertz_nip_time(m, R, E, M, v) == pytest.approx(math.pi * math.sqrt(m / (2 * k)))
     ball = steel("ball", E=5e8)
-    ps = [Particle("ball", 0.02, (-0.05, 0.0)), Particle("ball", 0.02, (0.05, 0.0)),
-          Particle("ore", 0.005, (0.0, 0.0))]  # fmt: skip
+    ps = [
+        Particle("ball", 0.02, (-0.05, 0.0)),
+        Particle("ball", 0.02, (0.05, 0.0)),
+        Particle("ore", 0.005, (0.0, 0.0)),
+    ]
     sims = {}
     for integrator in ("velocity-verlet", "newmark-iterative"):
-        sims[integrator] = Simulation(scenario([ore_material(5e8), ball, steel("wall")], ps,
-                                               [box(half=0.16)], integrator=integrator))
+        sims[integrator] = Simulation(
+            scenario(
+                [ore_material(5e8), ball, steel("wall")],
+                ps,
+                [box(half=0.16)],
+                integrator=integrator,
+            )
+        )
     vv, nm = sims["velocity-verlet"], sims["newmark-iterative"]
     assert "nipped between two ball" in vv.shortest.what
     assert "nipped" not in nm.shortest.what and vv.dt < nm.dt
@@ -232,8 +262,11 @@ def test_a_nip_too_deep_for_the_contact_laws_is_warned_of_before_the_run():
     from millsim.contact.pairs import effective_young
     from millsim.engine.timestep import hertz_max_overlap, nip_overlap
 
-    ps = [Particle("ball", 0.03, (-0.06, 0.0)), Particle("ball", 0.03, (0.07, 0.0)),
-          Particle("ore", 0.005, (0.0, 0.0))]  # fmt: skip
+    ps = [
+        Particle("ball", 0.03, (-0.06, 0.0)),
+        Particle("ball", 0.03, (0.07, 0.0)),
+        Particle("ore", 0.005, (0.0, 0.0)),
+    ]
     found = {}
     for E in (5e6, 5e10):
         mats = [ore_material(E), steel("ball", E=E), steel("wall", E=E)]
@@ -242,7 +275,8 @@ def test_a_nip_too_deep_for_the_contact_laws_is_warned_of_before_the_run():
         deep = nip_overlap(sim.scenario.materials, {0: 0.003}, {1: 0.03}, sim.expected_speed)
         m_ball = 4 / 3 * math.pi * 7800.0 * 0.03**3
         e_star = effective_young(mats[0], mats[1])
-        assert deep.ratio == pytest.approx(hertz_max_overlap(
-            m_ball / 2, 0.003 * 0.03 / 0.033, e_star, sim.expected_speed) / 0.003)  # fmt: skip
+        assert deep.ratio == pytest.approx(
+            hertz_max_overlap(m_ball / 2, 0.003 * 0.03 / 0.033, e_star, sim.expected_speed) / 0.003
+        )
     assert len(found[5e6]) == 1 and "of its radius" in found[5e6][0]
     assert found[5e10] == []

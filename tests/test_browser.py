@@ -15,9 +15,16 @@ from millsim.cli import main
 
 pytestmark = pytest.mark.usefixtures("millsim_cache")
 
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-                 "--no-first-run", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync"]  # fmt: skip
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 
 def chromium_path() -> str | None:
@@ -131,8 +138,14 @@ def test_a_sweep_report_sorts_and_its_links_open_the_cases_reports(browser, tmp_
     col.click()
     col.click()  # (descending)
     first = page.locator("#sweep-table tr").nth(1).inner_text()
-    assert "2" in first.split("\t")[[t.strip() for t in page.locator(
-        "#sweep-table th").all_inner_texts()].index("walls.0.angular_velocity")]  # fmt: skip
+    assert (
+        "2"
+        in first.split("\t")[
+            [t.strip() for t in page.locator("#sweep-table th").all_inner_texts()].index(
+                "walls.0.angular_velocity"
+            )
+        ]
+    )
     page.locator("#sweep-table a").first.click()
     page.wait_for_selector("#mv-canvas")
     assert page.locator("h1").inner_text().startswith("millsim run: case-")

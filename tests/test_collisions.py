@@ -29,8 +29,9 @@ def test_undamped_hertz_impact(integrator):
     ts, ds = collide(sim, overlap_pair)
     mstar, rstar = mass(7800.0, r) / 2, r / 2
     es = effective_young(steel(), steel())
-    assert contact_duration(ts, ds) == pytest.approx(hertz_contact_time(mstar, rstar, es, v),
-                                                     rel=0.02)  # fmt: skip
+    assert contact_duration(ts, ds) == pytest.approx(
+        hertz_contact_time(mstar, rstar, es, v), rel=0.02
+    )
     assert ds.max() == pytest.approx(hertz_max_overlap(mstar, rstar, es, v), rel=0.02)
     rebound = sim.state.v[1, 0] - sim.state.v[0, 0]
     assert rebound == pytest.approx(v, rel=0.005)

@@ -13,17 +13,33 @@ def gas(integrator, steps_per_contact, walls=True, gravity=(0.0, -9.81), seed=1)
     for ix in range(6):
         for iy in range(5):
             r = 0.01 * (0.8 + 0.4 * rng.random())
-            ps.append(Particle("steel", r, (-0.15 + ix * 0.06, -0.15 + iy * 0.06),
-                               tuple(rng.normal(0.0, 0.5, 2)),
-                               float(rng.normal(0, 10))))  # fmt: skip
+            ps.append(
+                Particle(
+                    "steel",
+                    r,
+                    (-0.15 + ix * 0.06, -0.15 + iy * 0.06),
+                    tuple(rng.normal(0.0, 0.5, 2)),
+                    float(rng.normal(0, 10)),
+                )
+            )
     mats = [steel(e=1.0, mu=0.0), steel("wall", e=1.0, mu=0.0)]
-    return Simulation(scenario(mats, ps, [box()] if walls else [], gravity=gravity,
-                               integrator=integrator, rolling="none",
-                               steps_per_contact=steps_per_contact, max_speed=3.0))  # fmt: skip
+    return Simulation(
+        scenario(
+            mats,
+            ps,
+            [box()] if walls else [],
+            gravity=gravity,
+            integrator=integrator,
+            rolling="none",
+            steps_per_contact=steps_per_contact,
+            max_speed=3.0,
+        )
+    )
 
 
-@pytest.mark.parametrize(("integrator", "steps_per_contact"),
-                         [("newmark-iterative", 20), ("velocity-verlet", 20)])  # fmt: skip
+@pytest.mark.parametrize(
+    ("integrator", "steps_per_contact"), [("newmark-iterative", 20), ("velocity-verlet", 20)]
+)
 def test_energy_conserved_in_closed_box(integrator, steps_per_contact):
     """Undamped, frictionless particles under gravity in a box, 1 s: |ΔE|/E below 0.5 %.
 

@@ -22,10 +22,19 @@ from millsim import Particle, Simulation
 def pressed_ball(integrator, dt, T=0.02):
     mat = steel(e=0.5, mu=0.5)
     ps = [Particle("steel", R, (0.0, resting_height(mat)), (0.002, -0.005), 0.0)]
-    sim = Simulation(scenario([mat, steel("wall", e=0.5, mu=0.5)], ps,
-                              [box("wall", half=2.0, center=(0.0, 2.0))], gravity=(0.0, -9.81),
-                              integrator=integrator, dt=dt, rolling="none", rtol=1e-12,
-                              atol=0.0))  # fmt: skip
+    sim = Simulation(
+        scenario(
+            [mat, steel("wall", e=0.5, mu=0.5)],
+            ps,
+            [box("wall", half=2.0, center=(0.0, 2.0))],
+            gravity=(0.0, -9.81),
+            integrator=integrator,
+            dt=dt,
+            rolling="none",
+            rtol=1e-12,
+            atol=0.0,
+        )
+    )
     sim.advance(round(T / dt))
     return sim.state.x[0].copy()
 

@@ -16,8 +16,7 @@ from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL, compute_forces
 from millsim.contact.models import N_HIST
 from millsim.engine.records import Incremental, ListArrays, WallGrid
 
-SETTINGS = settings(max_examples=25, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow])  # fmt: skip
+SETTINGS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def random_scene(seed, n, size_ratio, density=0.6):
@@ -36,16 +35,21 @@ def pair_set(x, r, skin, cap=None):
     start, s_start = np.zeros(n + 1, np.int64), np.zeros(n + 1, np.int64)
     nbr, s_nbr = np.zeros(cap, np.int64), np.zeros(cap, np.int64)
     hist, s_hist = np.zeros((cap, N_HIST)), np.zeros((cap, N_HIST))
-    ok, k = build_pair_list(x, r, skin, ListArrays(start, nbr, hist),
-                            ListArrays(s_start, s_nbr, s_hist))  # fmt: skip
+    ok, k = build_pair_list(
+        x, r, skin, ListArrays(start, nbr, hist), ListArrays(s_start, s_nbr, s_hist)
+    )
     if not ok:
         return None, k
     return {(i, int(nbr[m])) for i in range(n) for m in range(start[i], start[i + 1])}, k
 
 
 @SETTINGS
-@given(seed=st.integers(0, 2**31), n=st.integers(2, 120), ratio=st.sampled_from([1.0, 3.0, 10.0]),
-       skin=st.floats(0.0, 0.01))  # fmt: skip
+@given(
+    seed=st.integers(0, 2**31),
+    n=st.integers(2, 120),
+    ratio=st.sampled_from([1.0, 3.0, 10.0]),
+    skin=st.floats(0.0, 0.01),
+)
 def test_cell_list_equals_all_pairs(seed, n, ratio, skin):
     x, r = random_scene(seed, n, ratio)
     fast, _ = pair_set(x, r, skin)
@@ -53,8 +57,12 @@ def test_cell_list_equals_all_pairs(seed, n, ratio, skin):
 
 
 @SETTINGS
-@given(seed=st.integers(0, 2**31), n=st.integers(2, 120), ratio=st.sampled_from([1.0, 3.0, 10.0]),
-       skin=st.floats(0.0, 0.01))  # fmt: skip
+@given(
+    seed=st.integers(0, 2**31),
+    n=st.integers(2, 120),
+    ratio=st.sampled_from([1.0, 3.0, 10.0]),
+    skin=st.floats(0.0, 0.01),
+)
 def test_rows_list_their_contacts_first_and_keep_each_history(seed, n, ratio, skin):
     """A rebuild puts every row's pairs in contact before its pairs apart (the force
     loop's branch pattern), and each pair's history row still follows it."""
@@ -73,15 +81,16 @@ def test_rows_list_their_contacts_first_and_keep_each_history(seed, n, ratio, sk
     x2 = x + np.random.default_rng(seed).normal(0.0, 0.2 * r.min(), x.shape)
     assert build_pair_list(x2, r, skin, lst, scr)[0]
     for i in range(n):
-        js = nbr[start[i]:start[i + 1]]
+        js = nbr[start[i] : start[i + 1]]
         e = x2[js] - x2[i]
         touching = e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1] < (r[i] + r[js]) ** 2
         assert not np.any(~touching[:-1] & touching[1:]), (i, touching)  # no contact after a gap
         for m, j in zip(range(start[i], start[i + 1]), js, strict=True):
             want = (i, j, i * j + 0.5, 1.0) if (i, int(j)) in before else (0.0,) * 4
             assert tuple(hist[m]) == want
-    assert {(i, int(nbr[m])) for i in range(n) for m in range(start[i], start[i + 1])} == \
-        naive.all_pairs_within(x2, r, skin)
+    assert {
+        (i, int(nbr[m])) for i in range(n) for m in range(start[i], start[i + 1])
+    } == naive.all_pairs_within(x2, r, skin)
 
 
 def test_pair_list_overflow_writes_nothing_and_reports_need():
@@ -96,29 +105,63 @@ def scene_sim(seed, n, tangential, rolling, with_wall, omega=0.0, normal="hertz"
     x, r = random_scene(seed, n, 3.0, density=0.9)
     x -= x.mean(axis=0)
     mats = [steel(e=0.6, mu=0.4, mu_r=1e-3), steel("wall", e=0.5, mu=0.3, mu_r=5e-4)]
-    ps = [Particle("steel", float(r[k]), (float(k), 0.0), tuple(rng.normal(0, 0.5, 2)),
-                   float(rng.normal(0, 20))) for k in range(n)]  # fmt: skip
+    ps = [
+        Particle(
+            "steel",
+            float(r[k]),
+            (float(k), 0.0),
+            tuple(rng.normal(0, 0.5, 2)),
+            float(rng.normal(0, 20)),
+        )
+        for k in range(n)
+    ]
     walls = []
     if with_wall:
         half = max(float(np.abs(x).max()) * 0.9, 0.03)  # particles poke through the walls
-        walls = [Wall("wall", [(-half, -half), (half, -half * 0.8), (half, half), (0.0, half * 0.5),
-                               (-half, half)], (0.1 * half, 0.0), omega)]  # fmt: skip
+        walls = [
+            Wall(
+                "wall",
+                [
+                    (-half, -half),
+                    (half, -half * 0.8),
+                    (half, half),
+                    (0.0, half * 0.5),
+                    (-half, half),
+                ],
+                (0.1 * half, 0.0),
+                omega,
+            )
+        ]
     # The scene is built from placeholders and then overlapped on purpose, particles
     # poking through the walls: the start checks, which refuse such a scene from a
     # user, are skipped for the placeholders.
     with mock.patch("millsim.engine.simulation.check_particles_in_scene"):
-        sim = Simulation(scenario(mats, ps, walls, gravity=(0.3, -9.81), tangential=tangential,
-                                  rolling=rolling, normal=normal,
-                                  normal_stiffness=3e4 if normal == "hooke" else None))  # fmt: skip
+        sim = Simulation(
+            scenario(
+                mats,
+                ps,
+                walls,
+                gravity=(0.3, -9.81),
+                tangential=tangential,
+                rolling=rolling,
+                normal=normal,
+                normal_stiffness=3e4 if normal == "hooke" else None,
+            )
+        )
     sim.state.x[:] = x
     return sim
 
 
 @SETTINGS
-@given(seed=st.integers(0, 2**31), n=st.integers(2, 40),
-       tangential=st.sampled_from(["mindlin", "coulomb", "mindlin-deresiewicz"]),
-       rolling=st.sampled_from(["none", "constant", "epsd"]), with_wall=st.booleans(),
-       omega=st.floats(-5, 5), normal=st.sampled_from(["hertz", "hooke"]))  # fmt: skip
+@given(
+    seed=st.integers(0, 2**31),
+    n=st.integers(2, 40),
+    tangential=st.sampled_from(["mindlin", "coulomb", "mindlin-deresiewicz"]),
+    rolling=st.sampled_from(["none", "constant", "epsd"]),
+    with_wall=st.booleans(),
+    omega=st.floats(-5, 5),
+    normal=st.sampled_from(["hertz", "hooke"]),
+)
 def test_force_loop_equals_naive(seed, n, tangential, rolling, with_wall, omega, normal):
     sim = scene_sim(seed, n, tangential, rolling, with_wall, omega, normal)
     sim.sample()  # builds lists, evaluates forces at t = 0 with fresh history
@@ -153,8 +196,13 @@ def test_newton_third_law_and_rotation_invariance(seed, n, angle):
 
 
 @SETTINGS
-@given(seed=st.integers(0, 2**31), n=st.integers(1, 60), skin=st.floats(0.0, 0.02),
-       t=st.floats(0.0, 10.0), omega=st.floats(-5, 5))  # fmt: skip
+@given(
+    seed=st.integers(0, 2**31),
+    n=st.integers(1, 60),
+    skin=st.floats(0.0, 0.02),
+    t=st.floats(0.0, 10.0),
+    omega=st.floats(-5, 5),
+)
 def test_wall_candidates_equal_brute_force(seed, n, skin, t, omega):
     """Segments binned in the wall's body frame give the same candidates as all segments."""
     from millsim.contact.cells import build_wall_list, wall_segment_grid
@@ -175,9 +223,12 @@ def test_wall_candidates_equal_brute_force(seed, n, skin, t, omega):
     assert ok
     start, segs = z[0], z[1]
     fast = {(i, int(segs[q])) for i in range(n) for q in range(start[i], start[i + 1])}
-    slow = {(i, sg) for i in range(n) for sg in range(len(world))
-            if segment_distance2.py_func(s.x[i, 0], s.x[i, 1], world, sg)
-            < (s.radius[i] + skin) ** 2}  # fmt: skip
+    slow = {
+        (i, sg)
+        for i in range(n)
+        for sg in range(len(world))
+        if segment_distance2.py_func(s.x[i, 0], s.x[i, 1], world, sg) < (s.radius[i] + skin) ** 2
+    }
     assert fast == slow
 
 
@@ -227,12 +278,27 @@ def test_pair_constants_follow_the_lists_through_rebuilds():
     ps = []
     for k in range(64):  # on a grid 12.5 mm apart, radii 2-6 mm, random velocities
         gx, gy = (k % 8 - 3.5) * 0.0125, (k // 8 - 3.5) * 0.0125
-        ps.append(Particle("steel", float(rng.uniform(0.002, 0.006)), (gx, gy),
-                           tuple(rng.normal(0.0, 1.0, 2)), float(rng.normal(0.0, 50.0))))
+        ps.append(
+            Particle(
+                "steel",
+                float(rng.uniform(0.002, 0.006)),
+                (gx, gy),
+                tuple(rng.normal(0.0, 1.0, 2)),
+                float(rng.normal(0.0, 50.0)),
+            )
+        )
     mats = [steel(e=0.8, mu=0.3, mu_r=1e-3), steel("wall", e=0.8, mu=0.3, mu_r=1e-3)]
-    sim = Simulation(scenario(mats, ps, [box(half=0.06)], gravity=(0.0, -9.81),
-                              integrator="velocity-verlet", tangential="coulomb",
-                              rolling="constant"))  # fmt: skip
+    sim = Simulation(
+        scenario(
+            mats,
+            ps,
+            [box(half=0.06)],
+            gravity=(0.0, -9.81),
+            integrator="velocity-verlet",
+            tangential="coulomb",
+            rolling="constant",
+        )
+    )
     sim.advance(20000)  # 0.2 s: falling, colliding, settling into a heap
     assert sim.stats[integ.S_REBUILDS] > 5
     assert sim.diag[0] > 5  # contacts in this state
@@ -242,10 +308,15 @@ def test_pair_constants_follow_the_lists_through_rebuilds():
     v, w = s.v - 0.5 * dt * dt * s.b, s.w - 0.5 * dt * dt * s.bb
     # (coulomb and constant rolling keep no spring: the state alone sets the forces)
     force, torque = sim.force.copy(), sim.torque.copy()
-    compute_forces(sim.time, sim.time, *sim.force_args(s.x, v, w, np.zeros_like(s.x),
-                                                       np.zeros_like(s.w), sim.pstat[:0]),
-                   np.ones(sim.n_particles, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
-                   np.empty((0, N_CACHE_WALL)))  # fmt: skip
+    compute_forces(
+        sim.time,
+        sim.time,
+        *sim.force_args(s.x, v, w, np.zeros_like(s.x), np.zeros_like(s.w), sim.pstat[:0]),
+        np.ones(sim.n_particles, np.bool_),
+        False,
+        np.empty((0, N_CACHE_PAIR)),
+        np.empty((0, N_CACHE_WALL)),
+    )
     scale = float(np.abs(force).max())
     np.testing.assert_allclose(sim.force, force, rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(sim.torque, torque, rtol=0, atol=1e-9 * scale * 0.006)
@@ -264,17 +335,30 @@ def test_lists_keep_their_pair_constants_valid(tmp_path):
     def fresh(sim):
         c, s = sim.lists, sim.state
         pk = np.full((len(c.nb_j), N_PAIRK), np.nan)
-        pair_constants(c.nb_start, c.nb_j, s.radius, s.mass, s.inertia,
-                       int(sim.model.model_r), pk)  # fmt: skip
+        pair_constants(c.nb_start, c.nb_j, s.radius, s.mass, s.inertia, int(sim.model.model_r), pk)
         return pk[: c.nb_start[-1]]
 
     rng = np.random.default_rng(3)
-    ps = [Particle("steel", float(rng.uniform(0.002, 0.006)),
-                   ((k % 8 - 3.5) * 0.0125, (k // 8 - 3.5) * 0.0125),
-                   tuple(rng.normal(0.0, 1.0, 2))) for k in range(64)]  # fmt: skip
+    ps = [
+        Particle(
+            "steel",
+            float(rng.uniform(0.002, 0.006)),
+            ((k % 8 - 3.5) * 0.0125, (k // 8 - 3.5) * 0.0125),
+            tuple(rng.normal(0.0, 1.0, 2)),
+        )
+        for k in range(64)
+    ]
     mats = [steel(e=0.8, mu=0.3, mu_r=1e-3), steel("wall", e=0.8, mu=0.3, mu_r=1e-3)]
-    sim = Simulation(scenario(mats, ps, [box(half=0.06)], gravity=(0.0, -9.81),
-                              integrator="velocity-verlet", rolling="epsd"))  # fmt: skip
+    sim = Simulation(
+        scenario(
+            mats,
+            ps,
+            [box(half=0.06)],
+            gravity=(0.0, -9.81),
+            integrator="velocity-verlet",
+            rolling="epsd",
+        )
+    )
     sim.lists = ContactLists.empty(sim.n_particles, 1, 1)  # grown at the first build
     sim.advance(1)
     assert len(sim.lists.nb_j) > 1 and sim.lists.nb_start[-1] > 0
@@ -290,8 +374,14 @@ def test_lists_keep_their_pair_constants_valid(tmp_path):
 
 
 @SETTINGS
-@given(seed=st.integers(0, 2**31), n=st.integers(1, 150), ratio=st.sampled_from([1.0, 3.0, 10.0]),
-       skin=st.floats(0.0, 0.01), nt=st.integers(2, 4), tight=st.booleans())  # fmt: skip
+@given(
+    seed=st.integers(0, 2**31),
+    n=st.integers(1, 150),
+    ratio=st.sampled_from([1.0, 3.0, 10.0]),
+    skin=st.floats(0.0, 0.01),
+    nt=st.integers(2, 4),
+    tight=st.booleans(),
+)
 def test_threaded_builds_equal_the_serial_ones(seed, n, ratio, skin, nt, tight):
     """``build_pair_list_parallel`` / ``build_wall_list_parallel`` (ranges of rows, each
     into its part of the scratch, then placed in order) give the serial build's lists,
@@ -309,8 +399,9 @@ def test_threaded_builds_equal_the_serial_ones(seed, n, ratio, skin, nt, tight):
     x2 = x + np.random.default_rng(seed).normal(0.0, 0.2 * r.min(), x.shape)
 
     def lists(cap, width):  # (start, keys, history), or the scratch of the same shapes
-        return ListArrays(np.zeros(n + 1, np.int64), np.zeros(cap, np.int64),
-                          np.zeros((cap, width)))  # fmt: skip
+        return ListArrays(
+            np.zeros(n + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, width))
+        )
 
     def tag(z):  # history rows that name their entry
         start, key, hist = z
@@ -321,15 +412,15 @@ def test_threaded_builds_equal_the_serial_ones(seed, n, ratio, skin, nt, tight):
     need = build_pair_list(x, r, skin, lists(1, N_HIST), lists(1, N_HIST))[1]
     if tight:  # room for exactly the list: a range may outgrow its part
         threaded = lists(max(need, 1), N_HIST)
-        ok_t, k_t = build_pair_list_parallel(x, r, skin, threaded, lists(max(need, 1), N_HIST),
-                                             nt)  # fmt: skip
+        ok_t, k_t = build_pair_list_parallel(x, r, skin, threaded, lists(max(need, 1), N_HIST), nt)
         if ok_t:
             assert k_t == need
         else:  # nothing written, and enough asked for: the build fits once grown
             assert k_t >= need and not threaded[1].any()
             grown = lists(int(1.25 * k_t), N_HIST)
-            assert build_pair_list_parallel(x, r, skin, grown, lists(int(1.25 * k_t), N_HIST),
-                                            nt) == (True, need)  # fmt: skip
+            assert build_pair_list_parallel(
+                x, r, skin, grown, lists(int(1.25 * k_t), N_HIST), nt
+            ) == (True, need)
     cap = nt * (40 * n + 16)  # (room in every part for the builds below)
     serial, threaded = lists(cap, N_HIST), lists(cap, N_HIST)
     assert build_pair_list(x, r, skin, serial, lists(cap, N_HIST)) == (True, need)
@@ -354,8 +445,9 @@ def test_threaded_builds_equal_the_serial_ones(seed, n, ratio, skin, nt, tight):
     wcap = nt * nw * len(m.seg_local) + 1  # (room for every candidate in each range's part)
 
     def wl(cap):
-        return ListArrays(np.zeros(nw + 1, np.int64), np.zeros(cap, np.int64),
-                          np.zeros((cap, N_HIST)))  # fmt: skip
+        return ListArrays(
+            np.zeros(nw + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, N_HIST))
+        )
 
     ws, wt = wl(wcap), wl(wcap)
     wg = WallGrid(world, m.wall_center, m.wall_w, m.wall_ramp, *grid)
@@ -375,9 +467,12 @@ def test_threaded_builds_equal_the_serial_ones(seed, n, ratio, skin, nt, tight):
 
 
 @SETTINGS
-@given(seed=st.integers(0, 2**31), n=st.integers(8, 30),
-       tangential=st.sampled_from(["mindlin", "mindlin-deresiewicz"]),
-       rolling=st.sampled_from(["constant", "epsd"]))  # fmt: skip
+@given(
+    seed=st.integers(0, 2**31),
+    n=st.integers(8, 30),
+    tangential=st.sampled_from(["mindlin", "mindlin-deresiewicz"]),
+    rolling=st.sampled_from(["constant", "epsd"]),
+)
 def test_verlet_mode_forms_the_motion_the_plain_loop_is_given(seed, n, tangential, rolling):
     """In MODE_VERLET the force loop gets the half-step v, ω and a_n, α_n and forms the
     dashpots' velocity v + a dt/2 (ω likewise) and the displacement v dt itself
@@ -396,14 +491,32 @@ def test_verlet_mode_forms_the_motion_the_plain_loop_is_given(seed, n, tangentia
     h, dt = 0.5 * sim.dt, sim.dt
     t = 0.01
     out = []
-    for mode, motion in ((MODE_PLAIN, (v + h * a, w + h * al, dt * v, dt * w)),
-                         (MODE_VERLET, (v, w, a, al))):  # fmt: skip
+    for mode, motion in (
+        (MODE_PLAIN, (v + h * a, w + h * al, dt * v, dt * w)),
+        (MODE_VERLET, (v, w, a, al)),
+    ):
         args = sim.force_args(s.x, *motion, sim.pstat[:0])
         _forces_kernel(*model_codes(sim.model), mode)(
-            t + dt, t, *args, Incremental(np.ones(n, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
-                                          np.empty((0, N_CACHE_WALL)), np.zeros(0, np.int64)))
-        out.append((sim.force.copy(), sim.torque.copy(), sim.wall_torque.copy(),
-                    c.hist_t.copy(), c.whist_t.copy()))  # fmt: skip
+            t + dt,
+            t,
+            *args,
+            Incremental(
+                np.ones(n, np.bool_),
+                False,
+                np.empty((0, N_CACHE_PAIR)),
+                np.empty((0, N_CACHE_WALL)),
+                np.zeros(0, np.int64),
+            ),
+        )
+        out.append(
+            (
+                sim.force.copy(),
+                sim.torque.copy(),
+                sim.wall_torque.copy(),
+                c.hist_t.copy(),
+                c.whist_t.copy(),
+            )
+        )
     scale = float(np.abs(out[0][0]).max()) + 1e-30
     assume(sim.diag[0] > 0)  # (a scene with contacts)
     for k, (p, q) in enumerate(zip(*out, strict=True)):

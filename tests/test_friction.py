@@ -22,14 +22,25 @@ def resting_height(E_mat):
     return R - delta
 
 
-def floor_sim(v0, w0, mu, mu_r, tangential="mindlin", rolling="none",
-              integrator="newmark-iterative"):
+def floor_sim(
+    v0, w0, mu, mu_r, tangential="mindlin", rolling="none", integrator="newmark-iterative"
+):
     mat = steel(e=0.5, mu=mu, mu_r=mu_r)
     wall = box("wall", half=2.0, center=(0.0, 2.0))
     ps = [Particle("steel", R, (-1.0, resting_height(mat)), (v0, 0.0), w0)]
     mats = [mat, steel("wall", e=0.5, mu=mu, mu_r=mu_r)]
-    return Simulation(scenario(mats, ps, [wall], gravity=(0.0, -G), tangential=tangential,
-                               rolling=rolling, integrator=integrator, max_speed=1.0))  # fmt: skip
+    return Simulation(
+        scenario(
+            mats,
+            ps,
+            [wall],
+            gravity=(0.0, -G),
+            tangential=tangential,
+            rolling=rolling,
+            integrator=integrator,
+            max_speed=1.0,
+        )
+    )
 
 
 @pytest.mark.parametrize("tangential", ["mindlin", "coulomb", "mindlin-deresiewicz"])
@@ -80,8 +91,9 @@ def test_rolling_ball_stops_without_chatter():
 
 def drum(omega, nseg=64, radius=0.2):
     phi = np.linspace(0, 2 * np.pi, nseg, endpoint=False)
-    return Wall("wall", [(radius * math.cos(p), radius * math.sin(p)) for p in phi],
-                (0.0, 0.0), omega)  # fmt: skip
+    return Wall(
+        "wall", [(radius * math.cos(p), radius * math.sin(p)) for p in phi], (0.0, 0.0), omega
+    )
 
 
 @pytest.mark.parametrize("tangential", ["mindlin", "coulomb", "mindlin-deresiewicz"])
@@ -101,8 +113,13 @@ def test_rigidly_carried_ball_feels_no_friction(tangential, rolling):
     ang = math.pi / nseg  # middle of the first segment
     pos = (rho * math.cos(ang), rho * math.sin(ang))
     vel = (-omega * pos[1], omega * pos[0])
-    scn = scenario([mat, steel("wall", mu=0.5, mu_r=1e-3)], [Particle("steel", R, pos, vel, omega)],
-                   [drum(omega, nseg, rd)], tangential=tangential, rolling=rolling)  # fmt: skip
+    scn = scenario(
+        [mat, steel("wall", mu=0.5, mu_r=1e-3)],
+        [Particle("steel", R, pos, vel, omega)],
+        [drum(omega, nseg, rd)],
+        tangential=tangential,
+        rolling=rolling,
+    )
     sim = Simulation(scn)
     sim.sample()  # builds the lists and evaluates the forces at t = 0
     f = sim.force[0]
@@ -125,8 +142,10 @@ def test_history_of_an_ended_contact_is_zero(integrator):
     unloaded.  (The force loop stores zeros only into rows whose largest overlap H_DMAX
     is not zero: every contact's H_DMAX is > 0, even one whose overlap rounds to 0.)"""
     r, gap, v = 0.01, 1e-4, 1.0
-    ps = [Particle("steel", r, (-r - gap, -0.3 * r), (0.5 * v, 0.0)),
-          Particle("steel", r, (r + gap, 0.3 * r), (-0.5 * v, 0.0))]  # fmt: skip
+    ps = [
+        Particle("steel", r, (-r - gap, -0.3 * r), (0.5 * v, 0.0)),
+        Particle("steel", r, (r + gap, 0.3 * r), (-0.5 * v, 0.0)),
+    ]
     sim = Simulation(scenario([steel(e=0.5, mu=0.3, mu_r=1e-4)], ps, integrator=integrator))
     loaded = False
     started = False

@@ -88,7 +88,7 @@ def damage(ck: Path, kind: str, keep_digest: bool) -> None:
         data = bytearray(ck.read_bytes())
         n = min(64 * 1024, len(data) // 2)
         mid = len(data) // 2 - n // 2
-        data[mid: mid + n] = bytes(n)
+        data[mid : mid + n] = bytes(n)
         ck.write_bytes(bytes(data))
         return
     if kind == "header only":
@@ -120,15 +120,23 @@ def damage(ck: Path, kind: str, keep_digest: bool) -> None:
             del f.attrs[checkpoint.DIGEST]
 
 
-DAMAGE = ["zeros in the middle", "header only", "missing dataset", "unequal lengths",
-          "observer entry renamed", "observer entry of the wrong kind",
-          "observer of another class", "one number changed"]  # fmt: skip
+DAMAGE = [
+    "zeros in the middle",
+    "header only",
+    "missing dataset",
+    "unequal lengths",
+    "observer entry renamed",
+    "observer entry of the wrong kind",
+    "observer of another class",
+    "one number changed",
+]
 
 
 @pytest.mark.parametrize("keep_digest", [True, False], ids=["with digest", "without"])
 @pytest.mark.parametrize("kind", DAMAGE)
-def test_a_damaged_checkpoint_is_refused_in_one_line(kind, keep_digest, stopped_mill,
-                                                     tmp_path, capsys):  # fmt: skip
+def test_a_damaged_checkpoint_is_refused_in_one_line(
+    kind, keep_digest, stopped_mill, tmp_path, capsys
+):
     if not keep_digest and kind in ("zeros in the middle", "header only", "one number changed"):
         pytest.skip("damage of the file itself, not of one entry")
     run = copy(stopped_mill, tmp_path / "run")
@@ -184,8 +192,13 @@ def test_a_truncated_results_file_is_named_truncated_not_locked(stopped, tmp_pat
     run = copy(stopped, tmp_path / "run")
     with open(run / "results.h5", "r+b") as fh:
         fh.truncate(100000)
-    for command in (["plot"], ["export-vtk", "--quiet"], ["report", "--no-animation"],
-                    ["animate", "--quiet"], ["run", "--resume"]):  # fmt: skip
+    for command in (
+        ["plot"],
+        ["export-vtk", "--quiet"],
+        ["report", "--no-animation"],
+        ["animate", "--quiet"],
+        ["run", "--resume"],
+    ):
         rc, err = cli(capsys, *command, run)
         assert rc == 2 and len(err) == 1, (command, err)
         assert "truncated" in err[0] and "locked" not in err[0], (command, err)
@@ -210,14 +223,19 @@ def test_a_second_run_into_a_running_folder_is_refused(tmp_path, capsys):
     second = write(tmp_path / "second.toml", box(0.02))
     out = tmp_path / "D"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen([sys.executable, "-m", "millsim", "run", str(first), "--out",
-                             str(out), "--quiet"], env=env, stderr=subprocess.DEVNULL)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "millsim", "run", str(first), "--out", str(out), "--quiet"],
+        env=env,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
             try:
-                if json.loads((out / LOCK_NAME).read_text())["pid"] == proc.pid \
-                        and (out / "results.h5").exists():  # (locked, then written)
+                if (
+                    json.loads((out / LOCK_NAME).read_text())["pid"] == proc.pid
+                    and (out / "results.h5").exists()
+                ):  # (locked, then written)
                     break
             except (OSError, ValueError, KeyError):
                 pass
@@ -288,13 +306,17 @@ def test_a_case_whose_charge_cannot_be_made_fails_with_its_reason_once(tmp_path,
     assert failed.stat().st_mtime_ns == stamp  # not run again
 
 
-@pytest.mark.parametrize("address, words", [
-    ("not-a-url", "is not a scheduler's address"),
-    ("http://127.0.0.1:8786", "is not a scheduler's address"),
-    ("tcp://127.0.0.1:1", "no Dask scheduler answers there"),
-])  # fmt: skip
-def test_a_bad_scheduler_is_refused_at_once_before_anything_is_written(address, words, tmp_path,
-                                                                        capsys):  # fmt: skip
+@pytest.mark.parametrize(
+    "address, words",
+    [
+        ("not-a-url", "is not a scheduler's address"),
+        ("http://127.0.0.1:8786", "is not a scheduler's address"),
+        ("tcp://127.0.0.1:1", "no Dask scheduler answers there"),
+    ],
+)
+def test_a_bad_scheduler_is_refused_at_once_before_anything_is_written(
+    address, words, tmp_path, capsys
+):
     import time
 
     path = mill_sweep(tmp_path, {"mill.speed_fraction": [0.5]})
@@ -346,8 +368,9 @@ def test_one_value_given_as_int_and_float_is_one_case(tmp_path):
     with pytest.raises(ScenarioError, match="one value twice"):
         load_sweep(mill_sweep(tmp_path, {"mill.speed_fraction": [1, 1.0]}))
     with pytest.raises(ScenarioError, match="is the same scenario as case 0"):
-        load_sweep(mill_sweep(tmp_path, {"mill.speed_fraction": [1]},
-                              cases=[{"mill.speed_fraction": 1.0}]))  # fmt: skip
+        load_sweep(
+            mill_sweep(tmp_path, {"mill.speed_fraction": [1]}, cases=[{"mill.speed_fraction": 1.0}])
+        )
 
 
 # ------------------------------------------------------------------ 5: colours by material
@@ -364,8 +387,9 @@ def test_material_colours_are_by_name_the_same_in_every_frame(stopped, tmp_path,
 
     res = millsim.results.load(stopped)
     fr = res.frames[-1]
-    mixed = dataclasses.replace(fr, materials=np.array(["liner"] + ["steel"] * (len(fr.ids) - 1),
-                                                       dtype=object))  # fmt: skip
+    mixed = dataclasses.replace(
+        fr, materials=np.array(["liner"] + ["steel"] * (len(fr.ids) - 1), dtype=object)
+    )
     only = dataclasses.replace(fr, materials=np.array(["steel"] * len(fr.ids), dtype=object))
     steel = []
     for frame in (mixed, only):
@@ -377,8 +401,18 @@ def test_material_colours_are_by_name_the_same_in_every_frame(stopped, tmp_path,
     assert material_colors(res)["steel"] != material_colors(res)["liner"]
     rc, err = cli(capsys, "plot", stopped, "--color", "material", "--out", tmp_path / "m.png")
     assert rc == 0, err
-    rc, err = cli(capsys, "animate", stopped, "--color", "material", "--out",
-                  tmp_path / "m.gif", "--quiet", "--size", "120")  # fmt: skip
+    rc, err = cli(
+        capsys,
+        "animate",
+        stopped,
+        "--color",
+        "material",
+        "--out",
+        tmp_path / "m.gif",
+        "--quiet",
+        "--size",
+        "120",
+    )
     assert rc == 0 and (tmp_path / "m.gif").stat().st_size > 0, err
 
 
@@ -391,8 +425,9 @@ def test_the_snapshot_by_material_has_a_legend_of_names(stopped, tmp_path, monke
     real = matplotlib.figure.Figure.savefig
 
     def spy(fig, *a, **kw):
-        seen["legend"] = [t.get_text() for ax in fig.axes if ax.get_legend()
-                          for t in ax.get_legend().get_texts()]  # fmt: skip
+        seen["legend"] = [
+            t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()
+        ]
         seen["axes"] = len(fig.axes)
         return real(fig, *a, **kw)
 
@@ -406,10 +441,17 @@ def emptied_mill() -> dict:
     """A mill of ore only, every daughter below min_size: the first breakage of each
     ball sends all of it to the fines, and the mill is soon empty."""
     d = small_mill(0.3)
-    d["materials"].append({"name": "ore", "density": 2700.0, "youngs_modulus": 1e8,
-                           "poisson_ratio": 0.25, "restitution": 0.3, "sliding_friction": 0.3,
-                           "breakage": {"min_energy": 0.0, "selection": 1e6,
-                                        "min_size": 0.019}})  # fmt: skip
+    d["materials"].append(
+        {
+            "name": "ore",
+            "density": 2700.0,
+            "youngs_modulus": 1e8,
+            "poisson_ratio": 0.25,
+            "restitution": 0.3,
+            "sliding_friction": 0.3,
+            "breakage": {"min_energy": 0.0, "selection": 1e6, "min_size": 0.019},
+        }
+    )
     d["charge"] = [{"material": "ore", "fill_fraction": 0.2, "diameters": [0.02]}]
     d["output"] = {"frame_interval": 0.05}
     return d
@@ -419,8 +461,9 @@ def test_an_emptied_mill_has_no_regime_shoulder_or_toe_and_says_why(tmp_path, ca
     import warnings
 
     out = tmp_path / "E"
-    rc, err = cli(capsys, "run", write(tmp_path / "e.toml", emptied_mill()), "--out", out,
-                  "--quiet")  # fmt: skip
+    rc, err = cli(
+        capsys, "run", write(tmp_path / "e.toml", emptied_mill()), "--out", out, "--quiet"
+    )
     assert rc == 0, err
     s = json.loads((out / "summary.json").read_text())
     assert s["n_particles"] == 0 and s["fines_mass_kg"] > 0
@@ -438,28 +481,50 @@ def test_tavares_refuses_the_keys_it_does_not_use():
     from millsim import Scenario
     from millsim.errors import ScenarioError
 
-    tavares = {"model": "tavares", "e_inf": 20.0, "d0": 0.01, "phi": 1.0, "sigma": 0.6,
-               "e_max_ratio": 8.0, "gamma": 2.0, "t10_a": 0.45, "t10_b": 0.8,
-               "min_size": 0.002}  # fmt: skip
+    tavares = {
+        "model": "tavares",
+        "e_inf": 20.0,
+        "d0": 0.01,
+        "phi": 1.0,
+        "sigma": 0.6,
+        "e_max_ratio": 8.0,
+        "gamma": 2.0,
+        "t10_a": 0.45,
+        "t10_b": 0.8,
+        "min_size": 0.002,
+    }
 
     def scene(**extra) -> dict:
-        return {"materials": [{"name": "ore", "density": 2700.0, "youngs_modulus": 5e7,
-                               "poisson_ratio": 0.25, "restitution": 0.3,
-                               "breakage": {**tavares, **extra}}],
-                "particles": [{"material": "ore", "radius": 0.01, "position": [0.0, 0.0]}]}
+        return {
+            "materials": [
+                {
+                    "name": "ore",
+                    "density": 2700.0,
+                    "youngs_modulus": 5e7,
+                    "poisson_ratio": 0.25,
+                    "restitution": 0.3,
+                    "breakage": {**tavares, **extra},
+                }
+            ],
+            "particles": [{"material": "ore", "radius": 0.01, "position": [0.0, 0.0]}],
+        }
 
     Scenario.from_dict(scene())
     for key, value in (("split", "random"), ("inherit_damage", True)):
-        with pytest.raises(ScenarioError, match=f"breakage.{key} = .*is not used by model "
-                                                "'tavares'"):  # fmt: skip
+        with pytest.raises(
+            ScenarioError, match=f"breakage.{key} = .*is not used by model 'tavares'"
+        ):
             Scenario.from_dict(scene(**{key: value}))
 
 
-@pytest.mark.parametrize("entry, key", [
-    ({"fill_fraction": 1e-6}, "charge[0].fill_fraction"),
-    ({"mass": 1e-9}, "charge[0].mass"),
-    ({"mass": 0.003}, "charge[0].mass"),  # (a quarter of one 20 mm ball)
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "entry, key",
+    [
+        ({"fill_fraction": 1e-6}, "charge[0].fill_fraction"),
+        ({"mass": 1e-9}, "charge[0].mass"),
+        ({"mass": 0.003}, "charge[0].mass"),  # (a quarter of one 20 mm ball)
+    ],
+)
 def test_a_charge_of_less_than_half_a_particle_is_refused(entry, key, tmp_path, capsys):
     d = small_mill()
     d["charge"] = [{"material": "steel", "diameters": [0.02], **entry}]

@@ -67,7 +67,7 @@ def test_no_import_circle():
         path.append(m)
         for d in sorted(graph[m]):
             if state.get(d) == 1:
-                raise AssertionError("import circle: " + " -> ".join(path[path.index(d):] + [d]))
+                raise AssertionError("import circle: " + " -> ".join(path[path.index(d) :] + [d]))
             if d not in state:
                 walk(d)
         path.pop()
@@ -94,7 +94,8 @@ def test_reading_a_scenario_loads_no_kernel():
         assert "numba" not in outer, f"{m} imports numba"
         todo += [d for d in inner if d != "millsim"]
     assert "millsim.scenario.spec" in seen and not any(
-        m.startswith(("millsim.engine", "millsim.contact")) for m in seen), sorted(seen)
+        m.startswith(("millsim.engine", "millsim.contact")) for m in seen
+    ), sorted(seen)
 
 
 def test_the_engine_imports_nothing_above_it():

@@ -24,8 +24,9 @@ def _cache(tmp_path_factory, monkeypatch):
 # ------------------------------------------------------------------ geometry
 @pytest.mark.parametrize("face_angle", [0.0, 20.0])
 def test_shell_with_lifters_is_a_valid_polygon_with_the_given_bars(face_angle):
-    spec = MillSpec(0.5, "steel", 0.75,
-                    lifters=Lifters(count=8, height=0.04, width=0.03, face_angle=face_angle))
+    spec = MillSpec(
+        0.5, "steel", 0.75, lifters=Lifters(count=8, height=0.04, width=0.03, face_angle=face_angle)
+    )
     g = shell_polygon(spec, 0.01)
     check_polygon([tuple(v) for v in g.vertices], "shell")  # closed, no crossings
     r = np.linalg.norm(g.vertices, axis=1)
@@ -61,14 +62,27 @@ def test_charge_sizes_follow_mass_fractions():
 
 
 # ------------------------------------------------------------------ scenes
-def mill_scenario(phi, duration, *, fill=0.3, integrator="velocity-verlet", lifters=True,
-                  average_after="auto", d=0.02):  # fmt: skip
+def mill_scenario(
+    phi,
+    duration,
+    *,
+    fill=0.3,
+    integrator="velocity-verlet",
+    lifters=True,
+    average_after="auto",
+    d=0.02,
+):
     return Scenario(
         materials=[STEEL, Material("liner", 7800.0, 1e8, 0.3, 0.5, 0.5, 5e-4)],
         simulation=SimulationSettings(duration=duration, integrator=integrator),
-        mill=MillSpec(0.5, "liner", phi, ramp_time=0.2, average_after=average_after,
-                      lifters=Lifters(count=8, height=0.03, width=0.03, face_angle=10.0)
-                      if lifters else None),
+        mill=MillSpec(
+            0.5,
+            "liner",
+            phi,
+            ramp_time=0.2,
+            average_after=average_after,
+            lifters=Lifters(count=8, height=0.03, width=0.03, face_angle=10.0) if lifters else None,
+        ),
         charge=[Charge("steel", fill_fraction=fill, diameters=[d])],
     )
 
@@ -99,18 +113,21 @@ def one_ball(phi):
     omega = phi * math.sqrt(2 * G / (D - DB))
     ang = math.radians(-90) + (W / 2 + DB / 2 + 5e-4) / rc  # just ahead of the bottom lifter
     pos = (0.999 * rc * math.cos(ang), 0.999 * rc * math.sin(ang))
-    scn = Scenario(materials=[mat], particles=[Particle("steel", DB / 2, pos,
-                   (-omega * pos[1], omega * pos[0]), omega)],
-                   simulation=SimulationSettings(duration=3.0, integrator="newmark-iterative"),
-                   mill=MillSpec(D, "steel", phi, lifters=Lifters(count=8, height=H, width=W)))
+    scn = Scenario(
+        materials=[mat],
+        particles=[Particle("steel", DB / 2, pos, (-omega * pos[1], omega * pos[0]), omega)],
+        simulation=SimulationSettings(duration=3.0, integrator="newmark-iterative"),
+        mill=MillSpec(D, "steel", phi, lifters=Lifters(count=8, height=H, width=W)),
+    )
     return Simulation(scn), rc, omega
 
 
 def touches_shell(sim):
     """Whether the ball overlaps a shell (not lifter) segment."""
     m = sim.model
-    place_segments(sim.time, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp,
-                   sim.seg_world)  # fmt: skip
+    place_segments(
+        sim.time, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp, sim.seg_world
+    )
     segs = sim.seg_world[sim.mill.geometry.kinds == 0]
     p0, e = segs[:, :2], segs[:, 2:] - segs[:, :2]
     x = sim.state.x[0]
@@ -126,6 +143,7 @@ def psi(x):
 
 def parabola_landing(x0, v0, rc):
     """Where free flight from (x0, v0) meets the circle of radius rc again (angle from top)."""
+
     def f(t):
         p = x0 + v0 * t + 0.5 * np.array([0.0, -G]) * t * t
         return float(p @ p) - rc * rc
@@ -202,8 +220,11 @@ def test_regimes_and_shoulder_rise_with_speed():
     assert res[0.3]["regime"] == "cascading"
     assert res[0.85]["regime"] == "cataracting"
     assert res[1.5]["regime"] == "centrifuging"
-    assert res[0.3]["shoulder_angle_deg"] < res[0.6]["shoulder_angle_deg"] < \
-        res[0.85]["shoulder_angle_deg"]  # fmt: skip
+    assert (
+        res[0.3]["shoulder_angle_deg"]
+        < res[0.6]["shoulder_angle_deg"]
+        < res[0.85]["shoulder_angle_deg"]
+    )
     for phi in (0.3, 0.6, 0.85):
         assert 180.0 < res[phi]["toe_angle_deg"] < 270.0
         assert res[phi]["power_W"] > 0
@@ -211,10 +232,21 @@ def test_regimes_and_shoulder_rise_with_speed():
 
 # ------------------------------------------------------------------ bad input
 BASE = {
-    "materials": [{"name": "steel", "density": 7800.0, "youngs_modulus": 1e8,
-                   "poisson_ratio": 0.3, "restitution": 0.5}],  # fmt: skip
-    "mill": {"diameter": 0.5, "speed_fraction": 0.75, "material": "steel",
-             "lifters": {"count": 8, "height": 0.03, "width": 0.03}},  # fmt: skip
+    "materials": [
+        {
+            "name": "steel",
+            "density": 7800.0,
+            "youngs_modulus": 1e8,
+            "poisson_ratio": 0.3,
+            "restitution": 0.5,
+        }
+    ],
+    "mill": {
+        "diameter": 0.5,
+        "speed_fraction": 0.75,
+        "material": "steel",
+        "lifters": {"count": 8, "height": 0.03, "width": 0.03},
+    },
     "charge": [{"material": "steel", "fill_fraction": 0.3, "diameters": [0.02]}],
 }
 
@@ -231,17 +263,20 @@ def edit(path, value):
     return d
 
 
-@pytest.mark.parametrize(("path", "value", "key", "words"), [
-    ("charge.0.fill_fraction", 1.2, "charge[0].fill_fraction", "(0, 1]"),
-    ("mill.lifters.height", 0.3, "mill.lifters.height", "lower than the shell radius"),
-    ("mill.speed_fraction", -0.5, "mill.speed_fraction", "[0, 10]"),
-    ("mill.liner", {"vertex": [[0, 0]]}, "mill.liner.vertex", "unknown key"),
-    ("mill.lifters.width", 0.2, "mill.lifters.width", "do not fit"),
-    ("mill.rpm", 30.0, "mill", "exactly one of speed_fraction"),
-    ("charge.0.mass_fractions", [0.5, 0.5], "charge[0].mass_fractions", "one per diameter"),
-    ("charge.0.count", 100, "charge[0]", "exactly one of fill_fraction, count, mass or"),
-    ("mill.diameter", 0.0, "mill.diameter", "[0.001, 100]"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("path", "value", "key", "words"),
+    [
+        ("charge.0.fill_fraction", 1.2, "charge[0].fill_fraction", "(0, 1]"),
+        ("mill.lifters.height", 0.3, "mill.lifters.height", "lower than the shell radius"),
+        ("mill.speed_fraction", -0.5, "mill.speed_fraction", "[0, 10]"),
+        ("mill.liner", {"vertex": [[0, 0]]}, "mill.liner.vertex", "unknown key"),
+        ("mill.lifters.width", 0.2, "mill.lifters.width", "do not fit"),
+        ("mill.rpm", 30.0, "mill", "exactly one of speed_fraction"),
+        ("charge.0.mass_fractions", [0.5, 0.5], "charge[0].mass_fractions", "one per diameter"),
+        ("charge.0.count", 100, "charge[0]", "exactly one of fill_fraction, count, mass or"),
+        ("mill.diameter", 0.0, "mill.diameter", "[0.001, 100]"),
+    ],
+)
 def test_bad_mill_input_is_rejected(path, value, key, words):
     with pytest.raises(ScenarioError) as err:
         Scenario.from_dict(edit(path, value))
@@ -263,9 +298,25 @@ def test_scan_command_writes_table_and_plot(tmp_path):
     import subprocess
     import sys
 
-    proc = subprocess.run([sys.executable, "-m", "millsim.cli", "scan", "examples/lab_mill.toml",
-                           "--speeds", "0.4,1.4", "--duration", "0.4", "--out", str(tmp_path),
-                           "--quiet"], capture_output=True, text=True, timeout=600)  # fmt: skip
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "millsim.cli",
+            "scan",
+            "examples/lab_mill.toml",
+            "--speeds",
+            "0.4,1.4",
+            "--duration",
+            "0.4",
+            "--out",
+            str(tmp_path),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr
     rows = list(csv.DictReader((tmp_path / "scan.csv").open()))
     assert [float(r["speed_fraction"]) for r in rows] == pytest.approx([0.4, 1.4])
@@ -307,11 +358,14 @@ def test_long_values_are_cut_in_messages():
     assert len(str(err.value)) < 300 and "…" in str(err.value)
 
 
-@pytest.mark.parametrize(("arc", "expected"), [
-    ((230, 400), (40.0, 230.0)),     # through the bottom, up to 40° on the rising side
-    ((280, 330), (-30.0, 280.0)),    # a thin charge carried off the bottom
-    ((0, 360), (math.nan, math.nan)),  # the whole shell lined: centrifuging
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("arc", "expected"),
+    [
+        ((230, 400), (40.0, 230.0)),  # through the bottom, up to 40° on the rising side
+        ((280, 330), (-30.0, 280.0)),  # a thin charge carried off the bottom
+        ((0, 360), (math.nan, math.nan)),  # the whole shell lined: centrifuging
+    ],
+)
 def test_shoulder_and_toe_from_band_occupancy(arc, expected):
     from millsim.mill.observers import BIN_DEG, OCC_BLOCKS, MillObserver
 

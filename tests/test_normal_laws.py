@@ -33,8 +33,9 @@ def wall_overlap(sim):
 
 
 def hooke(e=1.0, v=1.0, integrator="newmark-iterative", damping="auto", **kw):
-    return head_on(e=e, v=v, integrator=integrator, normal="hooke", normal_stiffness=KN,
-                   damping=damping, **kw)  # fmt: skip
+    return head_on(
+        e=e, v=v, integrator=integrator, normal="hooke", normal_stiffness=KN, damping=damping, **kw
+    )
 
 
 @pytest.mark.parametrize("integrator", INTEGRATORS)
@@ -69,8 +70,14 @@ def test_hooke_restitution_pair_and_wall(e, integrator):
         sim = hooke(e=e, v=v, integrator=integrator, max_speed=2.0, steps_per_contact=400)
         collide(sim, overlap_pair)
         assert (sim.state.v[1, 0] - sim.state.v[0, 0]) / v == pytest.approx(e, rel=0.01)
-    sim = on_wall(e=e, v=1.0, integrator=integrator, normal="hooke", normal_stiffness=KN,
-                  steps_per_contact=400)  # fmt: skip
+    sim = on_wall(
+        e=e,
+        v=1.0,
+        integrator=integrator,
+        normal="hooke",
+        normal_stiffness=KN,
+        steps_per_contact=400,
+    )
     collide(sim, wall_overlap)
     assert sim.state.v[0, 1] / 1.0 == pytest.approx(e, rel=0.01)
 
@@ -111,9 +118,11 @@ def test_auto_step_and_deepest_impact_follow_the_law():
     hz = head_on()
     es = effective_young(steel(), steel())
     assert hz.shortest.t_c == pytest.approx(
-        contact_time(NORMAL["hertz"], mstar, R / 2, es, 0.0, hz.shortest.speed), rel=1e-12)
+        contact_time(NORMAL["hertz"], mstar, R / 2, es, 0.0, hz.shortest.speed), rel=1e-12
+    )
     assert max_overlap(NORMAL["hooke"], mstar, R / 2, es, KN, 2.0) == pytest.approx(
-        2.0 * math.sqrt(mstar / KN))
+        2.0 * math.sqrt(mstar / KN)
+    )
     with pytest.raises(ScenarioError, match="contact.normal_stiffness"):
         head_on(v=50.0, normal="hooke", normal_stiffness=10.0, max_speed=50.0)
 
@@ -142,8 +151,17 @@ def test_hooke_in_a_box_loses_no_energy_undamped():
     ps = [Particle("steel", R, x, tuple(rng.normal(0, 0.3, 2))) for x in xs]
     from helpers import scenario
 
-    sim = Simulation(scenario(mats, ps, [box()], gravity=(0.0, -9.81), normal="hooke",
-                              normal_stiffness=KN, damping="none"))  # fmt: skip
+    sim = Simulation(
+        scenario(
+            mats,
+            ps,
+            [box()],
+            gravity=(0.0, -9.81),
+            normal="hooke",
+            normal_stiffness=KN,
+            damping="none",
+        )
+    )
     e0 = sum(energies(sim))
     sim.advance(4000)
     assert sum(energies(sim)) == pytest.approx(e0, rel=0.005)
@@ -151,15 +169,26 @@ def test_hooke_in_a_box_loses_no_energy_undamped():
 
 def test_bad_normal_and_damping_keys():
     """The keys of the two slots are checked before anything runs, naming the key."""
-    base = {"materials": [{"name": "s", "density": 7800.0, "youngs_modulus": 1e8,
-                           "poisson_ratio": 0.3, "restitution": 0.5}],
-            "particles": [{"material": "s", "radius": 0.01, "position": [0.0, 0.0]}],
-            "simulation": {"dt": 1e-5, "duration": 0.01}}  # fmt: skip
-    cases = [({"normal": "hooke"}, "contact.normal_stiffness = None: required"),
-             ({"normal_stiffness": 1e5}, 'contact.normal_stiffness.*normal = "hooke"'),
-             ({"normal": "hooke", "normal_stiffness": -1.0}, "contact.normal_stiffness"),
-             ({"damping": "rayleigh"}, "contact.damping.*'tsuji'"),
-             ({"normal": "jkr"}, "contact.normal.*'hooke'")]
+    base = {
+        "materials": [
+            {
+                "name": "s",
+                "density": 7800.0,
+                "youngs_modulus": 1e8,
+                "poisson_ratio": 0.3,
+                "restitution": 0.5,
+            }
+        ],
+        "particles": [{"material": "s", "radius": 0.01, "position": [0.0, 0.0]}],
+        "simulation": {"dt": 1e-5, "duration": 0.01},
+    }
+    cases = [
+        ({"normal": "hooke"}, "contact.normal_stiffness = None: required"),
+        ({"normal_stiffness": 1e5}, 'contact.normal_stiffness.*normal = "hooke"'),
+        ({"normal": "hooke", "normal_stiffness": -1.0}, "contact.normal_stiffness"),
+        ({"damping": "rayleigh"}, "contact.damping.*'tsuji'"),
+        ({"normal": "jkr"}, "contact.normal.*'hooke'"),
+    ]
     for contact, pattern in cases:
         with pytest.raises(ScenarioError, match=pattern):
             Scenario.from_dict({**base, "contact": contact})

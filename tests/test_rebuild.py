@@ -21,18 +21,29 @@ SKIN = 1e-3
 DT = 1e-4
 
 
-def check(x, v, a, x_build, *, t=0.0, wall_w=(), rmax=(), bounds=(-1.0, 1.0, -1.0, 1.0),
-          exact=False):  # fmt: skip
+def check(
+    x, v, a, x_build, *, t=0.0, wall_w=(), rmax=(), bounds=(-1.0, 1.0, -1.0, 1.0), exact=False
+):
     n_w = len(wall_w)
     stats = np.zeros(integ.N_STATS)
     watch = np.zeros(integ.N_WATCH)
     none = np.zeros(0)
-    R = Rebuild(SKIN, x_build, np.zeros(n_w), np.array(bounds), np.array(rmax, float), none,
-                none.astype(np.int64), none.astype(np.int64), none.astype(np.int64))
+    R = Rebuild(
+        SKIN,
+        x_build,
+        np.zeros(n_w),
+        np.array(bounds),
+        np.array(rmax, float),
+        none,
+        none.astype(np.int64),
+        none.astype(np.int64),
+        none.astype(np.int64),
+    )
     n, z1 = len(x), np.zeros(len(x))
     S = Motion(x, v, a, np.zeros_like(x), z1, z1, z1, z1, z1, z1, z1, np.zeros(n, np.int64))
-    status = integ.check_lists(t, DT, S, R, np.array(wall_w, float), np.zeros(n_w), stats,
-                               watch, exact)  # fmt: skip
+    status = integ.check_lists(
+        t, DT, S, R, np.array(wall_w, float), np.zeros(n_w), stats, watch, exact
+    )
     return status, stats, watch
 
 

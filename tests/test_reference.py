@@ -49,11 +49,13 @@ def test_hogg_fuerstenau_torque_arm():
     n = 0.7477319
     by_hand = 2 * math.pi * n * RHO * area * G * r_g * math.sin(math.radians(40.0))
     assert reference.hogg_fuerstenau_power(D, J, PHI, RHO, repose_deg=40.0) == pytest.approx(
-        by_hand, rel=1e-5)  # fmt: skip
+        by_hand, rel=1e-5
+    )
     # the default angle of repose: the chord from Morrell's toe to his shoulder
     alpha = 0.5 * (4.045137 + 0.825939) - 0.5 * math.pi
     assert reference.hogg_fuerstenau_power(D, J, PHI, RHO) == pytest.approx(
-        by_hand * math.sin(alpha) / math.sin(math.radians(40.0)), rel=1e-5)  # fmt: skip
+        by_hand * math.sin(alpha) / math.sin(math.radians(40.0)), rel=1e-5
+    )
 
 
 def test_morrell_power_step_by_step():
@@ -67,12 +69,21 @@ def test_morrell_power_step_by_step():
     tf = math.sqrt(2 * rbar * (math.sin(shoulder) - math.sin(toe)) / G)
     beta = tc / (tf + tc)
     ri = rm * math.sqrt(1 - 2 * math.pi * beta * J / span)
-    z = 0.7 ** 0.4532
+    z = 0.7**0.4532
     assert (rbar, tc, tf, beta, ri, z) == pytest.approx(
-        (0.202541, 1.304341, 0.250588, 0.838843, 0.173916, 0.850743), rel=1e-5)  # fmt: skip
+        (0.202541, 1.304341, 0.250588, 0.838843, 0.173916, 0.850743), rel=1e-5
+    )
     lever = rm - z * ri
-    pot = (math.pi * G * n * rm * RHO / (3 * lever) * (2 * rm**3 - 3 * z * rm**2 * ri
-           + ri**3 * (3 * z - 2)) * (math.sin(shoulder) - math.sin(toe)))  # fmt: skip
+    pot = (
+        math.pi
+        * G
+        * n
+        * rm
+        * RHO
+        / (3 * lever)
+        * (2 * rm**3 - 3 * z * rm**2 * ri + ri**3 * (3 * z - 2))
+        * (math.sin(shoulder) - math.sin(toe))
+    )
     kin = RHO * (math.pi * n * rm / lever) ** 3 * (lever**4 - ri**4 * (z - 1) ** 4)
     assert reference.morrell_power(D, J, PHI, RHO) == pytest.approx(pot + kin, rel=1e-5)
     assert pot + kin == pytest.approx(938.9, rel=1e-3)
@@ -86,4 +97,5 @@ def test_power_scales_with_bulk_density_and_peaks_below_critical():
 
 def test_slice_bulk_density():
     assert reference.slice_bulk_density(10.0, 0.02, 0.5, 0.3) == pytest.approx(
-        10.0 / (0.02 * 0.3 * math.pi * 0.0625), rel=1e-12)  # fmt: skip
+        10.0 / (0.02 * 0.3 * math.pi * 0.0625), rel=1e-12
+    )

@@ -22,8 +22,13 @@ def small_mill(integrator):
     scn = Scenario(
         materials=[Material("steel", 7800.0, 1e8, 0.3, 0.5, 0.3, 5e-4)],
         simulation=SimulationSettings(duration=0.6, integrator=integrator),
-        mill=MillSpec(0.3, "steel", 0.8, ramp_time=0.1,
-                      lifters=Lifters(count=6, height=0.02, width=0.02, face_angle=5.0)),
+        mill=MillSpec(
+            0.3,
+            "steel",
+            0.8,
+            ramp_time=0.1,
+            lifters=Lifters(count=6, height=0.02, width=0.02, face_angle=5.0),
+        ),
         charge=[Charge("steel", fill_fraction=0.2, diameters=[0.02])],
     )
     scn.output.frame_interval = 0.05
@@ -33,8 +38,9 @@ def small_mill(integrator):
 
 def read_frames(path):
     with h5py.File(path) as f:
-        return {k: f["frames"][k][:] for k in f["frames"]}, {k: f["series"][k][:]
-                                                               for k in f["series"]}
+        return {k: f["frames"][k][:] for k in f["frames"]}, {
+            k: f["series"][k][:] for k in f["series"]
+        }
 
 
 @pytest.mark.parametrize("integrator", INTEGRATORS)
@@ -76,12 +82,20 @@ def test_cli_resume(tmp_path):
     path = tmp_path / "mill.toml"
     path.write_text(dumps(scn.to_dict()))
     out = tmp_path / "run"
-    proc = subprocess.run([sys.executable, "-m", "millsim.cli", "run", str(path), "--out",
-                           str(out), "--quiet"], capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "-m", "millsim.cli", "run", str(path), "--out", str(out), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr
     assert (out / "checkpoint.h5").exists()
-    proc = subprocess.run([sys.executable, "-m", "millsim.cli", "run", "--resume", str(out),
-                           "--quiet"], capture_output=True, text=True, timeout=600)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "millsim.cli", "run", "--resume", str(out), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr  # resuming a finished run changes nothing
     assert millsim.results.load(out).summary["status"] == "ok"
     # a checkpoint of another format: one clear message, exit 2, nothing touched
@@ -90,8 +104,12 @@ def test_cli_resume(tmp_path):
     with h5py.File(out / "checkpoint.h5", "a") as f:
         f.attrs["format"] = "millsim-checkpoint-1"
     before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
-    proc = subprocess.run([sys.executable, "-m", "millsim.cli", "run", "--resume", str(out),
-                           "--quiet"], capture_output=True, text=True, timeout=600)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "millsim.cli", "run", "--resume", str(out), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert "millsim-checkpoint-1" in proc.stderr and "rerun it from the start" in proc.stderr
@@ -118,8 +136,10 @@ def test_killed_run_is_readable_and_resumes_to_the_same_result(tmp_path):
     ref = Simulation(Scenario.from_toml(path)).run(out=tmp_path / "ref")
     out = tmp_path / "killed"
     env = {**os.environ, "MILLSIM_CACHE": os.environ["MILLSIM_CACHE"]}
-    proc = subprocess.Popen([sys.executable, "-m", "millsim.cli", "run", str(path), "--out",
-                             str(out), "--quiet"], env=env)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "millsim.cli", "run", str(path), "--out", str(out), "--quiet"],
+        env=env,
+    )
     ck = out / "checkpoint.h5"
     deadline = time.time() + 120
     first = None
@@ -137,12 +157,23 @@ def test_killed_run_is_readable_and_resumes_to_the_same_result(tmp_path):
     proc.wait()
     res = millsim.results.load(out)  # readable after the kill
     assert 0 < len(res.frames) < 31 and res.summary == {}
-    again = subprocess.run([sys.executable, "-m", "millsim.cli", "run", "--resume", str(out),
-                            "--quiet"], capture_output=True, text=True, env=env, timeout=600)
+    again = subprocess.run(
+        [sys.executable, "-m", "millsim.cli", "run", "--resume", str(out), "--quiet"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
     assert again.returncode == 0, again.stderr
     s = millsim.results.load(out).summary
-    for k in ("torque_Nm", "power_W", "toe_angle_deg", "energy_balance_error", "time_s",
-              "collisions_particle_particle"):  # fmt: skip
+    for k in (
+        "torque_Nm",
+        "power_W",
+        "toe_angle_deg",
+        "energy_balance_error",
+        "time_s",
+        "collisions_particle_particle",
+    ):
         assert s[k] == ref[k] or (s[k] != s[k] and ref[k] != ref[k]), k
 
 

@@ -16,16 +16,37 @@ from millsim import Particle, Scenario, Simulation, SimulationError
 from millsim.engine.scene import ContactLists
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
-SUMMARY_KEYS = {"dt", "steps", "integrator", "mean_iterations", "max_iterations", "wall_time_s",
-                "particle_steps_per_s", "kinetic_energy_J"}  # fmt: skip
+SUMMARY_KEYS = {
+    "dt",
+    "steps",
+    "integrator",
+    "mean_iterations",
+    "max_iterations",
+    "wall_time_s",
+    "particle_steps_per_s",
+    "kinetic_energy_J",
+}
 
 
 def small_box(duration=0.05, integrator="newmark-iterative", n=12, seed=0):
     rng = np.random.default_rng(seed)
-    ps = [Particle("steel", 0.01, (-0.188 + 0.022 * (k % 6), -0.188 + 0.022 * (k // 6)),
-                   tuple(rng.normal(0, 0.3, 2))) for k in range(n)]  # fmt: skip
-    return scenario([steel(), steel("wall")], ps, [box(omega=2.0)], gravity=(0, -9.81),
-                    integrator=integrator, duration=duration)  # fmt: skip
+    ps = [
+        Particle(
+            "steel",
+            0.01,
+            (-0.188 + 0.022 * (k % 6), -0.188 + 0.022 * (k // 6)),
+            tuple(rng.normal(0, 0.3, 2)),
+        )
+        for k in range(n)
+    ]
+    return scenario(
+        [steel(), steel("wall")],
+        ps,
+        [box(omega=2.0)],
+        gravity=(0, -9.81),
+        integrator=integrator,
+        duration=duration,
+    )
 
 
 def test_run_writes_results_that_load(tmp_path):
@@ -116,8 +137,9 @@ def test_calls_of_any_length_give_the_same_run(integrator):
 def test_escaping_particle_stops_run_and_keeps_results(tmp_path):
     ps = [Particle("steel", 0.01, (0.0, 0.0)), Particle("steel", 0.01, (0.5, 0.0), (50.0, 0.0))]
     # (stiff steel: soft balls at 50 m/s would press 114 % of a radius, refused up front)
-    scn = scenario([steel(E=2e11), steel("wall", E=2e11)], ps, [box(half=0.2)], max_speed=50.0,
-                   duration=0.1)  # fmt: skip
+    scn = scenario(
+        [steel(E=2e11), steel("wall", E=2e11)], ps, [box(half=0.2)], max_speed=50.0, duration=0.1
+    )
     scn.output.frame_interval = 0.002
     with pytest.raises(SimulationError, match=r"particle 1 at .* left the domain"):
         Simulation(scn).run(out=tmp_path)
@@ -139,10 +161,12 @@ def test_unresolved_impact_is_reported():
 def test_unresolved_impact_between_particles_names_them():
     """The force loop keeps only the largest overlap ratio; the pair it belongs to is
     found when the run stops (``forces.largest_overlap``)."""
-    ps = [Particle("steel", 0.01, (-0.1, 0.0), (0.0, 0.0)),
-          Particle("steel", 0.01, (0.0, 0.05), (0.0, 0.0)),  # a bystander
-          Particle("steel", 0.008, (0.03, 0.0), (-60.0, 0.0)),
-          Particle("steel", 0.01, (0.06, 0.0), (0.0, 0.0))]  # fmt: skip
+    ps = [
+        Particle("steel", 0.01, (-0.1, 0.0), (0.0, 0.0)),
+        Particle("steel", 0.01, (0.0, 0.05), (0.0, 0.0)),  # a bystander
+        Particle("steel", 0.008, (0.03, 0.0), (-60.0, 0.0)),
+        Particle("steel", 0.01, (0.06, 0.0), (0.0, 0.0)),
+    ]
     scn = scenario([steel(E=1e6), steel("wall", E=1e6)], ps, [box(half=0.2)], max_speed=0.5)
     with pytest.raises(SimulationError, match="cannot resolve this impact") as err:
         Simulation(scn).run()
@@ -167,13 +191,16 @@ def test_file_cut_short_by_a_kill_is_read(tmp_path):
 
 
 def test_python_api_is_as_simple_as_the_file():
-    scn = Scenario(materials=[millsim.Material("steel", 7800.0, 1e8, 0.3, 0.5)],
-                   particles=[Particle("steel", 0.01, (0.0, 0.0), (0.0, 1.0))])  # fmt: skip
+    scn = Scenario(
+        materials=[millsim.Material("steel", 7800.0, 1e8, 0.3, 0.5)],
+        particles=[Particle("steel", 0.01, (0.0, 0.0), (0.0, 1.0))],
+    )
     scn.simulation.duration = 0.1
     summary = millsim.run(scn)
     # free flight under gravity: v(t) = v0 - g t
     assert summary["kinetic_energy_J"] == pytest.approx(
-        0.5 * 4 / 3 * np.pi * 7800 * 1e-6 * (1.0 - 9.81 * summary["time_s"]) ** 2, rel=1e-9)
+        0.5 * 4 / 3 * np.pi * 7800 * 1e-6 * (1.0 - 9.81 * summary["time_s"]) ** 2, rel=1e-9
+    )
 
 
 @pytest.mark.parametrize("example", sorted(p.name for p in EXAMPLES.glob("*.toml")))
@@ -185,9 +212,21 @@ def test_examples_run_headless(example, tmp_path):
 
 
 def test_cli_run(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "millsim.cli", "run", str(EXAMPLES / "box.toml"),
-                           "--out", str(tmp_path), "--quiet"], capture_output=True, text=True,
-                          timeout=300)  # fmt: skip
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "millsim.cli",
+            "run",
+            str(EXAMPLES / "box.toml"),
+            "--out",
+            str(tmp_path),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "particle-steps/s" in proc.stdout
     assert millsim.results.load(tmp_path).summary["steps"] > 0
@@ -195,15 +234,23 @@ def test_cli_run(tmp_path):
 
 @pytest.mark.parametrize("command", ["plot", "animate", "export-vtk", "report"])
 def test_commands_on_a_folder_without_results_say_so(command, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "millsim.cli", command, str(tmp_path)],
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "millsim.cli", command, str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2  # (refused: the folder, like every other refusal)
     assert "Traceback" not in proc.stderr and "no results.h5 here" in proc.stderr
 
 
 def test_resume_without_checkpoint_is_refused(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "millsim.cli", "run", "--resume", str(tmp_path)],
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "millsim.cli", "run", "--resume", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2 and "no checkpoint.h5" in proc.stderr
 
 
@@ -226,9 +273,11 @@ def test_a_second_process_loads_its_kernels_after_the_first_is_done():
     from millsim.config import compile_lock
 
     with compile_lock():
-        proc = subprocess.Popen([sys.executable, "-c", _WAITS_FOR_THE_LOCK,
-                                 str(EXAMPLES / "box.toml")], stdout=subprocess.PIPE,
-                                text=True)  # fmt: skip
+        proc = subprocess.Popen(
+            [sys.executable, "-c", _WAITS_FOR_THE_LOCK, str(EXAMPLES / "box.toml")],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
         try:
             assert proc.stdout.readline().strip() == "ready"
             time.sleep(2.0)

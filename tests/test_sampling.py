@@ -38,8 +38,10 @@ def small_mill(integrator):
 
 def contents(path):
     with h5py.File(path) as f:
-        return ({k: f["series"][k][:] for k in f["series"]},
-                {k: f["frames"][k][:] for k in f["frames"]})  # fmt: skip
+        return (
+            {k: f["series"][k][:] for k in f["series"]},
+            {k: f["frames"][k][:] for k in f["frames"]},
+        )
 
 
 @pytest.mark.parametrize("integrator", INTEGRATORS)
@@ -51,8 +53,10 @@ def test_samples_taken_in_the_loop_equal_those_taken_from_python(integrator, tmp
     b = Simulation(small_mill(integrator))
     b.observers = [FromPython(o) for o in b.observers]
     sb = b.run(out=tmp_path / "python")
-    (series_a, frames_a), (series_b, frames_b) = contents(tmp_path / "loop" / "results.h5"), \
-        contents(tmp_path / "python" / "results.h5")  # fmt: skip
+    (series_a, frames_a), (series_b, frames_b) = (
+        contents(tmp_path / "loop" / "results.h5"),
+        contents(tmp_path / "python" / "results.h5"),
+    )
     assert series_a.keys() == series_b.keys() and len(series_a["time"]) > 150
     for k in series_a:
         assert np.array_equal(series_a[k], series_b[k]), k
@@ -74,9 +78,18 @@ def _states_at(scn, steps, handler=None):
     for k in steps:
         sim.advance(int(k) - sim.state.step)
         s = sim.state
-        out.append({"id": s.ids.copy(), "position": s.x.copy(), "velocity": s.v.copy(),
-                    "spin": s.w.copy(), "angle": s.th.copy(), "radius": s.radius.copy(),
-                    "damage": s.damage.copy(), "mass": s.mass.copy()})  # fmt: skip
+        out.append(
+            {
+                "id": s.ids.copy(),
+                "position": s.x.copy(),
+                "velocity": s.v.copy(),
+                "spin": s.w.copy(),
+                "angle": s.th.copy(),
+                "radius": s.radius.copy(),
+                "damage": s.damage.copy(),
+                "mass": s.mass.copy(),
+            }
+        )
     return out
 
 
@@ -86,8 +99,9 @@ def _drop_one(sim):
 
 @pytest.mark.parametrize("integrator", INTEGRATORS)
 @pytest.mark.parametrize("per_call", ["one frame", "many frames"])
-def test_frames_kept_by_the_loop_are_the_states_at_their_steps(integrator, per_call, tmp_path,
-                                                              monkeypatch):  # fmt: skip
+def test_frames_kept_by_the_loop_are_the_states_at_their_steps(
+    integrator, per_call, tmp_path, monkeypatch
+):
     """Each frame the time loop keeps equals, bit for bit, the state read from Python
     after that step, whether the loop returns at every frame or keeps many (the
     buffer made anew when a scheduled handler removes a particle between two frames,
@@ -165,8 +179,9 @@ def test_isolated_equals_the_brute_force_test():
     from millsim.engine.records import ForceModel, Rebuild
 
     rng = np.random.default_rng(3)
-    seg_local = np.vstack([polygon_segments(0.0, 0.0, 0.25, 96),
-                           polygon_segments(0.0, 0.0, 0.03, 4, 0.3)])  # fmt: skip
+    seg_local = np.vstack(
+        [polygon_segments(0.0, 0.0, 0.25, 96), polygon_segments(0.0, 0.0, 0.03, 4, 0.3)]
+    )
     seg_wall = np.array([0] * 96 + [1] * 4, np.int64)
     center = np.array([[0.0, 0.0], [0.08, -0.05]])
     wall_w, wall_ramp, t = np.array([4.0, -7.0]), np.array([0.1, 0.0]), 0.37
@@ -178,18 +193,28 @@ def test_isolated_equals_the_brute_force_test():
     # a few placed on the walls: touching, or just out of reach
     x[:20] = seg[rng.integers(0, 100, 20), :2] * rng.uniform(0.92, 1.08, (20, 1))
     gap = 0.004
-    model = ForceModel(**dict.fromkeys(ForceModel._fields, 0.0) | {
-        "seg_world": seg, "wall_center": center, "wall_w": wall_w, "wall_ramp": wall_ramp})
-    grid = Rebuild(0.0, x, np.zeros(2), np.zeros(4), np.zeros(2),
-                   *wall_segment_grid(seg_local, seg_wall, 2, 2 * radius.max() + gap))
+    model = ForceModel(
+        **dict.fromkeys(ForceModel._fields, 0.0)
+        | {"seg_world": seg, "wall_center": center, "wall_w": wall_w, "wall_ramp": wall_ramp}
+    )
+    grid = Rebuild(
+        0.0,
+        x,
+        np.zeros(2),
+        np.zeros(4),
+        np.zeros(2),
+        *wall_segment_grid(seg_local, seg_wall, 2, 2 * radius.max() + gap),
+    )
     got = isolated(t, x, radius, gap, model, grid)
     d2 = ((x[:, None, :] - x[None, :, :]) ** 2).sum(-1)
     cut = radius[:, None] + radius[None, :] + gap
     near = (d2 < cut**2) & ~np.eye(n, dtype=bool)
     want = ~near.any(1)
     for i in range(n):
-        if want[i] and any(segment_distance2(x[i, 0], x[i, 1], seg, s) < (radius[i] + gap) ** 2
-                           for s in range(len(seg))):  # fmt: skip
+        if want[i] and any(
+            segment_distance2(x[i, 0], x[i, 1], seg, s) < (radius[i] + gap) ** 2
+            for s in range(len(seg))
+        ):
             want[i] = False
     assert 0 < want.sum() < n and (~want[:20]).any() and want[:20].any()
     np.testing.assert_array_equal(got, want)

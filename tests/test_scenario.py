@@ -61,13 +61,21 @@ BAD = [
     ("materials.0.sliding_friction", -0.1, "materials[0].sliding_friction", "[0, 10]"),
     ("materials.0.colour", "red", "materials[0].colour", "unknown key"),
     ("materials.1.name", "steel", "materials[1].name", "unique"),
-    ("interactions.0.materials", ["steel", "rubber"], "interactions[0].materials",
-     "unknown material"),
+    (
+        "interactions.0.materials",
+        ["steel", "rubber"],
+        "interactions[0].materials",
+        "unknown material",
+    ),
     ("walls.0.material", "wood", "walls[0].material", "unknown material"),
     ("walls.0.vertices", [[0, 0], [1, 0]], "walls[0].vertices", "at least 3"),
     ("walls.0.vertices", [[0, 0], [1, 0], [2, 0]], "walls[0].vertices", "no area"),
-    ("walls.0.vertices", [[0, 0], [1, 1], [1, 0], [0, 1]], "walls[0].vertices",
-     "self-intersecting"),
+    (
+        "walls.0.vertices",
+        [[0, 0], [1, 1], [1, 0], [0, 1]],
+        "walls[0].vertices",
+        "self-intersecting",
+    ),
     ("walls.0.vertices", [[0, 0], [1, 0], [1, 0], [0, 1]], "walls[0].vertices", "zero length"),
     ("walls.0.vertices", [[0, 0], [1, "a"], [0, 1]], "walls[0].vertices[1]", "pair"),
     ("walls.0.ramp_time", -1.0, "walls[0].ramp_time", "[0, 1e6]"),
@@ -80,8 +88,9 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize(("path", "value", "key", "words"), BAD,
-                         ids=[f"{b[0]}={b[1]!r}"[:40] for b in BAD])  # fmt: skip
+@pytest.mark.parametrize(
+    ("path", "value", "key", "words"), BAD, ids=[f"{b[0]}={b[1]!r}"[:40] for b in BAD]
+)
 def test_bad_input_is_rejected_with_clear_message(path, value, key, words):
     d = edit(path, value)
     with pytest.raises(ScenarioError) as err:
@@ -100,9 +109,18 @@ def test_missing_materials():
 
 def test_defaults_filled_and_resolved_round_trip(tmp_path):
     """Keys with an obvious default may be left out; the resolved scenario reads back equal."""
-    d = {"materials": [{"name": "steel", "density": 7800.0, "youngs_modulus": 1e8,
-                        "poisson_ratio": 0.3, "restitution": 0.5}],
-         "particles": [{"material": "steel", "radius": 0.01, "position": [0.0, 0.0]}]}  # fmt: skip
+    d = {
+        "materials": [
+            {
+                "name": "steel",
+                "density": 7800.0,
+                "youngs_modulus": 1e8,
+                "poisson_ratio": 0.3,
+                "restitution": 0.5,
+            }
+        ],
+        "particles": [{"material": "steel", "radius": 0.01, "position": [0.0, 0.0]}],
+    }
     scn = Scenario.from_dict(d)
     assert scn.particles[0].velocity == (0.0, 0.0) and scn.contact.tangential == "mindlin"
     text = dumps(scn.to_dict())
@@ -123,19 +141,28 @@ def test_cli_reports_bad_input_without_traceback_and_keeps_results(tmp_path):
     path.write_text(dumps(bad))
     out = tmp_path / "out"
     out.mkdir()
-    (out / "summary.json").write_text("{\"keep\": true}")
-    proc = subprocess.run([sys.executable, "-m", "millsim.cli", "run", str(path), "--out",
-                           str(out)], capture_output=True, text=True, timeout=120)  # fmt: skip
+    (out / "summary.json").write_text('{"keep": true}')
+    proc = subprocess.run(
+        [sys.executable, "-m", "millsim.cli", "run", str(path), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert proc.stderr.strip().splitlines() == [
-        "millsim: error: materials[0].poisson_ratio = 0.5: must be a number in (-1, 0.5)"]
-    assert (out / "summary.json").read_text() == "{\"keep\": true}"
+        "millsim: error: materials[0].poisson_ratio = 0.5: must be a number in (-1, 0.5)"
+    ]
+    assert (out / "summary.json").read_text() == '{"keep": true}'
 
 
 def test_cli_reports_missing_file(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "millsim.cli", "run", str(tmp_path / "no.toml")],
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "millsim.cli", "run", str(tmp_path / "no.toml")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2 and "file not found" in proc.stderr
     assert "Traceback" not in proc.stderr
 
@@ -152,18 +179,36 @@ def _defaults_base() -> dict:
     """A scenario with every section, each key given only where the section needs it."""
     return {
         "materials": [
-            {"name": "steel", "density": 7800.0, "youngs_modulus": 1e8, "poisson_ratio": 0.3,
-             "restitution": 0.5},
-            {"name": "liner", "density": 7800.0, "youngs_modulus": 1e8, "poisson_ratio": 0.3,
-             "restitution": 0.5, "breakage": {"min_energy": 2.0, "selection": 0.5}}],
-        "mill": {"diameter": 0.3, "material": "liner", "speed_fraction": 0.7,
-                 "lifters": {"height": 0.01, "width": 0.01}},
+            {
+                "name": "steel",
+                "density": 7800.0,
+                "youngs_modulus": 1e8,
+                "poisson_ratio": 0.3,
+                "restitution": 0.5,
+            },
+            {
+                "name": "liner",
+                "density": 7800.0,
+                "youngs_modulus": 1e8,
+                "poisson_ratio": 0.3,
+                "restitution": 0.5,
+                "breakage": {"min_energy": 2.0, "selection": 0.5},
+            },
+        ],
+        "mill": {
+            "diameter": 0.3,
+            "material": "liner",
+            "speed_fraction": 0.7,
+            "lifters": {"height": 0.01, "width": 0.01},
+        },
         "charge": [{"material": "steel", "count": 20, "diameters": [0.02]}],
         "interactions": [{"materials": ["steel", "liner"]}],
         "walls": [{"material": "liner", "vertices": [[0.5, 0.5], [0.6, 0.5], [0.6, 0.6]]}],
         "particles": [{"material": "steel", "radius": 0.01, "position": [0.8, 0.8]}],
-        "simulation": {}, "contact": {}, "output": {},
-    }  # fmt: skip
+        "simulation": {},
+        "contact": {},
+        "output": {},
+    }
 
 
 def _sections():
@@ -180,13 +225,15 @@ def _sections():
         "mill.lifters": (lambda d: d["mill"]["lifters"], Lifters, lambda s: s.mill.lifters),
         "charge": (lambda d: d["charge"][0], Charge, lambda s: s.charge[0]),
         "materials": (lambda d: d["materials"][0], Material, lambda s: s.materials[0]),
-        "materials.breakage": (lambda d: d["materials"][1]["breakage"], Breakage,
-                               lambda s: s.materials[1].breakage),
-        "interactions": (lambda d: d["interactions"][0], Interaction,
-                         lambda s: s.interactions[0]),
+        "materials.breakage": (
+            lambda d: d["materials"][1]["breakage"],
+            Breakage,
+            lambda s: s.materials[1].breakage,
+        ),
+        "interactions": (lambda d: d["interactions"][0], Interaction, lambda s: s.interactions[0]),
         "walls": (lambda d: d["walls"][0], Wall, lambda s: s.walls[0]),
         "particles": (lambda d: d["particles"][0], Particle, lambda s: s.particles[0]),
-    }  # fmt: skip
+    }
 
 
 def _plain(v):
@@ -224,15 +271,18 @@ def test_api_and_toml_agree_on_every_default():
     assert checked >= 35
     from millsim.breakage.spec import Breakage
 
-    mats = [Material("steel", 7800.0, 1e8, 0.3, 0.5),
-            Material("liner", 7800.0, 1e8, 0.3, 0.5, breakage=Breakage(2.0, 0.5))]
+    mats = [
+        Material("steel", 7800.0, 1e8, 0.3, 0.5),
+        Material("liner", 7800.0, 1e8, 0.3, 0.5, breakage=Breakage(2.0, 0.5)),
+    ]
     api = Scenario(
-        materials=mats, interactions=[Interaction(("steel", "liner"))],
+        materials=mats,
+        interactions=[Interaction(("steel", "liner"))],
         walls=[Wall("liner", [(0.5, 0.5), (0.6, 0.5), (0.6, 0.6)])],
         particles=[Particle("steel", 0.01, (0.8, 0.8))],
         mill=MillSpec(0.3, "liner", 0.7, lifters=Lifters(height=0.01, width=0.01)),
         charge=[Charge("steel", count=20, diameters=[0.02])],
-    ).validate()  # fmt: skip
+    ).validate()
     assert api.to_dict() == Scenario.from_dict(_defaults_base()).to_dict()
 
 
@@ -316,13 +366,23 @@ def test_docs_scenario_tables_state_the_code_defaults():
 
 def _brute_overlaps(x, r, gap):
     n = len(r)
-    return [(i, j) for i in range(n) for j in range(i + 1, n)
-            if math.hypot(*(x[i] - x[j])) - r[i] - r[j] < gap]  # fmt: skip
+    return [
+        (i, j)
+        for i in range(n)
+        for j in range(i + 1, n)
+        if math.hypot(*(x[i] - x[j])) - r[i] - r[j] < gap
+    ]
 
 
 @settings(max_examples=150, deadline=None)
-@given(st.integers(2, 40), st.sampled_from([0.01, 0.1, 1.0]), st.sampled_from([1.0, 0.1]),
-       st.booleans(), st.sampled_from([3, 50, 1 << 20]), st.integers(0, 2**32 - 1))  # fmt: skip
+@given(
+    st.integers(2, 40),
+    st.sampled_from([0.01, 0.1, 1.0]),
+    st.sampled_from([1.0, 0.1]),
+    st.booleans(),
+    st.sampled_from([3, 50, 1 << 20]),
+    st.integers(0, 2**32 - 1),
+)
 def test_validator_overlap_search_equals_all_pairs(n, box, scale, crowd, block, seed):
     """The validator's NumPy search (cells of side 2 r_max, half stencil, candidate
     blocks) against testing every pair: it finds an overlap exactly when one exists,

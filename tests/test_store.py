@@ -21,8 +21,9 @@ from millsim.engine.store import morton_order, row_order
 R = 0.01
 
 
-def crowd(n=40, seed=0, integrator="newmark-iterative", gravity=(0.0, -9.81), speed=0.3,
-          **kw) -> Simulation:  # fmt: skip
+def crowd(
+    n=40, seed=0, integrator="newmark-iterative", gravity=(0.0, -9.81), speed=0.3, **kw
+) -> Simulation:
     """``n`` balls of two sizes packed on a hexagonal lattice on the floor of a box (the
     big ones 1 µm apart), random velocities and spins: they collide,
     roll (epsd rolling keeps a rolling spring) and settle."""
@@ -34,11 +35,22 @@ def crowd(n=40, seed=0, integrator="newmark-iterative", gravity=(0.0, -9.81), sp
         row, col = divmod(k, per_row)
         pitch = 2 * R + 1e-6
         pos = (-0.13 + pitch * (col + 0.5 * (row % 2)), -0.16 + R + pitch * math.sqrt(0.75) * row)
-        ps.append(Particle("steel", r, pos, tuple(rng.normal(0.0, speed, 2)),
-                           float(rng.normal(0.0, 5.0))))  # fmt: skip
+        ps.append(
+            Particle("steel", r, pos, tuple(rng.normal(0.0, speed, 2)), float(rng.normal(0.0, 5.0)))
+        )
     mats = [steel(mu_r=0.002), steel("wall", mu_r=0.002)]
-    return Simulation(scenario(mats, ps, [box(half=0.16)], gravity=gravity, rolling="epsd",
-                               integrator=integrator, threads=1, **kw))  # fmt: skip
+    return Simulation(
+        scenario(
+            mats,
+            ps,
+            [box(half=0.16)],
+            gravity=gravity,
+            rolling="epsd",
+            integrator=integrator,
+            threads=1,
+            **kw,
+        )
+    )
 
 
 def oriented_history(sim: Simulation) -> tuple[dict, dict]:
@@ -74,18 +86,23 @@ def listed_pairs(sim: Simulation) -> set[tuple[int, int]]:
 def check_lists(sim: Simulation) -> None:
     """The pair list holds exactly the pairs within the skin at the build positions."""
     ids = sim.state.ids
-    naive = {(min(ids[i], ids[j]), max(ids[i], ids[j])) for i, j in
-             all_pairs_within(sim.x_build, sim.state.radius, sim.skin)}  # fmt: skip
+    naive = {
+        (min(ids[i], ids[j]), max(ids[i], ids[j]))
+        for i, j in all_pairs_within(sim.x_build, sim.state.radius, sim.skin)
+    }
     assert listed_pairs(sim) == naive
 
 
-
-ops = st.lists(st.one_of(
-    st.tuples(st.just("advance"), st.integers(1, 60)),
-    st.tuples(st.just("remove"), st.lists(st.integers(0, 200), min_size=1, max_size=4)),
-    st.tuples(st.just("append"), st.integers(1, 3)),
-    st.tuples(st.just("reorder"), st.integers(0, 2**31)),
-), min_size=1, max_size=8)  # fmt: skip
+ops = st.lists(
+    st.one_of(
+        st.tuples(st.just("advance"), st.integers(1, 60)),
+        st.tuples(st.just("remove"), st.lists(st.integers(0, 200), min_size=1, max_size=4)),
+        st.tuples(st.just("append"), st.integers(1, 3)),
+        st.tuples(st.just("reorder"), st.integers(0, 2**31)),
+    ),
+    min_size=1,
+    max_size=8,
+)
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -119,8 +136,9 @@ def test_changes_keep_lists_exact_and_history_of_every_surviving_contact(seq):
         check_lists(sim)
         alive = set(sim.state.ids.tolist())
         after_pairs, after_walls = oriented_history(sim)
-        assert after_pairs == {k: v for k, v in before_pairs.items()
-                               if k[0] in alive and k[1] in alive}  # fmt: skip
+        assert after_pairs == {
+            k: v for k, v in before_pairs.items() if k[0] in alive and k[1] in alive
+        }
         assert after_walls == {k: v for k, v in before_walls.items() if k[0] in alive}
         assert len(set(sim.state.ids.tolist())) == sim.n_particles
         assert sim.state.next_id > sim.state.ids.max()
@@ -200,8 +218,10 @@ def two_materials(integrator):
     a = steel("soft", e=1.0, mu=0.0, E=1.0e8, nu=0.3)
     b = steel("hard", e=1.0, mu=0.0, E=3.0e8, nu=0.25, rho=3000.0)
     v = 1.0
-    ps = [Particle("soft", R, (-R - 1e-4, 0.0), (0.5 * v, 0.0)),
-          Particle("hard", 0.8 * R, (0.8 * R + 1e-4, 0.0), (-0.5 * v, 0.0))]
+    ps = [
+        Particle("soft", R, (-R - 1e-4, 0.0), (0.5 * v, 0.0)),
+        Particle("hard", 0.8 * R, (0.8 * R + 1e-4, 0.0), (-0.5 * v, 0.0)),
+    ]
     sim = Simulation(scenario([a, b], ps, integrator=integrator, steps_per_contact=50))
     return sim, a, b, v
 

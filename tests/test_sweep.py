@@ -29,18 +29,25 @@ def _cache(tmp_path_factory, monkeypatch):
 
 def write_sweep(tmp: Path, duration: float = 0.05, extra_cases=(), seeds=(1, 2)) -> Path:
     """The box example over two wall speeds × two restitutions × seeds, plus cases."""
-    d = {"base": str(EXAMPLES / "box.toml"), "seeds": list(seeds),
-         "set": {"simulation.duration": duration, "output.frame_interval": duration / 5},
-         "grid": {"walls.0.angular_velocity": [0.5, 1.0], "materials.0.restitution": [0.3, 0.6]},
-         "cases": [{"walls.0.angular_velocity": 2.0}, *extra_cases]}  # fmt: skip
+    d = {
+        "base": str(EXAMPLES / "box.toml"),
+        "seeds": list(seeds),
+        "set": {"simulation.duration": duration, "output.frame_interval": duration / 5},
+        "grid": {"walls.0.angular_velocity": [0.5, 1.0], "materials.0.restitution": [0.3, 0.6]},
+        "cases": [{"walls.0.angular_velocity": 2.0}, *extra_cases],
+    }
     path = tmp / "sweep.toml"
     path.write_text(tomli_w.dumps(d))
     return path
 
 
 def sweep_cli(*args, timeout=300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "millsim.cli", "sweep", *map(str, args)],
-                          capture_output=True, text=True, timeout=timeout)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "millsim.cli", "sweep", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def test_a_grid_runs_and_its_table_has_one_row_per_case_with_its_parameters(tmp_path):
@@ -52,9 +59,14 @@ def test_a_grid_runs_and_its_table_has_one_row_per_case_with_its_parameters(tmp_
     table = millsim.sweep.load(out)
     assert len(table) == (4 + 2) * 2
     grid = table.iloc[:8]
-    assert sorted(zip(grid["walls.0.angular_velocity"], grid["materials.0.restitution"],
-                      grid["seed"], strict=True)) == sorted(
-        (w, e, s) for w in (0.5, 1.0) for e in (0.3, 0.6) for s in (1, 2))  # fmt: skip
+    assert sorted(
+        zip(
+            grid["walls.0.angular_velocity"],
+            grid["materials.0.restitution"],
+            grid["seed"],
+            strict=True,
+        )
+    ) == sorted((w, e, s) for w in (0.5, 1.0) for e in (0.3, 0.6) for s in (1, 2))
     assert table["case"].is_unique and list(table["index"]) == list(range(12))
     failed = table[table["walls.0.angular_velocity"] == 1.5]
     assert list(failed["status"]) == ["failed", "failed"]
@@ -79,13 +91,17 @@ def test_a_bad_case_is_refused_before_anything_runs(tmp_path, capsys):
     assert main(["sweep", str(path), "--out", str(out), "--quiet"]) == 2
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert len(err) == 1, err
-    assert err[0].startswith("millsim: error: case 10 (materials.0.restitution = 1.5) "
-                             "materials[0].restitution = 1.5: must be"), err[0]
+    assert err[0].startswith(
+        "millsim: error: case 10 (materials.0.restitution = 1.5) "
+        "materials[0].restitution = 1.5: must be"
+    ), err[0]
     assert not out.exists()
 
 
-@pytest.mark.parametrize(("key", "words"), [("charge.3.count", r"has no \[\[charge\]\] entries"),
-                                            ("particles.9.radius", "has 4 entries")])
+@pytest.mark.parametrize(
+    ("key", "words"),
+    [("charge.3.count", r"has no \[\[charge\]\] entries"), ("particles.9.radius", "has 4 entries")],
+)
 def test_a_key_into_a_missing_list_entry_is_refused(key, words, tmp_path):
     path = write_sweep(tmp_path, extra_cases=[{key: 1}])
     with pytest.raises(ScenarioError, match=words):
@@ -96,8 +112,7 @@ def test_the_same_sweep_gives_the_same_table_on_one_or_two_workers(tmp_path):
     path = write_sweep(tmp_path)
     tables = []
     for n in (1, 2):
-        tables.append(millsim.sweep.run_sweep(path, tmp_path / f"w{n}", workers=n,
-                                              progress=False))  # fmt: skip
+        tables.append(millsim.sweep.run_sweep(path, tmp_path / f"w{n}", workers=n, progress=False))
     timing = ["wall_time_s", "particle_steps_per_s"]
     pd.testing.assert_frame_equal(tables[0].drop(columns=timing), tables[1].drop(columns=timing))
 
@@ -117,11 +132,27 @@ def test_a_killed_sweep_rerun_runs_only_what_was_missing(tmp_path):
     that is not."""
     path = write_sweep(tmp_path, duration=0.4, seeds=(1,))
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "millsim.cli", "sweep", str(path), "--out",
-                             str(out), "--workers", "1", "--quiet"], start_new_session=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "millsim.cli",
+            "sweep",
+            str(path),
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+            "--quiet",
+        ],
+        start_new_session=True,
+    )
     try:
-        _wait_for(lambda: len([p for p in (out / "cases").glob("case-*")
-                               if ".part-" not in p.name]) >= 2, 120, "two complete cases")
+        _wait_for(
+            lambda: len([p for p in (out / "cases").glob("case-*") if ".part-" not in p.name]) >= 2,
+            120,
+            "two complete cases",
+        )
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
         for d in (out / "cases").glob("case-*"):  # complete or a .part folder, nothing else
@@ -131,15 +162,19 @@ def test_a_killed_sweep_rerun_runs_only_what_was_missing(tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)  # the cluster's workers, orphaned
         except ProcessLookupError:
             pass
-    done = {d.name: (d / "summary.json").stat().st_mtime_ns for d in (out / "cases").glob("case-*")
-            if ".part-" not in d.name}  # fmt: skip
+    done = {
+        d.name: (d / "summary.json").stat().st_mtime_ns
+        for d in (out / "cases").glob("case-*")
+        if ".part-" not in d.name
+    }
     assert 2 <= len(done) < 5
     table = millsim.sweep.run_sweep(path, out, workers=1, progress=False)
     assert len(table) == 5 and (table["status"] == "ok").all()
     for name, mtime in done.items():
         assert (out / "cases" / name / "summary.json").stat().st_mtime_ns == mtime
-    assert not [p for p in (out / "cases").iterdir() if ".part-" in p.name
-                and (p / "summary.json").exists()]  # fmt: skip
+    assert not [
+        p for p in (out / "cases").iterdir() if ".part-" in p.name and (p / "summary.json").exists()
+    ]
 
 
 def test_a_worker_killed_mid_case_leaves_the_case_run_again_not_lost(tmp_path):
@@ -147,13 +182,30 @@ def test_a_worker_killed_mid_case_leaves_the_case_run_again_not_lost(tmp_path):
     the scheduler runs the case again, and the table is complete."""
     path = write_sweep(tmp_path, duration=0.6, seeds=(1,))
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "millsim.cli", "sweep", str(path), "--out",
-                             str(out), "--workers", "2", "--quiet"], stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)  # fmt: skip
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "millsim.cli",
+            "sweep",
+            str(path),
+            "--out",
+            str(out),
+            "--workers",
+            "2",
+            "--quiet",
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     try:
         pids: list[Path] = []
-        _wait_for(lambda: pids.extend((out / "cases").glob("*.part-*/worker.pid")) or pids,
-                  120, "a case running")
+        _wait_for(
+            lambda: pids.extend((out / "cases").glob("*.part-*/worker.pid")) or pids,
+            120,
+            "a case running",
+        )
         victim = int(pids[0].read_text())
         os.kill(victim, signal.SIGKILL)
         _, err = proc.communicate(timeout=300)
@@ -171,19 +223,36 @@ def test_mill_cases_that_settle_alike_settle_once(tmp_path, monkeypatch):
     """Three speeds of one mill: one settled charge in the cache, used by every case."""
     cache = tmp_path / "cache"
     monkeypatch.setenv("MILLSIM_CACHE", str(cache))
-    base = {"simulation": {"duration": 0.2, "integrator": "velocity-verlet"},
-            "materials": [{"name": "steel", "density": 7800.0, "youngs_modulus": 1e8,
-                           "poisson_ratio": 0.3, "restitution": 0.5, "sliding_friction": 0.3}],
-            "mill": {"diameter": 0.3, "material": "steel", "speed_fraction": 0.5,
-                     "settle_time": 0.5, "lifters": {"count": 6, "height": 0.02, "width": 0.02}},
-            "charge": [{"material": "steel", "fill_fraction": 0.2, "diameters": [0.02]}]}
+    base = {
+        "simulation": {"duration": 0.2, "integrator": "velocity-verlet"},
+        "materials": [
+            {
+                "name": "steel",
+                "density": 7800.0,
+                "youngs_modulus": 1e8,
+                "poisson_ratio": 0.3,
+                "restitution": 0.5,
+                "sliding_friction": 0.3,
+            }
+        ],
+        "mill": {
+            "diameter": 0.3,
+            "material": "steel",
+            "speed_fraction": 0.5,
+            "settle_time": 0.5,
+            "lifters": {"count": 6, "height": 0.02, "width": 0.02},
+        },
+        "charge": [{"material": "steel", "fill_fraction": 0.2, "diameters": [0.02]}],
+    }
     path = tmp_path / "mill_sweep.toml"
     path.write_text(tomli_w.dumps({"base": base, "grid": {"mill.speed_fraction": [0.5, 0.7, 0.9]}}))
     table = millsim.sweep.run_sweep(path, tmp_path / "out", workers=2, progress=False)
     assert (table["status"] == "ok").all()
     assert len(list(cache.glob("settled-*.npz"))) == 1
-    paths = {strict_json(tmp_path / "out" / "cases" / c / "summary.json")["settled_charge"]
-             for c in table["case"]}  # fmt: skip
+    paths = {
+        strict_json(tmp_path / "out" / "cases" / c / "summary.json")["settled_charge"]
+        for c in table["case"]
+    }
     assert len(paths) == 1
     assert table["power_W"].is_monotonic_increasing
     for name in ("power.png", "angles.png", "regimes.png"):  # the figures of a mill sweep
@@ -209,8 +278,15 @@ def test_a_sweep_whose_base_changed_runs_its_cases_anew(tmp_path):
         d = tomllib.load(fh)
     base.write_text(tomli_w.dumps(d))
     path = tmp_path / "sweep.toml"
-    path.write_text(tomli_w.dumps({"base": "base.toml", "set": {"simulation.duration": 0.02},
-                                   "grid": {"walls.0.angular_velocity": [0.5, 1.0]}}))
+    path.write_text(
+        tomli_w.dumps(
+            {
+                "base": "base.toml",
+                "set": {"simulation.duration": 0.02},
+                "grid": {"walls.0.angular_velocity": [0.5, 1.0]},
+            }
+        )
+    )
     first = millsim.sweep.run_sweep(path, tmp_path / "out", workers=1, progress=False)
     d["materials"][0]["restitution"] = 0.7
     base.write_text(tomli_w.dumps(d))
@@ -220,8 +296,17 @@ def test_a_sweep_whose_base_changed_runs_its_cases_anew(tmp_path):
 
 def test_an_unreachable_scheduler_is_refused_in_one_line(tmp_path, capsys):
     path = write_sweep(tmp_path, seeds=(1,))
-    rc = main(["sweep", str(path), "--out", str(tmp_path / "out"), "--scheduler",
-               "tcp://127.0.0.1:9", "--quiet"])  # fmt: skip
+    rc = main(
+        [
+            "sweep",
+            str(path),
+            "--out",
+            str(tmp_path / "out"),
+            "--scheduler",
+            "tcp://127.0.0.1:9",
+            "--quiet",
+        ]
+    )
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip() and "error" in ln]
     assert rc == 2 and len(err) == 1 and "--scheduler" in err[0], err
 
@@ -240,10 +325,12 @@ def test_a_sweep_runs_on_a_cluster_given_by_its_address(tmp_path):
     from dask.distributed import LocalCluster
 
     path = write_sweep(tmp_path, seeds=(1,))
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster:  # fmt: skip
+    with LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-        table = millsim.sweep.run_sweep(path, tmp_path / "out", scheduler=cluster.scheduler_address,
-                                        progress=False)  # fmt: skip
+        table = millsim.sweep.run_sweep(
+            path, tmp_path / "out", scheduler=cluster.scheduler_address, progress=False
+        )
         assert len(cluster.scheduler.workers) == 1  # the cluster outlives the sweep
     assert len(table) == 5 and (table["status"] == "ok").all()

@@ -18,9 +18,16 @@ def crowd(integrator, n=2500, seed=3, shuffled=False):
     so that a thread's pairs reach particles all over the other's range."""
     rng = np.random.default_rng(seed)
     side = int(np.ceil(np.sqrt(n)))
-    ps = [Particle("steel", 0.004 * rng.uniform(0.8, 1.0),
-                   (-0.25 + 0.0081 * (k % side), -0.25 + 0.0081 * (k // side)),
-                   tuple(rng.normal(0, 1.0, 2)), float(rng.normal(0, 5))) for k in range(n)]
+    ps = [
+        Particle(
+            "steel",
+            0.004 * rng.uniform(0.8, 1.0),
+            (-0.25 + 0.0081 * (k % side), -0.25 + 0.0081 * (k // side)),
+            tuple(rng.normal(0, 1.0, 2)),
+            float(rng.normal(0, 5)),
+        )
+        for k in range(n)
+    ]
     if shuffled:
         ps = [ps[k] for k in rng.permutation(n)]
     wall = box(half=0.27)  # (the grid's first 61 columns and rows fit)
@@ -28,16 +35,21 @@ def crowd(integrator, n=2500, seed=3, shuffled=False):
         mid = -0.25 + 0.0081 * (side - 1) / 2
         wall = box(half=0.02 + 0.0081 * side / 2, center=(mid, mid))
     mats = [steel(e=0.5, mu=0.3, mu_r=5e-4), steel("wall", e=0.5, mu=0.3, mu_r=5e-4)]
-    return Simulation(scenario(mats, ps, [wall], gravity=(0.0, -9.81),
-                               integrator=integrator, max_speed=2.0))  # fmt: skip
+    return Simulation(
+        scenario(mats, ps, [wall], gravity=(0.0, -9.81), integrator=integrator, max_speed=2.0)
+    )
 
 
-@pytest.mark.parametrize("integrator, n, shuffled", [
-    ("velocity-verlet", 2500, False), ("newmark-iterative", 2500, False),
-    # the other thread's particles spread over more than SPILL_SERIAL rows: their
-    # spill buffers are added in by a parallel loop
-    ("velocity-verlet", 9000, True),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "integrator, n, shuffled",
+    [
+        ("velocity-verlet", 2500, False),
+        ("newmark-iterative", 2500, False),
+        # the other thread's particles spread over more than SPILL_SERIAL rows: their
+        # spill buffers are added in by a parallel loop
+        ("velocity-verlet", 9000, True),
+    ],
+)
 def test_two_threads_equal_one_to_round_off(integrator, n, shuffled):
     base = crowd(integrator, n, shuffled=shuffled)
     assert base.n_particles >= PARALLEL_MIN_PARTICLES
@@ -67,8 +79,11 @@ def test_two_threads_equal_one_to_round_off(integrator, n, shuffled):
 
 
 @settings(max_examples=50, deadline=None)
-@given(rows=st.lists(st.integers(0, 12), min_size=1, max_size=60),
-       walls=st.lists(st.integers(0, 3), min_size=60, max_size=60), nt=st.integers(1, 8))
+@given(
+    rows=st.lists(st.integers(0, 12), min_size=1, max_size=60),
+    walls=st.lists(st.integers(0, 3), min_size=60, max_size=60),
+    nt=st.integers(1, 8),
+)
 def test_thread_ranges_split_the_work_evenly(rows, walls, nt):
     """The force loop's ranges (``forces.range_start``) are contiguous, cover every
     particle once, and give each thread its share of pairs plus wall candidates to

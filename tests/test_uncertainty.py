@@ -129,13 +129,22 @@ def test_the_seeds_spread_agrees_with_the_reported_errors(replicas):
     ratio = float(np.std(torque, ddof=1) / np.sqrt(np.mean(se**2)))
     assert 1 / 3 < ratio < 3, (torque, se, ratio)
     for s, r in runs.items():
-        for key in ("torque_Nm", "power_W", "power_W_per_m", "mgx_Nm", "shoulder_angle_deg",
-                    "toe_angle_deg", "fraction_in_flight", "collision_rate_particle_wall_per_s",
-                    "collision_rate_particle_particle_per_s"):  # fmt: skip
+        for key in (
+            "torque_Nm",
+            "power_W",
+            "power_W_per_m",
+            "mgx_Nm",
+            "shoulder_angle_deg",
+            "toe_angle_deg",
+            "fraction_in_flight",
+            "collision_rate_particle_wall_per_s",
+            "collision_rate_particle_particle_per_s",
+        ):
             assert r[f"{key}_stderr"] > 0, (s, key)
         window = r["time_s"] - r["average_from_s"]
-        assert 0 < r["collision_rate_particle_wall_per_s"] * window \
-            <= r["collisions_particle_wall"]  # (the window's share of the run's)
+        assert (
+            0 < r["collision_rate_particle_wall_per_s"] * window <= r["collisions_particle_wall"]
+        )  # (the window's share of the run's)
         assert math.isclose(r["power_W_stderr"] / r["slice_length_m"], r["power_W_per_m_stderr"])
         assert any("errors are rough" in w for w in r["warnings"])  # (1.6 revolutions)
         assert "/" not in r["settled_charge"]  # (the cache's name, not a machine's path)
@@ -147,8 +156,14 @@ def test_a_charge_is_placed_inside_a_wall_around_the_mill(tmp_path):
     scn = mill_a(1, duration=0.05).to_dict()
     scn["materials"].append(dict(scn["materials"][0], name="casing"))
     h = 0.4
-    scn["walls"] = [{"material": "casing", "vertices": [[-h, -h], [h, -h], [h, h], [-h, h]],
-                     "center": [0.0, 0.0], "angular_velocity": 0.0}]  # fmt: skip
+    scn["walls"] = [
+        {
+            "material": "casing",
+            "vertices": [[-h, -h], [h, -h], [h, h], [-h, h]],
+            "center": [0.0, 0.0],
+            "angular_velocity": 0.0,
+        }
+    ]
     s = Simulation(Scenario.from_dict(scn)).run()
     assert s["n_particles"] == 150
 
@@ -157,17 +172,36 @@ def test_a_charge_is_placed_inside_a_wall_around_the_mill(tmp_path):
 def test_a_sweep_with_seeds_writes_its_stats(tmp_path):
     import millsim.sweep
 
-    base = {"simulation": {"duration": 0.3, "integrator": "velocity-verlet"},
-            "materials": [{"name": "steel", "density": 7800.0, "youngs_modulus": 1e8,
-                           "poisson_ratio": 0.3, "restitution": 0.5, "sliding_friction": 0.3}],
-            "mill": {"diameter": 0.3, "material": "steel", "speed_fraction": 0.5,
-                     "ramp_time": 0.05, "settle_time": 0.3, "average_after": 0.1,
-                     "lifters": {"count": 6, "height": 0.02, "width": 0.02}},
-            "charge": [{"material": "steel", "fill_fraction": 0.25, "diameters": [0.02]}],
-            "output": {"frame_interval": 0.1}}  # fmt: skip
+    base = {
+        "simulation": {"duration": 0.3, "integrator": "velocity-verlet"},
+        "materials": [
+            {
+                "name": "steel",
+                "density": 7800.0,
+                "youngs_modulus": 1e8,
+                "poisson_ratio": 0.3,
+                "restitution": 0.5,
+                "sliding_friction": 0.3,
+            }
+        ],
+        "mill": {
+            "diameter": 0.3,
+            "material": "steel",
+            "speed_fraction": 0.5,
+            "ramp_time": 0.05,
+            "settle_time": 0.3,
+            "average_after": 0.1,
+            "lifters": {"count": 6, "height": 0.02, "width": 0.02},
+        },
+        "charge": [{"material": "steel", "fill_fraction": 0.25, "diameters": [0.02]}],
+        "output": {"frame_interval": 0.1},
+    }
     path = tmp_path / "sweep.toml"
-    path.write_text(tomli_w.dumps({"base": base, "seeds": [1, 2, 3],
-                                   "grid": {"mill.speed_fraction": [0.5, 0.8]}}))  # fmt: skip
+    path.write_text(
+        tomli_w.dumps(
+            {"base": base, "seeds": [1, 2, 3], "grid": {"mill.speed_fraction": [0.5, 0.8]}}
+        )
+    )
     out = tmp_path / "out"
     table = millsim.sweep.run_sweep(path, out, workers=2, progress=False)
     assert len(table) == 6 and (table["status"] == "ok").all()
@@ -189,10 +223,24 @@ def fake_run(d: Path, **figures) -> Path:
 
 
 def test_compare_marks_differences_beyond_the_combined_uncertainty(tmp_path, capsys):
-    a = fake_run(tmp_path / "a", power_W=10.0, power_W_stderr=0.1, torque_Nm=2.0,
-                 torque_Nm_stderr=0.05, rpm=54.9, regime="cascading")  # fmt: skip
-    b = fake_run(tmp_path / "b", power_W=10.5, power_W_stderr=0.1, torque_Nm=2.05,
-                 torque_Nm_stderr=0.05, rpm=54.9, regime="cataracting")  # fmt: skip
+    a = fake_run(
+        tmp_path / "a",
+        power_W=10.0,
+        power_W_stderr=0.1,
+        torque_Nm=2.0,
+        torque_Nm_stderr=0.05,
+        rpm=54.9,
+        regime="cascading",
+    )
+    b = fake_run(
+        tmp_path / "b",
+        power_W=10.5,
+        power_W_stderr=0.1,
+        torque_Nm=2.05,
+        torque_Nm_stderr=0.05,
+        rpm=54.9,
+        regime="cataracting",
+    )
     from millsim.compare import compare
 
     rows = {r.name: r for r in compare(a, b)}

@@ -27,9 +27,14 @@ def run_dir(tmp_path_factory):
     scn = Scenario(
         materials=[Material("steel", 7800.0, 1e8, 0.3, 0.5, 0.3, 5e-4)],
         simulation=SimulationSettings(duration=0.3, integrator="velocity-verlet"),
-        mill=MillSpec(0.3, "steel", 0.8, ramp_time=0.05, average_after=0.1,
-                      lifters=Lifters(count=6, height=0.02, width=0.02,
-                                      face_angle=5.0)),  # fmt: skip
+        mill=MillSpec(
+            0.3,
+            "steel",
+            0.8,
+            ramp_time=0.05,
+            average_after=0.1,
+            lifters=Lifters(count=6, height=0.02, width=0.02, face_angle=5.0),
+        ),
         charge=[Charge("steel", fill_fraction=0.25, diameters=[0.02])],
     )
     scn.output.frame_interval = 0.03
@@ -77,8 +82,9 @@ def test_vtk_series_reads_back(run_dir, tmp_path):
     np.testing.assert_allclose(mesh.point_data["radius"].ravel(), fr.radii)
     np.testing.assert_array_equal(mesh.point_data["id"].ravel(), fr.ids)
     np.testing.assert_allclose(mesh.point_data["velocity"][:, :2], fr.velocities)
-    np.testing.assert_allclose(mesh.point_data["mass"].ravel(),
-                               7800.0 * 4 / 3 * np.pi * fr.radii**3)  # fmt: skip
+    np.testing.assert_allclose(
+        mesh.point_data["mass"].ravel(), 7800.0 * 4 / 3 * np.pi * fr.radii**3
+    )
     np.testing.assert_allclose(mesh.point_data["damage"].ravel(), 0.0)  # (steel: none)
     walls = meshio.read(tmp_path / f"walls_{k:05d}.vtu")
     shell = res.wall_vertices(fr, 0)
@@ -92,8 +98,15 @@ def test_report_is_self_contained_with_all_figures(run_dir):
     assert "http://" not in text and "https://" not in text  # nothing to fetch
     imgs = re.findall(r'<img alt="([^"]+)" src="data:(image/\w+);base64,([^"]+)"', text)
     names = [a for a, _, _ in imgs]
-    assert names == ["last frame", "time series", "energy balance", "collision-energy spectrum",
-                     "liner wear", "time-averaged charge (lab frame)", "animation"]
+    assert names == [
+        "last frame",
+        "time series",
+        "energy balance",
+        "collision-energy spectrum",
+        "liner wear",
+        "time-averaged charge (lab frame)",
+        "animation",
+    ]
     for _, mime, data in imgs:
         raw = base64.b64decode(data)
         assert raw[:4] == (b"\x89PNG" if mime == "image/png" else b"GIF8")
@@ -107,7 +120,7 @@ def test_report_is_self_contained_with_all_figures(run_dir):
         assert f"<h3>{group}</h3>" in text
     assert "A mill of 0.3 m with 6 lifters at 80 % of critical" in text  # the headline
     assert "Morrell C-model" in text and "Hogg–Fuerstenau" in text
-    assert "window.MILLSIM_VIEW = {" in text and "<canvas id=\"mv-canvas\"" in text
+    assert "window.MILLSIM_VIEW = {" in text and '<canvas id="mv-canvas"' in text
     assert "[mill]" in text  # the resolved scenario
     assert "/tmp/" not in text and "settled-" in text  # (the cache's name, not its path)
 
@@ -122,8 +135,13 @@ def test_readers_cope_with_particles_that_appear_and_disappear(tmp_path):
 
     mats = [Material("steel", 7800.0, 1e8, 0.3, 0.5, 0.3, 0.0)]
     ps = [Particle("steel", 0.01, (0.03 * k, 0.0)) for k in range(5)]
-    sim = Simulation(Scenario(materials=mats, particles=ps,
-                              walls=[millsim.Wall("steel", [(-1, -1), (1, -1), (1, 1), (-1, 1)])]))
+    sim = Simulation(
+        Scenario(
+            materials=mats,
+            particles=ps,
+            walls=[millsim.Wall("steel", [(-1, -1), (1, -1), (1, 1), (-1, 1)])],
+        )
+    )
     sim.sample()
     (tmp_path / "summary.json").write_text("{}")
     writer = ResultsWriter(tmp_path / "results.h5", sim)
@@ -137,8 +155,9 @@ def test_readers_cope_with_particles_that_appear_and_disappear(tmp_path):
     res = millsim.results.load(tmp_path)
     assert [list(f.ids) for f in res.frames] == [[0, 1, 2, 3, 4], [0, 2, 3], [0, 2, 3, 7]]
     export(tmp_path, tmp_path / "vtk")
-    counts = [len(meshio.read(tmp_path / "vtk" / f"particles_{k:05d}.vtu").points)
-              for k in range(3)]  # fmt: skip
+    counts = [
+        len(meshio.read(tmp_path / "vtk" / f"particles_{k:05d}.vtu").points) for k in range(3)
+    ]
     assert counts == [5, 3, 4]
     gif = animate(tmp_path, tmp_path / "a.gif", size_px=120)
     assert len(imageio.mimread(gif)) == 3

@@ -30,8 +30,23 @@ Simulation.mill_observer_type = MillObserver
 Simulation.breakage_observer_type = BreakageObserver
 
 __all__ = [
-    "Charge", "ContactSettings", "Interaction", "Lifters", "Material", "MillSpec", "MillsimError",
-    "OutputSettings", "Particle",
-    "Scenario", "ScenarioError", "Simulation", "SimulationError", "SimulationSettings", "Wall",
-    "__version__", "load_scenario", "results", "run",
+    "Charge",
+    "ContactSettings",
+    "Interaction",
+    "Lifters",
+    "Material",
+    "MillSpec",
+    "MillsimError",
+    "OutputSettings",
+    "Particle",
+    "Scenario",
+    "ScenarioError",
+    "Simulation",
+    "SimulationError",
+    "SimulationSettings",
+    "Wall",
+    "__version__",
+    "load_scenario",
+    "results",
+    "run",
 ]

@@ -18,8 +18,11 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str):  # type: ignore[override]
         sub = self.prog.removeprefix("millsim").strip()
-        self.exit(2, f"millsim: error: {sub + ': ' if sub else ''}{message} (millsim "
-                     f"{sub + ' ' if sub else ''}--help lists the options)\n")
+        self.exit(
+            2,
+            f"millsim: error: {sub + ': ' if sub else ''}{message} (millsim "
+            f"{sub + ' ' if sub else ''}--help lists the options)\n",
+        )
 
 
 def _positive_int(text: str) -> int:
@@ -53,14 +56,20 @@ def _run(args: argparse.Namespace) -> int:
         out = Path(args.resume)
         for given, what in ((args.scenario, "a scenario file"), (args.out, "--out")):
             if given is not None:
-                raise ScenarioError("--resume", str(out),
-                                    f"continues the run in that folder with its own "
-                                    f"scenario.toml; do not give {what} with it")  # fmt: skip
+                raise ScenarioError(
+                    "--resume",
+                    str(out),
+                    f"continues the run in that folder with its own "
+                    f"scenario.toml; do not give {what} with it",
+                )
         check_unlocked(out, "--resume")
         head = checkpoint.check_resumable(out)
         if checkpoint.is_complete(out):
-            print(f"millsim: the run in {out} is complete (summary.json: status ok); nothing "
-                  "to resume", file=sys.stderr)  # fmt: skip
+            print(
+                f"millsim: the run in {out} is complete (summary.json: status ok); nothing "
+                "to resume",
+                file=sys.stderr,
+            )
             return 0
         scn = Scenario.from_toml(out / "scenario.toml")
     else:
@@ -78,8 +87,11 @@ def _run(args: argparse.Namespace) -> int:
     threads = sim.kernel_threads()
     how = f"dt = {sim.dt:.3g} s ({sim.integrator}, {threads} thread{'s' if threads > 1 else ''})"
     if args.resume and head.get("particles") is not None:  # (the fresh scene's are not the run's)
-        print(f"millsim: resuming at t = {head['time']:.4g} s with {head['particles']} "
-              f"particles, {how}, writing to {out}", file=sys.stderr)  # fmt: skip
+        print(
+            f"millsim: resuming at t = {head['time']:.4g} s with {head['particles']} "
+            f"particles, {how}, writing to {out}",
+            file=sys.stderr,
+        )
     else:
         print(f"millsim: {sim.n_particles} particles, {how}, writing to {out}", file=sys.stderr)
     for w in sim.warnings:
@@ -90,9 +102,11 @@ def _run(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
-    print(f"done: {summary['steps']} steps in {summary['wall_time_s']:.2f} s, "
-          f"{summary['particle_steps_per_s']:.3g} particle-steps/s, "
-          f"mean iterations {summary['mean_iterations']:.2f}; results in {out}")  # fmt: skip
+    print(
+        f"done: {summary['steps']} steps in {summary['wall_time_s']:.2f} s, "
+        f"{summary['particle_steps_per_s']:.3g} particle-steps/s, "
+        f"mean iterations {summary['mean_iterations']:.2f}; results in {out}"
+    )
     if "power_W" in summary:
         from millsim.mill.observers import format_angle as deg
         from millsim.mill.observers import format_value as _num
@@ -101,16 +115,18 @@ def _run(args: argparse.Namespace) -> int:
             se = summary.get(f"{key}_stderr")
             return _num(summary[key], spec) + ("" if se is None else f" ± {se:{spec}}")
 
-        print(f"mill: {_num(summary['speed_fraction'], '.0f', 100)} % of critical "
-              f"({summary['rpm']:.1f} rpm), power {pm('power_W', '.2f')} W "
-              f"({pm('power_W_per_m', '.0f')} W/m), torque "
-              f"{pm('torque_Nm', '.3f')} N m, "
-              f"shoulder {deg(summary['shoulder_angle_deg'])}, "
-              f"toe {deg(summary['toe_angle_deg'])}, {summary['regime'] or 'regime –'}, "
-              f"energy balance error {_num(summary['energy_balance_error'], '.2f', 100)} %")
+        print(
+            f"mill: {_num(summary['speed_fraction'], '.0f', 100)} % of critical "
+            f"({summary['rpm']:.1f} rpm), power {pm('power_W', '.2f')} W "
+            f"({pm('power_W_per_m', '.0f')} W/m), torque "
+            f"{pm('torque_Nm', '.3f')} N m, "
+            f"shoulder {deg(summary['shoulder_angle_deg'])}, "
+            f"toe {deg(summary['toe_angle_deg'])}, {summary['regime'] or 'regime –'}, "
+            f"energy balance error {_num(summary['energy_balance_error'], '.2f', 100)} %"
+        )
     if "breakage_events" in summary:
         print(ore_line(summary))
-    for w in summary.get("warnings", [])[len(sim.warnings):]:
+    for w in summary.get("warnings", [])[len(sim.warnings) :]:
         print(f"millsim: warning: {w}", file=sys.stderr)
     return 0
 
@@ -125,9 +141,11 @@ def ore_line(summary: dict) -> str:
     feed = summary.get("ore_feed_mass_kg") or 0.0
     fines = 100 * summary["fines_mass_kg"] / feed if feed > 0 else None
     kwh = summary.get("specific_energy_kWh_per_t")
-    text = (f"ore: {summary['breakage_events']} events, P80 {mm(summary.get('f80_m'))} → "
-            f"{mm(summary.get('p80_m'))} mm, fines {'–' if fines is None else f'{fines:.0f}'} %, "
-            f"{'–' if kwh is None else f'{kwh:.3g}'} kWh/t")  # fmt: skip
+    text = (
+        f"ore: {summary['breakage_events']} events, P80 {mm(summary.get('f80_m'))} → "
+        f"{mm(summary.get('p80_m'))} mm, fines {'–' if fines is None else f'{fines:.0f}'} %, "
+        f"{'–' if kwh is None else f'{kwh:.3g}'} kWh/t"
+    )
     absorbed = summary.get("ore_absorbed_kWh_per_t")
     if absorbed is not None and kwh:
         text += f", absorbed {absorbed:.2g} kWh/t ({100 * absorbed / kwh:.2g} %)"
@@ -141,7 +159,7 @@ MAX_SPEEDS = 200
 
 
 def parse_speeds(text: str) -> list[float]:
-    """"0.3:1.3:0.1" (inclusive range) or "0.3,0.8,1.5" → fractions of critical."""
+    """ "0.3:1.3:0.1" (inclusive range) or "0.3,0.8,1.5" → fractions of critical."""
     try:
         if ":" in text:
             a, b, step = (float(v) for v in text.split(":"))
@@ -153,18 +171,26 @@ def parse_speeds(text: str) -> list[float]:
             vals = [round(a + k * step, 10) for k in range(n)]
         else:
             vals = [float(v) for v in text.split(",") if v.strip()]
-        if not vals or len(vals) > MAX_SPEEDS or not all(
-                math.isfinite(v) and 0 <= v <= 10 for v in vals):  # fmt: skip
+        if (
+            not vals
+            or len(vals) > MAX_SPEEDS
+            or not all(math.isfinite(v) and 0 <= v <= 10 for v in vals)
+        ):
             raise ValueError
         return vals
     except ValueError:
-        raise ScenarioError("--speeds", text, "must be start:stop:step or a comma list of "
-                            f"fractions of critical speed in [0, 10], at most {MAX_SPEEDS} of "
-                            "them, e.g. 0.3:1.3:0.1") from None
+        raise ScenarioError(
+            "--speeds",
+            text,
+            "must be start:stop:step or a comma list of "
+            f"fractions of critical speed in [0, 10], at most {MAX_SPEEDS} of "
+            "them, e.g. 0.3:1.3:0.1",
+        ) from None
 
 
-def _speed_runs(scenario: str | None, speeds: list[float], out: Path, quiet: bool,
-                duration: float | None, lock) -> list[dict]:  # fmt: skip
+def _speed_runs(
+    scenario: str | None, speeds: list[float], out: Path, quiet: bool, duration: float | None, lock
+) -> list[dict]:
     """Every speed's simulation is built (and so checked) before the first one runs;
     then ``out`` is made and ``lock`` (its ``RunLock``, which the caller releases after
     the tables) taken, so that two scans cannot mix their speeds in one folder."""
@@ -201,17 +227,28 @@ def _speed_runs(scenario: str | None, speeds: list[float], out: Path, quiet: boo
     return rows
 
 
-SCAN_KEYS = ("speed_fraction", "rpm", "power_W", "power_W_per_m", "torque_Nm",
-             "shoulder_angle_deg", "toe_angle_deg", "fraction_in_flight", "regime",
-             "energy_balance_error")  # fmt: skip
+SCAN_KEYS = (
+    "speed_fraction",
+    "rpm",
+    "power_W",
+    "power_W_per_m",
+    "torque_Nm",
+    "shoulder_angle_deg",
+    "toe_angle_deg",
+    "fraction_in_flight",
+    "regime",
+    "energy_balance_error",
+)
 
 
 def _table(rows: list[dict]) -> str:
     head = "| " + " | ".join(SCAN_KEYS) + " |\n|" + "---|" * len(SCAN_KEYS) + "\n"
     body = ""
     for r in rows:
-        cells = [f"{r[k]:.4g}" if isinstance(r[k], float) else "–" if r[k] is None else
-                 str(r[k]) for k in SCAN_KEYS]  # fmt: skip
+        cells = [
+            f"{r[k]:.4g}" if isinstance(r[k], float) else "–" if r[k] is None else str(r[k])
+            for k in SCAN_KEYS
+        ]
         body += "| " + " | ".join(cells) + " |\n"
     return head + body
 
@@ -250,8 +287,9 @@ def _scan(args: argparse.Namespace) -> int:
     out = Path(args.out or Path("results") / (Path(args.scenario).stem + "_scan"))
     lock = RunLock(out, "--out")  # (taken by _speed_runs once the folder is made)
     try:
-        rows = _speed_runs(args.scenario, parse_speeds(args.speeds), out, args.quiet,
-                           args.duration, lock)  # fmt: skip
+        rows = _speed_runs(
+            args.scenario, parse_speeds(args.speeds), out, args.quiet, args.duration, lock
+        )
         _write_table(rows, out)
         fig = scan_plot(rows, out / "scan.png")
     finally:
@@ -295,9 +333,15 @@ def _animate(args: argparse.Namespace) -> int:
     _load_frames(args.dir)
     if args.out:
         _check_out_file(Path(args.out), "--out")
-    out = animate(args.dir, args.out, fps=args.fps, stride=args.stride, size_px=args.size,
-                  progress=None if args.quiet else Counter("rendering frames"),
-                  color_by=args.color)  # fmt: skip
+    out = animate(
+        args.dir,
+        args.out,
+        fps=args.fps,
+        stride=args.stride,
+        size_px=args.size,
+        progress=None if args.quiet else Counter("rendering frames"),
+        color_by=args.color,
+    )
     print(out)
     return 0
 
@@ -330,14 +374,19 @@ def _sweep(args: argparse.Namespace) -> int:
     sweep = load_sweep(args.sweep)
     out = Path(args.out or Path("results") / Path(args.sweep).stem)
     check_out_dir(out, "--out")
-    print(f"millsim: {len(sweep.cases)} cases over {', '.join(sweep.keys) or 'the base'}"
-          f"{' × seeds' if len({c.seed for c in sweep.cases}) > 1 else ''} → {out}",
-          file=sys.stderr)  # fmt: skip
-    table = run_sweep(sweep, out, scheduler=args.scheduler, workers=args.workers,
-                      progress=not args.quiet)  # fmt: skip
+    print(
+        f"millsim: {len(sweep.cases)} cases over {', '.join(sweep.keys) or 'the base'}"
+        f"{' × seeds' if len({c.seed for c in sweep.cases}) > 1 else ''} → {out}",
+        file=sys.stderr,
+    )
+    table = run_sweep(
+        sweep, out, scheduler=args.scheduler, workers=args.workers, progress=not args.quiet
+    )
     counts = table["status"].value_counts().to_dict()
-    print(f"done: {', '.join(f'{n} {k}' for k, n in counts.items())}; table: "
-          f"{out / 'sweep.parquet'}, {out / 'sweep.csv'}")  # fmt: skip
+    print(
+        f"done: {', '.join(f'{n} {k}' for k, n in counts.items())}; table: "
+        f"{out / 'sweep.parquet'}, {out / 'sweep.csv'}"
+    )
     return 0 if set(counts) <= {"ok", "failed"} else 1
 
 
@@ -352,8 +401,9 @@ def _compare(args: argparse.Namespace) -> int:
         out = Path(args.out)
         _check_out_file(out, "--out")
         with out.open("w", newline="") as fh:
-            wr = csv.DictWriter(fh, fieldnames=[f.name for f in dataclasses.fields(rows[0])]
-                                if rows else ["name"])  # fmt: skip
+            wr = csv.DictWriter(
+                fh, fieldnames=[f.name for f in dataclasses.fields(rows[0])] if rows else ["name"]
+            )
             wr.writeheader()
             wr.writerows(dataclasses.asdict(r) for r in rows)
     print(format_table(rows, args.a, args.b))
@@ -362,8 +412,9 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _speed_run_args(p: argparse.ArgumentParser, speeds: str, out: str) -> None:
     """Options shared by the commands that run one mill at several speeds."""
-    p.add_argument("--speeds", default=speeds,
-                   help="fractions of critical: start:stop:step or a comma list")  # fmt: skip
+    p.add_argument(
+        "--speeds", default=speeds, help="fractions of critical: start:stop:step or a comma list"
+    )
     p.add_argument("--duration", type=_positive_float, help="simulated seconds per speed")
     p.add_argument("--out", help=f"output directory (default {out})")
     p.add_argument("--quiet", action="store_true")
@@ -376,8 +427,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("scenario", nargs="?", help="scenario TOML file")
     p.add_argument("--out", help="output directory (default results/<scenario name>)")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its checkpoint")
-    p.add_argument("--threads", type=_positive_int,
-                   help="threads for the force loop (default: the scenario's, else all cores)")
+    p.add_argument(
+        "--threads",
+        type=_positive_int,
+        help="threads for the force loop (default: the scenario's, else all cores)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
     p = sub.add_parser("regimes", help="the same mill at three speeds, one picture")
@@ -421,10 +475,14 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("sweep", help="run a parameter study on Dask (local or a cluster)")
     p.add_argument("sweep", help="sweep file (TOML): base scenario, [grid], [[cases]], seeds")
     p.add_argument("--out", help="output folder (default results/<sweep name>)")
-    p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="a Dask scheduler, e.g. tcp://host:8786 (default: a local cluster)")
-    p.add_argument("--workers", type=_positive_int,
-                   help="workers of the local cluster (default: one per core)")
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="a Dask scheduler, e.g. tcp://host:8786 (default: a local cluster)",
+    )
+    p.add_argument(
+        "--workers", type=_positive_int, help="workers of the local cluster (default: one per core)"
+    )
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_sweep)
     args = parser.parse_args(argv)
@@ -446,8 +504,11 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # a defect: one line for the user, the traceback on request
         if os.environ.get("MILLSIM_DEBUG"):
             raise
-        print(f"millsim: internal error: {type(exc).__name__}: {str(exc)[:200]} (a bug: "
-              "rerun with MILLSIM_DEBUG=1 for the traceback and report it)", file=sys.stderr)
+        print(
+            f"millsim: internal error: {type(exc).__name__}: {str(exc)[:200]} (a bug: "
+            "rerun with MILLSIM_DEBUG=1 for the traceback and report it)",
+            file=sys.stderr,
+        )
         return 3
 
 

@@ -19,10 +19,26 @@ from millsim.io.jsonfile import read_json
 Z95 = 1.959963984540054  # the 97.5 % quantile of the standard normal
 
 # summary entries that describe how a run ran, not what it measured
-_NOT_FIGURES = {"status", "error", "warnings", "undefined", "settled_charge", "steps",
-                "wall_time_s", "particle_steps_per_s", "event_time_s", "mean_iterations",
-                "max_iterations", "unconverged_steps", "rebuilds", "dt", "skin_m",
-                "expected_speed_m_s", "contact_time_s", "power_W_independent"}  # fmt: skip
+_NOT_FIGURES = {
+    "status",
+    "error",
+    "warnings",
+    "undefined",
+    "settled_charge",
+    "steps",
+    "wall_time_s",
+    "particle_steps_per_s",
+    "event_time_s",
+    "mean_iterations",
+    "max_iterations",
+    "unconverged_steps",
+    "rebuilds",
+    "dt",
+    "skin_m",
+    "expected_speed_m_s",
+    "contact_time_s",
+    "power_W_independent",
+}
 
 
 @dataclass
@@ -44,13 +60,16 @@ def read_summary(directory: str | Path) -> dict:
     """A run folder's summary.json (a run of ``millsim run`` or a sweep's case folder)."""
     path = Path(directory) / "summary.json"
     if not Path(directory).is_dir():
-        raise ResultsError(f"{directory}: not a folder; give two run folders (--out of "
-                           "millsim run, or a sweep's cases/<case>)")  # fmt: skip
+        raise ResultsError(
+            f"{directory}: not a folder; give two run folders (--out of "
+            "millsim run, or a sweep's cases/<case>)"
+        )
     try:
         summary = read_json(path)
     except FileNotFoundError:
-        raise ResultsError(f"{directory}: no summary.json here: not a run folder, or its "
-                           "run has not ended") from None  # fmt: skip
+        raise ResultsError(
+            f"{directory}: no summary.json here: not a run folder, or its run has not ended"
+        ) from None
     except (OSError, ValueError) as exc:
         raise ResultsError(f"{path}: cannot be read ({str(exc)[:120]})") from None
     if not isinstance(summary, dict):
@@ -96,18 +115,27 @@ def format_table(rows: list[Difference], a: str, b: str) -> str:
     for name, path in (("A", a), ("B", b)):
         rough = [w for w in read_summary(path).get("warnings", []) if "errors are rough" in w]
         if rough:
-            lines.append(f"note: {name}: {rough[0]}; a difference may be within the "
-                         "runs' true uncertainty though marked DIFFERENT")  # fmt: skip
+            lines.append(
+                f"note: {name}: {rough[0]}; a difference may be within the "
+                "runs' true uncertainty though marked DIFFERENT"
+            )
     lines.append(f"{'figure':32} {'A':>20} {'B':>20} {'B − A':>22}  95 % of B − A  verdict")
     for r in rows:
         rel = f" ({100 * r.diff / r.a:+.1f} %)" if r.a else ""
-        verdict = {True: "DIFFERENT (beyond the uncertainty)", False: "within the uncertainty",
-                   None: "(no uncertainty)"}[r.significant]  # fmt: skip
+        verdict = {
+            True: "DIFFERENT (beyond the uncertainty)",
+            False: "within the uncertainty",
+            None: "(no uncertainty)",
+        }[r.significant]
         ci = f"± {r.ci95:.2g}" if math.isfinite(r.ci95) else "–"
-        lines.append(f"{r.name:32} {num(r.a, r.a_stderr):>20} {num(r.b, r.b_stderr):>20} "
-                     f"{num(r.diff) + rel:>22}  {ci:>13}  {verdict}")  # fmt: skip
+        lines.append(
+            f"{r.name:32} {num(r.a, r.a_stderr):>20} {num(r.b, r.b_stderr):>20} "
+            f"{num(r.diff) + rel:>22}  {ci:>13}  {verdict}"
+        )
     n_sig = sum(r.significant is True for r in rows)
     n_known = sum(r.significant is not None for r in rows)
-    lines.append(f"{n_sig} of the {n_known} figures with an uncertainty differ beyond it "
-                 "(95 %); with many figures a few do by chance (1 in 20 each)")  # fmt: skip
+    lines.append(
+        f"{n_sig} of the {n_known} figures with an uncertainty differ beyond it "
+        "(95 %); with many figures a few do by chance (1 in 20 each)"
+    )
     return "\n".join(lines)

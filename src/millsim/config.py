@@ -165,4 +165,3 @@ def compile_lock() -> Iterator[None]:
 
 
 _LOCK_DEPTH = [0]  # (``compile_lock``'s nesting in this process)
-

@@ -27,10 +27,10 @@ def distance_to_polygon(points: np.ndarray, verts: np.ndarray) -> np.ndarray:
     out = np.empty(len(points))
     block = max(1, BLOCK // max(len(verts), 1))
     for s in range(0, len(points), block):
-        x = points[s:s + block, None, :]
+        x = points[s : s + block, None, :]
         u = np.clip(np.sum((x - p0) * e, axis=2) / ee, 0.0, 1.0)
         near = p0 + u[..., None] * e
-        out[s:s + block] = np.min(np.linalg.norm(x - near, axis=2), axis=1)
+        out[s : s + block] = np.min(np.linalg.norm(x - near, axis=2), axis=1)
     return out
 
 
@@ -41,11 +41,9 @@ def inside_polygon(points: np.ndarray, verts: np.ndarray) -> np.ndarray:
     x0, y0, x1, y1 = verts[:, 0], verts[:, 1], q[:, 0], q[:, 1]
     block = max(1, BLOCK // max(len(verts), 1))
     for s in range(0, len(points), block):
-        x, y = points[s:s + block, 0][:, None], points[s:s + block, 1][:, None]
+        x, y = points[s : s + block, 0][:, None], points[s : s + block, 1][:, None]
         cond = (y0 > y) != (y1 > y)
         with np.errstate(divide="ignore", invalid="ignore"):
             xc = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
-        out[s:s + block] = np.sum(cond & (x < xc), axis=1) % 2 == 1
+        out[s : s + block] = np.sum(cond & (x < xc), axis=1) % 2 == 1
     return out
-
-

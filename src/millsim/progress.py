@@ -14,9 +14,15 @@ from rich.progress import (
 
 
 def _progress(*columns) -> Progress:
-    return Progress(TextColumn("{task.description}"), BarColumn(), *columns,
-                    TimeElapsedColumn(), TimeRemainingColumn(), console=Console(stderr=True),
-                    refresh_per_second=4)  # fmt: skip
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        *columns,
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        refresh_per_second=4,
+    )
 
 
 class RunProgress:
@@ -25,16 +31,19 @@ class RunProgress:
 
     def __init__(self, label: str = "run"):
         self.label = label
-        self.bar = _progress(TextColumn("t = {task.completed:.4g}/{task.total:.4g} s"),
-                             TextColumn("{task.fields[rate]}"))  # fmt: skip
+        self.bar = _progress(
+            TextColumn("t = {task.completed:.4g}/{task.total:.4g} s"),
+            TextColumn("{task.fields[rate]}"),
+        )
         self.task = None
 
     def __call__(self, t: float, t_end: float, steps_per_s: float) -> None:
         if self.task is None:
             self.bar.start()
             self.task = self.bar.add_task(self.label, total=t_end, rate="")
-        self.bar.update(self.task, completed=min(t, t_end), total=t_end,
-                        rate=f"{steps_per_s:,.0f} steps/s")  # fmt: skip
+        self.bar.update(
+            self.task, completed=min(t, t_end), total=t_end, rate=f"{steps_per_s:,.0f} steps/s"
+        )
 
     def close(self) -> None:
         if self.task is not None:

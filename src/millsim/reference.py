@@ -58,9 +58,14 @@ def segment_half_angle(fill: float) -> float:
     return 0.5 * (lo + hi)
 
 
-def hogg_fuerstenau_power(diameter: float, fill: float, speed_fraction: float,
-                          bulk_density: float, repose_deg: float | None = None,
-                          g: float = G) -> float:  # fmt: skip
+def hogg_fuerstenau_power(
+    diameter: float,
+    fill: float,
+    speed_fraction: float,
+    bulk_density: float,
+    repose_deg: float | None = None,
+    g: float = G,
+) -> float:
     """P/L [W/m] of the torque-arm model (module docstring).  ``repose_deg``: the
     dynamic angle of repose α of the charge surface; by default the inclination of
     the chord from Morrell's toe to his shoulder at this fill and speed,
@@ -73,8 +78,9 @@ def hogg_fuerstenau_power(diameter: float, fill: float, speed_fraction: float,
         alpha = 0.5 * (shoulder + toe) - 0.5 * math.pi
     else:
         alpha = math.radians(repose_deg)
-    return 4.0 * math.pi / 3.0 * n * bulk_density * g * r**3 * math.sin(theta) ** 3 * \
-        math.sin(alpha)  # fmt: skip
+    return (
+        4.0 * math.pi / 3.0 * n * bulk_density * g * r**3 * math.sin(theta) ** 3 * math.sin(alpha)
+    )
 
 
 def morrell_angles(fill: float, speed_fraction: float) -> tuple[float, float]:
@@ -85,13 +91,15 @@ def morrell_angles(fill: float, speed_fraction: float) -> tuple[float, float]:
     j, phi = fill, speed_fraction
     phi_c = 0.35 * (3.364 - j)
     toe = 2.5307 * (1.2796 - j) * (1.0 - math.exp(-19.42 * (phi_c - phi))) + 0.5 * math.pi
-    shoulder = 0.5 * math.pi - (toe - 0.5 * math.pi) * ((0.3386 + 0.1041 * phi) +
-                                                         (1.54 - 2.5673 * phi) * j)  # fmt: skip
+    shoulder = 0.5 * math.pi - (toe - 0.5 * math.pi) * (
+        (0.3386 + 0.1041 * phi) + (1.54 - 2.5673 * phi) * j
+    )
     return toe, shoulder
 
 
-def morrell_power(diameter: float, fill: float, speed_fraction: float, bulk_density: float,
-                  g: float = G) -> float:
+def morrell_power(
+    diameter: float, fill: float, speed_fraction: float, bulk_density: float, g: float = G
+) -> float:
     """P/L [W/m] of Morrell's C-model for the dry ball charge (module docstring):
 
         r̄   = r_m/2 [1 + (1 − 2πJ/(2π + θ_S − θ_T))^½]       mean radius of the charge
@@ -116,15 +124,23 @@ def morrell_power(diameter: float, fill: float, speed_fraction: float, bulk_dens
     ri = rm * math.sqrt(1.0 - 2.0 * math.pi * beta * fill / span)
     z = (1.0 - fill) ** 0.4532
     lever = rm - z * ri
-    potential = (math.pi * g * n * rm * bulk_density / (3.0 * lever)
-                 * (2.0 * rm**3 - 3.0 * z * rm**2 * ri + ri**3 * (3.0 * z - 2.0))
-                 * (math.sin(shoulder) - math.sin(toe)))  # fmt: skip
+    potential = (
+        math.pi
+        * g
+        * n
+        * rm
+        * bulk_density
+        / (3.0 * lever)
+        * (2.0 * rm**3 - 3.0 * z * rm**2 * ri + ri**3 * (3.0 * z - 2.0))
+        * (math.sin(shoulder) - math.sin(toe))
+    )
     kinetic = bulk_density * (math.pi * n * rm / lever) ** 3 * (lever**4 - ri**4 * (z - 1.0) ** 4)
     return potential + kinetic
 
 
-def slice_bulk_density(charge_mass: float, slice_length: float, diameter: float,
-                       fill: float) -> float:
+def slice_bulk_density(
+    charge_mass: float, slice_length: float, diameter: float, fill: float
+) -> float:
     """ρ_b [kg/m³] of a 2D slice: its charge mass over the volume its bed fills at rest,
     length × J π D²/4."""
     return charge_mass / (slice_length * fill * math.pi * 0.25 * diameter**2)

@@ -110,8 +110,10 @@ class Results:
         observed quantity (the names of ``series``)."""
         import pandas as pd
 
-        frame = pd.DataFrame({k: v for k, v in self.series.items() if k != "time"},
-                             index=pd.Index(self.series.get("time", []), name="time"))
+        frame = pd.DataFrame(
+            {k: v for k, v in self.series.items() if k != "time"},
+            index=pd.Index(self.series.get("time", []), name="time"),
+        )
         return frame
 
     def wall_vertices(self, frame: Frame, wall: int) -> np.ndarray:
@@ -139,10 +141,13 @@ class _open:
 
     def __exit__(self, kind, exc, tb) -> None:
         self.f.close()
-        if isinstance(exc, KeyError | OSError | ValueError | TypeError) and \
-                not isinstance(exc, ResultsError):  # fmt: skip
-            raise ResultsError(f"{self.path}: incomplete or damaged results file "
-                               f"({str(exc)[:120]}); rerun the scenario") from None
+        if isinstance(exc, KeyError | OSError | ValueError | TypeError) and not isinstance(
+            exc, ResultsError
+        ):
+            raise ResultsError(
+                f"{self.path}: incomplete or damaged results file "
+                f"({str(exc)[:120]}); rerun the scenario"
+            ) from None
 
 
 def load(directory: str | Path) -> Results:
@@ -160,15 +165,19 @@ def load(directory: str | Path) -> Results:
         try:
             summary = read_json(summary_path)
         except (ValueError, OSError) as exc:
-            raise ResultsError(f"{summary_path}: not valid JSON ({str(exc)[:100]}); it is "
-                               "rewritten when the run ends") from None
+            raise ResultsError(
+                f"{summary_path}: not valid JSON ({str(exc)[:100]}); it is "
+                "rewritten when the run ends"
+            ) from None
         if not isinstance(summary, dict):
             raise ResultsError(f"{summary_path}: not a summary (a JSON object is expected)")
     path = d / "results.h5"
     with _open(path) as f:
         if f.attrs.get("format") != FORMAT:
-            raise ResultsError(f"{path}: not a millsim results file (format "
-                               f"{f.attrs.get('format')!r}, expected {FORMAT!r})")
+            raise ResultsError(
+                f"{path}: not a millsim results file (format "
+                f"{f.attrs.get('format')!r}, expected {FORMAT!r})"
+            )
         names = json.loads(f.attrs["material_names"])
         scenario = json.loads(f.attrs["scenario"])
         raw = {k: f["series"][k][:] for k in f["series"]}
@@ -182,8 +191,19 @@ def load(directory: str | Path) -> Results:
             mill.update({k: f["mill"][k][()] for k in f["mill"]})
     n = min((len(v) for v in raw.values()), default=0)
     series = {k: v[:n] for k, v in raw.items()}
-    return Results(d, summary, series, Frames(path, names), names, walls, scenario, collisions,
-                   wear, mill, breakage)
+    return Results(
+        d,
+        summary,
+        series,
+        Frames(path, names),
+        names,
+        walls,
+        scenario,
+        collisions,
+        wear,
+        mill,
+        breakage,
+    )
 
 
 def frame_index(res: Results, k: int) -> int:
@@ -193,6 +213,7 @@ def frame_index(res: Results, k: int) -> int:
     if n == 0:
         raise ResultsError(f"{res.path}: the run has no frames yet")
     if not -n <= k < n:
-        raise ResultsError(f"frame {k}: the run has {n} frames, 0 to {n - 1} "
-                           f"(or -{n} to -1 from the end)")  # fmt: skip
+        raise ResultsError(
+            f"frame {k}: the run has {n} frames, 0 to {n - 1} (or -{n} to -1 from the end)"
+        )
     return k % n

@@ -33,8 +33,11 @@ def bond_energy(work_index: float, f80: float, p80: float) -> float:
 
 def fragment_count(spec: Breakage, rng: np.random.Generator) -> int:
     """A normal draw (mean, sd) rounded and clipped to [fragments_min, fragments_max]."""
-    n = round(rng.normal(spec.fragments_mean, spec.fragments_sd)) if spec.fragments_sd > 0 \
-        else round(spec.fragments_mean)  # fmt: skip
+    n = (
+        round(rng.normal(spec.fragments_mean, spec.fragments_sd))
+        if spec.fragments_sd > 0
+        else round(spec.fragments_mean)
+    )
     return int(min(max(n, spec.fragments_min), spec.fragments_max))
 
 
@@ -118,8 +121,9 @@ def tavares_t10(spec: Breakage, e_k: float, e50: float) -> float:
     return spec.t10_a * -float(np.expm1(-spec.t10_b * e_k / e50))
 
 
-def tavares_fractions(spec: Breakage, d: float, t10: float, n: int,
-                      rng: np.random.Generator) -> tuple[float, np.ndarray]:  # fmt: skip
+def tavares_fractions(
+    spec: Breakage, d: float, t10: float, n: int, rng: np.random.Generator
+) -> tuple[float, np.ndarray]:
     """The progeny of a parent of size d [m]: mass passing size x P(x) = (x/d)^α with
     α = log(t10)/log(1/10) (a Gaudin–Schuhmann family through t10).  Returns (the mass
     fraction below ``min_size``, which becomes fines; the volume fractions of ``n``

@@ -67,9 +67,21 @@ GROWTH_TRIES = 4  # a family's growth step is halved this many times before it w
 SIBLING_TOUCH = 1e-9
 RING = 0.5  # the daughters' centres on a ring of this fraction of the parent's radius
 STREAM = 0xB2EA  # the breakage draws' stream of the scenario's seed
-EVENT_FIELDS = ("time", "parent_id", "parent_diameter_m", "parent_material", "daughters",
-                "fines", "energy_J", "x", "y", "fines_kg", "shrink", "t10",
-                "event_energy_J_per_kg")  # fmt: skip
+EVENT_FIELDS = (
+    "time",
+    "parent_id",
+    "parent_diameter_m",
+    "parent_material",
+    "daughters",
+    "fines",
+    "energy_J",
+    "x",
+    "y",
+    "fines_kg",
+    "shrink",
+    "t10",
+    "event_energy_J_per_kg",
+)
 
 
 class BreakageObserver:
@@ -93,8 +105,9 @@ class BreakageObserver:
         self.daughter_ids: list[float] = []  # the events' daughters, one after the other
         # daughters growing to their radii: id, own radius, first radius, start, end [s]
         # (family: the event that made it; a family grows together)
-        self.growing: dict[str, list[float]] = {k: [] for k in ("id", "target", "first",
-                                                                "t0", "t1", "family")}  # fmt: skip
+        self.growing: dict[str, list[float]] = {
+            k: [] for k in ("id", "target", "first", "t0", "t1", "family")
+        }
         self.grow_every = 1  # steps between two growth increments
         self.next_growth = -1  # the step of the next increment (-1: none)
         self.growth_energy_J = 0.0  # elastic energy the growth put into contacts
@@ -104,8 +117,9 @@ class BreakageObserver:
         self.absorbed_broken_J = 0.0
         self.absorbed_start_J = float(s.damage[np.isin(s.mat, self.mats)].sum())
         self.feed_p80 = math.nan  # F80 [m], the ore's P80 at the start
-        self.psd: dict[str, list[float]] = {k: [] for k in ("time", "p50", "p80", "fines",
-                                                            "events")}  # fmt: skip
+        self.psd: dict[str, list[float]] = {
+            k: [] for k in ("time", "p50", "p80", "fines", "events")
+        }
         self._record(sim, -math.inf)
         self.feed_p80 = self.psd["p80"][0]
         sim.track_contacts = True
@@ -175,8 +189,9 @@ class BreakageObserver:
         return 2.0 * np.cbrt(3.0 * s.mass[index] / (4.0 * math.pi * rho))
 
     # ---------------------------------------------------------------- replacement
-    def replace(self, sim: Simulation, i: int, rng: np.random.Generator,
-                e_k: float = math.nan) -> None:  # fmt: skip
+    def replace(
+        self, sim: Simulation, i: int, rng: np.random.Generator, e_k: float = math.nan
+    ) -> None:
         """Replace particle i by its daughters (module docstring); ``e_k``: the breaking
         contact's specific energy [J/kg] (tavares: it sets t10)."""
         s = sim.state
@@ -249,16 +264,26 @@ class BreakageObserver:
         if k > 0:
             share = mass[keep] / m_p if spec.inherit_damage else np.zeros(k)
             self.absorbed_broken_J -= damage * float(share.sum())
-            ids = sim.append_particles(material.name, pos, shrink * rk, v=np.tile(v_p, (k, 1)),
-                                       w=np.full(k, w_p), damage=damage * share,
-                                       mass=mass[keep], inertia=inertia)  # fmt: skip
+            ids = sim.append_particles(
+                material.name,
+                pos,
+                shrink * rk,
+                v=np.tile(v_p, (k, 1)),
+                w=np.full(k, w_p),
+                damage=damage * share,
+                mass=mass[keep],
+                inertia=inertia,
+            )
             self.daughter_ids.extend(float(q) for q in ids)
         self.removed_energy_J += sim.removed_energy - booked
         if k == 0:
             return
         if shrink < 1.0:
-            speed = spec.growth_speed if spec.growth_speed != "auto" else \
-                GROWTH_AUTO * sim.expected_speed  # fmt: skip
+            speed = (
+                spec.growth_speed
+                if spec.growth_speed != "auto"
+                else GROWTH_AUTO * sim.expected_speed
+            )
             everys = []
             for q, r in zip(ids.tolist(), rk.tolist(), strict=True):
                 span = (1.0 - shrink) * r / speed
@@ -275,8 +300,9 @@ class BreakageObserver:
             if self.next_growth < 0:
                 self.next_growth = s.step + self.grow_every
 
-    def _contact_energy(self, sim: Simulation, i: int, pos: np.ndarray,
-                        radius: np.ndarray) -> float:  # fmt: skip
+    def _contact_energy(
+        self, sim: Simulation, i: int, pos: np.ndarray, radius: np.ndarray
+    ) -> float:
         """Elastic energy [J] of the contacts that discs ``pos``, ``radius`` (of particle
         i's material) would have with i's listed partners and wall segments: the force
         loop's geometry (``contact_point``) and spring energy, so that for i itself it is
@@ -293,15 +319,23 @@ class BreakageObserver:
             for q in np.flatnonzero(over > 0.0).tolist():
                 rstar = radius[q] * s.radius[j] / rs[q]
                 e += contact_energy(m.pair, mat, int(s.mat[j]), float(over[q]), float(rstar))
-        segs = c.wnb_s[c.wnb_start[i]:c.wnb_start[i + 1]]
+        segs = c.wnb_s[c.wnb_start[i] : c.wnb_start[i + 1]]
         if len(segs):
-            place_segments(sim.time, m.seg_local, m.seg_wall, m.wall_center, m.wall_w,
-                           m.wall_ramp, sim.seg_world)  # fmt: skip
+            place_segments(
+                sim.time,
+                m.seg_local,
+                m.seg_wall,
+                m.wall_center,
+                m.wall_w,
+                m.wall_ramp,
+                sim.seg_world,
+            )
         for sg in segs.tolist():
             mw = int(m.wall_mat[m.seg_wall[sg]])
             for q in range(len(radius)):
-                ok, qx, qy = contact_point(float(pos[q, 0]), float(pos[q, 1]), sim.seg_world,
-                                           sg, m.seg_next)  # fmt: skip
+                ok, qx, qy = contact_point(
+                    float(pos[q, 0]), float(pos[q, 1]), sim.seg_world, sg, m.seg_next
+                )
                 if ok:
                     over = radius[q] - math.hypot(qx - pos[q, 0], qy - pos[q, 1])
                     if over > 0.0:
@@ -330,14 +364,23 @@ class BreakageObserver:
         families: dict[int, list[int]] = {}
         for k in alive:
             families.setdefault(int(g["family"][k]), []).append(k)
-        groups = [c for members in families.values()
-                  for c in self._clusters(sim, [where[int(g["id"][k])] for k in members],
-                                          members)]  # fmt: skip
+        groups = [
+            c
+            for members in families.values()
+            for c in self._clusters(sim, [where[int(g["id"][k])] for k in members], members)
+        ]
         new_r, rows_all = [], []
         before = math.nan  # (the energy before the first step taken)
         r0 = s.radius.copy()
-        place_segments(sim.time, sim.model.seg_local, sim.model.seg_wall, sim.model.wall_center,
-                       sim.model.wall_w, sim.model.wall_ramp, sim.seg_world)  # fmt: skip
+        place_segments(
+            sim.time,
+            sim.model.seg_local,
+            sim.model.seg_wall,
+            sim.model.wall_center,
+            sim.model.wall_w,
+            sim.model.wall_ramp,
+            sim.seg_world,
+        )
         for members in groups:  # (each sees the clusters grown before it)
             rows = np.asarray([where[int(g["id"][k])] for k in members], np.int64)
             target = np.asarray([g["target"][k] for k in members])
@@ -458,9 +501,12 @@ class BreakageObserver:
         self.psd["events"].append(float(len(self.events["time"])))
 
     def sample(self, sim: Simulation) -> dict[str, float]:
-        return {"ore_p50_m": self.psd["p50"][-1], "ore_p80_m": self.psd["p80"][-1],
-                "fines_mass_kg": self.psd["fines"][-1],
-                "breakage_events": self.psd["events"][-1]}  # fmt: skip
+        return {
+            "ore_p50_m": self.psd["p50"][-1],
+            "ore_p80_m": self.psd["p80"][-1],
+            "fines_mass_kg": self.psd["fines"][-1],
+            "breakage_events": self.psd["events"][-1],
+        }
 
     def from_rows(self, rows: np.ndarray, sim: Simulation) -> dict[str, np.ndarray]:
         """The size distribution at the samples' times: it changes at events only, and a
@@ -468,10 +514,12 @@ class BreakageObserver:
         from millsim.engine.sampling import ROW_TIME
 
         k = np.searchsorted(np.asarray(self.psd["time"]), rows[:, ROW_TIME], side="left") - 1
-        return {"ore_p50_m": np.asarray(self.psd["p50"])[k],
-                "ore_p80_m": np.asarray(self.psd["p80"])[k],
-                "fines_mass_kg": np.asarray(self.psd["fines"])[k],
-                "breakage_events": np.asarray(self.psd["events"])[k]}  # fmt: skip
+        return {
+            "ore_p50_m": np.asarray(self.psd["p50"])[k],
+            "ore_p80_m": np.asarray(self.psd["p80"])[k],
+            "fines_mass_kg": np.asarray(self.psd["fines"])[k],
+            "breakage_events": np.asarray(self.psd["events"])[k],
+        }
 
     def absorbed_J(self, sim: Simulation) -> float:
         """The compression energy [J] the ore has taken up since the start: its share of
@@ -483,8 +531,11 @@ class BreakageObserver:
     def bond_work_index(self, sim: Simulation) -> float:
         """Wi [kWh/t] of the breakable materials (their mass-weighted mean where several
         give one; NaN if none does)."""
-        wi = [(self.feed_kg[k], self.spec(sim, k).bond_work_index) for k in self.mats
-              if self.spec(sim, k).bond_work_index is not None]  # fmt: skip
+        wi = [
+            (self.feed_kg[k], self.spec(sim, k).bond_work_index)
+            for k in self.mats
+            if self.spec(sim, k).bond_work_index is not None
+        ]
         if not wi or sum(w for w, _ in wi) <= 0.0:
             return math.nan
         return sum(w * v for w, v in wi) / sum(w for w, _ in wi)
@@ -501,8 +552,11 @@ class BreakageObserver:
         absorbed = self.absorbed_J(sim) / 3.6e6 / tonnes if feed > 0 else math.nan
         p80 = self.passing(sim, 0.8)
         wi = self.bond_work_index(sim)
-        bond = bond_energy(wi, self.feed_p80, p80) if math.isfinite(wi) and p80 > 0 \
-            and self.feed_p80 > 0 else math.nan  # fmt: skip
+        bond = (
+            bond_energy(wi, self.feed_p80, p80)
+            if math.isfinite(wi) and p80 > 0 and self.feed_p80 > 0
+            else math.nan
+        )
         reasons = {
             "p50_m": "no particles of a breakable material in the scene",
             "p80_m": "no particles of a breakable material in the scene",
@@ -512,7 +566,8 @@ class BreakageObserver:
             "breakage_energy_fraction": "the walls did no work",
             "energy_per_fines_kWh_per_t": "no fines made yet",
             "bond_work_index_kWh_per_t": "no bond_work_index given",
-            "bond_energy_kWh_per_t": "no bond_work_index given" if not math.isfinite(wi)
+            "bond_energy_kWh_per_t": "no bond_work_index given"
+            if not math.isfinite(wi)
             else "no P80 or F80",
         }
         return {
@@ -526,8 +581,7 @@ class BreakageObserver:
             "specific_energy_kWh_per_t": per_t,
             "ore_absorbed_kWh_per_t": absorbed,
             "breakage_energy_fraction": absorbed / per_t if per_t > 0 else math.nan,
-            "energy_per_fines_kWh_per_t": work / 3.6e6 / (fines / 1e3) if fines > 0
-            else math.nan,
+            "energy_per_fines_kWh_per_t": work / 3.6e6 / (fines / 1e3) if fines > 0 else math.nan,
             "bond_work_index_kWh_per_t": wi,
             "bond_energy_kWh_per_t": bond,
             "breakage_growth_energy_J": self.growth_energy_J,

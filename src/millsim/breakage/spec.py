@@ -9,9 +9,12 @@ EXPONENTIAL_KEYS = ("min_energy", "selection")
 VOGEL_PEUKERT_KEYS = ("f_mat", "x_w_min")
 TAVARES_KEYS = ("e_inf", "d0", "phi", "sigma", "e_max_ratio", "gamma", "t10_a", "t10_b")
 # the shared keys a model does not use, with why: refused, not ignored
-UNUSED_BY = {"tavares": {
-    "split": "its daughters' sizes follow the t10 progeny of the impact",
-    "inherit_damage": "its daughters draw their own fracture energies"}}
+UNUSED_BY = {
+    "tavares": {
+        "split": "its daughters' sizes follow the t10 progeny of the impact",
+        "inherit_damage": "its daughters draw their own fracture energies",
+    }
+}
 ENERGY_UNITS = ("specific", "absolute")
 SPLITS = ("equal", "random")
 

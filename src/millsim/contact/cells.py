@@ -247,8 +247,9 @@ def build_pair_list_parallel(x, radius, skin, lst, scr, nt):
         k0, k1 = _room(c, nt, cap)
         # (the grid's arrays, not the record made by ``cell_grid``, enter the parallel
         # region: Numba's parfor lowering cannot rebuild a record returned by a call)
-        cnt[c] = _search_rows(i0, i1, x, radius, skin, CellGrid(nx, ny, head, nxt, cx, cy),
-                              scr, k0, k1)  # fmt: skip
+        cnt[c] = _search_rows(
+            i0, i1, x, radius, skin, CellGrid(nx, ny, head, nxt, cx, cy), scr, k0, k1
+        )
     return _finish_parallel(n, nt, cnt, scr, lst, n)
 
 
@@ -354,8 +355,16 @@ def near_segment(px, py, cut, w, frames, WG):
 def wall_grid(M, R):
     """The ``WallGrid`` of the walls of ``M`` (``ForceModel``) and the segment grid of
     ``R`` (``Rebuild``)."""
-    return WallGrid(M.seg_world, M.wall_center, M.wall_w, M.wall_ramp, R.wgrid_f, R.wgrid_i,
-                    R.cell_start, R.cell_seg)  # fmt: skip
+    return WallGrid(
+        M.seg_world,
+        M.wall_center,
+        M.wall_w,
+        M.wall_ramp,
+        R.wgrid_f,
+        R.wgrid_i,
+        R.cell_start,
+        R.cell_seg,
+    )
 
 
 @jit
@@ -382,8 +391,9 @@ def build_wall_list(x, radius, skin, t, lst, scr, WG):
     nseg = WG.seg_world.shape[0]
     frames = wall_frames(t, WG)
     cnt = np.zeros(1, np.int64)
-    cnt[0] = _search_wall_rows(0, n, x, radius, skin, WG, frames, np.full(nseg, -1, np.int64),
-                               scr, 0, lst.key.shape[0])  # fmt: skip
+    cnt[0] = _search_wall_rows(
+        0, n, x, radius, skin, WG, frames, np.full(nseg, -1, np.int64), scr, 0, lst.key.shape[0]
+    )
     return _finish(n, cnt, scr, lst, nseg)
 
 
@@ -403,8 +413,9 @@ def build_wall_list_parallel(x, radius, skin, t, lst, scr, WG, nt):
     return _finish_parallel(n, nt, cnt, scr, lst, nseg)
 
 
-def wall_segment_grid(seg_local: np.ndarray, seg_wall: np.ndarray, n_walls: int,
-                      h_min: float) -> tuple[np.ndarray, ...]:  # fmt: skip
+def wall_segment_grid(
+    seg_local: np.ndarray, seg_wall: np.ndarray, n_walls: int, h_min: float
+) -> tuple[np.ndarray, ...]:
     """Bin every wall's segments in a grid fixed in its body frame (done once).
 
     Cells are at least ``h_min`` wide (and at most ~64 per side); a segment is
@@ -427,8 +438,10 @@ def wall_segment_grid(seg_local: np.ndarray, seg_wall: np.ndarray, n_walls: int,
         ny = int((hi[1] - lo[1]) / h) + 1
         wf[w] = (lo[0], lo[1], h)
         wi[w] = (nx, ny, total)
-        centres = np.stack(np.meshgrid(lo[0] + (np.arange(nx) + 0.5) * h,
-                                       lo[1] + (np.arange(ny) + 0.5) * h), axis=-1).reshape(-1, 2)
+        centres = np.stack(
+            np.meshgrid(lo[0] + (np.arange(nx) + 0.5) * h, lo[1] + (np.arange(ny) + 0.5) * h),
+            axis=-1,
+        ).reshape(-1, 2)
         p0 = seg_local[idx, :2]
         e = seg_local[idx, 2:] - p0
         d = centres[:, None, :] - p0[None, :, :]
@@ -437,8 +450,11 @@ def wall_segment_grid(seg_local: np.ndarray, seg_wall: np.ndarray, n_walls: int,
         hit = dist <= 0.5 * math.sqrt(2.0) * h * (1 + 1e-9)
         counts = hit.sum(axis=1)
         starts.append(counts)
-        entries.append(np.concatenate([idx[np.nonzero(row)[0]] for row in hit]) if len(hit)
-                       else np.zeros(0, np.int64))  # fmt: skip
+        entries.append(
+            np.concatenate([idx[np.nonzero(row)[0]] for row in hit])
+            if len(hit)
+            else np.zeros(0, np.int64)
+        )
         total += nx * ny
     counts = np.concatenate(starts) if starts else np.zeros(0, np.int64)
     cell_start = np.zeros(len(counts) + 1, np.int64)

@@ -123,8 +123,9 @@ def pair_constants(nb_start, nb_j, radius, mass, inertia, model_r, pk):
     (the force loop reads these instead of the particles' own).  ``model_r``: the
     rolling model's code (``scenario.choices.ROLLING``).  ``pair_constants_rows``: of some rows.
     """
-    pair_constants_rows(0, nb_start.shape[0] - 1, nb_start, nb_j, radius, mass, inertia,
-                        model_r, pk)  # fmt: skip
+    pair_constants_rows(
+        0, nb_start.shape[0] - 1, nb_start, nb_j, radius, mass, inertia, model_r, pk
+    )
 
 
 @jit_kernel
@@ -219,8 +220,13 @@ def model_codes(model) -> tuple[int, int]:
 def tangential_params(pair, mi, mj):
     """The tangential slot's parameters of the pair (mi, mj) (``models.tangential_force``):
     (G*, the Mindlin dashpot factor, the damping law's factor, μ_s, the M–D limit factor)."""
-    return (pair[mi, mj, P_GSTAR], pair[mi, mj, P_CT], pair[mi, mj, P_DF],
-            pair[mi, mj, P_MU_S], pair[mi, mj, P_MD])  # fmt: skip
+    return (
+        pair[mi, mj, P_GSTAR],
+        pair[mi, mj, P_CT],
+        pair[mi, mj, P_DF],
+        pair[mi, mj, P_MU_S],
+        pair[mi, mj, P_MD],
+    )
 
 
 @jit_inline
@@ -235,15 +241,22 @@ def contact_law(model_n, model_t, model_r, pair, mi, mj, c, M, stat):
     delta, mstar, dt = c.delta, c.mstar, M.dt
     ca = math.sqrt(c.rstar * delta)  # Hertz contact radius a
     sam = math.sqrt(ca * mstar)  # the dashpots of Hertz and Mindlin go with sqrt(a m*)
-    fn, fel, sn, cn = normal_force(model_n, delta, c.vn, ca, sam, mstar, pair[mi, mj, P_ESTAR],
-                                   pair[mi, mj, P_KN], pair[mi, mj, P_CN])  # fmt: skip
-    ft, ut = tangential_force(model_t, c, fn, ca, sam, tangential_params(pair, mi, mj), M.v_reg,
-                              dt)  # fmt: skip
+    fn, fel, sn, cn = normal_force(
+        model_n,
+        delta,
+        c.vn,
+        ca,
+        sam,
+        mstar,
+        pair[mi, mj, P_ESTAR],
+        pair[mi, mj, P_KN],
+        pair[mi, mj, P_CN],
+    )
+    ft, ut = tangential_force(model_t, c, fn, ca, sam, tangential_params(pair, mi, mj), M.v_reg, dt)
     mr, mk = rolling_moment(model_r, c, fn, sn, pair[mi, mj, P_MU_R], M.eta_r, dt)
     wgt = 0.0
     if stat:  # how strongly the contact ties the particles' accelerations
-        st, ctc = tangential_stiffness(model_t, ca, sam, pair[mi, mj, P_GSTAR],
-                                       pair[mi, mj, P_CT])  # fmt: skip
+        st, ctc = tangential_stiffness(model_t, ca, sam, pair[mi, mj, P_GSTAR], pair[mi, mj, P_CT])
         wgt = (sn + st) * (dt * dt / 6.0) + (cn + ctc) * (0.5 * dt)
     return fn, fel, ft, ut, mr, mk, wgt
 
@@ -256,8 +269,14 @@ def motion(verlet, v, w, dx, dth, i, dt):
     accelerations a_n, α_n) v + a dt/2, ω + α dt/2, v dt, ω dt."""
     if verlet:
         h = 0.5 * dt
-        return (v[i, 0] + h * dx[i, 0], v[i, 1] + h * dx[i, 1], w[i] + h * dth[i],
-                dt * v[i, 0], dt * v[i, 1], dt * w[i])  # fmt: skip
+        return (
+            v[i, 0] + h * dx[i, 0],
+            v[i, 1] + h * dx[i, 1],
+            w[i] + h * dth[i],
+            dt * v[i, 0],
+            dt * v[i, 1],
+            dt * w[i],
+        )
     return v[i, 0], v[i, 1], w[i], dx[i, 0], dx[i, 1], dth[i]
 
 
@@ -322,11 +341,9 @@ def evaluate_rows(t_eval, t0, P, L, M, O, I, mt, mr):
     (``integrators.active_rows``); costs O(rows) instead of O(N)."""
     seg_local, seg_wall, seg_world = M.seg_local, M.seg_wall, M.seg_world
     if seg_local.shape[0] > 0:
-        place_segments(t_eval, seg_local, seg_wall, M.wall_center, M.wall_w, M.wall_ramp,
-                       seg_world)  # fmt: skip
+        place_segments(t_eval, seg_local, seg_wall, M.wall_center, M.wall_w, M.wall_ramp, seg_world)
     n = O.force.shape[0]
-    contact_range(np.int64(0), n, t_eval, t0, P, L, M, O, _no_spill(n, O), I, mt, mr,
-                  MODE_SPARSE)  # fmt: skip
+    contact_range(np.int64(0), n, t_eval, t0, P, L, M, O, _no_spill(n, O), I, mt, mr, MODE_SPARSE)
     rates, wall_torque = O.rates, O.wall_torque
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
@@ -404,8 +421,10 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, I, bufs, mt, mr, mode):
     stat = pstat.shape[0] > 0
     rd = I.rd
     for c in prange(nt):
-        i0, i1 = range_start(nb_start, wnb_start, c, nt), range_start(nb_start, wnb_start,
-                                                                      c + 1, nt)  # fmt: skip
+        i0, i1 = (
+            range_start(nb_start, wnb_start, c, nt),
+            range_start(nb_start, wnb_start, c + 1, nt),
+        )
         if not rd:  # (views from index 0: integrators.FROM0)
             _start_sums(force[i0:i1], torque[i0:i1], mass[i0:i1], gravity)
             if stat:
@@ -415,9 +434,9 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, I, bufs, mt, mr, mode):
         cs = min(np.int64(c), np.int64(nt - 2))
         _clear_diag(db[c])
         oc = Outputs(force, torque, wtb[c], db[c], rb[c], pstat, ib[c], srb[c], sib[c])  # its own
-        span[c, 0], span[c, 1] = contact_range(i0, i1, t_eval, t0, P, L, M, oc,
-                                               Spill(i1, fb[cs], tb[cs], cb[cs]), I, mt, mr,
-                                               mode)  # fmt: skip
+        span[c, 0], span[c, 1] = contact_range(
+            i0, i1, t_eval, t0, P, L, M, oc, Spill(i1, fb[cs], tb[cs], cb[cs]), I, mt, mr, mode
+        )
     lo, hi = n, 0
     for c in range(nt):
         if span[c, 0] < span[c, 1]:  # (an empty span is (split, split): the last one's
@@ -516,8 +535,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, sp, I, t_code, r_code, mode):
     nb_start, nb_j, hist, hist_t, pk, newk = L.nb_start, L.nb_j, L.hist, L.hist_t, L.pk, L.newk
     wnb_start, wnb_s, whist, whist_t = L.wnb_start, L.wnb_s, L.whist, L.whist_t
     pair = M.pair
-    seg_wall, seg_next, seg_world, wall_center = M.seg_wall, M.seg_next, M.seg_world, \
-        M.wall_center  # fmt: skip
+    seg_wall, seg_next, seg_world, wall_center = M.seg_wall, M.seg_next, M.seg_world, M.wall_center
     wall_w, wall_ramp, wall_mat = M.wall_w, M.wall_ramp, M.wall_mat
     dt = M.dt
     force, torque, wall_torque, diag, rates = O.force, O.torque, O.wall_torque, O.diag, O.rates
@@ -593,13 +611,24 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, sp, I, t_code, r_code, mode):
                 li = ri - 0.5 * delta
                 lj = rj - 0.5 * delta
                 vt = rvx * tx + rvy * ty + wri * li + wrj * lj
-                cp = Contact(delta, vn, vt,
-                             (dxi - dxj) * tx + (dyi - dyj) * ty + (dthi * li + dthj * lj),
-                             dthi - dthj, wri - wrj, rstar, mstar, mstar * TANGENTIAL_MASS,
-                             iroll, iroll,  # (the inertia the rolling model in use takes)
-                             hist[k, H_UT], hist[k, H_MR])  # fmt: skip
-                fn, fel, ft, ut, mr, mk, wgt = contact_law(model_n, model_t, model_r, pair,
-                                                           mati, mj_, cp, M, stat)  # fmt: skip
+                cp = Contact(
+                    delta,
+                    vn,
+                    vt,
+                    (dxi - dxj) * tx + (dyi - dyj) * ty + (dthi * li + dthj * lj),
+                    dthi - dthj,
+                    wri - wrj,
+                    rstar,
+                    mstar,
+                    mstar * TANGENTIAL_MASS,
+                    iroll,
+                    iroll,  # (the inertia the rolling model in use takes)
+                    hist[k, H_UT],
+                    hist[k, H_MR],
+                )
+                fn, fel, ft, ut, mr, mk, wgt = contact_law(
+                    model_n, model_t, model_r, pair, mati, mj_, cp, M, stat
+                )
                 b = -1
                 if trial_history(hist, hist_t, k, ut, mk, delta, vn):
                     if wr:  # (the cache keeps each contact's bin)
@@ -625,7 +654,8 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, sp, I, t_code, r_code, mode):
             if wr:  # keep this contribution; add only its change
                 on, wgt = _store_bin_weight(cache, k, rd, b, on, wgt, imp_pend[0])
                 fx, fy, ti, tj, pd, pt, pr, fmag = _store8(
-                    cache, k, rd, (fx, fy, ti, tj, pd, pt, pr, fmag))  # fmt: skip
+                    cache, k, rd, (fx, fy, ti, tj, pd, pt, pr, fmag)
+                )
             fxi += fx
             fyi += fy
             tqi += ti
@@ -695,8 +725,9 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, sp, I, t_code, r_code, mode):
                 wm = np.uint64(wall_mat[wl])
                 if wl != wl_last:  # Ω(t_eval) and the rotation since t0, once per wall run
                     om = wall_omega(t_eval, wall_w[wl], wall_ramp[wl])
-                    dphi = (wall_angle(t_eval, wall_w[wl], wall_ramp[wl])
-                            - wall_angle(t0, wall_w[wl], wall_ramp[wl]))  # fmt: skip
+                    dphi = wall_angle(t_eval, wall_w[wl], wall_ramp[wl]) - wall_angle(
+                        t0, wall_w[wl], wall_ramp[wl]
+                    )
                     wl_last = wl
                 lx = qx - wall_center[wl, 0]
                 ly = qy - wall_center[wl, 1]
@@ -704,13 +735,24 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, sp, I, t_code, r_code, mode):
                 rvy = vyi - om * lx
                 vn = rvx * nx + rvy * ny
                 vt = rvx * tx + rvy * ty + wri * d
-                cw = Contact(delta, vn, vt,
-                             (dxi + dphi * ly) * tx + (dyi - dphi * lx) * ty + dthi * d,
-                             dthi - dphi, wri - om, ri, mi, mi * 2.0 / 7.0, inertia[i],
-                             inertia[i] + mi * ri * ri, whist[k, H_UT],
-                             whist[k, H_MR])  # fmt: skip
-                fn, fel, ft, ut, mr, mk, wgt = contact_law(model_n, model_t, model_r, pair,
-                                                           mati, wm, cw, M, stat)  # fmt: skip
+                cw = Contact(
+                    delta,
+                    vn,
+                    vt,
+                    (dxi + dphi * ly) * tx + (dyi - dphi * lx) * ty + dthi * d,
+                    dthi - dphi,
+                    wri - om,
+                    ri,
+                    mi,
+                    mi * 2.0 / 7.0,
+                    inertia[i],
+                    inertia[i] + mi * ri * ri,
+                    whist[k, H_UT],
+                    whist[k, H_MR],
+                )
+                fn, fel, ft, ut, mr, mk, wgt = contact_law(
+                    model_n, model_t, model_r, pair, mati, wm, cw, M, stat
+                )
                 b = -1
                 eimp = 0.0
                 if trial_history(whist, whist_t, k, ut, mk, delta, vn):
@@ -735,8 +777,11 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, sp, I, t_code, r_code, mode):
                 nimp += 1.0
             if wr:
                 if rd:
-                    pw_old, wear_old, e_old = wcache[k, C_WPOW], wcache[k, C_WEAR], \
-                        wcache[k, C_EIMP]  # fmt: skip
+                    pw_old, wear_old, e_old = (
+                        wcache[k, C_WPOW],
+                        wcache[k, C_WEAR],
+                        wcache[k, C_EIMP],
+                    )
                 else:
                     pw_old = wear_old = e_old = 0.0
                 on, wgt = _store_bin_weight(wcache, k, rd, b, on, wgt, imp_pend[1])
@@ -744,7 +789,8 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, sp, I, t_code, r_code, mode):
                 wcache[k, C_WEAR] = wear
                 wcache[k, C_EIMP] = eimp
                 fx, fy, ti, tw, pd, pt, pr, fmag = _store8(
-                    wcache, k, rd, (fx, fy, ti, tw, pd, pt, pr, fmag))  # fmt: skip
+                    wcache, k, rd, (fx, fy, ti, tw, pd, pt, pr, fmag)
+                )
                 pw -= pw_old
                 wear -= wear_old
                 eimp -= e_old
@@ -853,10 +899,13 @@ def compute_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache) -> None:
     (an incremental evaluation; ``pstat`` must have rows too), else ``pstat`` with rows
     (its sums), else neither."""
     stat, cached = O.pstat.shape[0] > 0, cache.shape[0] > 0 or wcache.shape[0] > 0
-    if cached and not (stat and cache.shape[0] == L.nb_j.shape[0]
-                       and wcache.shape[0] == L.wnb_s.shape[0]):  # fmt: skip
-        raise ValueError("an incremental evaluation needs pstat rows and a cache row for "
-                         "every listed pair and wall candidate")
+    if cached and not (
+        stat and cache.shape[0] == L.nb_j.shape[0] and wcache.shape[0] == L.wnb_s.shape[0]
+    ):
+        raise ValueError(
+            "an incremental evaluation needs pstat rows and a cache row for "
+            "every listed pair and wall candidate"
+        )
     mode = MODE_CACHED if cached else (MODE_STAT if stat else MODE_PLAIN)
     I = Incremental(moved, bool(rd), cache, wcache, np.zeros(0, np.int64))
     _forces_kernel(*model_codes(M), mode)(t_eval, t0, P, L, M, O, I)
@@ -882,8 +931,9 @@ def compute_rows(t_eval, t0, P, L, M, O, moved, rows, cache, wcache) -> None:
 def contact_energy(pair, mi, mj, delta, rstar):
     """Elastic energy [J] of the normal spring of a contact between materials mi, mj at
     overlap δ [m] (R* [m]; a wall: r_i) under the pair's law (``models.normal_energy``)."""
-    return normal_energy(int(pair[mi, mj, P_LAW]), delta, rstar, pair[mi, mj, P_ESTAR],
-                         pair[mi, mj, P_KN])  # fmt: skip
+    return normal_energy(
+        int(pair[mi, mj, P_LAW]), delta, rstar, pair[mi, mj, P_ESTAR], pair[mi, mj, P_KN]
+    )
 
 
 @jit
@@ -910,8 +960,9 @@ def elastic_energy(P, L, M):
             if ok:
                 d = math.hypot(qx - x[i, 0], qy - x[i, 1])
                 if d < radius[i]:
-                    e += contact_energy(pair, mat[i], wall_mat[seg_wall[s]], radius[i] - d,
-                                        radius[i])  # fmt: skip
+                    e += contact_energy(
+                        pair, mat[i], wall_mat[seg_wall[s]], radius[i] - d, radius[i]
+                    )
     return e
 
 

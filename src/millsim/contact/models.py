@@ -124,8 +124,9 @@ def normal_energy(model, delta, rstar, estar, kn):
     return hertz_energy(delta, rstar, estar)
 
 
-def contact_time(model: int, mstar: float, rstar: float, estar: float, kn: float,
-                 v: float) -> float:  # fmt: skip
+def contact_time(
+    model: int, mstar: float, rstar: float, estar: float, kn: float, v: float
+) -> float:
     """Duration [s] of an undamped impact at speed v [m/s] under law ``model``: Hertz
     2.87 (m*²/(R* E*² v))^{1/5} (Johnson 1985, §11.4), Hooke π sqrt(m*/k_n)."""
     if model == NORMAL["hooke"]:
@@ -133,8 +134,7 @@ def contact_time(model: int, mstar: float, rstar: float, estar: float, kn: float
     return 2.87 * (mstar**2 / (rstar * estar**2 * v)) ** 0.2
 
 
-def max_overlap(model: int, mstar: float, rstar: float, estar: float, kn: float,
-                v: float) -> float:  # fmt: skip
+def max_overlap(model: int, mstar: float, rstar: float, estar: float, kn: float, v: float) -> float:
     """Deepest overlap [m] of an undamped impact at speed v [m/s] under law ``model``:
     Hertz (15 m* v² / (16 E* sqrt(R*)))^{2/5}, Hooke v sqrt(m*/k_n)."""
     if model == NORMAL["hooke"]:
@@ -218,8 +218,7 @@ def tangential_force(model, c, fn, a, sam, prm, v_reg, dt):
         return tangential_mindlin(c.ut_old, c.dut, c.vt, fn, a, sam, gstar, ct, mu)
     if model == 1:
         return tangential_coulomb(c.vt, fn, mu, v_reg, c.mt, dt)
-    return tangential_mindlin_deresiewicz(c.ut_old, c.dut, c.vt, fn, c.delta, c.mstar, df, mu,
-                                          md)  # fmt: skip
+    return tangential_mindlin_deresiewicz(c.ut_old, c.dut, c.vt, fn, c.delta, c.mstar, df, mu, md)
 
 
 @jit_inline
@@ -275,4 +274,3 @@ def rolling_moment(model, c, fn, sn, mu_r, eta_r, dt):
     if model == 2:
         return rolling_epsd(c.mr_old, c.dthr, c.wrel, fn, sn, mu_r, c.irol, eta_r)
     return 0.0, 0.0
-

@@ -56,14 +56,20 @@ def effective_young(a: Material, b: Material) -> float:
 
 def effective_shear(a: Material, b: Material) -> float:
     """G* [Pa] of two materials in contact (Mindlin)."""
+
     def part(m: Material) -> float:
         return 2 * (2 - m.poisson_ratio) * (1 + m.poisson_ratio) / m.youngs_modulus
 
     return 1.0 / (part(a) + part(b))
 
 
-def pair_table(materials: list[Material], interactions: list[Interaction], normal: str = "hertz",
-               damping: str = "tsuji", normal_stiffness: float = 0.0) -> np.ndarray:
+def pair_table(
+    materials: list[Material],
+    interactions: list[Interaction],
+    normal: str = "hertz",
+    damping: str = "tsuji",
+    normal_stiffness: float = 0.0,
+) -> np.ndarray:
     """Build ``pair[nm, nm, N_PAIR]`` (symmetric) from materials and overrides for the
     normal law ``normal`` (``scenario.choices.NORMAL``; Hooke's stiffness ``normal_stiffness``
     [N/m]) and the damping law ``damping`` (``scenario.choices.DAMPING``)."""

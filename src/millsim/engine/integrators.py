@@ -303,10 +303,23 @@ def advance(mt, mr, D):
     n = S.x.shape[0]
     nt = max(C.nthreads, 1) if n >= 2 * C.nthreads else 1  # threads of the update loops
     # reciprocals once per call: the update loops multiply instead of dividing
-    K = StepConsts(dt, 1.0 / dt, dt * dt / 3.0, dt * dt / 6.0,
-                   math.hypot(M.gravity[0], M.gravity[1]), nt, 1.0 / S.mass, 1.0 / S.inertia,
-                   np.zeros(N_WATCH), np.zeros((nt, 4)), np.ones(n, np.bool_), R.x_build,
-                   R.bounds, stats, ev.track)  # fmt: skip
+    K = StepConsts(
+        dt,
+        1.0 / dt,
+        dt * dt / 3.0,
+        dt * dt / 6.0,
+        math.hypot(M.gravity[0], M.gravity[1]),
+        nt,
+        1.0 / S.mass,
+        1.0 / S.inertia,
+        np.zeros(N_WATCH),
+        np.zeros((nt, 4)),
+        np.ones(n, np.bool_),
+        R.x_build,
+        R.bounds,
+        stats,
+        ev.track,
+    )
     W = newmark_scratch(C, S, L, K)
     # Events (``ev``): stop (status EVENT) after the whole step ``stop_at`` (absolute;
     # -1: none), after a step whose list build made ``stats[S_REBUILDS]`` reach
@@ -328,16 +341,34 @@ def advance(mt, mr, D):
         status, step, swapped, stop = _steps(step, swapped, rebuilt, D, K, W, mt, mr)
         rebuilt = False
         if status == SAMPLE:  # (after ``step`` steps; then EVENT if ``stop``)
-            sample_row(samp.sbuf[samp.scount[0]], (step0 + step) * dt, S, L, M, R, O, A.acc,
-                       A.imp_hist, samp.mill)  # fmt: skip
+            sample_row(
+                samp.sbuf[samp.scount[0]],
+                (step0 + step) * dt,
+                S,
+                L,
+                M,
+                R,
+                O,
+                A.acc,
+                A.imp_hist,
+                samp.mill,
+            )
             samp.scount[0] += 1
             if not stop:
                 continue
             status = EVENT
         elif status == REBUILD:  # (at step ``step``, after its start and list check)
             t = (step0 + step) * dt
-            status = build_lists(t + dt if _moves_first(integrator) else t, K.watch[W_SKIN],
-                                 S, _history_lists(L, swapped), M, R, stats, nt)  # fmt: skip
+            status = build_lists(
+                t + dt if _moves_first(integrator) else t,
+                K.watch[W_SKIN],
+                S,
+                _history_lists(L, swapped),
+                M,
+                R,
+                stats,
+                nt,
+            )
             if status == OK:
                 rebuilt = True  # (the step goes on from its list check)
                 continue
@@ -377,8 +408,18 @@ def _history_lists(L, swapped):
     lists, ``forces.pair_constants``, made by every build: kept with the lists, as at
     10⁶ particles making them anew at every call took 54 ms, more than a step.)"""
     if swapped:
-        return Lists(L.nb_start, L.nb_j, L.hist_t, L.hist, L.wnb_start, L.wnb_s, L.whist_t,
-                     L.whist, L.pk, L.newk)  # fmt: skip
+        return Lists(
+            L.nb_start,
+            L.nb_j,
+            L.hist_t,
+            L.hist,
+            L.wnb_start,
+            L.wnb_s,
+            L.whist_t,
+            L.whist,
+            L.pk,
+            L.newk,
+        )
     return L
 
 
@@ -395,11 +436,9 @@ def _steps(step_from, swapped, rebuilt, D, K, W, mt, mr):
     integrator, nsteps, step0, dt = C.integrator, C.nsteps, C.step0, K.dt
     nb_start, nb_j, hist, pk = L.nb_start, L.nb_j, L.hist, L.pk
     wnb_start, wnb_s, whist, newk = L.wnb_start, L.wnb_s, L.whist, L.newk
-    rates, seg_rate, seg_imp, imp_pend, diag = O.rates, O.seg_rate, O.seg_imp, O.imp_pend, \
-        O.diag  # fmt: skip
+    rates, seg_rate, seg_imp, imp_pend, diag = O.rates, O.seg_rate, O.seg_imp, O.imp_pend, O.diag
     stats, acc, imp_hist, seg_wear = A.stats, A.acc, A.imp_hist, A.seg_wear
-    every, first, last, sbuf, scount = samp.every, samp.first, samp.last, samp.sbuf, \
-        samp.scount  # fmt: skip
+    every, first, last, sbuf, scount = samp.every, samp.first, samp.last, samp.sbuf, samp.scount
     fevery, fcount, fcap = samp.frames.every, samp.frames.count, samp.frames.step.shape[0]
     # An integrator with one evaluation a step (``_in_place``) updates the history in
     # place (half the history traffic), unless ``K.track`` must find the contacts that
@@ -522,12 +561,28 @@ def newmark_scratch(C, S, L, K):
     cache = np.empty((L.nb_j.shape[0] if active else 0, N_CACHE_PAIR))
     wcache = np.empty((L.wnb_s.shape[0] if active else 0, N_CACHE_WALL))
     return NewmarkScratch(
-        g, ga, np.empty((nm, 2)), np.empty((nm, 2)), np.empty((nm, 2)), np.empty(nm),
-        np.empty(nm), np.zeros(K.nt, np.bool_), cache, wcache, cache[:0], wcache[:0],
-        np.empty(na, np.int64), np.empty(na, np.int64), np.empty(na, np.int64),
-        np.full(na, -1, np.int64), np.full(na, -1, np.int64), np.zeros(na + 1, np.int64),
-        np.empty(L.nb_j.shape[0] if active else 0, np.int64), ctr, active,
-    )  # fmt: skip
+        g,
+        ga,
+        np.empty((nm, 2)),
+        np.empty((nm, 2)),
+        np.empty((nm, 2)),
+        np.empty(nm),
+        np.empty(nm),
+        np.zeros(K.nt, np.bool_),
+        cache,
+        wcache,
+        cache[:0],
+        wcache[:0],
+        np.empty(na, np.int64),
+        np.empty(na, np.int64),
+        np.empty(na, np.int64),
+        np.full(na, -1, np.int64),
+        np.full(na, -1, np.int64),
+        np.zeros(na + 1, np.int64),
+        np.empty(L.nb_j.shape[0] if active else 0, np.int64),
+        ctr,
+        active,
+    )
 
 
 @jit_inline
@@ -556,13 +611,31 @@ def newmark_step(t, lc, whole, D, K, W, mt, mr):
             # particles (``active_rows``), and the prediction and the test only for the
             # particles whose forces that can change: O(moved), not O(N)
             ctr[NM_STAMP] += 1
-            nr, ntc = active_rows(mlist[:nmv], nb_start, nb_j, W.tr_start, W.tr_i,
-                                  ctr[NM_STAMP], W.mark_r, W.mark_t, rows, touch)  # fmt: skip
+            nr, ntc = active_rows(
+                mlist[:nmv],
+                nb_start,
+                nb_j,
+                W.tr_start,
+                W.tr_i,
+                ctr[NM_STAMP],
+                W.mark_r,
+                W.mark_t,
+                rows,
+                touch,
+            )
             tv = touch[:ntc]
             _predict_list(tv, S, K, W)
-            evaluate_rows(t1, t, p_newmark, lc, M, O,
-                          Incremental(moved, np.bool_(True), W.cache, W.wcache, rows[:nr]), mt,
-                          mr)  # fmt: skip
+            evaluate_rows(
+                t1,
+                t,
+                p_newmark,
+                lc,
+                M,
+                O,
+                Incremental(moved, np.bool_(True), W.cache, W.wcache, rows[:nr]),
+                mt,
+                mr,
+            )
             converged, ctr[NM_MOVED] = _correct_list(tv, S, O, K, W, C)
             evals += 1
             continue
@@ -574,9 +647,19 @@ def newmark_step(t, lc, whole, D, K, W, mt, mr):
         else:
             _predict(0, n, S, K, W)
         if use:  # (the first writes the caches, the later ones add changes)
-            forces_at(t1, t, p_newmark, lc, M, O, bufs,
-                      Incremental(moved, np.bool_(evals > 0), W.cache, W.wcache, rows[:0]), mt,
-                      mr, MODE_CACHED)  # fmt: skip
+            forces_at(
+                t1,
+                t,
+                p_newmark,
+                lc,
+                M,
+                O,
+                bufs,
+                Incremental(moved, np.bool_(evals > 0), W.cache, W.wcache, rows[:0]),
+                mt,
+                mr,
+                MODE_CACHED,
+            )
         else:
             forces_at(t1, t, p_newmark, lc, M, O, bufs, _whole(K, W), mt, mr, MODE_STAT)
         if nt > 1:
@@ -758,8 +841,7 @@ def _kick(i0, i1, S, O, K):
             bf[k] = (an - af[k]) * inv_dt
             af[k] = an
             vf[k] += h * an
-    tq, ii, bb_, al_, w_ = O.torque[i0:i1], K.inv_i[i0:i1], S.bb[i0:i1], S.al[i0:i1], \
-        S.w[i0:i1]  # fmt: skip
+    tq, ii, bb_, al_, w_ = O.torque[i0:i1], K.inv_i[i0:i1], S.bb[i0:i1], S.al[i0:i1], S.w[i0:i1]
     for i in range(tq.shape[0]):
         aa = tq[i] * ii[i]
         bb_[i] = (aa - al_[i]) * inv_dt
@@ -801,8 +883,14 @@ def _kick_drift(i0, i1, S, O, K, out):
             vk = (vf[k] + h * an) + h * an
             vf[k] = vk
             xf[k] += dt * vk
-    tq, ii, bb_, al_, w_, th_ = O.torque[i0:i1], K.inv_i[i0:i1], S.bb[i0:i1], S.al[i0:i1], \
-        S.w[i0:i1], S.th[i0:i1]  # fmt: skip
+    tq, ii, bb_, al_, w_, th_ = (
+        O.torque[i0:i1],
+        K.inv_i[i0:i1],
+        S.bb[i0:i1],
+        S.al[i0:i1],
+        S.w[i0:i1],
+        S.th[i0:i1],
+    )
     for i in range(tq.shape[0]):
         aa = tq[i] * ii[i]
         bb_[i] = (aa - al_[i]) * inv_dt
@@ -828,8 +916,12 @@ def _predict(i0, i1, S, K, W):
     The (N, 2) arrays as flat views (``FLAT``), cut to the range (``FROM0``)."""
     k0, k1 = 2 * i0, 2 * i1
     dt, h3, h6 = K.dt, K.h3, K.h6
-    xf, vf, af, gf = S.x.reshape(-1)[k0:k1], S.v.reshape(-1)[k0:k1], S.a.reshape(-1)[k0:k1], \
-        W.g.reshape(-1)[k0:k1]  # fmt: skip
+    xf, vf, af, gf = (
+        S.x.reshape(-1)[k0:k1],
+        S.v.reshape(-1)[k0:k1],
+        S.a.reshape(-1)[k0:k1],
+        W.g.reshape(-1)[k0:k1],
+    )
     dxf, xpf, vpf = W.dx.reshape(-1)[k0:k1], W.xp.reshape(-1)[k0:k1], W.vp.reshape(-1)[k0:k1]
     for k in range(xf.shape[0]):
         dk = dt * vf[k] + h3 * af[k] + h6 * gf[k]
@@ -918,9 +1010,17 @@ def _take(p, mark, stamp, out, cnt):
 def _test_view(i0, i1, S, O, K, W):
     """What newmark's test of particles i0 ≤ i < i1 reads and writes, cut to their range
     (``records.NewmarkTest``; ``FROM0``)."""
-    return NewmarkTest(O.force[i0:i1], O.torque[i0:i1], O.pstat[i0:i1], K.inv_m[i0:i1],
-                       K.inv_i[i0:i1], S.radius[i0:i1], W.g[i0:i1], W.ga[i0:i1],
-                       K.moved[i0:i1])  # fmt: skip
+    return NewmarkTest(
+        O.force[i0:i1],
+        O.torque[i0:i1],
+        O.pstat[i0:i1],
+        K.inv_m[i0:i1],
+        K.inv_i[i0:i1],
+        S.radius[i0:i1],
+        W.g[i0:i1],
+        W.ga[i0:i1],
+        K.moved[i0:i1],
+    )
 
 
 @jit_update
@@ -1048,10 +1148,18 @@ def thread_buffers(nt, n, nw, nr, nb, ns, nstat):
     for one thread)."""
     m = nt if nt > 1 else 0
     ms = max(m - 1, 0)  # spill buffers: none for the last range
-    return ThreadBuffers(np.zeros((ms, n, 2)), np.zeros((ms, n)), np.zeros((m, nw)),
-                         np.zeros((m, N_DIAG)), np.zeros((m, nr)), np.zeros((ms, nstat, 2)),
-                         np.zeros((m, 2, nb)), np.zeros((m, ns)), np.zeros((m, ns)),
-                         np.zeros((m, 2), np.int64))  # fmt: skip
+    return ThreadBuffers(
+        np.zeros((ms, n, 2)),
+        np.zeros((ms, n)),
+        np.zeros((m, nw)),
+        np.zeros((m, N_DIAG)),
+        np.zeros((m, nr)),
+        np.zeros((ms, nstat, 2)),
+        np.zeros((m, 2, nb)),
+        np.zeros((m, ns)),
+        np.zeros((m, ns)),
+        np.zeros((m, 2), np.int64),
+    )
 
 
 @jit_kernel

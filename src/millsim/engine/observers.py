@@ -53,8 +53,9 @@ def first_row(values: dict[str, np.ndarray]) -> dict[str, float]:
 def sums(sim: Simulation, center: tuple[float, float] = (0.0, 0.0)) -> tuple:
     """``sampling.state_sums`` of the simulation now about ``center``."""
     s = sim.state
-    return state_sums(s.x, s.v, s.w, s.mass, s.inertia, sim.model.gravity, float(center[0]),
-                      float(center[1]))  # fmt: skip
+    return state_sums(
+        s.x, s.v, s.w, s.mass, s.inertia, sim.model.gravity, float(center[0]), float(center[1])
+    )
 
 
 def energies(sim: Simulation) -> tuple[float, float, float]:
@@ -129,7 +130,8 @@ class ContactObserver:
 def elastic_energy_of(sim: Simulation) -> float:
     """Normal elastic energy of the current contacts [J]."""
     s, m, c = sim.state, sim.model, sim.lists
-    place_segments(sim.time, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp,
-                   sim.seg_world)  # fmt: skip
+    place_segments(
+        sim.time, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp, sim.seg_world
+    )
     P, L, M, _ = sim.force_args(s.x, s.v, s.w, s.a, s.al, sim.pstat[:0], pk=c.pk)
     return float(elastic_energy(P, L, M))

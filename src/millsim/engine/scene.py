@@ -81,8 +81,23 @@ class State:
             self.next_id = int(self.ids.max()) + 1 if len(self.ids) else 0
 
     # the per-particle arrays, in the order a change of the set applies its map to them
-    PER_PARTICLE = ("ids", "x", "v", "a", "b", "th", "w", "al", "bb", "radius", "mass",
-                    "inertia", "mat", "damage", "strength")  # fmt: skip
+    PER_PARTICLE = (
+        "ids",
+        "x",
+        "v",
+        "a",
+        "b",
+        "th",
+        "w",
+        "al",
+        "bb",
+        "radius",
+        "mass",
+        "inertia",
+        "mat",
+        "damage",
+        "strength",
+    )
 
 
 def build(scn: Scenario, mill: MillRun | None = None) -> tuple[Model, State]:
@@ -91,8 +106,15 @@ def build(scn: Scenario, mill: MillRun | None = None) -> tuple[Model, State]:
     index = scn.material_index()
     walls = list(scn.walls)
     if mill is not None:
-        walls.append(Wall(scn.mill.material, mill.wall_vertices, scn.mill.center, mill.omega,
-                          scn.mill.ramp_time))  # fmt: skip
+        walls.append(
+            Wall(
+                scn.mill.material,
+                mill.wall_vertices,
+                scn.mill.center,
+                mill.omega,
+                scn.mill.ramp_time,
+            )
+        )
     segs, seg_wall, seg_next, rmax = [], [], [], []
     for w, wall in enumerate(walls):
         c = np.asarray(wall.center, float)
@@ -107,8 +129,13 @@ def build(scn: Scenario, mill: MillRun | None = None) -> tuple[Model, State]:
         rmax.append(float(np.linalg.norm(p, axis=1).max()))
     model = Model(
         material_names=[m.name for m in scn.materials],
-        pair=pair_table(scn.materials, scn.interactions, scn.contact.normal,
-                        scn.contact.resolved_damping(), scn.contact.normal_stiffness),
+        pair=pair_table(
+            scn.materials,
+            scn.interactions,
+            scn.contact.normal,
+            scn.contact.resolved_damping(),
+            scn.contact.normal_stiffness,
+        ),
         gravity=np.asarray(scn.simulation.gravity, float),
         seg_local=np.asarray(segs, float).reshape(-1, 4),
         seg_wall=np.asarray(seg_wall, np.int64),
@@ -123,22 +150,32 @@ def build(scn: Scenario, mill: MillRun | None = None) -> tuple[Model, State]:
         model_r=ROLLING[scn.contact.rolling],
         v_reg=scn.contact.coulomb_regularization,
         eta_r=scn.contact.rolling_damping,
-        compliance=np.asarray([(1.0 - m.poisson_ratio**2) / m.youngs_modulus
-                               for m in scn.materials], float),  # fmt: skip
+        compliance=np.asarray(
+            [(1.0 - m.poisson_ratio**2) / m.youngs_modulus for m in scn.materials], float
+        ),
     )
     ps = scn.particles
     ch = mill.charge if mill is not None else None
     nc = len(ch.radius) if ch is not None else 0
     n = nc + len(ps)
     radius = np.concatenate([ch.radius if nc else [], [p.radius for p in ps]]).astype(float)
-    mat = np.asarray([index[m] for m in (ch.material if nc else [])] +
-                     [index[p.material] for p in ps], np.int64)  # fmt: skip
+    mat = np.asarray(
+        [index[m] for m in (ch.material if nc else [])] + [index[p.material] for p in ps], np.int64
+    )
     rho = np.asarray([scn.materials[k].density for k in mat], float)
     mass = 4.0 / 3.0 * math.pi * rho * radius**3
-    x = np.concatenate([ch.x if nc else np.zeros((0, 2)),
-                        np.asarray([p.position for p in ps], float).reshape(-1, 2)])  # fmt: skip
-    v = np.concatenate([ch.v if nc else np.zeros((0, 2)),
-                        np.asarray([p.velocity for p in ps], float).reshape(-1, 2)])  # fmt: skip
+    x = np.concatenate(
+        [
+            ch.x if nc else np.zeros((0, 2)),
+            np.asarray([p.position for p in ps], float).reshape(-1, 2),
+        ]
+    )
+    v = np.concatenate(
+        [
+            ch.v if nc else np.zeros((0, 2)),
+            np.asarray([p.velocity for p in ps], float).reshape(-1, 2),
+        ]
+    )
     w = np.concatenate([ch.w if nc else [], [p.spin for p in ps]]).astype(float)
     state = State(
         ids=np.arange(n, dtype=np.int64),
@@ -178,15 +215,23 @@ class ContactLists:
     @classmethod
     def empty(cls, n: int, pair_cap: int, wall_cap: int) -> ContactLists:
         z = np.zeros
-        return cls(z(n + 1, np.int64), z(pair_cap, np.int64), z((pair_cap, N_HIST)),
-                   z((pair_cap, N_HIST)), z(n + 1, np.int64), z(wall_cap, np.int64),
-                   z((wall_cap, N_HIST)), z((wall_cap, N_HIST)),
-                   z((pair_cap, N_PAIRK)))  # fmt: skip
+        return cls(
+            z(n + 1, np.int64),
+            z(pair_cap, np.int64),
+            z((pair_cap, N_HIST)),
+            z((pair_cap, N_HIST)),
+            z(n + 1, np.int64),
+            z(wall_cap, np.int64),
+            z((wall_cap, N_HIST)),
+            z((wall_cap, N_HIST)),
+            z((pair_cap, N_PAIRK)),
+        )
 
     def pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """(row, key) of every listed pair: particle i of row i and its partner j > i."""
-        return np.repeat(np.arange(len(self.nb_start) - 1), np.diff(self.nb_start)), \
-            self.nb_j[: self.nb_start[-1]]  # fmt: skip
+        return np.repeat(np.arange(len(self.nb_start) - 1), np.diff(self.nb_start)), self.nb_j[
+            : self.nb_start[-1]
+        ]
 
     def grow(self, pair_cap: int | None = None, wall_cap: int | None = None) -> None:
         """Enlarge the capacities, keeping the current lists and their history."""

@@ -143,25 +143,33 @@ class Simulation:
     mill_observer_type: Callable[[Simulation], Observer] | None = None
     breakage_observer_type: Callable[[Simulation], Observer] | None = None
 
-    def __init__(self, scenario: Scenario, observers: list[Observer] | None = None,
-                 default_observers: bool = True):  # fmt: skip
+    def __init__(
+        self,
+        scenario: Scenario,
+        observers: list[Observer] | None = None,
+        default_observers: bool = True,
+    ):
         """``observers`` are sampled after the default ones (energies, contacts and, with
         a mill, the mill's measurements), which ``default_observers=False`` leaves out."""
         self.scenario = scenario.validate()
         scn = self.scenario
-        if (scn.mill is not None and Simulation.mill_setup is None) or (any(
-                mat.breakage is not None for mat in scn.materials)
-                and Simulation.breakage_observer_type is None):  # fmt: skip
-            raise RuntimeError("a scenario with a [mill] or breakage needs the layers above "
-                               "the engine: import millsim")  # fmt: skip
+        if (scn.mill is not None and Simulation.mill_setup is None) or (
+            any(mat.breakage is not None for mat in scn.materials)
+            and Simulation.breakage_observer_type is None
+        ):
+            raise RuntimeError(
+                "a scenario with a [mill] or breakage needs the layers above "
+                "the engine: import millsim"
+            )
         self.mill = Simulation.mill_setup(scn) if scn.mill is not None else None
         # the set-up calls compiled functions: under the lock, as the start (the settling
         # above runs a simulation of its own, which takes the lock itself)
         with compile_lock():
             self._set_up(scn, observers, default_observers)
 
-    def _set_up(self, scn: Scenario, observers: list[Observer] | None,
-                default_observers: bool) -> None:  # fmt: skip
+    def _set_up(
+        self, scn: Scenario, observers: list[Observer] | None, default_observers: bool
+    ) -> None:
         """The model, state, time step, checks, buffers and observers of ``scn``."""
         self.model, self.state = build(scn, self.mill)
         m, s = self.model, self.state
@@ -174,10 +182,13 @@ class Simulation:
         cores = min(numba.config.NUMBA_NUM_THREADS, os.cpu_count() or 1)
         self.threads = cores if th == "auto" else min(int(th), numba.config.NUMBA_NUM_THREADS)
         if th != "auto" and int(th) > self.threads:
-            self.warnings.append(f"simulation.threads = {th}: this machine runs at most "
-                                 f"{self.threads}; using {self.threads}")  # fmt: skip
+            self.warnings.append(
+                f"simulation.threads = {th}: this machine runs at most "
+                f"{self.threads}; using {self.threads}"
+            )
         self.wall_names = [f"walls[{k}]" for k in range(len(scn.walls))] + (
-            ["the mill shell"] if self.mill is not None else [])  # fmt: skip
+            ["the mill shell"] if self.mill is not None else []
+        )
         check_wall_speeds(m, self.wall_names, MAX_SPEED)
         self.expected_speed = self._expected_speed()
         smallest: dict[int, float] = {}
@@ -186,8 +197,13 @@ class Simulation:
         for k, mat in enumerate(scn.materials):  # the smallest daughter a breakage can make
             if mat.breakage is not None and k in smallest:
                 smallest[k] = min(smallest[k], 0.5 * mat.breakage.min_size)
-        self.shortest = shortest_contact(scn.materials, smallest, set(m.wall_mat.tolist()),
-                                         self.expected_speed, *self._normal_law())  # fmt: skip
+        self.shortest = shortest_contact(
+            scn.materials,
+            smallest,
+            set(m.wall_mat.tolist()),
+            self.expected_speed,
+            *self._normal_law(),
+        )
         # a breakage's smallest daughter nipped between two of the heaviest particles
         breaks = {k: r for k, r in smallest.items() if scn.materials[k].breakage is not None}
         deep = None
@@ -208,7 +224,8 @@ class Simulation:
                 f"{deep.ratio:.0%} of its radius (the contact laws hold to about "
                 f"{MAX_IMPACT_OVERLAP:.0%}); a run that reaches 50 % stops with an "
                 "unresolved overlap: stiffer materials (less softening) or a larger "
-                "min_size avoid it")
+                "min_size avoid it"
+            )
         self.dt = choose_dt(scn.simulation.dt, self.shortest, scn.simulation.steps_per_contact)
         r_min = float(s.radius.min()) if n else math.inf
         self.dt = check_motion(self.dt, scn.simulation.dt == "auto", self.expected_speed, r_min)
@@ -217,14 +234,24 @@ class Simulation:
                 f"simulation.dt = {self.dt:.3g} s resolves the shortest contact "
                 f"({self.shortest.what}, t_c = {self.shortest.t_c:.3g} s) with only "
                 f"{self.shortest.t_c / self.dt:.1f} steps; 20 are usual (restitution and "
-                "contact times lose accuracy, docs/integrators.md)")  # fmt: skip
+                "contact times lose accuracy, docs/integrators.md)"
+            )
         sk = scn.simulation.skin
-        self.skin = 0.5 * float(s.radius.mean()) if sk == "auto" and n else float(
-            sk if sk != "auto" else 1e-3)  # fmt: skip
+        self.skin = (
+            0.5 * float(s.radius.mean())
+            if sk == "auto" and n
+            else float(sk if sk != "auto" else 1e-3)
+        )
         self.bounds = self._bounds()
         n_charge = len(self.mill.charge.radius) if self.mill is not None else 0
-        check_particles_in_scene(m, s, n_charge, self.bounds, self.wall_names,
-                                 len(m.wall_w) - 1 if self.mill is not None else None)
+        check_particles_in_scene(
+            m,
+            s,
+            n_charge,
+            self.bounds,
+            self.wall_names,
+            len(m.wall_w) - 1 if self.mill is not None else None,
+        )
         long_run = steps_warning(scn.simulation.duration / self.dt, n, self.dt)
         if long_run:
             self.warnings.append(long_run)
@@ -248,8 +275,9 @@ class Simulation:
         self.stats = np.zeros(integ.N_STATS, np.int64)
         self.x_build = s.x.copy()
         self.phi_build = np.zeros(len(m.wall_w))
-        self.observers: list[Observer] = [EnergyObserver(), ContactObserver()] \
-            if default_observers else []  # fmt: skip
+        self.observers: list[Observer] = (
+            [EnergyObserver(), ContactObserver()] if default_observers else []
+        )
         self.mill_observer = None
         if self.mill is not None and default_observers:
             self.mill_observer = Simulation.mill_observer_type(self)
@@ -292,8 +320,9 @@ class Simulation:
         self._newk = np.empty(0, np.int64)
         ro = scn.simulation.reorder_every
         # rebuilds between two sorts of the store by the contact grid's cells (0: never)
-        self.reorder_every = (REORDER_REBUILDS if n >= REORDER_MIN_PARTICLES else 0) \
-            if ro == "auto" else int(ro)  # fmt: skip
+        self.reorder_every = (
+            (REORDER_REBUILDS if n >= REORDER_MIN_PARTICLES else 0) if ro == "auto" else int(ro)
+        )
         self._rebuild_stop = NEVER
         self.reorders = 0
         if any(mat.breakage is not None for mat in scn.materials):
@@ -311,8 +340,9 @@ class Simulation:
         """(fastest particle surface |v| + |ω| r, fastest wall tip |Ω| r_max) [m/s] at
         the start: the speeds the scene has for sure."""
         s, m = self.state, self.model
-        particle = float(np.max(np.hypot(s.v[:, 0], s.v[:, 1]) + np.abs(s.w) * s.radius,
-                                initial=0.0))  # fmt: skip
+        particle = float(
+            np.max(np.hypot(s.v[:, 0], s.v[:, 1]) + np.abs(s.w) * s.radius, initial=0.0)
+        )
         return particle, float(np.max(np.abs(m.wall_w) * m.wall_rmax, initial=0.0))
 
     def _expected_speed(self) -> float:
@@ -322,13 +352,17 @@ class Simulation:
         if scn.simulation.max_speed != "auto":
             given = float(scn.simulation.max_speed)
             if given < tip:
-                raise ScenarioError("simulation.max_speed", given,
-                                    f"is below the walls' tip speed {tip:.3g} m/s (|Ω| times "
-                                    "the farthest vertex): contacts with them reach it")
+                raise ScenarioError(
+                    "simulation.max_speed",
+                    given,
+                    f"is below the walls' tip speed {tip:.3g} m/s (|Ω| times "
+                    "the farthest vertex): contacts with them reach it",
+                )
             return given
         v = max(0.01, particle)
-        pts = [s.x] + [m.wall_center[k] + m.seg_local[m.seg_wall == k, :2] for k in
-                       range(len(m.wall_w))]  # fmt: skip
+        pts = [s.x] + [
+            m.wall_center[k] + m.seg_local[m.seg_wall == k, :2] for k in range(len(m.wall_w))
+        ]
         allp = np.concatenate([p.reshape(-1, 2) for p in pts])
         g = float(np.hypot(*m.gravity))
         if len(allp):
@@ -352,19 +386,22 @@ class Simulation:
         deep = deepest_impact(scn.materials, smallest, walls, sure, *law)
         if deep.ratio > MAX_IMPACT_OVERLAP:
             raise ScenarioError(
-                "simulation.max_speed", scn.simulation.max_speed,
+                "simulation.max_speed",
+                scn.simulation.max_speed,
                 f"impacts at {sure:.3g} m/s (the particles' starting speeds and the walls' "
                 f"tip speeds, or this key) would press {deep.what} by {deep.ratio:.0%} of "
                 f"the smaller radius; the contact laws hold for small overlaps (at most "
                 f"{MAX_IMPACT_OVERLAP:.0%} here): lower the speeds or stiffen the "
-                f"{'contacts (contact.normal_stiffness)' if law[0] else 'materials'}")
+                f"{'contacts (contact.normal_stiffness)' if law[0] else 'materials'}",
+            )
         deep = deepest_impact(scn.materials, smallest, walls, self.expected_speed, *law)
         if deep.ratio > MAX_IMPACT_OVERLAP:
             self.warnings.append(
                 f"impacts at the estimated highest speed, {self.expected_speed:.3g} m/s (with "
                 f"a fall across the whole scene), would press {deep.what} by {deep.ratio:.0%} "
                 "of the smaller radius: a run that reaches it stops with an unresolved "
-                "impact; stiffer materials or lower speeds avoid it")
+                "impact; stiffer materials or lower speeds avoid it"
+            )
 
     def _bounds(self) -> np.ndarray:
         """Domain a particle may not leave: the walls' box grown by its size on every side."""
@@ -386,9 +423,16 @@ class Simulation:
     def n_particles(self) -> int:
         return len(self.state.radius)
 
-    def force_args(self, x: np.ndarray, v: np.ndarray, w: np.ndarray, dx: np.ndarray,
-                   dth: np.ndarray, pstat: np.ndarray | None = None,
-                   pk: np.ndarray | None = None) -> tuple:
+    def force_args(
+        self,
+        x: np.ndarray,
+        v: np.ndarray,
+        w: np.ndarray,
+        dx: np.ndarray,
+        dth: np.ndarray,
+        pstat: np.ndarray | None = None,
+        pk: np.ndarray | None = None,
+    ) -> tuple:
         """The records (P, L, M, O) of ``forces.evaluate_forces`` (``engine.records``) for
         a state (x, v, ω) and the displacement (dx, dθ) since the committed one, with this
         simulation's lists, model and output arrays (``pstat`` defaults to the
@@ -399,21 +443,59 @@ class Simulation:
         if pk is None:
             pk = self._pair_constants(c)  # (made for this call: the lists may change)
         return (
-            Particles(x=x, v=v, w=w, dx=dx, dth=dth, radius=s.radius, mass=s.mass,
-                      inertia=s.inertia, mat=s.mat),
-            Lists(nb_start=c.nb_start, nb_j=c.nb_j, hist=c.hist, hist_t=c.hist_t,
-                  wnb_start=c.wnb_start, wnb_s=c.wnb_s, whist=c.whist, whist_t=c.whist_t,
-                  pk=pk, newk=self._newk_scratch()),
-            ForceModel(pair=m.pair, gravity=m.gravity, seg_local=m.seg_local,
-                       seg_wall=m.seg_wall, seg_next=m.seg_next, seg_world=self.seg_world,
-                       wall_center=m.wall_center, wall_w=m.wall_w, wall_ramp=m.wall_ramp,
-                       wall_mat=m.wall_mat, model_n=m.model_n, model_t=m.model_t, model_r=m.model_r,
-                       v_reg=float(m.v_reg), eta_r=float(m.eta_r), dt=float(self.dt)),
-            Outputs(force=self.force, torque=self.torque, wall_torque=self.wall_torque,
-                    diag=self.diag, rates=self.rates,
-                    pstat=self.pstat if pstat is None else pstat, imp_pend=self.imp_pend,
-                    seg_rate=self.seg_rate, seg_imp=self.seg_imp),
-        )  # fmt: skip
+            Particles(
+                x=x,
+                v=v,
+                w=w,
+                dx=dx,
+                dth=dth,
+                radius=s.radius,
+                mass=s.mass,
+                inertia=s.inertia,
+                mat=s.mat,
+            ),
+            Lists(
+                nb_start=c.nb_start,
+                nb_j=c.nb_j,
+                hist=c.hist,
+                hist_t=c.hist_t,
+                wnb_start=c.wnb_start,
+                wnb_s=c.wnb_s,
+                whist=c.whist,
+                whist_t=c.whist_t,
+                pk=pk,
+                newk=self._newk_scratch(),
+            ),
+            ForceModel(
+                pair=m.pair,
+                gravity=m.gravity,
+                seg_local=m.seg_local,
+                seg_wall=m.seg_wall,
+                seg_next=m.seg_next,
+                seg_world=self.seg_world,
+                wall_center=m.wall_center,
+                wall_w=m.wall_w,
+                wall_ramp=m.wall_ramp,
+                wall_mat=m.wall_mat,
+                model_n=m.model_n,
+                model_t=m.model_t,
+                model_r=m.model_r,
+                v_reg=float(m.v_reg),
+                eta_r=float(m.eta_r),
+                dt=float(self.dt),
+            ),
+            Outputs(
+                force=self.force,
+                torque=self.torque,
+                wall_torque=self.wall_torque,
+                diag=self.diag,
+                rates=self.rates,
+                pstat=self.pstat if pstat is None else pstat,
+                imp_pend=self.imp_pend,
+                seg_rate=self.seg_rate,
+                seg_imp=self.seg_imp,
+            ),
+        )
 
     def _newk_scratch(self) -> np.ndarray:
         """``Lists.newk`` for the pair list's capacity now (scratch of each evaluation)."""
@@ -423,34 +505,73 @@ class Simulation:
 
     def _kernel(self, nsteps: int, force_build: bool = False) -> tuple[int, int]:
         s, m, c = self.state, self.model, self.lists
-        p, lists, model, out = self.force_args(s.x, s.v, s.w, s.a, s.al, self._pstat(),
-                                               pk=c.pk)  # fmt: skip
-        motion = Motion(x=s.x, v=s.v, a=s.a, b=s.b, th=s.th, w=s.w, al=s.al, bb=s.bb,
-                        radius=s.radius, mass=s.mass, inertia=s.inertia, mat=s.mat)
+        p, lists, model, out = self.force_args(s.x, s.v, s.w, s.a, s.al, self._pstat(), pk=c.pk)
+        motion = Motion(
+            x=s.x,
+            v=s.v,
+            a=s.a,
+            b=s.b,
+            th=s.th,
+            w=s.w,
+            al=s.al,
+            bb=s.bb,
+            radius=s.radius,
+            mass=s.mass,
+            inertia=s.inertia,
+            mat=s.mat,
+        )
         rebuild = self._rebuild_record()
         if force_build:
-            return integ.maybe_rebuild(self.time, self.dt, motion, lists, model, rebuild,
-                                       self.stats, True, np.zeros(integ.N_WATCH),
-                                       self.kernel_threads()), 0  # fmt: skip
+            return integ.maybe_rebuild(
+                self.time,
+                self.dt,
+                motion,
+                lists,
+                model,
+                rebuild,
+                self.stats,
+                True,
+                np.zeros(integ.N_WATCH),
+                self.kernel_threads(),
+            ), 0
         sim = self.scenario.simulation
-        return integ.advance_kernel(*model_codes(m))(Run(
-            control=Control(integrator=integ.INTEGRATORS[self.integrator], nsteps=int(nsteps),
-                            step0=int(s.step), max_overlap=MAX_OVERLAP_RATIO,
-                            rtol=float(sim.rtol), atol=float(sim.atol),
-                            max_iter=int(sim.max_iterations),
-                            nthreads=int(self.kernel_threads()),
-                            active_set=bool(self.active_set)),
-            motion=motion, lists=lists, model=model, rebuild=rebuild, outputs=out,
-            acc=Accumulators(stats=self.stats, acc=self.acc, imp_hist=self.imp_hist,
-                             seg_wear=self.seg_wear),
-            bufs=self._thread_buffers(), samples=self._samp or self._no_samples(),
-            events=self._events(nsteps),
-        ))  # fmt: skip
+        return integ.advance_kernel(*model_codes(m))(
+            Run(
+                control=Control(
+                    integrator=integ.INTEGRATORS[self.integrator],
+                    nsteps=int(nsteps),
+                    step0=int(s.step),
+                    max_overlap=MAX_OVERLAP_RATIO,
+                    rtol=float(sim.rtol),
+                    atol=float(sim.atol),
+                    max_iter=int(sim.max_iterations),
+                    nthreads=int(self.kernel_threads()),
+                    active_set=bool(self.active_set),
+                ),
+                motion=motion,
+                lists=lists,
+                model=model,
+                rebuild=rebuild,
+                outputs=out,
+                acc=Accumulators(
+                    stats=self.stats, acc=self.acc, imp_hist=self.imp_hist, seg_wear=self.seg_wear
+                ),
+                bufs=self._thread_buffers(),
+                samples=self._samp or self._no_samples(),
+                events=self._events(nsteps),
+            )
+        )
 
     def _rebuild_record(self) -> Rebuild:
         """The list check's and build's record (``records.Rebuild``) for the state now."""
-        return Rebuild(float(self.skin), self.x_build, self.phi_build, self.bounds,
-                       self.model.wall_rmax, *self.wall_grid)  # fmt: skip
+        return Rebuild(
+            float(self.skin),
+            self.x_build,
+            self.phi_build,
+            self.bounds,
+            self.model.wall_rmax,
+            *self.wall_grid,
+        )
 
     def _events(self, nsteps: int) -> tuple:
         """The time loop's ``ev`` tuple (``integrators.advance``) for a call of
@@ -465,10 +586,16 @@ class Simulation:
         if self.breakage is not None and self.breakage.due_step() >= 0:
             due.append(self.breakage.due_step())
         stop_at = min(due, default=-1)
-        return Events(stop_at=int(stop_at),
-                      rebuild_stop=int(self._rebuild_stop if self.reorder_every else NEVER),
-                      track=track, compliance=self.model.compliance, gate=self._gate(),
-                      energy=s.damage, ev_buf=self._ev_buf, ev_count=self._ev_count)
+        return Events(
+            stop_at=int(stop_at),
+            rebuild_stop=int(self._rebuild_stop if self.reorder_every else NEVER),
+            track=track,
+            compliance=self.model.compliance,
+            gate=self._gate(),
+            energy=s.damage,
+            ev_buf=self._ev_buf,
+            ev_count=self._ev_count,
+        )
 
     def _gate(self) -> np.ndarray:
         """``engine.store.book_ended``'s gate (nm, N_GATE): a contact end of a particle
@@ -489,8 +616,15 @@ class Simulation:
         kernel's threads, kept between calls (the evaluations leave them zero): made
         anew, they cost a call at 10⁶ particles 20 ms of page faults and zeroing, more
         than half a two-thread step."""
-        key = (self.kernel_threads(), self.n_particles, len(self.wall_torque), len(self.rates),
-               self.imp_pend.shape[1], len(self.seg_rate), len(self._pstat()))  # fmt: skip
+        key = (
+            self.kernel_threads(),
+            self.n_particles,
+            len(self.wall_torque),
+            len(self.rates),
+            self.imp_pend.shape[1],
+            len(self.seg_rate),
+            len(self._pstat()),
+        )
         if self._bufs_key != key:
             self._bufs = integ.thread_buffers(*key)
             self._bufs_key = key
@@ -506,8 +640,9 @@ class Simulation:
         """The pair constants (``forces.pair_constants``) of ``lists`` for this state."""
         s = self.state
         pk = np.empty((lists.nb_j.shape[0], N_PAIRK))
-        pair_constants(lists.nb_start, lists.nb_j, s.radius, s.mass, s.inertia,
-                       int(self.model.model_r), pk)  # fmt: skip
+        pair_constants(
+            lists.nb_start, lists.nb_j, s.radius, s.mass, s.inertia, int(self.model.model_r), pk
+        )
         return pk
 
     def _pstat(self) -> np.ndarray:
@@ -533,25 +668,33 @@ class Simulation:
         i = int(self.stats[integ.S_BAD])
         t = self.time
         if status == integ.NOT_FINITE:
-            msg = (f"particle {s.ids[i]} has a non-finite position at t = {t:.6g} s "
-                   f"(dt = {self.dt:.3g} s)")  # fmt: skip
+            msg = (
+                f"particle {s.ids[i]} has a non-finite position at t = {t:.6g} s "
+                f"(dt = {self.dt:.3g} s)"
+            )
         elif status == integ.ESCAPED:
             b = self.bounds
-            msg = (f"particle {s.ids[i]} at ({s.x[i, 0]:.4g}, {s.x[i, 1]:.4g}) m left the domain "
-                   f"x in [{b[0]:.4g}, {b[1]:.4g}], y in [{b[2]:.4g}, {b[3]:.4g}] m around the "
-                   f"walls at t = {t:.6g} s")  # fmt: skip
+            msg = (
+                f"particle {s.ids[i]} at ({s.x[i, 0]:.4g}, {s.x[i, 1]:.4g}) m left the domain "
+                f"x in [{b[0]:.4g}, {b[1]:.4g}], y in [{b[2]:.4g}, {b[3]:.4g}] m around the "
+                f"walls at t = {t:.6g} s"
+            )
         else:  # (the force loop keeps the largest ratio, not its pair: found here)
             m, c = self.model, self.lists
-            place_segments(t, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp,
-                           self.seg_world)  # fmt: skip
-            _, i, j = largest_overlap(s.x, s.radius, c.nb_start, c.nb_j, c.wnb_start, c.wnb_s,
-                                      self.seg_world, m.seg_next)  # fmt: skip
+            place_segments(
+                t, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp, self.seg_world
+            )
+            _, i, j = largest_overlap(
+                s.x, s.radius, c.nb_start, c.nb_j, c.wnb_start, c.wnb_s, self.seg_world, m.seg_next
+            )
             self.diag[D_PAIR_I], self.diag[D_PAIR_J] = i, j
             other = f"particle {s.ids[j]}" if j >= 0 else f"wall segment {-1 - j}"
-            msg = (f"overlap of {self.diag[D_OVERLAP]:.0%} of the radius between particle "
-                   f"{s.ids[i]} and {other} at t = {t:.6g} s: dt = {self.dt:.3g} s cannot "
-                   f"resolve this impact (expected speeds up to {self.expected_speed:.3g} m/s; set "
-                   "simulation.max_speed higher or dt smaller)")  # fmt: skip
+            msg = (
+                f"overlap of {self.diag[D_OVERLAP]:.0%} of the radius between particle "
+                f"{s.ids[i]} and {other} at t = {t:.6g} s: dt = {self.dt:.3g} s cannot "
+                f"resolve this impact (expected speeds up to {self.expected_speed:.3g} m/s; set "
+                "simulation.max_speed higher or dt smaller)"
+            )
         raise SimulationError(msg)
 
     def _build_now(self) -> None:
@@ -617,7 +760,8 @@ class Simulation:
                 fr = self._samp.frames if self._samp is not None else None
                 if fr is not None and fr.every and fr.x.shape[1] != self.n_particles:
                     self._samp = self._samp._replace(  # (for the set as it is now)
-                        frames=self._frame_buffer(fr.every, fr.step.shape[0]))  # fmt: skip
+                        frames=self._frame_buffer(fr.every, fr.step.shape[0])
+                    )
             elif status != integ.OK:
                 self._fail(status)
 
@@ -640,10 +784,15 @@ class Simulation:
             self._ev_count[0] = 0
             i = rows[:, 0].astype(np.int64)
             partner = rows[:, 1].astype(np.int64)
-            ended = {"particle": i, "id": s.ids[i], "partner": partner,
-                     "partner_id": np.where(partner >= 0, s.ids[np.maximum(partner, 0)], -1),
-                     "energy_J": rows[:, 2], "max_overlap_m": rows[:, 3],
-                     "impact_J": rows[:, 4]}  # fmt: skip
+            ended = {
+                "particle": i,
+                "id": s.ids[i],
+                "partner": partner,
+                "partner_id": np.where(partner >= 0, s.ids[np.maximum(partner, 0)], -1),
+                "energy_J": rows[:, 2],
+                "max_overlap_m": rows[:, 3],
+                "impact_J": rows[:, 4],
+            }
             for handler in list(self.contact_end_handlers):
                 handler(self, ended)
         due = [h for k, h in self._scheduled if k <= s.step]
@@ -668,14 +817,22 @@ class Simulation:
         Returns the old→new index map (-1: removed)."""
         mask = np.asarray(mask, bool)
         if mask.shape != (self.n_particles,):
-            raise ValueError(f"remove_particles: a mask of {self.n_particles} entries, not "
-                             f"{mask.shape}")  # fmt: skip
+            raise ValueError(
+                f"remove_particles: a mask of {self.n_particles} entries, not {mask.shape}"
+            )
         return self._change(np.flatnonzero(~mask), None)
 
-    def append_particles(self, material: str | np.ndarray, x: np.ndarray, radius: np.ndarray,
-                         v: np.ndarray | None = None, w: np.ndarray | None = None,
-                         damage: np.ndarray | None = None, mass: np.ndarray | None = None,
-                         inertia: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+    def append_particles(
+        self,
+        material: str | np.ndarray,
+        x: np.ndarray,
+        radius: np.ndarray,
+        v: np.ndarray | None = None,
+        w: np.ndarray | None = None,
+        damage: np.ndarray | None = None,
+        mass: np.ndarray | None = None,
+        inertia: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Add particles (positions ``x`` (k, 2) [m], radii (k,) [m], velocities [m/s],
         spins [1/s], damage [J]; ``material`` a name or (k,) names) after the others,
         with new ids (returned), between two steps.  The lists are rebuilt and their
@@ -689,31 +846,58 @@ class Simulation:
         mats = np.broadcast_to(np.asarray(material), (k,))
         for name in set(mats.tolist()):
             if name not in names:
-                raise ValueError(f"append_particles: material {name!r} is not one of "
-                                 f"{', '.join(names)}")  # fmt: skip
+                raise ValueError(
+                    f"append_particles: material {name!r} is not one of {', '.join(names)}"
+                )
         mat = np.asarray([names.index(m) for m in mats.tolist()], np.int64)
         b = self.bounds
-        bad = ~((radius > 0) & np.isfinite(radius) & (b[0] <= x[:, 0]) & (x[:, 0] <= b[1])
-                & (b[2] <= x[:, 1]) & (x[:, 1] <= b[3]))  # fmt: skip
+        bad = ~(
+            (radius > 0)
+            & np.isfinite(radius)
+            & (b[0] <= x[:, 0])
+            & (x[:, 0] <= b[1])
+            & (b[2] <= x[:, 1])
+            & (x[:, 1] <= b[3])
+        )
         if bad.any():
             q = int(np.flatnonzero(bad)[0])
-            raise ValueError(f"append_particles: particle {q} (x = {x[q].tolist()} m, "
-                             f"radius {radius[q]} m) needs a radius > 0 and a place inside "
-                             f"the domain {b.tolist()}")  # fmt: skip
+            raise ValueError(
+                f"append_particles: particle {q} (x = {x[q].tolist()} m, "
+                f"radius {radius[q]} m) needs a radius > 0 and a place inside "
+                f"the domain {b.tolist()}"
+            )
         rho = np.asarray([self.scenario.materials[q].density for q in mat], float)
-        mass = 4.0 / 3.0 * math.pi * rho * radius**3 if mass is None else \
-            np.broadcast_to(np.asarray(mass, float), (k,)).copy()  # fmt: skip
-        inertia = 0.4 * mass * radius**2 if inertia is None else \
-            np.broadcast_to(np.asarray(inertia, float), (k,)).copy()  # fmt: skip
+        mass = (
+            4.0 / 3.0 * math.pi * rho * radius**3
+            if mass is None
+            else np.broadcast_to(np.asarray(mass, float), (k,)).copy()
+        )
+        inertia = (
+            0.4 * mass * radius**2
+            if inertia is None
+            else np.broadcast_to(np.asarray(inertia, float), (k,)).copy()
+        )
         zeros2 = np.zeros((k, 2))
         ids = np.arange(self.state.next_id, self.state.next_id + k, dtype=np.int64)
-        new = {"ids": ids, "x": x, "v": zeros2 if v is None else np.asarray(v, float).reshape(k, 2),
-               "a": zeros2, "b": zeros2, "th": np.zeros(k),
-               "w": np.zeros(k) if w is None else np.broadcast_to(np.asarray(w, float), (k,)),
-               "al": np.zeros(k), "bb": np.zeros(k), "radius": radius, "mass": mass,
-               "inertia": inertia, "mat": mat,
-               "damage": np.zeros(k) if damage is None else
-               np.broadcast_to(np.asarray(damage, float), (k,)), "strength": np.zeros(k)}
+        new = {
+            "ids": ids,
+            "x": x,
+            "v": zeros2 if v is None else np.asarray(v, float).reshape(k, 2),
+            "a": zeros2,
+            "b": zeros2,
+            "th": np.zeros(k),
+            "w": np.zeros(k) if w is None else np.broadcast_to(np.asarray(w, float), (k,)),
+            "al": np.zeros(k),
+            "bb": np.zeros(k),
+            "radius": radius,
+            "mass": mass,
+            "inertia": inertia,
+            "mat": mat,
+            "damage": np.zeros(k)
+            if damage is None
+            else np.broadcast_to(np.asarray(damage, float), (k,)),
+            "strength": np.zeros(k),
+        }
         self.state.next_id += k
         self._change(np.arange(self.n_particles), new)
         return ids
@@ -728,8 +912,9 @@ class Simulation:
         self.reorders += 1
         return self._change(perm, None, rebuild=True)
 
-    def _change(self, keep: np.ndarray, new: dict | None, rebuild: bool = False,
-                resize: tuple | None = None) -> np.ndarray:  # fmt: skip
+    def _change(
+        self, keep: np.ndarray, new: dict | None, rebuild: bool = False, resize: tuple | None = None
+    ) -> np.ndarray:
         """Apply a change of the set: the old particles ``keep`` (old indices in their new
         order) first, then ``new`` (arrays of State.PER_PARTICLE).  The lists with their
         history are remapped in one compiled pass each; with ``new`` or ``rebuild`` they
@@ -754,14 +939,29 @@ class Simulation:
         cut = (c.hist[: len(key), H_DMAX] > 0) & (gone[row] != gone[key])
         touched = old_to_new[np.where(gone[row[cut]], key[cut], row[cut])]
         if self.track_contacts and len(keep) < n_old:
-            ended_by_removal(old_to_new, c.nb_start, c.nb_j, c.hist, s.radius, s.mat, m.pair,
-                             m.compliance, s.damage)  # fmt: skip
-        start, key, hist = np.zeros(n_new + 1, np.int64), np.zeros_like(c.nb_j), \
-            np.zeros_like(c.hist)  # fmt: skip
+            ended_by_removal(
+                old_to_new,
+                c.nb_start,
+                c.nb_j,
+                c.hist,
+                s.radius,
+                s.mat,
+                m.pair,
+                m.compliance,
+                s.damage,
+            )
+        start, key, hist = (
+            np.zeros(n_new + 1, np.int64),
+            np.zeros_like(c.nb_j),
+            np.zeros_like(c.hist),
+        )
         remap_pairs(old_to_new, n_new, c.nb_start, c.nb_j, c.hist, start, key, hist)
         c.nb_start, c.nb_j, c.hist, c.hist_t = start, key, hist, hist.copy()
-        start, seg, hist = np.zeros(n_new + 1, np.int64), np.zeros_like(c.wnb_s), \
-            np.zeros_like(c.whist)  # fmt: skip
+        start, seg, hist = (
+            np.zeros(n_new + 1, np.int64),
+            np.zeros_like(c.wnb_s),
+            np.zeros_like(c.whist),
+        )
         remap_walls(old_to_new, n_new, c.wnb_start, c.wnb_s, c.whist, start, seg, hist)
         c.wnb_start, c.wnb_s, c.whist, c.whist_t = start, seg, hist, hist.copy()
         for name in State.PER_PARTICLE:
@@ -770,8 +970,9 @@ class Simulation:
         for name in ("force", "torque", "pstat", "x_build"):
             old = getattr(self, name)[keep]
             if new:
-                extra = new["x"] if name == "x_build" else np.zeros((len(new["ids"]),)
-                                                                    + old.shape[1:])
+                extra = (
+                    new["x"] if name == "x_build" else np.zeros((len(new["ids"]),) + old.shape[1:])
+                )
                 old = np.concatenate([old, extra])
             setattr(self, name, old)
         c.pk = self._pair_constants(c)
@@ -794,25 +995,33 @@ class Simulation:
         """Give the particles ``index`` new contact radii [m] (their mass and inertia
         stay), between two steps; the lists are rebuilt and their pair constants made
         anew."""
-        self._change(np.arange(self.n_particles), None, rebuild=True,
-                     resize=(np.asarray(index, np.int64), radius))  # fmt: skip
+        self._change(
+            np.arange(self.n_particles),
+            None,
+            rebuild=True,
+            resize=(np.asarray(index, np.int64), radius),
+        )
 
     def _set_accelerations(self, q: np.ndarray) -> None:
         """a = F/m, α = T/I for the particles ``q`` from the forces at the state now."""
         s = self.state
         zeros2, zeros1 = np.zeros_like(s.x), np.zeros_like(s.w)
-        compute_forces(self.time, self.time,
-                       *self.force_args(s.x, s.v, s.w, zeros2, zeros1, self.pstat[:0]),
-                       np.ones(self.n_particles, np.bool_), False, np.empty((0, N_CACHE_PAIR)),
-                       np.empty((0, N_CACHE_WALL)))  # fmt: skip
+        compute_forces(
+            self.time,
+            self.time,
+            *self.force_args(s.x, s.v, s.w, zeros2, zeros1, self.pstat[:0]),
+            np.ones(self.n_particles, np.bool_),
+            False,
+            np.empty((0, N_CACHE_PAIR)),
+            np.empty((0, N_CACHE_WALL)),
+        )
         s.a[q] = self.force[q] / s.mass[q, None]
         s.al[q] = self.torque[q] / s.inertia[q]
 
     def _make_wall_grid(self) -> None:
         m = self.model
         self._grid_cell = self.wall_grid_cell()
-        self.wall_grid = wall_segment_grid(m.seg_local, m.seg_wall, len(m.wall_w),
-                                           self._grid_cell)  # fmt: skip
+        self.wall_grid = wall_segment_grid(m.seg_local, m.seg_wall, len(m.wall_w), self._grid_cell)
 
     def elastic_energy(self) -> float:
         """Normal elastic energy stored in the contacts [J]."""
@@ -850,12 +1059,31 @@ class Simulation:
         """``sampling.sample_row``'s records for the state now: (S, L, M, R, O, acc,
         imp_hist, mill)."""
         s, c = self.state, self.lists
-        _, lists, model, out = self.force_args(s.x, s.v, s.w, s.a, s.al, self.pstat[:0],
-                                               pk=c.pk)  # fmt: skip
-        motion = Motion(x=s.x, v=s.v, a=s.a, b=s.b, th=s.th, w=s.w, al=s.al, bb=s.bb,
-                        radius=s.radius, mass=s.mass, inertia=s.inertia, mat=s.mat)
-        return motion, lists, model, self._rebuild_record(), out, self.acc, self.imp_hist, \
-            self._mill_params(bins)  # fmt: skip
+        _, lists, model, out = self.force_args(s.x, s.v, s.w, s.a, s.al, self.pstat[:0], pk=c.pk)
+        motion = Motion(
+            x=s.x,
+            v=s.v,
+            a=s.a,
+            b=s.b,
+            th=s.th,
+            w=s.w,
+            al=s.al,
+            bb=s.bb,
+            radius=s.radius,
+            mass=s.mass,
+            inertia=s.inertia,
+            mat=s.mat,
+        )
+        return (
+            motion,
+            lists,
+            model,
+            self._rebuild_record(),
+            out,
+            self.acc,
+            self.imp_hist,
+            self._mill_params(bins),
+        )
 
     def sample_row(self, bins: bool = True) -> np.ndarray:
         """One row of ``sampling.sample_row`` for the state now.  With ``bins`` the mill
@@ -869,18 +1097,31 @@ class Simulation:
     def _no_samples(self) -> tuple:
         """The time loop's ``samp`` when it takes no samples."""
         if self._samp_off is None:
-            self._samp_off = Samples(0, 0, 0, np.zeros((1, 1)), np.zeros(1, np.int64),
-                                     self._mill_params(), self._frame_buffer(0, 0))  # fmt: skip
+            self._samp_off = Samples(
+                0,
+                0,
+                0,
+                np.zeros((1, 1)),
+                np.zeros(1, np.int64),
+                self._mill_params(),
+                self._frame_buffer(0, 0),
+            )
         return self._samp_off
 
     def _frame_buffer(self, every: int, capacity: int) -> Frames:
         """The time loop's ``Frames`` for a frame every ``every`` steps (0: none), with
         room for ``capacity`` frames of the particle set now."""
         n = self.n_particles if every else 0
-        return Frames(int(every), np.zeros(capacity, np.int64), np.empty((capacity, n, 2)),
-                      np.empty((capacity, n, 2)), np.empty((capacity, n)),
-                      np.empty((capacity, n)), np.empty((capacity, n)),
-                      np.zeros(1, np.int64))  # fmt: skip
+        return Frames(
+            int(every),
+            np.zeros(capacity, np.int64),
+            np.empty((capacity, n, 2)),
+            np.empty((capacity, n, 2)),
+            np.empty((capacity, n)),
+            np.empty((capacity, n)),
+            np.empty((capacity, n)),
+            np.zeros(1, np.int64),
+        )
 
     def _take_frames(self) -> None:
         """Hand the frames the loop kept to ``_frame_sink`` (before the set can change)."""
@@ -919,14 +1160,26 @@ class Simulation:
         observed quantity (~40)."""
         frames, samples = total / fsteps + 2, total / ssteps + 2
         need = frames * (84.0 * self.n_particles + 40.0) + samples * 8.0 * 40
-        key = "output.frame_interval" if frames * 84 * self.n_particles > samples * 320 \
-            else "output.series_interval"  # fmt: skip
-        check_free_space(out, need, key, getattr(self.scenario.output, key.split(".")[1]),
-                         f"{frames:.3g} frames and {samples:.3g} series samples")
+        key = (
+            "output.frame_interval"
+            if frames * 84 * self.n_particles > samples * 320
+            else "output.series_interval"
+        )
+        check_free_space(
+            out,
+            need,
+            key,
+            getattr(self.scenario.output, key.split(".")[1]),
+            f"{frames:.3g} frames and {samples:.3g} series samples",
+        )
 
-    def run(self, out: str | Path | None = None, duration: float | None = None,
-            progress: Callable[[float, float, float], None] | None = None,
-            resume: bool = False) -> dict:  # fmt: skip
+    def run(
+        self,
+        out: str | Path | None = None,
+        duration: float | None = None,
+        progress: Callable[[float, float, float], None] | None = None,
+        resume: bool = False,
+    ) -> dict:
         """Run for ``duration`` [s] (default: the scenario's), writing into ``out`` if given.
 
         Returns the summary (also written to ``out/summary.json``).  ``progress(t, t_end,
@@ -944,9 +1197,14 @@ class Simulation:
             if lock is not None:
                 lock.release()
 
-    def _run(self, out: str | Path | None, duration: float | None,
-             progress: Callable[[float, float, float], None] | None, resume: bool,
-             lock: RunLock | None) -> dict:  # fmt: skip
+    def _run(
+        self,
+        out: str | Path | None,
+        duration: float | None,
+        progress: Callable[[float, float, float], None] | None,
+        resume: bool,
+        lock: RunLock | None,
+    ) -> dict:
         from millsim.io import checkpoint
         from millsim.io.hdf5 import FRAME_BYTES, ResultsWriter, write_run_files
 
@@ -966,8 +1224,11 @@ class Simulation:
             try:
                 extra = checkpoint.restore(self, out / checkpoint.NAME)
             except ValueError as exc:
-                raise ScenarioError("--resume", str(out), f"its {checkpoint.NAME} cannot be "
-                                    f"used: {exc}; rerun it from the start") from None
+                raise ScenarioError(
+                    "--resume",
+                    str(out),
+                    f"its {checkpoint.NAME} cannot be used: {exc}; rerun it from the start",
+                ) from None
             self._run_id = head.get("run_id", "")
             start, total, wall_before = extra["start"], extra["total"], extra["wall"]
             writer = ResultsWriter.reopen(out / "results.h5", self, extra["counts"])
@@ -984,9 +1245,12 @@ class Simulation:
                 try:  # (an observer of the user's whose state a checkpoint cannot hold)
                     checkpoint.check_plain(self.observers)
                 except TypeError as exc:
-                    raise ScenarioError("observers", [type(o).__name__ for o in self.observers],
-                                        f"{exc}: give the observer numbers, strings, arrays, "
-                                        "lists and dicts only, or run without out") from None
+                    raise ScenarioError(
+                        "observers",
+                        [type(o).__name__ for o in self.observers],
+                        f"{exc}: give the observer numbers, strings, arrays, "
+                        "lists and dicts only, or run without out",
+                    ) from None
                 make_out_dir(out, "out")
                 lock.acquire()
                 self._run_id = uuid.uuid4().hex
@@ -1019,27 +1283,51 @@ class Simulation:
                     if writer is not None and k == 0:
                         writer.write_frame(self)  # (the loop keeps the later ones)
                     now = _time.perf_counter()
-                    if (writer is not None and k % csteps == 0 and self.state.step < end
-                            and (not ck_auto or now - last_ck >= CHECKPOINT_WALL_S)):
+                    if (
+                        writer is not None
+                        and k % csteps == 0
+                        and self.state.step < end
+                        and (not ck_auto or now - last_ck >= CHECKPOINT_WALL_S)
+                    ):
                         last_ck = now
                         wall = wall_before + now - t_wall
-                        checkpoint.save(self, out / checkpoint.NAME, {
-                            "start": start, "total": total, "wall": wall,
-                            "counts": writer.counts(), "pending": writer.pending()},
-                            self._scenario_sha, self._run_id)  # fmt: skip
+                        checkpoint.save(
+                            self,
+                            out / checkpoint.NAME,
+                            {
+                                "start": start,
+                                "total": total,
+                                "wall": wall,
+                                "counts": writer.counts(),
+                                "pending": writer.pending(),
+                            },
+                            self._scenario_sha,
+                            self._run_id,
+                        )
                 skip = False
                 if self.state.step >= end:
                     break
                 # to the next checkpoint step, at most frames_per_call frames on (and,
                 # with observers that sample in Python, to the next sample)
-                nxt = min(end, start + (k // csteps + 1) * csteps,
-                          start + (k // fsteps + frames_per_call) * fsteps)  # fmt: skip
+                nxt = min(
+                    end,
+                    start + (k // csteps + 1) * csteps,
+                    start + (k // fsteps + frames_per_call) * fsteps,
+                )
                 if not inloop:
                     nxt = min(nxt, start + (k // ssteps + 1) * ssteps)
                 t0, s0 = _time.perf_counter(), self.state.step
-                values = self._advance_output(nxt, start, end, ssteps if inloop else 0,
-                                              fsteps if writer is not None else 0,
-                                              writer) or values  # fmt: skip
+                values = (
+                    self._advance_output(
+                        nxt,
+                        start,
+                        end,
+                        ssteps if inloop else 0,
+                        fsteps if writer is not None else 0,
+                        writer,
+                    )
+                    or values
+                )
                 rate = (self.state.step - s0) / max(_time.perf_counter() - t0, 1e-9)
                 room = FRAME_BUFFER_BYTES // max(FRAME_BYTES * self.n_particles, 1)
                 frames_per_call = max(1, min(FRAMES_PER_CALL, room, int(STRETCH_S * rate / fsteps)))
@@ -1069,8 +1357,9 @@ class Simulation:
             raise SimulationError(error)
         return summary
 
-    def _advance_output(self, nxt: int, start: int, end: int, ssteps: int, fsteps: int,
-                        writer) -> dict[str, float] | None:  # fmt: skip
+    def _advance_output(
+        self, nxt: int, start: int, end: int, ssteps: int, fsteps: int, writer
+    ) -> dict[str, float] | None:
         """Advance to step ``nxt``, the loop keeping the series samples (every ``ssteps``
         from ``start``, and at ``end``; 0: none) and the frames (every ``fsteps``, and at
         ``end``; 0: none) due up to it; they go to ``writer`` in order, also when the
@@ -1087,8 +1376,15 @@ class Simulation:
         if self._sbuf is None or self._sbuf.shape[0] < due(ssteps):
             self._sbuf = np.empty((due(ssteps), row_width(len(self.acc), len(self.model.wall_w))))
         count = np.zeros(1, np.int64)
-        self._samp = Samples(int(ssteps), int(start), int(end), self._sbuf, count,
-                             self._mill_params(), self._frame_buffer(fsteps, due(fsteps)))
+        self._samp = Samples(
+            int(ssteps),
+            int(start),
+            int(end),
+            self._sbuf,
+            count,
+            self._mill_params(),
+            self._frame_buffer(fsteps, due(fsteps)),
+        )
         self._frame_sink = writer.write_frames if writer is not None else None
         last = None
         try:
@@ -1106,8 +1402,15 @@ class Simulation:
                 last = {k: float(v[-1]) for k, v in values.items()}
         return last
 
-    def _summary(self, status: str, error: str | None, values: dict, start: int,
-                 wall_before: float, t_wall: float) -> dict:  # fmt: skip
+    def _summary(
+        self,
+        status: str,
+        error: str | None,
+        values: dict,
+        start: int,
+        wall_before: float,
+        t_wall: float,
+    ) -> dict:
         wall = wall_before + _time.perf_counter() - t_wall
         steps = self.state.step - start
         summary = {
@@ -1149,15 +1452,19 @@ class Simulation:
         out = []
         err = summary.get("energy_balance_error")
         if err is not None and math.isfinite(err) and abs(err) > BALANCE_WARN:
-            out.append(f"the energy balance is off by {100 * err:.1f} % of the shell's work "
-                       f"(more than {100 * BALANCE_WARN:.0f} %): the time step may not resolve "
-                       "every contact; try a smaller simulation.dt or the newmark-iterative "
-                       "integrator (docs/integrators.md)")  # fmt: skip
+            out.append(
+                f"the energy balance is off by {100 * err:.1f} % of the shell's work "
+                f"(more than {100 * BALANCE_WARN:.0f} %): the time step may not resolve "
+                "every contact; try a smaller simulation.dt or the newmark-iterative "
+                "integrator (docs/integrators.md)"
+            )
         grow, work = summary.get("breakage_growth_energy_J"), summary.get("wall_work_J")
         if grow is not None and work and abs(grow) > GROWTH_WARN * abs(work):
-            out.append(f"the daughters' growth stored {grow:.3g} J, more than "
-                       f"{GROWTH_WARN:g} of the walls' work ({work:.3g} J): the breakage "
-                       "results carry energy of the method's making")  # fmt: skip
+            out.append(
+                f"the daughters' growth stored {grow:.3g} J, more than "
+                f"{GROWTH_WARN:g} of the walls' work ({work:.3g} J): the breakage "
+                "results carry energy of the method's making"
+            )
         return out
 
 

@@ -30,16 +30,23 @@ def world_segments(model: Model) -> np.ndarray:
     return model.seg_local + np.hstack([c, c])
 
 
-def start_energy_scale(model: Model, mass: float, radius: float, v: np.ndarray,
-                       spin: float) -> float:
+def start_energy_scale(
+    model: Model, mass: float, radius: float, v: np.ndarray, spin: float
+) -> float:
     """E_ref = ½ m v² + ½ I ω² + m |g| r [J]: the energy scale of a particle's own motion
     and weight, against which an overlap it starts with is judged."""
     g = float(np.hypot(*model.gravity))
     return 0.5 * mass * float(v @ v) + 0.2 * mass * radius**2 * spin**2 + mass * g * radius
 
 
-def check_particles_in_scene(model: Model, state: State, first: int, bounds: np.ndarray,
-                             wall_names: list[str], shell: int | None) -> None:  # fmt: skip
+def check_particles_in_scene(
+    model: Model,
+    state: State,
+    first: int,
+    bounds: np.ndarray,
+    wall_names: list[str],
+    shell: int | None,
+) -> None:
     """The explicit particles (rows ``first``: of the state, ``[[particles]]`` in order)
     start inside the domain ``bounds`` (x0, x1, y0, y1), inside the mill shell (wall
     ``shell``) if any, and clear of every wall segment.  Touching is allowed, and so is a
@@ -53,42 +60,60 @@ def check_particles_in_scene(model: Model, state: State, first: int, bounds: np.
     vs, ws = v[first:], w[first:]
     if not len(rs):
         return
-    out = (xs[:, 0] < bounds[0]) | (xs[:, 0] > bounds[1]) | (xs[:, 1] < bounds[2]) | (
-        xs[:, 1] > bounds[3])  # fmt: skip
+    out = (
+        (xs[:, 0] < bounds[0])
+        | (xs[:, 0] > bounds[1])
+        | (xs[:, 1] < bounds[2])
+        | (xs[:, 1] > bounds[3])
+    )
     if np.any(out):
         k = int(np.argmax(out))
         b = bounds
-        raise ScenarioError(f"particles[{k}].position", xs[k].tolist(),
-                            f"outside the domain around the walls, x in [{b[0]:.4g}, "
-                            f"{b[1]:.4g}] m, y in [{b[2]:.4g}, {b[3]:.4g}] m: it would leave at "
-                            "once")  # fmt: skip
+        raise ScenarioError(
+            f"particles[{k}].position",
+            xs[k].tolist(),
+            f"outside the domain around the walls, x in [{b[0]:.4g}, "
+            f"{b[1]:.4g}] m, y in [{b[2]:.4g}, {b[3]:.4g}] m: it would leave at "
+            "once",
+        )
     seg = world_segments(model)
     if len(seg):
         block = max(1, BLOCK // len(seg))
         for s in range(0, len(rs), block):
-            dist = point_segment_distance(xs[s:s + block], seg)
-            gap = dist - rs[s:s + block, None]
-            for i, j in np.argwhere(gap < -1e-9 * rs[s:s + block, None]):
+            dist = point_segment_distance(xs[s : s + block], seg)
+            gap = dist - rs[s : s + block, None]
+            for i, j in np.argwhere(gap < -1e-9 * rs[s : s + block, None]):
                 k = s + int(i)
                 w = int(model.seg_wall[j])
-                u = contact_energy(model.pair, int(mats[k]), int(model.wall_mat[w]),
-                                   float(-gap[i, j]), float(rs[k]))  # fmt: skip
+                u = contact_energy(
+                    model.pair,
+                    int(mats[k]),
+                    int(model.wall_mat[w]),
+                    float(-gap[i, j]),
+                    float(rs[k]),
+                )
                 ref = start_energy_scale(model, ms[k], rs[k], vs[k], ws[k])
                 if u > MAX_START_ENERGY * ref:
-                    raise ScenarioError(f"particles[{k}].position", xs[k].tolist(),
-                                        f"overlaps {wall_names[w]} by {-gap[i, j]:.3g} m at "
-                                        f"t = 0, storing {u:.3g} J that would be released at "
-                                        f"once (more than {MAX_START_ENERGY:.0%} of the "
-                                        f"particle's own energy scale, {ref:.3g} J); start it "
-                                        "clear of the wall")  # fmt: skip
+                    raise ScenarioError(
+                        f"particles[{k}].position",
+                        xs[k].tolist(),
+                        f"overlaps {wall_names[w]} by {-gap[i, j]:.3g} m at "
+                        f"t = 0, storing {u:.3g} J that would be released at "
+                        f"once (more than {MAX_START_ENERGY:.0%} of the "
+                        f"particle's own energy scale, {ref:.3g} J); start it "
+                        "clear of the wall",
+                    )
     if shell is not None:
         sel = model.seg_wall == shell
         verts = model.seg_local[sel, :2] + model.wall_center[shell]
         ok = inside_polygon(xs, verts)
         if not np.all(ok):
             k = int(np.argmin(ok))
-            raise ScenarioError(f"particles[{k}].position", xs[k].tolist(),
-                                "outside the mill shell; particles of a mill start inside it")
+            raise ScenarioError(
+                f"particles[{k}].position",
+                xs[k].tolist(),
+                "outside the mill shell; particles of a mill start inside it",
+            )
 
 
 def check_motion(dt: float, auto: bool, speed: float, r_min: float) -> float:
@@ -102,11 +127,14 @@ def check_motion(dt: float, auto: bool, speed: float, r_min: float) -> float:
         return dt
     if auto:
         return limit
-    raise ScenarioError("simulation.dt", dt,
-                        f"points of the scene move at up to {speed:.3g} m/s (walls' tips and "
-                        f"particles), {speed * dt:.3g} m per step, more than "
-                        f"{MAX_MOTION_PER_STEP:g} of the smallest radius {r_min:g} m: dt must "
-                        f"be at most {limit:.3g} s")  # fmt: skip
+    raise ScenarioError(
+        "simulation.dt",
+        dt,
+        f"points of the scene move at up to {speed:.3g} m/s (walls' tips and "
+        f"particles), {speed * dt:.3g} m per step, more than "
+        f"{MAX_MOTION_PER_STEP:g} of the smallest radius {r_min:g} m: dt must "
+        f"be at most {limit:.3g} s",
+    )
 
 
 def check_wall_speeds(model: Model, wall_names: list[str], max_speed: float) -> None:
@@ -114,12 +142,18 @@ def check_wall_speeds(model: Model, wall_names: list[str], max_speed: float) -> 
     for k in range(len(model.wall_w)):
         tip = abs(float(model.wall_w[k])) * float(model.wall_rmax[k])
         if tip > max_speed:
-            key = f"{wall_names[k]}.angular_velocity" if wall_names[k].startswith("walls[") \
-                else "mill.speed_fraction"  # fmt: skip
-            raise ScenarioError(key, float(model.wall_w[k]),
-                                f"its tip {float(model.wall_rmax[k]):.3g} m from the centre "
-                                f"would move at {tip:.3g} m/s; at most {max_speed:g} m/s "
-                                "is allowed")  # fmt: skip
+            key = (
+                f"{wall_names[k]}.angular_velocity"
+                if wall_names[k].startswith("walls[")
+                else "mill.speed_fraction"
+            )
+            raise ScenarioError(
+                key,
+                float(model.wall_w[k]),
+                f"its tip {float(model.wall_rmax[k]):.3g} m from the centre "
+                f"would move at {tip:.3g} m/s; at most {max_speed:g} m/s "
+                "is allowed",
+            )
 
 
 def steps_warning(steps: float, n: int, dt: float) -> str | None:
@@ -127,6 +161,8 @@ def steps_warning(steps: float, n: int, dt: float) -> str | None:
     if steps <= STEPS_WARNING:
         return None
     hours = steps * max(n, 1) / RATE_ESTIMATE / 3600.0
-    return (f"the run takes {steps:.3g} steps of dt = {dt:.3g} s (about {hours:.3g} h at "
-            f"{RATE_ESTIMATE:.0e} particle-steps/s): check the smallest particle and "
-            "simulation.duration")
+    return (
+        f"the run takes {steps:.3g} steps of dt = {dt:.3g} s (about {hours:.3g} h at "
+        f"{RATE_ESTIMATE:.0e} particle-steps/s): check the smallest particle and "
+        "simulation.duration"
+    )

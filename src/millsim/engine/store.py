@@ -113,8 +113,15 @@ def ended_by_removal(old_to_new, start, key, hist, radius, mat, pair, compliance
             if dm <= 0.0 or (old_to_new[i] < 0) == (old_to_new[j] < 0):
                 continue
             ri, rj = radius[i], radius[j]
-            ei, ej = contact_shares(pair, mat[i], mat[j], dm, ri * rj / (ri + rj),
-                                    compliance[mat[i]], compliance[mat[j]])  # fmt: skip
+            ei, ej = contact_shares(
+                pair,
+                mat[i],
+                mat[j],
+                dm,
+                ri * rj / (ri + rj),
+                compliance[mat[i]],
+                compliance[mat[j]],
+            )
             if old_to_new[i] >= 0:
                 energy[i] += ei
             else:
@@ -189,8 +196,13 @@ def book_ended(committed, trial, wcommitted, wtrial, L, S, M, ev):
     nb_start, nb_j, pk, wnb_start, wnb_s = L.nb_start, L.nb_j, L.pk, L.wnb_start, L.wnb_s
     radius, mass, mat = S.radius, S.mass, S.mat
     pair, wall_mat, seg_wall = M.pair, M.wall_mat, M.seg_wall
-    compliance, gate, energy, ev_buf, ev_count = ev.compliance, ev.gate, ev.energy, \
-        ev.ev_buf, ev.ev_count  # fmt: skip
+    compliance, gate, energy, ev_buf, ev_count = (
+        ev.compliance,
+        ev.gate,
+        ev.energy,
+        ev.ev_buf,
+        ev.ev_count,
+    )
     q0 = ev_count[0]
     for i in range(nb_start.shape[0] - 1):
         mi = mat[i]
@@ -199,8 +211,9 @@ def book_ended(committed, trial, wcommitted, wtrial, L, S, M, ev):
             if dm > 0.0 and trial[k, H_DMAX] == 0.0:
                 j = nb_j[k]
                 mj = mat[j]
-                ei, ej = contact_shares(pair, mi, mj, dm, pk[k, K_RSTAR],
-                                        compliance[mi], compliance[mj])  # fmt: skip
+                ei, ej = contact_shares(
+                    pair, mi, mj, dm, pk[k, K_RSTAR], compliance[mi], compliance[mj]
+                )
                 energy[i] += ei
                 energy[j] += ej
                 imp = 0.5 * pk[k, K_MSTAR] * committed[k, H_VIMP] ** 2
@@ -214,8 +227,7 @@ def book_ended(committed, trial, wcommitted, wtrial, L, S, M, ev):
             if dm > 0.0 and wtrial[k, H_DMAX] == 0.0:
                 s = wnb_s[k]
                 mw = wall_mat[seg_wall[s]]
-                ei, ew = contact_shares(pair, mi, mw, dm, radius[i], compliance[mi],
-                                        compliance[mw])  # fmt: skip
+                ei, ew = contact_shares(pair, mi, mw, dm, radius[i], compliance[mi], compliance[mw])
                 energy[i] += ei
                 if _passes(gate, mi, mass[i], ei):
                     share = ei / (ei + ew) if ei + ew > 0.0 else 1.0

@@ -49,8 +49,9 @@ class ShortestContact:
     speed: float  # m/s
 
 
-def contact_cases(materials: list[Material], smallest: dict[int, float],
-                  wall_materials: set[int]) -> Iterator[tuple[float, float, float, float, str]]:
+def contact_cases(
+    materials: list[Material], smallest: dict[int, float], wall_materials: set[int]
+) -> Iterator[tuple[float, float, float, float, str]]:
     """(m* [kg], R* [m], E* [Pa], smaller radius [m], description) of every contact the
     scene can meet between its smallest particles of each material (index → smallest
     radius), and between them and every wall material (R* = r, m* = m)."""
@@ -58,18 +59,31 @@ def contact_cases(materials: list[Material], smallest: dict[int, float],
         ma = 4.0 / 3.0 * math.pi * materials[a].density * ra**3
         for b, rb in smallest.items():
             mb = 4.0 / 3.0 * math.pi * materials[b].density * rb**3
-            yield (ma * mb / (ma + mb), ra * rb / (ra + rb),
-                   effective_young(materials[a], materials[b]), min(ra, rb),
-                   f"{materials[a].name} (r = {ra:g} m) against "
-                   f"{materials[b].name} (r = {rb:g} m)")  # fmt: skip
+            yield (
+                ma * mb / (ma + mb),
+                ra * rb / (ra + rb),
+                effective_young(materials[a], materials[b]),
+                min(ra, rb),
+                f"{materials[a].name} (r = {ra:g} m) against {materials[b].name} (r = {rb:g} m)",
+            )
         for w in wall_materials:
-            yield (ma, ra, effective_young(materials[a], materials[w]), ra,
-                   f"{materials[a].name} (r = {ra:g} m) against wall {materials[w].name}")
+            yield (
+                ma,
+                ra,
+                effective_young(materials[a], materials[w]),
+                ra,
+                f"{materials[a].name} (r = {ra:g} m) against wall {materials[w].name}",
+            )
 
 
-def shortest_contact(materials: list[Material], smallest: dict[int, float],
-                     wall_materials: set[int], speed: float, normal: int = HERTZ,
-                     kn: float = 0.0) -> ShortestContact:  # fmt: skip
+def shortest_contact(
+    materials: list[Material],
+    smallest: dict[int, float],
+    wall_materials: set[int],
+    speed: float,
+    normal: int = HERTZ,
+    kn: float = 0.0,
+) -> ShortestContact:
     """Shortest contact among particle materials (index → smallest radius) and walls
     under the normal law ``normal`` (``scenario.choices.NORMAL``; Hooke's stiffness
     ``kn`` [N/m])."""
@@ -81,8 +95,7 @@ def shortest_contact(materials: list[Material], smallest: dict[int, float],
     return best
 
 
-def hertz_nip_time(m_small: float, rstar: float, estar: float, m_heavy: float,
-                   v: float) -> float:  # fmt: skip
+def hertz_nip_time(m_small: float, rstar: float, estar: float, m_heavy: float, v: float) -> float:
     """The half period [s] of a small particle (mass ``m_small`` [kg]) nipped between two
     heavy ones (mass ``m_heavy``) that meet at ``v`` [m/s]: the pair's reduced mass
     m_heavy/2 presses it to δ_n = (15 (m_heavy/2) v² / (16 E* √R*))^{2/5}, where each of
@@ -95,8 +108,9 @@ def hertz_nip_time(m_small: float, rstar: float, estar: float, m_heavy: float,
     return math.pi * math.sqrt(m_small / (2.0 * k))
 
 
-def nip_cases(materials: list[Material], small: dict[int, float],
-              heavy: dict[int, float]) -> Iterator[tuple[float, float, float, float, float, str]]:
+def nip_cases(
+    materials: list[Material], small: dict[int, float], heavy: dict[int, float]
+) -> Iterator[tuple[float, float, float, float, float, str]]:
     """(m_small [kg], m_heavy [kg], R* [m], E* [Pa], small radius [m], description) of
     every nip of the particles ``small`` (material → radius) between two of the
     heaviest of each material in ``heavy`` (material → largest radius) heavier than
@@ -106,13 +120,20 @@ def nip_cases(materials: list[Material], small: dict[int, float],
         for b, rb in heavy.items():
             mb = 4.0 / 3.0 * math.pi * materials[b].density * rb**3
             if mb > ma:
-                yield (ma, mb, ra * rb / (ra + rb), effective_young(materials[a], materials[b]),
-                       ra, f"{materials[a].name} (r = {ra:g} m) nipped between two "
-                       f"{materials[b].name} (r = {rb:g} m)")  # fmt: skip
+                yield (
+                    ma,
+                    mb,
+                    ra * rb / (ra + rb),
+                    effective_young(materials[a], materials[b]),
+                    ra,
+                    f"{materials[a].name} (r = {ra:g} m) nipped between two "
+                    f"{materials[b].name} (r = {rb:g} m)",
+                )
 
 
-def nip_contact(materials: list[Material], small: dict[int, float], heavy: dict[int, float],
-                speed: float) -> ShortestContact:  # fmt: skip
+def nip_contact(
+    materials: list[Material], small: dict[int, float], heavy: dict[int, float], speed: float
+) -> ShortestContact:
     """The shortest nip (``hertz_nip_time``) among ``nip_cases`` at ``speed`` [m/s]."""
     best = ShortestContact(math.inf, "no nip", speed)
     for ma, mb, rstar, estar, _, what in nip_cases(materials, small, heavy):
@@ -122,8 +143,9 @@ def nip_contact(materials: list[Material], small: dict[int, float], heavy: dict[
     return best
 
 
-def nip_overlap(materials: list[Material], small: dict[int, float], heavy: dict[int, float],
-                speed: float) -> DeepestImpact:  # fmt: skip
+def nip_overlap(
+    materials: list[Material], small: dict[int, float], heavy: dict[int, float], speed: float
+) -> DeepestImpact:
     """The deepest nip among ``nip_cases``: the overlap δ_n the heavy pair's reduced mass
     drives at ``speed`` [m/s] (``hertz_nip_time``), over the small radius."""
     best = DeepestImpact(0.0, "no nip")
@@ -142,9 +164,14 @@ class DeepestImpact:
     what: str
 
 
-def deepest_impact(materials: list[Material], smallest: dict[int, float],
-                   wall_materials: set[int], speed: float, normal: int = HERTZ,
-                   kn: float = 0.0) -> DeepestImpact:  # fmt: skip
+def deepest_impact(
+    materials: list[Material],
+    smallest: dict[int, float],
+    wall_materials: set[int],
+    speed: float,
+    normal: int = HERTZ,
+    kn: float = 0.0,
+) -> DeepestImpact:
     """The largest undamped overlap δ_max (``models.max_overlap``) over the smaller
     radius among the contacts of ``contact_cases`` at ``speed`` [m/s]."""
     best = DeepestImpact(0.0, "no contact")
@@ -159,16 +186,18 @@ def choose_dt(requested: float | str, shortest: ShortestContact, steps_per_conta
     """The step [s]: t_c/steps_per_contact for "auto"; a given step is checked against t_c/10."""
     if requested == "auto":
         if not math.isfinite(shortest.t_c):
-            raise ScenarioError("simulation.dt", "auto",
-                                "no particles to choose a step from; give dt in s")  # fmt: skip
+            raise ScenarioError(
+                "simulation.dt", "auto", "no particles to choose a step from; give dt in s"
+            )
         return shortest.t_c / steps_per_contact
     dt = float(requested)
     if dt > shortest.t_c / MIN_STEPS_PER_CONTACT:
         raise ScenarioError(
-            "simulation.dt", dt,
+            "simulation.dt",
+            dt,
             f"cannot resolve contacts: the shortest contact, {shortest.what} at "
             f"{shortest.speed:.3g} m/s, lasts t_c = {shortest.t_c:.3g} s, so dt must be at most "
             f"t_c/{MIN_STEPS_PER_CONTACT:g} = {shortest.t_c / MIN_STEPS_PER_CONTACT:.3g} s "
-            f"(use dt = \"auto\" for t_c/{steps_per_contact:g})",
-        )  # fmt: skip
+            f'(use dt = "auto" for t_c/{steps_per_contact:g})',
+        )
     return dt

@@ -31,12 +31,31 @@ if TYPE_CHECKING:
 FORMAT = "millsim-checkpoint-6"  # 6: HDF5 (1-5 were pickles, checkpoint.pkl)
 NAME = "checkpoint.h5"
 OLD_NAME = "checkpoint.pkl"
-_SIM_ARRAYS = ("force", "torque", "wall_torque", "diag", "stats", "x_build", "phi_build",
-               "rates", "acc", "pstat", "imp_pend", "imp_hist", "seg_rate", "seg_imp",
-               "seg_wear", "seg_world")  # fmt: skip
+_SIM_ARRAYS = (
+    "force",
+    "torque",
+    "wall_torque",
+    "diag",
+    "stats",
+    "x_build",
+    "phi_build",
+    "rates",
+    "acc",
+    "pstat",
+    "imp_pend",
+    "imp_hist",
+    "seg_rate",
+    "seg_imp",
+    "seg_wear",
+    "seg_world",
+)
 _LISTS = ("nb_start", "nb_j", "hist", "hist_t", "wnb_start", "wnb_s", "whist", "whist_t")
-_SIM_SCALARS = {"reorders": int, "_rebuild_stop": int, "removed_energy": float,
-                "event_time_s": float}
+_SIM_SCALARS = {
+    "reorders": int,
+    "_rebuild_stop": int,
+    "removed_energy": float,
+    "event_time_s": float,
+}
 _OPTIONAL = {"event_time_s": 0.0}  # (scalars a checkpoint of an earlier version lacks)
 
 
@@ -56,7 +75,8 @@ def _put(group: h5py.Group, key: str, value: Any) -> None:
                 raise TypeError(f"checkpoint: key {k!r} is not a plain name")
             _put(sub, k, v)
     elif isinstance(value, (list, tuple)) and all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+    ):
         ints = all(isinstance(v, int) for v in value)
         ds = group.create_dataset(key, data=np.asarray(value, np.int64 if ints else float))
         ds.attrs["kind"] = "list"
@@ -80,8 +100,9 @@ def _put(group: h5py.Group, key: str, value: Any) -> None:
         sub.attrs["kind"] = "none" if value is None else "scalar"
         if value is not None:
             sub.attrs["value"] = value
-            sub.attrs["type"] = type(value.item() if isinstance(value, np.generic)
-                                     else value).__name__  # fmt: skip
+            sub.attrs["type"] = type(
+                value.item() if isinstance(value, np.generic) else value
+            ).__name__
     else:
         raise TypeError(f"checkpoint: {key} is a {type(value).__name__}, not plain data")
 
@@ -100,8 +121,9 @@ class _State(dict):
 
 def _apply(obj: Any, state: _State, where: str) -> None:
     if type(obj).__name__ != state.cls:
-        raise ValueError(f"{where} holds the state of a {state.cls}, this run has a "
-                         f"{type(obj).__name__}")  # fmt: skip
+        raise ValueError(
+            f"{where} holds the state of a {state.cls}, this run has a {type(obj).__name__}"
+        )
     for k, v in state.items():
         if isinstance(v, _State):
             _apply(getattr(obj, k), v, f"{where}.{k}")
@@ -137,8 +159,9 @@ def _get(node: h5py.Group | h5py.Dataset) -> Any:
 
 
 # ------------------------------------------------------------------ write and read
-def save(sim: Simulation, path: Path, extra: dict, scenario_sha: str = "",
-         run_id: str = "") -> None:  # fmt: skip
+def save(
+    sim: Simulation, path: Path, extra: dict, scenario_sha: str = "", run_id: str = ""
+) -> None:
     """Write the checkpoint of ``sim`` (and ``extra``: run bookkeeping, plain data)
     atomically; ``scenario_sha`` is the SHA-256 of the run's scenario.toml, ``run_id``
     the run's identity (as in its results.h5).  The file's content digest
@@ -217,11 +240,14 @@ def header_of(path: Path) -> dict | None:
             if not isinstance(fmt, str):
                 return None
             a = f.attrs
-            return {"format": fmt, "scenario_sha256": str(a.get("scenario_sha256", "")),
-                    "run_id": str(a.get("run_id", "")),
-                    "counts": json.loads(a.get("counts", "null")),
-                    "particles": int(a["particles"]) if "particles" in a else None,
-                    "time": float(a["time"]) if "time" in a else None}  # fmt: skip
+            return {
+                "format": fmt,
+                "scenario_sha256": str(a.get("scenario_sha256", "")),
+                "run_id": str(a.get("run_id", "")),
+                "counts": json.loads(a.get("counts", "null")),
+                "particles": int(a["particles"]) if "particles" in a else None,
+                "time": float(a["time"]) if "time" in a else None,
+            }
     except (OSError, ValueError, TypeError):
         return None
 
@@ -255,18 +281,26 @@ def check_resumable(out: Path) -> dict:
     ck = out / NAME
     if not ck.is_file():
         if (out / OLD_NAME).is_file():
-            raise refuse(f"its {OLD_NAME} is a pickle checkpoint of an older millsim, which "
-                         "this version does not load (loading a pickle can run any code): "
-                         "rerun it from the start")  # fmt: skip
-        raise refuse(f"no {NAME} here: the run never reached its first checkpoint "
-                     "(start it again) or this is not a run folder")  # fmt: skip
+            raise refuse(
+                f"its {OLD_NAME} is a pickle checkpoint of an older millsim, which "
+                "this version does not load (loading a pickle can run any code): "
+                "rerun it from the start"
+            )
+        raise refuse(
+            f"no {NAME} here: the run never reached its first checkpoint "
+            "(start it again) or this is not a run folder"
+        )
     head = header_of(ck)
     if head is None:
-        raise refuse(f"its {NAME} is not a millsim checkpoint (unreadable or cut short): "
-                     "rerun it from the start")  # fmt: skip
+        raise refuse(
+            f"its {NAME} is not a millsim checkpoint (unreadable or cut short): "
+            "rerun it from the start"
+        )
     if head["format"] != FORMAT:
-        raise refuse(f"its {NAME} has format {head['format']}, this millsim reads {FORMAT} "
-                     "(written by another version: rerun it from the start)")  # fmt: skip
+        raise refuse(
+            f"its {NAME} has format {head['format']}, this millsim reads {FORMAT} "
+            "(written by another version: rerun it from the start)"
+        )
     scn = out / "scenario.toml"
     if not scn.is_file():
         raise refuse("no scenario.toml here (deleted?): the run cannot be rebuilt")
@@ -279,24 +313,33 @@ def check_resumable(out: Path) -> dict:
                 raise refuse("its results.h5 is not a millsim results file")
             run_id = str(f.attrs.get("run_id", ""))
             if run_id and head["run_id"] and run_id != head["run_id"]:
-                raise refuse(f"its {NAME} is of another run (run {head['run_id'][:8]}) than "
-                             f"its results.h5 (run {run_id[:8]}): copied from another "
-                             "folder? rerun it from the start")  # fmt: skip
+                raise refuse(
+                    f"its {NAME} is of another run (run {head['run_id'][:8]}) than "
+                    f"its results.h5 (run {run_id[:8]}): copied from another "
+                    "folder? rerun it from the start"
+                )
             sha = head.get("scenario_sha256")
             if sha and file_sha256(scn) != sha:
-                raise refuse("its scenario.toml was edited after the run started (it no "
-                             "longer matches the checkpoint): restore it, or start a new "
-                             "run with --out")  # fmt: skip
+                raise refuse(
+                    "its scenario.toml was edited after the run started (it no "
+                    "longer matches the checkpoint): restore it, or start a new "
+                    "run with --out"
+                )
             counts = head.get("counts")
-            if counts and (f["frames/time"].shape[0] < counts["frames"]
-                           or f["frames/id"].shape[0] < counts["rows"]):  # fmt: skip
-                raise refuse("its results.h5 holds less than the checkpoint expects "
-                             "(cut short or replaced): rerun it from the start")
+            if counts and (
+                f["frames/time"].shape[0] < counts["frames"]
+                or f["frames/id"].shape[0] < counts["rows"]
+            ):
+                raise refuse(
+                    "its results.h5 holds less than the checkpoint expects "
+                    "(cut short or replaced): rerun it from the start"
+                )
     except OSError as exc:
         raise refuse(f"its results.h5: {open_error_reason(exc)}") from None
     except KeyError as exc:
-        raise refuse(f"its results.h5 is incomplete ({str(exc)[:100]}): rerun it from the "
-                     "start") from None
+        raise refuse(
+            f"its results.h5 is incomplete ({str(exc)[:100]}): rerun it from the start"
+        ) from None
     try:
         extra = read(ck)["extra"]
         if not {"start", "total", "wall", "counts"} <= set(extra):
@@ -316,25 +359,33 @@ def read(path: Path) -> dict:
     if head is None:
         raise ValueError(f"{path} is not a millsim checkpoint")
     if head["format"] != FORMAT:
-        raise ValueError(f"{path} was written by another version of millsim ({head['format']}; "
-                         f"this one reads {FORMAT}): rerun from the start")  # fmt: skip
+        raise ValueError(
+            f"{path} was written by another version of millsim ({head['format']}; "
+            f"this one reads {FORMAT}): rerun from the start"
+        )
     try:
         with h5py.File(path, "r") as f:
             stored = f.attrs.get(DIGEST)
             if stored is not None and str(stored) != content_digest(f):
-                raise ValueError("its content does not match its digest (the file was "
-                                 "damaged after it was written)")
+                raise ValueError(
+                    "its content does not match its digest (the file was "
+                    "damaged after it was written)"
+                )
             g = f["state"]
             data = {
                 "arrays": {name: g[name][()] for name in State.PER_PARTICLE},
-                "step": int(g.attrs["step"]), "next_id": int(g.attrs["next_id"]),
+                "step": int(g.attrs["step"]),
+                "next_id": int(g.attrs["next_id"]),
                 "lists": {name: f["lists"][name][()] for name in _LISTS},
                 "sims": {name: f["arrays"][name][()] for name in _SIM_ARRAYS},
             }
             attrs = f["arrays"].attrs
-            data["scalars"] = {name: kind(attrs[name] if name in attrs or name not in _OPTIONAL
-                                          else _OPTIONAL[name])
-                               for name, kind in _SIM_SCALARS.items()}  # fmt: skip
+            data["scalars"] = {
+                name: kind(
+                    attrs[name] if name in attrs or name not in _OPTIONAL else _OPTIONAL[name]
+                )
+                for name, kind in _SIM_SCALARS.items()
+            }
             obs = f["observers"]
             data["observers"] = [_get(obs[str(k)]) for k in range(len(obs))]
             data["extra"] = _get(f["extra"])
@@ -353,16 +404,26 @@ def _check_fit(data: dict) -> None:
     for name, a in arrays.items():
         if a.ndim == 0 or len(a) != n:
             raise ValueError(f"its state/{name} holds {a.shape} values for {n} particles")
-    for start, keys, rows in (("nb_start", "nb_j", ("hist", "hist_t")),
-                              ("wnb_start", "wnb_s", ("whist", "whist_t"))):  # fmt: skip
+    for start, keys, rows in (
+        ("nb_start", "nb_j", ("hist", "hist_t")),
+        ("wnb_start", "wnb_s", ("whist", "whist_t")),
+    ):
         csr = lists[start]
-        if csr.ndim != 1 or len(csr) != n + 1 or (n >= 0 and len(csr) and (
-                csr[0] != 0 or np.any(np.diff(csr) < 0) or csr[-1] > len(lists[keys]))):
+        if (
+            csr.ndim != 1
+            or len(csr) != n + 1
+            or (
+                n >= 0
+                and len(csr)
+                and (csr[0] != 0 or np.any(np.diff(csr) < 0) or csr[-1] > len(lists[keys]))
+            )
+        ):
             raise ValueError(f"its lists/{start} is not the list of {n} particles")
         for name in rows:
             if len(lists[name]) != len(lists[keys]):
-                raise ValueError(f"its lists/{name} has {len(lists[name])} rows, "
-                                 f"lists/{keys} {len(lists[keys])}")  # fmt: skip
+                raise ValueError(
+                    f"its lists/{name} has {len(lists[name])} rows, lists/{keys} {len(lists[keys])}"
+                )
     if len(sims["stats"]) != N_STATS:
         raise ValueError(f"its arrays/stats has {len(sims['stats'])} entries, not {N_STATS}")
     if not isinstance(data["extra"], dict):
@@ -376,12 +437,14 @@ def _check_state(live: Any, held: Any, where: str) -> None:
     either side passes (attributes made on first use)."""
     if isinstance(held, _State):
         if type(live).__name__ != held.cls:
-            raise ValueError(f"{where} holds the state of a {held.cls}, this run has a "
-                             f"{type(live).__name__}")  # fmt: skip
+            raise ValueError(
+                f"{where} holds the state of a {held.cls}, this run has a {type(live).__name__}"
+            )
         for k, v in held.items():
             if not hasattr(live, k):
-                raise ValueError(f"{where} has an entry {k!r} that the run's "
-                                 f"{held.cls} does not have")  # fmt: skip
+                raise ValueError(
+                    f"{where} has an entry {k!r} that the run's {held.cls} does not have"
+                )
             _check_state(getattr(live, k), v, f"{where}.{k}")
         return
     if live is None or held is None:
@@ -437,8 +500,9 @@ def check_fits(sim: Simulation, out: Path) -> None:
     try:
         _check_fits(sim, read(out / NAME))
     except ValueError as exc:
-        raise ScenarioError("--resume", str(out), f"its {NAME} cannot be used: {exc}; rerun "
-                                                  "it from the start") from None  # fmt: skip
+        raise ScenarioError(
+            "--resume", str(out), f"its {NAME} cannot be used: {exc}; rerun it from the start"
+        ) from None
 
 
 def _check_fits(sim: Simulation, data: dict) -> None:
@@ -447,14 +511,17 @@ def _check_fits(sim: Simulation, data: dict) -> None:
     observer does not have or of another kind (``_check_state``)."""
     s, c = sim.state, sim.lists
     arrays, lists, sims = data["arrays"], data["lists"], data["sims"]
-    for group, live_of, held in (("state", s, arrays), ("lists", c, lists),
-                                 ("arrays", sim, sims)):  # fmt: skip
+    for group, live_of, held in (("state", s, arrays), ("lists", c, lists), ("arrays", sim, sims)):
         for name, a in held.items():
             live = getattr(live_of, name)
-            if a.ndim != live.ndim or a.shape[1:] != live.shape[1:] \
-                    or (a.dtype.kind in "iu") != (live.dtype.kind in "iu"):  # fmt: skip
-                raise ValueError(f"its {group}/{name} is {a.dtype}{a.shape}, the run's "
-                                 f"{live.dtype}{live.shape}")  # fmt: skip
+            if (
+                a.ndim != live.ndim
+                or a.shape[1:] != live.shape[1:]
+                or (a.dtype.kind in "iu") != (live.dtype.kind in "iu")
+            ):
+                raise ValueError(
+                    f"its {group}/{name} is {a.dtype}{a.shape}, the run's {live.dtype}{live.shape}"
+                )
     observers = data["observers"]
     names = [type(o).__name__ for o in sim.observers]
     held = [getattr(o, "cls", None) for o in observers]

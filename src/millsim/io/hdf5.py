@@ -70,11 +70,12 @@ def open_error_reason(exc: OSError) -> str:
     if "truncated file" in text:
         m = re.search(r"eof = (\d+).*stored_eof = (\d+)", text)
         size = f" ({int(m[1]):,} of its {int(m[2]):,} bytes)" if m else ""
-        return (f"cut short{size}: the file is truncated (a copy or a disk that stopped "
-                "half way?); rerun the scenario")
+        return (
+            f"cut short{size}: the file is truncated (a copy or a disk that stopped "
+            "half way?); rerun the scenario"
+        )
     if "unable to lock file" in text or re.search(r"\block(ed)?\b", text):
-        return ("locked by another process (is a run still writing it?); wait for it to "
-                "finish")
+        return "locked by another process (is a run still writing it?); wait for it to finish"
     if "signature" in text or "eof" in text:
         return "not a readable HDF5 file (truncated or damaged); rerun the scenario"
     return f"cannot be read ({str(exc)[:120]})"
@@ -82,8 +83,14 @@ def open_error_reason(exc: OSError) -> str:
 
 def _git_commit() -> str:
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).parent, timeout=5, check=False)  # fmt: skip
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=Path(__file__).parent,
+            timeout=5,
+            check=False,
+        )
         return out.stdout.strip() or "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -158,11 +165,13 @@ class ResultsWriter:
         fr.create_dataset("offset", data=np.zeros(1, np.int64), maxshape=(None,), chunks=(256,))
         # (maxshape None in the second axis: a scene without walls has nw = 0, and a chunk
         # may not be larger than the maximal shape)
-        fr.create_dataset("wall_angle", (0, nw), np.float64, maxshape=(None, None),
-                          chunks=(256, max(nw, 1)))  # fmt: skip
+        fr.create_dataset(
+            "wall_angle", (0, nw), np.float64, maxshape=(None, None), chunks=(256, max(nw, 1))
+        )
         for name, (shape, dt) in _FRAME_FIELDS.items():
-            fr.create_dataset(name, (0,) + shape, dt, maxshape=(None,) + shape,
-                              chunks=(4096,) + shape)  # fmt: skip
+            fr.create_dataset(
+                name, (0,) + shape, dt, maxshape=(None,) + shape, chunks=(4096,) + shape
+            )
         self.frames = fr
         self._init_buffers()
         # The file is moved into place at once so that the final name is always readable.
@@ -175,15 +184,16 @@ class ResultsWriter:
         self._pending_bytes = 0
         self._pending_frames = 0
         self._last_flush = time.monotonic()
-        self._ds = {name: self.frames[name] for name in (*_FRAME_FIELDS, "time", "step",
-                                                          "offset", "wall_angle")}  # fmt: skip
+        self._ds = {
+            name: self.frames[name]
+            for name in (*_FRAME_FIELDS, "time", "step", "offset", "wall_angle")
+        }
         self._end = int(self._ds["offset"][-1])  # rows in the file
         self._n_frames = int(self._ds["time"].shape[0])
         # the datasets' handles and lengths, kept here: h5py's lookups by name and its
         # shape queries cost ~0.1 ms each, a few hundred of them a batch
         self._series_ds = dict(self.series.items())
-        self._len = {id(ds): ds.shape[0] for ds in (*self._ds.values(),
-                                                    *self._series_ds.values())}  # fmt: skip
+        self._len = {id(ds): ds.shape[0] for ds in (*self._ds.values(), *self._series_ds.values())}
         lengths = {self._len[id(ds)] for ds in self._series_ds.values()}
         self._n_series = lengths.pop() if lengths else 0
 
@@ -217,16 +227,17 @@ class ResultsWriter:
 
     def pending(self) -> dict:
         """The frames and series samples waiting for the next batch (copies)."""
-        return {"frames": list(self._pending), "series": {k: np.concatenate(v) for k, v in
-                                                          self._buffer.items()}}  # fmt: skip
+        return {
+            "frames": list(self._pending),
+            "series": {k: np.concatenate(v) for k, v in self._buffer.items()},
+        }
 
     def restore_pending(self, pending: dict) -> None:
         """Take back the waiting frames and samples of a checkpoint (after ``reopen``)."""
         self._pending = list(pending["frames"])
         self._pending_bytes = sum(FRAME_BYTES * len(f["id"]) for f in self._pending)
         self._pending_frames = sum(len(f["time"]) for f in self._pending)
-        self._buffer = {k: [np.asarray(v, float).reshape(-1)] for k, v in
-                        pending["series"].items()}  # fmt: skip
+        self._buffer = {k: [np.asarray(v, float).reshape(-1)] for k, v in pending["series"].items()}
 
     def _append(self, ds: h5py.Dataset, values: np.ndarray) -> None:
         """Extend ``ds`` along its first axis by ``values`` (its dtype), through h5py's
@@ -255,8 +266,9 @@ class ResultsWriter:
         for key, vals in self._buffer.items():
             ds = self._series_ds.get(key)
             if ds is None:
-                ds = self.series.create_dataset(key, (0,), np.float64, maxshape=(None,),
-                                                chunks=(1024,))  # fmt: skip
+                ds = self.series.create_dataset(
+                    key, (0,), np.float64, maxshape=(None,), chunks=(1024,)
+                )
                 self._series_ds[key], self._len[id(ds)] = ds, 0
             self._append(ds, np.concatenate(vals))
             self._n_series = self._len[id(ds)]
@@ -265,33 +277,63 @@ class ResultsWriter:
     def write_frame(self, sim: Simulation) -> None:
         """Keep a copy of the state now as a frame (``write_frames``)."""
         s = sim.state
-        self.write_frames(sim, np.array([s.step], np.int64), s.x[None], s.v[None], s.w[None],
-                          s.th[None], s.damage[None])  # fmt: skip
+        self.write_frames(
+            sim,
+            np.array([s.step], np.int64),
+            s.x[None],
+            s.v[None],
+            s.w[None],
+            s.th[None],
+            s.damage[None],
+        )
 
-    def write_frames(self, sim: Simulation, step: np.ndarray, x: np.ndarray, v: np.ndarray,
-                     w: np.ndarray, th: np.ndarray, damage: np.ndarray) -> None:
+    def write_frames(
+        self,
+        sim: Simulation,
+        step: np.ndarray,
+        x: np.ndarray,
+        v: np.ndarray,
+        w: np.ndarray,
+        th: np.ndarray,
+        damage: np.ndarray,
+    ) -> None:
         """Keep copies of F frames of the particle set now (ids, radii, masses and
         materials of ``sim``'s state): ``step`` (F,) the steps, ``x``, ``v`` (F, N, 2),
         ``w``, ``th``, ``damage`` (F, N); a batch is written when one is due."""
         s, m = sim.state, self.model
         nf, n = len(step), len(s.ids)
         time_s = np.asarray(step, np.int64) * sim.dt
-        angles = np.array([[wall_angle(float(t), m.wall_w[k], m.wall_ramp[k])
-                            for k in range(len(m.wall_w))] for t in time_s], float)
-        frame = {"time": time_s, "step": np.array(step, np.int64),
-                 "wall_angle": angles.reshape(nf, len(m.wall_w)),
-                 "rows": np.full(nf, n, np.int64), "id": np.tile(s.ids, nf),
-                 "position": x[:nf].reshape(nf * n, 2).copy(),
-                 "velocity": v[:nf].reshape(nf * n, 2).copy(),
-                 "spin": w[:nf].reshape(-1).copy(), "angle": th[:nf].reshape(-1).copy(),
-                 "radius": np.tile(s.radius, nf), "material": np.tile(s.mat.astype(np.int32), nf),
-                 "damage": damage[:nf].reshape(-1).copy(), "mass": np.tile(s.mass, nf)}  # fmt: skip
+        angles = np.array(
+            [
+                [wall_angle(float(t), m.wall_w[k], m.wall_ramp[k]) for k in range(len(m.wall_w))]
+                for t in time_s
+            ],
+            float,
+        )
+        frame = {
+            "time": time_s,
+            "step": np.array(step, np.int64),
+            "wall_angle": angles.reshape(nf, len(m.wall_w)),
+            "rows": np.full(nf, n, np.int64),
+            "id": np.tile(s.ids, nf),
+            "position": x[:nf].reshape(nf * n, 2).copy(),
+            "velocity": v[:nf].reshape(nf * n, 2).copy(),
+            "spin": w[:nf].reshape(-1).copy(),
+            "angle": th[:nf].reshape(-1).copy(),
+            "radius": np.tile(s.radius, nf),
+            "material": np.tile(s.mat.astype(np.int32), nf),
+            "damage": damage[:nf].reshape(-1).copy(),
+            "mass": np.tile(s.mass, nf),
+        }
         self._pending.append(frame)
         self._pending_frames += nf
         self._pending_bytes += FRAME_BYTES * nf * n
-        if (self._n_frames == 0 or self._pending_frames >= FLUSH_FRAMES  # (the first at once)
-                or self._pending_bytes >= FLUSH_BYTES
-                or time.monotonic() - self._last_flush >= FLUSH_SECONDS):  # fmt: skip
+        if (
+            self._n_frames == 0
+            or self._pending_frames >= FLUSH_FRAMES  # (the first at once)
+            or self._pending_bytes >= FLUSH_BYTES
+            or time.monotonic() - self._last_flush >= FLUSH_SECONDS
+        ):
             self.flush()
 
     def flush(self) -> None:
@@ -340,11 +382,13 @@ class ResultsWriter:
             b = f.create_group("breakage")
             ev = sim.breakage.events
             for key, vals in ev.items():
-                dtype = np.int64 if key in ("parent_id", "parent_material", "daughters",
-                                            "fines") else np.float64  # fmt: skip
+                dtype = (
+                    np.int64
+                    if key in ("parent_id", "parent_material", "daughters", "fines")
+                    else np.float64
+                )
                 b[key] = np.asarray(vals, dtype)
-            b["daughter_start"] = np.concatenate([[0], np.cumsum(ev["daughters"])]).astype(
-                np.int64)  # fmt: skip
+            b["daughter_start"] = np.concatenate([[0], np.cumsum(ev["daughters"])]).astype(np.int64)
             b["daughter_ids"] = np.asarray(sim.breakage.daughter_ids, np.int64)
             b["fines_kg_per_material"] = sim.breakage.fines_kg
         f.flush()

@@ -44,6 +44,7 @@ def write_json(path: Path, data: Any) -> None:
 
 def read_json(path: Path) -> Any:
     """Parse a JSON file strictly (NaN, Infinity refused); ValueError if it is not JSON."""
+
     def refuse(name: str) -> float:
         raise ValueError(f"non-standard JSON constant {name}")
 

@@ -53,9 +53,13 @@ def check_free_space(out: Path, need: float, key: str, value: object, what: str)
     except OSError:
         return
     if need > 0.9 * free:
-        raise ScenarioError(key, value, f"{what} would write about {need / 2**30:.3g} GiB, "
-                                        f"more than the {free / 2**30:.3g} GiB free under "
-                                        f"{parent}")  # fmt: skip
+        raise ScenarioError(
+            key,
+            value,
+            f"{what} would write about {need / 2**30:.3g} GiB, "
+            f"more than the {free / 2**30:.3g} GiB free under "
+            f"{parent}",
+        )
 
 
 LOCK_NAME = ".millsim.lock"
@@ -88,9 +92,16 @@ class RunLock:
             return
         fh.seek(0)
         fh.truncate()
-        fh.write(json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
-                             "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
-                             "command": " ".join(sys.argv)[:300]}))  # fmt: skip
+        fh.write(
+            json.dumps(
+                {
+                    "pid": os.getpid(),
+                    "host": socket.gethostname(),
+                    "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+                    "command": " ".join(sys.argv)[:300],
+                }
+            )
+        )
         fh.flush()
         self._fh = fh
 
@@ -111,12 +122,17 @@ class RunLock:
 def _in_use(out: Path, key: str) -> ScenarioError:
     try:
         held = json.loads((out / LOCK_NAME).read_text())
-        who = (f"process {held['pid']} on {held['host']}, since {held['started_utc']}: "
-               f"{held['command']}")  # fmt: skip
+        who = (
+            f"process {held['pid']} on {held['host']}, since {held['started_utc']}: "
+            f"{held['command']}"
+        )
     except (OSError, ValueError, KeyError, TypeError):
         who = "another process"
-    return ScenarioError(key, str(out), f"is in use by another run ({who}); wait for it to "
-                                        "end or give another folder")  # fmt: skip
+    return ScenarioError(
+        key,
+        str(out),
+        f"is in use by another run ({who}); wait for it to end or give another folder",
+    )
 
 
 def check_unlocked(out: Path, key: str) -> None:

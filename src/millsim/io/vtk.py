@@ -17,8 +17,12 @@ import numpy as np
 
 from millsim.results import Frame, Results, load
 
-_TYPES = {np.dtype(np.float64): "Float64", np.dtype(np.int64): "Int64",
-          np.dtype(np.int32): "Int32", np.dtype(np.uint8): "UInt8"}  # fmt: skip
+_TYPES = {
+    np.dtype(np.float64): "Float64",
+    np.dtype(np.int64): "Int64",
+    np.dtype(np.int32): "Int32",
+    np.dtype(np.uint8): "UInt8",
+}
 
 
 def _array(name: str, data: np.ndarray, ncomp: int = 1) -> str:
@@ -27,21 +31,32 @@ def _array(name: str, data: np.ndarray, ncomp: int = 1) -> str:
         data = data.astype(np.float64)
     raw = data.astype(data.dtype.newbyteorder("<")).tobytes()
     blob = base64.b64encode(np.uint64(len(raw)).tobytes() + raw).decode("ascii")
-    return (f'<DataArray type="{_TYPES[data.dtype]}" Name="{name}" '
-            f'NumberOfComponents="{ncomp}" format="binary">{blob}</DataArray>\n')  # fmt: skip
+    return (
+        f'<DataArray type="{_TYPES[data.dtype]}" Name="{name}" '
+        f'NumberOfComponents="{ncomp}" format="binary">{blob}</DataArray>\n'
+    )
 
 
-def _grid(points: np.ndarray, conn: np.ndarray, offsets: np.ndarray, types: np.ndarray,
-          point_data: dict[str, np.ndarray]) -> str:  # fmt: skip
+def _grid(
+    points: np.ndarray,
+    conn: np.ndarray,
+    offsets: np.ndarray,
+    types: np.ndarray,
+    point_data: dict[str, np.ndarray],
+) -> str:
     pts = np.zeros((len(points), 3))
     pts[:, :2] = points
-    out = ['<?xml version="1.0"?>\n<VTKFile type="UnstructuredGrid" version="1.0" '
-           'byte_order="LittleEndian" header_type="UInt64">\n<UnstructuredGrid>\n'
-           f'<Piece NumberOfPoints="{len(pts)}" NumberOfCells="{len(types)}">\n<Points>\n',
-           _array("Points", pts, 3), "</Points>\n<Cells>\n",
-           _array("connectivity", conn.astype(np.int64)),
-           _array("offsets", offsets.astype(np.int64)),
-           _array("types", types.astype(np.uint8)), "</Cells>\n<PointData>\n"]  # fmt: skip
+    out = [
+        '<?xml version="1.0"?>\n<VTKFile type="UnstructuredGrid" version="1.0" '
+        'byte_order="LittleEndian" header_type="UInt64">\n<UnstructuredGrid>\n'
+        f'<Piece NumberOfPoints="{len(pts)}" NumberOfCells="{len(types)}">\n<Points>\n',
+        _array("Points", pts, 3),
+        "</Points>\n<Cells>\n",
+        _array("connectivity", conn.astype(np.int64)),
+        _array("offsets", offsets.astype(np.int64)),
+        _array("types", types.astype(np.uint8)),
+        "</Cells>\n<PointData>\n",
+    ]
     for name, arr in point_data.items():
         ncomp = 1 if arr.ndim == 1 else arr.shape[1]
         out.append(_array(name, arr, ncomp))
@@ -49,8 +64,9 @@ def _grid(points: np.ndarray, conn: np.ndarray, offsets: np.ndarray, types: np.n
     return "".join(out)
 
 
-def particles_vtu(frame: Frame, material_names: list[str],
-                  densities: dict[str, float] | None = None) -> str:  # fmt: skip
+def particles_vtu(
+    frame: Frame, material_names: list[str], densities: dict[str, float] | None = None
+) -> str:
     """A frame's particles as vertex cells with their point data: radius [m], velocity
     [m/s], speed [m/s], spin [rad/s], angle [rad], material (index into the run's
     materials), id, mass [kg] (the frame's, else ρ 4/3 π r³ of ``densities``) and
@@ -68,10 +84,23 @@ def particles_vtu(frame: Frame, material_names: list[str],
     energy = frame.damage if frame.damage is not None else np.zeros(n)
     with np.errstate(divide="ignore", invalid="ignore"):
         damage = np.where(mass > 0, energy / mass, 0.0)
-    return _grid(frame.positions, np.arange(n), np.arange(1, n + 1), np.ones(n), {
-        "radius": frame.radii, "velocity": vel, "speed": np.hypot(*frame.velocities.T),
-        "spin": frame.spins, "angle": frame.angles, "material": mats,
-        "id": frame.ids.astype(np.int64), "mass": mass, "damage": damage})  # fmt: skip
+    return _grid(
+        frame.positions,
+        np.arange(n),
+        np.arange(1, n + 1),
+        np.ones(n),
+        {
+            "radius": frame.radii,
+            "velocity": vel,
+            "speed": np.hypot(*frame.velocities.T),
+            "spin": frame.spins,
+            "angle": frame.angles,
+            "material": mats,
+            "id": frame.ids.astype(np.int64),
+            "mass": mass,
+            "damage": damage,
+        },
+    )
 
 
 def walls_vtu(res: Results, frame: Frame) -> str:
@@ -86,8 +115,13 @@ def walls_vtu(res: Results, frame: Frame) -> str:
         k += len(v)
         offs.append(len(conn))
     points = np.vstack(pts) if pts else np.zeros((0, 2))
-    return _grid(points, np.asarray(conn), np.asarray(offs), np.full(len(offs), 4),
-                 {"wall": np.asarray(wall, np.int64)})  # fmt: skip
+    return _grid(
+        points,
+        np.asarray(conn),
+        np.asarray(offs),
+        np.full(len(offs), 4),
+        {"wall": np.asarray(wall, np.int64)},
+    )
 
 
 def export(run_dir: str | Path, out: str | Path | None = None, progress=None) -> Path:
@@ -102,11 +136,15 @@ def export(run_dir: str | Path, out: str | Path | None = None, progress=None) ->
         p, w = f"particles_{k:05d}.vtu", f"walls_{k:05d}.vtu"
         (out / p).write_text(particles_vtu(frame, res.material_names, densities))
         (out / w).write_text(walls_vtu(res, frame))
-        entries.append(f'<DataSet timestep="{frame.time!r}" part="0" file="{p}"/>\n'
-                       f'<DataSet timestep="{frame.time!r}" part="1" file="{w}"/>\n')  # fmt: skip
+        entries.append(
+            f'<DataSet timestep="{frame.time!r}" part="0" file="{p}"/>\n'
+            f'<DataSet timestep="{frame.time!r}" part="1" file="{w}"/>\n'
+        )
         if progress is not None:
             progress(k + 1, nf)
     pvd = out / "run.pvd"
-    pvd.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n'
-                   "<Collection>\n" + "".join(entries) + "</Collection>\n</VTKFile>\n")
+    pvd.write_text(
+        '<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n'
+        "<Collection>\n" + "".join(entries) + "</Collection>\n</VTKFile>\n"
+    )
     return pvd

@@ -25,7 +25,6 @@ if TYPE_CHECKING:
 MAX_DEFAULT_SEGMENTS = 20000  # the automatic segment count stops here (tiny balls, big mill)
 
 
-
 @dataclass
 class MillGeometry:
     vertices: np.ndarray  # (V, 2) relative to the axis, body frame at angle 0 [m]
@@ -34,12 +33,10 @@ class MillGeometry:
     inner_radius: float  # radius of the lifter tops (or the liner's innermost point) [m]
 
 
-
 # ------------------------------------------------------------------ geometry
 def critical_omega(diameter: float, d: float, g: float) -> float:
     """Ω_c = sqrt(2 g / (D - d)) [rad/s]: the outermost ball just centrifuges."""
     return math.sqrt(2.0 * g / (diameter - d))
-
 
 
 def default_segments(radius: float, r_min: float) -> int:
@@ -47,7 +44,6 @@ def default_segments(radius: float, r_min: float) -> int:
     (at most MAX_DEFAULT_SEGMENTS)."""
     n = math.pi / math.acos(1.0 - 0.01 * r_min / radius)
     return min(max(16, math.ceil(n)), MAX_DEFAULT_SEGMENTS)
-
 
 
 def _face_base(top: np.ndarray, direction: np.ndarray, radius: float) -> np.ndarray:
@@ -59,14 +55,14 @@ def _face_base(top: np.ndarray, direction: np.ndarray, radius: float) -> np.ndar
     return top + s * direction
 
 
-
 def shell_polygon(spec: MillSpec, r_min: float) -> MillGeometry:
     """The shell (circle of ``segments`` chords) with its lifters, or the given liner."""
     radius = 0.5 * spec.diameter
     if spec.liner is not None:
         v = np.asarray(spec.liner, float)
-        return MillGeometry(v, np.zeros(len(v), np.int64), radius,
-                            float(np.linalg.norm(v, axis=1).min()))  # fmt: skip
+        return MillGeometry(
+            v, np.zeros(len(v), np.int64), radius, float(np.linalg.norm(v, axis=1).min())
+        )
     nseg = default_segments(radius, r_min) if spec.segments == "auto" else int(spec.segments)
     if spec.lifters is None or spec.lifters.count == 0:
         phi = 2 * np.pi * np.arange(nseg) / nseg
@@ -100,9 +96,7 @@ def shell_polygon(spec: MillSpec, r_min: float) -> MillGeometry:
             a = a0 + (a1 - a0) * j / steps
             verts.append(np.array([radius * math.cos(a), radius * math.sin(a)]))
             kinds.append(0)
-    return MillGeometry(np.array(verts), np.array(kinds, np.int64), radius,
-                        radius - lf.height)  # fmt: skip
-
+    return MillGeometry(np.array(verts), np.array(kinds, np.int64), radius, radius - lf.height)
 
 
 def charge_radii(charge: Charge, total: int, rng: np.random.Generator) -> np.ndarray:
@@ -120,10 +114,13 @@ def charge_radii(charge: Charge, total: int, rng: np.random.Generator) -> np.nda
     return radii
 
 
-
-def place_charge(radii: np.ndarray, geom: MillGeometry, gravity: np.ndarray,
-                 obstacles: list[np.ndarray] = (),
-                 rng: np.random.Generator | None = None) -> np.ndarray:  # fmt: skip
+def place_charge(
+    radii: np.ndarray,
+    geom: MillGeometry,
+    gravity: np.ndarray,
+    obstacles: list[np.ndarray] = (),
+    rng: np.random.Generator | None = None,
+) -> np.ndarray:
     """Positions (relative to the axis) on a hexagonal grid, lowest first, clear of the
     liner and outside the ``obstacles`` (polygons relative to the axis: the scenario's
     [[walls]] inside the mill).
@@ -148,9 +145,12 @@ def place_charge(radii: np.ndarray, geom: MillGeometry, gravity: np.ndarray,
             break
     order = np.lexsort((pts @ side, -(pts @ down)))
     if len(order) < len(radii):
-        raise ScenarioError("charge", f"{len(radii)} particles",
-                            f"the charge does not fit in the mill: room for {len(order)} on the "
-                            "placement grid; lower fill_fraction or count")  # fmt: skip
+        raise ScenarioError(
+            "charge",
+            f"{len(radii)} particles",
+            f"the charge does not fit in the mill: room for {len(order)} on the "
+            "placement grid; lower fill_fraction or count",
+        )
     pos = pts[order[: len(radii)]]
     if rng is not None:
         slack = 0.45 * (pitch - 2.0 * radii.max())
@@ -160,8 +160,15 @@ def place_charge(radii: np.ndarray, geom: MillGeometry, gravity: np.ndarray,
     return pos
 
 
-def _grid_points(geom: MillGeometry, obstacles: list[np.ndarray], r_max: float, pitch: float,
-                 down: np.ndarray, side: np.ndarray, shift: float) -> np.ndarray:  # fmt: skip
+def _grid_points(
+    geom: MillGeometry,
+    obstacles: list[np.ndarray],
+    r_max: float,
+    pitch: float,
+    down: np.ndarray,
+    side: np.ndarray,
+    shift: float,
+) -> np.ndarray:
     """The hexagonal grid's points (pitch [m], shifted by ``shift`` [m] sideways) inside
     the shell, clear of the liner and the obstacles by 1.02 r_max."""
     r = geom.radius
@@ -179,7 +186,6 @@ def _grid_points(geom: MillGeometry, obstacles: list[np.ndarray], r_max: float, 
         pts = pts[~inside_polygon(pts, poly)]
         pts = pts[distance_to_polygon(pts, poly) > r_max * 1.02]
     return pts
-
 
 
 def mill_omega(scn: Scenario, d_max: float) -> float:

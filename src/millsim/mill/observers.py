@@ -95,7 +95,6 @@ def impact_bin_edges() -> np.ndarray:
     return 10.0 ** (IMP_LOG_MIN + np.arange(IMP_BINS + 1) / IMP_PER_DECADE)
 
 
-
 def charge_edges(occ: np.ndarray) -> tuple[float, float, float]:
     """(shoulder, toe [deg], top/bottom occupancy ratio) of an occupancy by angle
     (BIN_DEG bins from 0°): the bins at or above half the largest that join the bottom
@@ -168,9 +167,15 @@ class MillObserver:
         self.energy0: float | None = None
         self.removed_start: float | None = None  # (these two set by the first sample)
         self.acc_start: np.ndarray | None = None
-        self.window: dict[str, list[float]] = {"flight": [], "mgx": [], "com_r": [],
-                                               "torque": [], "power": [], "hits_pp": [],
-                                               "hits_pw": []}  # fmt: skip
+        self.window: dict[str, list[float]] = {
+            "flight": [],
+            "mgx": [],
+            "com_r": [],
+            "torque": [],
+            "power": [],
+            "hits_pp": [],
+            "hits_pw": [],
+        }
         self.prev_hits: np.ndarray | None = None  # collisions at the sample before
         self.hits0: np.ndarray | None = None  # and at the window's start
         rel0 = sim.state.x - self.center
@@ -182,9 +187,18 @@ class MillObserver:
     def row_params(self) -> tuple:
         """The ``mill`` tuple of ``sampling.sample_row``: flight with a gap of half the
         mean radius, occupancy of the shell band from the averaging window on."""
-        return MillSample(True, float(self.center[0]), float(self.center[1]), float(self.gap),
-                          float(self.t_avg), float(self.r_band), float(self.r_shell),
-                          float(BIN_DEG), self.occ, float(self.block_dt))  # fmt: skip
+        return MillSample(
+            True,
+            float(self.center[0]),
+            float(self.center[1]),
+            float(self.gap),
+            float(self.t_avg),
+            float(self.r_band),
+            float(self.r_shell),
+            float(BIN_DEG),
+            self.occ,
+            float(self.block_dt),
+        )
 
     def sample(self, sim: Simulation) -> dict[str, float]:
         return first_row(self.from_rows(sim.sample_row()[None, :], sim))
@@ -195,7 +209,7 @@ class MillObserver:
         before, the first sample's from the wall moment of its evaluation."""
         na = len(sim.acc)
         t = rows[:, ROW_TIME]
-        acc = rows[:, ROW_ACC:ROW_ACC + na]
+        acc = rows[:, ROW_ACC : ROW_ACC + na]
         iw, it = R_WALL + 2 * self.wall, R_WALL + 2 * self.wall + 1
         if self.prev_t is None:
             self.energy0 = float(rows[0, ROW_EKIN] + rows[0, ROW_EPOT] + rows[0, ROW_EEL])
@@ -203,19 +217,22 @@ class MillObserver:
             self.acc_start = acc[0].copy()
         # (a first sample has no span: its own time before it, as a repeated one)
         prev_t = np.concatenate([[t[0] if self.prev_t is None else self.prev_t], t[:-1]])
-        prev_acc = np.vstack([acc[:1] if self.prev_acc is None else self.prev_acc[None, :],
-                              acc[:-1]])  # fmt: skip
+        prev_acc = np.vstack(
+            [acc[:1] if self.prev_acc is None else self.prev_acc[None, :], acc[:-1]]
+        )
         span = t - prev_t
         now = span <= 0
         moment = -rows[:, ROW_ACC + na + self.wall]
         with np.errstate(divide="ignore", invalid="ignore"):
             torque = np.where(now, moment, -(acc[:, it] - prev_acc[:, it]) / span)
-            power = np.where(now, moment * sim.model.wall_w[self.wall],
-                             (acc[:, iw] - prev_acc[:, iw]) / span)  # fmt: skip
+            power = np.where(
+                now, moment * sim.model.wall_w[self.wall], (acc[:, iw] - prev_acc[:, iw]) / span
+            )
         self.prev_t, self.prev_acc = float(t[-1]), acc[-1].copy()
         hits = rows[:, [ROW_HITS_PP, ROW_HITS_PW]]
-        prev_hits = np.vstack([hits[:1] if self.prev_hits is None else self.prev_hits[None, :],
-                               hits[:-1]])  # fmt: skip
+        prev_hits = np.vstack(
+            [hits[:1] if self.prev_hits is None else self.prev_hits[None, :], hits[:-1]]
+        )
         with np.errstate(divide="ignore", invalid="ignore"):
             rates = (hits - prev_hits) / span[:, None]  # collisions per second of each span
         self.prev_hits = hits[-1].copy()
@@ -245,8 +262,13 @@ class MillObserver:
             self.window["com_r"].extend(com_r[inside].tolist())
             self.window["mgx"].extend(mgx[inside].tolist())
             self.n_occ += len(inside)
-        out = {"torque_Nm": torque, "power_W": power, "fraction_in_flight": flight,
-               "charge_com_x_m": xbar, "mgx_Nm": mgx}  # fmt: skip
+        out = {
+            "torque_Nm": torque,
+            "power_W": power,
+            "fraction_in_flight": flight,
+            "charge_com_x_m": xbar,
+            "mgx_Nm": mgx,
+        }
         self.last = {k: float(v[-1]) for k, v in out.items()}
         return out
 
@@ -269,13 +291,16 @@ class MillObserver:
         of the power's series (``power_W_independent``)."""
         w = self.window
         shapes = self.block_shapes()
-        est = {"torque_Nm": time_average(w["torque"]), "power_W": time_average(w["power"]),
-               "mgx_Nm": time_average(w["mgx"]),
-               "shoulder_angle_deg": time_average(shapes[:, 0]),
-               "toe_angle_deg": time_average(shapes[:, 1]),
-               "fraction_in_flight": time_average(w["flight"]),
-               "collision_rate_particle_particle_per_s": time_average(w["hits_pp"]),
-               "collision_rate_particle_wall_per_s": time_average(w["hits_pw"])}  # fmt: skip
+        est = {
+            "torque_Nm": time_average(w["torque"]),
+            "power_W": time_average(w["power"]),
+            "mgx_Nm": time_average(w["mgx"]),
+            "shoulder_angle_deg": time_average(shapes[:, 0]),
+            "toe_angle_deg": time_average(shapes[:, 1]),
+            "fraction_in_flight": time_average(w["flight"]),
+            "collision_rate_particle_particle_per_s": time_average(w["hits_pp"]),
+            "collision_rate_particle_wall_per_s": time_average(w["hits_pw"]),
+        }
         out = {f"{k}_stderr": e.stderr for k, e in est.items()}
         out["power_W_per_m_stderr"] = est["power_W"].stderr / length
         out["power_W_independent"] = est["power_W"].independent
@@ -287,8 +312,9 @@ class MillObserver:
         if self.hits0 is None or not sim.time > self.t0:
             return dict.fromkeys(names, math.nan)
         now = sim.imp_hist.sum(axis=1)
-        return {n: float(now[k] - self.hits0[k]) / (sim.time - self.t0)
-                for k, n in enumerate(names)}  # fmt: skip
+        return {
+            n: float(now[k] - self.hits0[k]) / (sim.time - self.t0) for k, n in enumerate(names)
+        }
 
     def _length_warnings(self, errors: dict[str, float], power: float) -> list[str]:
         """A warning when the averaging window holds fewer than FEW_INDEPENDENT
@@ -302,10 +328,15 @@ class MillObserver:
         revs = window * self.omega / (2 * math.pi)
         if n >= FEW_INDEPENDENT and revs >= FEW_INDEPENDENT:
             return []
-        what = (f"{n:.1f} independent blocks of the power" if n < FEW_INDEPENDENT
-                else f"{revs:.2g} revolutions")  # fmt: skip
-        text = (f"the averaging window ({window:.3g} s) holds only {what}: the standard "
-                f"errors are rough")  # fmt: skip
+        what = (
+            f"{n:.1f} independent blocks of the power"
+            if n < FEW_INDEPENDENT
+            else f"{revs:.2g} revolutions"
+        )
+        text = (
+            f"the averaging window ({window:.3g} s) holds only {what}: the standard "
+            f"errors are rough"
+        )
         need = window * FEW_INDEPENDENT / max(min(n, revs), 1e-9)
         if math.isfinite(se) and power and math.isfinite(power):
             need = max(need, window * (se / abs(power) / 0.01) ** 2)
@@ -342,23 +373,41 @@ class MillObserver:
         de = sum(energies(sim)) - self.energy0
         err = (work - de - diss) / work if work != 0 else math.nan
         wc = mill.critical_omega
-        window = (f"no samples after average_from_s (the run ended at t = {sim.time:.4g} s, "
-                  "before the averaging window or at its start)")  # fmt: skip
-        reasons = {k: window for k in ("average_from_s", "torque_Nm", "power_W",
-                                       "power_W_per_m", "mgx_Nm", "angular_momentum_rate_Nm",
-                                       "com_offset_ratio", "shoulder_angle_deg", "toe_angle_deg",
-                                       "top_to_bottom_occupancy", "fraction_in_flight",
-                                       "collision_rate_particle_particle_per_s",
-                                       "collision_rate_particle_wall_per_s")}
+        window = (
+            f"no samples after average_from_s (the run ended at t = {sim.time:.4g} s, "
+            "before the averaging window or at its start)"
+        )
+        reasons = {
+            k: window
+            for k in (
+                "average_from_s",
+                "torque_Nm",
+                "power_W",
+                "power_W_per_m",
+                "mgx_Nm",
+                "angular_momentum_rate_Nm",
+                "com_offset_ratio",
+                "shoulder_angle_deg",
+                "toe_angle_deg",
+                "top_to_bottom_occupancy",
+                "fraction_in_flight",
+                "collision_rate_particle_particle_per_s",
+                "collision_rate_particle_wall_per_s",
+            )
+        }
         if self.n_occ:
             edge = "the charge covers every angle of the shell band (centrifuging): no edge"
             reasons.update(shoulder_angle_deg=edge, toe_angle_deg=edge)
         if empty:
-            gone = ("the mill is empty: no particle in the shell band during the averaging "
-                    + ("window (every particle was ground to fines)" if sim.n_particles == 0
-                       else "window"))  # fmt: skip
-            reasons.update(shoulder_angle_deg=gone, toe_angle_deg=gone, regime=gone,
-                           top_to_bottom_occupancy=gone)  # fmt: skip
+            gone = "the mill is empty: no particle in the shell band during the averaging " + (
+                "window (every particle was ground to fines)" if sim.n_particles == 0 else "window"
+            )
+            reasons.update(
+                shoulder_angle_deg=gone,
+                toe_angle_deg=gone,
+                regime=gone,
+                top_to_bottom_occupancy=gone,
+            )
             if not self.com_r0:
                 reasons["com_offset_ratio"] = "the charge's centre of mass started on the axis"
         reasons["energy_balance_error"] = "the shell did no work (a mill at rest)"
@@ -367,13 +416,15 @@ class MillObserver:
             fill = float(sum(c.fill_fraction for c in spec.charge))
         else:  # the bed area at rest the particles would cover (as charge counts assume)
             fill = float(np.sum(np.pi * sim.state.radius**2)) / (
-                PACKING_2D * math.pi * self.r_shell**2)  # fmt: skip
+                PACKING_2D * math.pi * self.r_shell**2
+            )
         mass = float(sim.state.mass.sum())
         return {
             "diameter_m": spec.mill.diameter,
             "fill_fraction": fill,
             "bulk_density_kg_m3": mass / (mill.length * fill * math.pi * self.r_shell**2)
-            if fill > 0 else math.nan,
+            if fill > 0
+            else math.nan,
             "speed_fraction": mill.omega / wc if math.isfinite(wc) else math.nan,
             "omega_rad_s": mill.omega,
             "rpm": mill.omega * 60 / (2 * math.pi),
@@ -403,7 +454,13 @@ class MillObserver:
             # (the cache's name for it, not the machine's path: a summary is sent on)
             "settled_charge": Path(mill.charge.path).stem if mill.charge.path else "",
             "warnings": self._length_warnings(errors, power),
-            UNDEFINED: {"regime": window, **reasons,  # (for the values that are NaN/None)
-                        **{k: "fewer than two samples in the averaging window (or none "
-                              "defined): no standard error" for k in errors}},  # fmt: skip
+            UNDEFINED: {
+                "regime": window,
+                **reasons,  # (for the values that are NaN/None)
+                **{
+                    k: "fewer than two samples in the averaging window (or none "
+                    "defined): no standard error"
+                    for k in errors
+                },
+            },
         }

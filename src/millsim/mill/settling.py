@@ -46,10 +46,18 @@ def _code_fingerprint() -> str:
     physics code is never reused."""
     root = Path(__file__).resolve().parent.parent
     h = hashlib.sha256()
-    for rel in ("mill/settling.py", "mill/geometry.py", "scenario/mill.py",
-                "engine/integrators.py", "engine/scene.py", "contact/pairs.py",
-                "contact/models.py", "contact/forces.py", "contact/cells.py",
-                "contact/walls.py"):  # fmt: skip
+    for rel in (
+        "mill/settling.py",
+        "mill/geometry.py",
+        "scenario/mill.py",
+        "engine/integrators.py",
+        "engine/scene.py",
+        "contact/pairs.py",
+        "contact/models.py",
+        "contact/forces.py",
+        "contact/cells.py",
+        "contact/walls.py",
+    ):
         h.update((root / rel).read_bytes())
     return h.hexdigest()[:16]
 
@@ -66,11 +74,20 @@ def settle_key(scn: Scenario) -> str:
         "code": _code_fingerprint(),
         "mill": m,
         "charge": [asdict(c) for c in scn.charge],
-        **({"walls": [{"vertices": w.vertices, "center": w.center, "material": w.material}
-                      for w in scn.walls]} if scn.walls else {}),
+        **(
+            {
+                "walls": [
+                    {"vertices": w.vertices, "center": w.center, "material": w.material}
+                    for w in scn.walls
+                ]
+            }
+            if scn.walls
+            else {}
+        ),
         # (breakage is off while settling: it does not shape the settled charge)
-        "materials": [{k: v for k, v in asdict(x).items() if k != "breakage"}
-                      for x in scn.materials],
+        "materials": [
+            {k: v for k, v in asdict(x).items() if k != "breakage"} for x in scn.materials
+        ],
         "interactions": [asdict(x) for x in scn.interactions],
         "contact": asdict(scn.contact),
         "gravity": scn.simulation.gravity,
@@ -102,15 +119,29 @@ def settled_charge(scn: Scenario, geom: MillGeometry) -> SettledCharge:
     path = cache_dir() / f"settled-{key}.npz"
     if path.exists():
         z = np.load(path, allow_pickle=False)
-        return SettledCharge(z["x"], z["v"], z["w"], z["radius"], z["material"].astype(str),
-                             float(z["kinetic_energy"]), float(z["settle_time"]),
-                             str(path))  # fmt: skip
+        return SettledCharge(
+            z["x"],
+            z["v"],
+            z["w"],
+            z["radius"],
+            z["material"].astype(str),
+            float(z["kinetic_energy"]),
+            float(z["settle_time"]),
+            str(path),
+        )
     settled = settle(scn, geom)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, x=settled.x, v=settled.v, w=settled.w, radius=settled.radius,
-             material=settled.material.astype("U"), kinetic_energy=settled.kinetic_energy,
-             settle_time=settled.settle_time)  # fmt: skip
+    np.savez(
+        tmp,
+        x=settled.x,
+        v=settled.v,
+        w=settled.w,
+        radius=settled.radius,
+        material=settled.material.astype("U"),
+        kinetic_energy=settled.kinetic_energy,
+        settle_time=settled.settle_time,
+    )
     os.replace(tmp, path)
     settled.path = str(path)
     return settled
@@ -137,23 +168,33 @@ def settle(scn: Scenario, geom: MillGeometry) -> SettledCharge:
     gravity = np.asarray(scn.simulation.gravity, float)
     c = scn.mill.center
     # walls inside the mill are obstacles; a wall around the whole shell is a container
-    obstacles = [poly for poly in (np.asarray(w.vertices, float) - np.asarray(c)
-                                   for w in scn.walls)
-                 if not inside_polygon(geom.vertices, poly).all()]  # fmt: skip
+    obstacles = [
+        poly
+        for poly in (np.asarray(w.vertices, float) - np.asarray(c) for w in scn.walls)
+        if not inside_polygon(geom.vertices, poly).all()
+    ]
     pos = place_charge(radii, geom, gravity, obstacles, rng) + np.asarray(c)
-    wall = Wall(scn.mill.material, [tuple(map(float, v + np.asarray(c))) for v in geom.vertices],
-                c, 0.0)  # fmt: skip
+    wall = Wall(
+        scn.mill.material, [tuple(map(float, v + np.asarray(c))) for v in geom.vertices], c, 0.0
+    )
     # the scenario's other walls settle with the charge, at rest
     others = [Wall(w.material, w.vertices, w.center, 0.0) for w in scn.walls]
-    sim_settings = SimulationSettings(**{**asdict(scn.simulation), "dt": "auto",
-                                         "max_speed": "auto"})  # fmt: skip
+    sim_settings = SimulationSettings(
+        **{**asdict(scn.simulation), "dt": "auto", "max_speed": "auto"}
+    )
     # the charge settles without breaking (its breakage starts with the run)
     unbroken = [dataclasses.replace(m, breakage=None) for m in scn.materials]
-    pscn = Scenario(materials=unbroken, interactions=scn.interactions,
-                    walls=[*others, wall],
-                    particles=[Particle(str(m), float(r), (float(p[0]), float(p[1])))
-                               for m, r, p in zip(mats, radii, pos, strict=True)],
-                    simulation=sim_settings, contact=scn.contact)  # fmt: skip
+    pscn = Scenario(
+        materials=unbroken,
+        interactions=scn.interactions,
+        walls=[*others, wall],
+        particles=[
+            Particle(str(m), float(r), (float(p[0]), float(p[1])))
+            for m, r, p in zip(mats, radii, pos, strict=True)
+        ],
+        simulation=sim_settings,
+        contact=scn.contact,
+    )
     sim = Simulation(pscn, default_observers=False)
     mass = float(np.sum(sim.state.mass))
     tol = 1e-6 * mass * float(np.linalg.norm(gravity) or 9.81) * scn.mill.diameter
@@ -166,8 +207,7 @@ def settle(scn: Scenario, geom: MillGeometry) -> SettledCharge:
         if ekin < tol and sim.time > 0.1:
             break
     s = sim.state
-    return SettledCharge(s.x.copy(), s.v.copy(), s.w.copy(), s.radius.copy(), mats, ekin,
-                         sim.time)  # fmt: skip
+    return SettledCharge(s.x.copy(), s.v.copy(), s.w.copy(), s.radius.copy(), mats, ekin, sim.time)
 
 
 @dataclass
@@ -194,8 +234,9 @@ class MillRun:
         if scn.charge:
             charge = settled_charge(scn, geom)
         else:
-            charge = SettledCharge(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0),
-                                   np.zeros(0, dtype=str))  # fmt: skip
+            charge = SettledCharge(
+                np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0), np.zeros(0, dtype=str)
+            )
         if spec.length == "auto":
             all_d = np.concatenate([2 * charge.radius, [2 * p.radius for p in scn.particles]])
             length = float(np.mean(all_d))
@@ -213,6 +254,8 @@ def _check_explicit_against_charge(scn: Scenario, charge: SettledCharge) -> None
     for k, p in enumerate(scn.particles):
         gap = np.linalg.norm(charge.x - np.asarray(p.position), axis=1) - charge.radius - p.radius
         if np.any(gap < 0):
-            raise ScenarioError(f"particles[{k}].position", list(p.position),
-                                "overlaps the settled charge; explicit particles must not "
-                                "overlap it")  # fmt: skip
+            raise ScenarioError(
+                f"particles[{k}].position",
+                list(p.position),
+                "overlaps the settled charge; explicit particles must not overlap it",
+            )

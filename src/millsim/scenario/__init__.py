@@ -23,7 +23,20 @@ from millsim.scenario.spec import (
 )
 
 __all__ = [
-    "MAX_SPEED", "Charge", "ContactSettings", "Interaction", "Lifters", "Material", "MillSpec",
-    "OutputSettings", "Particle", "Scenario", "SimulationSettings", "Wall", "check_polygon",
-    "first_crossing", "load_scenario", "read_toml",
-]  # fmt: skip
+    "MAX_SPEED",
+    "Charge",
+    "ContactSettings",
+    "Interaction",
+    "Lifters",
+    "Material",
+    "MillSpec",
+    "OutputSettings",
+    "Particle",
+    "Scenario",
+    "SimulationSettings",
+    "Wall",
+    "check_polygon",
+    "first_crossing",
+    "load_scenario",
+    "read_toml",
+]

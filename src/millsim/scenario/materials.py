@@ -27,7 +27,6 @@ class Material:
     breakage: Breakage | None = None  # [materials.breakage]: how it breaks (None: never)
 
 
-
 @dataclass(frozen=True)
 class Interaction:
     """Per-pair overrides of restitution, sliding and rolling friction (None: mixed)."""

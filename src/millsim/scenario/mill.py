@@ -18,7 +18,6 @@ if TYPE_CHECKING:
 PACKING_2D = 0.84  # area fraction of a settled bed of discs (random close packing)
 
 
-
 @dataclass
 class Lifters:
     """[mill.lifters]: ``count`` bars of ``height`` [m] and top ``width`` [m]; each face
@@ -28,7 +27,6 @@ class Lifters:
     width: float
     count: int = 8
     face_angle: float = 0.0
-
 
 
 @dataclass
@@ -49,7 +47,6 @@ class MillSpec:
     average_after: float | str = "auto"
 
 
-
 @dataclass
 class Charge:
     """[[charge]]: particles of one material, by fill fraction J, count, mass [kg] or
@@ -66,7 +63,6 @@ class Charge:
     diameter_range: tuple[float, float] | None = None
 
 
-
 def check_lifters(spec: MillSpec, path: str) -> None:
     """Lifters must be lower than the radius and must not overlap their neighbours."""
     lf = spec.lifters
@@ -74,15 +70,18 @@ def check_lifters(spec: MillSpec, path: str) -> None:
         return
     radius = 0.5 * spec.diameter
     if lf.height >= radius:
-        raise ScenarioError(f"{path}.height", lf.height,
-                            f"lifters must be lower than the shell radius {radius:g} m")
+        raise ScenarioError(
+            f"{path}.height", lf.height, f"lifters must be lower than the shell radius {radius:g} m"
+        )
     base = lf.width + 2 * lf.height * math.tan(math.radians(lf.face_angle))
     if lf.width >= 2 * (radius - lf.height) or base * lf.count >= 2 * math.pi * radius * 0.95:
-        raise ScenarioError(f"{path}.width", lf.width,
-                            f"{lf.count} lifters this wide do not fit on the shell "
-                            f"(base width {base:g} m each, circumference "
-                            f"{2 * math.pi * radius:.4g} m)")  # fmt: skip
-
+        raise ScenarioError(
+            f"{path}.width",
+            lf.width,
+            f"{lf.count} lifters this wide do not fit on the shell "
+            f"(base width {base:g} m each, circumference "
+            f"{2 * math.pi * radius:.4g} m)",
+        )
 
 
 # ------------------------------------------------------------------ charge
@@ -97,9 +96,7 @@ def _mean_cube(charge: Charge) -> float:
     return float(np.sum(_number_fractions(charge) * d**3))
 
 
-
-def charge_count(charge: Charge, area: float, density: float = 0.0,
-                 bed_area: float = 0.0) -> int:  # fmt: skip
+def charge_count(charge: Charge, area: float, density: float = 0.0, bed_area: float = 0.0) -> int:
     """Particles of one charge entry: its count; the fill fraction J of the shell's
     cross-section ``area`` [m²] packed at PACKING_2D with the entry's mean disc area; its
     mass [kg] over the mean sphere's (``density`` [kg/m³]); or with ``voids_filling`` U
@@ -116,15 +113,22 @@ def charge_count(charge: Charge, area: float, density: float = 0.0,
         key, value, unit = "voids_filling", charge.voids_filling, ""
         per = mean_area / ((1.0 - PACKING_2D) * bed_area) if bed_area > 0 else math.inf
     else:
-        key, value, per, unit = "fill_fraction", charge.fill_fraction, \
-            mean_area / (PACKING_2D * area), ""  # fmt: skip
+        key, value, per, unit = (
+            "fill_fraction",
+            charge.fill_fraction,
+            mean_area / (PACKING_2D * area),
+            "",
+        )
     n = value / per
     if n < 0.5:  # (it would round to no particle; one would be far more than was asked)
-        raise ScenarioError(key, value, f"is {n:.3g} particles of the entry's mean size; "
-                            f"one particle needs {per:.3g}{' ' + unit if unit else ''} (give "
-                            "at least half that, or count = 1)")  # fmt: skip
+        raise ScenarioError(
+            key,
+            value,
+            f"is {n:.3g} particles of the entry's mean size; "
+            f"one particle needs {per:.3g}{' ' + unit if unit else ''} (give "
+            "at least half that, or count = 1)",
+        )
     return round(n)
-
 
 
 def _mean_area(charge: Charge) -> float:
@@ -135,7 +139,6 @@ def _mean_area(charge: Charge) -> float:
         return math.pi / 4 * (lo * lo + lo * hi + hi * hi) / 3  # d uniform
     d = np.asarray(charge.diameters, float)
     return float(np.sum(_number_fractions(charge) * math.pi * d * d / 4))
-
 
 
 def charge_counts(scn: Scenario) -> list[int]:
@@ -153,9 +156,10 @@ def charge_counts(scn: Scenario) -> list[int]:
 
     counts = [0 if c.voids_filling is not None else count(k) for k, c in enumerate(scn.charge)]
     bed = sum(n * _mean_area(c) for n, c in zip(counts, scn.charge, strict=True))
-    return [count(k, bed) if c.voids_filling is not None else counts[k]
-            for k, c in enumerate(scn.charge)]  # fmt: skip
-
+    return [
+        count(k, bed) if c.voids_filling is not None else counts[k]
+        for k, c in enumerate(scn.charge)
+    ]
 
 
 def _number_fractions(charge: Charge) -> np.ndarray:
@@ -167,7 +171,6 @@ def _number_fractions(charge: Charge) -> np.ndarray:
     num = f / d**3  # number fractions from mass fractions (same density)
     num /= num.sum()
     return num
-
 
 
 def particle_diameters(scn: Scenario) -> list[float]:

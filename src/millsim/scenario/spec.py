@@ -166,8 +166,10 @@ class Scenario:
     def from_dict(cls, data: dict[str, Any]) -> Scenario:
         """Validate a scenario given as nested dicts and lists (the TOML layout)."""
         _check_keys(data, "", _TOP_KEYS)
-        materials = [_material(m, f"materials[{k}]") for k, m in
-                     enumerate(_list_of_tables(data, "materials", required=True))]  # fmt: skip
+        materials = [
+            _material(m, f"materials[{k}]")
+            for k, m in enumerate(_list_of_tables(data, "materials", required=True))
+        ]
         names = [m.name for m in materials]
         for k, name in enumerate(names):
             if names.index(name) != k:
@@ -175,16 +177,21 @@ class Scenario:
         scn = cls(
             materials=materials,
             interactions=_interactions(_list_of_tables(data, "interactions"), names),
-            walls=[_wall(d, f"walls[{k}]", names) for k, d in
-                   enumerate(_list_of_tables(data, "walls"))],  # fmt: skip
-            particles=[_particle(d, f"particles[{k}]", names) for k, d in
-                       enumerate(_list_of_tables(data, "particles"))],  # fmt: skip
+            walls=[
+                _wall(d, f"walls[{k}]", names) for k, d in enumerate(_list_of_tables(data, "walls"))
+            ],
+            particles=[
+                _particle(d, f"particles[{k}]", names)
+                for k, d in enumerate(_list_of_tables(data, "particles"))
+            ],
             simulation=_simulation(_table(data, "simulation")),
             contact=_contact(_table(data, "contact")),
             output=_output(_table(data, "output")),
             mill=_mill(data["mill"], names) if "mill" in data else None,
-            charge=[_charge(d, f"charge[{k}]", names) for k, d in
-                    enumerate(_list_of_tables(data, "charge"))],  # fmt: skip
+            charge=[
+                _charge(d, f"charge[{k}]", names)
+                for k, d in enumerate(_list_of_tables(data, "charge"))
+            ],
         )
         if scn.charge and scn.mill is None:
             raise ScenarioError("charge", data["charge"], "a [[charge]] needs a [mill]")
@@ -253,8 +260,17 @@ def read_toml(path: str | Path, key: str) -> dict:
         raise ScenarioError(key, str(path), f"cannot be read ({exc.strerror})") from None
 
 
-_TOP_KEYS = ("simulation", "contact", "materials", "interactions", "walls", "particles", "output",
-             "mill", "charge")
+_TOP_KEYS = (
+    "simulation",
+    "contact",
+    "materials",
+    "interactions",
+    "walls",
+    "particles",
+    "output",
+    "mill",
+    "charge",
+)
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -272,8 +288,9 @@ def _check_keys(d: Any, path: str, allowed: tuple[str, ...]) -> None:
         raise ScenarioError(path or "scenario", d, "must be a table")
     for key in d:
         if key not in allowed:
-            raise ScenarioError(_join(path, key), d[key],
-                                "unknown key; allowed: " + ", ".join(allowed))  # fmt: skip
+            raise ScenarioError(
+                _join(path, key), d[key], "unknown key; allowed: " + ", ".join(allowed)
+            )
 
 
 def _table(data: dict, key: str) -> dict:
@@ -302,10 +319,12 @@ def _bound(v: float) -> str:
 
 
 def _range_text(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool) -> str:
-    """"a number in (0, 1]", "a number > 0", "a number ≤ 10" or "a finite number"."""
+    """ "a number in (0, 1]", "a number > 0", "a number ≤ 10" or "a finite number"."""
     if lo is not None and hi is not None:
-        return (f"a number in {'(' if lo_open else '['}{_bound(lo)}, {_bound(hi)}"
-                f"{')' if hi_open else ']'}")  # fmt: skip
+        return (
+            f"a number in {'(' if lo_open else '['}{_bound(lo)}, {_bound(hi)}"
+            f"{')' if hi_open else ']'}"
+        )
     if lo is not None:
         return f"a finite number {'>' if lo_open else '≥'} {_bound(lo)}"
     if hi is not None:
@@ -313,9 +332,18 @@ def _range_text(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool
     return "a finite number"
 
 
-def _number(d: dict, key: str, path: str, default: Any = _REQUIRED, *, lo: float | None = None,
-            hi: float | None = None, lo_open: bool = False, hi_open: bool = False,
-            allow: tuple[str, ...] = ()) -> Any:  # fmt: skip
+def _number(
+    d: dict,
+    key: str,
+    path: str,
+    default: Any = _REQUIRED,
+    *,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    allow: tuple[str, ...] = (),
+) -> Any:
     """A finite number within [lo, hi] (open ends if asked), or one of the strings ``allow``."""
     name = _join(path, key)
     if key not in d:
@@ -368,16 +396,31 @@ def _name(d: dict, key: str, path: str, names: list[str] | None = None) -> str:
 
 def _pair(val: Any, name: str, limit: float = MAX_COORD, unit: str = "m") -> tuple[float, float]:
     """[x, y] with |x|, |y| ≤ ``limit``."""
-    if (not isinstance(val, list | tuple) or len(val) != 2 or
-            any(isinstance(c, bool) or not isinstance(c, int | float) or not math.isfinite(c)
-                or abs(c) > limit for c in val)):  # fmt: skip
-        raise ScenarioError(name, val, f"must be a pair of finite numbers [x, y] within "
-                                       f"±{_bound(limit)} {unit}")  # fmt: skip
+    if (
+        not isinstance(val, list | tuple)
+        or len(val) != 2
+        or any(
+            isinstance(c, bool)
+            or not isinstance(c, int | float)
+            or not math.isfinite(c)
+            or abs(c) > limit
+            for c in val
+        )
+    ):
+        raise ScenarioError(
+            name, val, f"must be a pair of finite numbers [x, y] within ±{_bound(limit)} {unit}"
+        )
     return (float(val[0]), float(val[1]))
 
 
-def _vec2(d: dict, key: str, path: str, default: Any = _REQUIRED, limit: float = MAX_COORD,
-          unit: str = "m") -> tuple[float, float]:  # fmt: skip
+def _vec2(
+    d: dict,
+    key: str,
+    path: str,
+    default: Any = _REQUIRED,
+    limit: float = MAX_COORD,
+    unit: str = "m",
+) -> tuple[float, float]:
     name = _join(path, key)
     if key not in d:
         if default is _REQUIRED:
@@ -404,13 +447,21 @@ def _material(d: dict, path: str) -> Material:
         name=_name(d, "name", path),
         density=_number(d, "density", path, lo=DENSITY[0], hi=DENSITY[1]),
         youngs_modulus=_number(d, "youngs_modulus", path, lo=YOUNGS[0], hi=YOUNGS[1]),
-        poisson_ratio=_number(d, "poisson_ratio", path, lo=-1.0, hi=0.5, lo_open=True,
-                              hi_open=True),  # fmt: skip
+        poisson_ratio=_number(
+            d, "poisson_ratio", path, lo=-1.0, hi=0.5, lo_open=True, hi_open=True
+        ),
         restitution=_number(d, "restitution", path, lo=0.0, hi=1.0, lo_open=True),
-        sliding_friction=_number(d, "sliding_friction", path, _dflt(Material, "sliding_friction"),
-                                 lo=0.0, hi=MAX_FRICTION),  # fmt: skip
-        rolling_friction=_number(d, "rolling_friction", path, _dflt(Material, "rolling_friction"),
-                                 lo=0.0, hi=MAX_ROLLING),  # fmt: skip
+        sliding_friction=_number(
+            d,
+            "sliding_friction",
+            path,
+            _dflt(Material, "sliding_friction"),
+            lo=0.0,
+            hi=MAX_FRICTION,
+        ),
+        rolling_friction=_number(
+            d, "rolling_friction", path, _dflt(Material, "rolling_friction"), lo=0.0, hi=MAX_ROLLING
+        ),
         breakage=_breakage(d["breakage"], _join(path, "breakage")) if "breakage" in d else None,
     )
 
@@ -426,23 +477,34 @@ def _breakage(d: Any, path: str) -> Breakage:
     fmin = _integer(d, "fragments_min", path, dflt("fragments_min"), 2, 7)
     fmax = _integer(d, "fragments_max", path, dflt("fragments_max"), 2, 7)
     if fmin > fmax:
-        raise ScenarioError(_join(path, "fragments_min"), fmin,
-                            f"must not exceed fragments_max = {fmax}")  # fmt: skip
+        raise ScenarioError(
+            _join(path, "fragments_min"), fmin, f"must not exceed fragments_max = {fmax}"
+        )
     model = _choice(d, "model", path, BREAKAGE_MODELS, dflt("model"))
-    own = {"exponential": EXPONENTIAL_KEYS, "vogel-peukert": VOGEL_PEUKERT_KEYS,
-           "tavares": TAVARES_KEYS}[model]  # fmt: skip
+    own = {
+        "exponential": EXPONENTIAL_KEYS,
+        "vogel-peukert": VOGEL_PEUKERT_KEYS,
+        "tavares": TAVARES_KEYS,
+    }[model]
     every = (*EXPONENTIAL_KEYS, *VOGEL_PEUKERT_KEYS, *TAVARES_KEYS)
     for key in (k for k in every if k not in own):
         if key in d:
-            raise ScenarioError(_join(path, key), d[key], f"is not a key of model {model!r} "
-                                f"(its keys: {', '.join(own)})")  # fmt: skip
+            raise ScenarioError(
+                _join(path, key),
+                d[key],
+                f"is not a key of model {model!r} (its keys: {', '.join(own)})",
+            )
     for key in UNUSED_BY.get(model, ()):
         if key in d:
-            raise ScenarioError(_join(path, key), d[key], f"is not used by model {model!r} "
-                                f"({UNUSED_BY[model][key]}); leave it out")  # fmt: skip
+            raise ScenarioError(
+                _join(path, key),
+                d[key],
+                f"is not used by model {model!r} ({UNUSED_BY[model][key]}); leave it out",
+            )
     if model != "exponential" and d.get("energy", "specific") != "specific":
-        raise ScenarioError(_join(path, "energy"), d["energy"],
-                            f"the {model} model's energies are specific (J/kg)")
+        raise ScenarioError(
+            _join(path, "energy"), d["energy"], f"the {model} model's energies are specific (J/kg)"
+        )
 
     def num(key: str, **kw: Any) -> float | None:
         return _number(d, key, path, **kw) if key in own else None
@@ -457,8 +519,7 @@ def _breakage(d: Any, path: str) -> Breakage:
         selection=num("selection", lo=0.0, lo_open=True, hi=1e12),
         f_mat=num("f_mat", lo=0.0, lo_open=True, hi=1e12),
         x_w_min=num("x_w_min", lo=0.0, hi=1e12),
-        bond_work_index=_number(d, "bond_work_index", path, None, lo=0.0, lo_open=True,
-                                hi=1e4),  # fmt: skip
+        bond_work_index=_number(d, "bond_work_index", path, None, lo=0.0, lo_open=True, hi=1e4),
         e_inf=num("e_inf", lo=0.0, lo_open=True, hi=1e12),
         d0=num("d0", lo=0.0, hi=100.0),
         phi=num("phi", lo=0.0, hi=10.0),
@@ -467,16 +528,23 @@ def _breakage(d: Any, path: str) -> Breakage:
         gamma=num("gamma", lo=0.0, lo_open=True, hi=2.5, hi_open=True),
         t10_a=num("t10_a", lo=0.0, lo_open=True, hi=1.0),
         t10_b=num("t10_b", lo=0.0, lo_open=True, hi=1e6),
-        fragments_mean=_number(d, "fragments_mean", path, dflt("fragments_mean"), lo=fmin,
-                               hi=fmax),  # fmt: skip
+        fragments_mean=_number(d, "fragments_mean", path, dflt("fragments_mean"), lo=fmin, hi=fmax),
         fragments_sd=_number(d, "fragments_sd", path, dflt("fragments_sd"), lo=0.0, hi=10.0),
         fragments_min=fmin,
         fragments_max=fmax,
         min_size=_number(d, "min_size", path, dflt("min_size"), lo=2 * RADIUS[0], hi=2 * RADIUS[1]),
         split=_choice(d, "split", path, SPLITS, dflt("split")),
         inherit_damage=inherit,
-        growth_speed=_number(d, "growth_speed", path, dflt("growth_speed"), lo=0.0,
-                             lo_open=True, hi=MAX_SPEED, allow=("auto",)),  # fmt: skip
+        growth_speed=_number(
+            d,
+            "growth_speed",
+            path,
+            dflt("growth_speed"),
+            lo=0.0,
+            lo_open=True,
+            hi=MAX_SPEED,
+            allow=("auto",),
+        ),
     )
 
 
@@ -488,9 +556,12 @@ def _interactions(items: list[dict], names: list[str]) -> list[Interaction]:
         it = _interaction(d, f"interactions[{k}]", names)
         key = frozenset(it.materials)
         if key in seen:
-            raise ScenarioError(f"interactions[{k}].materials", list(it.materials),
-                                f"this pair is already set by interactions[{seen[key]}]; "
-                                "give each pair of materials once")  # fmt: skip
+            raise ScenarioError(
+                f"interactions[{k}].materials",
+                list(it.materials),
+                f"this pair is already set by interactions[{seen[key]}]; "
+                "give each pair of materials once",
+            )
         seen[key] = k
         out.append(it)
     return out
@@ -503,8 +574,9 @@ def _interaction(d: dict, path: str, names: list[str]) -> Interaction:
         raise ScenarioError(_join(path, "materials"), pair, "must be a list of two material names")
     for k in range(2):
         if pair[k] not in names:
-            raise ScenarioError(_join(path, "materials"), pair,
-                                "unknown material; defined: " + ", ".join(names))  # fmt: skip
+            raise ScenarioError(
+                _join(path, "materials"), pair, "unknown material; defined: " + ", ".join(names)
+            )
     return Interaction(
         materials=(pair[0], pair[1]),
         restitution=_number(d, "restitution", path, None, lo=0.0, hi=1.0, lo_open=True),
@@ -520,8 +592,9 @@ def _wall(d: dict, path: str, names: list[str]) -> Wall:
     if not isinstance(raw, list):
         raise ScenarioError(name, raw, "must be a list of [x, y] vertices of a closed polygon")
     if len(raw) > MAX_VERTICES:
-        raise ScenarioError(name, f"{len(raw)} vertices",
-                            f"a wall may have at most {MAX_VERTICES} vertices")
+        raise ScenarioError(
+            name, f"{len(raw)} vertices", f"a wall may have at most {MAX_VERTICES} vertices"
+        )
     verts = [_pair(v, f"{name}[{k}]") for k, v in enumerate(raw)]
     if len(verts) > 1 and verts[0] == verts[-1]:
         verts = verts[:-1]  # the closing vertex repeated: accepted
@@ -530,8 +603,14 @@ def _wall(d: dict, path: str, names: list[str]) -> Wall:
         material=_name(d, "material", path, names),
         vertices=verts,
         center=_vec2(d, "center", path, _dflt(Wall, "center")),
-        angular_velocity=_number(d, "angular_velocity", path, _dflt(Wall, "angular_velocity"),
-                                 lo=-MAX_OMEGA, hi=MAX_OMEGA),  # fmt: skip
+        angular_velocity=_number(
+            d,
+            "angular_velocity",
+            path,
+            _dflt(Wall, "angular_velocity"),
+            lo=-MAX_OMEGA,
+            hi=MAX_OMEGA,
+        ),
         ramp_time=_number(d, "ramp_time", path, _dflt(Wall, "ramp_time"), lo=0.0, hi=MAX_TIME),
     )
 
@@ -551,8 +630,7 @@ def first_crossing(p: np.ndarray, q: np.ndarray, block: int = 1_000_000) -> tupl
     ends = np.cumsum(counts)
 
     def orient(u, v, w):
-        return (v[:, 0] - u[:, 0]) * (w[:, 1] - u[:, 1]) - (v[:, 1] - u[:, 1]) * (
-            w[:, 0] - u[:, 0])  # fmt: skip
+        return (v[:, 0] - u[:, 0]) * (w[:, 1] - u[:, 1]) - (v[:, 1] - u[:, 1]) * (w[:, 0] - u[:, 0])
 
     best = None
     k0 = 0
@@ -570,7 +648,8 @@ def first_crossing(p: np.ndarray, q: np.ndarray, block: int = 1_000_000) -> tupl
             i, j = i[ok], j[ok]
             pi, qi, pj, qj = p[i], q[i], p[j], q[j]
             bad = (orient(pi, qi, pj) * orient(pi, qi, qj) <= 0) & (
-                orient(pj, qj, pi) * orient(pj, qj, qi) <= 0)  # fmt: skip
+                orient(pj, qj, pi) * orient(pj, qj, qi) <= 0
+            )
             if np.any(bad):
                 cand = min(zip(i[bad].tolist(), j[bad].tolist(), strict=True))
                 best = cand if best is None else min(best, cand)
@@ -590,8 +669,9 @@ def check_polygon(verts: list[tuple[float, float]], name: str) -> None:
     scale = float(np.ptp(p, axis=0).max())
     if scale == 0.0 or np.any(edge <= 1e-12 * scale):
         k = int(np.argmin(edge))
-        raise ScenarioError(name, shown,
-                            f"edge {k} has zero length (repeated vertex {p[k].tolist()})")
+        raise ScenarioError(
+            name, shown, f"edge {k} has zero length (repeated vertex {p[k].tolist()})"
+        )
     crossing = first_crossing(p, q)
     if crossing is not None:
         i, j = crossing
@@ -606,10 +686,13 @@ def _particle(d: dict, path: str, names: list[str]) -> Particle:
     radius = _number(d, "radius", path, lo=RADIUS[0], hi=RADIUS[1])
     spin = _number(d, "spin", path, _dflt(Particle, "spin"))
     if abs(spin) * radius > MAX_SPEED:
-        raise ScenarioError(_join(path, "spin"), spin,
-                            f"the surface speed |spin| × radius must be at most "
-                            f"{_bound(MAX_SPEED)} m/s: |spin| ≤ {MAX_SPEED / radius:.4g} rad/s "
-                            f"for radius {radius:g} m")  # fmt: skip
+        raise ScenarioError(
+            _join(path, "spin"),
+            spin,
+            f"the surface speed |spin| × radius must be at most "
+            f"{_bound(MAX_SPEED)} m/s: |spin| ≤ {MAX_SPEED / radius:.4g} rad/s "
+            f"for radius {radius:g} m",
+        )
     return Particle(
         material=_name(d, "material", path, names),
         radius=radius,
@@ -629,9 +712,11 @@ def _check_overlaps(particles: list[Particle]) -> None:
     i, j = first_overlap(x, r, -1e-9 * float(r.min()))
     if i >= 0:
         gap = float(np.linalg.norm(x[i] - x[j]) - r[i] - r[j])
-        raise ScenarioError(f"particles[{j}].position", list(particles[j].position),
-                            f"overlaps particles[{i}] by {-gap:.3g} m; "
-                            "explicit particles must not overlap")  # fmt: skip
+        raise ScenarioError(
+            f"particles[{j}].position",
+            list(particles[j].position),
+            f"overlaps particles[{i}] by {-gap:.3g} m; explicit particles must not overlap",
+        )
 
 
 def _check_run(scn: Scenario, data: dict) -> None:
@@ -639,22 +724,35 @@ def _check_run(scn: Scenario, data: dict) -> None:
     ``average_after``, and the scene must fit in memory."""
     g = scn.simulation.gravity
     if scn.mill is not None and not any(g):
-        raise ScenarioError("simulation.gravity", list(g),
-                            "a [mill] needs gravity: its critical speed and the settling of "
-                            "its charge are defined by it")  # fmt: skip
-    if scn.mill is not None and scn.mill.average_after != "auto" and (
-            scn.mill.average_after >= scn.simulation.duration):  # fmt: skip
-        raise ScenarioError("mill.average_after", scn.mill.average_after,
-                            f"must be below simulation.duration = {scn.simulation.duration:g} s "
-                            "(power, torque and the charge angles are averaged after it)")
+        raise ScenarioError(
+            "simulation.gravity",
+            list(g),
+            "a [mill] needs gravity: its critical speed and the settling of "
+            "its charge are defined by it",
+        )
+    if (
+        scn.mill is not None
+        and scn.mill.average_after != "auto"
+        and (scn.mill.average_after >= scn.simulation.duration)
+    ):
+        raise ScenarioError(
+            "mill.average_after",
+            scn.mill.average_after,
+            f"must be below simulation.duration = {scn.simulation.duration:g} s "
+            "(power, torque and the charge angles are averaged after it)",
+        )
     if scn.mill is not None:
         ds = particle_diameters(scn)
         if not ds:
-            raise ScenarioError("charge", data.get("charge", []),
-                                "a [mill] needs a [[charge]] or [[particles]]")
+            raise ScenarioError(
+                "charge", data.get("charge", []), "a [mill] needs a [[charge]] or [[particles]]"
+            )
         if max(ds) >= scn.mill.diameter:
-            raise ScenarioError("mill.diameter", scn.mill.diameter,
-                                f"must exceed the largest particle diameter {max(ds):g} m")
+            raise ScenarioError(
+                "mill.diameter",
+                scn.mill.diameter,
+                f"must exceed the largest particle diameter {max(ds):g} m",
+            )
     for k, mat in enumerate(scn.materials):
         if mat.breakage is None:
             continue
@@ -663,32 +761,48 @@ def _check_run(scn: Scenario, data: dict) -> None:
             if c.material == mat.name:
                 own += list(c.diameters) if c.diameters else [c.diameter_range[0]]
         if own and min(own) <= mat.breakage.min_size:
-            raise ScenarioError(f"materials[{k}].breakage.min_size", mat.breakage.min_size,
-                                f"must be below the smallest {mat.name} particle's diameter, "
-                                f"{min(own):g} m (smaller daughters become fines)")  # fmt: skip
+            raise ScenarioError(
+                f"materials[{k}].breakage.min_size",
+                mat.breakage.min_size,
+                f"must be below the smallest {mat.name} particle's diameter, "
+                f"{min(own):g} m (smaller daughters become fines)",
+            )
     counts = [len(scn.particles)]
     if scn.mill is not None:
         if scn.charge and all(c.voids_filling is not None for c in scn.charge):
-            raise ScenarioError("charge[0].voids_filling", scn.charge[0].voids_filling,
-                                "fills the voids of the other [[charge]] entries' bed: give "
-                                "one entry by fill_fraction, count or mass")  # fmt: skip
+            raise ScenarioError(
+                "charge[0].voids_filling",
+                scn.charge[0].voids_filling,
+                "fills the voids of the other [[charge]] entries' bed: give "
+                "one entry by fill_fraction, count or mass",
+            )
         counts += charge_counts(scn)
     n = sum(counts)
     key, value = "particles", f"{len(scn.particles)} particles"
     if len(counts) > 1:
         k = int(np.argmax(counts[1:]))
         c = scn.charge[k]
-        by = next(a for a in ("count", "fill_fraction", "mass", "voids_filling")
-                  if getattr(c, a) is not None)  # fmt: skip
+        by = next(
+            a
+            for a in ("count", "fill_fraction", "mass", "voids_filling")
+            if getattr(c, a) is not None
+        )
         key, value = f"charge[{k}].{by}", getattr(c, by)
     if n > MAX_PARTICLES:
-        raise ScenarioError(key, value, f"the scene would hold {n:.3g} particles; at most "
-                                        f"{MAX_PARTICLES:.0e} are allowed")  # fmt: skip
+        raise ScenarioError(
+            key,
+            value,
+            f"the scene would hold {n:.3g} particles; at most {MAX_PARTICLES:.0e} are allowed",
+        )
     need, have = n * BYTES_PER_PARTICLE, available_memory()
     if need > 0.8 * have:
-        raise ScenarioError(key, value, f"the scene would hold {n:.3g} particles, about "
-                                        f"{gib(need)} of memory; this machine has {gib(have)} "
-                                        "available")  # fmt: skip
+        raise ScenarioError(
+            key,
+            value,
+            f"the scene would hold {n:.3g} particles, about "
+            f"{gib(need)} of memory; this machine has {gib(have)} "
+            "available",
+        )
 
 
 def _simulation(d: dict) -> SimulationSettings:
@@ -696,25 +810,36 @@ def _simulation(d: dict) -> SimulationSettings:
     _check_keys(d, path, tuple(f.name for f in fields(SimulationSettings)))
     dflt = SimulationSettings()
     return SimulationSettings(
-        duration=_number(d, "duration", path, dflt.duration, lo=0.0, lo_open=True,
-                         hi=MAX_TIME),  # fmt: skip
+        duration=_number(d, "duration", path, dflt.duration, lo=0.0, lo_open=True, hi=MAX_TIME),
         dt=_number(d, "dt", path, dflt.dt, lo=0.0, lo_open=True, hi=1.0, allow=("auto",)),
         integrator=_choice(d, "integrator", path, tuple(INTEGRATORS), dflt.integrator),
         seed=_integer(d, "seed", path, dflt.seed, 0, 2**63 - 1),
         gravity=_vec2(d, "gravity", path, dflt.gravity, MAX_GRAVITY, "m/s²"),
-        steps_per_contact=_number(d, "steps_per_contact", path, dflt.steps_per_contact, lo=10.0,
-                                  hi=1e4),  # fmt: skip
-        max_speed=_number(d, "max_speed", path, dflt.max_speed, lo=0.0, lo_open=True, hi=MAX_SPEED,
-                          allow=("auto",)),  # fmt: skip
+        steps_per_contact=_number(
+            d, "steps_per_contact", path, dflt.steps_per_contact, lo=10.0, hi=1e4
+        ),
+        max_speed=_number(
+            d,
+            "max_speed",
+            path,
+            dflt.max_speed,
+            lo=0.0,
+            lo_open=True,
+            hi=MAX_SPEED,
+            allow=("auto",),
+        ),
         rtol=_number(d, "rtol", path, dflt.rtol, lo=0.0, lo_open=True, hi=0.1),
         atol=_number(d, "atol", path, dflt.atol, lo=0.0, hi=1.0),
         max_iterations=_integer(d, "max_iterations", path, dflt.max_iterations, 1, 1000),
-        skin=_number(d, "skin", path, dflt.skin, lo=0.0, lo_open=True, hi=RADIUS[1],
-                     allow=("auto",)),  # fmt: skip
-        threads="auto" if d.get("threads", dflt.threads) == "auto" else _integer(
-            d, "threads", path, 1, 1, 4096),  # fmt: skip
-        reorder_every="auto" if d.get("reorder_every", dflt.reorder_every) == "auto" else _integer(
-            d, "reorder_every", path, 0, 0, 10**6),  # fmt: skip
+        skin=_number(
+            d, "skin", path, dflt.skin, lo=0.0, lo_open=True, hi=RADIUS[1], allow=("auto",)
+        ),
+        threads="auto"
+        if d.get("threads", dflt.threads) == "auto"
+        else _integer(d, "threads", path, 1, 1, 4096),
+        reorder_every="auto"
+        if d.get("reorder_every", dflt.reorder_every) == "auto"
+        else _integer(d, "reorder_every", path, 0, 0, 10**6),
     )
 
 
@@ -723,26 +848,38 @@ def _contact(d: dict) -> ContactSettings:
     _check_keys(d, path, tuple(f.name for f in fields(ContactSettings)))
     dflt = ContactSettings()
     normal = _choice(d, "normal", path, tuple(NORMAL), dflt.normal)
-    stiffness = _number(d, "normal_stiffness", path, dflt.normal_stiffness, lo=0.0, lo_open=True,
-                        hi=MAX_STIFFNESS)  # fmt: skip
+    stiffness = _number(
+        d, "normal_stiffness", path, dflt.normal_stiffness, lo=0.0, lo_open=True, hi=MAX_STIFFNESS
+    )
     if normal == "hooke" and stiffness is None:
-        raise ScenarioError("contact.normal_stiffness", None,
-                            'required with normal = "hooke": the spring constant k_n in N/m')
+        raise ScenarioError(
+            "contact.normal_stiffness",
+            None,
+            'required with normal = "hooke": the spring constant k_n in N/m',
+        )
     if normal != "hooke" and stiffness is not None:
-        raise ScenarioError("contact.normal_stiffness", stiffness,
-                            f'is the stiffness of normal = "hooke"; normal = "{normal}" takes '
-                            "its stiffness from the materials: leave it out")  # fmt: skip
+        raise ScenarioError(
+            "contact.normal_stiffness",
+            stiffness,
+            f'is the stiffness of normal = "hooke"; normal = "{normal}" takes '
+            "its stiffness from the materials: leave it out",
+        )
     return ContactSettings(
         normal=normal,
         damping=_choice(d, "damping", path, ("auto", *DAMPING), dflt.damping),
         normal_stiffness=stiffness,
         tangential=_choice(d, "tangential", path, tuple(TANGENTIAL), dflt.tangential),
         rolling=_choice(d, "rolling", path, tuple(ROLLING), dflt.rolling),
-        coulomb_regularization=_number(d, "coulomb_regularization", path,
-                                       dflt.coulomb_regularization, lo=0.0,
-                                       lo_open=True, hi=10.0),  # fmt: skip
-        rolling_damping=_number(d, "rolling_damping", path, dflt.rolling_damping, lo=0.0,
-                                hi=10.0),  # fmt: skip
+        coulomb_regularization=_number(
+            d,
+            "coulomb_regularization",
+            path,
+            dflt.coulomb_regularization,
+            lo=0.0,
+            lo_open=True,
+            hi=10.0,
+        ),
+        rolling_damping=_number(d, "rolling_damping", path, dflt.rolling_damping, lo=0.0, hi=10.0),
     )
 
 
@@ -750,10 +887,14 @@ def _output(d: dict) -> OutputSettings:
     path = "output"
     _check_keys(d, path, tuple(f.name for f in fields(OutputSettings)))
     dflt = OutputSettings()
-    return OutputSettings(**{
-        key: _number(d, key, path, getattr(dflt, key), lo=0.0, lo_open=True, hi=MAX_TIME,
-                     allow=("auto",))
-        for key in ("frame_interval", "series_interval", "checkpoint_interval")})
+    return OutputSettings(
+        **{
+            key: _number(
+                d, key, path, getattr(dflt, key), lo=0.0, lo_open=True, hi=MAX_TIME, allow=("auto",)
+            )
+            for key in ("frame_interval", "series_interval", "checkpoint_interval")
+        }
+    )
 
 
 _MILL_KEYS = tuple(f.name for f in fields(MillSpec))
@@ -764,8 +905,11 @@ def _mill(d: dict, names: list[str]) -> MillSpec:
     _check_keys(d, path, _MILL_KEYS)
     diameter = _number(d, "diameter", path, lo=1e-3, hi=100.0)
     if ("speed_fraction" in d) == ("rpm" in d):
-        raise ScenarioError(path, {k: d.get(k) for k in ("speed_fraction", "rpm")},
-                            "give exactly one of speed_fraction (of critical) or rpm")  # fmt: skip
+        raise ScenarioError(
+            path,
+            {k: d.get(k) for k in ("speed_fraction", "rpm")},
+            "give exactly one of speed_fraction (of critical) or rpm",
+        )
     lifters = None
     if "lifters" in d:
         lp = "mill.lifters"
@@ -775,8 +919,7 @@ def _mill(d: dict, names: list[str]) -> MillSpec:
             count=_integer(ld, "count", lp, _dflt(Lifters, "count"), 1, 1000),
             height=_number(ld, "height", lp, lo=0.0, lo_open=True, hi=diameter),
             width=_number(ld, "width", lp, lo=0.0, lo_open=True, hi=diameter),
-            face_angle=_number(ld, "face_angle", lp, _dflt(Lifters, "face_angle"), lo=0.0,
-                               hi=80.0),  # fmt: skip
+            face_angle=_number(ld, "face_angle", lp, _dflt(Lifters, "face_angle"), lo=0.0, hi=80.0),
         )
     liner = None
     if "liner" in d:
@@ -786,38 +929,61 @@ def _mill(d: dict, names: list[str]) -> MillSpec:
         if not isinstance(raw, list):
             raise ScenarioError(f"{lp}.vertices", raw, "must be a list of [x, y] vertices")
         if len(raw) > MAX_VERTICES:
-            raise ScenarioError(f"{lp}.vertices", f"{len(raw)} vertices",
-                                f"a liner may have at most {MAX_VERTICES} vertices")
+            raise ScenarioError(
+                f"{lp}.vertices",
+                f"{len(raw)} vertices",
+                f"a liner may have at most {MAX_VERTICES} vertices",
+            )
         liner = [_pair(v, f"{lp}.vertices[{k}]") for k, v in enumerate(raw)]
         if len(liner) > 1 and liner[0] == liner[-1]:
             liner = liner[:-1]
         check_polygon(liner, f"{lp}.vertices")
         far = max(math.hypot(*v) for v in liner)
         if far > 0.5 * diameter * (1 + 1e-9):
-            raise ScenarioError(f"{lp}.vertices", [list(v) for v in liner],
-                                f"the liner reaches {far:g} m from the axis, outside the shell "
-                                f"radius {0.5 * diameter:g} m")  # fmt: skip
+            raise ScenarioError(
+                f"{lp}.vertices",
+                [list(v) for v in liner],
+                f"the liner reaches {far:g} m from the axis, outside the shell "
+                f"radius {0.5 * diameter:g} m",
+            )
     if lifters is not None and liner is not None:
-        raise ScenarioError("mill.liner", d["liner"],
-                            "give [mill.lifters] or [mill.liner], not both")
+        raise ScenarioError(
+            "mill.liner", d["liner"], "give [mill.lifters] or [mill.liner], not both"
+        )
     spec = MillSpec(
         diameter=diameter,
         material=_name(d, "material", path, names),
         speed_fraction=_number(d, "speed_fraction", path, None, lo=0.0, hi=10.0),
         rpm=_number(d, "rpm", path, None, lo=0.0, hi=1e5),
-        ramp_time=_number(d, "ramp_time", path, _dflt(MillSpec, "ramp_time"), lo=0.0,
-                          hi=MAX_TIME),  # fmt: skip
-        segments="auto" if d.get("segments", _dflt(MillSpec, "segments")) == "auto" else _integer(
-            d, "segments", path, 0, 8, MAX_SEGMENTS),  # fmt: skip
-        length=_number(d, "length", path, _dflt(MillSpec, "length"), lo=0.0, lo_open=True, hi=100.0,
-                       allow=("auto",)),  # fmt: skip
+        ramp_time=_number(d, "ramp_time", path, _dflt(MillSpec, "ramp_time"), lo=0.0, hi=MAX_TIME),
+        segments="auto"
+        if d.get("segments", _dflt(MillSpec, "segments")) == "auto"
+        else _integer(d, "segments", path, 0, 8, MAX_SEGMENTS),
+        length=_number(
+            d,
+            "length",
+            path,
+            _dflt(MillSpec, "length"),
+            lo=0.0,
+            lo_open=True,
+            hi=100.0,
+            allow=("auto",),
+        ),
         center=_vec2(d, "center", path, _dflt(MillSpec, "center")),
         lifters=lifters,
         liner=liner,
-        settle_time=_number(d, "settle_time", path, _dflt(MillSpec, "settle_time"), lo=0.0,
-                            lo_open=True, hi=1e3),  # fmt: skip
-        average_after=_number(d, "average_after", path, _dflt(MillSpec, "average_after"),
-                              lo=0.0, hi=MAX_TIME, allow=("auto",)),  # fmt: skip
+        settle_time=_number(
+            d, "settle_time", path, _dflt(MillSpec, "settle_time"), lo=0.0, lo_open=True, hi=1e3
+        ),
+        average_after=_number(
+            d,
+            "average_after",
+            path,
+            _dflt(MillSpec, "average_after"),
+            lo=0.0,
+            hi=MAX_TIME,
+            allow=("auto",),
+        ),
     )
     check_lifters(spec, "mill.lifters")
     return spec
@@ -827,39 +993,66 @@ def _charge(d: dict, path: str, names: list[str]) -> Charge:
     _check_keys(d, path, tuple(f.name for f in fields(Charge)))
     how = ("fill_fraction", "count", "mass", "voids_filling")
     if sum(k in d for k in how) != 1:
-        raise ScenarioError(path, {k: d.get(k) for k in how},
-                            "give exactly one of fill_fraction, count, mass or voids_filling")
+        raise ScenarioError(
+            path,
+            {k: d.get(k) for k in how},
+            "give exactly one of fill_fraction, count, mass or voids_filling",
+        )
     if ("diameters" in d) == ("diameter_range" in d):
-        raise ScenarioError(path, {k: d.get(k) for k in ("diameters", "diameter_range")},
-                            "give exactly one of diameters or diameter_range")  # fmt: skip
+        raise ScenarioError(
+            path,
+            {k: d.get(k) for k in ("diameters", "diameter_range")},
+            "give exactly one of diameters or diameter_range",
+        )
     diameters = fractions = drange = None
     if "diameters" in d:
         raw = d["diameters"]
-        if (not isinstance(raw, list) or not raw or
-                any(isinstance(x, bool) or not isinstance(x, int | float)
-                    or not 2 * RADIUS[0] <= x <= 2 * RADIUS[1] for x in raw)):  # fmt: skip
-            raise ScenarioError(f"{path}.diameters", raw,
-                                f"must be a list of diameters in [{_bound(2 * RADIUS[0])}, "
-                                f"{_bound(2 * RADIUS[1])}] m")  # fmt: skip
+        if (
+            not isinstance(raw, list)
+            or not raw
+            or any(
+                isinstance(x, bool)
+                or not isinstance(x, int | float)
+                or not 2 * RADIUS[0] <= x <= 2 * RADIUS[1]
+                for x in raw
+            )
+        ):
+            raise ScenarioError(
+                f"{path}.diameters",
+                raw,
+                f"must be a list of diameters in [{_bound(2 * RADIUS[0])}, "
+                f"{_bound(2 * RADIUS[1])}] m",
+            )
         diameters = [float(x) for x in raw]
         if "mass_fractions" in d:
             fr = d["mass_fractions"]
-            if (not isinstance(fr, list) or len(fr) != len(raw) or
-                    any(isinstance(x, bool) or not isinstance(x, int | float) or not x > 0
-                        for x in fr) or abs(sum(fr) - 1.0) > 1e-6):  # fmt: skip
-                raise ScenarioError(f"{path}.mass_fractions", fr,
-                                    f"must be {len(raw)} positive numbers adding up to 1, one "
-                                    "per diameter")  # fmt: skip
+            if (
+                not isinstance(fr, list)
+                or len(fr) != len(raw)
+                or any(
+                    isinstance(x, bool) or not isinstance(x, int | float) or not x > 0 for x in fr
+                )
+                or abs(sum(fr) - 1.0) > 1e-6
+            ):
+                raise ScenarioError(
+                    f"{path}.mass_fractions",
+                    fr,
+                    f"must be {len(raw)} positive numbers adding up to 1, one per diameter",
+                )
             fractions = [float(x) for x in fr]
     else:
         if "mass_fractions" in d:
-            raise ScenarioError(f"{path}.mass_fractions", d["mass_fractions"],
-                                "only with a list of diameters")  # fmt: skip
+            raise ScenarioError(
+                f"{path}.mass_fractions", d["mass_fractions"], "only with a list of diameters"
+            )
         drange = _pair(d["diameter_range"], f"{path}.diameter_range", 2 * RADIUS[1])
         if not 2 * RADIUS[0] <= drange[0] <= drange[1]:
-            raise ScenarioError(f"{path}.diameter_range", list(drange),
-                                f"must be [smallest, largest] in m with {_bound(2 * RADIUS[0])}"
-                                " ≤ smallest ≤ largest")  # fmt: skip
+            raise ScenarioError(
+                f"{path}.diameter_range",
+                list(drange),
+                f"must be [smallest, largest] in m with {_bound(2 * RADIUS[0])}"
+                " ≤ smallest ≤ largest",
+            )
     return Charge(
         material=_name(d, "material", path, names),
         fill_fraction=_number(d, "fill_fraction", path, None, lo=0.0, hi=1.0, lo_open=True),

@@ -82,16 +82,23 @@ def case_task(case: Case, out: str, cache: str | None, settled: dict | None = No
         try:
             summary = read_json(part / "summary.json")  # written by a run that failed
         except (OSError, ValueError):
-            summary = {"status": "failed", "error": str(exc),
-                       "wall_time_s": time.perf_counter() - t0}  # fmt: skip
+            summary = {
+                "status": "failed",
+                "error": str(exc),
+                "wall_time_s": time.perf_counter() - t0,
+            }
             write_json(part / "summary.json", summary)
     (part / "worker.pid").unlink()
     try:
         part.rename(final)
     except OSError:  # a run of the same case finished first (a worker thought lost)
         shutil.rmtree(part, ignore_errors=True)
-    return {"case": case.id, "status": summary.get("status"), "error": summary.get("error"),
-            "wall_time_s": summary.get("wall_time_s")}  # fmt: skip
+    return {
+        "case": case.id,
+        "status": summary.get("status"),
+        "error": summary.get("error"),
+        "wall_time_s": summary.get("wall_time_s"),
+    }
 
 
 def _settle_groups(cases: list[Case]) -> dict[str, tuple[dict, list[Case]]]:
@@ -117,12 +124,19 @@ def make_client(scheduler: str | None, workers: int | None):
         try:
             return Client(scheduler, timeout=10), None
         except (OSError, TimeoutError, ValueError) as exc:
-            raise ScenarioError("--scheduler", scheduler, f"no Dask scheduler answers there "
-                                                          f"({exc})") from None  # fmt: skip
+            raise ScenarioError(
+                "--scheduler", scheduler, f"no Dask scheduler answers there ({exc})"
+            ) from None
     n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address=None, silence_logs=50,
-                           env={"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"})  # fmt: skip
+    cluster = LocalCluster(
+        n_workers=n,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        silence_logs=50,
+        env={"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"},
+    )
     return Client(cluster), cluster
 
 
@@ -141,17 +155,20 @@ def check_scheduler(address: str) -> None:
         scheme, where = parse_address(address)
         host, port = parse_host_port(where)
     except (ValueError, TypeError) as exc:
-        raise ScenarioError("--scheduler", address, f"is not a scheduler's address ({exc}); "
-                                                    "give tcp://HOST:PORT") from None  # fmt: skip
+        raise ScenarioError(
+            "--scheduler", address, f"is not a scheduler's address ({exc}); give tcp://HOST:PORT"
+        ) from None
     if scheme not in SCHEMES or not host or not 0 < int(port) < 65536:
-        raise ScenarioError("--scheduler", address, "is not a scheduler's address; give "
-                                                    "tcp://HOST:PORT (or tls://)")  # fmt: skip
+        raise ScenarioError(
+            "--scheduler", address, "is not a scheduler's address; give tcp://HOST:PORT (or tls://)"
+        )
     try:
         socket.create_connection((host, int(port)), timeout=3).close()
     except OSError as exc:
         why = exc.strerror or exc
-        raise ScenarioError("--scheduler", address,
-                            f"no Dask scheduler answers there ({why})") from None
+        raise ScenarioError(
+            "--scheduler", address, f"no Dask scheduler answers there ({why})"
+        ) from None
 
 
 def check_workers(workers: int | None, scheduler: str | None) -> int | None:
@@ -164,19 +181,29 @@ def check_workers(workers: int | None, scheduler: str | None) -> int | None:
     if workers < 1:
         raise ScenarioError("--workers", workers, "must be an integer ≥ 1")
     if scheduler:
-        raise ScenarioError("--workers", workers,
-                            "sets the local cluster's workers; a --scheduler's has its own")
+        raise ScenarioError(
+            "--workers", workers, "sets the local cluster's workers; a --scheduler's has its own"
+        )
     cores = os.cpu_count() or 1
     if workers > cores:
-        print(f"millsim: warning: --workers = {workers} is more than the {cores} cores of "
-              f"this machine; starting {cores}", file=sys.stderr)  # fmt: skip
+        print(
+            f"millsim: warning: --workers = {workers} is more than the {cores} cores of "
+            f"this machine; starting {cores}",
+            file=sys.stderr,
+        )
         return cores
     return workers
 
 
-def run_sweep(sweep: Sweep | str | Path, out: str | Path, scheduler: str | None = None,
-              workers: int | None = None, progress: bool = True, cache: str | None = None,
-              figures: bool = True):
+def run_sweep(
+    sweep: Sweep | str | Path,
+    out: str | Path,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    cache: str | None = None,
+    figures: bool = True,
+):
     """Run every case of ``sweep`` not yet complete in ``out``, then write
     ``out/sweep.parquet`` and ``out/sweep.csv`` (and, for mills, ``power.png``,
     ``angles.png`` and ``regimes.png``: ``viz.sweep``); returns the table (pandas).
@@ -210,8 +237,9 @@ def run_sweep(sweep: Sweep | str | Path, out: str | Path, scheduler: str | None 
     return table
 
 
-def _run_cases(sweep: Sweep, out: Path, todo: list[Case], client, cache: str | None,
-               progress: bool):  # fmt: skip
+def _run_cases(
+    sweep: Sweep, out: Path, todo: list[Case], client, cache: str | None, progress: bool
+):
     """Submit ``todo`` (each after its charge's settling), follow them, write the table."""
     from dask.distributed import as_completed
 
@@ -223,14 +251,15 @@ def _run_cases(sweep: Sweep, out: Path, todo: list[Case], client, cache: str | N
             bar(done, total)
         try:
             groups = _settle_groups(todo)
-            settled = {key: client.submit(settle_task, scn, cache, key=f"settle-{key}",
-                                          pure=False) for key, (scn, _) in groups.items()}
+            settled = {
+                key: client.submit(settle_task, scn, cache, key=f"settle-{key}", pure=False)
+                for key, (scn, _) in groups.items()
+            }
             group_of = {c.id: k for k, (_, cs) in groups.items() for c in cs}
             futures = {}
             for c in todo:
                 dep = settled.get(group_of.get(c.id))
-                futures[client.submit(case_task, c, str(out), cache, dep, key=c.id,
-                                      pure=False)] = c  # fmt: skip
+                futures[client.submit(case_task, c, str(out), cache, dep, key=c.id, pure=False)] = c
             for fut in as_completed(futures):
                 c = futures[fut]
                 try:
@@ -268,9 +297,14 @@ def stats(sweep: Sweep, table):
     from millsim.stats import over_replicas
 
     ok = table[table["status"] == "ok"]
-    metrics = [c for c in table.columns if c not in _BOOKKEEPING and c not in sweep.keys
-               and pd.api.types.is_numeric_dtype(table[c])
-               and not pd.api.types.is_bool_dtype(table[c])]  # fmt: skip
+    metrics = [
+        c
+        for c in table.columns
+        if c not in _BOOKKEEPING
+        and c not in sweep.keys
+        and pd.api.types.is_numeric_dtype(table[c])
+        and not pd.api.types.is_bool_dtype(table[c])
+    ]
     keys = [k for k in sweep.keys if k != "simulation.seed"]  # (a grid of seeds: replicas)
     groups: dict[str, tuple[dict, list[int]]] = {}
     for c in sweep.cases:
@@ -302,16 +336,21 @@ def collect(sweep: Sweep, out: Path, errors: dict[str, str] | None = None):
         row["error"] = s.get("error") if s else (errors or {}).get(c.id)
         row["wall_time_s"] = s.get("wall_time_s")
         for k, v in s.items():
-            if k not in _NOT_METRICS and k not in row and (v is None or isinstance(
-                    v, int | float | str | bool)):  # fmt: skip
+            if (
+                k not in _NOT_METRICS
+                and k not in row
+                and (v is None or isinstance(v, int | float | str | bool))
+            ):
                 row[k] = v
         rows.append(row)
     return pd.DataFrame(rows)
 
 
 def _write_table(table, out: Path, stem: str = "sweep") -> None:
-    for name, write in ((f"{stem}.parquet", lambda p: table.to_parquet(p, index=False)),
-                        (f"{stem}.csv", lambda p: table.to_csv(p, index=False))):  # fmt: skip
+    for name, write in (
+        (f"{stem}.parquet", lambda p: table.to_parquet(p, index=False)),
+        (f"{stem}.csv", lambda p: table.to_csv(p, index=False)),
+    ):
         tmp = out / f".{name}.part"
         write(tmp)
         os.replace(tmp, out / name)
@@ -325,8 +364,9 @@ def load(directory: str | Path, stem: str = "sweep"):
 
     path = Path(directory) / f"{stem}.parquet"
     if not path.is_file():
-        raise ResultsError(f"{directory}: no {stem}.parquet here; give the --out folder of "
-                           "millsim sweep")  # fmt: skip
+        raise ResultsError(
+            f"{directory}: no {stem}.parquet here; give the --out folder of millsim sweep"
+        )
     try:
         return pd.read_parquet(path)
     except (OSError, ValueError) as exc:
@@ -336,5 +376,3 @@ def load(directory: str | Path, stem: str = "sweep"):
 def load_stats(directory: str | Path):
     """The seeds' aggregate of a sweep folder (``DIR/sweep_stats.parquet``, ``stats``)."""
     return load(directory, "sweep_stats")
-
-

@@ -67,9 +67,12 @@ def set_key(d: dict, dotted: str, value: Any, where: str) -> None:
         here = ".".join(parts[: k + 1])
         if isinstance(node, list):
             if not part.isdigit() or int(part) >= len(node):
-                raise ScenarioError(f"{where}.{dotted}", value,
-                                    f"{'.'.join(parts[:k]) or 'the list'} has {len(node)} "
-                                    f"entries; '{part}' is not one of 0 to {len(node) - 1}")
+                raise ScenarioError(
+                    f"{where}.{dotted}",
+                    value,
+                    f"{'.'.join(parts[:k]) or 'the list'} has {len(node)} "
+                    f"entries; '{part}' is not one of 0 to {len(node) - 1}",
+                )
             if last:
                 node[int(part)] = value
             else:
@@ -78,8 +81,9 @@ def set_key(d: dict, dotted: str, value: Any, where: str) -> None:
             if last:
                 node[part] = value
             elif part not in node and parts[k + 1].isdigit():
-                raise ScenarioError(f"{where}.{dotted}", value,
-                                    f"the base has no [[{here}]] entries to index")
+                raise ScenarioError(
+                    f"{where}.{dotted}", value, f"the base has no [[{here}]] entries to index"
+                )
             else:
                 node = node.setdefault(part, {})
         else:
@@ -111,15 +115,22 @@ def expand(data: dict, root: Path, path: Path | None = None) -> Sweep:
             with base_path.open("rb") as fh:
                 base = tomllib.load(fh)
         except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise ScenarioError("base", data["base"], f"cannot read {base_path} as a scenario "
-                                                      f"({exc})") from None  # fmt: skip
+            raise ScenarioError(
+                "base", data["base"], f"cannot read {base_path} as a scenario ({exc})"
+            ) from None
     if not isinstance(base, dict):
-        raise ScenarioError("base", base, "give a scenario file (a path relative to the sweep "
-                                          "file) or a [base] table")  # fmt: skip
+        raise ScenarioError(
+            "base",
+            base,
+            "give a scenario file (a path relative to the sweep file) or a [base] table",
+        )
     seeds = data.get("seeds")
-    if seeds is not None and (not isinstance(seeds, list) or not seeds or not all(
-            isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)
-            or len(set(seeds)) != len(seeds)):  # fmt: skip
+    if seeds is not None and (
+        not isinstance(seeds, list)
+        or not seeds
+        or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)
+        or len(set(seeds)) != len(seeds)
+    ):
         raise ScenarioError("seeds", seeds, "must be a list of distinct integers ≥ 0")
     common = _table(data, "set", "sweep")
     grid = _table(data, "grid", "sweep")
@@ -128,25 +139,36 @@ def expand(data: dict, root: Path, path: Path | None = None) -> Sweep:
             raise ScenarioError(f"grid.{key}", values, "must be a non-empty list of values")
     listed = data.get("cases", [])
     if not isinstance(listed, list) or not all(isinstance(c, dict) and c for c in listed):
-        raise ScenarioError("cases", listed, "must be an array of tables [[cases]], each "
-                                             "setting at least one key")  # fmt: skip
+        raise ScenarioError(
+            "cases", listed, "must be an array of tables [[cases]], each setting at least one key"
+        )
     for key, values in grid.items():
         for a, b in itertools.combinations(values, 2):
             if _canonical(a) == _canonical(b):
-                raise ScenarioError(f"grid.{key}", values,
-                                    f"gives {a!r} and {b!r}, one value twice; give each once")
+                raise ScenarioError(
+                    f"grid.{key}", values, f"gives {a!r} and {b!r}, one value twice; give each once"
+                )
     keys = list(grid)
     for c in listed:
         keys += [k for k in c if k not in keys]
     if seeds is not None:
-        for where, table in (("set", common), ("grid", grid),
-                             *((f"cases[{k}]", c) for k, c in enumerate(listed))):  # fmt: skip
+        for where, table in (
+            ("set", common),
+            ("grid", grid),
+            *((f"cases[{k}]", c) for k, c in enumerate(listed)),
+        ):
             if "simulation.seed" in table:
-                raise ScenarioError(f"{where}.simulation.seed", table["simulation.seed"],
-                                    "is set by the sweep's seeds (every case runs once per "
-                                    "seed); give the seeds there, or drop seeds")  # fmt: skip
-    points = [dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())
-              ] if grid else []  # fmt: skip
+                raise ScenarioError(
+                    f"{where}.simulation.seed",
+                    table["simulation.seed"],
+                    "is set by the sweep's seeds (every case runs once per "
+                    "seed); give the seeds there, or drop seeds",
+                )
+    points = (
+        [dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())]
+        if grid
+        else []
+    )
     points += [dict(c) for c in listed]
     if not points:
         points = [{}]  # a sweep of the base alone (over seeds)
@@ -161,21 +183,31 @@ def expand(data: dict, root: Path, path: Path | None = None) -> Sweep:
                 set_key(scn, key, value, f"case {len(cases)}")
             if seed is not None:
                 scn.setdefault("simulation", {})["seed"] = seed
-            case = Case(len(cases), params, int(scn.get("simulation", {}).get("seed", 0))
-                        if isinstance(scn.get("simulation", {}), dict) else 0, scn)  # fmt: skip
+            case = Case(
+                len(cases),
+                params,
+                int(scn.get("simulation", {}).get("seed", 0))
+                if isinstance(scn.get("simulation", {}), dict)
+                else 0,
+                scn,
+            )
             try:
                 Scenario.from_dict(scn)
             except ScenarioError as err:
-                raise ScenarioError(f"case {case.index} ({_show(params)}) {err.key}", err.value,
-                                    err.allowed) from None  # fmt: skip
+                raise ScenarioError(
+                    f"case {case.index} ({_show(params)}) {err.key}", err.value, err.allowed
+                ) from None
             cases.append(case)
     seen: dict[str, Case] = {}
     for c in cases:  # (1 and 1.0 are one value: canonical JSON, integral floats as ints)
         text = json.dumps(_canonical(c.scenario), sort_keys=True, default=str)
         if text in seen:
-            raise ScenarioError(f"case {c.index}", _show(c.params),
-                                f"is the same scenario as case {seen[text].index} "
-                                f"({_show(seen[text].params)}): same parameters and seed")
+            raise ScenarioError(
+                f"case {c.index}",
+                _show(c.params),
+                f"is the same scenario as case {seen[text].index} "
+                f"({_show(seen[text].params)}): same parameters and seed",
+            )
         seen[text] = c
     return Sweep(base, keys, cases, path)
 

@@ -15,20 +15,24 @@ from millsim.results import load  # noqa: E402
 from millsim.viz.plot import draw_frame, material_legend  # noqa: E402
 
 
-def render_frames(run_dir: str | Path, size_px: int = 480, stride: int = 1, progress=None,
-                  color_by: str = "speed"):  # fmt: skip
+def render_frames(
+    run_dir: str | Path, size_px: int = 480, stride: int = 1, progress=None, color_by: str = "speed"
+):
     """Yield RGB images (H, W, 3) uint8 of the frames, particles coloured by speed (one
     scale for all frames), size or material (by name, with a legend of names)."""
     res = load(run_dir)
     frames = list(range(0, len(res.frames), stride))
     vmax = None
     if color_by == "speed":
-        vmax = max(float(np.hypot(*res.frames[k].velocities.T).max(initial=0.0))
-                   for k in frames) or 1.0  # fmt: skip
+        vmax = (
+            max(float(np.hypot(*res.frames[k].velocities.T).max(initial=0.0)) for k in frames)
+            or 1.0
+        )
     elif color_by == "size":
         vmax = max(float(2 * res.frames[k].radii.max(initial=0.0)) for k in frames) or 1.0
-    present = {m for k in frames for m in res.frames[k].materials} if color_by == "material" \
-        else set()  # fmt: skip
+    present = (
+        {m for k in frames for m in res.frames[k].materials} if color_by == "material" else set()
+    )
     dpi = 100
     for n, k in enumerate(frames):
         fr = res.frames[k]
@@ -46,9 +50,15 @@ def render_frames(run_dir: str | Path, size_px: int = 480, stride: int = 1, prog
         yield img
 
 
-def animate(run_dir: str | Path, out: str | Path | None = None, fps: int = 20,
-            size_px: int = 480, stride: int = 1, progress=None,
-            color_by: str = "speed") -> Path:  # fmt: skip
+def animate(
+    run_dir: str | Path,
+    out: str | Path | None = None,
+    fps: int = 20,
+    size_px: int = 480,
+    stride: int = 1,
+    progress=None,
+    color_by: str = "speed",
+) -> Path:
     """Write the animation; MP4 unless ``out`` ends in .gif or no encoder is found."""
     import imageio.v2 as imageio
 
@@ -61,8 +71,14 @@ def animate(run_dir: str | Path, out: str | Path | None = None, fps: int = 20,
             # even frame size for yuv420p
             h, w = images[0].shape[:2]
             images = [im[: h - h % 2, : w - w % 2] for im in images]
-            imageio.mimwrite(out, images, fps=fps, codec="libx264", macro_block_size=1,
-                             output_params=["-pix_fmt", "yuv420p"])  # fmt: skip
+            imageio.mimwrite(
+                out,
+                images,
+                fps=fps,
+                codec="libx264",
+                macro_block_size=1,
+                output_params=["-pix_fmt", "yuv420p"],
+            )
             return out
         except (ImportError, OSError, RuntimeError):
             out = out.with_suffix(".gif")

@@ -35,9 +35,17 @@ def draw_frame(ax, res: Results, frame: Frame, color_by: str = "speed", vmax: fl
         values = 2 * frame.radii
         cmap = "plasma"
     d = 2 * frame.radii
-    coll = EllipseCollection(d, d, np.zeros_like(d), units="xy", offsets=frame.positions,
-                             offset_transform=ax.transData, cmap=cmap, edgecolors="k",
-                             linewidths=0.2)  # fmt: skip
+    coll = EllipseCollection(
+        d,
+        d,
+        np.zeros_like(d),
+        units="xy",
+        offsets=frame.positions,
+        offset_transform=ax.transData,
+        cmap=cmap,
+        edgecolors="k",
+        linewidths=0.2,
+    )
     if values is None:
         coll.set_facecolors([colors[m] for m in frame.materials])
     else:
@@ -75,14 +83,18 @@ def material_legend(ax, res: Results, present) -> None:
     from matplotlib.patches import Patch
 
     colors = material_colors(res)
-    handles = [Patch(facecolor=colors[n], edgecolor="k", linewidth=0.3, label=n)
-               for n in colors if n in set(present)]  # fmt: skip
+    handles = [
+        Patch(facecolor=colors[n], edgecolor="k", linewidth=0.3, label=n)
+        for n in colors
+        if n in set(present)
+    ]
     if handles:
         ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.8)
 
 
-def snapshot(directory: str | Path, out: str | Path, frame: int = -1,
-             color_by: str = "speed") -> Path:  # fmt: skip
+def snapshot(
+    directory: str | Path, out: str | Path, frame: int = -1, color_by: str = "speed"
+) -> Path:
     """One frame of a run as a PNG, with time, speed and power in the title."""
     res = load(directory)
     fr = res.frames[frame]
@@ -90,8 +102,10 @@ def snapshot(directory: str | Path, out: str | Path, frame: int = -1,
     coll = draw_frame(ax, res, fr, color_by)
     title = f"t = {fr.time:.3f} s"
     if res.summary.get("speed_fraction") is not None:
-        title += (f", {format_value(res.summary['speed_fraction'], '.0f', 100)} % critical, "
-                  f"P = {format_value(res.summary.get('power_W'), '.1f')} W")  # fmt: skip
+        title += (
+            f", {format_value(res.summary['speed_fraction'], '.0f', 100)} % critical, "
+            f"P = {format_value(res.summary.get('power_W'), '.1f')} W"
+        )
     ax.set_title(title, fontsize=9)
     if color_by == "material":
         material_legend(ax, res, fr.materials)
@@ -116,13 +130,17 @@ def regimes_figure(directories: list[str | Path], out: str | Path) -> Path:
         s = r.summary
         coll = draw_frame(ax, r, r.frames[-1], "speed", vmax)
         f = format_value
-        ax.set_title(f"{f(s.get('speed_fraction'), '.0f', 100)} % of critical — "
-                     f"{s.get('regime') or '–'}", fontsize=10)  # fmt: skip
-        ax.set_xlabel(f"P = {f(s.get('power_W'), '.1f')} W ({f(s.get('power_W_per_m'), '.0f')}"
-                      f" W/m), shoulder {format_angle(s.get('shoulder_angle_deg'))}, "
-                      f"toe {format_angle(s.get('toe_angle_deg'))}\n"
-                      f"in flight {f(s.get('fraction_in_flight'), '.0f', 100)} %",
-                      fontsize=8)  # fmt: skip
+        ax.set_title(
+            f"{f(s.get('speed_fraction'), '.0f', 100)} % of critical — {s.get('regime') or '–'}",
+            fontsize=10,
+        )
+        ax.set_xlabel(
+            f"P = {f(s.get('power_W'), '.1f')} W ({f(s.get('power_W_per_m'), '.0f')}"
+            f" W/m), shoulder {format_angle(s.get('shoulder_angle_deg'))}, "
+            f"toe {format_angle(s.get('toe_angle_deg'))}\n"
+            f"in flight {f(s.get('fraction_in_flight'), '.0f', 100)} %",
+            fontsize=8,
+        )
     fig.colorbar(coll, ax=list(axes), shrink=0.6, label="speed [m/s]")
     out = Path(out)
     fig.savefig(out, dpi=110, bbox_inches="tight")
@@ -132,6 +150,7 @@ def regimes_figure(directories: list[str | Path], out: str | Path) -> Path:
 
 def scan_plot(rows: list[dict], out: str | Path) -> Path:
     """Power and charge angles against speed fraction."""
+
     def col(key: str) -> np.ndarray:  # (undefined values, None in the summary: gaps)
         return np.array([np.nan if r[key] is None else r[key] for r in rows], float)
 
@@ -149,8 +168,13 @@ def scan_plot(rows: list[dict], out: str | Path) -> Path:
     for r, p in zip(rows, phi, strict=True):
         if r["regime"] is None or r["power_W_per_m"] is None:
             continue
-        a1.annotate(r["regime"][:4], (100 * p, r["power_W_per_m"]), fontsize=7,
-                    textcoords="offset points", xytext=(0, 5))  # fmt: skip
+        a1.annotate(
+            r["regime"][:4],
+            (100 * p, r["power_W_per_m"]),
+            fontsize=7,
+            textcoords="offset points",
+            xytext=(0, 5),
+        )
     out = Path(out)
     fig.savefig(out, dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -168,12 +192,17 @@ def time_series(res: Results, out: str | Path) -> Path:
     """Power and torque (mill), kinetic energy, fraction in flight against time."""
     s = res.series
     t = s["time"]
-    panels = [k for k in ("power_W", "torque_Nm", "kinetic_energy_J", "fraction_in_flight")
-              if k in s]  # fmt: skip
+    panels = [
+        k for k in ("power_W", "torque_Nm", "kinetic_energy_J", "fraction_in_flight") if k in s
+    ]
     fig, axes = plt.subplots(len(panels), 1, figsize=(7, 2.0 * len(panels)), sharex=True)
     axes = np.atleast_1d(axes)
-    labels = {"power_W": "power [W]", "torque_Nm": "torque [N m]",
-              "kinetic_energy_J": "kinetic energy [J]", "fraction_in_flight": "in flight [-]"}
+    labels = {
+        "power_W": "power [W]",
+        "torque_Nm": "torque [N m]",
+        "kinetic_energy_J": "kinetic energy [J]",
+        "fraction_in_flight": "in flight [-]",
+    }
     for ax, k in zip(axes, panels, strict=True):
         ax.plot(t, s[k], lw=0.8)
         if k == "torque_Nm" and "mgx_Nm" in s:
@@ -193,8 +222,12 @@ def energy_balance(res: Results, out: str | Path) -> Path:
     fig, ax = plt.subplots(figsize=(7, 3.5))
     ax.plot(t, s["wall_work_J"], "k", lw=1.5, label="work of the walls")
     parts = [de, s["dissipated_normal_J"], s["dissipated_tangential_J"], s["dissipated_rolling_J"]]
-    ax.stackplot(t, *parts, alpha=0.6, labels=["Δ(kinetic+potential+elastic)", "normal damping",
-                                               "tangential", "rolling"])  # fmt: skip
+    ax.stackplot(
+        t,
+        *parts,
+        alpha=0.6,
+        labels=["Δ(kinetic+potential+elastic)", "normal damping", "tangential", "rolling"],
+    )
     ax.set_xlabel("time [s]")
     ax.set_ylabel("energy [J]")
     ax.legend(fontsize=7, loc="upper left")
@@ -209,8 +242,10 @@ def collision_spectrum(res: Results, out: str | Path) -> Path:
     mid = np.sqrt(edges[1:] * edges[:-1])
     fig, ax = plt.subplots(figsize=(6, 3.5))
     xs, ys = [], []
-    for key, label in (("particle_particle", "particle–particle"),
-                       ("particle_wall", "particle–wall")):  # fmt: skip
+    for key, label in (
+        ("particle_particle", "particle–particle"),
+        ("particle_wall", "particle–wall"),
+    ):
         dens = c[key] / np.log10(edges[1:] / edges[:-1])
         ok = dens > 0
         ax.loglog(mid[ok], dens[ok], "o-", ms=3, label=label)
@@ -250,8 +285,9 @@ def wear_profile(res: Results, out: str | Path) -> Path:
     return _save(fig, out)
 
 
-def average_field(res: Results, out: str | Path, start: float | None = None,
-                  cells: int = 20) -> Path:  # fmt: skip
+def average_field(
+    res: Results, out: str | Path, start: float | None = None, cells: int = 20
+) -> Path:
     """Time-averaged occupancy (area fraction) and mean velocity of the charge on a grid
     fixed in the mill's (lab) frame, over the frames from ``start`` [s]."""
     start = (res.summary.get("average_from_s") or 0.0) if start is None else start
@@ -278,15 +314,29 @@ def average_field(res: Results, out: str | Path, start: float | None = None,
     with np.errstate(invalid="ignore", divide="ignore"):
         vx, vy = vx / cnt, vy / cnt
     fig, ax = plt.subplots(figsize=(5.5, 5))
-    im = ax.imshow(occ, origin="lower", extent=(lo[0], lo[0] + nx * h, lo[1], lo[1] + ny * h),
-                   cmap="Greys", vmin=0, vmax=max(float(occ.max()), 1e-9))  # fmt: skip
+    im = ax.imshow(
+        occ,
+        origin="lower",
+        extent=(lo[0], lo[0] + nx * h, lo[1], lo[1] + ny * h),
+        cmap="Greys",
+        vmin=0,
+        vmax=max(float(occ.max()), 1e-9),
+    )
     xs = lo[0] + (np.arange(nx) + 0.5) * h
     ys = lo[1] + (np.arange(ny) + 0.5) * h
     xx, yy = np.meshgrid(xs, ys)
     ok = cnt > 0
-    ax.quiver(xx[ok], yy[ok], vx[ok], vy[ok], color="C0", scale_units="xy", angles="xy",
-              scale=max(float(np.hypot(vx[ok], vy[ok]).max(initial=0.0)), 1e-9) / h,
-              width=0.003)  # fmt: skip
+    ax.quiver(
+        xx[ok],
+        yy[ok],
+        vx[ok],
+        vy[ok],
+        color="C0",
+        scale_units="xy",
+        angles="xy",
+        scale=max(float(np.hypot(vx[ok], vy[ok]).max(initial=0.0)), 1e-9) / h,
+        width=0.003,
+    )
     v = np.vstack([allv, allv[:1]])
     ax.plot(v[:, 0], v[:, 1], color="0.3", lw=0.8)
     for key, col in (("shoulder_angle_deg", "C3"), ("toe_angle_deg", "C2")):
@@ -299,8 +349,9 @@ def average_field(res: Results, out: str | Path, start: float | None = None,
     if res.summary.get("shoulder_angle_deg") is not None:
         ax.legend(fontsize=7, loc="upper left")
     ax.set_aspect("equal")
-    ax.set_title(f"occupancy and mean velocity, {len(frames)} frames from t = {start:.2f} s",
-                 fontsize=8)  # fmt: skip
+    ax.set_title(
+        f"occupancy and mean velocity, {len(frames)} frames from t = {start:.2f} s", fontsize=8
+    )
     fig.colorbar(im, ax=ax, shrink=0.7, label="area fraction")
     return _save(fig, out)
 
@@ -348,8 +399,13 @@ def size_distribution(res: Results, out: str | Path, times: int = 4) -> Path:
         order = np.argsort(d)
         size = np.concatenate([[dmin], d[order]])
         cum = np.concatenate([[fines], fines + np.cumsum(w[order])]) / (w.sum() + fines)
-        ax.step(size * 1e3, 100 * cum, where="post", color=cmap(n / max(len(picks) - 1, 1)),
-                label=f"t = {fr.time:.2f} s")  # fmt: skip
+        ax.step(
+            size * 1e3,
+            100 * cum,
+            where="post",
+            color=cmap(n / max(len(picks) - 1, 1)),
+            label=f"t = {fr.time:.2f} s",
+        )
     ax.set_xscale("log")
     _mm_ticks(ax)
     ax.set_xlabel("size [mm]")
@@ -377,8 +433,11 @@ def top_size_kinetics(res: Results, out: str | Path) -> tuple[Path, float]:
         left.append(float(w[d >= top].sum()))
     t, left = np.asarray(t), np.asarray(left) / max(left[0], 1e-300)
     ok = left > 0
-    rate = -float(np.sum(t[ok] * np.log(left[ok])) / np.sum(t[ok] ** 2)) if np.any(t[ok] > 0) \
-        else math.nan  # fmt: skip
+    rate = (
+        -float(np.sum(t[ok] * np.log(left[ok])) / np.sum(t[ok] ** 2))
+        if np.any(t[ok] > 0)
+        else math.nan
+    )
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.semilogy(t, left, "o-", ms=3, label="simulated")
     if math.isfinite(rate):

@@ -37,33 +37,101 @@ _BYTES_PER_PARTICLE = 9  # x, y, radius: 2 bytes each; speed, material, damage: 
 def _img(path: Path, alt: str) -> str:
     data = base64.b64encode(path.read_bytes()).decode("ascii")
     mime = "image/gif" if path.suffix == ".gif" else "image/png"
-    return f'<figure><img alt="{html.escape(alt)}" src="data:{mime};base64,{data}">' \
-           f"<figcaption>{html.escape(alt)}</figcaption></figure>\n"  # fmt: skip
+    return (
+        f'<figure><img alt="{html.escape(alt)}" src="data:{mime};base64,{data}">'
+        f"<figcaption>{html.escape(alt)}</figcaption></figure>\n"
+    )
 
 
 # ------------------------------------------------------------------ the summary, for people
 # (suffix of a summary key → its unit), longest first
-_UNITS = [("_kWh_per_t", "kWh/t"), ("_kg_m3", "kg/m³"), ("_W_per_m", "W/m"), ("_m_s", "m/s"),
-          ("_J_per_kg", "J/kg"), ("_per_s", "1/s"), ("_per_min", "1/min"),
-          ("_rad_s", "rad/s"), ("_deg", "°"), ("_Nm", "N m"), ("_kg", "kg"), ("_W", "W"),
-          ("_J", "J"), ("_s", "s"), ("_m", "m"), ("_rpm", "rpm")]  # fmt: skip
+_UNITS = [
+    ("_kWh_per_t", "kWh/t"),
+    ("_kg_m3", "kg/m³"),
+    ("_W_per_m", "W/m"),
+    ("_m_s", "m/s"),
+    ("_J_per_kg", "J/kg"),
+    ("_per_s", "1/s"),
+    ("_per_min", "1/min"),
+    ("_rad_s", "rad/s"),
+    ("_deg", "°"),
+    ("_Nm", "N m"),
+    ("_kg", "kg"),
+    ("_W", "W"),
+    ("_J", "J"),
+    ("_s", "s"),
+    ("_m", "m"),
+    ("_rpm", "rpm"),
+]
 _GROUPS = [
-    ("Run", ("status", "error", "integrator", "dt", "steps", "time_s", "n_particles",
-             "mean_iterations", "max_iterations", "unconverged_steps", "rebuilds",
-             "wall_time_s", "particle_steps_per_s", "contact_time_s", "shortest_contact",
-             "expected_speed_m_s", "skin_m", "event_time_s", "kinetic_energy_J",
-             "warnings")),
-    ("Mill", ("diameter_m", "fill_fraction", "bulk_density_kg_m3", "speed_fraction",
-              "omega_rad_s", "rpm", "critical_rpm", "charge_mass_kg", "slice_length_m",
-              "average_from_s", "torque_Nm", "power_W", "power_W_per_m", "mgx_Nm",
-              "angular_momentum_rate_Nm", "com_offset_ratio", "shoulder_angle_deg",
-              "toe_angle_deg", "top_to_bottom_occupancy", "fraction_in_flight", "regime",
-              "collisions_particle_particle", "collisions_particle_wall", "settled_charge",
-              "power_W_independent")),
-    ("Energy books", ("shell_work_J", "wall_work_J", "energy_change_J", "dissipated_J",
-                      "energy_balance_error", "breakage_growth_energy_J",
-                      "breakage_removed_energy_J")),
-]  # fmt: skip
+    (
+        "Run",
+        (
+            "status",
+            "error",
+            "integrator",
+            "dt",
+            "steps",
+            "time_s",
+            "n_particles",
+            "mean_iterations",
+            "max_iterations",
+            "unconverged_steps",
+            "rebuilds",
+            "wall_time_s",
+            "particle_steps_per_s",
+            "contact_time_s",
+            "shortest_contact",
+            "expected_speed_m_s",
+            "skin_m",
+            "event_time_s",
+            "kinetic_energy_J",
+            "warnings",
+        ),
+    ),
+    (
+        "Mill",
+        (
+            "diameter_m",
+            "fill_fraction",
+            "bulk_density_kg_m3",
+            "speed_fraction",
+            "omega_rad_s",
+            "rpm",
+            "critical_rpm",
+            "charge_mass_kg",
+            "slice_length_m",
+            "average_from_s",
+            "torque_Nm",
+            "power_W",
+            "power_W_per_m",
+            "mgx_Nm",
+            "angular_momentum_rate_Nm",
+            "com_offset_ratio",
+            "shoulder_angle_deg",
+            "toe_angle_deg",
+            "top_to_bottom_occupancy",
+            "fraction_in_flight",
+            "regime",
+            "collisions_particle_particle",
+            "collisions_particle_wall",
+            "settled_charge",
+            "power_W_independent",
+        ),
+    ),
+    (
+        "Energy books",
+        (
+            "shell_work_J",
+            "wall_work_J",
+            "energy_change_J",
+            "dissipated_J",
+            "energy_balance_error",
+            "breakage_growth_energy_J",
+            "breakage_removed_energy_J",
+        ),
+    ),
+]
 
 
 def unit_of(key: str) -> str:
@@ -90,8 +158,7 @@ def _fmt(v) -> str:
 
 def _no_paths(v):
     """A value with any machine path cut to its last part (a report is sent on)."""
-    if isinstance(v, str) and (v.startswith("/") or (len(v) > 2 and v[1] == ":")) \
-            and os.sep in v:  # fmt: skip
+    if isinstance(v, str) and (v.startswith("/") or (len(v) > 2 and v[1] == ":")) and os.sep in v:
         return Path(v).name
     return v
 
@@ -102,8 +169,23 @@ def summary_tables(summary: dict) -> str:
     keys = [k for k in summary if not k.endswith("_stderr") and k != "undefined"]
     placed: set[str] = set()
     out = []
-    ore = [k for k in keys if k.startswith(("breakage", "ore_", "fines", "f80", "p80", "p50",
-                                            "specific_energy", "energy_per_fines", "bond_"))]
+    ore = [
+        k
+        for k in keys
+        if k.startswith(
+            (
+                "breakage",
+                "ore_",
+                "fines",
+                "f80",
+                "p80",
+                "p50",
+                "specific_energy",
+                "energy_per_fines",
+                "bond_",
+            )
+        )
+    ]
     groups = [(name, [k for k in members if k in summary]) for name, members in _GROUPS]
     groups.append(("Ore", [k for k in ore if k not in {m for _, g in groups for m in g}]))
     for _, members in groups:
@@ -117,14 +199,17 @@ def summary_tables(summary: dict) -> str:
         for k in members:
             v = _no_paths(summary[k])
             se = summary.get(f"{k}_stderr")
-            text = _fmt(v) + (f" ± {se:.3g}" if isinstance(se, float) and math.isfinite(se)
-                              else "")  # fmt: skip
+            text = _fmt(v) + (f" ± {se:.3g}" if isinstance(se, float) and math.isfinite(se) else "")
             why = undefined.get(k) if v is None else None
-            rows.append(f"<tr><td>{html.escape(k)}</td><td>{html.escape(text)}"
-                        f"{f' <small>({html.escape(why)})</small>' if why else ''}</td>"
-                        f"<td>{html.escape(unit_of(k))}</td></tr>")  # fmt: skip
-        out.append(f"<h3>{name}</h3><table class='summary'><tr><th>key</th><th>value</th>"
-                   f"<th>unit</th></tr>{''.join(rows)}</table>")  # fmt: skip
+            rows.append(
+                f"<tr><td>{html.escape(k)}</td><td>{html.escape(text)}"
+                f"{f' <small>({html.escape(why)})</small>' if why else ''}</td>"
+                f"<td>{html.escape(unit_of(k))}</td></tr>"
+            )
+        out.append(
+            f"<h3>{name}</h3><table class='summary'><tr><th>key</th><th>value</th>"
+            f"<th>unit</th></tr>{''.join(rows)}</table>"
+        )
     return "\n".join(out)
 
 
@@ -159,40 +244,72 @@ def headline(res: Results) -> str:
     if res.mill:
         mill = scn["mill"]
         lifters = (mill.get("lifters") or {}).get("count", 0)
-        shell = f"{lifters} lifters" if lifters else ("a liner" if mill.get("liner") else
-                                                      "a smooth shell")  # fmt: skip
-        sentence = (f"A mill of {mill['diameter']:.3g} m with {shell} at "
-                    f"{_pm(s, 'speed_fraction', '.0f', 100)} % of critical "
-                    f"({s.get('rpm', math.nan):.1f} rpm), filled to J = "
-                    f"{s.get('fill_fraction', math.nan):.2f} with {what}, for "
-                    f"{s.get('time_s', math.nan):.3g} s of rotation.")  # fmt: skip
+        shell = (
+            f"{lifters} lifters"
+            if lifters
+            else ("a liner" if mill.get("liner") else "a smooth shell")
+        )
+        sentence = (
+            f"A mill of {mill['diameter']:.3g} m with {shell} at "
+            f"{_pm(s, 'speed_fraction', '.0f', 100)} % of critical "
+            f"({s.get('rpm', math.nan):.1f} rpm), filled to J = "
+            f"{s.get('fill_fraction', math.nan):.2f} with {what}, for "
+            f"{s.get('time_s', math.nan):.3g} s of rotation."
+        )
     else:
-        sentence = (f"A scene of {len(scn.get('walls', []))} walls and {what}, for "
-                    f"{s.get('time_s', math.nan):.3g} s.")  # fmt: skip
+        sentence = (
+            f"A scene of {len(scn.get('walls', []))} walls and {what}, for "
+            f"{s.get('time_s', math.nan):.3g} s."
+        )
     rows = []
     if res.mill:
         ore_t = (s.get("ore_feed_mass_kg") or 0.0) / 1000.0
-        kwh_t = (f"{s['power_W'] * s['time_s'] / 3.6e6 / ore_t:.3g}" if ore_t
-                 and isinstance(s.get("power_W"), float) else "–")  # fmt: skip
-        rows += [("power", f"{_pm(s, 'power_W', '.3g')} W; {_pm(s, 'power_W_per_m', '.4g')} "
-                  f"W/m" + (f"; {kwh_t} kWh per t of ore over the run" if ore_t else "")),
-                 ("torque", f"{_pm(s, 'torque_Nm', '.4g')} N m"),
-                 ("regime", s.get("regime") or "– (" + (s.get("undefined", {}).get("regime")
-                                                      or "undefined") + ")"),
-                 ("shoulder, toe", f"{_pm(s, 'shoulder_angle_deg', '.0f')}°, "
-                  f"{_pm(s, 'toe_angle_deg', '.0f')}° (counter-clockwise from the rising side's "
-                  "horizontal: drawn on the right)"),
-                 ("in flight", f"{_pm(s, 'fraction_in_flight', '.1f', 100)} % of the particles")]
-        rho, fill, phi = s.get("bulk_density_kg_m3"), s.get("fill_fraction"), \
-            s.get("speed_fraction")  # fmt: skip
-        if all(isinstance(v, float) and math.isfinite(v) for v in (rho, fill, phi)) \
-                and 0 < fill < 1 and 0 < phi < 1:  # fmt: skip
+        kwh_t = (
+            f"{s['power_W'] * s['time_s'] / 3.6e6 / ore_t:.3g}"
+            if ore_t and isinstance(s.get("power_W"), float)
+            else "–"
+        )
+        rows += [
+            (
+                "power",
+                f"{_pm(s, 'power_W', '.3g')} W; {_pm(s, 'power_W_per_m', '.4g')} "
+                f"W/m" + (f"; {kwh_t} kWh per t of ore over the run" if ore_t else ""),
+            ),
+            ("torque", f"{_pm(s, 'torque_Nm', '.4g')} N m"),
+            (
+                "regime",
+                s.get("regime")
+                or "– (" + (s.get("undefined", {}).get("regime") or "undefined") + ")",
+            ),
+            (
+                "shoulder, toe",
+                f"{_pm(s, 'shoulder_angle_deg', '.0f')}°, "
+                f"{_pm(s, 'toe_angle_deg', '.0f')}° (counter-clockwise from the rising side's "
+                "horizontal: drawn on the right)",
+            ),
+            ("in flight", f"{_pm(s, 'fraction_in_flight', '.1f', 100)} % of the particles"),
+        ]
+        rho, fill, phi = (
+            s.get("bulk_density_kg_m3"),
+            s.get("fill_fraction"),
+            s.get("speed_fraction"),
+        )
+        if (
+            all(isinstance(v, float) and math.isfinite(v) for v in (rho, fill, phi))
+            and 0 < fill < 1
+            and 0 < phi < 1
+        ):
             d = scn["mill"]["diameter"]
             mo = reference.morrell_power(d, fill, phi, rho)
             hf = reference.hogg_fuerstenau_power(d, fill, phi, rho)
-            rows.append(("power per metre, references", f"Morrell C-model {mo:.4g} W/m, "
-                         f"Hogg–Fuerstenau {hf:.4g} W/m (same mill, fill, speed and bulk "
-                         f"density; simulated {_pm(s, 'power_W_per_m', '.4g')} W/m)"))
+            rows.append(
+                (
+                    "power per metre, references",
+                    f"Morrell C-model {mo:.4g} W/m, "
+                    f"Hogg–Fuerstenau {hf:.4g} W/m (same mill, fill, speed and bulk "
+                    f"density; simulated {_pm(s, 'power_W_per_m', '.4g')} W/m)",
+                )
+            )
     if "breakage_events" in s:
 
         def mm(v) -> str:
@@ -201,20 +318,33 @@ def headline(res: Results) -> str:
         feed = s.get("ore_feed_mass_kg") or 0.0
         fines = f"{100 * s['fines_mass_kg'] / feed:.1f} %" if feed else "–"
         bond = s.get("bond_energy_kWh_per_t")
-        rows += [("ore", f"{s['breakage_events']} breakage events; P80 "
-                  f"{mm(s.get('f80_m'))} → {mm(s.get('p80_m'))}, P50 {mm(s.get('p50_m'))}, "
-                  f"fines {fines}"),
-                 ("energy per tonne of ore", f"{_fmt(s.get('specific_energy_kWh_per_t'))} "
-                  f"kWh/t by the shell, {_fmt(s.get('ore_absorbed_kWh_per_t'))} kWh/t taken up "
-                  f"by the ore" + (f"; Bond's law: {bond:.3g} kWh/t at Wi "
-                                   f"{s['bond_work_index_kWh_per_t']:.3g} kWh/t"
-                                   if isinstance(bond, float) else ""))]  # fmt: skip
-    cells = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>"
-                    for k, v in rows)  # fmt: skip
+        rows += [
+            (
+                "ore",
+                f"{s['breakage_events']} breakage events; P80 "
+                f"{mm(s.get('f80_m'))} → {mm(s.get('p80_m'))}, P50 {mm(s.get('p50_m'))}, "
+                f"fines {fines}",
+            ),
+            (
+                "energy per tonne of ore",
+                f"{_fmt(s.get('specific_energy_kWh_per_t'))} "
+                f"kWh/t by the shell, {_fmt(s.get('ore_absorbed_kWh_per_t'))} kWh/t taken up "
+                f"by the ore"
+                + (
+                    f"; Bond's law: {bond:.3g} kWh/t at Wi "
+                    f"{s['bond_work_index_kWh_per_t']:.3g} kWh/t"
+                    if isinstance(bond, float)
+                    else ""
+                ),
+            ),
+        ]
+    cells = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in rows)
     warn = "".join(f"<li>{html.escape(w)}</li>" for w in s.get("warnings", []))
-    return (f"<p class='lead'>{html.escape(sentence)}</p>"
-            f"<div class='head'><table class='headline'>{cells}</table>{_angles_svg(s)}</div>"
-            + (f"<ul class='warn'>{warn}</ul>" if warn else ""))  # fmt: skip
+    return (
+        f"<p class='lead'>{html.escape(sentence)}</p>"
+        f"<div class='head'><table class='headline'>{cells}</table>{_angles_svg(s)}</div>"
+        + (f"<ul class='warn'>{warn}</ul>" if warn else "")
+    )
 
 
 def _angles_svg(s: dict) -> str:
@@ -227,23 +357,29 @@ def _angles_svg(s: dict) -> str:
         a = s.get(key)
         if isinstance(a, float) and math.isfinite(a):
             x, y = 60 + 45 * math.cos(math.radians(a)), 60 - 45 * math.sin(math.radians(a))
-            lines.append(f"<line x1='60' y1='60' x2='{x:.1f}' y2='{y:.1f}' stroke='{col}' "
-                         f"stroke-width='2'/><text x='{x:.0f}' y='{y:.0f}' font-size='9' "
-                         f"fill='{col}'>{key.split('_')[0]}</text>")  # fmt: skip
-    return ("<svg width='150' height='125' viewBox='0 0 150 125' aria-label='angle "
-            "convention'><circle cx='60' cy='60' r='45' fill='none' stroke='#555'/>"
-            "<line x1='60' y1='60' x2='112' y2='60' stroke='#999' stroke-dasharray='3'/>"
-            "<text x='108' y='72' font-size='9'>0°</text><text x='52' y='11' font-size='9'>"
-            "90°</text><path d='M 100 40 A 45 45 0 0 0 80 20' fill='none' stroke='#555' "
-            "marker-end='url(#a)'/><defs><marker id='a' markerWidth='6' markerHeight='6' "
-            "refX='3' refY='3' orient='auto'><path d='M0,0 L6,3 L0,6 z' fill='#555'/>"
-            "</marker></defs>" + "".join(lines) +
-            "<text x='0' y='120' font-size='9'>turning counter-clockwise</text></svg>")
+            lines.append(
+                f"<line x1='60' y1='60' x2='{x:.1f}' y2='{y:.1f}' stroke='{col}' "
+                f"stroke-width='2'/><text x='{x:.0f}' y='{y:.0f}' font-size='9' "
+                f"fill='{col}'>{key.split('_')[0]}</text>"
+            )
+    return (
+        "<svg width='150' height='125' viewBox='0 0 150 125' aria-label='angle "
+        "convention'><circle cx='60' cy='60' r='45' fill='none' stroke='#555'/>"
+        "<line x1='60' y1='60' x2='112' y2='60' stroke='#999' stroke-dasharray='3'/>"
+        "<text x='108' y='72' font-size='9'>0°</text><text x='52' y='11' font-size='9'>"
+        "90°</text><path d='M 100 40 A 45 45 0 0 0 80 20' fill='none' stroke='#555' "
+        "marker-end='url(#a)'/><defs><marker id='a' markerWidth='6' markerHeight='6' "
+        "refX='3' refY='3' orient='auto'><path d='M0,0 L6,3 L0,6 z' fill='#555'/>"
+        "</marker></defs>"
+        + "".join(lines)
+        + "<text x='0' y='120' font-size='9'>turning counter-clockwise</text></svg>"
+    )
 
 
 # ------------------------------------------------------------------ the viewer
-def viewer_data(res: Results, max_bytes: int = VIEWER_BYTES,
-                max_frames: int = VIEWER_MAX_FRAMES) -> dict:  # fmt: skip
+def viewer_data(
+    res: Results, max_bytes: int = VIEWER_BYTES, max_frames: int = VIEWER_MAX_FRAMES
+) -> dict:
     """The frames for the viewer, quantised, subsampled to at most ``max_bytes`` of
     particle data and ``max_frames`` frames (evenly, the last frame kept)."""
     nf = len(res.frames)
@@ -252,8 +388,10 @@ def viewer_data(res: Results, max_bytes: int = VIEWER_BYTES,
     keep = max(1, min(nf, max_frames, int(max_bytes // per_frame)))
     idx = np.unique(np.linspace(0, nf - 1, keep).round().astype(int)) if nf else np.zeros(0, int)
     frames = [res.frames[int(k)] for k in idx]
-    allx = np.vstack([f.positions for f in frames] + [res.wall_vertices(frames[0], w)
-                                                      for w in range(len(res.walls["center"]))])
+    allx = np.vstack(
+        [f.positions for f in frames]
+        + [res.wall_vertices(frames[0], w) for w in range(len(res.walls["center"]))]
+    )
     lo, hi = allx.min(axis=0), allx.max(axis=0)
     span = float(max(hi - lo)) or 1.0
     rmax = max(float(f.radii.max(initial=0.0)) for f in frames) or 1.0
@@ -264,8 +402,11 @@ def viewer_data(res: Results, max_bytes: int = VIEWER_BYTES,
 
     def damage(f) -> np.ndarray:
         e = f.damage if f.damage is not None else np.zeros(len(f.ids))
-        mass = f.masses if f.masses is not None else np.array(
-            [rho[m] for m in f.materials]) * 4 / 3 * np.pi * f.radii**3  # fmt: skip
+        mass = (
+            f.masses
+            if f.masses is not None
+            else np.array([rho[m] for m in f.materials]) * 4 / 3 * np.pi * f.radii**3
+        )
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(mass > 0, e / mass, 0.0)
 
@@ -289,12 +430,20 @@ def viewer_data(res: Results, max_bytes: int = VIEWER_BYTES,
     walls = []
     for w in range(len(res.walls["center"])):
         sel = res.walls["seg_wall"] == w
-        walls.append({"center": [float(c) for c in res.walls["center"][w]],
-                      "local": res.walls["seg_local"][sel][:, :2].round(6).tolist()})
+        walls.append(
+            {
+                "center": [float(c) for c in res.walls["center"][w]],
+                "local": res.walls["seg_local"][sel][:, :2].round(6).tolist(),
+            }
+        )
     return {
-        "n": [len(f.ids) for f in frames], "t": [float(f.time) for f in frames],
+        "n": [len(f.ids) for f in frames],
+        "t": [float(f.time) for f in frames],
         "box": [float(lo[0]), float(lo[1]), float(lo[0] + span), float(lo[1] + span)],
-        "rmax": rmax, "vmax": vmax, "dmax": dmax, "materials": names,
+        "rmax": rmax,
+        "vmax": vmax,
+        "dmax": dmax,
+        "materials": names,
         "present": [any(n in set(f.materials) for f in frames) for n in names],
         "material_colors": [matplotlib.colors.to_hex(colors[n]) for n in names],
         "x": b64([q16((f.positions - lo).ravel(), span) for f in frames]),
@@ -304,10 +453,13 @@ def viewer_data(res: Results, max_bytes: int = VIEWER_BYTES,
         "d": b64([q8(d, dmax) for d in dam]),
         "wall_angle": [[float(a) for a in f.wall_angles] for f in frames],
         "walls": walls,
-        "series": {"name": series_name, "time": t_ser[::step].round(6).tolist(),
-                   "value": [float(v) if math.isfinite(v) else None for v in v_ser[::step]]},
+        "series": {
+            "name": series_name,
+            "time": t_ser[::step].round(6).tolist(),
+            "value": [float(v) if math.isfinite(v) else None for v in v_ser[::step]],
+        },
         "frames_total": nf,
-    }  # fmt: skip
+    }
 
 
 def viewer_html(res: Results, max_bytes: int = VIEWER_BYTES) -> str:
@@ -317,8 +469,11 @@ def viewer_html(res: Results, max_bytes: int = VIEWER_BYTES) -> str:
         return "<p>No frames to show.</p>"
     data = viewer_data(res, max_bytes)
     script = (Path(__file__).with_name("viewer.js")).read_text()
-    note = (f"{len(data['n'])} of the run's {data['frames_total']} frames"
-            if len(data["n"]) < data["frames_total"] else f"all {data['frames_total']} frames")
+    note = (
+        f"{len(data['n'])} of the run's {data['frames_total']} frames"
+        if len(data["n"]) < data["frames_total"]
+        else f"all {data['frames_total']} frames"
+    )
     return f"""<div id="mv">
 <canvas id="mv-canvas" width="560" height="560"></canvas>
 <div class="mv-controls"><button id="mv-play" type="button">play</button>
@@ -347,8 +502,9 @@ vertical-align:middle;border:1px solid #555}canvas{border:1px solid #ddd}
 th.sortable{cursor:pointer}"""
 
 
-def report(run_dir: str | Path, out: str | Path | None = None, animation: bool = True,
-           fps: int = 15) -> Path:  # fmt: skip
+def report(
+    run_dir: str | Path, out: str | Path | None = None, animation: bool = True, fps: int = 15
+) -> Path:
     """Write ``run_dir/report.html`` (or ``out``) of a run, or of a sweep if
     ``run_dir`` holds one (``sweep_report``); returns its path."""
     run_dir = Path(run_dir)
@@ -360,36 +516,62 @@ def report(run_dir: str | Path, out: str | Path | None = None, animation: bool =
     res = load(run_dir)
     with tempfile.TemporaryDirectory() as tmp:
         t = Path(tmp)
-        figs = [(plot.snapshot(run_dir, t / "snapshot.png"), "last frame"),
-                (plot.time_series(res, t / "series.png"), "time series")]  # fmt: skip
+        figs = [
+            (plot.snapshot(run_dir, t / "snapshot.png"), "last frame"),
+            (plot.time_series(res, t / "series.png"), "time series"),
+        ]
         if "wall_work_J" in res.series:
             figs.append((plot.energy_balance(res, t / "energy.png"), "energy balance"))
         if res.collisions:
-            figs.append((plot.collision_spectrum(res, t / "spectrum.png"),
-                         "collision-energy spectrum"))  # fmt: skip
+            figs.append(
+                (plot.collision_spectrum(res, t / "spectrum.png"), "collision-energy spectrum")
+            )
         if res.wear:
             figs.append((plot.wear_profile(res, t / "wear.png"), "liner wear"))
         if res.breakage and len(res.breakage.get("parent_id", [])):
             figs.append((plot.size_distribution(res, t / "psd.png"), "ore size distribution"))
             figs.append((plot.breakage_rate(res, t / "rate.png"), "breakage rate by size"))
-            figs.append((plot.top_size_kinetics(res, t / "kinetics.png")[0],
-                         "mass left in the top size class"))  # fmt: skip
-            figs.append((plot.snapshot(run_dir, t / "damage.png", color_by="damage"),
-                         "last frame coloured by damage"))  # fmt: skip
+            figs.append(
+                (
+                    plot.top_size_kinetics(res, t / "kinetics.png")[0],
+                    "mass left in the top size class",
+                )
+            )
+            figs.append(
+                (
+                    plot.snapshot(run_dir, t / "damage.png", color_by="damage"),
+                    "last frame coloured by damage",
+                )
+            )
         if len({m for fr in (res.frames[0], res.frames[-1]) for m in fr.materials}) > 1:
-            figs.append((plot.snapshot(run_dir, t / "materials.png", color_by="material"),
-                         "last frame coloured by material"))  # fmt: skip
+            figs.append(
+                (
+                    plot.snapshot(run_dir, t / "materials.png", color_by="material"),
+                    "last frame coloured by material",
+                )
+            )
         if res.mill:
-            figs.append((plot.average_field(res, t / "field.png"),
-                         "time-averaged charge (lab frame)"))  # fmt: skip
-        if animation and len(res.frames) > 1 and \
-                max(np.diff(res.frames._offset)) <= GIF_MAX_PARTICLES:  # fmt: skip
+            figs.append(
+                (plot.average_field(res, t / "field.png"), "time-averaged charge (lab frame)")
+            )
+        if (
+            animation
+            and len(res.frames) > 1
+            and max(np.diff(res.frames._offset)) <= GIF_MAX_PARTICLES
+        ):
             stride = max(1, len(res.frames) // 100)
-            figs.append((animate(run_dir, t / "animation.gif", fps=fps, size_px=360,
-                                 stride=stride), "animation"))  # fmt: skip
+            figs.append(
+                (
+                    animate(run_dir, t / "animation.gif", fps=fps, size_px=360, stride=stride),
+                    "animation",
+                )
+            )
         parts = [_img(p, alt) for p, alt in figs]
-    scenario = (run_dir / "scenario.toml").read_text() if (run_dir / "scenario.toml").exists() \
-        else json.dumps(res.scenario, indent=2)  # fmt: skip
+    scenario = (
+        (run_dir / "scenario.toml").read_text()
+        if (run_dir / "scenario.toml").exists()
+        else json.dumps(res.scenario, indent=2)
+    )
     doc = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
 <title>millsim report — {html.escape(run_dir.name)}</title>
@@ -401,7 +583,7 @@ def report(run_dir: str | Path, out: str | Path | None = None, animation: bool =
 <h2>Summary</h2>
 {summary_tables(res.summary)}
 <h2>Figures</h2>
-{''.join(parts)}
+{"".join(parts)}
 <h2>Scenario (resolved)</h2><pre>{html.escape(scenario)}</pre>
 </body></html>
 """
@@ -433,9 +615,25 @@ def sweep_report(sweep_dir: str | Path, out: str | Path | None = None) -> Path:
     out = Path(out) if out else sweep_dir / "report.html"
     table = load_table(sweep_dir)
     cols = [c for c in table.columns if c not in ("error",)]
-    shown = [c for c in cols if c in ("case", "status", "seed") or "." in c or c in (
-        "power_W", "power_W_per_m", "torque_Nm", "shoulder_angle_deg", "toe_angle_deg",
-        "fraction_in_flight", "regime", "p80_m", "breakage_events", "wall_time_s")]  # fmt: skip
+    shown = [
+        c
+        for c in cols
+        if c in ("case", "status", "seed")
+        or "." in c
+        or c
+        in (
+            "power_W",
+            "power_W_per_m",
+            "torque_Nm",
+            "shoulder_angle_deg",
+            "toe_angle_deg",
+            "fraction_in_flight",
+            "regime",
+            "p80_m",
+            "breakage_events",
+            "wall_time_s",
+        )
+    ]
     rows = []
     for _, r in table.iterrows():
         case_dir = sweep_dir / "cases" / str(r["case"])
@@ -444,23 +642,32 @@ def sweep_report(sweep_dir: str | Path, out: str | Path | None = None) -> Path:
             rep = case_dir / "report.html"
             if not rep.is_file():
                 report(case_dir, rep, animation=False)
-            link = (f"<a href='{html.escape(os.path.relpath(rep, out.parent))}'>"
-                    f"{html.escape(str(r['case']))}</a>")  # fmt: skip
+            link = (
+                f"<a href='{html.escape(os.path.relpath(rep, out.parent))}'>"
+                f"{html.escape(str(r['case']))}</a>"
+            )
         cells = []
         for c in shown:
             v = r[c]
-            text = link if c == "case" else html.escape(_fmt(v.item() if hasattr(v, "item")
-                                                              else v))  # fmt: skip
-            sort = f" data-v='{v}'" if isinstance(v, int | float) and not isinstance(v, bool) \
-                else ""  # fmt: skip
+            text = link if c == "case" else html.escape(_fmt(v.item() if hasattr(v, "item") else v))
+            sort = (
+                f" data-v='{v}'" if isinstance(v, int | float) and not isinstance(v, bool) else ""
+            )
             cells.append(f"<td{sort}>{text}</td>")
         rows.append("<tr>" + "".join(cells) + "</tr>")
-    head = "".join(f"<th class='sortable'>{html.escape(c)}"
-                   f"{' [' + unit_of(c) + ']' if unit_of(c) else ''}</th>" for c in shown)
-    figs = [_img(sweep_dir / name, alt) for name, alt in (
-        ("power.png", "power against speed, with the reference models"),
-        ("angles.png", "shoulder and toe against speed"),
-        ("regimes.png", "regime map")) if (sweep_dir / name).is_file()]  # fmt: skip
+    head = "".join(
+        f"<th class='sortable'>{html.escape(c)}{' [' + unit_of(c) + ']' if unit_of(c) else ''}</th>"
+        for c in shown
+    )
+    figs = [
+        _img(sweep_dir / name, alt)
+        for name, alt in (
+            ("power.png", "power against speed, with the reference models"),
+            ("angles.png", "shoulder and toe against speed"),
+            ("regimes.png", "regime map"),
+        )
+        if (sweep_dir / name).is_file()
+    ]
     n_ok = int((table["status"] == "ok").sum())
     doc = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
@@ -469,9 +676,9 @@ def sweep_report(sweep_dir: str | Path, out: str | Path | None = None) -> Path:
 <h1>millsim sweep: {html.escape(sweep_dir.name)}</h1>
 <p class="lead">{len(table)} cases ({n_ok} ran to the end). Click a column's name to sort
 by it; a case's name opens its own report.</p>
-<table class="sortable" id="sweep-table"><tr>{head}</tr>{''.join(rows)}</table>
+<table class="sortable" id="sweep-table"><tr>{head}</tr>{"".join(rows)}</table>
 <h2>Figures</h2>
-{''.join(figs)}
+{"".join(figs)}
 <script>{_SORT_JS}</script>
 </body></html>
 """

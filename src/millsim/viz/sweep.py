@@ -22,8 +22,9 @@ def _mill_rows(table):
     if missing:
         from millsim.errors import ResultsError
 
-        raise ResultsError(f"the sweep table has no {', '.join(missing)}: its cases are not "
-                           "mills (or none ran)")  # fmt: skip
+        raise ResultsError(
+            f"the sweep table has no {', '.join(missing)}: its cases are not mills (or none ran)"
+        )
     return table[table["status"] == "ok"].sort_values("speed_fraction")
 
 
@@ -65,8 +66,9 @@ def power_figure(table, out: str | Path) -> Path:
         watt, watt_ci = _mean_ci(grp, "power_W")
         mass = grp["charge_mass_kg"].mean().to_numpy()
         per_t, per_t_ci = watt / mass, watt_ci / mass  # W/kg = kW/t
-        for ax, y, ci in zip(axes, (watt, per_m, per_t), (watt_ci, per_m_ci, per_t_ci),
-                             strict=True):  # fmt: skip
+        for ax, y, ci in zip(
+            axes, (watt, per_m, per_t), (watt_ci, per_m_ci, per_t_ci), strict=True
+        ):
             ax.errorbar(x, y, yerr=ci, fmt="o-", color=col, capsize=3, label=f"J = {fill:.2f}")
         d = float(sel["diameter_m"].iloc[0])
         rho = float(sel["bulk_density_kg_m3"].mean())
@@ -77,8 +79,11 @@ def power_figure(table, out: str | Path) -> Path:
         for ax, scale in zip(axes, (length, 1.0, 1.0 / mass_per_m), strict=True):
             ax.plot(100 * phi, hf * scale, "--", color=col, lw=1, alpha=0.8)
             ax.plot(100 * phi, mo * scale, ":", color=col, lw=1.5)
-    for ax, label in zip(axes, ("power of the slice [W]", "power [W per m of mill]",
-                                "power [kW per t of charge]"), strict=True):  # fmt: skip
+    for ax, label in zip(
+        axes,
+        ("power of the slice [W]", "power [W per m of mill]", "power [kW per t of charge]"),
+        strict=True,
+    ):
         ax.set_xlabel("speed [% of critical]")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
@@ -97,11 +102,13 @@ def angles_figure(table, out: str | Path) -> Path:
     phi = np.linspace(0.3, 1.0, 60)
     for col, fill, _, grp, x in _by_fill(rows):
         y, ci = _mean_ci(grp, "shoulder_angle_deg")
-        ax.errorbar(x, y, yerr=ci, fmt="o-", color=col, capsize=3,
-                    label=f"shoulder, J = {fill:.2f}")  # fmt: skip
+        ax.errorbar(
+            x, y, yerr=ci, fmt="o-", color=col, capsize=3, label=f"shoulder, J = {fill:.2f}"
+        )
         y, ci = _mean_ci(grp, "toe_angle_deg")
-        ax.errorbar(x, y, yerr=ci, fmt="s-", color=col, mfc="none", capsize=3,
-                    label=f"toe, J = {fill:.2f}")  # fmt: skip
+        ax.errorbar(
+            x, y, yerr=ci, fmt="s-", color=col, mfc="none", capsize=3, label=f"toe, J = {fill:.2f}"
+        )
         ang = np.degrees([reference.morrell_angles(fill, p) for p in phi])
         ax.plot(100 * phi, ang[:, 1], ":", color=col)
         ax.plot(100 * phi, ang[:, 0], ":", color=col)
@@ -119,8 +126,14 @@ def regime_map(table, out: str | Path) -> Path:
     fig, ax = plt.subplots(figsize=(5.5, 4))
     for regime, col in REGIME_COLORS.items():
         sel = rows[rows["regime"] == regime]
-        ax.scatter(100 * sel["speed_fraction"], sel["fill_fraction"], s=120, color=col,
-                   label=regime, edgecolors="k")  # fmt: skip
+        ax.scatter(
+            100 * sel["speed_fraction"],
+            sel["fill_fraction"],
+            s=120,
+            color=col,
+            label=regime,
+            edgecolors="k",
+        )
     ax.set_xlabel("speed [% of critical]")
     ax.set_ylabel("fill fraction J")
     ax.legend(fontsize=8)
@@ -131,9 +144,11 @@ def regime_map(table, out: str | Path) -> Path:
 def sweep_figures(table, out_dir: str | Path) -> list[Path]:
     """The three figures of a mill sweep into ``out_dir``."""
     out_dir = Path(out_dir)
-    return [power_figure(table, out_dir / "power.png"),
-            angles_figure(table, out_dir / "angles.png"),
-            regime_map(table, out_dir / "regimes.png")]  # fmt: skip
+    return [
+        power_figure(table, out_dir / "power.png"),
+        angles_figure(table, out_dir / "angles.png"),
+        regime_map(table, out_dir / "regimes.png"),
+    ]
 
 
 def _save(fig, out: str | Path) -> Path:
