@@ -2,11 +2,12 @@
 
 ``cache=True`` keeps compiled kernels on disk so that a second run starts fast.
 ``fastmath`` allows only ``contract`` (a*b + c as one fused multiply-add, rounded
-once: as accurate or more, −8 % in the force loop); no reassociation, no
+once: as accurate or more, and faster in the force loop); no reassociation, no
 finite-math or approximate-function flags, so a run is reproducible bit for bit on
 the same machine and NaN checks keep working.  ``error_model="numpy"``: a float division by
 zero gives inf/nan (caught by the integrators' finiteness checks) instead of a
-per-division test that raises ZeroDivisionError (7 % of the force loop).
+per-division test that raises ZeroDivisionError, a branch in the force loop's
+innermost arithmetic.
 Parallel kernels use the OpenMP threading layer where it is available (its parallel
 regions cost a few µs on these 2-core machines against 50–100 µs for TBB's, which a
 step with several parallel loops pays each time), else Numba's own workqueue.
@@ -82,9 +83,9 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
     except ImportError:
         numba.config.THREADING_LAYER = "workqueue"
 
-# Below this many particles one thread is faster than two (parallel-region overhead):
-# the settled bed on two threads against one, medians of 10 paired runs (round 10 of
-# docs/benchmarks.md): 500 particles 0.84x, 1 000 1.06x and 1.17x (0.96x in round 9).
+# Below this many particles one thread is faster than two: a parallel region's fixed
+# cost is then more than the work it splits (the measurements: docs/benchmarks_history.md,
+# "figures of the code's comments").
 PARALLEL_MIN_PARTICLES = 1000
 
 

@@ -195,9 +195,9 @@ MODE_SPARSE = 4  # an incremental MODE_CACHED evaluation over the listed rows on
 NORMAL_HERTZ = NORMAL["hertz"]
 
 # The (tangential, rolling) model pairs whose codes the force loop gets as compile-time
-# constants, with the Hertz normal law: its own compiled loops (settled bed 1.26x
-# faster than the generic loop that reads the codes at run time and that every other
-# pair runs; the lab mill 0.92x, docs/benchmarks.md).  Each pair listed costs a run
+# constants, with the Hertz normal law: its own compiled loops, faster than the generic
+# loop that reads the codes at run time and that every other pair runs (the branches on
+# the codes fold away; docs/benchmarks.md).  Each pair listed costs a run
 # that uses it about 50 s more compilation the first time (cached after).
 SPECIALISED = frozenset({(TANGENTIAL["mindlin"], ROLLING["constant"])})
 
@@ -577,7 +577,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, sp, I, t_code, r_code, mode):
         tqi = 0.0
         nci = 0.0
         fsi = 0.0
-        # unsigned indices: Numba then skips the negative-index wraparound (-8 %)
+        # unsigned indices: Numba then skips the negative-index wraparound
         for k in range(np.uint64(nb_start[i]), np.uint64(nb_start[i + np.uint64(1)])):
             j = np.uint64(nb_j[k])
             if still_i and not moved[j]:
@@ -598,7 +598,7 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, sp, I, t_code, r_code, mode):
                 delta = rsum - d
                 mj_ = np.uint64(mat[j])
                 # R*, m* and the rolling inertia of the pair from the build (``pair_constants``:
-                # 1.08-1.15x against forming them here from six loads and a division)
+                # three loads instead of six and a division every evaluation)
                 rstar, mstar, iroll = pk[k, K_RSTAR], pk[k, K_MSTAR], pk[k, K_IROLL]
                 inv_d = 1.0 / d
                 nx, ny = ex * inv_d, ey * inv_d

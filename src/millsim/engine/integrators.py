@@ -331,7 +331,7 @@ def advance(mt, mr, D):
     # of ``sbuf`` (``scount[0]`` of them filled); frames (``samp.frames``) likewise.
     # The steps run in ``_steps``, compiled without reference counting (each array read
     # from a record in a function that counts references costs an increment and a
-    # decrement: with the step functions inlined here the lab mill ran at 0.83x); it
+    # decrement, which the step functions would pay at every access if inlined here); it
     # returns for what allocates, a list build or a series sample, done here before
     # going on (the frames it keeps itself).
     step = 0
@@ -742,8 +742,8 @@ def verlet_step(t, lc, whole, D, K, W, mt, mr):
 # a parallel region: ``contact.cells.build_pair_list_parallel``.)
 # FLAT: the (N, 2) C-ordered arrays through flat views, indexed k = 2 i + c: a loop
 # over the 2N entries (drift, prediction) LLVM vectorises, which it did not do over
-# [i, c] (the Verlet drift 2.4x faster alone); the kick loops over particles, reading
-# 1/m once for both entries (2x faster alone than over [i, c]).  The same arithmetic,
+# [i, c]; the kick loops over particles, reading 1/m once for both entries (both faster
+# than over [i, c]: docs/benchmarks_history.md).  The same arithmetic,
 # bit for bit.
 # FROM0: each loop runs over views cut to its range, from index 0.  A loop from i0
 # indexes with a signed i that LLVM cannot prove non-negative, so every access keeps
@@ -1068,8 +1068,8 @@ def _correct_one(i, T, gmag, atol, rtol, active):
     ax = force[i, 0] * inv_m[i]
     ay = force[i, 1] * inv_m[i]
     aa = torque[i] * inv_i[i]
-    # (square roots of sums of squares: math.hypot, a library call that guards
-    # against an overflow these values cannot reach, took this loop 2.2x as long)
+    # (square roots of sums of squares, not math.hypot: a library call that guards
+    # against an overflow these values cannot reach, and is slow for it)
     ex, ey = ax - g[i, 0], ay - g[i, 1]
     err = math.sqrt(ex * ex + ey * ey) + abs(aa - ga[i]) * radius[i]
     # relative to the larger of g and the contact forces the particle feels
