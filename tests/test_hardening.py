@@ -478,21 +478,10 @@ def test_an_emptied_mill_has_no_regime_shoulder_or_toe_and_says_why(tmp_path, ca
 
 
 def test_tavares_refuses_the_keys_it_does_not_use():
+    from test_breakage import TAVARES as tavares
+
     from millsim import Scenario
     from millsim.errors import ScenarioError
-
-    tavares = {
-        "model": "tavares",
-        "e_inf": 20.0,
-        "d0": 0.01,
-        "phi": 1.0,
-        "sigma": 0.6,
-        "e_max_ratio": 8.0,
-        "gamma": 2.0,
-        "t10_a": 0.45,
-        "t10_b": 0.8,
-        "min_size": 0.002,
-    }
 
     def scene(**extra) -> dict:
         return {

@@ -170,32 +170,15 @@ def test_a_charge_is_placed_inside_a_wall_around_the_mill(tmp_path):
 
 # ------------------------------------------------------------------ sweeps and comparisons
 def test_a_sweep_with_seeds_writes_its_stats(tmp_path):
+    from test_bad_inputs import small_mill
+
     import millsim.sweep
 
-    base = {
-        "simulation": {"duration": 0.3, "integrator": "velocity-verlet"},
-        "materials": [
-            {
-                "name": "steel",
-                "density": 7800.0,
-                "youngs_modulus": 1e8,
-                "poisson_ratio": 0.3,
-                "restitution": 0.5,
-                "sliding_friction": 0.3,
-            }
-        ],
-        "mill": {
-            "diameter": 0.3,
-            "material": "steel",
-            "speed_fraction": 0.5,
-            "ramp_time": 0.05,
-            "settle_time": 0.3,
-            "average_after": 0.1,
-            "lifters": {"count": 6, "height": 0.02, "width": 0.02},
-        },
-        "charge": [{"material": "steel", "fill_fraction": 0.25, "diameters": [0.02]}],
-        "output": {"frame_interval": 0.1},
-    }
+    base = small_mill()
+    base["simulation"]["duration"] = 0.3
+    base["mill"].update(ramp_time=0.05, settle_time=0.3, average_after=0.1)
+    base["charge"][0]["fill_fraction"] = 0.25
+    base["output"] = {"frame_interval": 0.1}
     path = tmp_path / "sweep.toml"
     path.write_text(
         tomli_w.dumps(
