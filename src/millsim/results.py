@@ -38,6 +38,19 @@ class Frame:
     damage: np.ndarray | None = None  # (n,) accumulated compression energy [J]
     masses: np.ndarray | None = None  # (n,) kg
 
+    def mass_and_damage(self, densities: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
+        """(mass [kg], damage per unit mass [J/kg]) of each particle: the frame's masses,
+        else ρ 4/3 π r³ with ``densities`` by material name (NaN for a name not in it);
+        damage 0 where there is none or no mass."""
+        if self.masses is not None:
+            mass = np.asarray(self.masses, float)
+        else:
+            rho = np.array([densities.get(m, np.nan) for m in self.materials], float)
+            mass = rho * 4.0 / 3.0 * np.pi * self.radii**3
+        energy = self.damage if self.damage is not None else np.zeros(len(self.ids))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return mass, np.where(mass > 0, energy / mass, 0.0)
+
 
 class Frames(Sequence):
     """Lazy sequence of frames read from ``results.h5``."""
@@ -54,6 +67,7 @@ class Frames(Sequence):
                 n -= 1
             self.times = fr["time"][:n]
             self._offset = offset[: n + 1]
+            self.sizes = np.diff(self._offset)  # (F,) particles in each frame
 
     def __len__(self) -> int:
         return len(self.times)

@@ -76,14 +76,7 @@ def particles_vtu(
     vel[:, :2] = frame.velocities
     names = list(material_names)
     mats = np.array([names.index(m) for m in frame.materials], np.int32)
-    if frame.masses is not None:
-        mass = np.asarray(frame.masses, float)
-    else:
-        rho = np.array([(densities or {}).get(m, np.nan) for m in frame.materials], float)
-        mass = rho * 4.0 / 3.0 * np.pi * frame.radii**3
-    energy = frame.damage if frame.damage is not None else np.zeros(n)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        damage = np.where(mass > 0, energy / mass, 0.0)
+    mass, damage = frame.mass_and_damage(densities or {})
     return _grid(
         frame.positions,
         np.arange(n),

@@ -228,11 +228,6 @@ def headline(res: Results) -> str:
     """What was simulated in one sentence, then the figures that matter."""
     s, scn = res.summary, res.scenario
     mats = {m["name"]: m for m in scn["materials"]}
-    last = res.frames[-1] if len(res.frames) else None
-    counts: dict[str, int] = {}
-    if last is not None:
-        for m in last.materials:
-            counts[m] = counts.get(m, 0) + 1
     first = res.frames[0] if len(res.frames) else None
     start: dict[str, int] = {}
     if first is not None:
@@ -383,7 +378,7 @@ def viewer_data(
     """The frames for the viewer, quantised, subsampled to at most ``max_bytes`` of
     particle data and ``max_frames`` frames (evenly, the last frame kept)."""
     nf = len(res.frames)
-    total = int(sum(np.diff(res.frames._offset)))
+    total = int(res.frames.sizes.sum())
     per_frame = max(total / max(nf, 1), 1.0) * _BYTES_PER_PARTICLE
     keep = max(1, min(nf, max_frames, int(max_bytes // per_frame)))
     idx = np.unique(np.linspace(0, nf - 1, keep).round().astype(int)) if nf else np.zeros(0, int)
@@ -400,17 +395,7 @@ def viewer_data(
     rho = {m["name"]: m["density"] for m in res.scenario["materials"]}
     names = [m["name"] for m in res.scenario["materials"]]
 
-    def damage(f) -> np.ndarray:
-        e = f.damage if f.damage is not None else np.zeros(len(f.ids))
-        mass = (
-            f.masses
-            if f.masses is not None
-            else np.array([rho[m] for m in f.materials]) * 4 / 3 * np.pi * f.radii**3
-        )
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(mass > 0, e / mass, 0.0)
-
-    dam = [damage(f) for f in frames]
+    dam = [f.mass_and_damage(rho)[1] for f in frames]
     dmax = max(float(d.max(initial=0.0)) for d in dam) or 1.0
 
     def q16(v: np.ndarray, top: float) -> np.ndarray:
@@ -554,11 +539,7 @@ def report(
             figs.append(
                 (plot.average_field(res, t / "field.png"), "time-averaged charge (lab frame)")
             )
-        if (
-            animation
-            and len(res.frames) > 1
-            and max(np.diff(res.frames._offset)) <= GIF_MAX_PARTICLES
-        ):
+        if animation and len(res.frames) > 1 and res.frames.sizes.max() <= GIF_MAX_PARTICLES:
             stride = max(1, len(res.frames) // 100)
             figs.append(
                 (
