@@ -24,6 +24,8 @@ import tomllib
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from millsim.runner import run_simulation
+
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE_FACTOR = 1.0  # the example's moduli are the real ones × this
 
@@ -40,7 +42,7 @@ def one(args: tuple[float, int, float]) -> dict:
         m["youngs_modulus"] *= factor / EXAMPLE_FACTOR
     sim = Simulation(Scenario.from_dict(d))
     try:
-        s = sim.run()
+        s = run_simulation(sim)
     except SimulationError as exc:  # (an unresolved overlap: reported, not averaged)
         return {"factor": factor, "seed": seed, "failed": str(exc)[:120], "dt": sim.dt}
     feed = s["ore_feed_mass_kg"]

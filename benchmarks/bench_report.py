@@ -17,6 +17,7 @@ from pathlib import Path
 
 import bench_engine
 
+from millsim.runner import run_simulation
 from millsim.viz.report import report
 
 
@@ -31,7 +32,7 @@ def main() -> None:
     sim.scenario.output.frame_interval = every * sim.dt
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
-        sim.run(out=out)
+        run_simulation(sim, out=out)
         for animation in (False, True):
             t = time.perf_counter()
             page = report(out, Path(tmp) / f"report-{animation}.html", animation=animation)

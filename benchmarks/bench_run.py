@@ -31,6 +31,8 @@ from pathlib import Path
 
 import tomli_w
 
+from millsim.runner import run_simulation
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -87,7 +89,9 @@ def main() -> None:
     for k, (name, d) in enumerate(cases.items()):
         paths[name] = work / f"scene{k}.toml"
         paths[name].write_text(tomli_w.dumps(d))
-        Simulation(Scenario.from_dict(d)).run(out=work / "warm")  # settle, compile: untimed
+        run_simulation(
+            Simulation(Scenario.from_dict(d)), out=work / "warm"
+        )  # settle, compile: untimed
     codes = {"": None} if not args.baseline else {"": None, " (baseline)": args.baseline}
     if args.baseline:  # warm the baseline's kernel cache too
         for name in cases:

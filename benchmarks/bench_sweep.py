@@ -27,6 +27,8 @@ from pathlib import Path
 
 import tomli_w
 
+from millsim.runner import run_simulation
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -61,7 +63,7 @@ def main() -> None:
                 "mill": {**base["mill"], "speed_fraction": phi},
                 "output": {"frame_interval": 0.05},
             }
-            Simulation(Scenario.from_dict(d)).run(out=work / f"serial-{k}")
+            run_simulation(Simulation(Scenario.from_dict(d)), out=work / f"serial-{k}")
         return time.perf_counter() - t0
 
     one_case = work / "one_case.toml"

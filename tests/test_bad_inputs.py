@@ -31,6 +31,7 @@ import millsim
 from millsim import Scenario, ScenarioError, Simulation
 from millsim.errors import ResultsError
 from millsim.io import checkpoint
+from millsim.runner import run_simulation
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 
@@ -201,7 +202,7 @@ def test_a_mill_charge_is_placed_and_settled_around_an_obstacle_wall(tmp_path):
     s = sim.state
     assert not inside_polygon(s.x, tri).any()
     assert np.all(distance_to_polygon(s.x, tri) > 0.99 * s.radius)
-    summary = sim.run(out=tmp_path / "run")
+    summary = run_simulation(sim, out=tmp_path / "run")
     assert summary["status"] == "ok" and summary["power_W"] > 0
 
 

@@ -13,6 +13,8 @@ from helpers import INTEGRATORS, box, scenario, steel
 from millsim import Material, Particle, Scenario, ScenarioError, Simulation
 from millsim.breakage.laws import count_distribution, probability
 from millsim.breakage.spec import Breakage
+from millsim.engine.events import ContactEndFilter
+from millsim.runner import run_simulation
 
 # 99.9 % quantiles of the chi-square distribution by degrees of freedom
 CHI2_999 = {1: 10.83, 2: 13.82, 3: 16.27, 4: 18.47, 5: 20.52, 6: 22.46}
@@ -57,7 +59,7 @@ def crowd(
 def books(sim: Simulation) -> tuple[float, np.ndarray, float]:
     """(particle mass + fines [kg], particle momentum + the fines' [kg m/s], kinetic +
     elastic energy [J]) now."""
-    s, b = sim.state, sim.breakage
+    s, b = sim.state, sim.plugins["breakage"]
     ke = 0.5 * float(np.sum(s.mass * np.sum(s.v**2, axis=1)) + np.sum(s.inertia * s.w**2))
     return (
         float(s.mass.sum()) + float(b.fines_kg.sum()),
@@ -68,7 +70,7 @@ def books(sim: Simulation) -> tuple[float, np.ndarray, float]:
 
 def test_every_event_keeps_mass_and_momentum_and_creates_no_energy(monkeypatch):
     sim = crowd()
-    b = sim.breakage
+    b = sim.plugins["breakage"]
     seen = []
     replace = type(b).replace
 
@@ -80,7 +82,7 @@ def test_every_event_keeps_mass_and_momentum_and_creates_no_energy(monkeypatch):
 
     monkeypatch.setattr(type(b), "replace", checked)
     m0 = books(sim)[0]
-    sim.run()
+    run_simulation(sim)
     assert len(seen) > 100
     for (m_a, p_a, e_a), (m_b, p_b, e_b) in seen:
         assert abs(m_b - m_a) <= 1e-15 * m_a
@@ -108,7 +110,7 @@ def impacts(spec_kw: dict, energy: float, n: int = 121, seed: int = 0) -> Simula
     s = sim.state
     s.damage[:] = energy * s.mass
     i = np.arange(n)
-    sim.breakage.on_contact_end(
+    sim.plugins["breakage"].on_contact_end(
         sim, {"particle": i, "id": s.ids[i], "energy_J": energy * s.mass[i]}
     )
     return sim
@@ -116,7 +118,7 @@ def impacts(spec_kw: dict, energy: float, n: int = 121, seed: int = 0) -> Simula
 
 def decide(spec_kw: dict, energy: float, n: int, seed: int = 0) -> int:
     """How many of ``impacts``' particles break."""
-    return len(impacts(spec_kw, energy, n, seed).breakage.events["time"])
+    return len(impacts(spec_kw, energy, n, seed).plugins["breakage"].events["time"])
 
 
 @pytest.mark.parametrize("energy", [0.0, 0.012, 0.02, 0.04, 0.1])
@@ -140,7 +142,7 @@ def test_fragment_counts_follow_the_configured_distribution():
     }
     counts = np.zeros(8)
     for seed in range(5):
-        ev = impacts(kw, 1.0, seed=seed).breakage.events
+        ev = impacts(kw, 1.0, seed=seed).plugins["breakage"].events
         for k in (np.asarray(ev["daughters"]) + np.asarray(ev["fines"])).astype(int):
             counts[k] += 1
     expected = count_distribution(Breakage(**kw)) * counts.sum()
@@ -152,13 +154,13 @@ def test_fragment_counts_follow_the_configured_distribution():
 
 def test_random_split_keeps_volume_and_draws_other_sizes():
     sim = crowd(split="random", duration=0.05)
-    sim.run()
-    ev = sim.breakage.events
+    run_simulation(sim)
+    ev = sim.plugins["breakage"].events
     assert len(ev["time"]) > 10
-    d, w = sim.breakage.ore_sizes(sim)
+    d, w = sim.plugins["breakage"].ore_sizes(sim)
     assert len(set(np.round(d, 12).tolist())) > 5  # unequal daughters
-    feed = float(sim.breakage.feed_kg[0])
-    assert abs(w.sum() + sim.breakage.fines_kg[0] - feed) <= 1e-12 * feed
+    feed = float(sim.plugins["breakage"].feed_kg[0])
+    assert abs(w.sum() + sim.plugins["breakage"].fines_kg[0] - feed) <= 1e-12 * feed
 
 
 @pytest.mark.parametrize("integrator", INTEGRATORS)
@@ -167,7 +169,7 @@ def test_runs_with_breakage_reproduce_and_resume_bit_for_bit(tmp_path, integrato
         return crowd(duration=0.04, integrator=integrator)
 
     a, b = make(), make()
-    sa, sb = a.run(), b.run()
+    sa, sb = run_simulation(a), run_simulation(b)
     assert sa["breakage_events"] == sb["breakage_events"] > 10
     for k in ("ids", "x", "v", "damage", "radius", "mass"):
         assert np.array_equal(getattr(a.state, k), getattr(b.state, k)), k
@@ -181,10 +183,12 @@ def test_runs_with_breakage_reproduce_and_resume_bit_for_bit(tmp_path, integrato
     checkpoint.restore(d, tmp_path / "ck.h5")
     for sim in (c, d):
         sim.advance(round(0.04 / sim.dt) - sim.state.step)
-    assert len(c.breakage.events["time"]) == len(d.breakage.events["time"]) > 5
+    assert (
+        len(c.plugins["breakage"].events["time"]) == len(d.plugins["breakage"].events["time"]) > 5
+    )
     for k in ("ids", "x", "v", "damage", "radius"):
         assert np.array_equal(getattr(c.state, k), getattr(d.state, k)), k
-    assert c.breakage.growing == d.breakage.growing
+    assert c.plugins["breakage"].growing == d.plugins["breakage"].growing
 
 
 def test_a_run_with_breakage_writes_its_events_and_summary(tmp_path):
@@ -193,7 +197,7 @@ def test_a_run_with_breakage_writes_its_events_and_summary(tmp_path):
     import millsim
 
     sim = crowd(duration=0.05)
-    s = sim.run(out=tmp_path / "run")
+    s = run_simulation(sim, out=tmp_path / "run")
     for key in (
         "breakage_events",
         "ore_mass_kg",
@@ -277,7 +281,7 @@ def test_report_shows_the_size_distribution_and_the_breakage_rate(tmp_path):
     from millsim.viz import plot
     from millsim.viz.report import report
 
-    crowd(duration=0.05).run(out=tmp_path / "run")
+    run_simulation(crowd(duration=0.05), out=tmp_path / "run")
     page = report(tmp_path / "run", animation=False).read_text()
     for caption in ("ore size distribution", "breakage rate by size", "coloured by damage"):
         assert caption in page
@@ -343,15 +347,18 @@ def test_contact_ends_below_the_threshold_do_not_stop_the_loop_and_change_nothin
     runs = []
     for gate in (True, False):
         sim = crowd(duration=0.06, min_energy=0.5, selection=5.0)
-        if not gate:
-            sim.track_threshold[:] = 0.0
+        if not gate:  # (a second subscription to the ore lifts the gate: every end comes)
+            ore = [mat.breakage is not None for mat in sim.scenario.materials]
+            sim.on_contact_end(lambda s, e: None, ContactEndFilter.every(ore))
         stops = []
         handle = sim._handle_events
         sim._handle_events = lambda h=handle, k=stops: (k.append(1), h())
         sim.advance(round(0.06 / sim.dt))
         runs.append((sim, len(stops)))
     (a, na), (b, nb) = runs
-    assert len(a.breakage.events["time"]) == len(b.breakage.events["time"]) > 5
+    assert (
+        len(a.plugins["breakage"].events["time"]) == len(b.plugins["breakage"].events["time"]) > 5
+    )
     assert na < nb
     for k in ("ids", "x", "v", "damage"):
         assert np.array_equal(getattr(a.state, k), getattr(b.state, k)), k
@@ -377,7 +384,8 @@ def test_tavares_breaks_within_the_binomial_band_of_its_log_normal(energy):
     from millsim.breakage.laws import tavares_probability
 
     broken = sum(
-        len(impacts(TAVARES, energy, seed=seed).breakage.events["time"]) for seed in range(3)
+        len(impacts(TAVARES, energy, seed=seed).plugins["breakage"].events["time"])
+        for seed in range(3)
     )
     p = tavares_probability(Breakage(**TAVARES), 0.02, energy)
     total = 3 * 121
@@ -392,7 +400,7 @@ def test_tavares_progeny_passes_t10_at_a_tenth_of_the_size():
 
     spec = Breakage(**TAVARES)
     sim = impacts(TAVARES, 200.0)
-    ev = sim.breakage.events
+    ev = sim.plugins["breakage"].events
     assert len(ev["time"]) > 100
     mass = 2700.0 * math.pi / 6 * 0.02**3
     t10 = 0.45 * (1 - math.exp(-0.8 * 200.0 / tavares_e50(spec, 0.02)))
@@ -410,10 +418,12 @@ def test_tavares_impacts_below_the_strength_weaken_the_particle():
     spec = Breakage(**TAVARES)
     sim = impacts(TAVARES, 1.0)  # far below every strength: none breaks
     s = sim.state
-    assert len(sim.breakage.events["time"]) == 0 and np.all(s.strength > 0)
+    assert len(sim.plugins["breakage"].events["time"]) == 0 and np.all(s.strength > 0)
     before = s.strength.copy()
     i = np.arange(sim.n_particles)
-    sim.breakage.on_contact_end(sim, {"particle": i, "id": s.ids[i], "energy_J": 2.0 * s.mass})
+    sim.plugins["breakage"].on_contact_end(
+        sim, {"particle": i, "id": s.ids[i], "energy_J": 2.0 * s.mass}
+    )
     for e_m, after in zip(before, s.strength, strict=True):
         d = tavares_damage(spec, 2.0, e_m)
         g = spec.gamma
@@ -429,7 +439,7 @@ def test_a_run_with_the_tavares_law_keeps_its_books():
         duration=0.05, min_energy=None, selection=None, min_size=0.006, **{**kw, "e_inf": 0.5}
     )
     m0 = float(sim.state.mass.sum())
-    s = sim.run()
+    s = run_simulation(sim)
     assert s["breakage_events"] > 10
     assert abs(s["ore_mass_kg"] + s["fines_mass_kg"] - m0) <= 1e-12 * m0
 

@@ -15,7 +15,9 @@ from millsim import Particle, Simulation
 from millsim.breakage.laws import bond_energy, vogel_peukert_probability
 from millsim.breakage.spec import Breakage
 from millsim.cli import ore_line
+from millsim.engine.events import ContactEndFilter
 from millsim.engine.observers import energies
+from millsim.runner import run_simulation
 
 
 def ore_material(E: float = 5e7, e: float = 0.5, mu: float = 0.3, **bk):
@@ -62,8 +64,8 @@ def test_growth_stores_no_energy_at_softened_and_real_stiffness(E):
     (the measured shares are 0 to round-off), and the daughters do grow."""
     sim = crowd(E)
     ke0 = kinetic(sim)
-    sim.run()
-    b = sim.breakage
+    run_simulation(sim)
+    b = sim.plugins["breakage"]
     assert len(b.events["time"]) > 20
     assert abs(b.growth_energy_J) <= 1e-6 * ke0, (b.growth_energy_J, ke0)
     born = len(b.daughter_ids)
@@ -93,7 +95,7 @@ def test_elastic_impacts_on_an_anvil_never_raise_the_energy():
     while sim.time < 0.2:
         sim.advance(25)
         worst = max(worst, sum(energies(sim)) + sim.removed_energy - e0)
-    assert len(sim.breakage.events["time"]) > 10
+    assert len(sim.plugins["breakage"].events["time"]) > 10
     assert worst <= 1e-4 * e0, worst / e0
 
 
@@ -109,8 +111,10 @@ def impacts(x: float, w: float, n: int, seed: int, **bk) -> int:
     sim.advance(1)
     s = sim.state
     i = np.arange(n)
-    sim.breakage.on_contact_end(sim, {"particle": i, "id": s.ids[i], "energy_J": w * s.mass[i]})
-    return len(sim.breakage.events["time"])
+    sim.plugins["breakage"].on_contact_end(
+        sim, {"particle": i, "id": s.ids[i], "energy_J": w * s.mass[i]}
+    )
+    return len(sim.plugins["breakage"].events["time"])
 
 
 @pytest.mark.parametrize("x", [0.01, 0.02])
@@ -134,8 +138,8 @@ def test_vogel_peukert_events_below_their_threshold_never_break():
     kw = {"f_mat": 1.0, "x_w_min": 0.3}  # W_min = 30 J/kg at 10 mm
     assert sum(impacts(0.01, 29.0, 121, seed, **kw) for seed in range(5)) == 0
     sim = crowd(5e7, duration=0.03, model="vogel-peukert", f_mat=1.0, x_w_min=1e6)
-    sim.run()
-    assert sim.breakage.events["time"] == [] and sim.state.damage.sum() > 0
+    run_simulation(sim)
+    assert sim.plugins["breakage"].events["time"] == [] and sim.state.damage.sum() > 0
 
 
 def test_bond_energy_and_the_ore_books():
@@ -144,8 +148,8 @@ def test_bond_energy_and_the_ore_books():
         10 * 12.8 * (1 / math.sqrt(6000) - 1 / math.sqrt(12000)), rel=1e-12
     )
     sim = crowd(5e7, duration=0.04, bond_work_index=12.8)
-    s = sim.run()
-    b = sim.breakage
+    s = run_simulation(sim)
+    b = sim.plugins["breakage"]
     feed = s["ore_feed_mass_kg"]
     assert s["f80_m"] <= 0.02 and s["p80_m"] < s["f80_m"]
     assert s["bond_energy_kWh_per_t"] == pytest.approx(bond_energy(12.8, s["f80_m"], s["p80_m"]))
@@ -167,7 +171,7 @@ def test_top_size_kinetics_fits_first_order_decay(tmp_path):
     from millsim.viz.plot import top_size_kinetics
 
     sim = crowd(5e7, duration=0.05, frames=0.005)
-    sim.run(out=tmp_path / "run")
+    run_simulation(sim, out=tmp_path / "run")
     res = millsim.results.load(tmp_path / "run")
     fig, rate = top_size_kinetics(res, tmp_path / "k.png")
     assert fig.exists() and rate > 0
@@ -186,7 +190,8 @@ def test_books_that_do_not_close_carry_warnings():
     """An energy balance off by more than 3 % of the shell's work, and a growth energy
     above 1e-3 of the walls' work, each give a warning naming the figure; books that
     close give none."""
-    warn = Simulation._book_warnings
+    from millsim.runner.summary import book_warnings as warn
+
     assert (
         warn({"energy_balance_error": -0.029, "breakage_growth_energy_J": 1e-4, "wall_work_J": 1.0})
         == []
@@ -208,16 +213,16 @@ def test_the_vogel_peukert_gate_changes_nothing_but_the_stops():
     for lift in (False, True):
         sim = crowd(5e7, duration=0.06, model="vogel-peukert", f_mat=50.0, x_w_min=0.02)
         seen: list[int] = []
-        sim.contact_end_handlers.insert(
-            0, lambda s_, ended, seen=seen: seen.append(len(ended["id"]))
-        )
-        if lift:
-            sim.track_event[:] = 0.0
-        sim.run()
+        # a subscription of its own to the ore lifts the gate (every end comes); one to
+        # no material sees what the breakage law's gate lets through
+        ore = [mat.breakage is not None for mat in sim.scenario.materials]
+        which = ContactEndFilter.every(ore if lift else [False] * len(ore))
+        sim.on_contact_end(lambda s_, ended, seen=seen: seen.append(len(ended["id"])), which)
+        run_simulation(sim)
         runs.append((sim, sum(seen)))
     (a, ends_a), (b, ends_b) = runs
-    assert len(a.breakage.events["time"]) > 5 and ends_b > ends_a
-    assert a.breakage.events == b.breakage.events
+    assert len(a.plugins["breakage"].events["time"]) > 5 and ends_b > ends_a
+    assert a.plugins["breakage"].events == b.plugins["breakage"].events
     for k in ("ids", "x", "v", "radius", "mass", "damage"):
         assert np.array_equal(getattr(a.state, k), getattr(b.state, k)), k
 

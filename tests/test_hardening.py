@@ -17,6 +17,7 @@ from test_bad_inputs import small_mill as bad_inputs_mill
 
 from millsim.cli import main
 from millsim.io import checkpoint
+from millsim.runner import run_simulation
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 
@@ -269,9 +270,9 @@ def test_the_lock_is_held_for_the_runs_life_in_one_process_too(tmp_path):
     scn = Scenario.from_dict(box(0.01))
     with RunLock(out, "out"):
         with pytest.raises(ScenarioError, match="in use by another run"):
-            Simulation(scn).run(out=out)
+            run_simulation(Simulation(scn), out=out)
         assert not (out / "results.h5").exists()
-    assert Simulation(scn).run(out=out)["status"] == "ok"
+    assert run_simulation(Simulation(scn), out=out)["status"] == "ok"
 
 
 # ------------------------------------------------------------------ 4: sweeps

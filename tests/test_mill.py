@@ -9,6 +9,7 @@ import millsim
 from millsim import Material, Particle, Scenario, ScenarioError, Simulation, SimulationSettings
 from millsim.contact.walls import place_segments
 from millsim.mill.geometry import charge_radii, default_segments, shell_polygon
+from millsim.runner import run_simulation
 from millsim.scenario import check_polygon
 from millsim.scenario.mill import Charge, Lifters, MillSpec, charge_count
 
@@ -91,7 +92,7 @@ def test_settled_charge_rests_at_the_bottom_and_is_reused():
     scn = mill_scenario(0.75, 0.1)
     a = Simulation(scn)
     b = Simulation(scn)
-    assert a.mill.charge.path == b.mill.charge.path
+    assert a.plugins["mill"].charge.path == b.plugins["mill"].charge.path
     np.testing.assert_array_equal(a.state.x, b.state.x)
     s = a.state
     assert np.all(np.hypot(*s.x.T) < 0.25)
@@ -128,7 +129,7 @@ def touches_shell(sim):
     place_segments(
         sim.time, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp, sim.seg_world
     )
-    segs = sim.seg_world[sim.mill.geometry.kinds == 0]
+    segs = sim.seg_world[sim.plugins["mill"].geometry.kinds == 0]
     p0, e = segs[:, :2], segs[:, 2:] - segs[:, :2]
     x = sim.state.x[0]
     u = np.clip(np.sum((x - p0) * e, axis=1) / np.sum(e * e, axis=1), 0, 1)
@@ -200,14 +201,14 @@ def test_one_ball_above_critical_never_leaves():
 
 # ------------------------------------------------------------------ full charge
 def test_energy_balance_closes_for_a_full_charge():
-    summary = Simulation(mill_scenario(0.75, 2.0)).run()
+    summary = run_simulation(Simulation(mill_scenario(0.75, 2.0)))
     assert summary["shell_work_J"] > 10.0
     assert abs(summary["energy_balance_error"]) < 0.02
 
 
 def test_mean_torque_equals_charge_weight_times_offset():
     """Steady window: T = M g x̄ within 2 %; and exactly T = M g x̄ + dL/dt (0.5 %)."""
-    s = Simulation(mill_scenario(0.6, 6.0, average_after=1.5)).run()
+    s = run_simulation(Simulation(mill_scenario(0.6, 6.0, average_after=1.5)))
     assert s["torque_Nm"] == pytest.approx(s["mgx_Nm"], rel=0.02)
     assert s["torque_Nm"] == pytest.approx(s["mgx_Nm"] + s["angular_momentum_rate_Nm"], rel=0.005)
     assert s["power_W"] == pytest.approx(s["torque_Nm"] * s["omega_rad_s"], rel=1e-9)
@@ -216,7 +217,9 @@ def test_mean_torque_equals_charge_weight_times_offset():
 def test_regimes_and_shoulder_rise_with_speed():
     # 4 s (averaged over the last ~2): with 2.5 s the shoulder at 0.6 of critical
     # fluctuated by ±3° with round-off, as much as its rise from 0.3
-    res = {phi: Simulation(mill_scenario(phi, 4.0)).run() for phi in (0.3, 0.6, 0.85, 1.5)}
+    res = {
+        phi: run_simulation(Simulation(mill_scenario(phi, 4.0))) for phi in (0.3, 0.6, 0.85, 1.5)
+    }
     assert res[0.3]["regime"] == "cascading"
     assert res[0.85]["regime"] == "cataracting"
     assert res[1.5]["regime"] == "centrifuging"

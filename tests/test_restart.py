@@ -10,6 +10,7 @@ from helpers import INTEGRATORS
 
 import millsim
 from millsim import Material, Scenario, Simulation, SimulationSettings
+from millsim.runner import run_simulation
 from millsim.scenario.mill import Charge, Lifters, MillSpec
 
 
@@ -46,7 +47,7 @@ def read_frames(path):
 @pytest.mark.parametrize("integrator", INTEGRATORS)
 def test_stopped_and_resumed_run_is_identical(tmp_path, integrator):
     full = Simulation(small_mill(integrator))
-    s_full = full.run(out=tmp_path / "full")
+    s_full = run_simulation(full, out=tmp_path / "full")
 
     def stop(t, t_end, rate):
         if t > 0.45:
@@ -54,12 +55,12 @@ def test_stopped_and_resumed_run_is_identical(tmp_path, integrator):
 
     part = Simulation(small_mill(integrator))
     with pytest.raises(KeyboardInterrupt):
-        part.run(out=tmp_path / "part", progress=stop)
+        run_simulation(part, out=tmp_path / "part", progress=stop)
     # the interrupted run left a readable file and a valid checkpoint
     assert len(millsim.results.load(tmp_path / "part").frames) >= 9
     assert millsim.results.load(tmp_path / "part").summary["status"] == "interrupted"
     again = Simulation(Scenario.from_toml(tmp_path / "part" / "scenario.toml"))
-    s_part = again.run(out=tmp_path / "part", resume=True)
+    s_part = run_simulation(again, out=tmp_path / "part", resume=True)
     assert again.state.step == full.state.step
     for k in ("x", "v", "a", "w", "th"):
         assert np.array_equal(getattr(again.state, k), getattr(full.state, k)), k
@@ -133,7 +134,7 @@ def test_killed_run_is_readable_and_resumes_to_the_same_result(tmp_path):
     scn.output.checkpoint_interval = 0.1
     path = tmp_path / "mill.toml"
     path.write_text(dumps(scn.to_dict()))
-    ref = Simulation(Scenario.from_toml(path)).run(out=tmp_path / "ref")
+    ref = run_simulation(Simulation(Scenario.from_toml(path)), out=tmp_path / "ref")
     out = tmp_path / "killed"
     env = {**os.environ, "MILLSIM_CACHE": os.environ["MILLSIM_CACHE"]}
     proc = subprocess.Popen(

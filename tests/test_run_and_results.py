@@ -14,6 +14,7 @@ import millsim
 import millsim.engine.integrators as integ
 from millsim import Particle, Scenario, Simulation, SimulationError
 from millsim.engine.scene import ContactLists
+from millsim.runner import run_simulation
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 SUMMARY_KEYS = {
@@ -52,7 +53,7 @@ def small_box(duration=0.05, integrator="newmark-iterative", n=12, seed=0):
 def test_run_writes_results_that_load(tmp_path):
     scn = small_box()
     scn.output.frame_interval = 0.01
-    summary = Simulation(scn).run(out=tmp_path)
+    summary = run_simulation(Simulation(scn), out=tmp_path)
     assert SUMMARY_KEYS <= summary.keys()
     res = millsim.results.load(tmp_path)
     assert res.summary == json.loads((tmp_path / "summary.json").read_text())
@@ -80,8 +81,8 @@ def test_run_writes_results_that_load(tmp_path):
 def test_runs_are_reproducible_bit_for_bit(integrator, tmp_path):
     a = Simulation(small_box(0.03, integrator))
     b = Simulation(small_box(0.03, integrator))
-    a.run()
-    b.run()
+    run_simulation(a)
+    run_simulation(b)
     assert np.array_equal(a.state.x, b.state.x) and np.array_equal(a.state.w, b.state.w)
 
 
@@ -89,8 +90,8 @@ def test_overflow_path_grows_buffers_and_changes_nothing():
     big = Simulation(small_box(0.03))
     tiny = Simulation(small_box(0.03))
     tiny.lists = ContactLists.empty(tiny.n_particles, 1, 1)
-    big.run()
-    tiny.run()
+    run_simulation(big)
+    run_simulation(tiny)
     assert len(tiny.lists.nb_j) > 1 and len(tiny.lists.wnb_s) > 1
     assert np.array_equal(big.state.x, tiny.state.x)
     assert np.array_equal(big.state.v, tiny.state.v)
@@ -110,8 +111,8 @@ def test_lists_outgrown_mid_run_change_nothing(integrator):
         setattr(c, name, getattr(c, name)[:k].copy())
     for name in ("wnb_s", "whist", "whist_t"):
         setattr(c, name, getattr(c, name)[:kw].copy())
-    big.run()
-    tight.run()
+    run_simulation(big)
+    run_simulation(tight)
     assert len(tight.lists.nb_j) > k or len(tight.lists.wnb_s) > kw  # it did overflow
     assert tight.stats[integ.S_DRIFTED] == 0
     for key in ("x", "v", "a", "w", "th"):
@@ -142,7 +143,7 @@ def test_escaping_particle_stops_run_and_keeps_results(tmp_path):
     )
     scn.output.frame_interval = 0.002
     with pytest.raises(SimulationError, match=r"particle 1 at .* left the domain"):
-        Simulation(scn).run(out=tmp_path)
+        run_simulation(Simulation(scn), out=tmp_path)
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["status"] == "failed" and "left the domain" in summary["error"]
     res = millsim.results.load(tmp_path)
@@ -154,7 +155,7 @@ def test_unresolved_impact_is_reported():
     ps = [Particle("steel", 0.01, (0.0, -0.185), (0.0, -40.0))]
     scn = scenario([steel(E=1e6), steel("wall", E=1e6)], ps, [box(half=0.2)], max_speed=0.5)
     with pytest.raises(SimulationError, match="cannot resolve this impact") as err:
-        Simulation(scn).run()
+        run_simulation(Simulation(scn))
     assert "between particle 0 and wall segment 0 " in str(err.value)  # the floor
 
 
@@ -169,14 +170,14 @@ def test_unresolved_impact_between_particles_names_them():
     ]
     scn = scenario([steel(E=1e6), steel("wall", E=1e6)], ps, [box(half=0.2)], max_speed=0.5)
     with pytest.raises(SimulationError, match="cannot resolve this impact") as err:
-        Simulation(scn).run()
+        run_simulation(Simulation(scn))
     assert "between particle 0 and particle 2 " in str(err.value)
 
 
 def test_file_cut_short_by_a_kill_is_read(tmp_path):
     scn = small_box()
     scn.output.frame_interval = 0.01
-    Simulation(scn).run(out=tmp_path)
+    run_simulation(Simulation(scn), out=tmp_path)
     with h5py.File(tmp_path / "results.h5", "a") as f:  # as if killed inside a frame write
         fr = f["frames"]
         n = fr["id"].shape[0]
@@ -207,7 +208,7 @@ def test_python_api_is_as_simple_as_the_file():
 def test_examples_run_headless(example, tmp_path):
     scn = Scenario.from_toml(EXAMPLES / example)
     sim = Simulation(scn)
-    sim.run(out=tmp_path, duration=min(scn.simulation.duration, 200 * sim.dt))
+    run_simulation(sim, out=tmp_path, duration=min(scn.simulation.duration, 200 * sim.dt))
     assert millsim.results.load(tmp_path).summary["status"] == "ok"
 
 

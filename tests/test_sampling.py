@@ -7,6 +7,7 @@ from helpers import INTEGRATORS
 from test_restart import small_mill as restart_mill
 
 from millsim import Simulation
+from millsim.runner import run_simulation
 
 
 @pytest.fixture(autouse=True)
@@ -23,6 +24,9 @@ class FromPython:
 
     def sample(self, sim):
         return self.obs.sample(sim)
+
+    def summary(self, sim, status):  # (the run's summary asks the observers)
+        return self.obs.summary(sim, status) if hasattr(self.obs, "summary") else {}
 
 
 def small_mill(integrator):
@@ -49,10 +53,10 @@ def test_samples_taken_in_the_loop_equal_those_taken_from_python(integrator, tmp
     """Bit for bit: series, frames and summary (the loop stops its Verlet step at a
     sample as it does at a return, and both paths call ``sampling.sample_row``)."""
     a = Simulation(small_mill(integrator))
-    sa = a.run(out=tmp_path / "loop")
+    sa = run_simulation(a, out=tmp_path / "loop")
     b = Simulation(small_mill(integrator))
     b.observers = [FromPython(o) for o in b.observers]
-    sb = b.run(out=tmp_path / "python")
+    sb = run_simulation(b, out=tmp_path / "python")
     (series_a, frames_a), (series_b, frames_b) = (
         contents(tmp_path / "loop" / "results.h5"),
         contents(tmp_path / "python" / "results.h5"),
@@ -106,15 +110,15 @@ def test_frames_kept_by_the_loop_are_the_states_at_their_steps(
     after that step, whether the loop returns at every frame or keeps many (the
     buffer made anew when a scheduled handler removes a particle between two frames,
     mid-stretch); the frames' time, step and offsets agree."""
-    import millsim.engine.simulation as simulation
+    import millsim.runner.driver as driver
 
-    monkeypatch.setattr(simulation, "STRETCH_S", 0.0 if per_call == "one frame" else 1e9)
+    monkeypatch.setattr(driver, "STRETCH_S", 0.0 if per_call == "one frame" else 1e9)
     scn = small_mill(integrator)
     scn.output.frame_interval = 0.02
     handler = (0.131, _drop_one)  # (between the frames at 0.12 and 0.14 s)
     sim = Simulation(scn)
     sim.schedule(*handler)
-    sim.run(out=tmp_path / "run")
+    run_simulation(sim, out=tmp_path / "run")
     _, frames = contents(tmp_path / "run" / "results.h5")
     steps, off = frames["step"], frames["offset"]
     assert len(steps) == 21 and np.array_equal(frames["time"], steps * sim.dt)
@@ -143,8 +147,8 @@ def test_a_python_observer_beside_the_default_ones_is_sampled(tmp_path):
     default observers' series are those of a run sampled in the loop."""
     sim = Simulation(small_mill("velocity-verlet"))
     sim.observers.append(Count())
-    sim.run(out=tmp_path / "run")
-    Simulation(small_mill("velocity-verlet")).run(out=tmp_path / "loop")
+    run_simulation(sim, out=tmp_path / "run")
+    run_simulation(Simulation(small_mill("velocity-verlet")), out=tmp_path / "loop")
     series, _ = contents(tmp_path / "run" / "results.h5")
     loop, _ = contents(tmp_path / "loop" / "results.h5")
     assert np.array_equal(series["count"], np.arange(1, len(series["time"]) + 1))
@@ -156,9 +160,9 @@ def test_an_observer_passed_in_joins_the_mill_observers(tmp_path):
     sim = Simulation(small_mill("velocity-verlet"), observers=[Count()])
     names = [type(o).__name__ for o in sim.observers]
     assert names == ["EnergyObserver", "ContactObserver", "MillObserver", "Count"]
-    assert sim.mill_observer is sim.observers[2]
+    assert sim.row_observer is sim.observers[2]
     bare = Simulation(small_mill("velocity-verlet"), default_observers=False)
-    assert bare.observers == [] and bare.mill_observer is None
+    assert bare.observers == [] and bare.row_observer is None
 
 
 def polygon_segments(cx, cy, r, k, phase=0.0):

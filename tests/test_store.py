@@ -15,6 +15,7 @@ from naive import all_pairs_within
 
 from millsim import Particle, Simulation
 from millsim.contact.models import H_DMAX, H_MR
+from millsim.engine.events import ContactEndFilter
 from millsim.engine.integrators import S_REBUILDS
 from millsim.engine.store import morton_order, row_order
 
@@ -231,8 +232,8 @@ def test_compression_energies_of_a_head_on_impact_add_up_and_split_by_compliance
     sim, a, b, v = two_materials(integrator)
     sim.track_contacts = True
     ended = []
-    sim.tracked[:] = [False, True]  # the hard ball's contact ends call the handler
-    sim.contact_end_handlers.append(lambda s, rows: ended.append(rows))
+    # the hard ball's contact ends call the handler
+    sim.on_contact_end(lambda s, rows: ended.append(rows), ContactEndFilter.every([False, True]))
     collide(sim, overlap_pair)
     ma, mb = mass(a.density, R), mass(b.density, 0.8 * R)
     kinetic = 0.5 * ma * mb / (ma + mb) * v**2
@@ -252,8 +253,7 @@ def test_against_a_rigid_wall_the_ball_takes_it_all():
     sim = Simulation(scenario(mats, ps, [box(half=0.16)], steps_per_contact=50))
     sim.track_contacts = True
     ended = []
-    sim.tracked[0] = True
-    sim.contact_end_handlers.append(lambda s, rows: ended.append(rows))
+    sim.on_contact_end(lambda s, rows: ended.append(rows), ContactEndFilter.every([True, False]))
     collide(sim, lambda s: R - (s.state.x[0, 1] + 0.16))
     kinetic = 0.5 * mass(7800.0, R) * 1.0
     assert abs(sim.state.damage[0] - kinetic) < 0.005 * kinetic

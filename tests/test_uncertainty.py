@@ -14,6 +14,7 @@ import tomli_w
 
 from millsim import Scenario, Simulation
 from millsim.cli import main
+from millsim.runner import run_simulation
 from millsim.stats import blocking_stderr, over_replicas, time_average
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
@@ -106,8 +107,8 @@ def mill_a(seed: int, duration: float = 3.0) -> Scenario:
 @pytest.fixture(scope="module")
 def replicas():
     """Mill-A over 3 s with seeds 1 to 4, and seed 1 again."""
-    runs = {s: Simulation(mill_a(s)).run() for s in (1, 2, 3, 4)}
-    again = Simulation(mill_a(1)).run()
+    runs = {s: run_simulation(Simulation(mill_a(s))) for s in (1, 2, 3, 4)}
+    again = run_simulation(Simulation(mill_a(1)))
     return runs, again
 
 
@@ -164,7 +165,7 @@ def test_a_charge_is_placed_inside_a_wall_around_the_mill(tmp_path):
             "angular_velocity": 0.0,
         }
     ]
-    s = Simulation(Scenario.from_dict(scn)).run()
+    s = run_simulation(Simulation(Scenario.from_dict(scn)))
     assert s["n_particles"] == 150
 
 

@@ -12,6 +12,7 @@ import pytest
 import millsim
 from millsim import Material, Scenario, Simulation, SimulationSettings
 from millsim.io.vtk import export
+from millsim.runner import run_simulation
 from millsim.scenario.mill import Charge, Lifters, MillSpec
 from millsim.viz import plot
 from millsim.viz.animate import animate
@@ -38,7 +39,7 @@ def run_dir(tmp_path_factory):
         charge=[Charge("steel", fill_fraction=0.25, diameters=[0.02])],
     )
     scn.output.frame_interval = 0.03
-    Simulation(scn).run(out=base / "run")
+    run_simulation(Simulation(scn), out=base / "run")
     return base / "run"
 
 

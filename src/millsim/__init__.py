@@ -1,11 +1,12 @@
 """millsim: 2D discrete-element simulation of the charge in a tumbling ball mill."""
 
 from millsim import results
-from millsim.breakage.replace import BreakageObserver
-from millsim.engine.simulation import Simulation, run
+from millsim.breakage.plugin import BreakagePlugin
+from millsim.engine import plugins
+from millsim.engine.simulation import Simulation
 from millsim.errors import MillsimError, ScenarioError, SimulationError
-from millsim.mill.observers import MillObserver
-from millsim.mill.settling import MillRun
+from millsim.mill.plugin import MillPlugin
+from millsim.runner import run
 from millsim.scenario import (
     Charge,
     ContactSettings,
@@ -22,12 +23,10 @@ from millsim.scenario import (
 )
 from millsim.version import __version__
 
-# the layers' upward links, made here and nowhere else: settling a mill's charge runs a
-# Simulation, and the mill's and breakage's observers read one, so the engine takes the
-# mill's setup and those observers from here instead of importing the packages above it
-Simulation.mill_setup = MillRun.from_scenario
-Simulation.mill_observer_type = MillObserver
-Simulation.breakage_observer_type = BreakageObserver
+# the plug-ins join the engine here, in this order (their observers' order): the engine
+# imports none of them, and they reach it only through its plug-in API
+plugins.register(MillPlugin())
+plugins.register(BreakagePlugin())
 
 __all__ = [
     "Charge",

@@ -48,6 +48,7 @@ def _positive_float(text: str) -> float:
 def _run(args: argparse.Namespace) -> int:
     from millsim.engine.simulation import Simulation
     from millsim.io.outdir import check_out_dir, check_unlocked
+    from millsim.runner import run_simulation
     from millsim.scenario import Scenario
 
     if args.resume:
@@ -98,7 +99,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"millsim: warning: {w}", file=sys.stderr)
     bar = RunProgress() if not args.quiet else None
     try:
-        summary = sim.run(out=out, progress=bar, resume=bool(args.resume))
+        summary = run_simulation(sim, out=out, progress=bar, resume=bool(args.resume))
     finally:
         if bar is not None:
             bar.close()
@@ -196,6 +197,7 @@ def _speed_runs(
     the tables) taken, so that two scans cannot mix their speeds in one folder."""
     from millsim.engine.simulation import Simulation
     from millsim.io.outdir import check_out_dir, check_unlocked, make_out_dir
+    from millsim.runner import run_simulation
     from millsim.scenario import Scenario
 
     check_out_dir(out, "--out")
@@ -219,7 +221,7 @@ def _speed_runs(
         print(f"millsim: {100 * phi:.0f} % of critical → {run_dir}", file=sys.stderr)
         bar = None if quiet else RunProgress(f"{100 * phi:.0f} %")
         try:
-            s = sim.run(out=run_dir, progress=bar)
+            s = run_simulation(sim, out=run_dir, progress=bar)
         finally:
             if bar is not None:
                 bar.close()

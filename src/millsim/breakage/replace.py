@@ -1,9 +1,9 @@
 """Breakage during a run: the decision at the end of each contact and the replacement
 of a parent by its daughters (docs/model.md §6).
 
-``BreakageObserver`` is added to a simulation whose materials break.  It tracks the
-contacts of those materials (``Simulation.tracked``: the time loop stops after a step
-in which one ended), draws at each ended contact whether the particle breaks, and
+``BreakageObserver`` is added to a simulation whose materials break.  It subscribes
+to the contacts of those materials (``Simulation.on_contact_end``: the time loop stops
+after a step in which one ended), draws at each ended contact whether the particle breaks, and
 replaces a broken parent between two steps:
 
 * the daughters' volumes add up to the parent's, their masses are the parent's share
@@ -52,10 +52,13 @@ from millsim.breakage.laws import (
 )
 from millsim.contact.forces import R_WALL, contact_energy
 from millsim.contact.walls import contact_point, place_segments
+from millsim.engine.events import ContactEndFilter
 from millsim.engine.observers import energies
 from millsim.io.jsonfile import UNDEFINED
 
 if TYPE_CHECKING:
+    import h5py
+
     from millsim.breakage.spec import Breakage
     from millsim.engine.simulation import Simulation
 
@@ -122,14 +125,22 @@ class BreakageObserver:
         }
         self._record(sim, -math.inf)
         self.feed_p80 = self.psd["p80"][0]
-        sim.track_contacts = True
-        sim.tracked[self.mats] = True
-        for k in self.mats:  # (below the thresholds the law has nothing to decide: P = 0)
+        sim.track_contacts = True  # (every contact's energy is booked to the damage)
+        sim.on_contact_end(self.on_contact_end, self.contact_filter(sim))
+        sim.add_trigger(self)
+
+    def contact_filter(self, sim: Simulation) -> ContactEndFilter:
+        """The ended contacts the laws decide on: those of the breakable materials, at
+        or above the exponential law's ``min_energy`` [J or J/kg] and Vogel & Peukert's
+        x W_min per event (below them P = 0: nothing to decide)."""
+        which = ContactEndFilter.none(len(sim.scenario.materials))
+        for k in self.mats:
             spec = self.spec(sim, k)
-            sim.track_threshold[k] = spec.min_energy if spec.model == "exponential" else 0.0
-            sim.track_specific[k] = spec.energy == "specific"
-            sim.track_event[k] = spec.x_w_min if spec.model == "vogel-peukert" else 0.0
-        sim.contact_end_handlers.append(self.on_contact_end)
+            which.materials[k] = True
+            which.min_energy[k] = spec.min_energy if spec.model == "exponential" else 0.0
+            which.per_kg[k] = spec.energy == "specific"
+            which.min_share[k] = spec.x_w_min if spec.model == "vogel-peukert" else 0.0
+        return which
 
     # ---------------------------------------------------------------- decisions
     def spec(self, sim: Simulation, mat: int) -> Breakage:
@@ -148,7 +159,10 @@ class BreakageObserver:
         rng = np.random.default_rng([self.seed, STREAM, s.step])
         growing = set(int(q) for q in self.growing["id"])
         parents: dict[int, float] = {}  # id: the breaking contact's E_k [J/kg]
+        mats = set(self.mats)
         for r, i in enumerate(ended["particle"].tolist()):
+            if int(s.mat[i]) not in mats:  # (another subscriber's)
+                continue
             pid = int(s.ids[i])
             # (a growing daughter does not break: at its shrunk contact radius with its
             # full mass its own daughters would be shrunk again, and press deeper)
@@ -540,7 +554,19 @@ class BreakageObserver:
             return math.nan
         return sum(w * v for w, v in wi) / sum(w for w, _ in wi)
 
-    def summary(self, sim: Simulation) -> dict:
+    def write_results(self, f: h5py.File, sim: Simulation) -> None:
+        """results.h5's ``/breakage``: the events (EVENT_FIELDS), their daughters' ids
+        (``daughter_start`` into ``daughter_ids``) and the fines per material [kg]."""
+        b = f.create_group("breakage")
+        ev = self.events
+        ints = ("parent_id", "parent_material", "daughters", "fines")
+        for key, vals in ev.items():
+            b[key] = np.asarray(vals, np.int64 if key in ints else np.float64)
+        b["daughter_start"] = np.concatenate([[0], np.cumsum(ev["daughters"])]).astype(np.int64)
+        b["daughter_ids"] = np.asarray(self.daughter_ids, np.int64)
+        b["fines_kg_per_material"] = self.fines_kg
+
+    def summary(self, sim: Simulation, status: str = "ok") -> dict:
         """The ore's books: events, sizes, masses and energies per tonne of feed
         (docs/mill.md)."""
         d, w = self.ore_sizes(sim)

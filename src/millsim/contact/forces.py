@@ -69,6 +69,11 @@ IMP_PER_DECADE = 10.0
 IMP_BINS = 140
 
 
+def impact_bin_edges() -> np.ndarray:
+    """Edges [J] of the collision-energy histogram bins."""
+    return 10.0 ** (IMP_LOG_MIN + np.arange(IMP_BINS + 1) / IMP_PER_DECADE)
+
+
 def n_rates(n_walls: int) -> int:
     return R_WALL + 2 * n_walls
 

@@ -8,7 +8,7 @@ The default observers read their values from rows of ``sampling.sample_row``
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -33,16 +33,7 @@ from millsim.engine.sampling import (
 )
 
 if TYPE_CHECKING:
-    from millsim.engine.simulation import Simulation
-
-
-class Observer(Protocol):
-    """Anything with ``sample(sim) -> dict[str, float]``.  An observer that also has
-    ``from_rows(rows, sim) -> dict[str, np.ndarray]`` reads rows of
-    ``sampling.sample_row`` instead: a run whose observers all do takes its samples
-    inside the compiled loop."""
-
-    def sample(self, sim: Simulation) -> dict[str, float]: ...
+    from millsim.engine.api import Engine
 
 
 def first_row(values: dict[str, np.ndarray]) -> dict[str, float]:
@@ -50,7 +41,7 @@ def first_row(values: dict[str, np.ndarray]) -> dict[str, float]:
     return {k: float(v[0]) for k, v in values.items()}
 
 
-def sums(sim: Simulation, center: tuple[float, float] = (0.0, 0.0)) -> tuple:
+def sums(sim: Engine, center: tuple[float, float] = (0.0, 0.0)) -> tuple:
     """``sampling.state_sums`` of the simulation now about ``center``."""
     s = sim.state
     return state_sums(
@@ -58,14 +49,14 @@ def sums(sim: Simulation, center: tuple[float, float] = (0.0, 0.0)) -> tuple:
     )
 
 
-def energies(sim: Simulation) -> tuple[float, float, float]:
+def energies(sim: Engine) -> tuple[float, float, float]:
     """(kinetic incl. rotation, gravitational -Σ m g·x, elastic (the normal springs)) energy
     [J] now."""
     ekin, epot = sums(sim)[:2]
     return ekin, epot, sim.elastic_energy()
 
 
-def warm_kernels(sim: Simulation) -> None:
+def warm_kernels(sim: Engine) -> None:
     """Load from Numba's cache (or compile) what a run calls from Python after its
     first step, so that its loop does not pay for it: ``sampling.state_sums`` on tiny
     inputs, the elastic energy of ``sim``'s contacts now (the mill's summary) and the
@@ -88,10 +79,10 @@ class EnergyObserver:
     counted as dissipated).
     """
 
-    def sample(self, sim: Simulation) -> dict[str, float]:
+    def sample(self, sim: Engine) -> dict[str, float]:
         return first_row(self.from_rows(sim.sample_row(bins=False)[None, :], sim))
 
-    def from_rows(self, rows: np.ndarray, sim: Simulation) -> dict[str, np.ndarray]:
+    def from_rows(self, rows: np.ndarray, sim: Engine) -> dict[str, np.ndarray]:
         """The values of the samples ``rows`` (K, ``sampling.row_width``), one array each."""
         nw = len(sim.model.wall_w)
         ekin, epot, eel = rows[:, ROW_EKIN], rows[:, ROW_EPOT], rows[:, ROW_EEL]
@@ -116,10 +107,10 @@ class EnergyObserver:
 class ContactObserver:
     """Number of contacts, largest overlap / radius, and the moment on each wall [N m]."""
 
-    def sample(self, sim: Simulation) -> dict[str, float]:
+    def sample(self, sim: Engine) -> dict[str, float]:
         return first_row(self.from_rows(sim.sample_row(bins=False)[None, :], sim))
 
-    def from_rows(self, rows: np.ndarray, sim: Simulation) -> dict[str, np.ndarray]:
+    def from_rows(self, rows: np.ndarray, sim: Engine) -> dict[str, np.ndarray]:
         out = {"contacts": rows[:, ROW_CONTACTS], "max_overlap_ratio": rows[:, ROW_OVERLAP]}
         first = ROW_ACC + len(sim.acc)
         for w in range(len(sim.model.wall_w)):
@@ -127,7 +118,7 @@ class ContactObserver:
         return out
 
 
-def elastic_energy_of(sim: Simulation) -> float:
+def elastic_energy_of(sim: Engine) -> float:
     """Normal elastic energy of the current contacts [J]."""
     s, m, c = sim.state, sim.model, sim.lists
     place_segments(

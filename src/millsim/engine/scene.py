@@ -9,8 +9,9 @@ in their body frames.  Sphere mass m = 4/3 π ρ r³, moment of inertia I = 2/5 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -19,9 +20,6 @@ from millsim.contact.models import N_HIST
 from millsim.contact.pairs import pair_table
 from millsim.scenario import Scenario, Wall
 from millsim.scenario.choices import NORMAL, ROLLING, TANGENTIAL
-
-if TYPE_CHECKING:
-    from millsim.mill.settling import MillRun
 
 
 @dataclass
@@ -100,21 +98,38 @@ class State:
     )
 
 
-def build(scn: Scenario, mill: MillRun | None = None) -> tuple[Model, State]:
-    """Arrays of a validated scenario; a mill adds its shell (last wall) and its charge
-    (the first particles, ids from 0)."""
+class ParticleBlock(Protocol):
+    """Particles a plug-in adds: positions (k, 2) [m], velocities (k, 2) [m/s], spins (k,)
+    [1/s], radii (k,) [m] and material names (k,)."""
+
+    x: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+    radius: np.ndarray
+    material: np.ndarray
+
+
+@dataclass
+class Addition:
+    """What a plug-in adds to a scene: ``walls`` (appended to the scenario's, named
+    ``wall_names`` in messages; with ``enclosing`` the last one is a container every
+    particle starts inside), ``particles`` (before the scenario's, ids from 0) and
+    ``data``, the plug-in's own, handed back to its ``attach``."""
+
+    walls: list[Wall] = field(default_factory=list)
+    wall_names: list[str] = field(default_factory=list)
+    enclosing: bool = False
+    particles: ParticleBlock | None = None
+    data: Any = None
+
+
+def build(scn: Scenario, additions: Sequence[Addition] = ()) -> tuple[Model, State]:
+    """Arrays of a validated scenario with the plug-ins' ``additions``
+    (``engine.plugins``): their walls after the scenario's (a mill's shell, the last
+    wall), their particles before the scenario's (a mill's charge: the first
+    particles, ids from 0)."""
     index = scn.material_index()
-    walls = list(scn.walls)
-    if mill is not None:
-        walls.append(
-            Wall(
-                scn.mill.material,
-                mill.wall_vertices,
-                scn.mill.center,
-                mill.omega,
-                scn.mill.ramp_time,
-            )
-        )
+    walls = list(scn.walls) + [w for a in additions for w in a.walls]
     segs, seg_wall, seg_next, rmax = [], [], [], []
     for w, wall in enumerate(walls):
         c = np.asarray(wall.center, float)
@@ -155,28 +170,20 @@ def build(scn: Scenario, mill: MillRun | None = None) -> tuple[Model, State]:
         ),
     )
     ps = scn.particles
-    ch = mill.charge if mill is not None else None
-    nc = len(ch.radius) if ch is not None else 0
-    n = nc + len(ps)
-    radius = np.concatenate([ch.radius if nc else [], [p.radius for p in ps]]).astype(float)
-    mat = np.asarray(
-        [index[m] for m in (ch.material if nc else [])] + [index[p.material] for p in ps], np.int64
-    )
+    blocks = [a.particles for a in additions if a.particles is not None]
+    radius = np.concatenate([b.radius for b in blocks] + [[p.radius for p in ps]]).astype(float)
+    n = len(radius)
+    names = [m for b in blocks for m in b.material] + [p.material for p in ps]
+    mat = np.asarray([index[m] for m in names], np.int64)
     rho = np.asarray([scn.materials[k].density for k in mat], float)
     mass = 4.0 / 3.0 * math.pi * rho * radius**3
     x = np.concatenate(
-        [
-            ch.x if nc else np.zeros((0, 2)),
-            np.asarray([p.position for p in ps], float).reshape(-1, 2),
-        ]
+        [b.x for b in blocks] + [np.asarray([p.position for p in ps], float).reshape(-1, 2)]
     )
     v = np.concatenate(
-        [
-            ch.v if nc else np.zeros((0, 2)),
-            np.asarray([p.velocity for p in ps], float).reshape(-1, 2),
-        ]
+        [b.v for b in blocks] + [np.asarray([p.velocity for p in ps], float).reshape(-1, 2)]
     )
-    w = np.concatenate([ch.w if nc else [], [p.spin for p in ps]]).astype(float)
+    w = np.concatenate([b.w for b in blocks] + [[p.spin for p in ps]]).astype(float)
     state = State(
         ids=np.arange(n, dtype=np.int64),
         x=x,

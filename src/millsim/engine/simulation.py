@@ -1,10 +1,11 @@
 """Simulation: owns the model, the state, the integrator and the observers.
 
     sim = Simulation(Scenario.from_toml("examples/two_balls.toml"))  # two free balls
-    summary = sim.run(out="results/two_balls")
+    sim.advance(1000)
+    summary = millsim.run(sim, out="results/two_balls")  # (``runner``: output, summary)
 
-``advance(nsteps)`` runs the compiled loop; ``run`` adds output, observers and
-the summary.  A failed run raises ``SimulationError`` after writing what it has.
+``advance(nsteps)`` runs the compiled loop, ``sample()`` asks the observers;
+``advance_recorded`` lets the loop keep samples and frames for a run's output.
 """
 
 from __future__ import annotations
@@ -12,10 +13,8 @@ from __future__ import annotations
 import math
 import os
 import time as _time
-import uuid
 from collections.abc import Callable
-from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numba
 import numpy as np
@@ -40,10 +39,12 @@ from millsim.contact.forces import (
 from millsim.contact.models import H_DMAX
 from millsim.contact.walls import place_segments
 from millsim.engine import integrators as integ
+from millsim.engine import plugins
+from millsim.engine.api import Observer, Trigger
+from millsim.engine.events import ContactEndFilter, gate
 from millsim.engine.observers import (
     ContactObserver,
     EnergyObserver,
-    Observer,
     elastic_energy_of,
     energies,
     first_row,
@@ -65,7 +66,7 @@ from millsim.engine.records import (
     Samples,
 )
 from millsim.engine.sampling import ROW_TIME, row_width, sample_row
-from millsim.engine.scene import ContactLists, State, build
+from millsim.engine.scene import Addition, ContactLists, State, build
 from millsim.engine.start_checks import (
     check_motion,
     check_particles_in_scene,
@@ -73,12 +74,7 @@ from millsim.engine.start_checks import (
     steps_warning,
 )
 from millsim.engine.store import (
-    G_ABS,
-    G_EVENT,
-    G_RHO,
-    G_SPEC,
     N_EVENT,
-    N_GATE,
     ended_by_removal,
     map_of,
     remap_pairs,
@@ -94,25 +90,13 @@ from millsim.engine.timestep import (
     shortest_contact,
 )
 from millsim.errors import ScenarioError, SimulationError
-from millsim.io.jsonfile import UNDEFINED, strict, write_json
-from millsim.io.outdir import RunLock, check_free_space, check_out_dir, make_out_dir
 from millsim.scenario import MAX_SPEED, Scenario
 from millsim.scenario.choices import NORMAL
 
-if TYPE_CHECKING:
-    from millsim.mill.settling import MillRun
-
 MAX_OVERLAP_RATIO = 0.5  # an overlap beyond half the smaller radius means dt is unresolved
-# With checkpoint_interval = "auto" a checkpoint (a pickle and an fsync, a few ms) is
-# written at most once in this many seconds of wall time: a short run writes none.
-CHECKPOINT_WALL_S = 60.0
 # A scene whose fastest impact would press an undamped Hertz overlap deeper than this
 # fraction of the radius is refused before it runs (it would end on MAX_OVERLAP_RATIO).
 MAX_IMPACT_OVERLAP = 0.25
-# a summary whose energy balance is off by more than this share of the wall work, or
-# whose breakage growth stored more than GROWTH_WARN of it, carries a warning
-BALANCE_WARN = 0.03
-GROWTH_WARN = 1e-3
 NEVER = 2**62  # (a step or rebuild count no run reaches)
 # simulation.reorder_every = "auto": the store is sorted by the cells of the contact grid
 # every this many list rebuilds, in scenes of at least this many particles (below, one
@@ -120,28 +104,11 @@ NEVER = 2**62  # (a step or rebuild count no run reaches)
 REORDER_REBUILDS = 20
 REORDER_MIN_PARTICLES = 20000
 POOR_ORDER = 0.05  # (of N: the median index distance of the pairs that sorts at the start)
-# A run's time loop keeps its frames and returns to Python about every STRETCH_S of wall
-# time (the results file's batches are written from there: the window a killed run
-# loses is FLUSH_SECONDS plus this), with at most FRAMES_PER_CALL frames and about
-# FRAME_BUFFER_BYTES of them (at least one) waiting in its buffer.
-STRETCH_S = 0.5
-FRAMES_PER_CALL = 256
-FRAME_BUFFER_BYTES = 32 * 2**20
 
 
 class Simulation:
-    """A run of one scenario."""
-
-    # How a scenario with a [mill] gets its shell wall, speed and settled charge: a
-    # function Scenario -> ``mill.settling.MillRun``.  Settling runs a Simulation of the
-    # charge, so the mill package sits above this module; ``millsim`` (the package, the
-    # one place that wires the layers) sets it to ``MillRun.from_scenario``.
-    mill_setup: Callable[[Scenario], MillRun] | None = None
-    # The default observers of the layers above, set there likewise (Simulation ->
-    # observer): the mill's measurements (``mill.observers.MillObserver``) with a
-    # [mill], breakage's (``breakage.replace.BreakageObserver``) with breakable materials.
-    mill_observer_type: Callable[[Simulation], Observer] | None = None
-    breakage_observer_type: Callable[[Simulation], Observer] | None = None
+    """A run of one scenario: the model, the state, the contact lists, the time loop,
+    the observers and the plug-ins (``engine.plugins``) the scenario needs."""
 
     def __init__(
         self,
@@ -149,29 +116,26 @@ class Simulation:
         observers: list[Observer] | None = None,
         default_observers: bool = True,
     ):
-        """``observers`` are sampled after the default ones (energies, contacts and, with
-        a mill, the mill's measurements), which ``default_observers=False`` leaves out."""
+        """``observers`` are sampled after the default ones (energies, contacts and those
+        of the plug-ins: with a mill, the mill's measurements), which
+        ``default_observers=False`` leaves out."""
         self.scenario = scenario.validate()
         scn = self.scenario
-        if (scn.mill is not None and Simulation.mill_setup is None) or (
-            any(mat.breakage is not None for mat in scn.materials)
-            and Simulation.breakage_observer_type is None
-        ):
-            raise RuntimeError(
-                "a scenario with a [mill] or breakage needs the layers above "
-                "the engine: import millsim"
-            )
-        self.mill = Simulation.mill_setup(scn) if scn.mill is not None else None
-        # the set-up calls compiled functions: under the lock, as the start (the settling
-        # above runs a simulation of its own, which takes the lock itself)
+        used = plugins.for_scenario(scn)
+        # (a plug-in's scene may run a simulation of its own, which takes the lock itself)
+        additions = {p.name: p.scene(scn) for p in used}
+        # the set-up calls compiled functions: under the lock, as the start
         with compile_lock():
-            self._set_up(scn, observers, default_observers)
+            self._set_up(scn, list(additions.values()), default_observers)
+        self.plugins: dict[str, Any] = {}
+        for p in used:
+            self.plugins[p.name] = p.attach(self, additions[p.name], default_observers)
+        self.observers.extend(observers or [])
 
-    def _set_up(
-        self, scn: Scenario, observers: list[Observer] | None, default_observers: bool
-    ) -> None:
-        """The model, state, time step, checks, buffers and observers of ``scn``."""
-        self.model, self.state = build(scn, self.mill)
+    def _set_up(self, scn: Scenario, additions: list[Addition], default_observers: bool) -> None:
+        """The model, state, time step, checks, buffers and default observers of ``scn``
+        with the plug-ins' ``additions``."""
+        self.model, self.state = build(scn, additions)
         m, s = self.model, self.state
         n = len(s.radius)
         self.integrator = scn.simulation.integrator
@@ -186,9 +150,8 @@ class Simulation:
                 f"simulation.threads = {th}: this machine runs at most "
                 f"{self.threads}; using {self.threads}"
             )
-        self.wall_names = [f"walls[{k}]" for k in range(len(scn.walls))] + (
-            ["the mill shell"] if self.mill is not None else []
-        )
+        self.wall_names = [f"walls[{k}]" for k in range(len(scn.walls))]
+        self.wall_names += [name for a in additions for name in a.wall_names]
         check_wall_speeds(m, self.wall_names, MAX_SPEED)
         self.expected_speed = self._expected_speed()
         smallest: dict[int, float] = {}
@@ -243,14 +206,10 @@ class Simulation:
             else float(sk if sk != "auto" else 1e-3)
         )
         self.bounds = self._bounds()
-        n_charge = len(self.mill.charge.radius) if self.mill is not None else 0
+        added = sum(len(a.particles.radius) for a in additions if a.particles is not None)
+        enclosing = [self.wall_names.index(a.wall_names[-1]) for a in additions if a.enclosing]
         check_particles_in_scene(
-            m,
-            s,
-            n_charge,
-            self.bounds,
-            self.wall_names,
-            len(m.wall_w) - 1 if self.mill is not None else None,
+            m, s, added, self.bounds, self.wall_names, enclosing[-1] if enclosing else None
         )
         long_run = steps_warning(scn.simulation.duration / self.dt, n, self.dt)
         if long_run:
@@ -278,16 +237,12 @@ class Simulation:
         self.observers: list[Observer] = (
             [EnergyObserver(), ContactObserver()] if default_observers else []
         )
-        self.mill_observer = None
-        if self.mill is not None and default_observers:
-            self.mill_observer = Simulation.mill_observer_type(self)
-            self.observers.append(self.mill_observer)
-        self.observers.extend(observers or [])
+        # an observer whose occupancy the compiled sampling keeps (``row_params``), if any
+        self.row_observer: Any = None
         # mechanical energy (kinetic, gravitational, elastic) that changes of the set took
         # out, less what they put in [J] (breakage: the parent's contacts, spin energy,
         # fines, the growth of daughters); the mill's energy balance counts it as dissipated
         self.removed_energy = 0.0
-        self.breakage = None
         self._started = False
         self._samp: tuple | None = None  # the time loop's samples (``run``), or none
         self._samp_off: tuple | None = None
@@ -301,16 +256,10 @@ class Simulation:
         self._bufs: tuple = ()
         # events (``advance``): the loop stops between two whole steps for Python
         self.track_contacts = False  # book every ended contact's energy (State.damage)
-        # materials whose ended contacts call ``contact_end_handlers`` (and track), for
-        # particles whose damage is at least track_threshold [J, or J/kg with
-        # track_specific] (below it a breakage law has nothing to decide)
-        self.tracked = np.zeros(len(m.material_names), np.bool_)
-        self.track_threshold = np.zeros(len(m.material_names))
-        self.track_specific = np.zeros(len(m.material_names), np.bool_)
-        # and whose share of the ended contact is at least track_event × mass / x [J]
-        # (x the size by mass; Vogel & Peukert's x W_min per event [J m/kg]; 0: any)
-        self.track_event = np.zeros(len(m.material_names))
-        self.contact_end_handlers: list[Callable[[Simulation, dict], None]] = []
+        # who receives ended contacts (``on_contact_end``) and what wakes at a step
+        # (``add_trigger``)
+        self._contact_end: list[tuple[Callable[[Simulation, dict], None], ContactEndFilter]] = []
+        self._triggers: list[Trigger] = []
         self.event_time_s = 0.0  # wall time spent handling the loop's events [s]
         self._scheduled: list[tuple[int, Callable[[Simulation], None]]] = []
         self._ev_buf = np.zeros((0, N_EVENT))
@@ -325,9 +274,6 @@ class Simulation:
         )
         self._rebuild_stop = NEVER
         self.reorders = 0
-        if any(mat.breakage is not None for mat in scn.materials):
-            self.breakage = Simulation.breakage_observer_type(self)
-            self.observers.append(self.breakage)
 
     # ------------------------------------------------------------ helpers
     def _normal_law(self) -> tuple[int, float]:
@@ -579,12 +525,11 @@ class Simulation:
         the contact tracking with its record buffer (one row per tracked contact that
         can end in a step)."""
         s, c = self.state, self.lists
-        track = bool(self.track_contacts or self.tracked.any())
+        track = bool(self.track_contacts or self._contact_end)
         if track and self._ev_buf.shape[0] < 2 * len(c.nb_j) + len(c.wnb_s):
             self._ev_buf = np.zeros((2 * len(c.nb_j) + len(c.wnb_s), N_EVENT))
         due = [k for k, _ in self._scheduled]
-        if self.breakage is not None and self.breakage.due_step() >= 0:
-            due.append(self.breakage.due_step())
+        due += [k for k in (trig.due_step() for trig in self._triggers) if k >= 0]
         stop_at = min(due, default=-1)
         return Events(
             stop_at=int(stop_at),
@@ -598,18 +543,10 @@ class Simulation:
         )
 
     def _gate(self) -> np.ndarray:
-        """``engine.store.book_ended``'s gate (nm, N_GATE): a contact end of a particle
-        of material m is recorded when its damage ≥ gate[m, G_ABS] + gate[m, G_SPEC] ×
-        its mass and its share of the contact ≥ gate[m, G_EVENT] × mass / size."""
-        gate = np.zeros((len(self.tracked), N_GATE))
-        gate[:, G_ABS] = np.where(self.track_specific, 0.0, self.track_threshold)
-        gate[:, G_SPEC] = np.where(self.track_specific, self.track_threshold, 0.0)
-        gate[:, G_EVENT] = self.track_event
-        gate[:, G_RHO] = [mat.density for mat in self.scenario.materials]
-        gate[~self.tracked, G_ABS] = np.inf
-        gate[~self.tracked, G_SPEC] = 0.0
-        gate[~self.tracked, G_EVENT] = 0.0
-        return gate
+        """``engine.store.book_ended``'s gate (nm, N_GATE) of the subscriptions now
+        (``events.gate``)."""
+        density = [mat.density for mat in self.scenario.materials]
+        return gate([f for _, f in self._contact_end], density)
 
     def _thread_buffers(self) -> tuple:
         """The force loop's per-thread buffers (``integrators.thread_buffers``) for the
@@ -711,6 +648,12 @@ class Simulation:
         if self.reorder_every:
             self._rebuild_stop = int(self.stats[integ.S_REBUILDS]) + self.reorder_every
 
+    def start(self) -> None:
+        """Build the lists and the initial accelerations (once; ``advance`` and
+        ``sample`` start a simulation that was not)."""
+        if not self._started:
+            self._start()
+
     def _start(self) -> None:
         """Build the lists and the initial accelerations a_0 = F(x_0)/m, loading (or
         compiling) the kernels of a run under ``config.compile_lock``."""
@@ -774,9 +717,25 @@ class Simulation:
         self._scheduled.append((step, handler))
         return step
 
+    def on_contact_end(
+        self, handler: Callable[[Simulation, dict], None], which: ContactEndFilter
+    ) -> None:
+        """Call ``handler(sim, ended)`` between two whole steps with the contacts that
+        ended in the step before (``ended``: arrays ``particle``, ``id``, ``partner``
+        (-1 - segment for a wall), ``partner_id``, ``energy_J`` (the particle's share of
+        the compression energy), ``max_overlap_m``, ``impact_J``), at least those
+        ``which`` selects (``events.ContactEndFilter``; two subscriptions to one
+        material receive all its ends, and each handler filters its own)."""
+        self._contact_end.append((handler, which))
+
+    def add_trigger(self, trigger: Trigger) -> None:
+        """Wake ``trigger.on_step(sim)`` between two whole steps once the step
+        ``trigger.due_step()`` is reached (asked anew before every stretch; -1: not due)."""
+        self._triggers.append(trigger)
+
     def _handle_events(self) -> None:
-        """What stopped the loop: tracked contacts that ended, scheduled handlers, a
-        reorder due."""
+        """What stopped the loop: tracked contacts that ended, scheduled handlers,
+        triggers, a reorder due."""
         s = self.state
         count = int(self._ev_count[0])
         if count:
@@ -793,14 +752,15 @@ class Simulation:
                 "max_overlap_m": rows[:, 3],
                 "impact_J": rows[:, 4],
             }
-            for handler in list(self.contact_end_handlers):
+            for handler, _ in list(self._contact_end):
                 handler(self, ended)
         due = [h for k, h in self._scheduled if k <= s.step]
         self._scheduled = [(k, h) for k, h in self._scheduled if k > s.step]
         for handler in due:
             handler(self)
-        if self.breakage is not None and 0 <= self.breakage.due_step() <= s.step:
-            self.breakage.on_step(self)
+        for trig in list(self._triggers):
+            if 0 <= trig.due_step() <= s.step:
+                trig.on_step(self)
         if self.reorder_every and self.stats[integ.S_REBUILDS] >= self._rebuild_stop:
             self.reorder(row_order(s.x, self.wall_grid_cell()))
 
@@ -1048,10 +1008,10 @@ class Simulation:
         return any(hasattr(o, "from_rows") for o in self.observers)
 
     def _mill_params(self, bins: bool = True) -> tuple:
-        """``sample_row``'s ``mill`` tuple: the mill observer's, or one that does nothing
-        (of the same types, so that the loop is compiled once)."""
-        if self.mill_observer is not None:
-            p = self.mill_observer.row_params()
+        """``sample_row``'s ``mill`` tuple: that of ``row_observer`` (the mill's), or one
+        that does nothing (of the same types, so that the loop is compiled once)."""
+        if self.row_observer is not None:
+            p = self.row_observer.row_params()
             return p if bins else p._replace(t_avg=math.inf)
         return MillSample(False, 0.0, 0.0, 0.0, math.inf, 0.0, 0.0, 1.0, self._no_occ, 0.0)
 
@@ -1131,240 +1091,23 @@ class Simulation:
             fr.count[0] = 0
             self._frame_sink(self, fr.step[:k], fr.x, fr.v, fr.w, fr.th, fr.damage)
 
-    def iteration_stats(self) -> dict[str, float]:
-        steps = max(self.state.step, 1)
-        st = self.stats
-        return {
-            "mean_iterations": float(st[integ.S_EVALS]) / steps,
-            "max_iterations": int(st[integ.S_MAX_EVALS]),
-            "unconverged_steps": int(st[integ.S_UNCONVERGED]),
-            "rebuilds": int(st[integ.S_REBUILDS]),
-        }
-
-    def _schedule(self, duration: float) -> tuple[int, int, int, int]:
-        """Steps of the run and between series samples, frames and checkpoints."""
-        out = self.scenario.output
-        total = max(1, math.ceil(duration / self.dt - 1e-9))
-        frame_dt = duration / 100.0 if out.frame_interval == "auto" else out.frame_interval
-        series_dt = frame_dt / 10.0 if out.series_interval == "auto" else out.series_interval
-        fsteps = max(1, round(frame_dt / self.dt))
-        ssteps = max(1, round(series_dt / self.dt))
-        ck = out.checkpoint_interval
-        ck = max(frame_dt, duration / 10.0) if ck == "auto" else ck
-        csteps = fsteps * max(1, round(ck / (fsteps * self.dt)))  # at frames only
-        return total, ssteps, fsteps, csteps
-
-    def _check_output_size(self, out: Path, total: int, ssteps: int, fsteps: int) -> None:
-        """Refuse a run whose frames and series would not fit on the disk under ``out``:
-        a frame holds 84 B per particle (docs/file_formats.md), a series sample 8 B per
-        observed quantity (~40)."""
-        frames, samples = total / fsteps + 2, total / ssteps + 2
-        need = frames * (84.0 * self.n_particles + 40.0) + samples * 8.0 * 40
-        key = (
-            "output.frame_interval"
-            if frames * 84 * self.n_particles > samples * 320
-            else "output.series_interval"
-        )
-        check_free_space(
-            out,
-            need,
-            key,
-            getattr(self.scenario.output, key.split(".")[1]),
-            f"{frames:.3g} frames and {samples:.3g} series samples",
-        )
-
-    def run(
+    def advance_recorded(
         self,
-        out: str | Path | None = None,
-        duration: float | None = None,
-        progress: Callable[[float, float, float], None] | None = None,
-        resume: bool = False,
-    ) -> dict:
-        """Run for ``duration`` [s] (default: the scenario's), writing into ``out`` if given.
-
-        Returns the summary (also written to ``out/summary.json``).  ``progress(t, t_end,
-        steps_per_s)`` is called after every stretch of steps.  With ``out``, checkpoints
-        are written to ``out/checkpoint.h5`` at ``[output] checkpoint_interval``;
-        ``resume=True`` continues the run of ``out`` from its last checkpoint, giving
-        the same results bit for bit as a run that never stopped.  The run holds
-        ``out`` locked (``io.outdir.RunLock``) from before it writes there until it
-        ends: a second run into the same folder is refused.
-        """
-        lock = RunLock(Path(out), "--resume" if resume else "out") if out is not None else None
-        try:
-            return self._run(out, duration, progress, resume, lock)
-        finally:
-            if lock is not None:
-                lock.release()
-
-    def _run(
-        self,
-        out: str | Path | None,
-        duration: float | None,
-        progress: Callable[[float, float, float], None] | None,
-        resume: bool,
-        lock: RunLock | None,
-    ) -> dict:
-        from millsim.io import checkpoint
-        from millsim.io.hdf5 import FRAME_BYTES, ResultsWriter, write_run_files
-
-        scn = self.scenario
-        duration = scn.simulation.duration if duration is None else duration
-        total, ssteps, fsteps, csteps = self._schedule(duration)
-        writer = None
-        wall_before = 0.0
-        start = self.state.step
-        if resume:
-            if out is None:
-                raise ScenarioError("resume", None, "resuming needs the run directory (out)")
-            out = Path(out)
-            if out.is_dir():
-                lock.acquire()
-            head = checkpoint.check_resumable(out)
-            try:
-                extra = checkpoint.restore(self, out / checkpoint.NAME)
-            except ValueError as exc:
-                raise ScenarioError(
-                    "--resume",
-                    str(out),
-                    f"its {checkpoint.NAME} cannot be used: {exc}; rerun it from the start",
-                ) from None
-            self._run_id = head.get("run_id", "")
-            start, total, wall_before = extra["start"], extra["total"], extra["wall"]
-            writer = ResultsWriter.reopen(out / "results.h5", self, extra["counts"])
-            if "pending" in extra:  # what the checkpoint kept of the next batch
-                writer.restore_pending(extra["pending"])
-            self._scenario_sha = checkpoint.file_sha256(out / "scenario.toml")
-        else:
-            if not self._started:
-                self._start()  # a scene that fails at once fails before anything is written
-            if out is not None:
-                out = Path(out)
-                check_out_dir(out, "out")
-                self._check_output_size(out, total, ssteps, fsteps)
-                try:  # (an observer of the user's whose state a checkpoint cannot hold)
-                    checkpoint.check_plain(self.observers)
-                except TypeError as exc:
-                    raise ScenarioError(
-                        "observers",
-                        [type(o).__name__ for o in self.observers],
-                        f"{exc}: give the observer numbers, strings, arrays, "
-                        "lists and dicts only, or run without out",
-                    ) from None
-                make_out_dir(out, "out")
-                lock.acquire()
-                self._run_id = uuid.uuid4().hex
-                self._scenario_sha = write_run_files(out, self, self._run_id)
-                writer = ResultsWriter(out / "results.h5", self, self._run_id)
-                for stale in (out / checkpoint.NAME, out / checkpoint.OLD_NAME):
-                    if stale.exists():
-                        stale.unlink()
-        t_wall = _time.perf_counter()
-        step_in = self.state.step
-        end = start + total
-        status, error = "ok", None
-        values: dict[str, float] = {}
-        skip = resume  # the checkpoint's own step was sampled and written before it
-        # observers that all read rows are sampled inside the compiled loop; frames are
-        # always kept there: the loop returns to Python for checkpoints, for samples of
-        # other observers and about every STRETCH_S of wall time
-        inloop = bool(self.observers) and all(hasattr(o, "from_rows") for o in self.observers)
-        ck_auto = self.scenario.output.checkpoint_interval == "auto"
-        last_ck = t_wall
-        frames_per_call = 1  # (until the speed is known)
-        try:
-            while True:
-                k = self.state.step - start
-                if not skip:
-                    if (k == 0 or not inloop) and (k % ssteps == 0 or self.state.step == end):
-                        values = self.sample()  # observers sample with or without output
-                        if writer is not None:
-                            writer.write_series(values)
-                    if writer is not None and k == 0:
-                        writer.write_frame(self)  # (the loop keeps the later ones)
-                    now = _time.perf_counter()
-                    if (
-                        writer is not None
-                        and k % csteps == 0
-                        and self.state.step < end
-                        and (not ck_auto or now - last_ck >= CHECKPOINT_WALL_S)
-                    ):
-                        last_ck = now
-                        wall = wall_before + now - t_wall
-                        checkpoint.save(
-                            self,
-                            out / checkpoint.NAME,
-                            {
-                                "start": start,
-                                "total": total,
-                                "wall": wall,
-                                "counts": writer.counts(),
-                                "pending": writer.pending(),
-                            },
-                            self._scenario_sha,
-                            self._run_id,
-                        )
-                skip = False
-                if self.state.step >= end:
-                    break
-                # to the next checkpoint step, at most frames_per_call frames on (and,
-                # with observers that sample in Python, to the next sample)
-                nxt = min(
-                    end,
-                    start + (k // csteps + 1) * csteps,
-                    start + (k // fsteps + frames_per_call) * fsteps,
-                )
-                if not inloop:
-                    nxt = min(nxt, start + (k // ssteps + 1) * ssteps)
-                t0, s0 = _time.perf_counter(), self.state.step
-                values = (
-                    self._advance_output(
-                        nxt,
-                        start,
-                        end,
-                        ssteps if inloop else 0,
-                        fsteps if writer is not None else 0,
-                        writer,
-                    )
-                    or values
-                )
-                rate = (self.state.step - s0) / max(_time.perf_counter() - t0, 1e-9)
-                room = FRAME_BUFFER_BYTES // max(FRAME_BYTES * self.n_particles, 1)
-                frames_per_call = max(1, min(FRAMES_PER_CALL, room, int(STRETCH_S * rate / fsteps)))
-                if progress is not None:
-                    el = _time.perf_counter() - t_wall
-                    progress(self.time, end * self.dt, (self.state.step - step_in) / max(el, 1e-9))
-        except SimulationError as exc:
-            status, error = "failed", str(exc)
-            values = self.sample()
-            if writer is not None:
-                writer.write_series(values)
-                writer.write_frame(self)
-        except KeyboardInterrupt:
-            status, error = "interrupted", "interrupted; resume with millsim run --resume DIR"
-            raise
-        finally:
-            if writer is not None:
-                writer.write_totals(self)
-                writer.close()
-            if status == "interrupted" and out is not None:
-                summary = self._summary(status, error, values, start, wall_before, t_wall)
-                write_json(out / "summary.json", summary)
-        summary = self._summary(status, error, values, start, wall_before, t_wall)
-        if out is not None:
-            write_json(out / "summary.json", summary)
-        if error is not None:
-            raise SimulationError(error)
-        return summary
-
-    def _advance_output(
-        self, nxt: int, start: int, end: int, ssteps: int, fsteps: int, writer
+        nxt: int,
+        start: int,
+        end: int,
+        ssteps: int,
+        fsteps: int,
+        frames: Callable[..., None] | None = None,
+        columns: Callable[[dict], None] | None = None,
     ) -> dict[str, float] | None:
         """Advance to step ``nxt``, the loop keeping the series samples (every ``ssteps``
         from ``start``, and at ``end``; 0: none) and the frames (every ``fsteps``, and at
-        ``end``; 0: none) due up to it; they go to ``writer`` in order, also when the
-        stretch ends in a failure or an interrupt.  Returns the last sample's values
-        (None if none was due)."""
+        ``end``; 0: none) due up to it: the frames go to ``frames(sim, step, x, v, w, th,
+        damage)`` at each return of the loop, the samples' values (the observers'
+        ``from_rows``, arrays by key) to ``columns``, in order, also when the stretch
+        ends in a failure or an interrupt.  Returns the last sample's values (None if
+        none was due)."""
         step = self.state.step
 
         def due(every: int) -> int:  # after the steps step+1 .. nxt, the end's included
@@ -1385,7 +1128,7 @@ class Simulation:
             self._mill_params(),
             self._frame_buffer(fsteps, due(fsteps)),
         )
-        self._frame_sink = writer.write_frames if writer is not None else None
+        self._frame_sink = frames
         last = None
         try:
             self.advance(nxt - step)
@@ -1397,79 +1140,17 @@ class Simulation:
                 values = {"time": rows[:, ROW_TIME].copy()}
                 for obs in self.observers:
                     values.update(obs.from_rows(rows, self))
-                if writer is not None:
-                    writer.write_columns(values)
+                if columns is not None:
+                    columns(values)
                 last = {k: float(v[-1]) for k, v in values.items()}
         return last
 
-    def _summary(
-        self,
-        status: str,
-        error: str | None,
-        values: dict,
-        start: int,
-        wall_before: float,
-        t_wall: float,
-    ) -> dict:
-        wall = wall_before + _time.perf_counter() - t_wall
-        steps = self.state.step - start
-        summary = {
-            "status": status,
-            "error": error,
-            "integrator": self.integrator,
-            "dt": self.dt,
-            "steps": steps,
-            "time_s": self.time,
-            "n_particles": self.n_particles,
-            **self.iteration_stats(),
-            "wall_time_s": wall,
-            "particle_steps_per_s": self.n_particles * steps / max(wall, 1e-12),
-            "kinetic_energy_J": values.get("kinetic_energy_J", 0.0),
-            "contact_time_s": self.shortest.t_c,
-            "shortest_contact": self.shortest.what,
-            "expected_speed_m_s": self.expected_speed,
-            "skin_m": self.skin,
-            "warnings": list(self.warnings),
-            "event_time_s": self.event_time_s,
+    def iteration_stats(self) -> dict[str, float]:
+        steps = max(self.state.step, 1)
+        st = self.stats
+        return {
+            "mean_iterations": float(st[integ.S_EVALS]) / steps,
+            "max_iterations": int(st[integ.S_MAX_EVALS]),
+            "unconverged_steps": int(st[integ.S_UNCONVERGED]),
+            "rebuilds": int(st[integ.S_REBUILDS]),
         }
-        reasons: dict[str, str] = {}
-        if self.breakage is not None:
-            ore = self.breakage.summary(self)
-            reasons.update(ore.pop(UNDEFINED, {}))
-            summary.update(ore)
-        if self.mill_observer is not None and status != "interrupted":
-            mill = self.mill_observer.summary(self)
-            reasons.update(mill.pop(UNDEFINED, {}))
-            summary["warnings"] += mill.pop("warnings", [])
-            summary.update(mill)
-        summary["warnings"] += self._book_warnings(summary)
-        return strict(summary, reasons)
-
-    @staticmethod
-    def _book_warnings(summary: dict) -> list[str]:
-        """Warnings for books that do not close: an energy balance off by more than
-        BALANCE_WARN, growth energy above GROWTH_WARN of the walls' work."""
-        out = []
-        err = summary.get("energy_balance_error")
-        if err is not None and math.isfinite(err) and abs(err) > BALANCE_WARN:
-            out.append(
-                f"the energy balance is off by {100 * err:.1f} % of the shell's work "
-                f"(more than {100 * BALANCE_WARN:.0f} %): the time step may not resolve "
-                "every contact; try a smaller simulation.dt or the newmark-iterative "
-                "integrator (docs/integrators.md)"
-            )
-        grow, work = summary.get("breakage_growth_energy_J"), summary.get("wall_work_J")
-        if grow is not None and work and abs(grow) > GROWTH_WARN * abs(work):
-            out.append(
-                f"the daughters' growth stored {grow:.3g} J, more than "
-                f"{GROWTH_WARN:g} of the walls' work ({work:.3g} J): the breakage "
-                "results carry energy of the method's making"
-            )
-        return out
-
-
-def run(scenario: Scenario | str | Path, out: str | Path | None = None, **kw) -> dict:
-    """Run a scenario (object or TOML path); returns the summary."""
-    if not isinstance(scenario, Scenario):
-        scenario = Scenario.from_toml(scenario)
-    return Simulation(scenario).run(out=out, **kw)

@@ -37,6 +37,7 @@ import numpy as np
 import tomli_w
 from h5py import h5s
 
+from millsim.contact.forces import impact_bin_edges
 from millsim.contact.walls import wall_angle
 from millsim.io.jsonfile import write_json
 
@@ -355,9 +356,9 @@ class ResultsWriter:
         self._last_flush = time.monotonic()
 
     def write_totals(self, sim: Simulation) -> None:
-        """Collision spectra, wear per segment and the mill's description (end of run)."""
-        from millsim.mill.observers import impact_bin_edges
-
+        """Collision spectra, wear per segment and the plug-ins' results (the mill's
+        description, the breakage events: their handles' ``write_results(file, sim)``)
+        at the end of a run."""
         f = self.f
         for name in ("collisions", "wear", "mill", "breakage"):
             if name in f:
@@ -369,28 +370,9 @@ class ResultsWriter:
         w = f.create_group("wear")
         w["abrasive_J"] = sim.seg_wear[:, 0]
         w["impact_J"] = sim.seg_wear[:, 1]
-        if sim.mill is not None:
-            g = f.create_group("mill")
-            nshell = len(sim.mill.geometry.kinds)
-            g["segment_kind"] = sim.mill.geometry.kinds
-            g["first_segment"] = len(sim.model.seg_local) - nshell
-            g.attrs["diameter"] = sim.scenario.mill.diameter
-            g.attrs["omega"] = sim.mill.omega
-            g.attrs["critical_omega"] = sim.mill.critical_omega
-            g.attrs["wall"] = len(sim.model.wall_w) - 1
-        if sim.breakage is not None:
-            b = f.create_group("breakage")
-            ev = sim.breakage.events
-            for key, vals in ev.items():
-                dtype = (
-                    np.int64
-                    if key in ("parent_id", "parent_material", "daughters", "fines")
-                    else np.float64
-                )
-                b[key] = np.asarray(vals, dtype)
-            b["daughter_start"] = np.concatenate([[0], np.cumsum(ev["daughters"])]).astype(np.int64)
-            b["daughter_ids"] = np.asarray(sim.breakage.daughter_ids, np.int64)
-            b["fines_kg_per_material"] = sim.breakage.fines_kg
+        for handle in sim.plugins.values():
+            if hasattr(handle, "write_results"):
+                handle.write_results(f, sim)
         f.flush()
 
     def close(self) -> None:

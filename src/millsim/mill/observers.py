@@ -43,9 +43,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from millsim.contact.forces import (
-    IMP_BINS,
-    IMP_LOG_MIN,
-    IMP_PER_DECADE,
     R_DAMP_N,
     R_ROLL,
     R_TANG,
@@ -73,6 +70,7 @@ from millsim.stats import FEW_INDEPENDENT, time_average
 
 if TYPE_CHECKING:
     from millsim.engine.simulation import Simulation
+    from millsim.mill.settling import MillRun
 
 BIN_DEG = 2.0
 OCC_BLOCKS = 64  # blocks of the averaging window with an occupancy of their own
@@ -88,11 +86,6 @@ def format_angle(v: float | None) -> str:
 def format_value(v: float | None, spec: str, scale: float = 1.0) -> str:
     """A summary value for people: ``format(scale * v, spec)``, or "–" when undefined."""
     return "–" if v is None or not math.isfinite(v) else format(scale * v, spec)
-
-
-def impact_bin_edges() -> np.ndarray:
-    """Edges [J] of the collision-energy histogram bins."""
-    return 10.0 ** (IMP_LOG_MIN + np.arange(IMP_BINS + 1) / IMP_PER_DECADE)
 
 
 def charge_edges(occ: np.ndarray) -> tuple[float, float, float]:
@@ -138,11 +131,13 @@ def charge_edges(occ: np.ndarray) -> tuple[float, float, float]:
 class MillObserver:
     """Samples the mill measurements; ``summary()`` averages them over the window."""
 
-    def __init__(self, sim: Simulation):
-        mill = sim.mill
+    def __init__(self, sim: Simulation, mill: MillRun):
         self.wall = len(sim.model.wall_w) - 1  # the shell is the last wall
         self.center = np.asarray(sim.scenario.mill.center, float)
         self.omega = mill.omega
+        self.critical_omega = mill.critical_omega
+        self.length = mill.length  # of the slice [m]
+        self.charge_path = mill.charge.path  # (the settled charge's cache file)
         spec = sim.scenario.mill
         rev = 2 * math.pi / mill.omega if mill.omega > 0 else math.inf
         dur = sim.scenario.simulation.duration
@@ -342,10 +337,13 @@ class MillObserver:
             need = max(need, window * (se / abs(power) / 0.01) ** 2)
         return [text + f"; average over about {need:.2g} s for a 1 % power"]
 
-    def summary(self, sim: Simulation) -> dict:
+    def summary(self, sim: Simulation, status: str = "ok") -> dict:
+        """The mill's figures averaged over the window (none for an interrupted run:
+        its window is cut short)."""
+        if status == "interrupted":
+            return {}
         acc = sim.acc
         iw, it = R_WALL + 2 * self.wall, R_WALL + 2 * self.wall + 1
-        mill = sim.mill
         if self.acc0 is not None and sim.time > self.t0:
             span = sim.time - self.t0
             torque = -(acc[it] - self.acc0[it]) / span
@@ -357,7 +355,7 @@ class MillObserver:
         com = float(np.mean(self.window["com_r"])) if self.window["com_r"] else math.nan
         dl = (self.l1 - self.l0) / (sim.time - self.t0) if self.acc0 is not None else math.nan
         shoulder, toe, ratio = self.shape()
-        errors = self._stderrs(mill.length)
+        errors = self._stderrs(self.length)
         empty = self.n_occ > 0 and not self.occ.any()  # (no particle near the shell at all)
         if self.n_occ == 0 or empty:
             regime = None  # no sample in the averaging window, or nothing in the mill
@@ -372,7 +370,7 @@ class MillObserver:
         diss += sim.removed_energy - self.removed_start  # (taken out by breakage events)
         de = sum(energies(sim)) - self.energy0
         err = (work - de - diss) / work if work != 0 else math.nan
-        wc = mill.critical_omega
+        wc = self.critical_omega
         window = (
             f"no samples after average_from_s (the run ended at t = {sim.time:.4g} s, "
             "before the averaging window or at its start)"
@@ -422,19 +420,19 @@ class MillObserver:
         return {
             "diameter_m": spec.mill.diameter,
             "fill_fraction": fill,
-            "bulk_density_kg_m3": mass / (mill.length * fill * math.pi * self.r_shell**2)
+            "bulk_density_kg_m3": mass / (self.length * fill * math.pi * self.r_shell**2)
             if fill > 0
             else math.nan,
-            "speed_fraction": mill.omega / wc if math.isfinite(wc) else math.nan,
-            "omega_rad_s": mill.omega,
-            "rpm": mill.omega * 60 / (2 * math.pi),
+            "speed_fraction": self.omega / wc if math.isfinite(wc) else math.nan,
+            "omega_rad_s": self.omega,
+            "rpm": self.omega * 60 / (2 * math.pi),
             "critical_rpm": wc * 60 / (2 * math.pi),
             "charge_mass_kg": mass,
-            "slice_length_m": mill.length,
+            "slice_length_m": self.length,
             "average_from_s": self.t0,
             "torque_Nm": torque,
             "power_W": power,
-            "power_W_per_m": power / mill.length,
+            "power_W_per_m": power / self.length,
             "mgx_Nm": mgx,
             "angular_momentum_rate_Nm": dl,
             "com_offset_ratio": com / self.com_r0 if self.com_r0 else math.nan,
@@ -452,7 +450,7 @@ class MillObserver:
             "dissipated_J": diss,
             "energy_balance_error": err,
             # (the cache's name for it, not the machine's path: a summary is sent on)
-            "settled_charge": Path(mill.charge.path).stem if mill.charge.path else "",
+            "settled_charge": Path(self.charge_path).stem if self.charge_path else "",
             "warnings": self._length_warnings(errors, power),
             UNDEFINED: {
                 "regime": window,

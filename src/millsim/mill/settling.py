@@ -17,6 +17,7 @@ import math
 import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -33,6 +34,9 @@ from millsim.mill.geometry import (
 )
 from millsim.scenario import Particle, Scenario, SimulationSettings, Wall
 from millsim.scenario.mill import charge_counts, particle_diameters
+
+if TYPE_CHECKING:
+    import h5py
 
 
 # ------------------------------------------------------------------ settling
@@ -221,6 +225,18 @@ class MillRun:
     length: float  # slice length for power per metre [m]
     charge: SettledCharge
     wall_vertices: list[tuple[float, float]]  # world, at angle 0
+
+    def write_results(self, f: h5py.File, sim: Simulation) -> None:
+        """results.h5's ``/mill``: the shell segments' kinds, the shell's first segment
+        and wall, its diameter [m], speed and critical speed [rad/s]."""
+        g = f.create_group("mill")
+        nshell = len(self.geometry.kinds)
+        g["segment_kind"] = self.geometry.kinds
+        g["first_segment"] = len(sim.model.seg_local) - nshell
+        g.attrs["diameter"] = sim.scenario.mill.diameter
+        g.attrs["omega"] = self.omega
+        g.attrs["critical_omega"] = self.critical_omega
+        g.attrs["wall"] = len(sim.model.wall_w) - 1
 
     @classmethod
     def from_scenario(cls, scn: Scenario) -> MillRun:

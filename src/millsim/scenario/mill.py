@@ -5,15 +5,16 @@ resolves: the lifters' fit on the shell and every charge entry's particle count
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from millsim.errors import ScenarioError
 
 if TYPE_CHECKING:
-    from millsim.scenario.spec import Scenario
+    from millsim.scenario.materials import Material
 
 PACKING_2D = 0.84  # area fraction of a settled bed of discs (random close packing)
 
@@ -141,7 +142,20 @@ def _mean_area(charge: Charge) -> float:
     return float(np.sum(_number_fractions(charge) * math.pi * d * d / 4))
 
 
-def charge_counts(scn: Scenario) -> list[int]:
+class _Disc(Protocol):
+    radius: float  # [m]
+
+
+class MillScene(Protocol):
+    """What the counts read of a scenario (``spec.Scenario``, which imports this module)."""
+
+    mill: MillSpec
+    charge: Sequence[Charge]
+    materials: Sequence[Material]
+    particles: Sequence[_Disc]
+
+
+def charge_counts(scn: MillScene) -> list[int]:
     """The particle count of every [[charge]] entry of a mill scenario (those by
     ``voids_filling`` after the others, whose bed they fill)."""
     area = math.pi * (0.5 * scn.mill.diameter) ** 2
@@ -173,7 +187,7 @@ def _number_fractions(charge: Charge) -> np.ndarray:
     return num
 
 
-def particle_diameters(scn: Scenario) -> list[float]:
+def particle_diameters(scn: MillScene) -> list[float]:
     """Every diameter [m] a mill scenario's particles can have: the charges' sizes (or
     the ends of their ranges) and the explicit particles'."""
     ds = [2 * p.radius for p in scn.particles]

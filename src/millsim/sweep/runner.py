@@ -65,6 +65,7 @@ def case_task(case: Case, out: str, cache: str | None, settled: dict | None = No
     if cache:
         os.environ["MILLSIM_CACHE"] = cache
     from millsim.engine.simulation import Simulation
+    from millsim.runner import run_simulation
     from millsim.scenario import Scenario
 
     final = case_dir(Path(out), case)
@@ -77,7 +78,7 @@ def case_task(case: Case, out: str, cache: str | None, settled: dict | None = No
             raise ScenarioError("charge", None, settled["error"])
         scn = Scenario.from_dict(case.scenario)
         scn.simulation.threads = 1  # one single-threaded worker per core
-        summary = Simulation(scn).run(out=part)
+        summary = run_simulation(Simulation(scn), out=part)
     except MillsimError as exc:
         try:
             summary = read_json(part / "summary.json")  # written by a run that failed

@@ -1,0 +1,104 @@
+"""What observers and plug-ins see of a running simulation: the ``Engine`` protocol
+(``engine.simulation.Simulation`` is its implementation) and the ``Observer`` protocol.
+
+A plug-in reads the state, the model and the books through these members and changes
+the run only through the methods named here (the particle set, subscriptions and
+triggers); it never reaches into the engine's other attributes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from millsim.engine.events import ContactEndFilter
+    from millsim.engine.scene import ContactLists, Model, State
+    from millsim.engine.timestep import ShortestContact
+    from millsim.scenario import Scenario
+
+
+class Observer(Protocol):
+    """Anything with ``sample(sim) -> dict[str, float]``.  An observer that also has
+    ``from_rows(rows, sim) -> dict[str, np.ndarray]`` reads rows of
+    ``sampling.sample_row`` instead: a run whose observers all do takes its samples
+    inside the compiled loop.  One with ``summary(sim, status) -> dict`` adds its keys
+    to the run's summary (``runner.summary``)."""
+
+    def sample(self, sim: Engine) -> dict[str, float]: ...
+
+
+class Trigger(Protocol):
+    """Wakes between two whole steps: ``on_step(sim)`` once ``due_step()`` is reached."""
+
+    def due_step(self) -> int:
+        """The step after which it is due (-1: none)."""
+        ...
+
+    def on_step(self, sim: Engine) -> None: ...
+
+
+class Engine(Protocol):
+    """The simulation as its observers and plug-ins see it (SI units)."""
+
+    scenario: Scenario  # validated
+    model: Model  # what does not change in the run
+    state: State  # what does
+    lists: ContactLists  # the contact lists with their history
+    observers: list[Observer]
+    plugins: dict[str, Any]  # the plug-ins' handles by name (``engine.plugins``)
+    row_observer: Any  # the observer whose occupancy the compiled sampling keeps
+    dt: float  # [s]
+    integrator: str
+    skin: float  # [m]
+    expected_speed: float  # [m/s]
+    shortest: ShortestContact  # the shortest contact the time step resolves
+    warnings: list[str]
+    threads: int
+    reorder_every: int
+    track_contacts: bool  # every ended contact's energy booked to State.damage
+    removed_energy: float  # [J] taken out of the mechanical energy by set changes
+    event_time_s: float  # [s] of wall time spent on the loop's events
+    seg_world: np.ndarray  # (nseg, 4) wall segments in the world at the last placing [m]
+    acc: np.ndarray  # time integrals of the force loop's rates since t = 0
+    imp_hist: np.ndarray  # (2, IMP_BINS) collisions by impact energy since t = 0
+    seg_wear: np.ndarray  # (nseg, 2) abrasive work, impact energy per segment [J]
+    pstat: np.ndarray  # (N, 2) contacts and Σ|F| [N] per particle
+
+    @property
+    def time(self) -> float: ...
+
+    @property
+    def n_particles(self) -> int: ...
+
+    def start(self) -> None: ...
+
+    def advance(self, nsteps: int) -> None: ...
+
+    def sample(self) -> dict[str, float]: ...
+
+    def sample_row(self, bins: bool = True) -> np.ndarray: ...
+
+    def elastic_energy(self) -> float: ...
+
+    def iteration_stats(self) -> dict[str, float]: ...
+
+    def remove_particles(self, mask: np.ndarray) -> np.ndarray: ...
+
+    def append_particles(self, material: Any, x: np.ndarray, radius: np.ndarray, **kw) -> Any: ...
+
+    def resize(self, index: np.ndarray, radius: np.ndarray) -> None: ...
+
+    def on_contact_end(
+        self, handler: Callable[[Any, dict], None], which: ContactEndFilter
+    ) -> None: ...
+
+    def add_trigger(self, trigger: Trigger) -> None: ...
+
+    def schedule(self, time: float, handler: Callable[[Any], None]) -> int: ...
+
+    def force_args(
+        self, x: np.ndarray, v: np.ndarray, w: np.ndarray, *a: Any, **kw: Any
+    ) -> tuple: ...
