@@ -57,8 +57,9 @@ def bed(pkg_name: str, n: int, integrator: str, threads: int):
     z = np.load(bench_engine.settled_bed(n))
     for k in ("x", "v", "w"):
         getattr(sim.state, k)[:] = z[k]
-    sim.integrator = integrator
-    sim.threads = threads
+    settings = getattr(sim, "settings", sim)  # (revisions before the records kept them on sim)
+    settings.integrator = integrator
+    settings.threads = threads
     sim.advance(200)
     return sim
 

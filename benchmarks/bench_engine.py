@@ -170,16 +170,21 @@ def bytes_per_particle(sim: Simulation) -> float:
     transient copy of the lists."""
     arrays = [v for v in vars(sim.state).values() if isinstance(v, np.ndarray)]
     arrays += [v for v in vars(sim.lists).values() if isinstance(v, np.ndarray)]
-    arrays += [sim.force, sim.torque, sim.x_build, sim.pstat]
+    arrays += [sim.outputs.force, sim.outputs.torque, sim.x_build, sim.outputs.pstat]
     n = sim.n_particles
     held = sum(a.nbytes for a in arrays)
     held += n * 8 * 2 + n  # 1/m 1/I, moved
     held += len(sim.lists.nb_j) * 8  # new contacts (the pair constants are in the lists)
-    if sim.integrator[0] == "n":
+    if sim.settings.integrator[0] == "n":
         held += n * 8 * (2 * 2 + 2 + 2 * 2 + 1)  # newmark's vp dx, wp dth, xp g, ga
     if sim.kernel_threads() > 1:
-        held += (sim.kernel_threads() - 1) * n * 8 * (3 + (2 if sim.integrator[0] == "n" else 0))
-    if sim.integrator == "newmark-iterative" and sim.active_set:
+        held += (
+            (sim.kernel_threads() - 1)
+            * n
+            * 8
+            * (3 + (2 if sim.settings.integrator[0] == "n" else 0))
+        )
+    if sim.settings.integrator == "newmark-iterative" and sim.settings.active_set:
         held += 8 * (len(sim.lists.nb_j) * N_CACHE_PAIR + len(sim.lists.wnb_s) * N_CACHE_WALL)
     return held / n
 
@@ -227,19 +232,19 @@ def main() -> None:
         for k in integrators:  # every integrator starts from the same settled bed
             for th in args.threads:
                 sims[(k, th)] = copy.deepcopy(settled)
-                sims[(k, th)].integrator = k
-                sims[(k, th)].threads = th
+                sims[(k, th)].settings.integrator = k
+                sims[(k, th)].settings.threads = th
         ekin = settled.sample()["kinetic_energy_J"] / n
         rates: dict[tuple, list[float]] = {k: [] for k in sims}
         evals: dict[tuple, float] = {}
         for _ in range(args.repeats):
             for k, sim in sims.items():  # alternate the integrators and thread counts
-                e0, s0 = sim.stats[0], sim.state.step
+                e0, s0 = sim.books.stats[0], sim.state.step
                 t = time.perf_counter()
                 sim.advance(steps)
                 el = time.perf_counter() - t
                 rates[k].append(n * steps / el)
-                evals[k] = (sim.stats[0] - e0) / (sim.state.step - s0)
+                evals[k] = (sim.books.stats[0] - e0) / (sim.state.step - s0)
         for k, sim in sims.items():
             r = rates[k]
             med = statistics.median(r)
@@ -247,7 +252,7 @@ def main() -> None:
             print(
                 f"| {n:,} | {k[0]} | {sim.kernel_threads()} | {med / 1e6:.2f} M | "
                 f"{min(r) / 1e6:.2f}–{max(r) / 1e6:.2f} M | {med / ver:.2f} | {evals[k]:.2f} | "
-                f"{2 * sim.diag[0] / n:.2f} | {bytes_per_particle(sim):.0f} | "
+                f"{2 * sim.outputs.diag[0] / n:.2f} | {bytes_per_particle(sim):.0f} | "
                 f"{ekin:.1e} |",
                 flush=True,
             )

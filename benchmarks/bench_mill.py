@@ -65,11 +65,11 @@ def main() -> None:
         for k, base in sims.items():
             sim = copy.deepcopy(base)
             n = round(args.seconds / sim.dt)
-            e0 = sim.stats[0]
+            e0 = sim.books.stats[0]
             t = time.perf_counter()
             sim.advance(n)
             times[k].append((time.perf_counter() - t) / args.seconds)
-            evals[k] = (sim.stats[0] - e0) / n
+            evals[k] = (sim.books.stats[0] - e0) / n
     for k, ts in times.items():
         sim = sims[k]
         med = statistics.median(ts)

@@ -32,16 +32,16 @@ def bed(n: int, order: str):
     z = np.load(bench_engine.settled_bed(n))
     for k in ("x", "v", "w"):
         getattr(sim.state, k)[:] = z[k]
-    sim.threads = 1
+    sim.settings.threads = 1
     if order == "start":  # given shuffled, as a user's scene may be: the start sorts it
         perm = np.random.default_rng(0).permutation(n)
         for k in sim.state.PER_PARTICLE:
             setattr(sim.state, k, getattr(sim.state, k)[perm].copy())
         sim.advance(1)
-        sim.reorder_every = 0
+        sim.settings.reorder_every = 0
         sim.advance(5)
         return sim, 0.0
-    sim.reorder_every = 0
+    sim.settings.reorder_every = 0
     sim.advance(1)
     cost = 0.0
     if order != "built":

@@ -28,7 +28,7 @@ def settled(n: int, integrator: str, threads: int):
     z = np.load(bench_engine.settled_bed(n))
     for k in ("x", "v", "w"):
         getattr(sim.state, k)[:] = z[k]
-    sim.threads = threads
+    sim.settings.threads = threads
     sim.advance(200 if n < bench_engine.TILED_FROM else 20)  # the springs build up again
     return sim
 

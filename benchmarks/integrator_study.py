@@ -25,7 +25,7 @@ INTEGRATORS = ["newmark-iterative", "velocity-verlet"]
 
 
 def evals_per_step(sim) -> float:
-    return sim.stats[0] / max(sim.state.step, 1)
+    return sim.books.stats[0] / max(sim.state.step, 1)
 
 
 def impact_table() -> None:
@@ -42,9 +42,9 @@ def impact_table() -> None:
     for spc in (10, 20, 40, 80):
         for integ in INTEGRATORS:
             sim = head_on(e=0.5, integrator=integ, steps_per_contact=spc)
-            ev0, st0 = sim.stats[0], sim.state.step
+            ev0, st0 = sim.books.stats[0], sim.state.step
             collide(sim, overlap_pair)
-            ev = (sim.stats[0] - ev0) / (sim.state.step - st0)
+            ev = (sim.books.stats[0] - ev0) / (sim.state.step - st0)
             err_e = (sim.state.v[1, 0] - sim.state.v[0, 0]) / 0.5 - 1
             sim = head_on(e=1.0, integrator=integ, steps_per_contact=spc)
             ts, ds = collide(sim, overlap_pair)
@@ -82,12 +82,12 @@ def stability_table() -> None:
         cells = []
         for integ in INTEGRATORS:
             sim = gas(integ, 20)
-            sim.dt = sim.shortest.t_c / k
+            sim.settings.dt = sim.settings.shortest.t_c / k
             try:
                 err, _ = energy_error(sim, 0.3, samples=30)
                 cell = f"{err:.1e}" + ("" if err < 0.05 else " (unstable)")
                 if integ == "newmark-iterative":
-                    cell += f", {evals_per_step(sim):.1f} evals, {sim.stats[2]} unconverged"
+                    cell += f", {evals_per_step(sim):.1f} evals, {sim.books.stats[2]} unconverged"
             except Exception as exc:  # noqa: BLE001 - report the failure as the result
                 cell = "fails: " + str(exc).split(":")[0][:40]
             cells.append(cell)

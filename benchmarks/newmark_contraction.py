@@ -59,8 +59,8 @@ def replay(sim, iters: int = KMAX) -> list[tuple[float, float]]:
             np.empty((0, N_CACHE_PAIR)),
             np.empty((0, N_CACHE_WALL)),
         )
-        a_new = sim.force / s.mass[:, None]
-        al_new = sim.torque / s.inertia
+        a_new = sim.outputs.force / s.mass[:, None]
+        al_new = sim.outputs.torque / s.inertia
         err = np.hypot(*(a_new - g).T) + np.abs(al_new - ga) * s.radius
         scale = np.maximum(np.maximum(np.hypot(*a_new.T), gmag), pstat[:, 1] / s.mass)
         tol = st.atol + st.rtol * (scale + np.abs(al_new) * s.radius)
@@ -100,12 +100,12 @@ def main() -> None:
     for kind in ("bed", "mill"):
         sim, what = scene(kind, args.n)
         sim.advance(200)  # (newmark's own warm start: b from its own steps)
-        e0 = int(sim.stats[integ.S_EVALS])
+        e0 = int(sim.books.stats[integ.S_EVALS])
         runs = []
         for _ in range(args.steps):
             runs.append(replay(sim))
             sim.advance(1)
-        evals = (int(sim.stats[integ.S_EVALS]) - e0) / args.steps
+        evals = (int(sim.books.stats[integ.S_EVALS]) - e0) / args.steps
         print(
             f"\n{what}: {args.steps} steps, dt = {sim.dt:.3g} s, the compiled loop took "
             f"{evals:.2f} evaluations a step (rtol {sim.scenario.simulation.rtol:g})\n"

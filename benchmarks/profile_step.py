@@ -77,23 +77,23 @@ def main() -> None:
     z = np.load(settled_bed(args.n, args.settle))
     for k in ("x", "v", "w"):
         getattr(sim.state, k)[:] = z[k]
-    sim.threads = args.threads
+    sim.settings.threads = args.threads
     sim.advance(200)
     s, m, c = sim.state, sim.model, sim.lists
     n = sim.n_particles
     serial = integ.thread_buffers(
         1,
         n,
-        sim.wall_torque.shape[0],
-        sim.rates.shape[0],
-        sim.imp_pend.shape[1],
-        sim.seg_rate.shape[0],
+        sim.outputs.wall_torque.shape[0],
+        sim.outputs.rates.shape[0],
+        sim.outputs.imp_pend.shape[1],
+        sim.outputs.seg_rate.shape[0],
         0,
     )
 
     # (made once: force_args makes the pair constants, which a run makes at rebuilds only)
     # (in Verlet's mode: its v, ω and a, α, from which the loop forms the rest)
-    fargs = sim.force_args(s.x, s.v, s.w, s.a, s.al, sim.pstat[:0])
+    fargs = sim.force_args(s.x, s.v, s.w, s.a, s.al, sim.outputs.pstat[:0])
 
     def force(reps=1):
         repeat_forces_at(
@@ -123,7 +123,12 @@ def main() -> None:
         mat=s.mat,
     )
     rec_r = Rebuild(
-        float(sim.skin), sim.x_build, sim.phi_build, sim.bounds, m.wall_rmax, *sim.wall_grid
+        float(sim.settings.skin),
+        sim.x_build,
+        sim.phi_build,
+        sim.settings.bounds,
+        m.wall_rmax,
+        *sim.wall_grid,
     )
 
     def check():
@@ -134,7 +139,7 @@ def main() -> None:
             fargs[1],
             fargs[2],
             rec_r,
-            sim.stats,
+            sim.books.stats,
             False,
             np.zeros(integ.N_WATCH),
             1,
@@ -145,7 +150,7 @@ def main() -> None:
 
     force()
     npairs = int(c.nb_start[n])
-    ncont = int(sim.diag[0])
+    ncont = int(sim.outputs.diag[0])
     t_force = timed(lambda: force(10), max(args.repeats // 10, 5)) / 10
     t_check = timed(check, args.repeats)
     t_build = timed(rebuild, max(args.repeats // 10, 5))
@@ -163,7 +168,7 @@ def main() -> None:
     print(
         f"whole step        {t_step:9.1f} us  ({n / t_step:.2f} M particle-steps/s, "
         f"{sim.kernel_threads()} thread(s); "
-        f"{sim.stats[integ.S_REBUILDS]:.0f} rebuilds so far)"
+        f"{sim.books.stats[integ.S_REBUILDS]:.0f} rebuilds so far)"
     )
 
 

@@ -41,16 +41,16 @@ def main() -> None:
         bufs = integ.thread_buffers(
             nt,
             n,
-            sim.wall_torque.shape[0],
-            sim.rates.shape[0],
-            sim.imp_pend.shape[1],
-            sim.seg_rate.shape[0],
+            sim.outputs.wall_torque.shape[0],
+            sim.outputs.rates.shape[0],
+            sim.outputs.imp_pend.shape[1],
+            sim.outputs.seg_rate.shape[0],
             0,
         )
         a = (
             sim.time,
             sim.time,
-            *sim.force_args(s.x, s.v, s.w, s.a, s.al, sim.pstat[:0]),
+            *sim.force_args(s.x, s.v, s.w, s.a, s.al, sim.outputs.pstat[:0]),
             bufs,
             np.ones(n, np.bool_),
             False,

@@ -19,7 +19,7 @@ from millsim.engine.records import Outputs
 def evaluate(sim, x, v, w, dx, dth, moved, rd, cache, wcache):
     """One evaluation at (x, v, w) into fresh copies of the simulation's outputs."""
     out = {
-        k: np.array(getattr(sim, k))
+        k: np.array(getattr(sim.outputs, k))
         for k in (
             "force",
             "torque",
@@ -154,11 +154,11 @@ def test_active_set_converges_to_the_full_iteration():
     base.advance(round(0.01 / base.dt))
     full, act = copy.deepcopy(base), copy.deepcopy(base)
     tight, act6 = with_rtol(copy.deepcopy(base), 1e-10), with_rtol(copy.deepcopy(base), 1e-6)
-    full.active_set = tight.active_set = False
-    e0 = base.stats[0]
+    full.settings.active_set = tight.settings.active_set = False
+    e0 = base.books.stats[0]
     for sim in (full, act, tight, act6):
         sim.advance(300)
-    assert act.stats[0] - e0 <= 1.05 * (full.stats[0] - e0)
+    assert act.books.stats[0] - e0 <= 1.05 * (full.books.stats[0] - e0)
     r = float(base.state.radius.min())
 
     def err(sim):
@@ -193,8 +193,8 @@ def test_run_does_not_depend_on_where_it_returns_to_python():
     one.advance(300)
     for _ in range(300):
         many.advance(1)
-    assert one.stats[S_MAX_EVALS] > 2  # the active set was used in some steps
-    assert (one.stats[S_EVALS] - base.stats[S_EVALS]) < 2.7 * 300  # and not in others
+    assert one.books.stats[S_MAX_EVALS] > 2  # the active set was used in some steps
+    assert (one.books.stats[S_EVALS] - base.books.stats[S_EVALS]) < 2.7 * 300  # and not in others
     np.testing.assert_array_equal(many.state.x, one.state.x)
     np.testing.assert_array_equal(many.state.w, one.state.w)
-    assert many.stats[S_EVALS] == one.stats[S_EVALS]
+    assert many.books.stats[S_EVALS] == one.books.stats[S_EVALS]

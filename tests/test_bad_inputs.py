@@ -389,7 +389,9 @@ def test_mill_values_outside_their_range_are_refused(path, value, key, words, tm
 def test_a_long_run_is_warned_about_with_its_estimated_time():
     d = set_path(box(), "simulation.duration", 1e5)
     sim = Simulation(Scenario.from_dict(d))
-    assert any("steps of dt" in w and " h at " in w for w in sim.warnings), sim.warnings
+    assert any("steps of dt" in w and " h at " in w for w in sim.settings.warnings), (
+        sim.settings.warnings
+    )
 
 
 def test_a_polygon_of_many_vertices_is_checked_in_little_memory():
@@ -899,7 +901,7 @@ def test_random_scenario_edits_run_right_or_are_refused_in_one_line(edits, tmp_p
     except ScenarioError:
         steps = 0.0
     if steps > 1e5:
-        assert steps <= STEPS_WARNING or any("steps of dt" in w for w in sim.warnings)
+        assert steps <= STEPS_WARNING or any("steps of dt" in w for w in sim.settings.warnings)
         return
     rc, err = cli(capsys, "run", path, "--out", out, "--quiet")
     if rc == 2:

@@ -256,8 +256,8 @@ def test_velocity_verlet_with_breakage_resolves_the_nip_of_the_smallest_daughter
             )
         )
     vv, nm = sims["velocity-verlet"], sims["newmark-iterative"]
-    assert "nipped between two ball" in vv.shortest.what
-    assert "nipped" not in nm.shortest.what and vv.dt < nm.dt
+    assert "nipped between two ball" in vv.settings.shortest.what
+    assert "nipped" not in nm.settings.shortest.what and vv.dt < nm.dt
 
 
 def test_a_nip_too_deep_for_the_contact_laws_is_warned_of_before_the_run():
@@ -276,12 +276,15 @@ def test_a_nip_too_deep_for_the_contact_laws_is_warned_of_before_the_run():
     for E in (5e6, 5e10):
         mats = [ore_material(E), steel("ball", E=E), steel("wall", E=E)]
         sim = Simulation(scenario(mats, ps, [box(half=0.16)], gravity=(0.0, -9.81)))
-        found[E] = [w for w in sim.warnings if "nipped between two ball" in w]
-        deep = nip_overlap(sim.scenario.materials, {0: 0.003}, {1: 0.03}, sim.expected_speed)
+        found[E] = [w for w in sim.settings.warnings if "nipped between two ball" in w]
+        deep = nip_overlap(
+            sim.scenario.materials, {0: 0.003}, {1: 0.03}, sim.settings.expected_speed
+        )
         m_ball = 4 / 3 * math.pi * 7800.0 * 0.03**3
         e_star = effective_young(mats[0], mats[1])
         assert deep.ratio == pytest.approx(
-            hertz_max_overlap(m_ball / 2, 0.003 * 0.03 / 0.033, e_star, sim.expected_speed) / 0.003
+            hertz_max_overlap(m_ball / 2, 0.003 * 0.03 / 0.033, e_star, sim.settings.expected_speed)
+            / 0.003
         )
     assert len(found[5e6]) == 1 and "of its radius" in found[5e6][0]
     assert found[5e10] == []

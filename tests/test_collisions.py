@@ -73,5 +73,5 @@ def test_impact_counted_once_in_its_energy_bin(v, integrator):
     energy = 0.5 * (mass(7800.0, 0.01) / 2) * v * v
     want = impact_bin(energy)
     assert impact_bin(energy * 1.001) == impact_bin(energy * 0.999) == want  # not at an edge
-    assert sim.imp_hist[0].sum() == 1 and sim.imp_hist[0, want] == 1
-    assert sim.imp_hist[1].sum() == 0
+    assert sim.books.imp_hist[0].sum() == 1 and sim.books.imp_hist[0, want] == 1
+    assert sim.books.imp_hist[1].sum() == 0

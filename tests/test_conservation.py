@@ -89,7 +89,7 @@ def test_momentum_conserved_in_free_collisions(integrator):
     hits = 0
     for _ in range(100):
         sim.advance(round(0.001 / sim.dt))
-        hits += sim.diag[0]
+        hits += sim.outputs.diag[0]
     p1, l1 = momenta()
     assert hits > 0
     np.testing.assert_allclose(p1, p0, atol=1e-12 * scale)

@@ -135,7 +135,7 @@ def scene_sim(seed, n, tangential, rolling, with_wall, omega=0.0, normal="hertz"
     # The scene is built from placeholders and then overlapped on purpose, particles
     # poking through the walls: the start checks, which refuse such a scene from a
     # user, are skipped for the placeholders.
-    with mock.patch("millsim.engine.simulation.check_particles_in_scene"):
+    with mock.patch("millsim.engine.setup.check_particles_in_scene"):
         sim = Simulation(
             scenario(
                 mats,
@@ -167,9 +167,9 @@ def test_force_loop_equals_naive(seed, n, tangential, rolling, with_wall, omega,
     sim.sample()  # builds lists, evaluates forces at t = 0 with fresh history
     f, tq, wt = naive.forces(sim)
     scale = float(np.abs(f).max()) + 1e-30
-    np.testing.assert_allclose(sim.force, f, rtol=1e-9, atol=1e-11 * scale)
-    np.testing.assert_allclose(sim.torque, tq, rtol=1e-9, atol=1e-11 * scale * 0.01)
-    np.testing.assert_allclose(sim.wall_torque, wt, rtol=1e-9, atol=1e-11 * scale * 0.1)
+    np.testing.assert_allclose(sim.outputs.force, f, rtol=1e-9, atol=1e-11 * scale)
+    np.testing.assert_allclose(sim.outputs.torque, tq, rtol=1e-9, atol=1e-11 * scale * 0.01)
+    np.testing.assert_allclose(sim.outputs.wall_torque, wt, rtol=1e-9, atol=1e-11 * scale * 0.1)
 
 
 @SETTINGS
@@ -178,7 +178,7 @@ def test_newton_third_law_and_rotation_invariance(seed, n, angle):
     sim = scene_sim(seed, n, "mindlin", "constant", False)
     sim.model.gravity[:] = 0.0
     sim.sample()
-    f, tq = sim.force.copy(), sim.torque.copy()
+    f, tq = sim.outputs.force.copy(), sim.outputs.torque.copy()
     s = sim.state
     scale = float(np.abs(f).max()) + 1e-30
     assert np.abs(f.sum(axis=0)).max() < 1e-10 * scale
@@ -191,8 +191,8 @@ def test_newton_third_law_and_rotation_invariance(seed, n, angle):
     sim2.state.x[:] = s.x @ rot.T
     sim2.state.v[:] = s.v @ rot.T
     sim2.sample()
-    np.testing.assert_allclose(sim2.force, f @ rot.T, atol=1e-9 * scale)
-    np.testing.assert_allclose(sim2.torque, tq, atol=1e-9 * scale * 0.01)
+    np.testing.assert_allclose(sim2.outputs.force, f @ rot.T, atol=1e-9 * scale)
+    np.testing.assert_allclose(sim2.outputs.torque, tq, atol=1e-9 * scale * 0.01)
 
 
 @SETTINGS
@@ -300,26 +300,26 @@ def test_pair_constants_follow_the_lists_through_rebuilds():
         )
     )
     sim.advance(20000)  # 0.2 s: falling, colliding, settling into a heap
-    assert sim.stats[integ.S_REBUILDS] > 5
-    assert sim.diag[0] > 5  # contacts in this state
+    assert sim.books.stats[integ.S_REBUILDS] > 5
+    assert sim.outputs.diag[0] > 5  # contacts in this state
     s, dt = sim.state, sim.dt
     # velocity Verlet evaluated the forces at x_{n+1} and v_n + a_n dt
     # = v_{n+1} - (a_{n+1} - a_n) dt/2 = v_{n+1} - b dt²/2 (b: the step's jerk)
     v, w = s.v - 0.5 * dt * dt * s.b, s.w - 0.5 * dt * dt * s.bb
     # (coulomb and constant rolling keep no spring: the state alone sets the forces)
-    force, torque = sim.force.copy(), sim.torque.copy()
+    force, torque = sim.outputs.force.copy(), sim.outputs.torque.copy()
     compute_forces(
         sim.time,
         sim.time,
-        *sim.force_args(s.x, v, w, np.zeros_like(s.x), np.zeros_like(s.w), sim.pstat[:0]),
+        *sim.force_args(s.x, v, w, np.zeros_like(s.x), np.zeros_like(s.w), sim.outputs.pstat[:0]),
         np.ones(sim.n_particles, np.bool_),
         False,
         np.empty((0, N_CACHE_PAIR)),
         np.empty((0, N_CACHE_WALL)),
     )
     scale = float(np.abs(force).max())
-    np.testing.assert_allclose(sim.force, force, rtol=0, atol=1e-9 * scale)
-    np.testing.assert_allclose(sim.torque, torque, rtol=0, atol=1e-9 * scale * 0.006)
+    np.testing.assert_allclose(sim.outputs.force, force, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(sim.outputs.torque, torque, rtol=0, atol=1e-9 * scale * 0.006)
 
 
 def test_lists_keep_their_pair_constants_valid(tmp_path):
@@ -364,7 +364,7 @@ def test_lists_keep_their_pair_constants_valid(tmp_path):
     assert len(sim.lists.nb_j) > 1 and sim.lists.nb_start[-1] > 0
     np.testing.assert_array_equal(sim.lists.pk[: sim.lists.nb_start[-1]], fresh(sim))
     sim.advance(5000)
-    assert sim.stats[integ.S_REBUILDS] > 3
+    assert sim.books.stats[integ.S_REBUILDS] > 3
     np.testing.assert_array_equal(sim.lists.pk[: sim.lists.nb_start[-1]], fresh(sim))
     checkpoint.save(sim, tmp_path / "ck.h5", {})
     other = Simulation(sim.scenario)
@@ -495,7 +495,7 @@ def test_verlet_mode_forms_the_motion_the_plain_loop_is_given(seed, n, tangentia
         (MODE_PLAIN, (v + h * a, w + h * al, dt * v, dt * w)),
         (MODE_VERLET, (v, w, a, al)),
     ):
-        args = sim.force_args(s.x, *motion, sim.pstat[:0])
+        args = sim.force_args(s.x, *motion, sim.outputs.pstat[:0])
         _forces_kernel(*model_codes(sim.model), mode)(
             t + dt,
             t,
@@ -510,15 +510,15 @@ def test_verlet_mode_forms_the_motion_the_plain_loop_is_given(seed, n, tangentia
         )
         out.append(
             (
-                sim.force.copy(),
-                sim.torque.copy(),
-                sim.wall_torque.copy(),
+                sim.outputs.force.copy(),
+                sim.outputs.torque.copy(),
+                sim.outputs.wall_torque.copy(),
                 c.hist_t.copy(),
                 c.whist_t.copy(),
             )
         )
     scale = float(np.abs(out[0][0]).max()) + 1e-30
-    assume(sim.diag[0] > 0)  # (a scene with contacts)
+    assume(sim.outputs.diag[0] > 0)  # (a scene with contacts)
     for k, (p, q) in enumerate(zip(*out, strict=True)):
         tol = 1e-9 * (float(np.abs(p).max()) + 1e-30) if k > 2 else 1e-9 * scale
         np.testing.assert_allclose(q, p, rtol=1e-9, atol=tol, err_msg=str(k))

@@ -122,11 +122,11 @@ def test_rigidly_carried_ball_feels_no_friction(tangential, rolling):
     )
     sim = Simulation(scn)
     sim.sample()  # builds the lists and evaluates the forces at t = 0
-    f = sim.force[0]
+    f = sim.outputs.force[0]
     n = np.array(pos) / np.linalg.norm(pos)
     t = np.array([-n[1], n[0]])
     assert abs(f @ t) < 1e-9 * abs(f @ n)
-    assert abs(sim.torque[0]) < 1e-9 * abs(f @ n) * R
+    assert abs(sim.outputs.torque[0]) < 1e-9 * abs(f @ n) * R
     assert f @ n == pytest.approx(-m * omega**2 * rho, rel=1e-6)
     sim.advance(round(0.5 / sim.dt))  # a quarter turn
     s = sim.state

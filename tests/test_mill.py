@@ -172,9 +172,9 @@ def test_one_ball_leaves_the_shell_at_the_lifter_davis_angle_and_flies_a_parabol
         on = touches_shell(sim)
         if release is None and was_on_shell and not on and sim.state.x[0, 1] > 0:
             release = psi(sim.state.x[0])
-        elif release is not None and launch is None and sim.pstat[0, 0] == 0:
+        elif release is not None and launch is None and sim.outputs.pstat[0, 0] == 0:
             launch = (sim.state.x[0].copy(), sim.state.v[0].copy())
-        elif launch is not None and sim.pstat[0, 0] > 0:
+        elif launch is not None and sim.outputs.pstat[0, 0] > 0:
             land = psi(sim.state.x[0])
         was_on_shell = on
     delta = math.asin((W / 2 + DB / 2) / rc)

@@ -113,12 +113,12 @@ def test_auto_step_and_deepest_impact_follow_the_law():
     impact check uses v sqrt(m*/k)."""
     sim = hooke(steps_per_contact=40)
     mstar = mass(7800.0, R) / 2
-    assert sim.shortest.t_c == pytest.approx(math.pi * math.sqrt(mstar / KN), rel=1e-12)
-    assert sim.dt <= sim.shortest.t_c / 40 * (1 + 1e-12)
+    assert sim.settings.shortest.t_c == pytest.approx(math.pi * math.sqrt(mstar / KN), rel=1e-12)
+    assert sim.dt <= sim.settings.shortest.t_c / 40 * (1 + 1e-12)
     hz = head_on()
     es = effective_young(steel(), steel())
-    assert hz.shortest.t_c == pytest.approx(
-        contact_time(NORMAL["hertz"], mstar, R / 2, es, 0.0, hz.shortest.speed), rel=1e-12
+    assert hz.settings.shortest.t_c == pytest.approx(
+        contact_time(NORMAL["hertz"], mstar, R / 2, es, 0.0, hz.settings.shortest.speed), rel=1e-12
     )
     assert max_overlap(NORMAL["hooke"], mstar, R / 2, es, KN, 2.0) == pytest.approx(
         2.0 * math.sqrt(mstar / KN)

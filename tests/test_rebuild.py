@@ -124,7 +124,7 @@ def test_a_skin_far_thinner_than_a_step_misses_no_contact(integrator):
     the impact rebounds with its restitution (3 %), one rebuild a step."""
     sim = head_on(e=0.5, v=1.0, integrator=integrator, skin=1e-8)
     assert 1.0 * sim.dt > 100 * 1e-8
-    r0, s0 = sim.stats[integ.S_REBUILDS], sim.state.step
+    r0, s0 = sim.books.stats[integ.S_REBUILDS], sim.state.step
     collide(sim, overlap_pair)
     assert sim.state.v[1, 0] - sim.state.v[0, 0] == pytest.approx(0.5, rel=0.03)
-    assert sim.stats[integ.S_REBUILDS] - r0 >= 0.9 * (sim.state.step - s0)
+    assert sim.books.stats[integ.S_REBUILDS] - r0 >= 0.9 * (sim.state.step - s0)

@@ -206,4 +206,4 @@ def test_checkpoint_restores_a_changed_set_and_its_accumulators(tmp_path):
     assert again.state.next_id == full.state.next_id and full.state.damage.sum() > 0
     assert again.removed_energy == full.removed_energy != 0.0
     for k in ("imp_hist", "seg_wear", "acc"):
-        assert np.array_equal(getattr(again, k), getattr(full, k)), k
+        assert np.array_equal(getattr(again.books, k), getattr(full.books, k)), k

@@ -114,7 +114,7 @@ def test_lists_outgrown_mid_run_change_nothing(integrator):
     run_simulation(big)
     run_simulation(tight)
     assert len(tight.lists.nb_j) > k or len(tight.lists.wnb_s) > kw  # it did overflow
-    assert tight.stats[integ.S_DRIFTED] == 0
+    assert tight.books.stats[integ.S_DRIFTED] == 0
     for key in ("x", "v", "a", "w", "th"):
         assert np.array_equal(getattr(big.state, key), getattr(tight.state, key)), key
 
@@ -132,7 +132,7 @@ def test_calls_of_any_length_give_the_same_run(integrator):
     assert many.state.step == one.state.step == 400
     for key in ("x", "v", "a", "b", "w", "th", "al"):
         assert np.array_equal(getattr(one.state, key), getattr(many.state, key)), key
-    assert np.array_equal(one.acc, many.acc)
+    assert np.array_equal(one.books.acc, many.books.acc)
 
 
 def test_escaping_particle_stops_run_and_keeps_results(tmp_path):

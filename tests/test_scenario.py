@@ -170,8 +170,8 @@ def test_cli_reports_missing_file(tmp_path):
 def test_coarse_dt_is_accepted_with_a_warning():
     d = edit("simulation.dt", 2e-5)  # between t_c/20 and t_c/10 for the box example
     sim = Simulation(Scenario.from_dict(d))
-    assert len(sim.warnings) == 1 and "steps; 20 are usual" in sim.warnings[0]
-    assert not Simulation(Scenario.from_dict(base())).warnings
+    assert len(sim.settings.warnings) == 1 and "steps; 20 are usual" in sim.settings.warnings[0]
+    assert not Simulation(Scenario.from_dict(base())).settings.warnings
 
 
 # ------------------------------------------------------------------ one source of defaults

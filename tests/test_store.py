@@ -89,7 +89,7 @@ def check_lists(sim: Simulation) -> None:
     ids = sim.state.ids
     naive = {
         (min(ids[i], ids[j]), max(ids[i], ids[j]))
-        for i, j in all_pairs_within(sim.x_build, sim.state.radius, sim.skin)
+        for i, j in all_pairs_within(sim.x_build, sim.state.radius, sim.settings.skin)
     }
     assert listed_pairs(sim) == naive
 
@@ -210,7 +210,7 @@ def test_spatial_orders_put_neighbours_together(sort):
 def test_auto_reorder_runs_through_the_events():
     sim = crowd(reorder_every=2)
     sim.advance(1500)
-    assert sim.reorders >= 2 and sim.stats[S_REBUILDS] >= 4
+    assert sim.reorders >= 2 and sim.books.stats[S_REBUILDS] >= 4
     check_lists(sim)
 
 

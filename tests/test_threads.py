@@ -55,27 +55,29 @@ def test_two_threads_equal_one_to_round_off(integrator, n, shuffled):
     assert base.n_particles >= PARALLEL_MIN_PARTICLES
     base.advance(round(0.01 / base.dt))  # let a crowd of contacts form
     one, two = copy.deepcopy(base), copy.deepcopy(base)
-    one.threads, two.threads = 1, 2
+    one.settings.threads, two.settings.threads = 1, 2
     assert one.kernel_threads() == 1 and two.kernel_threads() == 2
     one.advance(1)
     two.advance(1)
-    scale = float(np.abs(one.force).max())
-    assert one.diag[0] > 300  # many contacts
-    np.testing.assert_allclose(two.force, one.force, rtol=0, atol=1e-12 * scale)
-    np.testing.assert_allclose(two.torque, one.torque, rtol=0, atol=1e-12 * scale * 0.004)
-    np.testing.assert_allclose(two.pstat, one.pstat, rtol=1e-12)  # Σ coupling, Σ|F|
-    np.testing.assert_allclose(two.acc, one.acc, rtol=1e-12, atol=1e-18)
-    np.testing.assert_array_equal(two.imp_hist, one.imp_hist)
-    began = one.imp_hist.sum()
+    scale = float(np.abs(one.outputs.force).max())
+    assert one.outputs.diag[0] > 300  # many contacts
+    np.testing.assert_allclose(two.outputs.force, one.outputs.force, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(
+        two.outputs.torque, one.outputs.torque, rtol=0, atol=1e-12 * scale * 0.004
+    )
+    np.testing.assert_allclose(two.outputs.pstat, one.outputs.pstat, rtol=1e-12)  # Σ coupling, Σ|F|
+    np.testing.assert_allclose(two.books.acc, one.books.acc, rtol=1e-12, atol=1e-18)
+    np.testing.assert_array_equal(two.books.imp_hist, one.books.imp_hist)
+    began = one.books.imp_hist.sum()
     one.advance(50)
     two.advance(50)
     np.testing.assert_allclose(two.state.x, one.state.x, rtol=0, atol=1e-12)
     # the spectrum (its bins cleared and added only in steps where contacts began) and
     # the wear: steps with and without new contacts on both thread counts
-    assert one.imp_hist.sum() > began
-    np.testing.assert_array_equal(two.imp_hist, one.imp_hist)
-    np.testing.assert_allclose(two.seg_wear, one.seg_wear, rtol=1e-9, atol=1e-300)
-    np.testing.assert_allclose(two.acc, one.acc, rtol=1e-9, atol=1e-18)
+    assert one.books.imp_hist.sum() > began
+    np.testing.assert_array_equal(two.books.imp_hist, one.books.imp_hist)
+    np.testing.assert_allclose(two.books.seg_wear, one.books.seg_wear, rtol=1e-9, atol=1e-300)
+    np.testing.assert_allclose(two.books.acc, one.books.acc, rtol=1e-9, atol=1e-18)
 
 
 @settings(max_examples=50, deadline=None)

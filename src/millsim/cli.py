@@ -86,7 +86,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.resume:
         checkpoint.check_fits(sim, out)
     threads = sim.kernel_threads()
-    how = f"dt = {sim.dt:.3g} s ({sim.integrator}, {threads} thread{'s' if threads > 1 else ''})"
+    plural = "s" if threads > 1 else ""
+    how = f"dt = {sim.dt:.3g} s ({sim.settings.integrator}, {threads} thread{plural})"
     if args.resume and head.get("particles") is not None:  # (the fresh scene's are not the run's)
         print(
             f"millsim: resuming at t = {head['time']:.4g} s with {head['particles']} "
@@ -95,7 +96,7 @@ def _run(args: argparse.Namespace) -> int:
         )
     else:
         print(f"millsim: {sim.n_particles} particles, {how}, writing to {out}", file=sys.stderr)
-    for w in sim.warnings:
+    for w in sim.settings.warnings:
         print(f"millsim: warning: {w}", file=sys.stderr)
     bar = RunProgress() if not args.quiet else None
     try:
@@ -127,7 +128,7 @@ def _run(args: argparse.Namespace) -> int:
         )
     if "breakage_events" in summary:
         print(ore_line(summary))
-    for w in summary.get("warnings", [])[len(sim.warnings) :]:
+    for w in summary.get("warnings", [])[len(sim.settings.warnings) :]:
         print(f"millsim: warning: {w}", file=sys.stderr)
     return 0
 

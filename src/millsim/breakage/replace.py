@@ -296,7 +296,7 @@ class BreakageObserver:
             speed = (
                 spec.growth_speed
                 if spec.growth_speed != "auto"
-                else GROWTH_AUTO * sim.expected_speed
+                else GROWTH_AUTO * sim.settings.expected_speed
             )
             everys = []
             for q, r in zip(ids.tolist(), rk.tolist(), strict=True):
@@ -572,7 +572,7 @@ class BreakageObserver:
         d, w = self.ore_sizes(sim)
         feed = float(self.feed_kg[self.mats].sum())
         fines = float(self.fines_kg[self.mats].sum())
-        work = float(sum(sim.acc[R_WALL + 2 * k] for k in range(len(sim.model.wall_w))))
+        work = float(sum(sim.books.acc[R_WALL + 2 * k] for k in range(len(sim.model.wall_w))))
         tonnes = feed / 1e3
         per_t = work / 3.6e6 / tonnes if feed > 0 else math.nan  # (0 where no wall works)
         absorbed = self.absorbed_J(sim) / 3.6e6 / tonnes if feed > 0 else math.nan

@@ -15,8 +15,9 @@ import numpy as np
 
 if TYPE_CHECKING:
     from millsim.engine.events import ContactEndFilter
+    from millsim.engine.records import Accumulators, Outputs
     from millsim.engine.scene import ContactLists, Model, State
-    from millsim.engine.timestep import ShortestContact
+    from millsim.engine.setup import RunSettings
     from millsim.scenario import Scenario
 
 
@@ -50,22 +51,20 @@ class Engine(Protocol):
     observers: list[Observer]
     plugins: dict[str, Any]  # the plug-ins' handles by name (``engine.plugins``)
     row_observer: Any  # the observer whose occupancy the compiled sampling keeps
-    dt: float  # [s]
-    integrator: str
-    skin: float  # [m]
-    expected_speed: float  # [m/s]
-    shortest: ShortestContact  # the shortest contact the time step resolves
-    warnings: list[str]
-    threads: int
-    reorder_every: int
+    settings: RunSettings  # dt, integrator, threads, skin, speeds, warnings ...
+    outputs: Outputs  # the force loop's outputs of its last evaluation
+    books: Accumulators  # what the loop adds up since t = 0 (stats, acc, imp_hist, seg_wear)
+    seg_world: np.ndarray  # (nseg, 4) wall segments in the world at the last placing [m]
+    x_build: np.ndarray  # (N, 2) positions at the last list build [m]
+    phi_build: np.ndarray  # (W,) wall angles at the last list build [rad]
+    rebuild_stop: int  # the rebuild count at which the store is next sorted
+    reorders: int  # sorts of the store so far
     track_contacts: bool  # every ended contact's energy booked to State.damage
     removed_energy: float  # [J] taken out of the mechanical energy by set changes
     event_time_s: float  # [s] of wall time spent on the loop's events
-    seg_world: np.ndarray  # (nseg, 4) wall segments in the world at the last placing [m]
-    acc: np.ndarray  # time integrals of the force loop's rates since t = 0
-    imp_hist: np.ndarray  # (2, IMP_BINS) collisions by impact energy since t = 0
-    seg_wear: np.ndarray  # (nseg, 2) abrasive work, impact energy per segment [J]
-    pstat: np.ndarray  # (N, 2) contacts and Σ|F| [N] per particle
+
+    @property
+    def dt(self) -> float: ...
 
     @property
     def time(self) -> float: ...
@@ -74,6 +73,8 @@ class Engine(Protocol):
     def n_particles(self) -> int: ...
 
     def start(self) -> None: ...
+
+    def restored(self) -> None: ...
 
     def advance(self, nsteps: int) -> None: ...
 

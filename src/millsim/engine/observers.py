@@ -112,7 +112,7 @@ class ContactObserver:
 
     def from_rows(self, rows: np.ndarray, sim: Engine) -> dict[str, np.ndarray]:
         out = {"contacts": rows[:, ROW_CONTACTS], "max_overlap_ratio": rows[:, ROW_OVERLAP]}
-        first = ROW_ACC + len(sim.acc)
+        first = ROW_ACC + len(sim.books.acc)
         for w in range(len(sim.model.wall_w)):
             out[f"wall_torque_Nm_{w}"] = rows[:, first + w]
         return out
@@ -124,5 +124,5 @@ def elastic_energy_of(sim: Engine) -> float:
     place_segments(
         sim.time, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp, sim.seg_world
     )
-    P, L, M, _ = sim.force_args(s.x, s.v, s.w, s.a, s.al, sim.pstat[:0], pk=c.pk)
+    P, L, M, _ = sim.force_args(s.x, s.v, s.w, s.a, s.al, sim.outputs.pstat[:0], pk=c.pk)
     return float(elastic_energy(P, L, M))

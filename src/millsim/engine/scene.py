@@ -15,9 +15,18 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from millsim.contact.forces import N_PAIRK
+from millsim.contact.forces import IMP_BINS, N_DIAG, N_PAIRK, n_rates
 from millsim.contact.models import N_HIST
 from millsim.contact.pairs import pair_table
+from millsim.engine.records import (
+    Accumulators,
+    ForceModel,
+    Lists,
+    Motion,
+    Outputs,
+    Particles,
+)
+from millsim.engine.store import remap_pairs, remap_walls
 from millsim.scenario import Scenario, Wall
 from millsim.scenario.choices import NORMAL, ROLLING, TANGENTIAL
 
@@ -44,6 +53,28 @@ class Model:
     eta_r: float
     compliance: np.ndarray  # (nm,) (1 - ν²)/E per material [1/Pa]
 
+    def force_model(self, seg_world: np.ndarray, dt: float) -> ForceModel:
+        """The force loop's ``ForceModel`` with the segments' world positions
+        ``seg_world`` (S, 4) [m] (placed by the loop) and the step ``dt`` [s]."""
+        return ForceModel(
+            pair=self.pair,
+            gravity=self.gravity,
+            seg_local=self.seg_local,
+            seg_wall=self.seg_wall,
+            seg_next=self.seg_next,
+            seg_world=seg_world,
+            wall_center=self.wall_center,
+            wall_w=self.wall_w,
+            wall_ramp=self.wall_ramp,
+            wall_mat=self.wall_mat,
+            model_n=self.model_n,
+            model_t=self.model_t,
+            model_r=self.model_r,
+            v_reg=float(self.v_reg),
+            eta_r=float(self.eta_r),
+            dt=float(dt),
+        )
+
 
 @dataclass
 class State:
@@ -69,6 +100,28 @@ class State:
     strength: np.ndarray | None = None
     step: int = 0
     next_id: int = -1  # the id the next particle gets (ids are never reused)
+
+    def motion(self) -> Motion:
+        """The time loop's ``Motion`` of this state (its arrays, not copies)."""
+        return Motion(
+            x=self.x,
+            v=self.v,
+            a=self.a,
+            b=self.b,
+            th=self.th,
+            w=self.w,
+            al=self.al,
+            bb=self.bb,
+            radius=self.radius,
+            mass=self.mass,
+            inertia=self.inertia,
+            mat=self.mat,
+        )
+
+    def particles(self, x: np.ndarray, v: np.ndarray, w: np.ndarray, dx, dth) -> Particles:
+        """The force loop's ``Particles`` at positions ``x``, velocities ``v`` and spins
+        ``w`` displaced by (``dx``, ``dth``) since this state, with its constants."""
+        return Particles(x, v, w, dx, dth, self.radius, self.mass, self.inertia, self.mat)
 
     def __post_init__(self) -> None:
         if self.damage is None:
@@ -207,7 +260,7 @@ class ContactLists:
     """Verlet lists (CSR) of pairs and particle–segment candidates, with their history,
     and the pair constants ``pk`` of the listed pairs (``forces.pair_constants``, made
     by every build of the pair list: valid whenever the list is; a checkpoint is
-    written without it and ``Simulation.restore_lists`` makes it again)."""
+    written without it and ``Simulation.restored`` makes it again)."""
 
     nb_start: np.ndarray
     nb_j: np.ndarray
@@ -234,6 +287,41 @@ class ContactLists:
             z((pair_cap, N_PAIRK)),
         )
 
+    def record(self, pk: np.ndarray, newk: np.ndarray) -> Lists:
+        """The force loop's ``Lists`` of these lists with the pair constants ``pk`` and
+        the int64 scratch ``newk`` (as long as the pair list)."""
+        return Lists(
+            nb_start=self.nb_start,
+            nb_j=self.nb_j,
+            hist=self.hist,
+            hist_t=self.hist_t,
+            wnb_start=self.wnb_start,
+            wnb_s=self.wnb_s,
+            whist=self.whist,
+            whist_t=self.whist_t,
+            pk=pk,
+            newk=newk,
+        )
+
+    def remap(self, old_to_new: np.ndarray, n_new: int) -> None:
+        """Renumber the particles by ``old_to_new`` (-1: removed) for a set of ``n_new``
+        particles, keeping the history of the pairs and wall contacts that stay
+        (``store.remap_pairs``, ``store.remap_walls``: one compiled pass each)."""
+        start, key, hist = (
+            np.zeros(n_new + 1, np.int64),
+            np.zeros_like(self.nb_j),
+            np.zeros_like(self.hist),
+        )
+        remap_pairs(old_to_new, n_new, self.nb_start, self.nb_j, self.hist, start, key, hist)
+        self.nb_start, self.nb_j, self.hist, self.hist_t = start, key, hist, hist.copy()
+        start, seg, hist = (
+            np.zeros(n_new + 1, np.int64),
+            np.zeros_like(self.wnb_s),
+            np.zeros_like(self.whist),
+        )
+        remap_walls(old_to_new, n_new, self.wnb_start, self.wnb_s, self.whist, start, seg, hist)
+        self.wnb_start, self.wnb_s, self.whist, self.whist_t = start, seg, hist, hist.copy()
+
     def pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """(row, key) of every listed pair: particle i of row i and its partner j > i."""
         return np.repeat(np.arange(len(self.nb_start) - 1), np.diff(self.nb_start)), self.nb_j[
@@ -254,3 +342,31 @@ class ContactLists:
         if wall_cap is not None:
             for name in ("wnb_s", "whist", "whist_t"):
                 setattr(self, name, bigger(getattr(self, name), wall_cap))
+
+
+def new_outputs(n: int, n_walls: int, n_segments: int) -> Outputs:
+    """Zeroed force-loop outputs (``records.Outputs``) for ``n`` particles, walls and
+    segments."""
+    return Outputs(
+        force=np.zeros((n, 2)),
+        torque=np.zeros(n),
+        wall_torque=np.zeros(n_walls),
+        diag=np.zeros(N_DIAG),
+        rates=np.zeros(n_rates(n_walls)),
+        pstat=np.zeros((n, 2)),  # contacts and Σ|F| [N] per particle
+        imp_pend=np.zeros((2, IMP_BINS)),
+        seg_rate=np.zeros(n_segments),
+        seg_imp=np.zeros(n_segments),
+    )
+
+
+def new_books(n_walls: int, n_segments: int, n_stats: int) -> Accumulators:
+    """Zeroed books of the run (``records.Accumulators``): the loop's ``n_stats``
+    counters, the rates' time integrals since t = 0, collisions by impact energy since
+    t = 0, abrasive work and impact energy per segment [J]."""
+    return Accumulators(
+        stats=np.zeros(n_stats, np.int64),
+        acc=np.zeros(n_rates(n_walls)),
+        imp_hist=np.zeros((2, IMP_BINS)),
+        seg_wear=np.zeros((n_segments, 2)),
+    )

@@ -20,43 +20,43 @@ from typing import TYPE_CHECKING, Any
 import h5py
 import numpy as np
 
-from millsim.engine.integrators import N_STATS
+from millsim.engine.records import Accumulators, Outputs
 from millsim.engine.scene import State
 from millsim.errors import ScenarioError
 from millsim.io.jsonfile import read_json
 
 if TYPE_CHECKING:
-    from millsim.engine.simulation import Simulation
+    from millsim.engine.api import Engine
 
-FORMAT = "millsim-checkpoint-6"  # 6: HDF5 (1-5 were pickles, checkpoint.pkl)
+FORMAT = "millsim-checkpoint-7"  # 7: the engine's records by group (6: one group of arrays)
 NAME = "checkpoint.h5"
 OLD_NAME = "checkpoint.pkl"
-_SIM_ARRAYS = (
-    "force",
-    "torque",
-    "wall_torque",
-    "diag",
-    "stats",
-    "x_build",
-    "phi_build",
-    "rates",
-    "acc",
-    "pstat",
-    "imp_pend",
-    "imp_hist",
-    "seg_rate",
-    "seg_imp",
-    "seg_wear",
-    "seg_world",
-)
 _LISTS = ("nb_start", "nb_j", "hist", "hist_t", "wnb_start", "wnb_s", "whist", "whist_t")
-_SIM_SCALARS = {
-    "reorders": int,
-    "_rebuild_stop": int,
-    "removed_energy": float,
-    "event_time_s": float,
+# The schema: each group of the file holds the fields of one of the simulation's
+# records (``engine.api.Engine``), read back into the same record; the lists' pair
+# constants are left out (as large as the history; remade from the state).
+SCHEMA: dict[str, tuple[str, ...]] = {
+    "state": State.PER_PARTICLE,
+    "lists": _LISTS,
+    "outputs": Outputs._fields,
+    "books": Accumulators._fields,
+    "listing": ("x_build", "phi_build", "seg_world"),
 }
-_OPTIONAL = {"event_time_s": 0.0}  # (scalars a checkpoint of an earlier version lacks)
+# arrays with a row per particle outside ``state`` (their length is the particle count)
+_PER_PARTICLE = {
+    ("outputs", "force"),
+    ("outputs", "torque"),
+    ("outputs", "pstat"),
+    ("listing", "x_build"),
+}
+_SIM_SCALARS = {"reorders": int, "rebuild_stop": int, "removed_energy": float, "event_time_s": float}
+
+
+def _record(sim: Engine, group: str) -> Any:
+    """The live record of ``group`` (the simulation itself for its listing and scalars)."""
+    return {"state": sim.state, "lists": sim.lists, "outputs": sim.outputs, "books": sim.books}.get(
+        group, sim
+    )
 
 
 # ------------------------------------------------------------------ plain data
@@ -159,16 +159,14 @@ def _get(node: h5py.Group | h5py.Dataset) -> Any:
 
 
 # ------------------------------------------------------------------ write and read
-def save(
-    sim: Simulation, path: Path, extra: dict, scenario_sha: str = "", run_id: str = ""
-) -> None:
+def save(sim: Engine, path: Path, extra: dict, scenario_sha: str = "", run_id: str = "") -> None:
     """Write the checkpoint of ``sim`` (and ``extra``: run bookkeeping, plain data)
     atomically; ``scenario_sha`` is the SHA-256 of the run's scenario.toml, ``run_id``
     the run's identity (as in its results.h5).  The file's content digest
     (``content_sha256``, over every dataset and attribute) lets a resume refuse a file
     damaged since.  The pair constants are left out (as large as the history; remade
     from the state)."""
-    s, c = sim.state, sim.lists
+    s = sim.state
     tmp = path.with_name(path.name + ".tmp")
     with h5py.File(tmp, "w") as f:
         f.attrs["format"] = FORMAT
@@ -177,19 +175,15 @@ def save(
         f.attrs["counts"] = json.dumps(extra.get("counts"))
         f.attrs["particles"] = sim.n_particles
         f.attrs["time"] = sim.time
-        g = f.create_group("state")
-        for name in s.PER_PARTICLE:
-            g.create_dataset(name, data=getattr(s, name))
-        g.attrs["step"] = s.step
-        g.attrs["next_id"] = s.next_id
-        g = f.create_group("lists")
-        for name in _LISTS:
-            g.create_dataset(name, data=getattr(c, name))
-        g = f.create_group("arrays")
-        for name in _SIM_ARRAYS:
-            g.create_dataset(name, data=getattr(sim, name))
+        for group, fields in SCHEMA.items():
+            g = f.create_group(group)
+            rec = _record(sim, group)
+            for name in fields:
+                g.create_dataset(name, data=getattr(rec, name))
+        f["state"].attrs["step"] = s.step
+        f["state"].attrs["next_id"] = s.next_id
         for name in _SIM_SCALARS:
-            g.attrs[name] = getattr(sim, name)
+            f["listing"].attrs[name] = getattr(sim, name)
         g = f.create_group("observers")
         for k, obs in enumerate(sim.observers):
             _put(g, str(k), obs)
@@ -371,21 +365,14 @@ def read(path: Path) -> dict:
                     "its content does not match its digest (the file was "
                     "damaged after it was written)"
                 )
-            g = f["state"]
-            data = {
-                "arrays": {name: g[name][()] for name in State.PER_PARTICLE},
-                "step": int(g.attrs["step"]),
-                "next_id": int(g.attrs["next_id"]),
-                "lists": {name: f["lists"][name][()] for name in _LISTS},
-                "sims": {name: f["arrays"][name][()] for name in _SIM_ARRAYS},
+            data: dict[str, Any] = {
+                group: {name: f[group][name][()] for name in fields}
+                for group, fields in SCHEMA.items()
             }
-            attrs = f["arrays"].attrs
-            data["scalars"] = {
-                name: kind(
-                    attrs[name] if name in attrs or name not in _OPTIONAL else _OPTIONAL[name]
-                )
-                for name, kind in _SIM_SCALARS.items()
-            }
+            data["step"] = int(f["state"].attrs["step"])
+            data["next_id"] = int(f["state"].attrs["next_id"])
+            attrs = f["listing"].attrs
+            data["scalars"] = {name: kind(attrs[name]) for name, kind in _SIM_SCALARS.items()}
             obs = f["observers"]
             data["observers"] = [_get(obs[str(k)]) for k in range(len(obs))]
             data["extra"] = _get(f["extra"])
@@ -399,7 +386,7 @@ def read(path: Path) -> dict:
 
 def _check_fit(data: dict) -> None:
     """The checkpoint's arrays fit together (ValueError naming the first that does not)."""
-    arrays, lists, sims = data["arrays"], data["lists"], data["sims"]
+    arrays, lists = data["state"], data["lists"]
     n = len(arrays["ids"])
     for name, a in arrays.items():
         if a.ndim == 0 or len(a) != n:
@@ -424,8 +411,11 @@ def _check_fit(data: dict) -> None:
                 raise ValueError(
                     f"its lists/{name} has {len(lists[name])} rows, lists/{keys} {len(lists[keys])}"
                 )
-    if len(sims["stats"]) != N_STATS:
-        raise ValueError(f"its arrays/stats has {len(sims['stats'])} entries, not {N_STATS}")
+    for group, name in _PER_PARTICLE:
+        if len(data[group][name]) != n:
+            raise ValueError(
+                f"its {group}/{name} has {len(data[group][name])} rows for {n} particles"
+            )
     if not isinstance(data["extra"], dict):
         raise ValueError("its extra entry is not the run's bookkeeping")
 
@@ -468,33 +458,29 @@ def _check_state(live: Any, held: Any, where: str) -> None:
         raise ValueError(f"{where} holds a {kind(held)}, the run's observer a {kind(live)}")
 
 
-def restore(sim: Simulation, path: Path) -> dict:
-    """Put a checkpoint's state into ``sim`` (built from the same scenario, with
+def restore(sim: Engine, path: Path) -> dict:
+    """Put a checkpoint's records into ``sim`` (built from the same scenario, with
     observers of the same classes); returns extra.  A file that is not a checkpoint of
     this format, damaged, or whose entries do not fit ``sim`` raises ValueError naming
     what, before anything of ``sim`` is changed."""
     data = read(path)
     _check_fits(sim, data)
-    s, c = sim.state, sim.lists
-    arrays, lists, sims = data["arrays"], data["lists"], data["sims"]
-    observers = data["observers"]
-    for name, a in arrays.items():
-        setattr(s, name, a)
-    s.step, s.next_id = data["step"], data["next_id"]
-    for name, a in lists.items():
-        setattr(c, name, a)
-    c.pk = sim._pair_constants(c)  # (after the state)
-    for name, a in sims.items():
-        setattr(sim, name, a)
+    for group in ("state", "lists", "listing"):
+        rec = _record(sim, group)
+        for name, a in data[group].items():
+            setattr(rec, name, a)
+    sim.outputs = sim.outputs._replace(**data["outputs"])
+    sim.books = sim.books._replace(**data["books"])
+    sim.state.step, sim.state.next_id = data["step"], data["next_id"]
     for name, v in data["scalars"].items():
         setattr(sim, name, v)
-    for k, (obs, state) in enumerate(zip(sim.observers, observers, strict=True)):
+    for k, (obs, state) in enumerate(zip(sim.observers, data["observers"], strict=True)):
         _apply(obs, state, f"{path.name}: observers[{k}]")
-    sim._started = True
+    sim.restored()
     return data["extra"]
 
 
-def check_fits(sim: Simulation, out: Path) -> None:
+def check_fits(sim: Engine, out: Path) -> None:
     """Refuse, in one line, the checkpoint of ``out`` if its entries do not fit ``sim``
     (built from the run's scenario.toml): what ``restore`` would find, before it runs."""
     try:
@@ -505,18 +491,20 @@ def check_fits(sim: Simulation, out: Path) -> None:
         ) from None
 
 
-def _check_fits(sim: Simulation, data: dict) -> None:
+def _check_fits(sim: Engine, data: dict) -> None:
     """ValueError naming the first entry of ``data`` (``read``) that does not fit ``sim``:
-    an array of other dimensions or kind, other observers, an observer's entry the live
-    observer does not have or of another kind (``_check_state``)."""
-    s, c = sim.state, sim.lists
-    arrays, lists, sims = data["arrays"], data["lists"], data["sims"]
-    for group, live_of, held in (("state", s, arrays), ("lists", c, lists), ("arrays", sim, sims)):
-        for name, a in held.items():
+    an array of other dimensions or kind (or, but for the per-particle ones and the
+    lists, of another length), other observers, an observer's entry the live observer
+    does not have or of another kind (``_check_state``)."""
+    for group in SCHEMA:
+        live_of = _record(sim, group)
+        for name, a in data[group].items():
             live = getattr(live_of, name)
+            varies = group in ("state", "lists") or (group, name) in _PER_PARTICLE
             if (
                 a.ndim != live.ndim
                 or a.shape[1:] != live.shape[1:]
+                or (not varies and a.shape != live.shape)
                 or (a.dtype.kind in "iu") != (live.dtype.kind in "iu")
             ):
                 raise ValueError(

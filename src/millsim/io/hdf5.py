@@ -42,7 +42,7 @@ from millsim.contact.walls import wall_angle
 from millsim.io.jsonfile import write_json
 
 if TYPE_CHECKING:
-    from millsim.engine.simulation import Simulation
+    from millsim.engine.api import Engine
 
 FORMAT = "millsim-results-1"
 FLUSH_FRAMES = 256
@@ -97,7 +97,7 @@ def _git_commit() -> str:
         return "unknown"
 
 
-def provenance(sim: Simulation, run_id: str = "") -> dict:
+def provenance(sim: Engine, run_id: str = "") -> dict:
     import numba
 
     from millsim.version import __version__
@@ -115,7 +115,7 @@ def provenance(sim: Simulation, run_id: str = "") -> dict:
     }
 
 
-def write_run_files(out: Path, sim: Simulation, run_id: str = "") -> str:
+def write_run_files(out: Path, sim: Engine, run_id: str = "") -> str:
     """``scenario.toml`` (fully resolved: dt, skin, max_speed, threads, reorder_every as used) and
     ``provenance.json`` (with the run's ``run_id``, also in results.h5 and the checkpoint:
     a resume tells a checkpoint of another run from an edited scenario); returns the
@@ -123,10 +123,10 @@ def write_run_files(out: Path, sim: Simulation, run_id: str = "") -> str:
     one)."""
     resolved = sim.scenario.to_dict()
     resolved["simulation"]["dt"] = sim.dt
-    resolved["simulation"]["skin"] = sim.skin
-    resolved["simulation"]["max_speed"] = sim.expected_speed
-    resolved["simulation"]["threads"] = sim.threads
-    resolved["simulation"]["reorder_every"] = sim.reorder_every
+    resolved["simulation"]["skin"] = sim.settings.skin
+    resolved["simulation"]["max_speed"] = sim.settings.expected_speed
+    resolved["simulation"]["threads"] = sim.settings.threads
+    resolved["simulation"]["reorder_every"] = sim.settings.reorder_every
     data = tomli_w.dumps(resolved).encode()
     (out / "scenario.toml").write_bytes(data)
     write_json(out / "provenance.json", provenance(sim, run_id))
@@ -136,7 +136,7 @@ def write_run_files(out: Path, sim: Simulation, run_id: str = "") -> str:
 class ResultsWriter:
     """Appends series samples and frames to ``results.h5``."""
 
-    def __init__(self, path: Path, sim: Simulation, run_id: str = ""):
+    def __init__(self, path: Path, sim: Engine, run_id: str = ""):
         from millsim.version import __version__
 
         tmp = path.with_suffix(".h5.part")
@@ -148,7 +148,7 @@ class ResultsWriter:
         f.attrs["millsim_version"] = __version__
         f.attrs["run_id"] = run_id
         f.attrs["dt"] = sim.dt
-        f.attrs["integrator"] = sim.integrator
+        f.attrs["integrator"] = sim.settings.integrator
         f.attrs["material_names"] = json.dumps(m.material_names)
         f.attrs["scenario"] = json.dumps(sim.scenario.to_dict())
         w = f.create_group("walls")
@@ -199,7 +199,7 @@ class ResultsWriter:
         self._n_series = lengths.pop() if lengths else 0
 
     @classmethod
-    def reopen(cls, path: Path, sim: Simulation, counts: dict[str, int]) -> ResultsWriter:
+    def reopen(cls, path: Path, sim: Engine, counts: dict[str, int]) -> ResultsWriter:
         """Open an existing results file to continue it; everything written after the
         checkpoint whose ``counts`` are given is cut off."""
         self = cls.__new__(cls)
@@ -275,7 +275,7 @@ class ResultsWriter:
             self._n_series = self._len[id(ds)]
         self._buffer = {}
 
-    def write_frame(self, sim: Simulation) -> None:
+    def write_frame(self, sim: Engine) -> None:
         """Keep a copy of the state now as a frame (``write_frames``)."""
         s = sim.state
         self.write_frames(
@@ -290,7 +290,7 @@ class ResultsWriter:
 
     def write_frames(
         self,
-        sim: Simulation,
+        sim: Engine,
         step: np.ndarray,
         x: np.ndarray,
         v: np.ndarray,
@@ -355,7 +355,7 @@ class ResultsWriter:
         self.f.flush()
         self._last_flush = time.monotonic()
 
-    def write_totals(self, sim: Simulation) -> None:
+    def write_totals(self, sim: Engine) -> None:
         """Collision spectra, wear per segment and the plug-ins' results (the mill's
         description, the breakage events: their handles' ``write_results(file, sim)``)
         at the end of a run."""
@@ -365,11 +365,11 @@ class ResultsWriter:
                 del f[name]
         c = f.create_group("collisions")
         c["bin_edges_J"] = impact_bin_edges()
-        c["particle_particle"] = sim.imp_hist[0]
-        c["particle_wall"] = sim.imp_hist[1]
+        c["particle_particle"] = sim.books.imp_hist[0]
+        c["particle_wall"] = sim.books.imp_hist[1]
         w = f.create_group("wear")
-        w["abrasive_J"] = sim.seg_wear[:, 0]
-        w["impact_J"] = sim.seg_wear[:, 1]
+        w["abrasive_J"] = sim.books.seg_wear[:, 0]
+        w["impact_J"] = sim.books.seg_wear[:, 1]
         for handle in sim.plugins.values():
             if hasattr(handle, "write_results"):
                 handle.write_results(f, sim)

@@ -202,7 +202,7 @@ class MillObserver:
         """The values of the samples ``rows`` in order (their occupancy was added into
         ``occ`` by ``sample_row``); torque and power over the span since the sample
         before, the first sample's from the wall moment of its evaluation."""
-        na = len(sim.acc)
+        na = len(sim.books.acc)
         t = rows[:, ROW_TIME]
         acc = rows[:, ROW_ACC : ROW_ACC + na]
         iw, it = R_WALL + 2 * self.wall, R_WALL + 2 * self.wall + 1
@@ -306,7 +306,7 @@ class MillObserver:
         names = ("collision_rate_particle_particle_per_s", "collision_rate_particle_wall_per_s")
         if self.hits0 is None or not sim.time > self.t0:
             return dict.fromkeys(names, math.nan)
-        now = sim.imp_hist.sum(axis=1)
+        now = sim.books.imp_hist.sum(axis=1)
         return {
             n: float(now[k] - self.hits0[k]) / (sim.time - self.t0) for k, n in enumerate(names)
         }
@@ -342,7 +342,7 @@ class MillObserver:
         its window is cut short)."""
         if status == "interrupted":
             return {}
-        acc = sim.acc
+        acc = sim.books.acc
         iw, it = R_WALL + 2 * self.wall, R_WALL + 2 * self.wall + 1
         if self.acc0 is not None and sim.time > self.t0:
             span = sim.time - self.t0
@@ -442,8 +442,8 @@ class MillObserver:
             "top_to_bottom_occupancy": ratio,
             "fraction_in_flight": flight,
             "regime": regime,
-            "collisions_particle_particle": int(sim.imp_hist[0].sum()),
-            "collisions_particle_wall": int(sim.imp_hist[1].sum()),
+            "collisions_particle_particle": int(sim.books.imp_hist[0].sum()),
+            "collisions_particle_wall": int(sim.books.imp_hist[1].sum()),
             **self._collision_rates(sim),
             "shell_work_J": work,
             "energy_change_J": de,

@@ -34,7 +34,7 @@ def summary_of(
     summary = {
         "status": status,
         "error": error,
-        "integrator": sim.integrator,
+        "integrator": sim.settings.integrator,
         "dt": sim.dt,
         "steps": steps,
         "time_s": sim.time,
@@ -43,11 +43,11 @@ def summary_of(
         "wall_time_s": wall,
         "particle_steps_per_s": sim.n_particles * steps / max(wall, 1e-12),
         "kinetic_energy_J": values.get("kinetic_energy_J", 0.0),
-        "contact_time_s": sim.shortest.t_c,
-        "shortest_contact": sim.shortest.what,
-        "expected_speed_m_s": sim.expected_speed,
-        "skin_m": sim.skin,
-        "warnings": list(sim.warnings),
+        "contact_time_s": sim.settings.shortest.t_c,
+        "shortest_contact": sim.settings.shortest.what,
+        "expected_speed_m_s": sim.settings.expected_speed,
+        "skin_m": sim.settings.skin,
+        "warnings": list(sim.settings.warnings),
         "event_time_s": sim.event_time_s,
     }
     reasons: dict[str, str] = {}
