@@ -71,7 +71,9 @@ def test_oblique_impact_converges_to_same_answer():
 def test_iterations_reported(integrator):
     sim = on_wall(e=0.5, v=1.0, integrator=integrator)
     sim.advance(2000)
-    st = sim.iteration_stats()
+    from millsim.runner.summary import iteration_stats
+
+    st = iteration_stats(sim.books.stats, sim.state.step)
     if integrator == "velocity-verlet":
         assert st["mean_iterations"] == 1.0 and st["max_iterations"] == 1
     else:

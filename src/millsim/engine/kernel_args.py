@@ -15,14 +15,21 @@ import numba
 import numpy as np
 
 from millsim.config import PARALLEL_MIN_PARTICLES
-from millsim.contact.forces import N_PAIRK, pair_constants
+from millsim.contact.forces import (
+    N_CACHE_PAIR,
+    N_CACHE_WALL,
+    N_PAIRK,
+    compute_forces,
+    pair_constants,
+)
 from millsim.engine import integrators as integ
 from millsim.engine.events import gate
-from millsim.engine.records import Control, Events, Frames, MillSample, Run, Samples
+from millsim.engine.records import Control, Events, Frames, MillSample, Rebuild, Run, Samples
+from millsim.engine.sampling import ROW_TIME
 from millsim.engine.store import N_EVENT
 
 if TYPE_CHECKING:
-    from millsim.engine.records import Accumulators, Outputs, Rebuild
+    from millsim.engine.records import Accumulators, Outputs
     from millsim.engine.scene import ContactLists, Model, State
     from millsim.engine.setup import RunSettings
     from millsim.scenario import Scenario
@@ -47,16 +54,18 @@ class Simulation(Protocol):
     _contact_end: list
     _samp: Samples | None
     rebuild_stop: int
+    row_observer: Any
+    observers: list
+    x_build: np.ndarray
+    phi_build: np.ndarray
+    wall_grid: tuple
+    time: float
 
     def force_args(
         self, x: Any, v: Any, w: Any, dx: Any, dth: Any, *a: Any, **kw: Any
     ) -> tuple: ...
 
     def kernel_threads(self) -> int: ...
-
-    def mill_params(self, bins: bool = True) -> MillSample: ...
-
-    def _rebuild_record(self) -> Rebuild: ...
 
     def _events_due(self) -> int: ...
 
@@ -153,7 +162,7 @@ class Scratch:
                 0,
                 np.zeros((1, 1)),
                 np.zeros(1, np.int64),
-                sim.mill_params(),
+                mill_params(sim),
                 self.frames(0, 0, 0),
             )
         return self._no_samples
@@ -229,7 +238,7 @@ def run_record(sim: Simulation, nsteps: int) -> Run:
         motion=s.motion(),
         lists=lists,
         model=model,
-        rebuild=sim._rebuild_record(),
+        rebuild=rebuild_record(sim),
         outputs=outputs,
         acc=sim.books,
         bufs=sim._scratch.thread_buffers(key),
@@ -249,9 +258,64 @@ def row_args(sim: Simulation, bins: bool = True) -> tuple:
         s.motion(),
         lists,
         model,
-        sim._rebuild_record(),
+        rebuild_record(sim),
         outputs,
         sim.books.acc,
         sim.books.imp_hist,
-        sim.mill_params(bins),
+        mill_params(sim, bins),
     )
+
+
+def rebuild_record(sim: Simulation) -> Rebuild:
+    """The list check's and build's record (``records.Rebuild``) for the state now."""
+    st = sim.settings
+    return Rebuild(
+        float(st.skin), sim.x_build, sim.phi_build, st.bounds, sim.model.wall_rmax, *sim.wall_grid
+    )
+
+
+def mill_params(sim: Simulation, bins: bool = True) -> MillSample:
+    """``sample_row``'s ``mill`` tuple: that of ``sim.row_observer`` (the mill's), or
+    one that does nothing (of the same types, so that the loop is compiled once);
+    without ``bins`` the occupancy takes no sample."""
+    if sim.row_observer is not None:
+        p = sim.row_observer.row_params()
+        return p if bins else p._replace(t_avg=math.inf)
+    return sim._scratch.no_mill()
+
+
+def samples_due(step: int, nxt: int, start: int, end: int, every: int) -> int:
+    """Samples (or frames) due after the steps step+1 .. nxt, one every ``every`` steps
+    from ``start`` and one at ``end`` (0: none)."""
+    if not every:
+        return 0
+    end_extra = nxt == end and (end - start) % every != 0
+    return (nxt - start) // every - (step - start) // every + int(end_extra)
+
+
+def values_of_rows(sim: Simulation, rows: np.ndarray) -> dict[str, np.ndarray] | None:
+    """The observers' values (``from_rows``) of the series rows the loop kept, with
+    their ``time``; None for no row."""
+    if not len(rows):
+        return None
+    values = {"time": rows[:, ROW_TIME].copy()}
+    for obs in sim.observers:
+        values.update(obs.from_rows(rows, sim))
+    return values
+
+
+def set_accelerations(sim: Simulation, q: np.ndarray) -> None:
+    """a = F/m, α = T/I for the particles ``q`` from the forces at the state now."""
+    s, out = sim.state, sim.outputs
+    zeros2, zeros1 = np.zeros_like(s.x), np.zeros_like(s.w)
+    compute_forces(
+        sim.time,
+        sim.time,
+        *sim.force_args(s.x, s.v, s.w, zeros2, zeros1, out.pstat[:0]),
+        np.ones(len(s.radius), np.bool_),
+        False,
+        np.empty((0, N_CACHE_PAIR)),
+        np.empty((0, N_CACHE_WALL)),
+    )
+    s.a[q] = out.force[q] / s.mass[q, None]
+    s.al[q] = out.torque[q] / s.inertia[q]

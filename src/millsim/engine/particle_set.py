@@ -1,5 +1,7 @@
-"""New particles for ``Simulation.append_particles``: the arguments checked and
-completed into the per-particle arrays of ``scene.State`` (``State.PER_PARTICLE``)."""
+"""Changes of the particle set (``Simulation.append_particles``, ``remove_particles``,
+``reorder``): new particles checked and completed into the per-particle arrays of
+``scene.State`` (``State.PER_PARTICLE``), the rows kept of the other records, who is
+touched, whether the store's order is poor."""
 
 from __future__ import annotations
 
@@ -7,6 +9,13 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+
+from millsim.contact.models import H_DMAX
+from millsim.engine.records import Outputs
+from millsim.engine.scene import ContactLists
+from millsim.engine.store import map_of
+
+POOR_ORDER = 0.05  # (of N: the median index distance of the pairs that sorts at the start)
 
 
 def _per_particle(value, k: int) -> np.ndarray:
@@ -82,3 +91,45 @@ def new_particles(
         else np.broadcast_to(np.asarray(damage, float), (k,)),
         "strength": np.zeros(k),
     }
+
+
+def kept_rows(
+    outputs: Outputs, x_build: np.ndarray, keep: np.ndarray, new: dict | None
+) -> tuple[Outputs, np.ndarray]:
+    """The outputs' per-particle arrays (force, torque, pstat) and the build positions
+    for the new set: the kept particles' rows, then zeros (the new particles' positions
+    for ``x_build``)."""
+    k = len(new["ids"]) if new else 0
+
+    def taken(a: np.ndarray, extra: np.ndarray | None = None) -> np.ndarray:
+        old = a[keep]
+        if not new:
+            return old
+        return np.concatenate([old, np.zeros((k,) + old.shape[1:]) if extra is None else extra])
+
+    o = outputs
+    o = o._replace(force=taken(o.force), torque=taken(o.torque), pstat=taken(o.pstat))
+    return o, taken(x_build, new["x"] if new else None)
+
+
+def touched_by_removal(lists: ContactLists, old_to_new: np.ndarray) -> np.ndarray:
+    """The survivors (new indices) in contact with a particle that ``old_to_new``
+    removes (-1)."""
+    row, key = lists.pairs()
+    gone = old_to_new < 0
+    cut = (lists.hist[: len(key), H_DMAX] > 0) & (gone[row] != gone[key])
+    return old_to_new[np.where(gone[row[cut]], key[cut], row[cut])]
+
+
+def order_is_poor(lists: ContactLists, perm: np.ndarray, n: int) -> bool:
+    """Whether the store's order is poor: the median index distance of the listed
+    pairs above POOR_ORDER of the particle count ``n`` (a store in random order has it
+    near a third; one in rows of the bed, of order √N) and more than twice what it
+    would be in the cell rows' order ``perm``."""
+    row, key = lists.pairs()
+    if len(row) == 0:
+        return False
+    new = map_of(perm, n)
+    now = float(np.median(np.abs(key - row)))
+    ordered = float(np.median(np.abs(new[key] - new[row])))
+    return now > POOR_ORDER * n and now > 2.0 * max(ordered, 1.0)

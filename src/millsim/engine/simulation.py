@@ -24,14 +24,22 @@ import numpy as np
 
 from millsim.config import compile_lock
 from millsim.contact.cells import wall_segment_grid
-from millsim.contact.forces import N_CACHE_PAIR, N_CACHE_WALL, compute_forces, model_codes
-from millsim.contact.models import H_DMAX
+from millsim.contact.forces import model_codes
 from millsim.engine import integrators as integ
 from millsim.engine import plugins
 from millsim.engine.api import Observer, Trigger
 from millsim.engine.events import ContactEndFilter
 from millsim.engine.failures import failure_message
-from millsim.engine.kernel_args import Scratch, row_args, run_record
+from millsim.engine.kernel_args import (
+    Scratch,
+    mill_params,
+    rebuild_record,
+    row_args,
+    run_record,
+    samples_due,
+    set_accelerations,
+    values_of_rows,
+)
 from millsim.engine.observers import (
     ContactObserver,
     EnergyObserver,
@@ -40,9 +48,9 @@ from millsim.engine.observers import (
     first_row,
     warm_kernels,
 )
-from millsim.engine.particle_set import new_particles
-from millsim.engine.records import Rebuild, Samples
-from millsim.engine.sampling import ROW_TIME, row_width, sample_row
+from millsim.engine.particle_set import kept_rows, new_particles, order_is_poor, touched_by_removal
+from millsim.engine.records import Samples
+from millsim.engine.sampling import row_width, sample_row
 from millsim.engine.scene import ContactLists, State, build, new_books, new_outputs
 from millsim.engine.setup import RunSettings, configure
 from millsim.engine.store import ended_by_removal, map_of, row_order
@@ -162,18 +170,6 @@ class Simulation:
         self.lists.pk = self._scratch.pair_constants(self, self.lists)
         self._started = True
 
-    def iteration_stats(self) -> dict[str, float]:
-        """The loop's counts since t = 0: evaluations per step, the most in one step,
-        unconverged steps, list rebuilds."""
-        steps = max(self.state.step, 1)
-        st = self.books.stats
-        return {
-            "mean_iterations": float(st[integ.S_EVALS]) / steps,
-            "max_iterations": int(st[integ.S_MAX_EVALS]),
-            "unconverged_steps": int(st[integ.S_UNCONVERGED]),
-            "rebuilds": int(st[integ.S_REBUILDS]),
-        }
-
     def elastic_energy(self) -> float:
         """Normal elastic energy stored in the contacts [J]."""
         return elastic_energy_of(self)
@@ -195,7 +191,7 @@ class Simulation:
                 s.motion(),
                 lists,
                 model,
-                self._rebuild_record(),
+                rebuild_record(self),
                 self.books.stats,
                 True,
                 np.zeros(integ.N_WATCH),
@@ -203,18 +199,6 @@ class Simulation:
             )
             return status, 0
         return integ.advance_kernel(*model_codes(self.model))(run_record(self, nsteps))
-
-    def _rebuild_record(self) -> Rebuild:
-        """The list check's and build's record (``records.Rebuild``) for the state now."""
-        st = self.settings
-        return Rebuild(
-            float(st.skin),
-            self.x_build,
-            self.phi_build,
-            st.bounds,
-            self.model.wall_rmax,
-            *self.wall_grid,
-        )
 
     def _events_due(self) -> int:
         """The step at which the loop next stops for Python (-1: none): the first
@@ -256,29 +240,16 @@ class Simulation:
         compiling) the kernels of a run under ``config.compile_lock``."""
         with compile_lock():
             self._build_now()
-            self._set_accelerations(np.arange(self.n_particles))
+            set_accelerations(self, np.arange(self.n_particles))
             self._started = True
             if self.settings.reorder_every:  # a poor order is not left for 20 rebuilds
                 perm = row_order(self.state.x, self.wall_grid_cell())
-                if self._order_is_poor(perm):
+                if order_is_poor(self.lists, perm, self.n_particles):
                     self.reorder(perm)
             self._kernel(0)  # loads the time loop's machine code (0 steps do nothing)
             if self.observers:  # and the samples' (without the occupancy: no side effect)
                 warm_kernels(self)
                 self.sample_row(bins=False)
-
-    def _order_is_poor(self, perm: np.ndarray) -> bool:
-        """Whether the store's order is poor: the median index distance of the listed
-        pairs above POOR_ORDER of the particle count (a store in random order has it near
-        a third; one in rows of the bed, of order √N) and more than twice what it would be
-        in the cell rows' order ``perm``."""
-        row, key = self.lists.pairs()
-        if len(row) == 0:
-            return False
-        new = map_of(perm, self.n_particles)
-        now = float(np.median(np.abs(key - row)))
-        ordered = float(np.median(np.abs(new[key] - new[row])))
-        return now > POOR_ORDER * self.n_particles and now > 2.0 * max(ordered, 1.0)
 
     def advance(self, nsteps: int) -> None:
         """Advance by ``nsteps`` time steps (compiled loop; grows buffers as needed)."""
@@ -322,11 +293,8 @@ class Simulation:
         none was due)."""
         step = self.state.step
 
-        def due(every: int) -> int:  # after the steps step+1 .. nxt, the end's included
-            if not every:
-                return 0
-            end_extra = nxt == end and (end - start) % every != 0
-            return (nxt - start) // every - (step - start) // every + int(end_extra)
+        def due(every: int) -> int:
+            return samples_due(step, nxt, start, end, every)
 
         width = row_width(len(self.books.acc), len(self.model.wall_w))
         sbuf = self._scratch.series(due(ssteps), width)
@@ -337,7 +305,7 @@ class Simulation:
             int(end),
             sbuf,
             count,
-            self.mill_params(),
+            mill_params(self),
             self._scratch.frames(self.n_particles, fsteps, due(fsteps)),
         )
         self._frame_sink = frames
@@ -347,11 +315,8 @@ class Simulation:
         finally:
             self._take_frames()  # (kept before an interrupt, say, between two returns)
             self._samp, self._frame_sink = None, None
-            rows = sbuf[: int(count[0])]
-            if len(rows):
-                values = {"time": rows[:, ROW_TIME].copy()}
-                for obs in self.observers:
-                    values.update(obs.from_rows(rows, self))
+            values = values_of_rows(self, sbuf[: int(count[0])])
+            if values is not None:
                 if columns is not None:
                     columns(values)
                 last = {k: float(v[-1]) for k, v in values.items()}
@@ -480,11 +445,7 @@ class Simulation:
         n_old = self.n_particles
         old_to_new = map_of(keep, n_old)
         n_new = len(keep) + (len(new["ids"]) if new else 0)
-        # survivors in contact with a removed particle: their accelerations change
-        row, key = c.pairs()
-        gone = old_to_new < 0
-        cut = (c.hist[: len(key), H_DMAX] > 0) & (gone[row] != gone[key])
-        touched = old_to_new[np.where(gone[row[cut]], key[cut], row[cut])]
+        touched = touched_by_removal(c, old_to_new)  # (their accelerations change)
         if self.track_contacts and len(keep) < n_old:
             ended_by_removal(
                 old_to_new,
@@ -501,7 +462,7 @@ class Simulation:
         for name in State.PER_PARTICLE:
             old = getattr(s, name)[keep]
             setattr(s, name, np.concatenate([old, new[name]]) if new else old)
-        self._keep_per_particle(keep, new)
+        self.outputs, self.x_build = kept_rows(self.outputs, self.x_build, keep, new)
         c.pk = self._scratch.pair_constants(self, c)
         if self.wall_grid_cell() > self._grid_cell:
             self._make_wall_grid()
@@ -514,42 +475,9 @@ class Simulation:
             q += [old_to_new[resize[0]], row[hit], key[hit]]
         q = np.unique(np.concatenate(q))
         if len(q):
-            self._set_accelerations(q)
+            set_accelerations(self, q)
         self.removed_energy += before - sum(energies(self))
         return old_to_new
-
-    def _keep_per_particle(self, keep: np.ndarray, new: dict | None) -> None:
-        """The outputs' per-particle arrays and the build positions for the new set: the
-        kept particles' rows, then zeros (the new ones' positions for ``x_build``)."""
-        k = len(new["ids"]) if new else 0
-
-        def taken(a: np.ndarray, extra: np.ndarray | None = None) -> np.ndarray:
-            old = a[keep]
-            if not new:
-                return old
-            return np.concatenate([old, np.zeros((k,) + old.shape[1:]) if extra is None else extra])
-
-        o = self.outputs
-        self.outputs = o._replace(
-            force=taken(o.force), torque=taken(o.torque), pstat=taken(o.pstat)
-        )
-        self.x_build = taken(self.x_build, new["x"] if new else None)
-
-    def _set_accelerations(self, q: np.ndarray) -> None:
-        """a = F/m, α = T/I for the particles ``q`` from the forces at the state now."""
-        s, out = self.state, self.outputs
-        zeros2, zeros1 = np.zeros_like(s.x), np.zeros_like(s.w)
-        compute_forces(
-            self.time,
-            self.time,
-            *self.force_args(s.x, s.v, s.w, zeros2, zeros1, out.pstat[:0]),
-            np.ones(self.n_particles, np.bool_),
-            False,
-            np.empty((0, N_CACHE_PAIR)),
-            np.empty((0, N_CACHE_WALL)),
-        )
-        s.a[q] = out.force[q] / s.mass[q, None]
-        s.al[q] = out.torque[q] / s.inertia[q]
 
     def _make_wall_grid(self) -> None:
         m = self.model
@@ -570,14 +498,6 @@ class Simulation:
             else:
                 out.update(obs.sample(self))
         return out
-
-    def mill_params(self, bins: bool = True) -> tuple:
-        """``sample_row``'s ``mill`` tuple: that of ``row_observer`` (the mill's), or one
-        that does nothing (of the same types, so that the loop is compiled once)."""
-        if self.row_observer is not None:
-            p = self.row_observer.row_params()
-            return p if bins else p._replace(t_avg=math.inf)
-        return self._scratch.no_mill()
 
     def sample_row(self, bins: bool = True) -> np.ndarray:
         """One row of ``sampling.sample_row`` for the state now.  With ``bins`` the mill

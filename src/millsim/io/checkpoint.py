@@ -49,7 +49,12 @@ _PER_PARTICLE = {
     ("outputs", "pstat"),
     ("listing", "x_build"),
 }
-_SIM_SCALARS = {"reorders": int, "rebuild_stop": int, "removed_energy": float, "event_time_s": float}
+_SIM_SCALARS = {
+    "reorders": int,
+    "rebuild_stop": int,
+    "removed_energy": float,
+    "event_time_s": float,
+}
 
 
 def _record(sim: Engine, group: str) -> Any:

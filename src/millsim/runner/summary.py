@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import time as _time
 
+from millsim.engine import integrators as integ
 from millsim.engine.simulation import Simulation
 from millsim.io.jsonfile import UNDEFINED, strict
 
@@ -39,7 +40,7 @@ def summary_of(
         "steps": steps,
         "time_s": sim.time,
         "n_particles": sim.n_particles,
-        **sim.iteration_stats(),
+        **iteration_stats(sim.books.stats, sim.state.step),
         "wall_time_s": wall,
         "particle_steps_per_s": sim.n_particles * steps / max(wall, 1e-12),
         "kinetic_energy_J": values.get("kinetic_energy_J", 0.0),
@@ -59,6 +60,17 @@ def summary_of(
             summary.update(part)
     summary["warnings"] += book_warnings(summary)
     return strict(summary, reasons)
+
+
+def iteration_stats(stats, steps: int) -> dict[str, float]:
+    """The loop's counts (``books.stats``) since t = 0 over ``steps`` steps: evaluations
+    per step, the most in one step, unconverged steps, list rebuilds."""
+    return {
+        "mean_iterations": float(stats[integ.S_EVALS]) / max(steps, 1),
+        "max_iterations": int(stats[integ.S_MAX_EVALS]),
+        "unconverged_steps": int(stats[integ.S_UNCONVERGED]),
+        "rebuilds": int(stats[integ.S_REBUILDS]),
+    }
 
 
 def book_warnings(summary: dict) -> list[str]:
