@@ -12,9 +12,9 @@ from helpers import INTEGRATORS, box, scenario, steel
 
 from millsim import Material, Particle, Scenario, ScenarioError, Simulation
 from millsim.breakage.laws import count_distribution, probability
-from millsim.breakage.spec import Breakage
 from millsim.engine.events import ContactEndFilter
 from millsim.runner import run_simulation
+from millsim.scenario.breakage import Breakage
 
 # 99.9 % quantiles of the chi-square distribution by degrees of freedom
 CHI2_999 = {1: 10.83, 2: 13.82, 3: 16.27, 4: 18.47, 5: 20.52, 6: 22.46}

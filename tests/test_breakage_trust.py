@@ -13,11 +13,11 @@ from helpers import box, scenario, steel
 
 from millsim import Particle, Simulation
 from millsim.breakage.laws import bond_energy, vogel_peukert_probability
-from millsim.breakage.spec import Breakage
 from millsim.cli import ore_line
 from millsim.engine.events import ContactEndFilter
 from millsim.engine.observers import energies
 from millsim.runner import run_simulation
+from millsim.scenario.breakage import Breakage
 
 
 def ore_material(E: float = 5e7, e: float = 0.5, mu: float = 0.3, **bk):

@@ -212,8 +212,8 @@ def _defaults_base() -> dict:
 
 
 def _sections():
-    from millsim.breakage.spec import Breakage
     from millsim.scenario import ContactSettings, OutputSettings, Wall
+    from millsim.scenario.breakage import Breakage
     from millsim.scenario.materials import Interaction
     from millsim.scenario.mill import Charge, Lifters, MillSpec
 
@@ -269,7 +269,7 @@ def test_api_and_toml_agree_on_every_default():
             assert _plain(got) == _plain(f.default), f"{name}.{f.name}"
             checked += 1
     assert checked >= 35
-    from millsim.breakage.spec import Breakage
+    from millsim.scenario.breakage import Breakage
 
     mats = [
         Material("steel", 7800.0, 1e8, 0.3, 0.5),

@@ -1,13 +1,19 @@
 """The breakage laws: the probability that a contact breaks a particle, and the
-daughters it breaks into (docs/model.md §6).  Plain NumPy, called at events."""
+daughters it breaks into (docs/model.md §6).  Plain NumPy, called at events.
+
+Each law is one row of ``LAWS`` (its decision, its progeny, its gate), named as the
+scenario's ``model`` (``scenario.breakage.MODEL_KEYS``, its keys)."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from millsim.breakage.spec import Breakage
+from millsim.scenario.breakage import Breakage
 
 
 def probability(spec: Breakage, energy: np.ndarray) -> np.ndarray:
@@ -138,3 +144,80 @@ def tavares_fractions(
     x = d * u ** (1.0 / alpha)
     w = x**3
     return fines, (1.0 - fines) * w / w.sum()
+
+
+# ------------------------------------------------------------------ the registry
+class Stress(NamedTuple):
+    """One ended contact of a breakable particle as a law reads it: the contact's
+    specific energy ``e_k`` [J/kg] (the particle's share of its compression energy over
+    its mass), the particle's ``size`` (diameter by mass) [m], its accumulated
+    ``damage`` [J], ``mass`` [kg] and ``strength`` (tavares: its fracture energy
+    [J/kg], 0 until drawn)."""
+
+    e_k: float
+    size: float
+    damage: float
+    mass: float
+    strength: float
+
+
+def _decide_exponential(spec: Breakage, st: Stress, rng: np.random.Generator) -> tuple[bool, float]:
+    e = st.damage / st.mass if spec.energy == "specific" else st.damage
+    p = float(probability(spec, e))
+    return p > 0.0 and rng.random() < p, st.strength
+
+
+def _decide_vogel_peukert(
+    spec: Breakage, st: Stress, rng: np.random.Generator
+) -> tuple[bool, float]:
+    p = vogel_peukert_probability(spec, st.size, st.e_k)
+    return p > 0.0 and rng.random() < p, st.strength
+
+
+def _decide_tavares(spec: Breakage, st: Stress, rng: np.random.Generator) -> tuple[bool, float]:
+    strength = st.strength if st.strength > 0.0 else tavares_strength(spec, st.size, rng)
+    if st.e_k >= strength:
+        return True, strength
+    return False, strength * (1.0 - tavares_damage(spec, st.e_k, strength))
+
+
+def _split(
+    spec: Breakage, d: float, e_k: float, n: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, float]:
+    fractions = volume_fractions(spec, n, rng)
+    return fractions, np.zeros(len(fractions), bool), math.nan
+
+
+def _t10_progeny(
+    spec: Breakage, d: float, e_k: float, n: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, float]:
+    t10 = tavares_t10(spec, e_k, tavares_e50(spec, d))
+    fines, fractions = tavares_fractions(spec, d, t10, n, rng)
+    forced = np.concatenate([np.zeros(len(fractions), bool), [True]])
+    return np.concatenate([fractions, [fines]]), forced, t10
+
+
+@dataclass(frozen=True)
+class Law:
+    """A breakage law's row of ``LAWS`` (docs/adding_a_model.md).
+
+    ``decide(spec, stress, rng) -> (breaks, strength)``: whether the ended contact
+    ``stress`` breaks the particle, and its strength after it (kept in
+    ``State.strength``); ``progeny(spec, d, e_k, n, rng) -> (fractions, fines, t10)``:
+    the volume fractions of the pieces of a parent of diameter d [m] broken by a
+    contact of e_k [J/kg] into n daughters (adding up to 1; those marked in ``fines``
+    become fines whatever their size) and the progeny's t10 (NaN if the law has none);
+    ``gate(spec) -> (min_energy, min_share)``: below an accumulated energy (in the
+    spec's unit) or a share of the contact below min_share × mass / size [J m/kg] the
+    law never breaks, so the time loop need not stop (``engine.events``)."""
+
+    decide: Callable[[Breakage, Stress, np.random.Generator], tuple[bool, float]]
+    progeny: Callable[..., tuple[np.ndarray, np.ndarray, float]]
+    gate: Callable[[Breakage], tuple[float, float]]
+
+
+LAWS: dict[str, Law] = {
+    "exponential": Law(_decide_exponential, _split, lambda spec: (spec.min_energy, 0.0)),
+    "vogel-peukert": Law(_decide_vogel_peukert, _split, lambda spec: (0.0, spec.x_w_min)),
+    "tavares": Law(_decide_tavares, _t10_progeny, lambda spec: (0.0, 0.0)),
+}

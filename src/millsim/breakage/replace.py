@@ -38,36 +38,20 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from millsim.breakage.laws import (
-    bond_energy,
-    fragment_count,
-    probability,
-    tavares_damage,
-    tavares_e50,
-    tavares_fractions,
-    tavares_strength,
-    tavares_t10,
-    vogel_peukert_probability,
-    volume_fractions,
-)
+from millsim.breakage.growth import GROWTH_STEP, grow
+from millsim.breakage.laws import LAWS, Stress, bond_energy, fragment_count
 from millsim.contact.forces import R_WALL, contact_energy
 from millsim.contact.walls import contact_point, place_segments
 from millsim.engine.events import ContactEndFilter
-from millsim.engine.observers import energies
 from millsim.io.jsonfile import UNDEFINED
 
 if TYPE_CHECKING:
     import h5py
 
-    from millsim.breakage.spec import Breakage
     from millsim.engine.simulation import Simulation
+    from millsim.scenario.breakage import Breakage
 
-GROWTH_STEP = 0.01  # a daughter's radius grows by at most this fraction at a time
 GROWTH_AUTO = 0.01  # growth_speed = "auto": this fraction of the highest expected speed
-GROWTH_TRIES = 4  # a family's growth step is halved this many times before it waits
-# daughters of one cluster that overlap by more than this fraction of a radius (more
-# than the round-off of their placement, side by side) wait: scaling would press them
-SIBLING_TOUCH = 1e-9
 RING = 0.5  # the daughters' centres on a ring of this fraction of the parent's radius
 STREAM = 0xB2EA  # the breakage draws' stream of the scenario's seed
 EVENT_FIELDS = (
@@ -137,9 +121,8 @@ class BreakageObserver:
         for k in self.mats:
             spec = self.spec(sim, k)
             which.materials[k] = True
-            which.min_energy[k] = spec.min_energy if spec.model == "exponential" else 0.0
+            which.min_energy[k], which.min_share[k] = LAWS[spec.model].gate(spec)
             which.per_kg[k] = spec.energy == "specific"
-            which.min_share[k] = spec.x_w_min if spec.model == "vogel-peukert" else 0.0
         return which
 
     # ---------------------------------------------------------------- decisions
@@ -147,13 +130,12 @@ class BreakageObserver:
         return sim.scenario.materials[mat].breakage
 
     def on_contact_end(self, sim: Simulation, ended: dict) -> None:
-        """Each ended contact of a breakable particle is one chance to break it:
-        ``exponential``, a draw against P(E) of its accumulated energy
-        (``laws.probability``); ``vogel-peukert``, a draw against P(W, x) of the
-        contact's own specific energy W (``laws.vogel_peukert_probability``);
-        ``tavares``, the contact's specific energy E_k against the particle's fracture
-        energy (drawn at its first contact end), which an impact below it lowers
-        (``laws.tavares_damage``).  The parents are then replaced, one after the
+        """Each ended contact of a breakable particle is one chance to break it, decided
+        by its material's law (``laws.LAWS``): ``exponential``, a draw against P(E) of
+        its accumulated energy; ``vogel-peukert``, a draw against P(W, x) of the
+        contact's own specific energy W; ``tavares``, the contact's specific energy E_k
+        against the particle's fracture energy (drawn at its first contact end), which
+        an impact below it lowers.  The parents are then replaced, one after the
         other, in the order of the contacts."""
         s = sim.state
         rng = np.random.default_rng([self.seed, STREAM, s.step])
@@ -170,20 +152,9 @@ class BreakageObserver:
                 continue
             spec = self.spec(sim, int(s.mat[i]))
             e_k = float(ended["energy_J"][r]) / s.mass[i]
-            if spec.model == "tavares":
-                if s.strength[i] <= 0.0:
-                    s.strength[i] = tavares_strength(spec, self.size(sim, i), rng)
-                if e_k >= s.strength[i]:
-                    parents[pid] = e_k
-                else:
-                    s.strength[i] *= 1.0 - tavares_damage(spec, e_k, s.strength[i])
-                continue
-            if spec.model == "vogel-peukert":
-                p = vogel_peukert_probability(spec, self.size(sim, i), e_k)
-            else:
-                e = s.damage[i] / s.mass[i] if spec.energy == "specific" else s.damage[i]
-                p = float(probability(spec, e))
-            if p > 0.0 and rng.random() < p:
+            stress = Stress(e_k, self.size(sim, i), s.damage[i], s.mass[i], s.strength[i])
+            breaks, s.strength[i] = LAWS[spec.model].decide(spec, stress, rng)
+            if breaks:
                 parents[pid] = e_k
         for pid, e_k in parents.items():
             self.replace(sim, int(np.flatnonzero(s.ids == pid)[0]), rng, e_k)
@@ -217,17 +188,9 @@ class BreakageObserver:
         r_p, r_c = 0.5 * self.size(sim, i), float(s.radius[i])
         m_p, x_p = float(s.mass[i]), s.x[i].copy()
         v_p, w_p = s.v[i].copy(), float(s.w[i])
-        t10 = math.nan
-        forced = np.zeros(n, bool)
-        if spec.model == "tavares":  # the t10 family's fines, then n daughters above
-            d_p = self.size(sim, i)
-            t10 = tavares_t10(spec, e_k, tavares_e50(spec, d_p))
-            part, frac = tavares_fractions(spec, d_p, t10, n, rng)
-            frac = np.concatenate([frac, [part]])
-            forced = np.concatenate([np.zeros(len(frac) - 1, bool), [True]])
-            n = len(frac) - 1
-        else:
-            frac = volume_fractions(spec, n, rng)
+        # (tavares: the t10 family's fines, forced, then n daughters above them)
+        frac, forced, t10 = LAWS[spec.model].progeny(spec, 2.0 * r_p, e_k, n, rng)
+        n = len(frac) - int(forced.sum())
         radius = r_p * np.cbrt(frac)
         mass = m_p * frac
         mass[-1] = m_p - float(mass[:-1].sum())
@@ -362,127 +325,8 @@ class BreakageObserver:
         return self.next_growth
 
     def on_step(self, sim: Simulation) -> None:
-        """Grow the growing daughters, each cluster (``_clusters``: the daughters of one
-        event that lie together) as one: radii and the offsets from the cluster's
-        centre of mass scaled by one factor g ≤ 1 + GROWTH_STEP / (r / r_own), so that
-        its own gaps scale with it and its centre of mass stays (gravity's energy is
-        unchanged).  A g is taken only if no daughter's new disc makes or deepens a
-        contact with a particle outside the cluster or a wall segment (``fits``; g
-        halved up to GROWTH_TRIES times, else the cluster waits); clusters are grown
-        one after the other, each against those grown before it.  The elastic energy
-        the growth adds (zero to round-off) is measured and booked."""
-        g = self.growing
-        s = sim.state
-        where = {int(q): k for k, q in enumerate(s.ids.tolist())}
-        alive = [k for k, q in enumerate(g["id"]) if int(q) in where]
-        families: dict[int, list[int]] = {}
-        for k in alive:
-            families.setdefault(int(g["family"][k]), []).append(k)
-        groups = [
-            c
-            for members in families.values()
-            for c in self._clusters(sim, [where[int(g["id"][k])] for k in members], members)
-        ]
-        new_r, rows_all = [], []
-        before = math.nan  # (the energy before the first step taken)
-        r0 = s.radius.copy()
-        place_segments(
-            sim.time,
-            sim.model.seg_local,
-            sim.model.seg_wall,
-            sim.model.wall_center,
-            sim.model.wall_w,
-            sim.model.wall_ramp,
-            sim.seg_world,
-        )
-        for members in groups:  # (each sees the clusters grown before it)
-            rows = np.asarray([where[int(g["id"][k])] for k in members], np.int64)
-            target = np.asarray([g["target"][k] for k in members])
-            r = s.radius[rows]
-            cap = float(np.min(target / r))
-            if cap <= 1.0:
-                continue
-            m = s.mass[rows]
-            com = (m @ s.x[rows]) / m.sum()
-            step = GROWTH_STEP * float(np.max(target / r))
-            for tries in range(GROWTH_TRIES):
-                f = min(1.0 + step / 2**tries, cap)
-                x = com + f * (s.x[rows] - com)
-                if self.fits(sim, rows, x, f * r):
-                    if not rows_all:
-                        before = sum(energies(sim))
-                    s.x[rows] = x
-                    s.radius[rows] = np.minimum(f * r, target)
-                    new_r.append(s.radius[rows].copy())
-                    rows_all.append(rows)
-                    break
-        if rows_all:
-            rows = np.concatenate(rows_all)
-            s.radius[:] = r0  # (the resize applies them, with the lists' constants)
-            booked = sim.removed_energy
-            sim.resize(rows, np.concatenate(new_r))
-            added = sum(energies(sim)) - before  # (the moves' and the resize's together)
-            sim.removed_energy = booked - added
-            self.growth_energy_J += added
-        keep = [k for k in alive if s.radius[where[int(g["id"][k])]] < g["target"][k]]
-        for key in g:
-            g[key] = [g[key][k] for k in keep]
-        self.next_growth = s.step + self.grow_every if g["id"] else -1
-
-    @staticmethod
-    def _clusters(sim: Simulation, rows: list[int], members: list[int]) -> list[list[int]]:
-        """``members`` (of one family, at particles ``rows``) in clusters that grow as
-        one: two belong together when their gap is below GROWTH_STEP of their radii
-        (growing alone, they would close it); a member far from its siblings grows
-        about its own centre."""
-        r = sim.state.radius[rows]
-        near = _gaps(sim, rows) < 2.0 * GROWTH_STEP * (r[:, None] + r[None, :])
-        label = list(range(len(rows)))
-        for a in range(len(rows)):  # (a handful of members: plain label spreading)
-            for b in range(a + 1, len(rows)):
-                if near[a, b] and label[a] != label[b]:
-                    old, new = label[b], label[a]
-                    label = [new if q == old else q for q in label]
-        out: dict[int, list[int]] = {}
-        for q, k in zip(label, members, strict=True):
-            out.setdefault(q, []).append(k)
-        return list(out.values())
-
-    def fits(self, sim: Simulation, rows: np.ndarray, x: np.ndarray, radius: np.ndarray) -> bool:
-        """Whether the particles ``rows`` (a cluster that touches itself nowhere) moved
-        to ``x`` (k, 2) [m] at contact radii ``radius`` [m] deepen no contact with a
-        particle outside ``rows`` or a wall segment (``sim.seg_world`` placed at the
-        time now): each gap to them is ≥ 0 or, where they touch already, no smaller.
-        Every particle and segment is looked at, not only the listed ones, so that no
-        growth outruns the lists."""
-        s = sim.state
-        others = np.ones(sim.n_particles, bool)
-        others[rows] = False
-        xo, ro = s.x[others], s.radius[others]
-        sw = sim.seg_world
-        a, e = sw[:, :2], sw[:, 2:] - sw[:, :2]
-        ee = np.maximum(np.einsum("ij,ij->i", e, e), 1e-300)
-
-        def wall_distance(p: np.ndarray) -> np.ndarray:
-            u = np.clip(np.einsum("ij,ij->i", p - a, e) / ee, 0.0, 1.0)
-            return np.hypot(*(p - a - u[:, None] * e).T)
-
-        if len(rows) > 1:  # scaled about their centre, touching members press deeper
-            gap = _gaps(sim, rows)
-            np.fill_diagonal(gap, math.inf)
-            if gap.min() < -SIBLING_TOUCH * s.radius[rows].min():
-                return False
-        for q, i in enumerate(rows.tolist()):
-            old = np.hypot(*(xo - s.x[i]).T) - ro - s.radius[i]
-            new = np.hypot(*(xo - x[q]).T) - ro - radius[q]
-            if np.any(new < np.minimum(old, 0.0)):
-                return False
-            if len(sw):
-                old = wall_distance(s.x[i]) - s.radius[i]
-                new = wall_distance(x[q]) - radius[q]
-                if np.any(new < np.minimum(old, 0.0)):
-                    return False
-        return True
+        """Grow the growing daughters one increment (``growth.grow``)."""
+        grow(self, sim)
 
     # ---------------------------------------------------------------- measurements
     def ore_sizes(self, sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
@@ -615,10 +459,3 @@ class BreakageObserver:
             "wall_work_J": work,
             UNDEFINED: reasons,
         }
-
-
-def _gaps(sim: Simulation, rows: np.ndarray | list[int]) -> np.ndarray:
-    """The gaps d_ij − r_i − r_j [m] between the particles ``rows``, (k, k)."""
-    x, r = sim.state.x[rows], sim.state.radius[rows]
-    d = np.hypot(*(x[:, None, :] - x[None, :, :]).transpose(2, 0, 1))
-    return d - (r[:, None] + r[None, :])

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from millsim.breakage.spec import Breakage
+from millsim.scenario.breakage import Breakage
 
 
 @dataclass(frozen=True)

@@ -17,18 +17,16 @@ from typing import Any
 
 import numpy as np
 
-from millsim.breakage.spec import (
-    BREAKAGE_MODELS,
-    ENERGY_UNITS,
-    EXPONENTIAL_KEYS,
-    SPLITS,
-    TAVARES_KEYS,
-    UNUSED_BY,
-    VOGEL_PEUKERT_KEYS,
-    Breakage,
-)
 from millsim.errors import ScenarioError
 from millsim.resources import BYTES_PER_PARTICLE, available_memory, gib
+from millsim.scenario.breakage import (
+    BREAKAGE_MODELS,
+    ENERGY_UNITS,
+    MODEL_KEYS,
+    SPLITS,
+    UNUSED_BY,
+    Breakage,
+)
 from millsim.scenario.choices import (
     DAMPING,
     EXACT_DAMPING,
@@ -481,12 +479,8 @@ def _breakage(d: Any, path: str) -> Breakage:
             _join(path, "fragments_min"), fmin, f"must not exceed fragments_max = {fmax}"
         )
     model = _choice(d, "model", path, BREAKAGE_MODELS, dflt("model"))
-    own = {
-        "exponential": EXPONENTIAL_KEYS,
-        "vogel-peukert": VOGEL_PEUKERT_KEYS,
-        "tavares": TAVARES_KEYS,
-    }[model]
-    every = (*EXPONENTIAL_KEYS, *VOGEL_PEUKERT_KEYS, *TAVARES_KEYS)
+    own = MODEL_KEYS[model]
+    every = tuple(key for keys in MODEL_KEYS.values() for key in keys)
     for key in (k for k in every if k not in own):
         if key in d:
             raise ScenarioError(

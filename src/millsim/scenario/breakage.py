@@ -1,13 +1,23 @@
-"""``[materials.breakage]``: the breakage parameters of a material (docs/scenario.md)."""
+"""``[materials.breakage]``: the breakage parameters of a material (docs/scenario.md).
+
+Pure data, read by the scenario's validator; the laws that use them are
+``millsim.breakage.laws`` (registry ``LAWS``)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-BREAKAGE_MODELS = ("exponential", "vogel-peukert", "tavares")
 EXPONENTIAL_KEYS = ("min_energy", "selection")
 VOGEL_PEUKERT_KEYS = ("f_mat", "x_w_min")
 TAVARES_KEYS = ("e_inf", "d0", "phi", "sigma", "e_max_ratio", "gamma", "t10_a", "t10_b")
+# each breakage law's own keys (its registry row of the scenario; its physics is the row
+# of ``breakage.laws.LAWS`` of the same name)
+MODEL_KEYS = {
+    "exponential": EXPONENTIAL_KEYS,
+    "vogel-peukert": VOGEL_PEUKERT_KEYS,
+    "tavares": TAVARES_KEYS,
+}
+BREAKAGE_MODELS = tuple(MODEL_KEYS)
 # the shared keys a model does not use, with why: refused, not ignored
 UNUSED_BY = {
     "tavares": {
