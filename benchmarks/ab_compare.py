@@ -9,7 +9,10 @@ separate benchmark runs cannot resolve a 10 % change.  This script copies
 directory as two renamed packages, builds the settled bed of ``bench_engine.py`` with
 each, and alternates short timed runs of the two; the median of the paired ratios is
 robust to the drift.  Each package compiles its own kernels (a minute or two).
-``--mill``: the lab mill of ``bench_mill.py`` at dt ≈ 3e-5 s instead of the bed.
+``--mill``: the lab mill of ``bench_mill.py`` at dt ≈ 3e-5 s instead of the bed;
+``--scene TOML``: that scenario as ``millsim run`` builds it (its observers and
+plug-ins: a breakage scene breaks, settles and grows daughters in both), past its
+first 0.3 s, with ``--integrator`` and ``--threads``.
 """
 
 from __future__ import annotations
@@ -71,6 +74,18 @@ def mill(pkg_name: str, integrator: str):
     return bench_mill.lab_mill(integrator, bench_mill.SOFT, importlib.import_module(pkg_name))
 
 
+def scene(pkg_name: str, path: str, integrator: str, threads: int):
+    """The scenario at ``path`` built by package ``pkg_name``, past its first 0.3 s."""
+    pkg = importlib.import_module(pkg_name)
+    scn = pkg.load_scenario(path)
+    scn.simulation.integrator = integrator
+    sim = pkg.Simulation(scn)
+    settings = getattr(sim, "settings", sim)
+    settings.threads = threads
+    sim.advance(round(0.3 / sim.dt))
+    return sim
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("rev")
@@ -79,12 +94,19 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--integrator", default="velocity-verlet")
     ap.add_argument("--mill", action="store_true", help="the lab mill instead of the bed")
+    ap.add_argument("--scene", help="a scenario file instead of the bed")
     args = ap.parse_args()
     dest = Path(tempfile.mkdtemp())
     snapshot(dest, "millsim_ref", args.rev)
     snapshot(dest, "millsim_new", None)
     sys.path.insert(0, str(dest))
-    if args.mill:
+    if args.scene:
+        sims = [
+            scene(k, args.scene, args.integrator, args.threads)
+            for k in ("millsim_ref", "millsim_new")
+        ]
+        args.n = sims[0].n_particles
+    elif args.mill:
         sims = [mill(k, args.integrator) for k in ("millsim_ref", "millsim_new")]
         args.n = sims[0].n_particles
     else:
@@ -105,13 +127,14 @@ def main() -> None:
             "particle-steps/s"
             + (
                 f"; {args.n / sims[0].dt / statistics.median(r):.3f} wall s per simulated s"
-                if args.mill
+                if args.mill or args.scene
                 else ""
             )
         )
     print(
         f"working tree / {args.rev}: median ratio {statistics.median(ratios):.3f} "
-        f"(range {min(ratios):.2f}-{max(ratios):.2f}); {'lab mill' if args.mill else 'bed'}, "
+        f"(range {min(ratios):.2f}-{max(ratios):.2f}); "
+        f"{args.scene or ('lab mill' if args.mill else 'bed')}, "
         f"N = {args.n}, {args.integrator}, "
         f"{args.threads} thread(s)"
     )

@@ -1,5 +1,7 @@
-"""The package's layout: no import circle among its modules, and reading a scenario
-loads no compiled kernel (docs: README's layout)."""
+"""The package's layout (docs/architecture.md): no import circle among its modules,
+type-only and function-level imports counted; the engine imports no layer above it;
+io nothing of the engine but its records and API; reading a scenario loads no
+compiled kernel; no class over 450 lines, no function over 150."""
 
 from __future__ import annotations
 
@@ -18,15 +20,17 @@ def _modules() -> dict[str, Path]:
     return out
 
 
-def _imports(path: Path, mods: dict[str, Path], lazy: bool) -> tuple[set[str], set[str]]:
+def _imports(
+    path: Path, mods: dict[str, Path], lazy: bool, typing: bool = True
+) -> tuple[set[str], set[str]]:
     """(millsim modules, other top-level packages) that ``path`` imports: at module level,
-    and with ``lazy`` inside functions too; never under ``if TYPE_CHECKING``."""
+    with ``lazy`` inside functions too, with ``typing`` under ``if TYPE_CHECKING`` too."""
     inner, outer = set(), set()
 
     def visit(nodes, top):
         for node in nodes:
             if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
-                visit(node.orelse, top)
+                visit((node.body if typing else []) + node.orelse, top)
                 continue
             if isinstance(node, ast.Import):
                 for a in node.names:
@@ -50,12 +54,13 @@ def _imports(path: Path, mods: dict[str, Path], lazy: bool) -> tuple[set[str], s
 
 
 def test_no_import_circle():
-    """Every import counted, the ones inside functions too: the modules form layers
-    (a circle would be a tangle of who owns what, and an import-order hazard)."""
+    """Every import counted, type-only ones and the ones inside functions too: the
+    modules form layers (a circle would be a tangle of who owns what, and an
+    import-order hazard)."""
     mods = _modules()
     graph = {m: _imports(p, mods, lazy=True)[0] - {m} for m, p in mods.items()}
-    # the package's own __init__ wires the layers together (Simulation.mill_setup), and
-    # every submodule's import runs it first: it is the root, not a layer
+    # the package's own __init__ registers the plug-ins with the engine, and every
+    # submodule's import runs it first: it is the root, not a layer
     graph.pop("millsim")
     for deps in graph.values():
         deps.discard("millsim")
@@ -90,7 +95,7 @@ def test_reading_a_scenario_loads_no_kernel():
         if m in seen:
             continue
         seen.add(m)
-        inner, outer = _imports(mods[m], mods, lazy=True)
+        inner, outer = _imports(mods[m], mods, lazy=True, typing=False)
         assert "numba" not in outer, f"{m} imports numba"
         todo += [d for d in inner if d != "millsim"]
     assert "millsim.scenario.spec" in seen and not any(
@@ -99,15 +104,96 @@ def test_reading_a_scenario_loads_no_kernel():
 
 
 def test_the_engine_imports_nothing_above_it():
-    """The engine and the contact package import neither the mill, breakage (but its
-    spec, which the scenario reads), the viewers nor the sweeps, not even inside a
-    function: what they need of the layers above reaches them through ``millsim``'s
-    own wiring (``Simulation.mill_setup``, ``mill_observer_type``,
-    ``breakage_observer_type``)."""
+    """The engine and the contact package import neither io, the run, the mill,
+    breakage, the viewers nor the sweeps, not even inside a function or for a type: the
+    layers above join it through its plug-in API (``engine.plugins``, registered by
+    ``millsim``)."""
     mods = _modules()
-    above = ("millsim.mill", "millsim.breakage", "millsim.viz", "millsim.sweep")
+    above = (
+        "millsim.io",
+        "millsim.runner",
+        "millsim.mill",
+        "millsim.breakage",
+        "millsim.viz",
+        "millsim.sweep",
+        "millsim.results",
+        "millsim.cli",
+    )
     for m, p in mods.items():
         if m.startswith(("millsim.engine", "millsim.contact")):
             deps = _imports(p, mods, lazy=True)[0]
-            bad = {d for d in deps if d.startswith(above) and d != "millsim.breakage.spec"}
+            bad = {d for d in deps if d.startswith(above)}
             assert not bad, f"{m} imports {sorted(bad)}"
+
+
+# The packages' layers, lowest first (docs/architecture.md): a package imports only
+# those of lower layers (and the package's leaf modules: errors, config, geometry, ...)
+LAYERS = {
+    "scenario": 0,
+    "contact": 1,
+    "engine": 2,
+    "io": 3,
+    "mill": 4,
+    "breakage": 4,
+    "runner": 5,
+    "viz": 5,
+    "sweep": 6,
+    "cli": 7,
+}
+
+
+def test_the_packages_form_the_layers_of_the_docs():
+    """Every import between two of the packages (type-only and function-level ones
+    too) runs down the layers of docs/architecture.md."""
+    mods = _modules()
+
+    def package(m: str) -> str:
+        return m.split(".")[1] if m.count(".") else ""
+
+    bad = []
+    for m, p in mods.items():
+        for d in _imports(p, mods, lazy=True)[0]:
+            a, b = package(m), package(d)
+            if a in LAYERS and b in LAYERS and a != b and LAYERS[b] >= LAYERS[a]:
+                bad.append(f"{m} -> {d}")
+    assert not bad, bad
+
+
+def test_io_takes_only_the_engines_records_and_api():
+    """io writes and reads the engine's records (``engine.scene``, ``engine.records``)
+    through its API (``engine.api``): no other engine module, and no layer above."""
+    mods = _modules()
+    allowed = ("millsim.engine.api", "millsim.engine.scene", "millsim.engine.records")
+    for m, p in mods.items():
+        if m.startswith("millsim.io"):
+            deps = _imports(p, mods, lazy=True)[0]
+            bad = {
+                d
+                for d in deps
+                if d.startswith(("millsim.engine", "millsim.runner", "millsim.mill"))
+                and d not in allowed
+            }
+            assert not bad, f"{m} imports {sorted(bad)}"
+
+
+def _sizes():
+    """(kind, qualified name, lines) of every class and function of the package."""
+    for p in sorted(ROOT.rglob("*.py")):
+        mod = ".".join(p.relative_to(ROOT.parent).with_suffix("").parts)
+
+        def walk(nodes, prefix):
+            for n in nodes:
+                if isinstance(n, ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef):
+                    kind = "class" if isinstance(n, ast.ClassDef) else "function"
+                    yield kind, f"{prefix}.{n.name}", n.end_lineno - n.lineno + 1
+                    yield from walk(n.body, f"{prefix}.{n.name}")
+
+        yield from walk(ast.parse(p.read_text()).body, mod)
+
+
+def test_no_class_over_450_lines_and_no_function_over_150():
+    """A class of more than 450 lines does several jobs, a function of more than 150
+    several steps: both are split (docstrings and comments count)."""
+    limit = {"class": 450, "function": 150}
+    over = [(k, name, n) for k, name, n in _sizes() if n > limit[k]]
+    assert not over, over

@@ -303,7 +303,7 @@ def _scan(args: argparse.Namespace) -> int:
 
 def _load_frames(directory: str):
     """The run in ``directory``, refused in one line unless it has frames."""
-    from millsim.results import frame_index, load
+    from millsim.io.results import frame_index, load
 
     res = load(directory)
     frame_index(res, -1)  # (raises when there are none)
@@ -319,7 +319,7 @@ def _check_out_file(out: Path, key: str) -> None:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from millsim.results import frame_index
+    from millsim.io.results import frame_index
     from millsim.viz.plot import snapshot
 
     res = _load_frames(args.dir)

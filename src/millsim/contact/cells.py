@@ -19,8 +19,8 @@ from numba import prange
 
 from millsim.config import jit, jit_inline, jit_kernel, jit_parallel
 from millsim.contact.models import N_HIST
+from millsim.contact.records import CellGrid, WallGrid
 from millsim.contact.walls import segment_distance2, wall_angle
-from millsim.engine.records import CellGrid, WallGrid
 
 # The builds take the lists as ``engine.records.ListArrays`` (the list ``lst`` and the
 # scratch ``scr`` of the same shapes), the grids as ``CellGrid`` and ``WallGrid``.

@@ -28,6 +28,8 @@ from millsim.contact.models import (
     H_MR,
     H_UT,
     H_VIMP,
+    ROLLING_CONSTANT,
+    ROLLING_EPSD,
     normal_energy,
     normal_force,
     rolling_moment,
@@ -46,13 +48,13 @@ from millsim.contact.pairs import (
     P_MU_R,
     P_MU_S,
 )
+from millsim.contact.records import Contact, Incremental, Outputs, Spill
 from millsim.contact.walls import (
     contact_point,
     place_segments,
     wall_angle,
     wall_omega,
 )
-from millsim.engine.records import Contact, Incremental, Outputs, Spill
 from millsim.scenario.choices import NORMAL, ROLLING, TANGENTIAL
 
 # Rates written by every evaluation (``rates``); the integrator integrates them over
@@ -145,9 +147,9 @@ def pair_constants_rows(i0, i1, nb_start, nb_j, radius, mass, inertia, model_r, 
             pk[k, K_RSTAR] = ri * rj / (ri + rj)
             pk[k, K_MSTAR] = mi * mj / (mi + mj)
             pk[k, K_INVRMIN] = 1.0 / min(ri, rj)
-            if model_r == 1:
+            if model_r == ROLLING_CONSTANT:
                 pk[k, K_IROLL] = ii * ij / (ii + ij)
-            elif model_r == 2:
+            elif model_r == ROLLING_EPSD:
                 jr = ij + mj * rj * rj
                 pk[k, K_IROLL] = ir * jr / (ir + jr)
             else:
@@ -156,14 +158,9 @@ def pair_constants_rows(i0, i1, nb_start, nb_j, radius, mass, inertia, model_r, 
 
 # Columns of the per-contact caches of an incremental evaluation (newmark's later
 # iterations): what each contact added to the outputs the last time it was evaluated.
-C_FX = 0  # force on i [N]
-C_FY = 1
-C_TI = 2  # moment on i [N m]
-C_TJ = 3  # moment on j [N m] (walls: moment on the wall about its centre)
-C_DAMP = 4  # the rates R_DAMP_N, R_TANG, R_ROLL [W]
-C_TANG = 5
-C_ROLL = 6
-C_FMAG = 7  # abs(F_n) + abs(F_t) [N]
+# columns 0-7 (``_store8``, in this order): force on i (x, y) [N], moment on i [N m],
+# moment on j [N m] (walls: on the wall about its centre), the rates R_DAMP_N, R_TANG,
+# R_ROLL [W], abs(F_n) + abs(F_t) [N]; then
 C_BIN = 8  # in contact: impact-energy bin if it began now, else -1; -2: not in contact
 C_WGT = 9  # S_n dt²/6 + c_n dt/2 [kg] (pstat column 0)
 C_WPOW = 10  # walls: power of the wall on the particle [W]
@@ -207,13 +204,17 @@ NORMAL_HERTZ = NORMAL["hertz"]
 SPECIALISED = frozenset({(TANGENTIAL["mindlin"], ROLLING["constant"])})
 
 
+GENERIC = -1  # the loop code of the generic loop
+
+
 def loop_codes(model_t: int, model_r: int, model_n: int = NORMAL_HERTZ) -> tuple[int, int]:
-    """The model codes the force loop is compiled for: the pair itself if it is in
-    SPECIALISED and the normal law is Hertz's, else (-1, -1), the generic loop (which
-    reads all three codes at run time)."""
+    """The (tangential, rolling) codes the force loop is compiled for: the pair itself if
+    it is in SPECIALISED and the normal law is Hertz's (the specialised loops run Hertz
+    only), else (GENERIC, GENERIC), the generic loop (which reads all three codes at
+    run time)."""
     if model_n == NORMAL_HERTZ and (model_t, model_r) in SPECIALISED:
         return model_t, model_r
-    return -1, -1
+    return GENERIC, GENERIC
 
 
 def model_codes(model) -> tuple[int, int]:
@@ -292,7 +293,7 @@ def motion(verlet, v, w, dx, dth, i, dt):
 
 
 @jit_kernel
-def evaluate_forces(t_eval, t0, P, L, M, O, I, mt, mr, mode):
+def evaluate_forces(t_eval, t0, parts, L, M, O, I, t_code, r_code, mode):
     """Fill ``force`` (N,2) [N], ``torque`` (N,) [N m] and ``wall_torque`` (W,) [N m].
 
     ``wall_torque[w]`` is the moment about the wall's centre of the forces and
@@ -313,13 +314,13 @@ def evaluate_forces(t_eval, t0, P, L, M, O, I, mt, mr, mode):
     contact's contribution is stored; with ``I.rd`` set the outputs are not cleared and
     only the contacts of particles flagged in ``I.moved`` (N,) bool are evaluated again,
     their change added (the others' inputs are the same as at the last evaluation).
-    The arguments P, L, M, O are the records above.  ``mt``, ``mr``: the tangential and
+    The arguments P, L, M, O are the records above.  ``t_code``, ``r_code``: the tangential and
     rolling model codes (``scenario.choices.TANGENTIAL``, ``ROLLING``; -1: read
     ``M.model_t``, ``M.model_r`` and ``M.model_n`` at run time) and ``mode`` (MODE_*):
     passed as literals they are compile-time constants, each combination its own
     compiled loop (see SPECIALISED); from Python call ``compute_forces``.
     """
-    x, mass = P.x, P.mass
+    x, mass = parts.x, parts.mass
     gravity, seg_local, seg_wall, seg_world = M.gravity, M.seg_local, M.seg_wall, M.seg_world
     wall_center, wall_w, wall_ramp = M.wall_center, M.wall_w, M.wall_ramp
     force, torque, wall_torque, diag, rates = O.force, O.torque, O.wall_torque, O.diag, O.rates
@@ -331,13 +332,15 @@ def evaluate_forces(t_eval, t0, P, L, M, O, I, mt, mr, mode):
         _clear_diag(diag)
     if seg_local.shape[0] > 0:
         place_segments(t_eval, seg_local, seg_wall, wall_center, wall_w, wall_ramp, seg_world)
-    contact_range(np.int64(0), n, t_eval, t0, P, L, M, O, _no_spill(n, O), I, mt, mr, mode)
+    contact_range(
+        np.int64(0), n, t_eval, t0, parts, L, M, O, _no_spill(n, O), I, t_code, r_code, mode
+    )
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
 
 
 @jit_kernel
-def evaluate_rows(t_eval, t0, P, L, M, O, I, mt, mr):
+def evaluate_rows(t_eval, t0, parts, L, M, O, I, t_code, r_code):
     """The incremental evaluation of ``evaluate_forces`` (MODE_CACHED with ``rd``) over
     the rows ``I.rows`` (int64) only, on one thread: every contact of a row's particle i
     with a particle j > i where i or j is ``moved``, and the wall contacts of the moved
@@ -348,7 +351,9 @@ def evaluate_rows(t_eval, t0, P, L, M, O, I, mt, mr):
     if seg_local.shape[0] > 0:
         place_segments(t_eval, seg_local, seg_wall, M.wall_center, M.wall_w, M.wall_ramp, seg_world)
     n = O.force.shape[0]
-    contact_range(np.int64(0), n, t_eval, t0, P, L, M, O, _no_spill(n, O), I, mt, mr, MODE_SPARSE)
+    contact_range(
+        np.int64(0), n, t_eval, t0, parts, L, M, O, _no_spill(n, O), I, t_code, r_code, MODE_SPARSE
+    )
     rates, wall_torque = O.rates, O.wall_torque
     for wl in range(wall_torque.shape[0]):
         rates[R_WALL + 2 * wl + 1] = wall_torque[wl]
@@ -397,7 +402,7 @@ def _clear(wall_torque, rates, pstat, imp_pend, seg_rate, seg_imp, diag):
 
 
 @jit_parallel
-def evaluate_forces_parallel(t_eval, t0, P, L, M, O, I, bufs, mt, mr, mode):
+def evaluate_forces_parallel(t_eval, t0, parts, L, M, O, I, bufs, t_code, r_code, mode):
     """``evaluate_forces`` on ``wtb.shape[0]`` threads, race free: thread c takes a
     contiguous range of particles i (with their pairs i < j and their wall contacts;
     ``range_start``) and writes the forces on its own particles directly; a pair's share for a j
@@ -408,10 +413,10 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, I, bufs, mt, mr, mode):
     small per-thread outputs (wtb (T,W), db (T,N_DIAG), rb (T,R), ib (T,2,B), srb (T,S),
     sib (T,S)) are summed in a fixed order; ``span`` (T,2) int64 is scratch.  Allocates
     nothing (the per-step kernels are compiled without reference counting).
-    Results equal the serial ones to round-off.  ``I``, ``mt``, ``mr``, ``mode`` as in
+    Results equal the serial ones to round-off.  ``I``, ``t_code``, ``r_code``, ``mode`` as in
     ``evaluate_forces``; ``bufs``: the ``ThreadBuffers`` (fb, tb, wtb, db, rb, cb, ib,
     srb, sib, span) from ``integrators.thread_buffers``."""
-    x, mass = P.x, P.mass
+    x, mass = parts.x, parts.mass
     gravity, seg_local, seg_wall, seg_world = M.gravity, M.seg_local, M.seg_wall, M.seg_world
     wall_center, wall_w, wall_ramp = M.wall_center, M.wall_w, M.wall_ramp
     force, torque, wall_torque, diag, rates = O.force, O.torque, O.wall_torque, O.diag, O.rates
@@ -440,7 +445,19 @@ def evaluate_forces_parallel(t_eval, t0, P, L, M, O, I, bufs, mt, mr, mode):
         _clear_diag(db[c])
         oc = Outputs(force, torque, wtb[c], db[c], rb[c], pstat, ib[c], srb[c], sib[c])  # its own
         span[c, 0], span[c, 1] = contact_range(
-            i0, i1, t_eval, t0, P, L, M, oc, Spill(i1, fb[cs], tb[cs], cb[cs]), I, mt, mr, mode
+            i0,
+            i1,
+            t_eval,
+            t0,
+            parts,
+            L,
+            M,
+            oc,
+            Spill(i1, fb[cs], tb[cs], cb[cs]),
+            I,
+            t_code,
+            r_code,
+            mode,
         )
     lo, hi = n, 0
     for c in range(nt):
@@ -518,51 +535,22 @@ def range_start(nb_start, wnb_start, c, nt):
     return lo
 
 
-@jit_kernel
-def contact_range(i0, i1, t_eval, t0, P, L, M, O, sp, I, t_code, r_code, mode):
-    """Add the contacts of particles i0 ≤ i < i1 (their pairs with j > i and their wall
-    contacts) into the output arrays; ``seg_world`` holds the walls at ``t_eval``.
-    ``pstat`` is filled in MODE_STAT and MODE_CACHED only (the newmark tolerance needs it).
-    The share of a particle j ≥ ``sp.split`` goes to the spill arrays of ``sp``
-    (``records.Spill``) instead of force, torque, pstat.  Returns the range [lo, hi) of
-    the j spilled to (lo = hi = split if none).  Incremental evaluation (``I``,
-    ``records.Incremental``) as in ``evaluate_forces``: every output gets the
-    change of a contact's contribution, ``diag`` the change of the count and the
-    largest overlap seen.  ``t_code``, ``r_code``, ``mode``: ``mt``, ``mr``, ``mode`` of
-    ``evaluate_forces``; as compile-time constants LLVM drops every branch of the other
-    models and modes from the loop (the generic loop, with the codes read at run time,
-    was 1.2x slower on a settled bed).  In MODE_SPARSE the rows visited are those in
-    ``I.rows`` (int64; i0, i1 unused), incrementally as with ``rd``."""
+@jit_inline
+def _pair_contacts(i0, i1, parts, L, M, O, sp, I, laws, flags, acc):
+    """``contact_range``'s pairs: rows i0 ≤ ir < i1 with their partners j > i, into ``O``
+    (a j ≥ ``sp.split`` into the spill arrays), then the bins of the contacts begun now;
+    ``laws``, ``flags`` and ``acc`` (slo, shi, ncont, worst, r_damp, r_tang, r_roll,
+    nimp) as ``contact_range`` makes them; returns ``acc`` updated."""
+    model_n, model_t, model_r = laws
+    sparse, stat, wr, verlet, rd = flags
+    slo, shi, ncont, worst, r_damp, r_tang, r_roll, nimp = acc
     split, sf, st, sc = sp.split, sp.force, sp.torque, sp.pstat
-    moved, cache, wcache, rows = I.moved, I.cache, I.wcache, I.rows
-    x, v, w, dx, dth = P.x, P.v, P.w, P.dx, P.dth
-    radius, mass, inertia, mat = P.radius, P.mass, P.inertia, P.mat
+    moved, cache, rows = I.moved, I.cache, I.rows
+    x, v, w, dx, dth = parts.x, parts.v, parts.w, parts.dx, parts.dth
+    radius, mat = parts.radius, parts.mat
     nb_start, nb_j, hist, hist_t, pk, newk = L.nb_start, L.nb_j, L.hist, L.hist_t, L.pk, L.newk
-    wnb_start, wnb_s, whist, whist_t = L.wnb_start, L.wnb_s, L.whist, L.whist_t
-    pair = M.pair
-    seg_wall, seg_next, seg_world, wall_center = M.seg_wall, M.seg_next, M.seg_world, M.wall_center
-    wall_w, wall_ramp, wall_mat = M.wall_w, M.wall_ramp, M.wall_mat
-    dt = M.dt
-    force, torque, wall_torque, diag, rates = O.force, O.torque, O.wall_torque, O.diag, O.rates
-    pstat, imp_pend, seg_rate, seg_imp = O.pstat, O.imp_pend, O.seg_rate, O.seg_imp
-    model_t = M.model_t if t_code < 0 else t_code  # (a constant: LLVM keeps one)
-    model_r = M.model_r if r_code < 0 else r_code
-    model_n = M.model_n if t_code < 0 else NORMAL_HERTZ  # (the specialised loops: Hertz)
-    sparse = mode == MODE_SPARSE  # the rows in ``rows`` only
-    stat = mode == MODE_STAT or mode == MODE_CACHED or sparse  # the per-particle sums in pstat
-    wr = mode == MODE_CACHED or sparse  # store every contact's contribution
-    verlet = mode == MODE_VERLET  # (P as ``motion`` says)
-    rd = (I.rd and wr) or sparse  # and evaluate only what moved
-    if sparse:  # (the loops below run over ir in i0..i1, the row i = rows[ir])
-        i0, i1 = np.int64(0), np.int64(rows.shape[0])
-    slo = split
-    shi = split
-    ncont = 0.0
-    worst = 0.0  # the largest overlap ratio
-    r_damp = 0.0  # the rates, summed in registers
-    r_tang = 0.0
-    r_roll = 0.0
-    nimp = 1.0 if wr else 0.0  # (an incremental evaluation may take impacts back)
+    pair, dt = M.pair, M.dt
+    force, torque, pstat, imp_pend = O.force, O.torque, O.pstat, O.imp_pend
     # the pairs whose contact begins now, in newk[nb_start[i0]:nq] (each range of rows
     # has its own part of it, so threads never share an entry)
     nq = nb_start[i0]
@@ -697,7 +685,29 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, sp, I, t_code, r_code, mode):
         k = newk[q]
         imp_pend[0, impact_bin(0.5 * pk[k, K_MSTAR] * hist_t[k, H_VIMP] ** 2)] += 1.0
         nimp += 1.0
-    # ---------------------------------------------------------------- walls
+    return slo, shi, ncont, worst, r_damp, r_tang, r_roll, nimp
+
+
+@jit_inline
+def _wall_contacts(i0, i1, t_eval, t0, parts, L, M, O, I, laws, flags, acc):
+    """The wall half of ``contact_range``: the contacts of rows i0 ≤ ir < i1 with their
+    listed wall segments (at ``t_eval``, the walls turned since ``t0``), added into
+    ``O``: forces, moments on particle and wall, the walls' power, wear and impacts per
+    segment.  ``laws``, ``flags`` and ``acc`` (ncont, worst, r_damp, r_tang, r_roll,
+    nimp) as in ``_pair_contacts``; returns ``acc`` updated."""
+    model_n, model_t, model_r = laws
+    sparse, stat, wr, verlet, rd = flags
+    ncont, worst, r_damp, r_tang, r_roll, nimp = acc
+    moved, wcache, rows = I.moved, I.wcache, I.rows
+    x, v, w, dx, dth = parts.x, parts.v, parts.w, parts.dx, parts.dth
+    radius, mass, inertia, mat = parts.radius, parts.mass, parts.inertia, parts.mat
+    wnb_start, wnb_s, whist, whist_t = L.wnb_start, L.wnb_s, L.whist, L.whist_t
+    pair = M.pair
+    seg_wall, seg_next, seg_world, wall_center = M.seg_wall, M.seg_next, M.seg_world, M.wall_center
+    wall_w, wall_ramp, wall_mat = M.wall_w, M.wall_ramp, M.wall_mat
+    dt = M.dt
+    force, torque, wall_torque, rates = O.force, O.torque, O.wall_torque, O.rates
+    pstat, imp_pend, seg_rate, seg_imp = O.pstat, O.imp_pend, O.seg_rate, O.seg_imp
     wl_last = -1
     om = dphi = 0.0
     for ir in range(np.uint64(i0), np.uint64(i1)):  # (unsigned: as the pairs)
@@ -813,6 +823,76 @@ def contact_range(i0, i1, t_eval, t0, P, L, M, O, sp, I, t_code, r_code, mode):
                 pstat[i, 0] += wgt
                 pstat[i, 1] += fmag
             ncont += on
+    return ncont, worst, r_damp, r_tang, r_roll, nimp
+
+
+@jit_kernel
+def contact_range(i0, i1, t_eval, t0, parts, L, M, O, sp, I, t_code, r_code, mode):
+    """Add the contacts of particles i0 ≤ i < i1 (their pairs with j > i and their wall
+    contacts) into the output arrays; ``seg_world`` holds the walls at ``t_eval``.
+    ``pstat`` is filled in MODE_STAT and MODE_CACHED only (the newmark tolerance needs it).
+    The share of a particle j ≥ ``sp.split`` goes to the spill arrays of ``sp``
+    (``records.Spill``) instead of force, torque, pstat.  Returns the range [lo, hi) of
+    the j spilled to (lo = hi = split if none).  Incremental evaluation (``I``,
+    ``records.Incremental``) as in ``evaluate_forces``: every output gets the
+    change of a contact's contribution, ``diag`` the change of the count and the
+    largest overlap seen.  ``t_code``, ``r_code`` (``loop_codes``) and ``mode`` are
+    compile-time constants, so LLVM drops every branch of the other models and modes
+    from the loop (the generic loop, with the codes read at run time, was 1.2x slower
+    on a settled bed): a specialised loop runs Hertz's normal law with the tangential
+    and rolling laws ``t_code``, ``r_code``; GENERIC for both reads the three laws'
+    codes from ``M``.  In MODE_SPARSE the rows visited are those in
+    ``I.rows`` (int64; i0, i1 unused), incrementally as with ``rd``."""
+    split, rows = sp.split, I.rows
+    diag, rates = O.diag, O.rates
+    specialised = t_code != GENERIC  # (a constant: LLVM keeps one branch of each below)
+    model_t = t_code if specialised else M.model_t
+    model_r = r_code if specialised else M.model_r
+    model_n = NORMAL_HERTZ if specialised else M.model_n
+    sparse = mode == MODE_SPARSE  # the rows in ``rows`` only
+    stat = mode == MODE_STAT or mode == MODE_CACHED or sparse  # the per-particle sums in pstat
+    wr = mode == MODE_CACHED or sparse  # store every contact's contribution
+    verlet = mode == MODE_VERLET  # (P as ``motion`` says)
+    rd = (I.rd and wr) or sparse  # and evaluate only what moved
+    if sparse:  # (the loops below run over ir in i0..i1, the row i = rows[ir])
+        i0, i1 = np.int64(0), np.int64(rows.shape[0])
+    slo = split
+    shi = split
+    ncont = 0.0
+    worst = 0.0  # the largest overlap ratio
+    r_damp = 0.0  # the rates, summed in registers
+    r_tang = 0.0
+    r_roll = 0.0
+    nimp = 1.0 if wr else 0.0  # (an incremental evaluation may take impacts back)
+    laws = (model_n, model_t, model_r)
+    flags = (sparse, stat, wr, verlet, rd)
+    slo, shi, ncont, worst, r_damp, r_tang, r_roll, nimp = _pair_contacts(
+        i0,
+        i1,
+        parts,
+        L,
+        M,
+        O,
+        sp,
+        I,
+        laws,
+        flags,
+        (slo, shi, ncont, worst, r_damp, r_tang, r_roll, nimp),
+    )
+    ncont, worst, r_damp, r_tang, r_roll, nimp = _wall_contacts(
+        i0,
+        i1,
+        t_eval,
+        t0,
+        parts,
+        L,
+        M,
+        O,
+        I,
+        laws,
+        flags,
+        (ncont, worst, r_damp, r_tang, r_roll, nimp),
+    )
     rates[R_DAMP_N] += r_damp
     rates[R_TANG] += r_tang
     rates[R_ROLL] += r_roll
@@ -888,18 +968,18 @@ def _store8(cache, k, rd, vals):
 
 
 @functools.cache
-def _forces_kernel(mt: int, mr: int, mode: int):
+def _forces_kernel(t_code: int, r_code: int, mode: int):
     """``evaluate_forces`` for the codes of ``loop_codes`` (constants if in SPECIALISED,
     else -1: read at run time) and mode, callable from Python; kept in Numba's disk
     cache."""
 
-    def run(t_eval, t0, P, L, M, O, I):
-        evaluate_forces(t_eval, t0, P, L, M, O, I, mt, mr, mode)
+    def run(t_eval, t0, parts, L, M, O, I):
+        evaluate_forces(t_eval, t0, parts, L, M, O, I, t_code, r_code, mode)
 
     return jit_kernel(run)
 
 
-def compute_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache) -> None:
+def compute_forces(t_eval, t0, parts, L, M, O, moved, rd, cache, wcache) -> None:
     """``evaluate_forces`` from Python, in the mode the arrays ask for: caches with rows
     (an incremental evaluation; ``pstat`` must have rows too), else ``pstat`` with rows
     (its sums), else neither."""
@@ -913,23 +993,23 @@ def compute_forces(t_eval, t0, P, L, M, O, moved, rd, cache, wcache) -> None:
         )
     mode = MODE_CACHED if cached else (MODE_STAT if stat else MODE_PLAIN)
     I = Incremental(moved, bool(rd), cache, wcache, np.zeros(0, np.int64))
-    _forces_kernel(*model_codes(M), mode)(t_eval, t0, P, L, M, O, I)
+    _forces_kernel(*model_codes(M), mode)(t_eval, t0, parts, L, M, O, I)
 
 
 @functools.cache
-def _rows_kernel(mt: int, mr: int):
+def _rows_kernel(t_code: int, r_code: int):
     """``evaluate_rows`` for the codes of ``loop_codes`` (as ``_forces_kernel``)."""
 
-    def run(t_eval, t0, P, L, M, O, I):
-        evaluate_rows(t_eval, t0, P, L, M, O, I, mt, mr)
+    def run(t_eval, t0, parts, L, M, O, I):
+        evaluate_rows(t_eval, t0, parts, L, M, O, I, t_code, r_code)
 
     return jit_kernel(run)
 
 
-def compute_rows(t_eval, t0, P, L, M, O, moved, rows, cache, wcache) -> None:
+def compute_rows(t_eval, t0, parts, L, M, O, moved, rows, cache, wcache) -> None:
     """``evaluate_rows`` from Python (the caches as ``compute_forces`` with ``rd``)."""
     I = Incremental(moved, True, cache, wcache, rows)
-    _rows_kernel(*model_codes(M))(t_eval, t0, P, L, M, O, I)
+    _rows_kernel(*model_codes(M))(t_eval, t0, parts, L, M, O, I)
 
 
 @jit
@@ -942,12 +1022,12 @@ def contact_energy(pair, mi, mj, delta, rstar):
 
 
 @jit
-def elastic_energy(P, L, M):
+def elastic_energy(parts, L, M):
     """Σ of the normal springs' energy (``contact_energy``; Hertz 8/15 E* sqrt(R*) δ^{5/2})
-    over all current contacts [J]: the particles' x, radius and material of ``P``, the
+    over all current contacts [J]: the particles' x, radius and material of ``parts``, the
     lists of ``L``, the pair table and the walls of ``M`` (``ForceModel``, ``seg_world``
     placed at this time)."""
-    x, radius, mat, pair = P.x, P.radius, P.mat, M.pair
+    x, radius, mat, pair = parts.x, parts.radius, parts.mat, M.pair
     nb_start, nb_j, wnb_start, wnb_s = L.nb_start, L.nb_j, L.wnb_start, L.wnb_s
     seg_world, seg_next, wall_mat, seg_wall = M.seg_world, M.seg_next, M.wall_mat, M.seg_wall
     e = 0.0

@@ -25,9 +25,16 @@ from __future__ import annotations
 import math
 
 from millsim.config import jit, jit_inline
-from millsim.scenario.choices import DAMPING, NORMAL
+from millsim.scenario.choices import DAMPING, NORMAL, ROLLING, TANGENTIAL
 
 SQRT_5_6 = math.sqrt(5.0 / 6.0)
+# The registries' codes the dispatchers branch on, by name (module constants: Numba
+# compiles them in, so a branch costs what a literal's does).
+HOOKE = NORMAL["hooke"]
+MINDLIN = TANGENTIAL["mindlin"]
+COULOMB = TANGENTIAL["coulomb"]
+ROLLING_CONSTANT = ROLLING["constant"]
+ROLLING_EPSD = ROLLING["epsd"]
 
 # History columns kept per contact (committed once per step).
 H_UT = 0  # tangential spring elongation [m]
@@ -104,7 +111,7 @@ def normal_hooke(delta, vn, sqm, kn, cn):
 def normal_force(model, delta, vn, a, sam, mstar, estar, kn, cn):
     """Dispatch on the normal model code of ``NORMAL`` (inlined into the loop):
     (F_n [N], F_el [N], S_n [N/m], c_n [N s/m])."""
-    if model == 1:
+    if model == HOOKE:
         return normal_hooke(delta, vn, math.sqrt(mstar), kn, cn)
     return normal_hertz(delta, vn, a, sam, estar, cn)
 
@@ -119,7 +126,7 @@ def hertz_energy(delta, rstar, estar):
 def normal_energy(model, delta, rstar, estar, kn):
     """Elastic energy of the normal spring of law ``model`` at overlap δ [m] [J]:
     Hertz 8/15 E* sqrt(R*) δ^{5/2}, Hooke ½ k_n δ²."""
-    if model == 1:
+    if model == HOOKE:
         return 0.5 * kn * delta * delta
     return hertz_energy(delta, rstar, estar)
 
@@ -214,9 +221,9 @@ def tangential_force(model, c, fn, a, sam, prm, v_reg, dt):
     the Mindlin dashpot factor, the damping law's factor, μ, δ_t,max/(μ δ_n)), v_reg
     [m/s] and dt [s]."""
     gstar, ct, df, mu, md = prm
-    if model == 0:
+    if model == MINDLIN:
         return tangential_mindlin(c.ut_old, c.dut, c.vt, fn, a, sam, gstar, ct, mu)
-    if model == 1:
+    if model == COULOMB:
         return tangential_coulomb(c.vt, fn, mu, v_reg, c.mt, dt)
     return tangential_mindlin_deresiewicz(c.ut_old, c.dut, c.vt, fn, c.delta, c.mstar, df, mu, md)
 
@@ -269,8 +276,8 @@ def rolling_moment(model, c, fn, sn, mu_r, eta_r, dt):
     """Dispatch on the rolling model code of ``ROLLING`` (inlined into the loop): the
     contact ``c`` (``engine.records.Contact``: the committed moment, Δθ_rel, ω_rel,
     I_eff, I_r), F_n [N], S_n [N/m], μ_r [m], η_r and dt [s]."""
-    if model == 1:
+    if model == ROLLING_CONSTANT:
         return rolling_constant(c.wrel, fn, mu_r, c.ieff, dt)
-    if model == 2:
+    if model == ROLLING_EPSD:
         return rolling_epsd(c.mr_old, c.dthr, c.wrel, fn, sn, mu_r, c.irol, eta_r)
     return 0.0, 0.0

@@ -25,18 +25,16 @@ from millsim.scenario.materials import Interaction, Material
 # Columns of the pair-parameter table ``pair[mi, mj, :]``.
 P_ESTAR = 0  # effective Young's modulus E* [Pa]
 P_GSTAR = 1  # effective shear modulus G* [Pa]
-P_BETA = 2  # damping ratio β from the restitution [-] (≤ 0)
-P_MU_S = 3  # sliding friction coefficient μ_s [-]
-P_MU_R = 4  # rolling friction length μ_r [m]
-P_MD = 5  # E*/(4 G*): δ_t,max = μ_s E*/(4G*) δ_n (Mindlin–Deresiewicz) [-]
-P_REST = 6  # restitution e [-]
-P_DF = 7  # the damping law's factor f(β): c = f sqrt(S m*) [-] (``models.damping_factor``)
-P_CN = 8  # normal dashpot factor: Hertz f sqrt(2E*), c_n = P_CN sqrt(a m*) [Pa^½];
+P_MU_S = 2  # sliding friction coefficient μ_s [-]
+P_MU_R = 3  # rolling friction length μ_r [m]
+P_MD = 4  # E*/(4 G*): δ_t,max = μ_s E*/(4G*) δ_n (Mindlin–Deresiewicz) [-]
+P_DF = 5  # the damping law's factor f(β): c = f sqrt(S m*) [-] (``models.damping_factor``)
+P_CN = 6  # normal dashpot factor: Hertz f sqrt(2E*), c_n = P_CN sqrt(a m*) [Pa^½];
 #           Hooke f sqrt(k_n), c_n = P_CN sqrt(m*) [(N/m)^½]
-P_CT = 9  # tangential dashpot factor f sqrt(8G*): c_t = P_CT sqrt(a m*) [Pa^½]
-P_KN = 10  # Hooke's normal stiffness k_n [N/m] (0 for Hertz)
-P_LAW = 11  # the normal law's code (``scenario.choices.NORMAL``)
-N_PAIR = 12
+P_CT = 7  # tangential dashpot factor f sqrt(8G*): c_t = P_CT sqrt(a m*) [Pa^½]
+P_KN = 8  # Hooke's normal stiffness k_n [N/m] (0 for Hertz)
+P_LAW = 9  # the normal law's code (``scenario.choices.NORMAL``)
+N_PAIR = 10
 
 
 def damping_ratio(e: float) -> float:
@@ -95,11 +93,9 @@ def pair_table(
             es, gs = effective_young(a, b), effective_shear(a, b)
             table[i, j, P_ESTAR] = es
             table[i, j, P_GSTAR] = gs
-            table[i, j, P_BETA] = damping_ratio(e)
             table[i, j, P_MU_S] = mu_s
             table[i, j, P_MU_R] = mu_r
             table[i, j, P_MD] = es / (4.0 * gs)
-            table[i, j, P_REST] = e
             f = damping_factor(dlaw, damping_ratio(e))
             table[i, j, P_DF] = f
             hooke = law == NORMAL["hooke"]

@@ -147,9 +147,9 @@ SAMPLE = -2  # ``_steps``: a series sample is due after the step just done
 
 
 @jit_kernel
-def check_lists(t, dt, S, R, wall_w, wall_ramp, stats, watch, exact):
+def check_lists(t, dt, state, R, wall_w, wall_ramp, stats, watch, exact):
     """Whether the lists are still valid for the step from t to t+dt: OK, REBUILD, or a
-    failure (NOT_FINITE, ESCAPED; the particle in ``stats[S_BAD]``).  ``S``: the state
+    failure (NOT_FINITE, ESCAPED; the particle in ``stats[S_BAD]``).  ``state``: the state
     (``Motion``: x, v, a); ``R``: the ``Rebuild`` record (skin, build positions and
     angles, bounds, the walls' radii); ``wall_w``, ``wall_ramp`` the walls' speeds and
     ramps.
@@ -161,7 +161,7 @@ def check_lists(t, dt, S, R, wall_w, wall_ramp, stats, watch, exact):
     twice their largest displacement since the build is below the skin; else this
     step's motion v dt + a dt² is added to it (a bound).
     """
-    x, v, a = S.x, S.v, S.a
+    x, v, a = state.x, state.v, state.a
     x_build, phi_build, skin, wall_rmax = R.x_build, R.phi_build, R.skin, R.wall_rmax
     if watch[W_VALID] == 0.0:
         scan_state(x, v, a, x_build, R.bounds, watch)
@@ -191,14 +191,14 @@ def check_lists(t, dt, S, R, wall_w, wall_ramp, stats, watch, exact):
 
 
 @jit
-def build_lists(t, skin, S, L, M, R, stats, nt):
+def build_lists(t, skin, state, L, M, R, stats, nt):
     """Rebuild the pair and wall lists of ``L`` (``Lists``: their history ``L.hist``,
-    ``L.whist`` carried over) with ``skin`` [m] at the positions of ``S`` (``Motion``)
+    ``L.whist`` carried over) with ``skin`` [m] at the positions of ``state`` (``Motion``)
     and time t (the walls of ``M``, ``ForceModel``; the build positions and the wall
     grid of ``R``, ``Rebuild``), and the pair constants ``L.pk`` of the new pair list
     (``forces.pair_constants``), on ``nt`` threads (the same lists as on one); OK or
     OVERFLOW_* (the sizes needed in ``stats``)."""
-    x, radius, model_r = S.x, S.radius, M.model_r
+    x, radius, model_r = state.x, state.radius, M.model_r
     nb_start, nb_j, hist, pk = L.nb_start, L.nb_j, L.hist, L.pk
     wall_center, wall_w, wall_ramp = M.wall_center, M.wall_w, M.wall_ramp
     x_build, phi_build = R.x_build, R.phi_build
@@ -213,9 +213,9 @@ def build_lists(t, skin, S, L, M, R, stats, nt):
     if not ok:
         return OVERFLOW_PAIRS
     if nt > 1:
-        _pair_constants_par(nt, nb_start, nb_j, radius, S.mass, S.inertia, model_r, pk)
+        _pair_constants_par(nt, nb_start, nb_j, radius, state.mass, state.inertia, model_r, pk)
     else:
-        pair_constants(nb_start, nb_j, radius, S.mass, S.inertia, model_r, pk)
+        pair_constants(nb_start, nb_j, radius, state.mass, state.inertia, model_r, pk)
     if M.seg_local.shape[0] > 0:
         place_segments(t, M.seg_local, M.seg_wall, wall_center, wall_w, wall_ramp, M.seg_world)
     wlst = ListArrays(L.wnb_start, L.wnb_s, L.whist)
@@ -242,37 +242,37 @@ def _pair_constants_par(nt, nb_start, nb_j, radius, mass, inertia, model_r, pk):
 
 
 @jit
-def maybe_rebuild(t, dt, S, L, M, R, stats, force_build, watch, nt):
+def maybe_rebuild(t, dt, state, L, M, R, stats, force_build, watch, nt):
     """Check positions and rebuild the lists if anything may have moved ``R.skin``
     (``check_lists`` then ``build_lists``, on ``nt`` threads; always with ``force_build``).
     Returns a status code; on OK the lists are valid for the step from t to t+dt.
     """
-    status = check_lists(t, dt, S, R, M.wall_w, M.wall_ramp, stats, watch, False)
+    status = check_lists(t, dt, state, R, M.wall_w, M.wall_ramp, stats, watch, False)
     if status == OK and not force_build:
         return OK
     if status != OK and status != REBUILD:
         return status
-    return build_lists(t, watch[W_SKIN], S, L, M, R, stats, nt)
+    return build_lists(t, watch[W_SKIN], state, L, M, R, stats, nt)
 
 
 @functools.cache
-def advance_kernel(mt: int, mr: int):
+def advance_kernel(t_code: int, r_code: int):
     """``advance`` for the model codes of ``forces.loop_codes`` (``model_codes``), called
     with ``advance``'s ``D``: the codes reach the force loop as compile-time constants (a
     closure's, so kept in Numba's disk cache, one entry per pair)."""
 
     def run(D):
-        return advance(mt, mr, D)
+        return advance(t_code, r_code, D)
 
     return jit(run)
 
 
 @jit
-def advance(mt, mr, D):
+def advance(t_code, r_code, D):
     """The driver: ``D`` the call's ``records.Run`` (``Simulation._kernel`` makes it),
     whose records are named below C (``Control``), S (``Motion``), L (``Lists``), M
     (``ForceModel``), R (``Rebuild``), O (``Outputs``), A (``Accumulators``), bufs
-    (``ThreadBuffers``), samp (``Samples``) and ev (``Events``); ``mt``, ``mr``: the
+    (``ThreadBuffers``), samp (``Samples``) and ev (``Events``); ``t_code``, ``r_code``: the
     model codes as compile-time constants, or -1 (``advance_kernel``).
 
     Advance the state (x, v, a, jerk b, θ, ω, α, angular jerk; (N,2) or (N,)) by
@@ -295,23 +295,23 @@ def advance(mt, mr, D):
     for Python to change the set), OVERFLOW_* (a list to grow; the call can be made
     again as it is, mid-step or not) or a failure.
     """
-    C, S, L, M, R, A = D.control, D.motion, D.lists, D.model, D.rebuild, D.acc
+    C, state, L, M, R, A = D.control, D.motion, D.lists, D.model, D.rebuild, D.acc
     O, samp, ev = D.outputs, D.samples, D.events
     integrator, step0, dt, stats = C.integrator, C.step0, M.dt, A.stats
     nb_start, hist, hist_t = L.nb_start, L.hist, L.hist_t
     wnb_start, whist, whist_t = L.wnb_start, L.whist, L.whist_t
-    n = S.x.shape[0]
+    n = state.x.shape[0]
     nt = max(C.nthreads, 1) if n >= 2 * C.nthreads else 1  # threads of the update loops
     # reciprocals once per call: the update loops multiply instead of dividing
-    K = StepConsts(
+    consts = StepConsts(
         dt,
         1.0 / dt,
         dt * dt / 3.0,
         dt * dt / 6.0,
         math.hypot(M.gravity[0], M.gravity[1]),
         nt,
-        1.0 / S.mass,
-        1.0 / S.inertia,
+        1.0 / state.mass,
+        1.0 / state.inertia,
         np.zeros(N_WATCH),
         np.zeros((nt, 4)),
         np.ones(n, np.bool_),
@@ -320,7 +320,7 @@ def advance(mt, mr, D):
         stats,
         ev.track,
     )
-    W = newmark_scratch(C, S, L, K)
+    W = newmark_scratch(C, state, L, consts)
     # Events (``ev``): stop (status EVENT) after the whole step ``stop_at`` (absolute;
     # -1: none), after a step whose list build made ``stats[S_REBUILDS]`` reach
     # ``rebuild_stop``, or, with ``track``, after a step in which a contact ended of a
@@ -338,13 +338,13 @@ def advance(mt, mr, D):
     swapped = False
     rebuilt = False
     while True:
-        status, step, swapped, stop = _steps(step, swapped, rebuilt, D, K, W, mt, mr)
+        status, step, swapped, stop = _steps(step, swapped, rebuilt, D, consts, W, t_code, r_code)
         rebuilt = False
         if status == SAMPLE:  # (after ``step`` steps; then EVENT if ``stop``)
             sample_row(
                 samp.sbuf[samp.scount[0]],
                 (step0 + step) * dt,
-                S,
+                state,
                 L,
                 M,
                 R,
@@ -361,8 +361,8 @@ def advance(mt, mr, D):
             t = (step0 + step) * dt
             status = build_lists(
                 t + dt if _moves_first(integrator) else t,
-                K.watch[W_SKIN],
-                S,
+                consts.watch[W_SKIN],
+                state,
                 _history_lists(L, swapped),
                 M,
                 R,
@@ -384,18 +384,18 @@ def _due(s_abs, every, first, last):
 
 
 @jit_kernel
-def keep_frame(fr, s_abs, S, damage):
+def keep_frame(fr, s_abs, state, damage):
     """Copy the state at step ``s_abs`` (whole) into the next slot of the frames ``fr``
     (``records.Frames``)."""
     k = fr.count[0]
     fr.step[k] = s_abs
-    for i in range(S.x.shape[0]):
-        fr.x[k, i, 0] = S.x[i, 0]
-        fr.x[k, i, 1] = S.x[i, 1]
-        fr.v[k, i, 0] = S.v[i, 0]
-        fr.v[k, i, 1] = S.v[i, 1]
-        fr.w[k, i] = S.w[i]
-        fr.th[k, i] = S.th[i]
+    for i in range(state.x.shape[0]):
+        fr.x[k, i, 0] = state.x[i, 0]
+        fr.x[k, i, 1] = state.x[i, 1]
+        fr.v[k, i, 0] = state.v[i, 0]
+        fr.v[k, i, 1] = state.v[i, 1]
+        fr.w[k, i] = state.w[i]
+        fr.th[k, i] = state.th[i]
         fr.damage[k, i] = damage[i]
     fr.count[0] = k + 1
 
@@ -424,16 +424,16 @@ def _history_lists(L, swapped):
 
 
 @jit_kernel
-def _steps(step_from, swapped, rebuilt, D, K, W, mt, mr):
+def _steps(step_from, swapped, rebuilt, D, consts, W, t_code, r_code):
     """The driver's steps from ``step_from`` of the call (``advance``'s records; with
     ``rebuilt`` that step's lists were just built for it).  Returns (status, steps done,
     ``swapped``, stop): OK, EVENT, OVERLAP or a failure; REBUILD at step ``steps done``,
     after its start and its list check, for ``advance`` to build the lists; SAMPLE
     after a step whose series sample ``advance`` takes (then EVENT if ``stop``).  The
     frames due (``samp.frames``) it keeps itself (``keep_frame``)."""
-    C, S, L, M, R, O, A = D.control, D.motion, D.lists, D.model, D.rebuild, D.outputs, D.acc
+    C, state, L, M, R, O, A = D.control, D.motion, D.lists, D.model, D.rebuild, D.outputs, D.acc
     samp, ev = D.samples, D.events
-    integrator, nsteps, step0, dt = C.integrator, C.nsteps, C.step0, K.dt
+    integrator, nsteps, step0, dt = C.integrator, C.nsteps, C.step0, consts.dt
     nb_start, nb_j, hist, pk = L.nb_start, L.nb_j, L.hist, L.pk
     wnb_start, wnb_s, whist, newk = L.wnb_start, L.wnb_s, L.whist, L.newk
     rates, seg_rate, seg_imp, imp_pend, diag = O.rates, O.seg_rate, O.seg_imp, O.imp_pend, O.diag
@@ -444,7 +444,7 @@ def _steps(step_from, swapped, rebuilt, D, K, W, mt, mr):
     # place (half the history traffic), unless ``K.track`` must find the contacts that
     # ended by comparing the committed and the trial one.
     l_inplace = Lists(nb_start, nb_j, hist, hist, wnb_start, wnb_s, whist, whist, pk, newk)
-    swaps = not _in_place(integrator) or K.track
+    swaps = not _in_place(integrator) or consts.track
     for step in range(step_from, nsteps):
         t = (step0 + step) * dt
         lc = _history_lists(L, swapped)
@@ -458,13 +458,17 @@ def _steps(step_from, swapped, rebuilt, D, K, W, mt, mr):
         else:
             # the integrator's start of a step: the time its positions x are at now,
             # where the lists are checked and built (t; Verlet's drift: t + dt)
-            t_x = _begin(integrator, t, S, K)
-            status = check_lists(t, dt, S, R, M.wall_w, M.wall_ramp, stats, K.watch, t_x > t)
+            t_x = _begin(integrator, t, state, consts)
+            status = check_lists(
+                t, dt, state, R, M.wall_w, M.wall_ramp, stats, consts.watch, t_x > t
+            )
             if status != OK:  # REBUILD (``advance`` builds and calls again) or a failure
                 return status, step, swapped, False
         # the step: its state whole at t + dt if the call returns or samples after it
         whole = step == nsteps - 1 or sample_now or frame_now or stop_here
-        evals, ended = _step(integrator, t, lc if swaps else l_inplace, whole, D, K, W, mt, mr)
+        evals, ended = _step(
+            integrator, t, lc if swaps else l_inplace, whole, D, consts, W, t_code, r_code
+        )
         if ended:
             stop_here = True
         if swaps:  # commit the trial history
@@ -485,7 +489,7 @@ def _steps(step_from, swapped, rebuilt, D, K, W, mt, mr):
         if diag[D_OVERLAP] > C.max_overlap:
             return OVERLAP, step + 1, swapped, False
         if frame_now:
-            keep_frame(samp.frames, s_abs, S, ev.energy)
+            keep_frame(samp.frames, s_abs, state, ev.energy)
         if sample_now:  # (sample_row allocates: in advance)
             return SAMPLE, step + 1, swapped, stop_here
         if stop_here:
@@ -517,28 +521,28 @@ def _moves_first(integrator):
 
 
 @jit_inline
-def _begin(integrator, t, S, K):
+def _begin(integrator, t, state, consts):
     """The integrator's part before the list check; returns the time its positions
     are at (the lists are checked and built there)."""
     if integrator == VERLET:
-        return verlet_begin(t, S, K)
+        return verlet_begin(t, state, consts)
     return t
 
 
 @jit_inline
-def _step(integrator, t, lc, whole, D, K, W, mt, mr):
+def _step(integrator, t, lc, whole, D, consts, W, t_code, r_code):
     """One step of the integrator (``newmark_step``, ``verlet_step``)."""
     if integrator == VERLET:
-        return verlet_step(t, lc, whole, D, K, W, mt, mr)
-    return newmark_step(t, lc, whole, D, K, W, mt, mr)
+        return verlet_step(t, lc, whole, D, consts, W, t_code, r_code)
+    return newmark_step(t, lc, whole, D, consts, W, t_code, r_code)
 
 
 @jit
-def newmark_scratch(C, S, L, K):
+def newmark_scratch(C, state, L, consts):
     """Newmark's scratch for a driver call (``records.NewmarkScratch``; empty for
     another integrator), with the first guess a⁽⁰⁾ = a_n + b_n dt: the last step's jerk
     carried forward, which saves about one force evaluation a step."""
-    n = S.x.shape[0]
+    n = state.x.shape[0]
     nm = n if C.integrator == NEWMARK else 0
     # newmark's later iterations evaluate only the contacts of particles not yet
     # within their tolerance; the caches hold every contact's last contribution
@@ -546,16 +550,16 @@ def newmark_scratch(C, S, L, K):
     na = n if active else 0
     g = np.empty((nm, 2))
     ga = np.empty(nm)
-    dt = K.dt
+    dt = consts.dt
     for i in range(nm):
-        g[i, 0] = S.a[i, 0] + dt * S.b[i, 0]
-        g[i, 1] = S.a[i, 1] + dt * S.b[i, 1]
-        ga[i] = S.al[i] + dt * S.bb[i]
+        g[i, 0] = state.a[i, 0] + dt * state.b[i, 0]
+        g[i, 1] = state.a[i, 1] + dt * state.b[i, 1]
+        ga[i] = state.al[i] + dt * state.bb[i]
     # counters kept through the call: the active set's stamp, the moved count, the
     # last step's evaluations (in ``stats`` too, so that a run does not depend on
     # where it returns to Python) and the rebuild count the transpose was made at
     ctr = np.zeros(4, np.int64)
-    last = K.stats[S_LAST_EVALS]
+    last = consts.stats[S_LAST_EVALS]
     ctr[NM_LAST] = int(last) if last > 0 else C.max_iter
     ctr[NM_TRANS] = -1
     cache = np.empty((L.nb_j.shape[0] if active else 0, N_CACHE_PAIR))
@@ -568,7 +572,7 @@ def newmark_scratch(C, S, L, K):
         np.empty((nm, 2)),
         np.empty(nm),
         np.empty(nm),
-        np.zeros(K.nt, np.bool_),
+        np.zeros(consts.nt, np.bool_),
         cache,
         wcache,
         cache[:0],
@@ -586,19 +590,28 @@ def newmark_scratch(C, S, L, K):
 
 
 @jit_inline
-def newmark_step(t, lc, whole, D, K, W, mt, mr):
+def newmark_step(t, lc, whole, D, consts, W, t_code, r_code):
     """Newmark linear acceleration by fixed-point iteration (module docstring), with
     the active set: after a step's first force evaluation, a particle within its
     tolerance keeps its guess and only the contacts of the others are evaluated again
     (incremental evaluation; docs/integrators.md).  Every step ends whole (``whole``
     is not needed)."""
-    C, S, M, O, bufs, ev = D.control, D.motion, D.model, D.outputs, D.bufs, D.events
+    C, state, M, O, bufs, ev = D.control, D.motion, D.model, D.outputs, D.bufs, D.events
     nb_start, nb_j = lc.nb_start, lc.nb_j
-    dt, nt, max_iter = K.dt, K.nt, C.max_iter
-    mlist, rows, touch, ctr, moved, stats = W.mlist, W.rows, W.touch, W.ctr, K.moved, K.stats
-    n = S.x.shape[0]
+    dt, nt, max_iter = consts.dt, consts.nt, C.max_iter
+    mlist, rows, touch, ctr, moved, stats = (
+        W.mlist,
+        W.rows,
+        W.touch,
+        W.ctr,
+        consts.moved,
+        consts.stats,
+    )
+    n = state.x.shape[0]
     t1 = t + dt
-    p_newmark = Particles(W.xp, W.vp, W.wp, W.dx, W.dth, S.radius, S.mass, S.inertia, S.mat)
+    p_newmark = Particles(
+        W.xp, W.vp, W.wp, W.dx, W.dth, state.radius, state.mass, state.inertia, state.mat
+    )
     # the active set pays for its caches only where steps take several evaluations
     # (a bed at rest converges in one or two)
     use = W.active and ctr[NM_LAST] > 2
@@ -624,7 +637,7 @@ def newmark_step(t, lc, whole, D, K, W, mt, mr):
                 touch,
             )
             tv = touch[:ntc]
-            _predict_list(tv, S, K, W)
+            _predict_list(tv, state, consts, W)
             evaluate_rows(
                 t1,
                 t,
@@ -633,19 +646,19 @@ def newmark_step(t, lc, whole, D, K, W, mt, mr):
                 M,
                 O,
                 Incremental(moved, np.bool_(True), W.cache, W.wcache, rows[:nr]),
-                mt,
-                mr,
+                t_code,
+                r_code,
             )
-            converged, ctr[NM_MOVED] = _correct_list(tv, S, O, K, W, C)
+            converged, ctr[NM_MOVED] = _correct_list(tv, state, O, consts, W, C)
             evals += 1
             continue
         # over all N: a step's first evaluation, every one without the active set, and
         # a later one while many moved, spread through the charge (passes over all N
         # then cost less than lists of nearly all of them)
         if nt > 1:
-            _predict_par(S, K, W)
+            _predict_par(state, consts, W)
         else:
-            _predict(0, n, S, K, W)
+            _predict(0, n, state, consts, W)
         if use:  # (the first writes the caches, the later ones add changes)
             forces_at(
                 t1,
@@ -656,16 +669,18 @@ def newmark_step(t, lc, whole, D, K, W, mt, mr):
                 O,
                 bufs,
                 Incremental(moved, np.bool_(evals > 0), W.cache, W.wcache, rows[:0]),
-                mt,
-                mr,
+                t_code,
+                r_code,
                 MODE_CACHED,
             )
         else:
-            forces_at(t1, t, p_newmark, lc, M, O, bufs, _whole(K, W), mt, mr, MODE_STAT)
+            forces_at(
+                t1, t, p_newmark, lc, M, O, bufs, _whole(consts, W), t_code, r_code, MODE_STAT
+            )
         if nt > 1:
-            converged = _correct_par(S, O, K, W, C, use)
+            converged = _correct_par(state, O, consts, W, C, use)
         else:
-            converged = _correct(0, n, S, O, K, W, C, use)
+            converged = _correct(0, n, state, O, consts, W, C, use)
         evals += 1
         if use and not converged:
             ctr[NM_MOVED] = moved_list(moved, mlist)
@@ -674,60 +689,70 @@ def newmark_step(t, lc, whole, D, K, W, mt, mr):
                 ctr[NM_TRANS] = int(stats[S_REBUILDS])
     ctr[NM_LAST] = evals
     stats[S_LAST_EVALS] = evals
-    ended = K.track and book_ended(lc.hist, lc.hist_t, lc.whist, lc.whist_t, lc, S, M, ev)
+    ended = consts.track and book_ended(lc.hist, lc.hist_t, lc.whist, lc.whist_t, lc, state, M, ev)
     if not converged:
         stats[S_UNCONVERGED] += 1
     if nt > 1:
-        _commit_par(S, O, K, W)
+        _commit_par(state, O, consts, W)
     else:
-        _commit(0, n, S, O, K, W, K.wout[0])
-    _merge_watch(K.watch, K.wout, nt)
+        _commit(0, n, state, O, consts, W, consts.wout[0])
+    _merge_watch(consts.watch, consts.wout, nt)
     return evals, ended
 
 
 @jit_inline
-def verlet_begin(t, S, K):
+def verlet_begin(t, state, consts):
     """Velocity Verlet drifts each step's positions in the pass that kicks the step
     before (``_kick_drift``), so between them the state is mid-step: x at t + dt, v and
     ω at the half step (``stats[S_DRIFTED]`` = 1).  A call's first step drifts here
     unless the call before returned mid-step (a list to grow, a failure), where the
     state is drifted already.  Returns t + dt, the time of x."""
-    if K.stats[S_DRIFTED] == 0:
-        if K.nt > 1:
-            _drift_par(S, K)
+    if consts.stats[S_DRIFTED] == 0:
+        if consts.nt > 1:
+            _drift_par(state, consts)
         else:
-            _drift(0, S.x.shape[0], S, K, K.wout[0])
-        _merge_watch(K.watch, K.wout, K.nt)
-        K.stats[S_DRIFTED] = 1
-    return t + K.dt
+            _drift(0, state.x.shape[0], state, consts, consts.wout[0])
+        _merge_watch(consts.watch, consts.wout, consts.nt)
+        consts.stats[S_DRIFTED] = 1
+    return t + consts.dt
 
 
 @jit_inline
-def verlet_step(t, lc, whole, D, K, W, mt, mr):
+def verlet_step(t, lc, whole, D, consts, W, t_code, r_code):
     """Velocity Verlet (module docstring) from the drifted state: the forces at
     x(t + dt), then the kick; with ``whole`` (the driver returns or samples after this
     step), an event, or an overlap the driver will stop for, the state is left whole
     at t + dt (the kick alone: ``stats[S_DRIFTED]`` = 0), else the kick and the next
     step's drift in one pass."""
-    C, S, M, O, bufs, ev = D.control, D.motion, D.model, D.outputs, D.bufs, D.events
-    dt, nt, n = K.dt, K.nt, S.x.shape[0]
+    C, state, M, O, bufs, ev = D.control, D.motion, D.model, D.outputs, D.bufs, D.events
+    dt, nt, n = consts.dt, consts.nt, state.x.shape[0]
     # the force loop's state (MODE_VERLET): the half-step state and a_n, α_n, from
     # which it forms the dashpots' velocities and the displacements (``forces.motion``)
-    p_verlet = Particles(S.x, S.v, S.w, S.a, S.al, S.radius, S.mass, S.inertia, S.mat)
-    forces_at(t + dt, t, p_verlet, lc, M, O, bufs, _whole(K, W), mt, mr, MODE_VERLET)
-    ended = K.track and book_ended(lc.hist, lc.hist_t, lc.whist, lc.whist_t, lc, S, M, ev)
+    p_verlet = Particles(
+        state.x,
+        state.v,
+        state.w,
+        state.a,
+        state.al,
+        state.radius,
+        state.mass,
+        state.inertia,
+        state.mat,
+    )
+    forces_at(t + dt, t, p_verlet, lc, M, O, bufs, _whole(consts, W), t_code, r_code, MODE_VERLET)
+    ended = consts.track and book_ended(lc.hist, lc.hist_t, lc.whist, lc.whist_t, lc, state, M, ev)
     if whole or ended or O.diag[D_OVERLAP] > C.max_overlap:
         if nt > 1:
-            _kick_par(S, O, K)
+            _kick_par(state, O, consts)
         else:
-            _kick(0, n, S, O, K)
-        K.stats[S_DRIFTED] = 0
+            _kick(0, n, state, O, consts)
+        consts.stats[S_DRIFTED] = 0
     else:
         if nt > 1:
-            _kick_drift_par(S, O, K)
+            _kick_drift_par(state, O, consts)
         else:
-            _kick_drift(0, n, S, O, K, K.wout[0])
-        _merge_watch(K.watch, K.wout, nt)
+            _kick_drift(0, n, state, O, consts, consts.wout[0])
+        _merge_watch(consts.watch, consts.wout, nt)
     return 1, ended
 
 
@@ -754,7 +779,7 @@ def verlet_step(t, lc, whole, D, K, W, mt, mr):
 
 
 @jit_update
-def _drift(i0, i1, S, K, out):
+def _drift(i0, i1, state, consts, out):
     """Verlet: half kick and drift, v += a dt/2, x += v dt (and the spin); ``out`` as
     ``_watch_range`` for the drifted state.  The force loop forms the dashpots'
     v_n + a_n dt = v + a dt/2 and the displacement v dt itself (MODE_VERLET; writing
@@ -762,28 +787,28 @@ def _drift(i0, i1, S, K, out):
     drifts here; the others in ``_kick_drift``.
     The (N, 2) arrays as flat views (``FLAT``), all cut to the range (``FROM0``)."""
     k0, k1 = 2 * i0, 2 * i1
-    dt = K.dt
-    xf, vf, af = S.x.reshape(-1)[k0:k1], S.v.reshape(-1)[k0:k1], S.a.reshape(-1)[k0:k1]
+    dt = consts.dt
+    xf, vf, af = state.x.reshape(-1)[k0:k1], state.v.reshape(-1)[k0:k1], state.a.reshape(-1)[k0:k1]
     h = 0.5 * dt
     for k in range(xf.shape[0]):
         vk = vf[k] + h * af[k]
         vf[k] = vk
         xf[k] += dt * vk
-    wr, alr, thr = S.w[i0:i1], S.al[i0:i1], S.th[i0:i1]
+    wr, alr, thr = state.w[i0:i1], state.al[i0:i1], state.th[i0:i1]
     for i in range(wr.shape[0]):
         wi = wr[i] + h * alr[i]
         wr[i] = wi
         thr[i] += dt * wi
-    _watch_range(i0, i1, S.x, S.v, S.a, K.x_build, K.bounds, out)
+    _watch_range(i0, i1, state.x, state.v, state.a, consts.x_build, consts.bounds, out)
 
 
 @jit_parallel
-def _drift_par(S, K):
+def _drift_par(state, consts):
     """``_drift`` on ``K.nt`` threads."""
-    nt = K.nt
+    nt = consts.nt
     for c in prange(nt):
-        i0, i1 = chunk(c, nt, S.x.shape[0])
-        _drift(i0, i1, S, K, K.wout[c])
+        i0, i1 = chunk(c, nt, state.x.shape[0])
+        _drift(i0, i1, state, consts, consts.wout[c])
 
 
 @jit_kernel
@@ -823,15 +848,15 @@ def _merge_watch(watch, wout, nt):
 
 
 @jit_update
-def _kick(i0, i1, S, O, K):
+def _kick(i0, i1, state, O, consts):
     """Verlet: new accelerations and jerks, second half kick (a call's last step; the
     others kick in ``_kick_drift``).  The (N, 2) arrays as flat views, per particle
     (``FLAT``), cut to the range (``FROM0``)."""
     k0, k1 = 2 * i0, 2 * i1
-    dt, inv_dt = K.dt, K.inv_dt
-    ff, vf = O.force.reshape(-1)[k0:k1], S.v.reshape(-1)[k0:k1]
-    af, bf = S.a.reshape(-1)[k0:k1], S.b.reshape(-1)[k0:k1]
-    im_ = K.inv_m[i0:i1]
+    dt, inv_dt = consts.dt, consts.inv_dt
+    ff, vf = O.force.reshape(-1)[k0:k1], state.v.reshape(-1)[k0:k1]
+    af, bf = state.a.reshape(-1)[k0:k1], state.b.reshape(-1)[k0:k1]
+    im_ = consts.inv_m[i0:i1]
     h = 0.5 * dt
     for i in range(im_.shape[0]):  # (13 µs at 10⁴ alone; a loop over k with inv_m[k >> 1]: 21.5)
         im = im_[i]
@@ -841,7 +866,13 @@ def _kick(i0, i1, S, O, K):
             bf[k] = (an - af[k]) * inv_dt
             af[k] = an
             vf[k] += h * an
-    tq, ii, bb_, al_, w_ = O.torque[i0:i1], K.inv_i[i0:i1], S.bb[i0:i1], S.al[i0:i1], S.w[i0:i1]
+    tq, ii, bb_, al_, w_ = (
+        O.torque[i0:i1],
+        consts.inv_i[i0:i1],
+        state.bb[i0:i1],
+        state.al[i0:i1],
+        state.w[i0:i1],
+    )
     for i in range(tq.shape[0]):
         aa = tq[i] * ii[i]
         bb_[i] = (aa - al_[i]) * inv_dt
@@ -850,16 +881,16 @@ def _kick(i0, i1, S, O, K):
 
 
 @jit_parallel
-def _kick_par(S, O, K):
+def _kick_par(state, O, consts):
     """``_kick`` on ``K.nt`` threads."""
-    nt = K.nt
+    nt = consts.nt
     for c in prange(nt):
-        i0, i1 = chunk(c, nt, S.v.shape[0])
-        _kick(i0, i1, S, O, K)
+        i0, i1 = chunk(c, nt, state.v.shape[0])
+        _kick(i0, i1, state, O, consts)
 
 
 @jit_update
-def _kick_drift(i0, i1, S, O, K, out):
+def _kick_drift(i0, i1, state, O, consts, out):
     """Verlet: ``_kick`` of this step and ``_drift`` of the next in one pass (the same
     arithmetic, bit for bit: v_{n+1} = v + a_{n+1} dt/2, then v_{n+3/2} = v_{n+1} +
     a_{n+1} dt/2 and x += v_{n+3/2} dt); ``out`` as ``_watch_range`` for the drifted
@@ -868,10 +899,10 @@ def _kick_drift(i0, i1, S, O, K, out):
     builds: 0.993x at 10⁴, 1.007x at 10⁶ on two threads; not kept.)  The (N, 2) arrays
     as flat views, per particle (``FLAT``), cut to the range (``FROM0``)."""
     k0, k1 = 2 * i0, 2 * i1
-    dt, inv_dt = K.dt, K.inv_dt
-    ff, vf, xf = O.force.reshape(-1)[k0:k1], S.v.reshape(-1)[k0:k1], S.x.reshape(-1)[k0:k1]
-    af, bf = S.a.reshape(-1)[k0:k1], S.b.reshape(-1)[k0:k1]
-    im_ = K.inv_m[i0:i1]
+    dt, inv_dt = consts.dt, consts.inv_dt
+    ff, vf, xf = O.force.reshape(-1)[k0:k1], state.v.reshape(-1)[k0:k1], state.x.reshape(-1)[k0:k1]
+    af, bf = state.a.reshape(-1)[k0:k1], state.b.reshape(-1)[k0:k1]
+    im_ = consts.inv_m[i0:i1]
     h = 0.5 * dt
     for i in range(im_.shape[0]):
         im = im_[i]
@@ -885,11 +916,11 @@ def _kick_drift(i0, i1, S, O, K, out):
             xf[k] += dt * vk
     tq, ii, bb_, al_, w_, th_ = (
         O.torque[i0:i1],
-        K.inv_i[i0:i1],
-        S.bb[i0:i1],
-        S.al[i0:i1],
-        S.w[i0:i1],
-        S.th[i0:i1],
+        consts.inv_i[i0:i1],
+        state.bb[i0:i1],
+        state.al[i0:i1],
+        state.w[i0:i1],
+        state.th[i0:i1],
     )
     for i in range(tq.shape[0]):
         aa = tq[i] * ii[i]
@@ -898,28 +929,28 @@ def _kick_drift(i0, i1, S, O, K, out):
         wi = (w_[i] + h * aa) + h * aa
         w_[i] = wi
         th_[i] += dt * wi
-    _watch_range(i0, i1, S.x, S.v, S.a, K.x_build, K.bounds, out)
+    _watch_range(i0, i1, state.x, state.v, state.a, consts.x_build, consts.bounds, out)
 
 
 @jit_parallel
-def _kick_drift_par(S, O, K):
+def _kick_drift_par(state, O, consts):
     """``_kick_drift`` on ``K.nt`` threads."""
-    nt = K.nt
+    nt = consts.nt
     for c in prange(nt):
-        i0, i1 = chunk(c, nt, S.x.shape[0])
-        _kick_drift(i0, i1, S, O, K, K.wout[c])
+        i0, i1 = chunk(c, nt, state.x.shape[0])
+        _kick_drift(i0, i1, state, O, consts, consts.wout[c])
 
 
 @jit_update
-def _predict(i0, i1, S, K, W):
+def _predict(i0, i1, state, consts, W):
     """Newmark: the state at t + dt for the guess g (translation) and ga (rotation).
     The (N, 2) arrays as flat views (``FLAT``), cut to the range (``FROM0``)."""
     k0, k1 = 2 * i0, 2 * i1
-    dt, h3, h6 = K.dt, K.h3, K.h6
+    dt, h3, h6 = consts.dt, consts.h3, consts.h6
     xf, vf, af, gf = (
-        S.x.reshape(-1)[k0:k1],
-        S.v.reshape(-1)[k0:k1],
-        S.a.reshape(-1)[k0:k1],
+        state.x.reshape(-1)[k0:k1],
+        state.v.reshape(-1)[k0:k1],
+        state.a.reshape(-1)[k0:k1],
         W.g.reshape(-1)[k0:k1],
     )
     dxf, xpf, vpf = W.dx.reshape(-1)[k0:k1], W.xp.reshape(-1)[k0:k1], W.vp.reshape(-1)[k0:k1]
@@ -928,27 +959,27 @@ def _predict(i0, i1, S, K, W):
         dxf[k] = dk
         xpf[k] = xf[k] + dk
         vpf[k] = vf[k] + 0.5 * dt * (af[k] + gf[k])
-    w, al, ga, dth, wp = S.w[i0:i1], S.al[i0:i1], W.ga[i0:i1], W.dth[i0:i1], W.wp[i0:i1]
+    w, al, ga, dth, wp = state.w[i0:i1], state.al[i0:i1], W.ga[i0:i1], W.dth[i0:i1], W.wp[i0:i1]
     for i in range(w.shape[0]):
         dth[i] = dt * w[i] + h3 * al[i] + h6 * ga[i]
         wp[i] = w[i] + 0.5 * dt * (al[i] + ga[i])
 
 
 @jit_parallel
-def _predict_par(S, K, W):
+def _predict_par(state, consts, W):
     """``_predict`` on ``K.nt`` threads."""
-    nt = K.nt
+    nt = consts.nt
     for c in prange(nt):
-        i0, i1 = chunk(c, nt, S.x.shape[0])
-        _predict(i0, i1, S, K, W)
+        i0, i1 = chunk(c, nt, state.x.shape[0])
+        _predict(i0, i1, state, consts, W)
 
 
 @jit_update
-def _predict_list(idx, S, K, W):
+def _predict_list(idx, state, consts, W):
     """``_predict`` for the particles ``idx`` only (the same arithmetic, bit for bit; per
     particle, where ``_predict``'s flat loop vectorises)."""
-    dt, h3, h6 = K.dt, K.h3, K.h6
-    x, v, a, g, w, al, ga = S.x, S.v, S.a, W.g, S.w, S.al, W.ga
+    dt, h3, h6 = consts.dt, consts.h3, consts.h6
+    x, v, a, g, w, al, ga = state.x, state.v, state.a, W.g, state.w, state.al, W.ga
     dx, xp, vp, dth, wp = W.dx, W.xp, W.vp, W.dth, W.wp
     for q in range(idx.shape[0]):
         i = idx[q]
@@ -1007,30 +1038,30 @@ def _take(p, mark, stamp, out, cnt):
 
 
 @jit_inline
-def _test_view(i0, i1, S, O, K, W):
+def _test_view(i0, i1, state, O, consts, W):
     """What newmark's test of particles i0 ≤ i < i1 reads and writes, cut to their range
     (``records.NewmarkTest``; ``FROM0``)."""
     return NewmarkTest(
         O.force[i0:i1],
         O.torque[i0:i1],
         O.pstat[i0:i1],
-        K.inv_m[i0:i1],
-        K.inv_i[i0:i1],
-        S.radius[i0:i1],
+        consts.inv_m[i0:i1],
+        consts.inv_i[i0:i1],
+        state.radius[i0:i1],
         W.g[i0:i1],
         W.ga[i0:i1],
-        K.moved[i0:i1],
+        consts.moved[i0:i1],
     )
 
 
 @jit_update
-def _correct(i0, i1, S, O, K, W, C, active):
+def _correct(i0, i1, state, O, consts, W, C, active):
     """Newmark: compare the guess with F/m; True if every particle i0 ≤ i < i1 met its
     tolerance (``_correct_one``; ``C``: the ``Control`` record's atol, rtol).  Cut to
     the range (``FROM0``)."""
     converged = True
-    T = _test_view(i0, i1, S, O, K, W)
-    gmag, atol, rtol = K.gmag, C.atol, C.rtol
+    T = _test_view(i0, i1, state, O, consts, W)
+    gmag, atol, rtol = consts.gmag, C.atol, C.rtol
     for i in range(T.g.shape[0]):
         if not _correct_one(i, T, gmag, atol, rtol, active):
             converged = False
@@ -1038,13 +1069,13 @@ def _correct(i0, i1, S, O, K, W, C, active):
 
 
 @jit_update
-def _correct_list(idx, S, O, K, W, C):
+def _correct_list(idx, state, O, consts, W, C):
     """``_correct`` (with the active set) over the particles ``idx`` only; the moved ones
     into ``W.mlist``.  Returns (converged, how many moved)."""
     converged = True
     nm = 0
-    T = _test_view(0, S.x.shape[0], S, O, K, W)
-    gmag, atol, rtol, moved, mlist = K.gmag, C.atol, C.rtol, K.moved, W.mlist
+    T = _test_view(0, state.x.shape[0], state, O, consts, W)
+    gmag, atol, rtol, moved, mlist = consts.gmag, C.atol, C.rtol, consts.moved, W.mlist
     for q in range(idx.shape[0]):
         i = idx[q]
         if not _correct_one(i, T, gmag, atol, rtol, True):
@@ -1096,25 +1127,31 @@ def _correct_one(i, T, gmag, atol, rtol, active):
 
 
 @jit_parallel
-def _correct_par(S, O, K, W, C, active):
+def _correct_par(state, O, consts, W, C, active):
     """``_correct`` on ``K.nt`` threads (each range's result in ``W.conv``)."""
-    nt, conv = K.nt, W.conv
+    nt, conv = consts.nt, W.conv
     for c in prange(nt):
-        i0, i1 = chunk(c, nt, S.x.shape[0])
-        conv[c] = _correct(i0, i1, S, O, K, W, C, active)
+        i0, i1 = chunk(c, nt, state.x.shape[0])
+        conv[c] = _correct(i0, i1, state, O, consts, W, C, active)
     return conv.all()
 
 
 @jit_kernel
-def _commit(i0, i1, S, O, K, W, out):
+def _commit(i0, i1, state, O, consts, W, out):
     """Newmark: take the step with a_{n+1} = F/m of the last evaluation (for a particle
     frozen by the active set too, so that pair forces still cancel: momentum is kept to
     round-off), set the jerk, and make the next step's first guess a_{n+1} + b dt;
     ``out`` as ``_watch_range``.  Cut to the range (``FROM0``)."""
-    dt, inv_dt, h3, h6 = K.dt, K.inv_dt, K.h3, K.h6
-    fo, to, im_, ii_ = O.force[i0:i1], O.torque[i0:i1], K.inv_m[i0:i1], K.inv_i[i0:i1]
-    xr, vr, ar, br, gr = S.x[i0:i1], S.v[i0:i1], S.a[i0:i1], S.b[i0:i1], W.g[i0:i1]
-    thr, wr, alr, bbr, gar = S.th[i0:i1], S.w[i0:i1], S.al[i0:i1], S.bb[i0:i1], W.ga[i0:i1]
+    dt, inv_dt, h3, h6 = consts.dt, consts.inv_dt, consts.h3, consts.h6
+    fo, to, im_, ii_ = O.force[i0:i1], O.torque[i0:i1], consts.inv_m[i0:i1], consts.inv_i[i0:i1]
+    xr, vr, ar, br, gr = state.x[i0:i1], state.v[i0:i1], state.a[i0:i1], state.b[i0:i1], W.g[i0:i1]
+    thr, wr, alr, bbr, gar = (
+        state.th[i0:i1],
+        state.w[i0:i1],
+        state.al[i0:i1],
+        state.bb[i0:i1],
+        W.ga[i0:i1],
+    )
     for i in range(gr.shape[0]):
         gr[i, 0] = fo[i, 0] * im_[i]
         gr[i, 1] = fo[i, 1] * im_[i]
@@ -1130,16 +1167,16 @@ def _commit(i0, i1, S, O, K, W, out):
         bbr[i] = (gar[i] - alr[i]) * inv_dt
         alr[i] = gar[i]
         gar[i] = alr[i] + dt * bbr[i]
-    _watch_range(i0, i1, S.x, S.v, S.a, K.x_build, K.bounds, out)
+    _watch_range(i0, i1, state.x, state.v, state.a, consts.x_build, consts.bounds, out)
 
 
 @jit_parallel
-def _commit_par(S, O, K, W):
+def _commit_par(state, O, consts, W):
     """``_commit`` on ``K.nt`` threads."""
-    nt = K.nt
+    nt = consts.nt
     for c in prange(nt):
-        i0, i1 = chunk(c, nt, S.x.shape[0])
-        _commit(i0, i1, S, O, K, W, K.wout[c])
+        i0, i1 = chunk(c, nt, state.x.shape[0])
+        _commit(i0, i1, state, O, consts, W, consts.wout[c])
 
 
 @jit
@@ -1163,21 +1200,21 @@ def thread_buffers(nt, n, nw, nr, nb, ns, nstat):
 
 
 @jit_kernel
-def forces_at(t_eval, t0, P, L, M, O, bufs, I, mt, mr, mode):
+def forces_at(t_eval, t0, parts, L, M, O, bufs, I, t_code, r_code, mode):
     """One force evaluation (the records of ``forces.evaluate_forces``), on the threads
     ``bufs`` were made for (serial if none); incremental (``I``, ``Incremental``), models
     and mode (compile-time constants) as ``evaluate_forces``."""
     if bufs.wtb.shape[0] > 1:
-        evaluate_forces_parallel(t_eval, t0, P, L, M, O, I, bufs, mt, mr, mode)
+        evaluate_forces_parallel(t_eval, t0, parts, L, M, O, I, bufs, t_code, r_code, mode)
     else:
-        evaluate_forces(t_eval, t0, P, L, M, O, I, mt, mr, mode)
+        evaluate_forces(t_eval, t0, parts, L, M, O, I, t_code, r_code, mode)
 
 
 @jit_inline
-def _whole(K, W):
+def _whole(consts, W):
     """The ``Incremental`` of an evaluation that is not incremental (no caches read or
     written).  (np.bool_: a literal False would compile the force loop once more.)"""
-    return Incremental(K.moved, np.bool_(False), W.cache0, W.wcache0, W.rows[:0])
+    return Incremental(consts.moved, np.bool_(False), W.cache0, W.wcache0, W.rows[:0])
 
 
 @jit

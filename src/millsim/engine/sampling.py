@@ -90,8 +90,8 @@ def bin_occupancy(x, radius, cx, cy, r_band, r_shell, bin_deg, occ):
 
 
 @jit
-def sample_row(row, t, S, L, M, R, O, acc, imp_hist, mill):
-    """Fill ``row`` with the sample at time ``t`` [s] of the state ``S`` (``Motion``: x,
+def sample_row(row, t, state, L, M, R, O, acc, imp_hist, mill):
+    """Fill ``row`` with the sample at time ``t`` [s] of the state ``state`` (``Motion``: x,
     v, ω and the particles' constants), the lists ``L`` (``Lists``), the walls and model
     ``M`` (``ForceModel``; ``seg_world`` placed at t here) with their segment grid in
     ``R`` (``Rebuild``), the last evaluation's ``O`` (``Outputs``: diag, wall torques)
@@ -99,7 +99,14 @@ def sample_row(row, t, S, L, M, R, O, acc, imp_hist, mill):
     ``mill`` (``MillSample``): with ``on`` the flight fraction (``gap`` [m]) and, from
     ``t_avg`` on, the occupancy of the band r_band..r_shell about (cx, cy) added into
     the row of ``occ`` of its block (``block_dt`` [s] from ``t_avg``)."""
-    x, v, w, radius, mass, inertia = S.x, S.v, S.w, S.radius, S.mass, S.inertia
+    x, v, w, radius, mass, inertia = (
+        state.x,
+        state.v,
+        state.w,
+        state.radius,
+        state.mass,
+        state.inertia,
+    )
     seg_local, seg_wall, seg_world = M.seg_local, M.seg_wall, M.seg_world
     wall_center, wall_w, wall_ramp, gravity = M.wall_center, M.wall_w, M.wall_ramp, M.gravity
     diag, wall_torque = O.diag, O.wall_torque
@@ -117,7 +124,7 @@ def sample_row(row, t, S, L, M, R, O, acc, imp_hist, mill):
     row[ROW_MX] = mx
     row[ROW_MY] = my
     row[ROW_LZ] = lz
-    row[ROW_EEL] = elastic_energy(S, L, M)
+    row[ROW_EEL] = elastic_energy(state, L, M)
     flight = 0.0
     n = x.shape[0]
     if on and n > 0:

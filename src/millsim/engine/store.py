@@ -181,9 +181,9 @@ def map_of(perm: np.ndarray, n_old: int) -> np.ndarray:
 
 
 @jit_kernel
-def book_ended(committed, trial, wcommitted, wtrial, L, S, M, ev):
+def book_ended(committed, trial, wcommitted, wtrial, L, state, M, ev):
     """The records ``L`` (``Lists``: the pair and wall lists and the pair constants),
-    ``S`` (``Motion``: radius, mass, material), ``M`` (``ForceModel``: the pair table, the
+    ``state`` (``Motion``: radius, mass, material), ``M`` (``ForceModel``: the pair table, the
     walls' materials and segments) and ``ev`` (``Events``: compliance, gate, energy,
     ev_buf, ev_count).  At the end of a step, book every contact that ended in it
     (largest overlap H_DMAX > 0 in the ``committed`` history, 0 in the ``trial`` one):
@@ -194,7 +194,7 @@ def book_ended(committed, trial, wcommitted, wtrial, L, S, M, ev):
     ``ev_buf`` for each of its contacts that ended (``ev_count[0]`` rows filled; rows
     beyond its length are counted, not kept).  Returns whether a row was added."""
     nb_start, nb_j, pk, wnb_start, wnb_s = L.nb_start, L.nb_j, L.pk, L.wnb_start, L.wnb_s
-    radius, mass, mat = S.radius, S.mass, S.mat
+    radius, mass, mat = state.radius, state.mass, state.mat
     pair, wall_mat, seg_wall = M.pair, M.wall_mat, M.seg_wall
     compliance, gate, energy, ev_buf, ev_count = (
         ev.compliance,

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from millsim.results import Frame, Results, load
+from millsim.io.results import Frame, Results, load
 
 _TYPES = {
     np.dtype(np.float64): "Float64",

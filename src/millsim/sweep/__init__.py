@@ -5,7 +5,8 @@ table = millsim.sweep.load("results/sweep")      # pandas DataFrame, one row per
 stats = millsim.sweep.load_stats("results/sweep")  # one row per case over its seeds
 """
 
-from millsim.sweep.runner import collect, load, load_stats, run_sweep, stats
+from millsim.io.tables import load, load_stats
+from millsim.sweep.runner import collect, run_sweep, stats
 from millsim.sweep.spec import Case, Sweep, expand, load_sweep
 
 __all__ = [

@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from millsim.results import load  # noqa: E402
+from millsim.io.results import load  # noqa: E402
 from millsim.viz.plot import draw_frame, material_legend  # noqa: E402
 
 

@@ -13,8 +13,8 @@ import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import EllipseCollection  # noqa: E402
 
+from millsim.io.results import Frame, Results, load  # noqa: E402
 from millsim.mill.observers import format_angle, format_value  # noqa: E402
-from millsim.results import Frame, Results, load  # noqa: E402
 
 
 def draw_frame(ax, res: Results, frame: Frame, color_by: str = "speed", vmax: float | None = None):

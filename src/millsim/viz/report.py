@@ -25,7 +25,7 @@ import matplotlib.colors
 import numpy as np
 
 from millsim import reference
-from millsim.results import Results, load
+from millsim.io.results import Results, load
 from millsim.viz import plot
 
 VIEWER_BYTES = 12_000_000  # the viewer's frames at most (base64 adds a third: 16 MB)
@@ -590,7 +590,7 @@ def sweep_report(sweep_dir: str | Path, out: str | Path | None = None) -> Path:
     """``SWEEP_DIR/report.html``: the sweep's table (sortable: click a column), its
     figures, and each case linked to its own report (made here, without animation, for
     the cases that ran and have none)."""
-    from millsim.sweep.runner import load as load_table
+    from millsim.io.tables import load as load_table
 
     sweep_dir = Path(sweep_dir)
     out = Path(out) if out else sweep_dir / "report.html"
