@@ -170,7 +170,7 @@ def bytes_per_particle(sim: Simulation) -> float:
     transient copy of the lists."""
     arrays = [v for v in vars(sim.state).values() if isinstance(v, np.ndarray)]
     arrays += [v for v in vars(sim.lists).values() if isinstance(v, np.ndarray)]
-    arrays += [sim.outputs.force, sim.outputs.torque, sim.x_build, sim.outputs.pstat]
+    arrays += [sim.outputs.force, sim.outputs.torque, sim.listing.x_build, sim.outputs.pstat]
     n = sim.n_particles
     held = sum(a.nbytes for a in arrays)
     held += n * 8 * 2 + n  # 1/m 1/I, moved

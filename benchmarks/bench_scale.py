@@ -60,7 +60,7 @@ def main() -> None:
         r = rates[n]
         print(
             f"N = {n:,}: median {statistics.median(r) / 1e6:.2f} M particle-steps/s "
-            f"({min(r) / 1e6:.2f}–{max(r) / 1e6:.2f} M), {sims[n].reorders} reorders"
+            f"({min(r) / 1e6:.2f}–{max(r) / 1e6:.2f} M), {sims[n].listing.reorders} reorders"
         )
     print(
         f"cost per particle-step, {args.sizes[1]:,} / {args.sizes[0]:,}: median ratio "

@@ -124,11 +124,11 @@ def main() -> None:
     )
     rec_r = Rebuild(
         float(sim.settings.skin),
-        sim.x_build,
-        sim.phi_build,
+        sim.listing.x_build,
+        sim.listing.phi_build,
         sim.settings.bounds,
         m.wall_rmax,
-        *sim.wall_grid,
+        *sim.listing.wall_grid,
     )
 
     def check():

@@ -127,9 +127,15 @@ def touches_shell(sim):
     """Whether the ball overlaps a shell (not lifter) segment."""
     m = sim.model
     place_segments(
-        sim.time, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp, sim.seg_world
+        sim.time,
+        m.seg_local,
+        m.seg_wall,
+        m.wall_center,
+        m.wall_w,
+        m.wall_ramp,
+        sim.listing.seg_world,
     )
-    segs = sim.seg_world[sim.plugins["mill"].geometry.kinds == 0]
+    segs = sim.listing.seg_world[sim.plugins["mill"].geometry.kinds == 0]
     p0, e = segs[:, :2], segs[:, 2:] - segs[:, :2]
     x = sim.state.x[0]
     u = np.clip(np.sum((x - p0) * e, axis=1) / np.sum(e * e, axis=1), 0, 1)

@@ -89,7 +89,7 @@ def check_lists(sim: Simulation) -> None:
     ids = sim.state.ids
     naive = {
         (min(ids[i], ids[j]), max(ids[i], ids[j]))
-        for i, j in all_pairs_within(sim.x_build, sim.state.radius, sim.settings.skin)
+        for i, j in all_pairs_within(sim.listing.x_build, sim.state.radius, sim.settings.skin)
     }
     assert listed_pairs(sim) == naive
 
@@ -158,7 +158,7 @@ def test_reordering_every_10_steps_follows_the_same_trajectory(integrator):
         plain.advance(10)
         shuffled.advance(10)
         shuffled.reorder(rng.permutation(shuffled.n_particles))
-    assert shuffled.reorders == 200
+    assert shuffled.listing.reorders == 200
     assert np.abs(by_id(plain)[:, :2] - by_id(shuffled)[:, :2]).max() < 1e-9 * R
     assert np.allclose(by_id(plain)[:, 2], by_id(shuffled)[:, 2], rtol=0, atol=1e-6)
 
@@ -210,7 +210,7 @@ def test_spatial_orders_put_neighbours_together(sort):
 def test_auto_reorder_runs_through_the_events():
     sim = crowd(reorder_every=2)
     sim.advance(1500)
-    assert sim.reorders >= 2 and sim.books.stats[S_REBUILDS] >= 4
+    assert sim.listing.reorders >= 2 and sim.books.stats[S_REBUILDS] >= 4
     check_lists(sim)
 
 

@@ -256,7 +256,7 @@ def test_a_scene_given_in_a_poor_order_is_sorted_at_the_start(shuffle):
     ps = [Particle("steel", 0.01, p) for p in pts]
     sim = Simulation(scenario([steel()], ps, reorder_every=20))
     sim.advance(1)
-    assert sim.reorders == int(shuffle)
+    assert sim.listing.reorders == int(shuffle)
     if shuffle:  # (now in rows: neighbours near in memory)
         row, key = sim.lists.pairs()
         assert np.median(np.abs(key - row)) <= n_side + 1

@@ -66,7 +66,7 @@ def grow(obs: Growing, sim: Simulation) -> None:
         sim.model.wall_center,
         sim.model.wall_w,
         sim.model.wall_ramp,
-        sim.seg_world,
+        sim.listing.seg_world,
     )
     for members in groups:  # (each sees the clusters grown before it)
         rows = np.asarray([where[int(g["id"][k])] for k in members], np.int64)
@@ -125,7 +125,7 @@ def _clusters(sim: Simulation, rows: list[int], members: list[int]) -> list[list
 def fits(sim: Simulation, rows: np.ndarray, x: np.ndarray, radius: np.ndarray) -> bool:
     """Whether the particles ``rows`` (a cluster that touches itself nowhere) moved
     to ``x`` (k, 2) [m] at contact radii ``radius`` [m] deepen no contact with a
-    particle outside ``rows`` or a wall segment (``sim.seg_world`` placed at the
+    particle outside ``rows`` or a wall segment (``sim.listing.seg_world`` placed at the
     time now): each gap to them is ≥ 0 or, where they touch already, no smaller.
     Every particle and segment is looked at, not only the listed ones, so that no
     growth outruns the lists."""
@@ -133,7 +133,7 @@ def fits(sim: Simulation, rows: np.ndarray, x: np.ndarray, radius: np.ndarray) -
     others = np.ones(sim.n_particles, bool)
     others[rows] = False
     xo, ro = s.x[others], s.radius[others]
-    sw = sim.seg_world
+    sw = sim.listing.seg_world
     a, e = sw[:, :2], sw[:, 2:] - sw[:, :2]
     ee = np.maximum(np.einsum("ij,ij->i", e, e), 1e-300)
 

@@ -305,13 +305,13 @@ class BreakageObserver:
                 m.wall_center,
                 m.wall_w,
                 m.wall_ramp,
-                sim.seg_world,
+                sim.listing.seg_world,
             )
         for sg in segs.tolist():
             mw = int(m.wall_mat[m.seg_wall[sg]])
             for q in range(len(radius)):
                 ok, qx, qy = contact_point(
-                    float(pos[q, 0]), float(pos[q, 1]), sim.seg_world, sg, m.seg_next
+                    float(pos[q, 0]), float(pos[q, 1]), sim.listing.seg_world, sg, m.seg_next
                 )
                 if ok:
                     over = radius[q] - math.hypot(qx - pos[q, 0], qy - pos[q, 1])

@@ -16,7 +16,7 @@ import numpy as np
 if TYPE_CHECKING:
     from millsim.engine.events import ContactEndFilter
     from millsim.engine.records import Accumulators, Outputs
-    from millsim.engine.scene import ContactLists, Model, State
+    from millsim.engine.scene import ContactLists, Listing, Model, State
     from millsim.engine.setup import RunSettings
     from millsim.scenario import Scenario
 
@@ -54,11 +54,7 @@ class Engine(Protocol):
     settings: RunSettings  # dt, integrator, threads, skin, speeds, warnings ...
     outputs: Outputs  # the force loop's outputs of its last evaluation
     books: Accumulators  # what the loop adds up since t = 0 (stats, acc, imp_hist, seg_wear)
-    seg_world: np.ndarray  # (nseg, 4) wall segments in the world at the last placing [m]
-    x_build: np.ndarray  # (N, 2) positions at the last list build [m]
-    phi_build: np.ndarray  # (W,) wall angles at the last list build [rad]
-    rebuild_stop: int  # the rebuild count at which the store is next sorted
-    reorders: int  # sorts of the store so far
+    listing: Listing  # the lists' build state; seg_world: the walls where last placed [m]
     track_contacts: bool  # every ended contact's energy booked to State.damage
     removed_energy: float  # [J] taken out of the mechanical energy by set changes
     event_time_s: float  # [s] of wall time spent on the loop's events

@@ -33,9 +33,11 @@ def failure_message(sim: Engine, status: int) -> str:
             f"walls at t = {t:.6g} s"
         )
     m, c, diag = sim.model, sim.lists, sim.outputs.diag
-    place_segments(t, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp, sim.seg_world)
+    place_segments(
+        t, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp, sim.listing.seg_world
+    )
     _, i, j = largest_overlap(
-        s.x, s.radius, c.nb_start, c.nb_j, c.wnb_start, c.wnb_s, sim.seg_world, m.seg_next
+        s.x, s.radius, c.nb_start, c.nb_j, c.wnb_start, c.wnb_s, sim.listing.seg_world, m.seg_next
     )
     diag[D_PAIR_I], diag[D_PAIR_J] = i, j
     other = f"particle {s.ids[j]}" if j >= 0 else f"wall segment {-1 - j}"

@@ -26,11 +26,12 @@ from millsim.engine import integrators as integ
 from millsim.engine.events import gate
 from millsim.engine.records import Control, Events, Frames, MillSample, Rebuild, Run, Samples
 from millsim.engine.sampling import ROW_TIME
+from millsim.engine.scene import NEVER
 from millsim.engine.store import N_EVENT
 
 if TYPE_CHECKING:
     from millsim.engine.records import Accumulators, Outputs
-    from millsim.engine.scene import ContactLists, Model, State
+    from millsim.engine.scene import ContactLists, Listing, Model, State
     from millsim.engine.setup import RunSettings
     from millsim.scenario import Scenario
 
@@ -53,12 +54,9 @@ class Simulation(Protocol):
     _scratch: Scratch
     _contact_end: list
     _samp: Samples | None
-    rebuild_stop: int
+    listing: Listing
     row_observer: Any
     observers: list
-    x_build: np.ndarray
-    phi_build: np.ndarray
-    wall_grid: tuple
     time: float
 
     def force_args(
@@ -196,7 +194,7 @@ def _events(sim: Simulation, nsteps: int) -> Events:
     density = [mat.density for mat in sim.scenario.materials]
     return Events(
         stop_at=int(sim._events_due()),
-        rebuild_stop=int(sim.rebuild_stop if sim.settings.reorder_every else 2**62),
+        rebuild_stop=int(sim.listing.rebuild_stop if sim.settings.reorder_every else NEVER),
         track=track,
         compliance=sim.model.compliance,
         gate=gate([f for _, f in sim._contact_end], density),
@@ -270,7 +268,12 @@ def rebuild_record(sim: Simulation) -> Rebuild:
     """The list check's and build's record (``records.Rebuild``) for the state now."""
     st = sim.settings
     return Rebuild(
-        float(st.skin), sim.x_build, sim.phi_build, st.bounds, sim.model.wall_rmax, *sim.wall_grid
+        float(st.skin),
+        sim.listing.x_build,
+        sim.listing.phi_build,
+        st.bounds,
+        sim.model.wall_rmax,
+        *sim.listing.wall_grid,
     )
 
 

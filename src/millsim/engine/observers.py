@@ -122,7 +122,13 @@ def elastic_energy_of(sim: Engine) -> float:
     """Normal elastic energy of the current contacts [J]."""
     s, m, c = sim.state, sim.model, sim.lists
     place_segments(
-        sim.time, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp, sim.seg_world
+        sim.time,
+        m.seg_local,
+        m.seg_wall,
+        m.wall_center,
+        m.wall_w,
+        m.wall_ramp,
+        sim.listing.seg_world,
     )
     P, L, M, _ = sim.force_args(s.x, s.v, s.w, s.a, s.al, sim.outputs.pstat[:0], pk=c.pk)
     return float(elastic_energy(P, L, M))

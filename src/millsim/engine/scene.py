@@ -344,6 +344,26 @@ class ContactLists:
                 setattr(self, name, bigger(getattr(self, name), wall_cap))
 
 
+NEVER = 2**62  # a step or rebuild count no run reaches
+
+
+@dataclass
+class Listing:
+    """The contact lists' build state: the positions ``x_build`` (N, 2) [m] and wall
+    angles ``phi_build`` (W,) [rad] at the last build, the wall segments in the world
+    ``seg_world`` (S, 4) [m] where they were last placed, the wall-segment grid
+    (``cells.wall_segment_grid``) of cell width ``grid_cell`` [m], the rebuild count at
+    which the store is next sorted, and the sorts so far."""
+
+    x_build: np.ndarray
+    phi_build: np.ndarray
+    seg_world: np.ndarray
+    wall_grid: tuple = ()
+    grid_cell: float = 0.0
+    rebuild_stop: int = NEVER
+    reorders: int = 0
+
+
 def new_outputs(n: int, n_walls: int, n_segments: int) -> Outputs:
     """Zeroed force-loop outputs (``records.Outputs``) for ``n`` particles, walls and
     segments."""

@@ -51,13 +51,12 @@ from millsim.engine.observers import (
 from millsim.engine.particle_set import kept_rows, new_particles, order_is_poor, touched_by_removal
 from millsim.engine.records import Samples
 from millsim.engine.sampling import row_width, sample_row
-from millsim.engine.scene import ContactLists, State, build, new_books, new_outputs
+from millsim.engine.scene import ContactLists, Listing, State, build, new_books, new_outputs
 from millsim.engine.setup import RunSettings, configure
 from millsim.engine.store import ended_by_removal, map_of, row_order
 from millsim.errors import SimulationError
 from millsim.scenario import Scenario
 
-NEVER = 2**62  # (a step or rebuild count no run reaches)
 POOR_ORDER = 0.05  # (of N: the median index distance of the pairs that sorts at the start)
 
 
@@ -103,19 +102,17 @@ class Simulation:
         m, n = self.model, len(self.state.radius)
         # start small (a dense 2D bed lists ~3 pairs per particle); overflow grows them
         self.lists = ContactLists.empty(n, 4 * n + 16, n // 4 + 16)
-        self.seg_world = np.zeros_like(m.seg_local)
+        self.listing = Listing(
+            self.state.x.copy(), np.zeros(len(m.wall_w)), np.zeros_like(m.seg_local)
+        )
         self.outputs = new_outputs(n, len(m.wall_w), len(m.seg_local))
         self.books = new_books(len(m.wall_w), len(m.seg_local), integ.N_STATS)
-        self.x_build = self.state.x.copy()  # positions and wall angles at the last build
-        self.phi_build = np.zeros(len(m.wall_w))
         self._make_wall_grid()
-        self.rebuild_stop = NEVER  # the rebuild count at which the store is sorted
         # mechanical energy (kinetic, gravitational, elastic) that changes of the set took
         # out, less what they put in [J] (breakage: the parent's contacts, spin energy,
         # fines, the growth of daughters); the mill's energy balance counts it as dissipated
         self.removed_energy = 0.0
         self.event_time_s = 0.0  # wall time spent handling the loop's events [s]
-        self.reorders = 0
         self.track_contacts = False  # book every ended contact's energy (State.damage)
         # who receives ended contacts (``on_contact_end``), what wakes at a step
         # (``add_trigger``, ``schedule``)
@@ -155,7 +152,7 @@ class Simulation:
         return (
             self.state.particles(x, v, w, dx, dth),
             c.record(pk, self._scratch.newk(len(c.nb_j))),
-            self.model.force_model(self.seg_world, self.settings.dt),
+            self.model.force_model(self.listing.seg_world, self.settings.dt),
             out,
         )
 
@@ -227,7 +224,7 @@ class Simulation:
             break
         if self.settings.reorder_every:
             rebuilds = int(self.books.stats[integ.S_REBUILDS])
-            self.rebuild_stop = rebuilds + self.settings.reorder_every
+            self.listing.rebuild_stop = rebuilds + self.settings.reorder_every
 
     def start(self) -> None:
         """Build the lists and the initial accelerations (once; ``advance`` and
@@ -370,7 +367,10 @@ class Simulation:
         for trig in list(self._triggers):
             if 0 <= trig.due_step() <= s.step:
                 trig.on_step(self)
-        if self.settings.reorder_every and self.books.stats[integ.S_REBUILDS] >= self.rebuild_stop:
+        if (
+            self.settings.reorder_every
+            and self.books.stats[integ.S_REBUILDS] >= self.listing.rebuild_stop
+        ):
             self.reorder(row_order(s.x, self.wall_grid_cell()))
 
     # ------------------------------------------------------------ the particle set
@@ -415,7 +415,7 @@ class Simulation:
         perm = np.asarray(perm, np.int64)
         if sorted(perm.tolist()) != list(range(self.n_particles)):
             raise ValueError("reorder: perm must be a permutation of 0..N-1")
-        self.reorders += 1
+        self.listing.reorders += 1
         return self._change(perm, None, rebuild=True)
 
     def resize(self, index: np.ndarray, radius: np.ndarray) -> None:
@@ -462,9 +462,11 @@ class Simulation:
         for name in State.PER_PARTICLE:
             old = getattr(s, name)[keep]
             setattr(s, name, np.concatenate([old, new[name]]) if new else old)
-        self.outputs, self.x_build = kept_rows(self.outputs, self.x_build, keep, new)
+        self.outputs, self.listing.x_build = kept_rows(
+            self.outputs, self.listing.x_build, keep, new
+        )
         c.pk = self._scratch.pair_constants(self, c)
-        if self.wall_grid_cell() > self._grid_cell:
+        if self.wall_grid_cell() > self.listing.grid_cell:
             self._make_wall_grid()
         if new or rebuild:
             self._build_now()
@@ -481,8 +483,10 @@ class Simulation:
 
     def _make_wall_grid(self) -> None:
         m = self.model
-        self._grid_cell = self.wall_grid_cell()
-        self.wall_grid = wall_segment_grid(m.seg_local, m.seg_wall, len(m.wall_w), self._grid_cell)
+        self.listing.grid_cell = self.wall_grid_cell()
+        self.listing.wall_grid = wall_segment_grid(
+            m.seg_local, m.seg_wall, len(m.wall_w), self.listing.grid_cell
+        )
 
     # ------------------------------------------------------------ samples
     def sample(self) -> dict[str, float]:

@@ -49,19 +49,25 @@ _PER_PARTICLE = {
     ("outputs", "pstat"),
     ("listing", "x_build"),
 }
+# scalars of the listing group's attributes: the listing's own, then the simulation's
 _SIM_SCALARS = {
     "reorders": int,
     "rebuild_stop": int,
     "removed_energy": float,
     "event_time_s": float,
 }
+_LISTING_SCALARS = ("reorders", "rebuild_stop")
+
+
+def _scalar_holder(sim: Engine, name: str) -> Any:
+    return sim.listing if name in _LISTING_SCALARS else sim
 
 
 def _record(sim: Engine, group: str) -> Any:
-    """The live record of ``group`` (the simulation itself for its listing and scalars)."""
-    return {"state": sim.state, "lists": sim.lists, "outputs": sim.outputs, "books": sim.books}.get(
-        group, sim
-    )
+    """The live record of ``group`` (``listing``: ``Listing``, which holds two of the
+    scalars too)."""
+    records = {"state": sim.state, "lists": sim.lists, "outputs": sim.outputs, "books": sim.books}
+    return records.get(group, sim.listing)
 
 
 # ------------------------------------------------------------------ plain data
@@ -188,7 +194,7 @@ def save(sim: Engine, path: Path, extra: dict, scenario_sha: str = "", run_id: s
         f["state"].attrs["step"] = s.step
         f["state"].attrs["next_id"] = s.next_id
         for name in _SIM_SCALARS:
-            f["listing"].attrs[name] = getattr(sim, name)
+            f["listing"].attrs[name] = getattr(_scalar_holder(sim, name), name)
         g = f.create_group("observers")
         for k, obs in enumerate(sim.observers):
             _put(g, str(k), obs)
@@ -478,7 +484,7 @@ def restore(sim: Engine, path: Path) -> dict:
     sim.books = sim.books._replace(**data["books"])
     sim.state.step, sim.state.next_id = data["step"], data["next_id"]
     for name, v in data["scalars"].items():
-        setattr(sim, name, v)
+        setattr(_scalar_holder(sim, name), name, v)
     for k, (obs, state) in enumerate(zip(sim.observers, data["observers"], strict=True)):
         _apply(obs, state, f"{path.name}: observers[{k}]")
     sim.restored()
