@@ -206,14 +206,14 @@ def test_newton_third_law_and_rotation_invariance(seed, n, angle):
 def test_wall_candidates_equal_brute_force(seed, n, skin, t, omega):
     """Segments binned in the wall's body frame give the same candidates as all segments."""
     from millsim.contact.cells import build_wall_list, wall_segment_grid
-    from millsim.contact.walls import place_segments, segment_distance2
+    from millsim.contact.walls import segment_distance2
 
     sim = scene_sim(seed, n, "mindlin", "constant", True, omega)
     s, m = sim.state, sim.model
     rng = np.random.default_rng(seed)
     s.x[:] += rng.normal(0, 0.02, s.x.shape)
     world = np.zeros_like(m.seg_local)
-    place_segments(t, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp, world)
+    m.place_walls(t, world)
     grid = wall_segment_grid(m.seg_local, m.seg_wall, len(m.wall_w), 2 * s.radius.max() + skin)
     cap = n * len(m.seg_local) + 1
     z = [np.zeros(n + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, N_HIST))]
@@ -238,14 +238,13 @@ def test_wall_candidates_keep_each_history_through_a_rebuild(seed, n, skin):
     """A wall-list rebuild carries each (particle, segment) history row to the
     candidate's new place and zeroes the rows of candidates new to the list."""
     from millsim.contact.cells import build_wall_list, wall_segment_grid
-    from millsim.contact.walls import place_segments
 
     sim = scene_sim(seed, n, "mindlin", "constant", True, 0.0)
     s, m = sim.state, sim.model
     rng = np.random.default_rng(seed)
     x = s.x + rng.normal(0, 0.02, s.x.shape)
     world = np.zeros_like(m.seg_local)
-    place_segments(0.0, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp, world)
+    m.place_walls(0.0, world)
     grid = wall_segment_grid(m.seg_local, m.seg_wall, len(m.wall_w), 2 * s.radius.max() + skin)
     cap = n * len(m.seg_local) + 1
     z = [np.zeros(n + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, N_HIST))]
@@ -393,7 +392,6 @@ def test_threaded_builds_equal_the_serial_ones(seed, n, ratio, skin, nt, tight):
         build_wall_list_parallel,
         wall_segment_grid,
     )
-    from millsim.contact.walls import place_segments
 
     x, r = random_scene(seed, n, ratio)
     x2 = x + np.random.default_rng(seed).normal(0.0, 0.2 * r.min(), x.shape)
@@ -440,7 +438,7 @@ def test_threaded_builds_equal_the_serial_ones(seed, n, ratio, skin, nt, tight):
     nw = sim.n_particles
     xw = s.x + np.random.default_rng(seed).normal(0, 0.02, s.x.shape)
     world = np.zeros_like(m.seg_local)
-    place_segments(0.3, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp, world)
+    m.place_walls(0.3, world)
     grid = wall_segment_grid(m.seg_local, m.seg_wall, len(m.wall_w), 2 * s.radius.max() + skin)
     wcap = nt * nw * len(m.seg_local) + 1  # (room for every candidate in each range's part)
 

@@ -7,7 +7,6 @@ import pytest
 
 import millsim
 from millsim import Material, Particle, Scenario, ScenarioError, Simulation, SimulationSettings
-from millsim.contact.walls import place_segments
 from millsim.mill.geometry import charge_radii, default_segments, shell_polygon
 from millsim.runner import run_simulation
 from millsim.scenario import check_polygon
@@ -126,15 +125,7 @@ def one_ball(phi):
 def touches_shell(sim):
     """Whether the ball overlaps a shell (not lifter) segment."""
     m = sim.model
-    place_segments(
-        sim.time,
-        m.seg_local,
-        m.seg_wall,
-        m.wall_center,
-        m.wall_w,
-        m.wall_ramp,
-        sim.listing.seg_world,
-    )
+    m.place_walls(sim.time, sim.listing.seg_world)
     segs = sim.listing.seg_world[sim.plugins["mill"].geometry.kinds == 0]
     p0, e = segs[:, :2], segs[:, 2:] - segs[:, :2]
     x = sim.state.x[0]

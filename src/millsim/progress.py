@@ -26,7 +26,7 @@ def _progress(*columns) -> Progress:
 
 
 class RunProgress:
-    """``progress(t, t_end, steps_per_s)`` of ``Simulation.run``: simulated time [s],
+    """``progress(t, t_end, steps_per_s)`` of ``runner.run_simulation``: simulated time [s],
     steps per second and the time left."""
 
     def __init__(self, label: str = "run"):

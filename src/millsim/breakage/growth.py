@@ -9,7 +9,6 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from millsim.contact.walls import place_segments
 from millsim.engine.observers import energies
 
 if TYPE_CHECKING:
@@ -59,15 +58,7 @@ def grow(obs: Growing, sim: Simulation) -> None:
     new_r, rows_all = [], []
     before = math.nan  # (the energy before the first step taken)
     r0 = s.radius.copy()
-    place_segments(
-        sim.time,
-        sim.model.seg_local,
-        sim.model.seg_wall,
-        sim.model.wall_center,
-        sim.model.wall_w,
-        sim.model.wall_ramp,
-        sim.listing.seg_world,
-    )
+    sim.model.place_walls(sim.time, sim.listing.seg_world)
     for members in groups:  # (each sees the clusters grown before it)
         rows = np.asarray([where[int(g["id"][k])] for k in members], np.int64)
         target = np.asarray([g["target"][k] for k in members])

@@ -41,7 +41,7 @@ import numpy as np
 from millsim.breakage.growth import GROWTH_STEP, grow
 from millsim.breakage.laws import LAWS, Stress, bond_energy, fragment_count
 from millsim.contact.forces import R_WALL, contact_energy
-from millsim.contact.walls import contact_point, place_segments
+from millsim.contact.walls import contact_point
 from millsim.engine.events import ContactEndFilter
 from millsim.io.jsonfile import UNDEFINED
 
@@ -298,15 +298,7 @@ class BreakageObserver:
                 e += contact_energy(m.pair, mat, int(s.mat[j]), float(over[q]), float(rstar))
         segs = c.wnb_s[c.wnb_start[i] : c.wnb_start[i + 1]]
         if len(segs):
-            place_segments(
-                sim.time,
-                m.seg_local,
-                m.seg_wall,
-                m.wall_center,
-                m.wall_w,
-                m.wall_ramp,
-                sim.listing.seg_world,
-            )
+            m.place_walls(sim.time, sim.listing.seg_world)
         for sg in segs.tolist():
             mw = int(m.wall_mat[m.seg_wall[sg]])
             for q in range(len(radius)):

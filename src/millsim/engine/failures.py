@@ -7,7 +7,6 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from millsim.contact.forces import D_OVERLAP, D_PAIR_I, D_PAIR_J, largest_overlap
-from millsim.contact.walls import place_segments
 from millsim.engine import integrators as integ
 
 if TYPE_CHECKING:
@@ -33,9 +32,7 @@ def failure_message(sim: Engine, status: int) -> str:
             f"walls at t = {t:.6g} s"
         )
     m, c, diag = sim.model, sim.lists, sim.outputs.diag
-    place_segments(
-        t, m.seg_local, m.seg_wall, m.wall_center, m.wall_w, m.wall_ramp, sim.listing.seg_world
-    )
+    m.place_walls(t, sim.listing.seg_world)
     _, i, j = largest_overlap(
         s.x, s.radius, c.nb_start, c.nb_j, c.wnb_start, c.wnb_s, sim.listing.seg_world, m.seg_next
     )

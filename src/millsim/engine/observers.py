@@ -19,7 +19,7 @@ from millsim.contact.forces import (
     R_WALL,
     elastic_energy,
 )
-from millsim.contact.walls import place_segments, wall_angle
+from millsim.contact.walls import wall_angle
 from millsim.engine.sampling import (
     ROW_ACC,
     ROW_CONTACTS,
@@ -121,14 +121,6 @@ class ContactObserver:
 def elastic_energy_of(sim: Engine) -> float:
     """Normal elastic energy of the current contacts [J]."""
     s, m, c = sim.state, sim.model, sim.lists
-    place_segments(
-        sim.time,
-        m.seg_local,
-        m.seg_wall,
-        m.wall_center,
-        m.wall_w,
-        m.wall_ramp,
-        sim.listing.seg_world,
-    )
+    m.place_walls(sim.time, sim.listing.seg_world)
     P, L, M, _ = sim.force_args(s.x, s.v, s.w, s.a, s.al, sim.outputs.pstat[:0], pk=c.pk)
     return float(elastic_energy(P, L, M))

@@ -18,6 +18,7 @@ import numpy as np
 from millsim.contact.forces import IMP_BINS, N_DIAG, N_PAIRK, n_rates
 from millsim.contact.models import N_HIST
 from millsim.contact.pairs import pair_table
+from millsim.contact.walls import place_segments
 from millsim.engine.records import (
     Accumulators,
     ForceModel,
@@ -52,6 +53,21 @@ class Model:
     v_reg: float
     eta_r: float
     compliance: np.ndarray  # (nm,) (1 - ν²)/E per material [1/Pa]
+
+    def place_walls(self, t: float, seg_world: np.ndarray) -> np.ndarray:
+        """The wall segments in the world at time ``t`` [s], written into ``seg_world``
+        (S, 4) [m] and returned (``walls.place_segments``: each wall turned by its angle
+        at t about its centre)."""
+        place_segments(
+            t,
+            self.seg_local,
+            self.seg_wall,
+            self.wall_center,
+            self.wall_w,
+            self.wall_ramp,
+            seg_world,
+        )
+        return seg_world
 
     def force_model(self, seg_world: np.ndarray, dt: float) -> ForceModel:
         """The force loop's ``ForceModel`` with the segments' world positions

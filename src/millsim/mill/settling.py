@@ -1,8 +1,9 @@
 """The mill's run: its shell, speed and settled charge (``MillRun``).
 
 The charge placed in the shell (``mill.geometry``) is settled under gravity with the
-mill at rest, by a Simulation of it (so this module sits above the engine, which
-takes ``MillRun.from_scenario`` as ``Simulation.mill_setup``); the settled state is
+mill at rest, by a Simulation of it (so this module sits above the engine, and the
+mill plug-in, ``mill.plugin``, hands ``MillRun.from_scenario``'s shell and charge to
+it); the settled state is
 cached on disk (``MILLSIM_CACHE``, default ~/.cache/millsim), keyed by everything that
 shapes it, so that runs at other speeds start from it.  docs/mill.md.
 """
