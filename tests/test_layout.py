@@ -137,6 +137,7 @@ LAYERS = {
     "breakage": 4,
     "runner": 5,
     "viz": 5,
+    "pbm": 5,
     "sweep": 6,
     "cli": 7,
 }
