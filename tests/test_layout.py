@@ -136,10 +136,10 @@ LAYERS = {
     "mill": 4,
     "breakage": 4,
     "runner": 5,
-    "viz": 5,
     "pbm": 5,
-    "sweep": 6,
-    "cli": 7,
+    "viz": 6,
+    "sweep": 7,
+    "cli": 8,
 }
 
 

@@ -106,3 +106,168 @@ def test_bad_feed_and_times_are_refused():
     ):
         with pytest.raises(ValueError, match=words):
             g.mass_fractions(feed, times)
+
+
+# ------------------------------------------------------------------ rates from events
+def synthetic_run(tmp_path):
+    """A run's results by hand: ore of ρ = 6000/π kg/m³ (m = 1000 d³), two 16 mm
+    particles at t = 0; at 0.5 s one breaks into four (each 1.024 g, class 2), at 1.5 s
+    one of those into three of 0.3 g (class 3) and 0.124 g of fines; frames at 0, 1,
+    2 s."""
+    from millsim.io.results import Frame, Results
+
+    def frame(t, masses):
+        m = np.asarray(masses, float)
+        n = len(m)
+        return Frame(
+            time=t,
+            ids=np.arange(n),
+            positions=np.zeros((n, 2)),
+            velocities=np.zeros((n, 2)),
+            spins=np.zeros(n),
+            angles=np.zeros(n),
+            radii=0.5 * np.cbrt(m / 1000.0),
+            materials=np.array(["ore"] * n, dtype=object),
+            wall_angles=np.zeros(0),
+            masses=m,
+        )
+
+    big, piece = 4.096e-3, 1.024e-3
+    frames = [
+        frame(0.0, [big, big]),
+        frame(1.0, [big] + [piece] * 4),
+        frame(2.0, [big] + [piece] * 3 + [0.3e-3] * 3),
+    ]
+    breakage = {
+        "time": np.array([0.5, 1.5]),
+        "parent_diameter_m": np.array([0.016, np.cbrt(piece / 1000.0)]),
+        "fines_kg": np.array([0.0, 0.124e-3]),
+        "daughter_start": np.array([0, 4, 7]),
+        "daughter_mass_kg": np.array([piece] * 4 + [0.3e-3] * 3),
+    }
+    scenario = {
+        "materials": [{"name": "ore", "density": 6000.0 / math.pi, "breakage": {"min_size": 0.004}}]
+    }
+    return Results(
+        path=tmp_path,
+        summary={"power_W": 2.0},
+        series={},
+        frames=frames,
+        material_names=["ore"],
+        walls={},
+        scenario=scenario,
+        collisions={},
+        wear={},
+        mill={},
+        breakage=breakage,
+    )
+
+
+def test_rates_and_breakage_function_of_a_run_by_hand(tmp_path):
+    """S_1 = 4.096 g broken / 10.24 g s exposure = 0.4 /s, S_2 = 1.024 g / 5.632 g s;
+    b_21 = 1, b_32 = 0.9/1.024, the sink 0.124/1.024; Garwood's interval of one event;
+    S^E = S H / P with H = 8.192 g and P = 2 W."""
+    from scipy import stats
+
+    from millsim.pbm.rates import fit
+
+    r = fit(synthetic_run(tmp_path))
+    np.testing.assert_allclose(r.sizes_m[:5], 0.016 / np.sqrt(2.0) ** np.arange(5), rtol=1e-8)
+    assert len(r.sizes_m) == 5  # (the sink's upper size is min_size, 4 mm)
+    assert r.rate_per_s[0] == pytest.approx(0.4, rel=1e-9)
+    assert r.rate_per_s[1] == pytest.approx(1.024 / 5.632, rel=1e-9)
+    assert list(r.events) == [1, 1, 0, 0, 0] and r.rate_per_s[2:].tolist() == [0, 0, 0]
+    assert r.b[1, 0] == pytest.approx(1.0) and r.b[2, 1] == pytest.approx(0.9 / 1.024)
+    assert r.b[4, 1] == pytest.approx(0.124 / 1.024)
+    np.testing.assert_allclose(r.b.sum(axis=0)[:2], 1.0, rtol=1e-12)
+    lo, hi = stats.chi2.ppf(0.025, 2) / 2, stats.chi2.ppf(0.975, 4) / 2
+    np.testing.assert_allclose(r.ci95_per_s[0], [0.4 * lo, 0.4 * hi], rtol=1e-9)
+    assert r.rate_t_per_kwh[0] == pytest.approx(0.4 * 3600 * 8.192e-3 / 2.0, rel=1e-9)
+    np.testing.assert_allclose(r.feed, [1.0, 0, 0, 0, 0])
+    assert r.austin is None  # (two classes with events: too few for four parameters)
+
+
+@pytest.fixture(scope="module")
+def crowd_run(tmp_path_factory):
+    """20 ore balls of 20 mm in a box without gravity for 0.1 s, frames every 5 ms
+    (tests/test_breakage_trust.py's crowd)."""
+    from test_breakage_trust import crowd
+
+    import millsim
+    from millsim.runner import run_simulation
+
+    out = tmp_path_factory.mktemp("crowd") / "run"
+    run_simulation(crowd(5e7, duration=0.1, frames=0.005), out=out)
+    return millsim.results.load(out)
+
+
+def test_the_fitted_balance_follows_the_runs_top_class_within_its_interval(crowd_run):
+    """Fitted on the first 50 ms, the top class's first-order decay exp(−S t) brackets
+    the run's own top-class mass at 50 ms between the ends of S's 95 % interval, and the
+    balance's masses add up to 1."""
+    from millsim.pbm.grind import predict
+    from millsim.pbm.rates import class_history, fit
+
+    r = fit(crowd_run, until_s=0.05)
+    assert r.events[0] >= 5 and np.all(np.abs(r.b.sum(axis=0)[r.rate_per_s > 0] - 1) < 1e-12)
+    times, masses = class_history(crowd_run, r)
+    k = int(np.argmin(np.abs(times - 0.05)))
+    left = masses[k, 0] / masses[0, 0]
+    t = times[k] - times[0]
+    lo, hi = r.ci95_per_s[0]
+    assert math.exp(-hi * t) <= left <= math.exp(-lo * t)
+    curve = predict(r, np.array([0.0, t, 0.2]))
+    np.testing.assert_allclose(curve["fractions"].sum(axis=1), 1.0, rtol=1e-12)
+    assert curve["p80_m"][0] > curve["p80_m"][-1] and curve["fines"][-1] >= curve["fines"][0]
+
+
+def test_millsim_grind_writes_its_tables_and_figures(crowd_run, tmp_path, capsys):
+    from millsim.cli import main
+
+    out = tmp_path / "grind"
+    assert (
+        main(
+            [
+                "grind",
+                str(crowd_run.path),
+                "--fit-until",
+                "0.05",
+                "--minutes",
+                "0.01",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    printed = capsys.readouterr().out
+    assert "P80" in printed and "fines" in printed and "events that left their class" in printed
+    for name in (
+        "grind.csv",
+        "rates.csv",
+        "breakage_function.csv",
+        "grind_psd.png",
+        "grind_rates.png",
+        "grind_top_class.png",
+    ):
+        assert (out / name).stat().st_size > 0, name
+    import pandas as pd
+
+    g = pd.read_csv(out / "grind.csv")
+    assert len(g) == 121 and g["time_min"].iloc[-1] == pytest.approx(0.01)
+    masses = g[[c for c in g.columns if c.startswith("m_")]].to_numpy()
+    np.testing.assert_allclose(masses.sum(axis=1), 1.0, rtol=1e-9)
+    rates = pd.read_csv(out / "rates.csv")
+    assert (rates["rate_ci95_low_per_min"] <= rates["rate_per_min"]).all()
+    assert (rates["rate_per_min"] <= rates["rate_ci95_high_per_min"] + 1e-12).all()
+
+
+def test_grind_refuses_a_run_without_breakage(tmp_path, capsys):
+    from helpers import box_example, run_dict
+
+    from millsim.cli import main
+
+    run = run_dict(box_example(duration=0.02), tmp_path)
+    assert main(["grind", str(run), "--out", str(tmp_path / "g")]) == 2
+    err = capsys.readouterr().err
+    assert "no breakage events" in err and not (tmp_path / "g").exists()

@@ -1,5 +1,5 @@
-"""Command line: ``millsim run | regimes | scan | sweep | compare | plot | animate |
-export-vtk | report``."""
+"""Command line: ``millsim run | regimes | scan | sweep | compare | grind | plot |
+animate | export-vtk | report``."""
 
 from __future__ import annotations
 
@@ -413,6 +413,46 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _grind(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from millsim.io.outdir import check_out_dir, make_out_dir
+    from millsim.pbm.grind import predict, write_tables
+    from millsim.pbm.rates import class_history, fit
+    from millsim.viz.grind import grind_figures
+
+    res = _load_frames(args.run)
+    if not res.breakage:
+        raise ScenarioError("RUN", args.run, "has no breakage events (/breakage): run an ore")
+    out = Path(args.out)
+    check_out_dir(out, "--out")
+    try:
+        rates = fit(res, until_s=args.fit_until)
+    except ValueError as exc:
+        raise ScenarioError("RUN", args.run, str(exc)) from None
+    times = np.linspace(0.0, 60.0 * args.minutes, 121)
+    curve = predict(rates, times)
+    t0, t1 = rates.span_s
+    run_t, run_m = class_history(res, rates)  # (the run's own, from the window's start)
+    measured = {"time_s": run_t - t0, "top": run_m[:, 0]}
+    make_out_dir(out, "--out")
+    paths = write_tables(rates, curve, out) + grind_figures(rates, curve, out, measured)
+    n_ev = int(rates.events.sum())
+    print(
+        f"fitted on {t1 - t0:.3g} s of {args.run} ({n_ev} events that left their class, "
+        f"{rates.material}, {len(rates.sizes_m)} classes from {rates.sizes_m[0] * 1e3:.3g} mm)"
+    )
+    for k in np.unique(np.linspace(0, len(times) - 1, 6).round().astype(int)):
+        p80 = curve["p80_m"][k]
+        sink = rates.sizes_m[-1] * 1e3
+        p80_text = f"{p80 * 1e3:.3g} mm" if np.isfinite(p80) else f"below {sink:.3g} mm"
+        print(
+            f"  {times[k] / 60.0:6.3g} min: P80 {p80_text}, fines {100 * curve['fines'][k]:.3g} %"
+        )
+    print("written: " + ", ".join(p.name for p in paths) + f" in {out}")
+    return 0
+
+
 def _speed_run_args(p: argparse.ArgumentParser, speeds: str, out: str) -> None:
     """Options shared by the commands that run one mill at several speeds."""
     p.add_argument(
@@ -475,6 +515,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("b", help="another run folder")
     p.add_argument("--out", help="also write the comparison as CSV")
     p.set_defaults(func=_compare)
+    p = sub.add_parser(
+        "grind", help="a breakage run's rates carried over minutes by a population balance"
+    )
+    p.add_argument("run", help="the folder of a run with breakage (millsim run --out)")
+    p.add_argument("--fit-until", type=_positive_float, help="fit on the run up to S seconds")
+    p.add_argument("--minutes", type=_positive_float, default=10.0, help="predict M minutes")
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=_grind)
     p = sub.add_parser("sweep", help="run a parameter study on Dask (local or a cluster)")
     p.add_argument("sweep", help="sweep file (TOML): base scenario, [grid], [[cases]], seeds")
     p.add_argument("--out", help="output folder (default results/<sweep name>)")

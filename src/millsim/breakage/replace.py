@@ -90,6 +90,7 @@ class BreakageObserver:
         self.fines_momentum = np.zeros(2)  # what the fines took away [kg m/s]
         self.events: dict[str, list[float]] = {k: [] for k in EVENT_FIELDS}
         self.daughter_ids: list[float] = []  # the events' daughters, one after the other
+        self.daughter_masses: list[float] = []  # and their masses [kg]
         # daughters growing to their radii: id, own radius, first radius, start, end [s]
         # (family: the event that made it; a family grows together)
         self.growing: dict[str, list[float]] = {
@@ -252,6 +253,7 @@ class BreakageObserver:
                 inertia=inertia,
             )
             self.daughter_ids.extend(float(q) for q in ids)
+            self.daughter_masses.extend(float(q) for q in mass[keep])
         self.removed_energy_J += sim.removed_energy - booked
         if k == 0:
             return
@@ -392,7 +394,8 @@ class BreakageObserver:
 
     def write_results(self, f: h5py.File, sim: Simulation) -> None:
         """results.h5's ``/breakage``: the events (EVENT_FIELDS), their daughters' ids
-        (``daughter_start`` into ``daughter_ids``) and the fines per material [kg]."""
+        (``daughter_start`` into ``daughter_ids`` and ``daughter_mass_kg``) and the fines
+        per material [kg]."""
         b = f.create_group("breakage")
         ev = self.events
         ints = ("parent_id", "parent_material", "daughters", "fines")
@@ -400,6 +403,7 @@ class BreakageObserver:
             b[key] = np.asarray(vals, np.int64 if key in ints else np.float64)
         b["daughter_start"] = np.concatenate([[0], np.cumsum(ev["daughters"])]).astype(np.int64)
         b["daughter_ids"] = np.asarray(self.daughter_ids, np.int64)
+        b["daughter_mass_kg"] = np.asarray(self.daughter_masses, np.float64)
         b["fines_kg_per_material"] = self.fines_kg
 
     def summary(self, sim: Simulation, status: str = "ok") -> dict:

@@ -1,0 +1,266 @@
+"""Breakage rates and the breakage function measured from a breakage run's events
+(docs/model.md §7): what a few seconds of DEM give a population balance.
+
+    rates = fit(millsim.results.load("results/ore"), until_s=5.0)
+    rates.rate_per_min, rates.ci95_per_min, rates.b, rates.austin
+
+Per size class i of the ore (√2 classes from its largest size down, the last the
+sink below the breakage's ``min_size``): the mass that breakage takes out of class i
+in the window (each event's parent, less its daughters that stay in the class), over
+the class's exposure ∫ m_i dt [kg s] (from the frames, trapezoids), is S_i [1/s].  Its
+95 % interval is the Poisson (Garwood) interval of the events' count, scaled by the
+mass an event takes out.  b_ij is where that mass went: each daughter by its size, the
+fines into the sink.  The energy-normalised rate S_i^E = S_i H / P [t/kWh]
+(Herbst & Fuerstenau 1980; H the ore's mass, P the mill's power, both of the slice)
+and, where at least five classes had events, Austin's S_i = a x^α / (1 + (x/μ)^Λ)
+fitted to them.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import integrate, optimize, stats
+
+from millsim.io.results import Results
+from millsim.pbm.batch import SQRT2, sqrt2_classes
+
+MIN_AUSTIN_CLASSES = 5  # Austin's law has four parameters: more classes than that
+
+
+@dataclass
+class Rates:
+    """A breakage run's rates by size class (SI units; per minute alongside)."""
+
+    sizes_m: np.ndarray  # (n,) upper sizes, coarsest first, the last the sink
+    rate_per_s: np.ndarray  # (n,) S_i (the sink's 0)
+    ci95_per_s: np.ndarray  # (n, 2) the 95 % interval of S_i
+    events: np.ndarray  # (n,) breakage events that took mass out of class i
+    exposure_kg_s: np.ndarray  # (n,) ∫ m_i dt over the window
+    broken_kg: np.ndarray  # (n,) mass taken out of class i
+    b: np.ndarray  # (n, n) b_ij, i > j: where class j's broken mass went
+    rate_t_per_kwh: np.ndarray  # (n,) S_i^E = S_i H / P
+    feed: np.ndarray  # (n,) the ore's mass fractions at the window's start
+    span_s: tuple[float, float]  # the window [s]
+    material: str
+    density: float  # the ore's [kg/m³]
+    min_size_m: float  # the breakage's: smaller daughters are fines
+    power_W: float
+    holdup_kg: float
+    austin: dict | None = None  # a [1/s], alpha, mu [m], lam; None: too few classes
+
+    @property
+    def rate_per_min(self) -> np.ndarray:
+        return 60.0 * self.rate_per_s
+
+    @property
+    def ci95_per_min(self) -> np.ndarray:
+        return 60.0 * self.ci95_per_s
+
+    def austin_rate(self, x: np.ndarray) -> np.ndarray:
+        """Austin's S(x) [1/s] at sizes ``x`` [m] (NaN without a fit)."""
+        x = np.asarray(x, float)
+        if self.austin is None:
+            return np.full(x.shape, np.nan)
+        a = self.austin
+        return a["a"] * x ** a["alpha"] / (1.0 + (x / a["mu"]) ** a["lam"])
+
+
+def _ore(res: Results) -> tuple[str, float, float]:
+    """(name, density [kg/m³], min_size [m]) of the run's breakable material (one)."""
+    mats = [m for m in res.scenario.get("materials", []) if m.get("breakage")]
+    if len(mats) != 1:
+        raise ValueError(
+            f"{res.path}: a run with one breakable material is needed, it has {len(mats)}"
+        )
+    m = mats[0]
+    return m["name"], float(m["density"]), float(m["breakage"].get("min_size", 0.002))
+
+
+def size_classes(top_m: float, min_size_m: float) -> np.ndarray:
+    """√2 classes from ``top_m`` (a hair above the largest size) down to the first upper
+    size at or below ``min_size_m``, the sink's (what breaks below min_size leaves the
+    run as fines)."""
+    # the sink is class k, the first with top / √2^k ≤ min_size (to 1e-6 of a class)
+    k = max(1, math.ceil(math.log(top_m / min_size_m) / math.log(SQRT2) - 1e-6))
+    return sqrt2_classes(top_m, k + 1)
+
+
+def class_of(sizes_m: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """The class index of each size ``d`` [m] (class i: sizes_m[i+1] ≤ d < sizes_m[i];
+    the sink below its upper size)."""
+    n = len(sizes_m)
+    k = np.searchsorted(-sizes_m, -np.asarray(d, float), side="right") - 1
+    return np.clip(k, 0, n - 1)
+
+
+def _class_masses(res: Results, sizes, name, rho, t0, t1):
+    """Times [s] and (frames, n) masses [kg] by class of the ore in the frames in
+    [t0, t1], the fines booked so far in the sink."""
+    ev = res.breakage
+    ev_t = np.asarray(ev.get("time", []), float)
+    fines = np.asarray(ev.get("fines_kg", []), float)
+    times, masses = [], []
+    for fr in res.frames:
+        if fr.time < t0 - 1e-12 or fr.time > t1 + 1e-12:
+            continue
+        mass, _ = fr.mass_and_damage({name: rho})
+        ore = fr.materials == name
+        d = np.cbrt(6.0 * mass[ore] / (math.pi * rho))
+        m = np.bincount(class_of(sizes, d), weights=mass[ore], minlength=len(sizes))
+        m[-1] += float(fines[ev_t <= fr.time].sum())
+        times.append(fr.time)
+        masses.append(m)
+    if len(times) < 2:
+        raise ValueError(
+            f"{res.path}: {len(times)} frame(s) in [{t0:g}, {t1:g}] s: at least two are "
+            "needed (a longer window or more frames, output.frame_interval)"
+        )
+    return np.asarray(times), np.asarray(masses)
+
+
+def _poisson_ci(count: np.ndarray) -> np.ndarray:
+    """Garwood's exact 95 % interval (n, 2) of Poisson counts."""
+    lo = np.where(count > 0, stats.chi2.ppf(0.025, 2 * count) / 2.0, 0.0)
+    hi = stats.chi2.ppf(0.975, 2 * count + 2) / 2.0
+    return np.column_stack([lo, hi])
+
+
+def _austin(sizes, rate, ci, events) -> dict | None:
+    """Austin's law fitted to the classes with events, in log rate, each weighted by its
+    interval; None with fewer than MIN_AUSTIN_CLASSES such classes or no convergence."""
+    ok = events > 0
+    if ok.sum() < MIN_AUSTIN_CLASSES:
+        return None
+    # the class's representative size: the geometric mean of its edges
+    x = sizes[ok] / math.sqrt(SQRT2)
+    y = np.log(rate[ok])
+    sigma = np.maximum(np.log(ci[ok, 1]) - np.log(np.maximum(ci[ok, 0], 1e-300)), 1e-6) / 3.92
+
+    def model(xx, log_a, alpha, log_mu, lam):
+        return log_a + alpha * np.log(xx) - np.log1p((xx / np.exp(log_mu)) ** lam)
+
+    p0 = (float(y.max() - np.log(x[np.argmax(y)])), 1.0, float(np.log(np.median(x))), 2.5)
+    try:
+        with warnings.catch_warnings():  # (its covariance is not used)
+            warnings.simplefilter("ignore", optimize.OptimizeWarning)
+            p, _ = optimize.curve_fit(
+                model,
+                x,
+                y,
+                p0=p0,
+                sigma=sigma,
+                bounds=(
+                    [-np.inf, 0.0, np.log(x.min() / 100), 0.5],
+                    [np.inf, 3.0, np.log(x.max() * 100), 8.0],
+                ),
+                maxfev=20000,
+            )
+    except (RuntimeError, ValueError):
+        return None
+    return {
+        "a": float(np.exp(p[0])),
+        "alpha": float(p[1]),
+        "mu": float(np.exp(p[2])),
+        "lam": float(p[3]),
+    }
+
+
+def fit(res: Results, until_s: float | None = None, from_s: float | None = None) -> Rates:
+    """The rates, breakage function and energy-normalised rates of the breakage run
+    ``res`` (``millsim.results.load``) over the window from ``from_s`` (default: the
+    first frame) to ``until_s`` (default: the last frame) [s].  A run without breakage,
+    without daughter masses (written before they were recorded) or with fewer than two
+    frames in the window raises ValueError."""
+    name, rho, min_size = _ore(res)
+    ev = res.breakage
+    if "daughter_mass_kg" not in ev:
+        raise ValueError(
+            f"{res.path}: its /breakage has no daughter_mass_kg (written by an older "
+            "millsim): rerun it"
+        )
+    frames_t = np.array([fr.time for fr in res.frames])
+    t_last = float(frames_t[-1]) if len(frames_t) else 0.0
+    t0 = float(frames_t[0]) if from_s is None and len(frames_t) else float(from_s or 0.0)
+    t1 = t_last if until_s is None else min(float(until_s), t_last)
+    first = res.frames[int(np.searchsorted(frames_t, t0 - 1e-12))]
+    mass0, _ = first.mass_and_damage({name: rho})
+    ore0 = first.materials == name
+    top = float(np.cbrt(6.0 * mass0[ore0].max() / (math.pi * rho))) * (1.0 + 1e-9)
+    sizes = size_classes(top, min_size)
+    n = len(sizes)
+    times, masses = _class_masses(res, sizes, name, rho, t0, t1)
+    exposure = integrate.trapezoid(masses, times, axis=0)
+    # the events in (t0, t1]: parent class, the mass out of it and where it went
+    ev_t = np.asarray(ev["time"], float)
+    sel = np.flatnonzero((ev_t > t0) & (ev_t <= t1))
+    start = np.asarray(ev["daughter_start"], np.int64)
+    dmass = np.asarray(ev["daughter_mass_kg"], float)
+    parent_d = np.asarray(ev["parent_diameter_m"], float)
+    fines = np.asarray(ev["fines_kg"], float)
+    count = np.zeros(n)
+    broken = np.zeros(n)
+    moved = np.zeros((n, n))  # moved[i, j]: kg from class j into class i
+    for k in sel.tolist():
+        j = int(class_of(sizes, parent_d[k : k + 1])[0])
+        if j == n - 1:
+            continue  # (a parent already in the sink: the population balance's sink)
+        md = dmass[start[k] : start[k + 1]]
+        dd = np.cbrt(6.0 * md / (math.pi * rho))
+        cls = class_of(sizes, dd)
+        out = md[cls != j]
+        if not len(out) and fines[k] <= 0:
+            continue  # (all its daughters stayed in its class: nothing left it)
+        count[j] += 1
+        broken[j] += float(out.sum()) + float(fines[k])
+        np.add.at(moved[:, j], cls[cls != j], out)
+        moved[n - 1, j] += float(fines[k])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rate = np.where(exposure > 0, broken / exposure, 0.0)
+        per_event = np.where(count > 0, broken / np.maximum(count, 1), 0.0)
+        b = np.where(broken[None, :] > 0, moved / np.maximum(broken[None, :], 1e-300), 0.0)
+    # an event of a class without any takes out about a particle at its mid size
+    typical = math.pi / 6.0 * rho * (sizes / math.sqrt(SQRT2)) ** 3
+    per_event = np.where(count > 0, per_event, typical)
+    ci = (
+        _poisson_ci(count)
+        * np.where(exposure > 0, per_event / np.maximum(exposure, 1e-300), 0.0)[:, None]
+    )
+    rate[-1] = 0.0
+    ci[-1] = 0.0
+    power = float(res.summary.get("power_W") or math.nan)
+    holdup = float(masses[0].sum())
+    rate_e = (
+        rate * 3600.0 * holdup / power
+        if power and math.isfinite(power) and power > 0
+        else np.full(n, np.nan)
+    )
+    feed = masses[0] / masses[0].sum()
+    return Rates(
+        sizes_m=sizes,
+        rate_per_s=rate,
+        ci95_per_s=ci,
+        events=count.astype(np.int64),
+        exposure_kg_s=exposure,
+        broken_kg=broken,
+        b=b,
+        rate_t_per_kwh=rate_e,
+        feed=feed,
+        span_s=(t0, t1),
+        material=name,
+        density=rho,
+        min_size_m=min_size,
+        power_W=power,
+        holdup_kg=holdup,
+        austin=_austin(sizes, rate, ci, count),
+    )
+
+
+def class_history(res: Results, rates: Rates) -> tuple[np.ndarray, np.ndarray]:
+    """The run's own ore by the classes of ``rates``: the frames' times [s] from the
+    window's start to the run's end, and (frames, n) masses [kg] (fines in the sink)."""
+    t_end = max(fr.time for fr in res.frames)
+    return _class_masses(res, rates.sizes_m, rates.material, rates.density, rates.span_s[0], t_end)
