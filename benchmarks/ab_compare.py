@@ -35,7 +35,10 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def snapshot(dest: Path, name: str, rev: str | None) -> None:
-    """Copy millsim (of ``rev``, or the working tree) to ``dest/name`` with its imports renamed."""
+    """Copy millsim (of ``rev``, or the working tree) to ``dest/name`` with its imports
+    renamed (kept if there already: ``--dest`` reuses a copy and its compiled kernels)."""
+    if (dest / name).is_dir():
+        return
     src = ROOT / "src" / "millsim"
     if rev is not None:
         tmp = Path(tempfile.mkdtemp())
@@ -95,8 +98,14 @@ def main() -> None:
     ap.add_argument("--integrator", default="velocity-verlet")
     ap.add_argument("--mill", action="store_true", help="the lab mill instead of the bed")
     ap.add_argument("--scene", help="a scenario file instead of the bed")
+    ap.add_argument(
+        "--dest",
+        help="keep the two copies here and reuse them (and their compiled kernels) in later "
+        "runs: the working tree's copy is then the one of the first run",
+    )
     args = ap.parse_args()
-    dest = Path(tempfile.mkdtemp())
+    dest = Path(args.dest) if args.dest else Path(tempfile.mkdtemp())
+    dest.mkdir(parents=True, exist_ok=True)
     snapshot(dest, "millsim_ref", args.rev)
     snapshot(dest, "millsim_new", None)
     sys.path.insert(0, str(dest))
