@@ -124,10 +124,12 @@ def main() -> None:
         ]
     steps = max(20, round(3e6 / args.n))
     rates: list[list[float]] = [[], []]
-    for _ in range(args.rounds):
-        for s, sim in enumerate(sims):
+    for r in range(args.rounds):
+        # the two take turns going first (ABBA): whatever favours the first of a pair
+        # (a cache warmed, a clock raised) then falls on each alike
+        for s in (0, 1) if r % 2 == 0 else (1, 0):
             t = time.perf_counter()
-            sim.advance(steps)
+            sims[s].advance(steps)
             rates[s].append(args.n * steps / (time.perf_counter() - t))
     ratios = [b / a for a, b in zip(*rates, strict=True)]
     for name, r in zip((args.rev, "working tree"), rates, strict=True):

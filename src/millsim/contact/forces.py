@@ -536,14 +536,21 @@ def range_start(nb_start, wnb_start, c, nt):
 
 
 @jit_inline
-def _pair_contacts(i0, i1, parts, L, M, O, sp, I, laws, flags, acc):
+def _pair_contacts(i0, i1, parts, L, M, O, sp, I, t_code, r_code, mode, acc):
     """``contact_range``'s pairs: rows i0 ≤ ir < i1 with their partners j > i, into ``O``
-    (a j ≥ ``sp.split`` into the spill arrays), then the bins of the contacts begun now;
-    ``laws``, ``flags`` and ``acc`` (slo, shi, ncont, worst, r_damp, r_tang, r_roll,
-    nimp) as ``contact_range`` makes them; returns ``acc`` updated."""
-    model_n, model_t, model_r = laws
-    sparse, stat, wr, verlet, rd = flags
+    (a j ≥ ``sp.split`` into the spill arrays); returns ``acc`` (slo, shi, ncont, worst,
+    r_damp, r_tang, r_roll, nimp) updated and the end of the contacts begun in ``newk``."""
+    specialised = t_code != GENERIC  # (a constant: LLVM keeps one branch of each below)
+    model_t = t_code if specialised else M.model_t
+    model_r = r_code if specialised else M.model_r
+    model_n = NORMAL_HERTZ if specialised else M.model_n
+    sparse = mode == MODE_SPARSE  # the rows in ``rows`` only
+    stat = mode == MODE_STAT or mode == MODE_CACHED or sparse  # the per-particle sums in pstat
+    wr = mode == MODE_CACHED or sparse  # store every contact's contribution
+    verlet = mode == MODE_VERLET  # (P as ``motion`` says)
+    rd = (I.rd and wr) or sparse  # and evaluate only what moved
     slo, shi, ncont, worst, r_damp, r_tang, r_roll, nimp = acc
+    # (each half forms its constants itself: through a tuple they were run-time values)
     split, sf, st, sc = sp.split, sp.force, sp.torque, sp.pstat
     moved, cache, rows = I.moved, I.cache, I.rows
     x, v, w, dx, dth = parts.x, parts.v, parts.w, parts.dx, parts.dth
@@ -551,11 +558,8 @@ def _pair_contacts(i0, i1, parts, L, M, O, sp, I, laws, flags, acc):
     nb_start, nb_j, hist, hist_t, pk, newk = L.nb_start, L.nb_j, L.hist, L.hist_t, L.pk, L.newk
     pair, dt = M.pair, M.dt
     force, torque, pstat, imp_pend = O.force, O.torque, O.pstat, O.imp_pend
-    # the pairs whose contact begins now, in newk[nb_start[i0]:nq] (each range of rows
-    # has its own part of it, so threads never share an entry)
-    nq = nb_start[i0]
+    nq = nb_start[i0]  # contacts begun now: newk[nb_start[i0]:nq] (a part per row range)
     usplit = np.uint64(split)  # (j < split with j unsigned and split signed compares as floats)
-    # ---------------------------------------------------------------- pairs
     # (unsigned rows, as the pairs below: no wraparound on the row's ~15 accesses)
     for ir in range(np.uint64(i0), np.uint64(i1)):
         i = np.uint64(rows[ir]) if sparse else ir
@@ -681,22 +685,25 @@ def _pair_contacts(i0, i1, parts, L, M, O, sp, I, laws, flags, acc):
         if stat:
             pstat[i, 0] += nci
             pstat[i, 1] += fsi
-    for q in range(nb_start[i0], nq):  # the impact energies ½ m* v_n² of contacts begun now
-        k = newk[q]
-        imp_pend[0, impact_bin(0.5 * pk[k, K_MSTAR] * hist_t[k, H_VIMP] ** 2)] += 1.0
-        nimp += 1.0
-    return slo, shi, ncont, worst, r_damp, r_tang, r_roll, nimp
+    return slo, shi, ncont, worst, r_damp, r_tang, r_roll, nimp, nq
 
 
 @jit_inline
-def _wall_contacts(i0, i1, t_eval, t0, parts, L, M, O, I, laws, flags, acc):
+def _wall_contacts(i0, i1, t_eval, t0, parts, L, M, O, I, t_code, r_code, mode, acc):
     """The wall half of ``contact_range``: the contacts of rows i0 ≤ ir < i1 with their
     listed wall segments (at ``t_eval``, the walls turned since ``t0``), added into
     ``O``: forces, moments on particle and wall, the walls' power, wear and impacts per
-    segment.  ``laws``, ``flags`` and ``acc`` (ncont, worst, r_damp, r_tang, r_roll,
-    nimp) as in ``_pair_contacts``; returns ``acc`` updated."""
-    model_n, model_t, model_r = laws
-    sparse, stat, wr, verlet, rd = flags
+    segment.  ``acc`` (ncont, worst, r_damp, r_tang, r_roll, nimp) as in
+    ``_pair_contacts``; returns it updated."""
+    specialised = t_code != GENERIC  # (a constant: LLVM keeps one branch of each below)
+    model_t = t_code if specialised else M.model_t
+    model_r = r_code if specialised else M.model_r
+    model_n = NORMAL_HERTZ if specialised else M.model_n
+    sparse = mode == MODE_SPARSE  # the rows in ``rows`` only
+    stat = mode == MODE_STAT or mode == MODE_CACHED or sparse  # the per-particle sums in pstat
+    wr = mode == MODE_CACHED or sparse  # store every contact's contribution
+    verlet = mode == MODE_VERLET  # (P as ``motion`` says)
+    rd = (I.rd and wr) or sparse  # and evaluate only what moved
     ncont, worst, r_damp, r_tang, r_roll, nimp = acc
     moved, wcache, rows = I.moved, I.wcache, I.rows
     x, v, w, dx, dth = parts.x, parts.v, parts.w, parts.dx, parts.dth
@@ -845,15 +852,8 @@ def contact_range(i0, i1, t_eval, t0, parts, L, M, O, sp, I, t_code, r_code, mod
     ``I.rows`` (int64; i0, i1 unused), incrementally as with ``rd``."""
     split, rows = sp.split, I.rows
     diag, rates = O.diag, O.rates
-    specialised = t_code != GENERIC  # (a constant: LLVM keeps one branch of each below)
-    model_t = t_code if specialised else M.model_t
-    model_r = r_code if specialised else M.model_r
-    model_n = NORMAL_HERTZ if specialised else M.model_n
-    sparse = mode == MODE_SPARSE  # the rows in ``rows`` only
-    stat = mode == MODE_STAT or mode == MODE_CACHED or sparse  # the per-particle sums in pstat
-    wr = mode == MODE_CACHED or sparse  # store every contact's contribution
-    verlet = mode == MODE_VERLET  # (P as ``motion`` says)
-    rd = (I.rd and wr) or sparse  # and evaluate only what moved
+    sparse = mode == MODE_SPARSE
+    wr = mode == MODE_CACHED or sparse
     if sparse:  # (the loops below run over ir in i0..i1, the row i = rows[ir])
         i0, i1 = np.int64(0), np.int64(rows.shape[0])
     slo = split
@@ -864,9 +864,7 @@ def contact_range(i0, i1, t_eval, t0, parts, L, M, O, sp, I, t_code, r_code, mod
     r_tang = 0.0
     r_roll = 0.0
     nimp = 1.0 if wr else 0.0  # (an incremental evaluation may take impacts back)
-    laws = (model_n, model_t, model_r)
-    flags = (sparse, stat, wr, verlet, rd)
-    slo, shi, ncont, worst, r_damp, r_tang, r_roll, nimp = _pair_contacts(
+    slo, shi, ncont, worst, r_damp, r_tang, r_roll, nimp, nq = _pair_contacts(
         i0,
         i1,
         parts,
@@ -875,10 +873,16 @@ def contact_range(i0, i1, t_eval, t0, parts, L, M, O, sp, I, t_code, r_code, mod
         O,
         sp,
         I,
-        laws,
-        flags,
+        t_code,
+        r_code,
+        mode,
         (slo, shi, ncont, worst, r_damp, r_tang, r_roll, nimp),
     )
+    nb_start, newk, pk, hist_t, imp_pend = L.nb_start, L.newk, L.pk, L.hist_t, O.imp_pend
+    for q in range(nb_start[i0], nq):  # the impact energies ½ m* v_n² of contacts begun now
+        k = newk[q]
+        imp_pend[0, impact_bin(0.5 * pk[k, K_MSTAR] * hist_t[k, H_VIMP] ** 2)] += 1.0
+        nimp += 1.0
     ncont, worst, r_damp, r_tang, r_roll, nimp = _wall_contacts(
         i0,
         i1,
@@ -889,8 +893,9 @@ def contact_range(i0, i1, t_eval, t0, parts, L, M, O, sp, I, t_code, r_code, mod
         M,
         O,
         I,
-        laws,
-        flags,
+        t_code,
+        r_code,
+        mode,
         (ncont, worst, r_damp, r_tang, r_roll, nimp),
     )
     rates[R_DAMP_N] += r_damp
