@@ -550,7 +550,7 @@ def _pair_contacts(i0, i1, parts, L, M, O, sp, I, t_code, r_code, mode, acc):
     verlet = mode == MODE_VERLET  # (P as ``motion`` says)
     rd = (I.rd and wr) or sparse  # and evaluate only what moved
     slo, shi, ncont, worst, r_damp, r_tang, r_roll, nimp = acc
-    # (each half forms its constants itself: through a tuple they were run-time values)
+    # (each half forms its constants from the compile-time codes, as the unsplit loop did)
     split, sf, st, sc = sp.split, sp.force, sp.torque, sp.pstat
     moved, cache, rows = I.moved, I.cache, I.rows
     x, v, w, dx, dth = parts.x, parts.v, parts.w, parts.dx, parts.dth
