@@ -109,6 +109,14 @@ def test_bad_feed_and_times_are_refused():
 
 
 # ------------------------------------------------------------------ rates from events
+class FrameList(list):
+    """Frames in memory with the reader's ``times`` (``io.results.Frames``)."""
+
+    @property
+    def times(self) -> np.ndarray:
+        return np.array([fr.time for fr in self])
+
+
 def synthetic_run(tmp_path):
     """A run's results by hand: ore of ρ = 6000/π kg/m³ (m = 1000 d³), two 16 mm
     particles at t = 0; at 0.5 s one breaks into four (each 1.024 g, class 2), at 1.5 s
@@ -133,11 +141,13 @@ def synthetic_run(tmp_path):
         )
 
     big, piece = 4.096e-3, 1.024e-3
-    frames = [
-        frame(0.0, [big, big]),
-        frame(1.0, [big] + [piece] * 4),
-        frame(2.0, [big] + [piece] * 3 + [0.3e-3] * 3),
-    ]
+    frames = FrameList(
+        [
+            frame(0.0, [big, big]),
+            frame(1.0, [big] + [piece] * 4),
+            frame(2.0, [big] + [piece] * 3 + [0.3e-3] * 3),
+        ]
+    )
     breakage = {
         "time": np.array([0.5, 1.5]),
         "parent_diameter_m": np.array([0.016, np.cbrt(piece / 1000.0)]),

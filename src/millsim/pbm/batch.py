@@ -113,7 +113,7 @@ def reid(
     return np.exp(-np.outer(t, s)) @ a.T
 
 
-def passing(upper_sizes_m: Sequence[float], fractions: np.ndarray) -> np.ndarray:
+def passing(fractions: np.ndarray) -> np.ndarray:
     """The cumulative mass fraction passing each class's upper size (finer than it):
     P(x_i) = Σ_{k≥i} m_k, the sink's upper size included; ``fractions`` (..., n)."""
     f = np.asarray(fractions, float)
@@ -127,7 +127,7 @@ def size_passing(upper_sizes_m: Sequence[float], fractions: np.ndarray, share: f
     if not 0.0 < share < 1.0:
         raise ValueError(f"share = {share}: a fraction in (0, 1)")
     x = np.log(np.asarray(upper_sizes_m, float))
-    p = passing(upper_sizes_m, fractions)
+    p = passing(fractions)
     flat = p.reshape(-1, p.shape[-1])
     out = np.full(len(flat), np.nan)
     for r, row in enumerate(flat):
@@ -155,4 +155,4 @@ def fraction_below(
     k = np.flatnonzero(np.isclose(x, size_m, rtol=1e-9))
     if not len(k):
         raise ValueError(f"size_m = {size_m} m is not a class's upper size ({x.tolist()})")
-    return passing(x, fractions)[..., int(k[0])]
+    return passing(fractions)[..., int(k[0])]

@@ -104,9 +104,9 @@ def _class_masses(res: Results, sizes, name, rho, t0, t1):
     ev_t = np.asarray(ev.get("time", []), float)
     fines = np.asarray(ev.get("fines_kg", []), float)
     times, masses = [], []
-    for fr in res.frames:
-        if fr.time < t0 - 1e-12 or fr.time > t1 + 1e-12:
-            continue
+    window = (res.frames.times >= t0 - 1e-12) & (res.frames.times <= t1 + 1e-12)
+    for k in np.flatnonzero(window).tolist():  # (only the window's frames are read)
+        fr = res.frames[k]
         mass, _ = fr.mass_and_damage({name: rho})
         ore = fr.materials == name
         d = np.cbrt(6.0 * mass[ore] / (math.pi * rho))
@@ -182,7 +182,7 @@ def fit(res: Results, until_s: float | None = None, from_s: float | None = None)
             f"{res.path}: its /breakage has no daughter_mass_kg (written by an older "
             "millsim): rerun it"
         )
-    frames_t = np.array([fr.time for fr in res.frames])
+    frames_t = np.asarray(res.frames.times, float)
     t_last = float(frames_t[-1]) if len(frames_t) else 0.0
     t0 = float(frames_t[0]) if from_s is None and len(frames_t) else float(from_s or 0.0)
     t1 = t_last if until_s is None else min(float(until_s), t_last)
@@ -262,5 +262,5 @@ def fit(res: Results, until_s: float | None = None, from_s: float | None = None)
 def class_history(res: Results, rates: Rates) -> tuple[np.ndarray, np.ndarray]:
     """The run's own ore by the classes of ``rates``: the frames' times [s] from the
     window's start to the run's end, and (frames, n) masses [kg] (fines in the sink)."""
-    t_end = max(fr.time for fr in res.frames)
+    t_end = float(np.max(res.frames.times))
     return _class_masses(res, rates.sizes_m, rates.material, rates.density, rates.span_s[0], t_end)

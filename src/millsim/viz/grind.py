@@ -30,7 +30,7 @@ def grind_figures(
     for k in np.unique(np.linspace(0, len(t) - 1, 6).round().astype(int)):
         ax.semilogx(
             sizes_mm,
-            passing(rates.sizes_m, curve["fractions"][k]),
+            passing(curve["fractions"][k]),
             "o-",
             ms=3,
             label=f"{t[k] / 60.0:.3g} min",
