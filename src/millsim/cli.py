@@ -418,7 +418,8 @@ def _grind(args: argparse.Namespace) -> int:
 
     from millsim.io.outdir import check_out_dir, make_out_dir
     from millsim.pbm.grind import predict, write_tables
-    from millsim.pbm.rates import class_history, fit
+    from millsim.pbm.rates import class_history
+    from millsim.pbm.spectra import fit_route
     from millsim.viz.grind import grind_figures
 
     res = _load_frames(args.run)
@@ -427,7 +428,7 @@ def _grind(args: argparse.Namespace) -> int:
     out = Path(args.out)
     check_out_dir(out, "--out")
     try:
-        rates = fit(res, until_s=args.fit_until)
+        rates = fit_route(res, args.route, until_s=args.fit_until)
     except ValueError as exc:
         raise ScenarioError("RUN", args.run, str(exc)) from None
     times = np.linspace(0.0, 60.0 * args.minutes, 121)
@@ -438,8 +439,13 @@ def _grind(args: argparse.Namespace) -> int:
     make_out_dir(out, "--out")
     paths = write_tables(rates, curve, out) + grind_figures(rates, curve, out, measured)
     n_ev = int(rates.events.sum())
+    what = (
+        "events that left their class"
+        if rates.route == "events"
+        else "stresses that could break a particle"
+    )
     print(
-        f"fitted on {t1 - t0:.3g} s of {args.run} ({n_ev} events that left their class, "
+        f"fitted on {t1 - t0:.3g} s of {args.run} by its {rates.route} ({n_ev} {what}, "
         f"{rates.material}, {len(rates.sizes_m)} classes from {rates.sizes_m[0] * 1e3:.3g} mm)"
     )
     for k in np.unique(np.linspace(0, len(times) - 1, 6).round().astype(int)):
@@ -521,6 +527,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("run", help="the folder of a run with breakage (millsim run --out)")
     p.add_argument("--fit-until", type=_positive_float, help="fit on the run up to S seconds")
     p.add_argument("--minutes", type=_positive_float, default=10.0, help="predict M minutes")
+    p.add_argument(
+        "--route",
+        choices=("events", "spectra"),
+        default="events",
+        help="rates from the breakage events (default) or from the recorded stresses",
+    )
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_grind)
     p = sub.add_parser("sweep", help="run a parameter study on Dask (local or a cluster)")

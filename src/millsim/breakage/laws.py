@@ -105,6 +105,31 @@ def tavares_strength(spec: Breakage, d: float, rng: np.random.Generator) -> floa
     return star * e_max / (e_max + star)
 
 
+def tavares_strengths(
+    spec: Breakage, d: np.ndarray, rng: np.random.Generator, draws: int
+) -> np.ndarray:
+    """``tavares_strength`` for many particles at once: (len(d), draws) fracture
+    energies [J/kg] of particles of sizes ``d`` [m] (the replay of ``pbm.spectra``)."""
+    e50 = tavares_e50(spec, np.asarray(d, float))[:, None]
+    e_max = spec.e_max_ratio * e50
+    star = e50 * np.exp(spec.sigma * rng.standard_normal((len(e50), draws)))
+    return star * e_max / (e_max + star)
+
+
+def tavares_damages(spec: Breakage, ratio: np.ndarray) -> np.ndarray:
+    """``tavares_damage`` of arrays of e_k/e_m at once (the same bisection, elementwise;
+    the scalar one stays scalar: it runs at every ended contact of a tavares run)."""
+    g = spec.gamma
+    r = np.clip(np.asarray(ratio, float), 0.0, 1.0)
+    lo, hi = np.zeros_like(r), np.ones_like(r)
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        below = mid - (2.0 * g / (5.0 - 2.0 * g + 5.0 * mid) * r) ** (2.0 * g / 5.0) < 0.0
+        lo = np.where(below, mid, lo)
+        hi = np.where(below, hi, mid)
+    return np.minimum(0.5 * (lo + hi), 1.0 - 1e-12)
+
+
 def tavares_damage(spec: Breakage, e_k: float, e_m: float) -> float:
     """D in [0, 1) of an impact of specific energy e_k below the strength e_m: the root of
     D = [2γ/(5 − 2γ + 5D) · e_k/e_m]^{2γ/5} (Tavares 2009), by bisection: the right

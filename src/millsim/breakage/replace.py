@@ -69,6 +69,7 @@ EVENT_FIELDS = (
     "t10",
     "event_energy_J_per_kg",
 )
+STRESS_FIELDS = ("time", "particle_id", "energy_J_per_kg", "size_m", "mass_kg")
 
 
 class BreakageObserver:
@@ -91,6 +92,9 @@ class BreakageObserver:
         self.events: dict[str, list[float]] = {k: [] for k in EVENT_FIELDS}
         self.daughter_ids: list[float] = []  # the events' daughters, one after the other
         self.daughter_masses: list[float] = []  # and their masses [kg]
+        # every ended contact a law decided on, where the material records them
+        # (``record_stresses``): the spectra route's data (``pbm.spectra``)
+        self.stresses: dict[str, list[float]] = {k: [] for k in STRESS_FIELDS}
         # daughters growing to their radii: id, own radius, first radius, start, end [s]
         # (family: the event that made it; a family grows together)
         self.growing: dict[str, list[float]] = {
@@ -154,6 +158,13 @@ class BreakageObserver:
             spec = self.spec(sim, int(s.mat[i]))
             e_k = float(ended["energy_J"][r]) / s.mass[i]
             stress = Stress(e_k, self.size(sim, i), s.damage[i], s.mass[i], s.strength[i])
+            if spec.records:
+                for key, v in zip(
+                    STRESS_FIELDS, (sim.time, pid, e_k, stress.size, stress.mass), strict=True
+                ):
+                    self.stresses[key].append(float(v))
+            if not spec.breaks:
+                continue
             breaks, s.strength[i] = LAWS[spec.model].decide(spec, stress, rng)
             if breaks:
                 parents[pid] = e_k
@@ -405,6 +416,8 @@ class BreakageObserver:
         b["daughter_ids"] = np.asarray(self.daughter_ids, np.int64)
         b["daughter_mass_kg"] = np.asarray(self.daughter_masses, np.float64)
         b["fines_kg_per_material"] = self.fines_kg
+        for key, vals in self.stresses.items():  # (empty unless record_stresses)
+            b["stress_" + key] = np.asarray(vals, np.int64 if key == "particle_id" else float)
 
     def summary(self, sim: Simulation, status: str = "ok") -> dict:
         """The ore's books: events, sizes, masses and energies per tonne of feed

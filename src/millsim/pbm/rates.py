@@ -38,7 +38,8 @@ class Rates:
     sizes_m: np.ndarray  # (n,) upper sizes, coarsest first, the last the sink
     rate_per_s: np.ndarray  # (n,) S_i (the sink's 0)
     ci95_per_s: np.ndarray  # (n, 2) the 95 % interval of S_i
-    events: np.ndarray  # (n,) breakage events that took mass out of class i
+    events: np.ndarray  # (n,) events: breakage events that took mass out of class i;
+    # spectra: the recorded stresses of class i with a breakage probability above 0
     exposure_kg_s: np.ndarray  # (n,) ∫ m_i dt over the window
     broken_kg: np.ndarray  # (n,) mass taken out of class i
     b: np.ndarray  # (n, n) b_ij, i > j: where class j's broken mass went
@@ -51,6 +52,7 @@ class Rates:
     power_W: float
     holdup_kg: float
     austin: dict | None = None  # a [1/s], alpha, mu [m], lam; None: too few classes
+    route: str = "events"  # how S_i was measured: "events" or "spectra"
 
     @property
     def rate_per_min(self) -> np.ndarray:
@@ -169,31 +171,110 @@ def _austin(sizes, rate, ci, events) -> dict | None:
     }
 
 
+@dataclass(frozen=True)
+class Window:
+    """A run's ore over a fitting window: its material, the √2 classes from its largest
+    particle at the window's start, and the frames' class masses (``class_masses``)."""
+
+    material: str
+    density: float
+    min_size_m: float
+    sizes_m: np.ndarray
+    times_s: np.ndarray
+    masses_kg: np.ndarray
+    span_s: tuple[float, float]
+
+    @property
+    def exposure_kg_s(self) -> np.ndarray:
+        """∫ m_i dt over the window [kg s] (trapezoids between the frames)."""
+        return integrate.trapezoid(self.masses_kg, self.times_s, axis=0)
+
+
+def window(res: Results, until_s: float | None = None, from_s: float | None = None) -> Window:
+    """The ore of ``res`` from ``from_s`` (default: the first frame) to ``until_s``
+    (default: the last) [s]; ValueError with fewer than two frames in it."""
+    name, rho, min_size = _ore(res)
+    frames_t = np.asarray(res.frames.times, float)
+    t_last = float(frames_t[-1]) if len(frames_t) else 0.0
+    t0 = float(frames_t[0]) if from_s is None and len(frames_t) else float(from_s or 0.0)
+    t1 = t_last if until_s is None else min(float(until_s), t_last)
+    first = res.frames[min(int(np.searchsorted(frames_t, t0 - 1e-12)), len(frames_t) - 1)]
+    mass0, _ = first.mass_and_damage({name: rho})
+    ore0 = first.materials == name
+    if not ore0.any():
+        raise ValueError(f"{res.path}: no {name} particles at {first.time:g} s")
+    top = float(np.cbrt(6.0 * mass0[ore0].max() / (math.pi * rho))) * (1.0 + 1e-9)
+    sizes = size_classes(top, min_size)
+    times, masses = _class_masses(res, sizes, name, rho, t0, t1)
+    return Window(name, rho, min_size, sizes, times, masses, (t0, t1))
+
+
+def rates_record(
+    res: Results,
+    w: Window,
+    rate: np.ndarray,
+    ci: np.ndarray,
+    count: np.ndarray,
+    broken: np.ndarray,
+    b: np.ndarray,
+    route: str,
+) -> Rates:
+    """The ``Rates`` of window ``w`` with its measured S_i [1/s], their intervals, counts,
+    broken masses and b_ij: the sink's rate set to 0, S_i^E from the run's power and the
+    ore's hold-up, Austin's fit where enough classes have events."""
+    rate, ci = rate.copy(), ci.copy()
+    rate[-1] = 0.0
+    ci[-1] = 0.0
+    power = float(res.summary.get("power_W") or math.nan)
+    holdup = float(w.masses_kg[0].sum())
+    rate_e = (
+        rate * 3600.0 * holdup / power
+        if power and math.isfinite(power) and power > 0
+        else np.full(len(rate), np.nan)
+    )
+    return Rates(
+        sizes_m=w.sizes_m,
+        rate_per_s=rate,
+        ci95_per_s=ci,
+        events=np.asarray(count).astype(np.int64),
+        exposure_kg_s=w.exposure_kg_s,
+        broken_kg=broken,
+        b=b,
+        rate_t_per_kwh=rate_e,
+        feed=w.masses_kg[0] / w.masses_kg[0].sum(),
+        span_s=w.span_s,
+        material=w.material,
+        density=w.density,
+        min_size_m=w.min_size_m,
+        power_W=power,
+        holdup_kg=holdup,
+        austin=_austin(w.sizes_m, rate, ci, count),
+        route=route,
+    )
+
+
 def fit(res: Results, until_s: float | None = None, from_s: float | None = None) -> Rates:
     """The rates, breakage function and energy-normalised rates of the breakage run
     ``res`` (``millsim.results.load``) over the window from ``from_s`` (default: the
-    first frame) to ``until_s`` (default: the last frame) [s].  A run without breakage,
-    without daughter masses (written before they were recorded) or with fewer than two
-    frames in the window raises ValueError."""
-    name, rho, min_size = _ore(res)
+    first frame) to ``until_s`` (default: the last frame) [s], from its breakage events.
+    A run without breakage, without daughter masses (written before they were recorded)
+    or with fewer than two frames in the window raises ValueError."""
     ev = res.breakage
     if "daughter_mass_kg" not in ev:
         raise ValueError(
             f"{res.path}: its /breakage has no daughter_mass_kg (written by an older "
             "millsim): rerun it"
         )
-    frames_t = np.asarray(res.frames.times, float)
-    t_last = float(frames_t[-1]) if len(frames_t) else 0.0
-    t0 = float(frames_t[0]) if from_s is None and len(frames_t) else float(from_s or 0.0)
-    t1 = t_last if until_s is None else min(float(until_s), t_last)
-    first = res.frames[int(np.searchsorted(frames_t, t0 - 1e-12))]
-    mass0, _ = first.mass_and_damage({name: rho})
-    ore0 = first.materials == name
-    top = float(np.cbrt(6.0 * mass0[ore0].max() / (math.pi * rho))) * (1.0 + 1e-9)
-    sizes = size_classes(top, min_size)
-    n = len(sizes)
-    times, masses = _class_masses(res, sizes, name, rho, t0, t1)
-    exposure = integrate.trapezoid(masses, times, axis=0)
+    w = window(res, until_s, from_s)
+    mat = next(m for m in res.scenario["materials"] if m["name"] == w.material)
+    if not mat["breakage"].get("breaks", True):
+        raise ValueError(
+            f"{res.path}: its ore does not break (breaks = false): its rates come from "
+            "its stresses (the spectra route)"
+        )
+    sizes, rho = w.sizes_m, w.density
+    (t0, t1), n = w.span_s, len(sizes)
+    exposure = w.exposure_kg_s
     # the events in (t0, t1]: parent class, the mass out of it and where it went
     ev_t = np.asarray(ev["time"], float)
     sel = np.flatnonzero((ev_t > t0) & (ev_t <= t1))
@@ -229,34 +310,7 @@ def fit(res: Results, until_s: float | None = None, from_s: float | None = None)
         _poisson_ci(count)
         * np.where(exposure > 0, per_event / np.maximum(exposure, 1e-300), 0.0)[:, None]
     )
-    rate[-1] = 0.0
-    ci[-1] = 0.0
-    power = float(res.summary.get("power_W") or math.nan)
-    holdup = float(masses[0].sum())
-    rate_e = (
-        rate * 3600.0 * holdup / power
-        if power and math.isfinite(power) and power > 0
-        else np.full(n, np.nan)
-    )
-    feed = masses[0] / masses[0].sum()
-    return Rates(
-        sizes_m=sizes,
-        rate_per_s=rate,
-        ci95_per_s=ci,
-        events=count.astype(np.int64),
-        exposure_kg_s=exposure,
-        broken_kg=broken,
-        b=b,
-        rate_t_per_kwh=rate_e,
-        feed=feed,
-        span_s=(t0, t1),
-        material=name,
-        density=rho,
-        min_size_m=min_size,
-        power_W=power,
-        holdup_kg=holdup,
-        austin=_austin(sizes, rate, ci, count),
-    )
+    return rates_record(res, w, rate, ci, count, broken, b, "events")
 
 
 def class_history(res: Results, rates: Rates) -> tuple[np.ndarray, np.ndarray]:

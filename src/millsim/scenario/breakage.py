@@ -64,6 +64,12 @@ class Breakage:
     D = [2γ/(5 − 2γ + 5D) · E_k/E_m]^{2γ/5} (``gamma`` γ); the progeny passes
     t10 = ``t10_a`` (1 − exp(−``t10_b`` E_k/E50)) at a tenth of the parent's size.
 
+    ``breaks`` (default true): false keeps the particles whole, so that a run measures
+    the stresses the ore takes without changing it; ``record_stresses`` (always where
+    ``breaks`` is false) records every ended contact the law decides on (time, particle,
+    specific energy, size, mass) in results.h5, the collision spectra from which
+    ``millsim grind --route spectra`` computes the rates.
+
     ``bond_work_index`` Wi [kWh/t] (optional, any model): the run's summary gives Bond's
     energy for its own reduction, W = 10 Wi (1/√P80 − 1/√F80), sizes in µm, beside
     the simulated one.
@@ -92,3 +98,11 @@ class Breakage:
     f_mat: float | None = None
     x_w_min: float | None = None
     bond_work_index: float | None = None
+    breaks: bool = True
+    record_stresses: bool = False
+
+    @property
+    def records(self) -> bool:
+        """Whether its stresses are recorded: asked for, or an ore that does not break
+        (whose run is for them)."""
+        return self.record_stresses or not self.breaks

@@ -464,6 +464,12 @@ def _material(d: dict, path: str) -> Material:
     )
 
 
+def read_breakage(d: Any, path: str = "breakage") -> Breakage:
+    """A ``[materials.breakage]`` table checked as a scenario's (ScenarioError naming
+    ``path``'s key where it is not)."""
+    return _breakage(d, path)
+
+
 def _breakage(d: Any, path: str) -> Breakage:
     if not isinstance(d, dict):
         raise ScenarioError(path, d, "must be a table of breakage parameters")
@@ -503,9 +509,15 @@ def _breakage(d: Any, path: str) -> Breakage:
     def num(key: str, **kw: Any) -> float | None:
         return _number(d, key, path, **kw) if key in own else None
 
-    inherit = d.get("inherit_damage", dflt("inherit_damage"))
-    if not isinstance(inherit, bool):
-        raise ScenarioError(_join(path, "inherit_damage"), inherit, "must be true or false")
+    flags = {}
+    for key, default in (
+        ("inherit_damage", dflt("inherit_damage")),
+        ("breaks", True),
+        ("record_stresses", False),
+    ):
+        flags[key] = d.get(key, default)
+        if not isinstance(flags[key], bool):
+            raise ScenarioError(_join(path, key), flags[key], "must be true or false")
     return Breakage(
         model=model,
         energy=_choice(d, "energy", path, ENERGY_UNITS, dflt("energy")),
@@ -528,7 +540,7 @@ def _breakage(d: Any, path: str) -> Breakage:
         fragments_max=fmax,
         min_size=_number(d, "min_size", path, dflt("min_size"), lo=2 * RADIUS[0], hi=2 * RADIUS[1]),
         split=_choice(d, "split", path, SPLITS, dflt("split")),
-        inherit_damage=inherit,
+        **flags,
         growth_speed=_number(
             d,
             "growth_speed",
