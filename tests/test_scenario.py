@@ -333,6 +333,8 @@ def _doc_value(text: str):
         return lead.strip('"')
     if lead in ("true", "false"):
         return lead == "true"
+    if lead == "[]":
+        return []
     if lead.startswith("["):
         return [float(v.replace("−", "-")) for v in lead.strip("[]").split(",")]
     try:
@@ -356,7 +358,9 @@ def test_docs_scenario_tables_state_the_code_defaults():
                 continue
             assert f.name in rows, f"{name}.{f.name} is not in docs/scenario.md"
             stated = _doc_value(rows[f.name])
-            if f.default is dataclasses.MISSING:
+            if f.default_factory is not dataclasses.MISSING:
+                assert _plain(stated) == _plain(f.default_factory()), (name, f.name)
+            elif f.default is dataclasses.MISSING:
                 assert stated == "*required*", (name, f.name, rows[f.name])
             elif f.default is None:
                 assert stated in (None,), (name, f.name, rows[f.name])

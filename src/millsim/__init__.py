@@ -5,6 +5,7 @@ from millsim.breakage.plugin import BreakagePlugin
 from millsim.engine import plugins
 from millsim.engine.simulation import Simulation
 from millsim.errors import MillsimError, ScenarioError, SimulationError
+from millsim.mill.collisions import CollisionsPlugin
 from millsim.mill.plugin import MillPlugin
 from millsim.runner import run
 from millsim.scenario import (
@@ -27,6 +28,7 @@ from millsim.version import __version__
 # imports none of them, and they reach it only through its plug-in API
 plugins.register(MillPlugin())
 plugins.register(BreakagePlugin())
+plugins.register(CollisionsPlugin())
 
 __all__ = [
     "Charge",

@@ -459,6 +459,57 @@ def _grind(args: argparse.Namespace) -> int:
     return 0
 
 
+def _seed_list(text: str) -> list[int]:
+    try:
+        seeds = [int(t) for t in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: a comma list of integers, 1,2,3") from None
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"{text!r}: distinct integers ≥ 0")
+    return seeds
+
+
+def _bond(args: argparse.Namespace) -> int:
+    from millsim.io.outdir import check_out_dir
+    from millsim.sweep.bond import read_ore, run_bond
+
+    read_ore(args.ore)  # (refused before anything runs)
+    out = Path(args.out)
+    check_out_dir(out, "--out")
+    r = run_bond(
+        args.ore,
+        out,
+        screen_m=args.screen,
+        duration=args.duration,
+        seeds=args.seeds,
+        softening=args.softening,
+        workers=args.workers,
+        feed_slope=args.feed_slope,
+        progress=not args.quiet,
+    )
+    wi, sd = r["work_index_kWh_per_t"], r["work_index_sd"]
+    spread = f" ± {sd:.3g} (sd of {len(r['seeds'])} seeds)" if sd is not None else ""
+    if wi is None:
+        print(
+            f"no Bond work index: {r['undefined']['work_index_kWh_per_t']}; the last "
+            f"cycle's Gbp, {r['gbp_g_per_rev']:.3g} g/rev, gives "
+            f"{r['work_index_at_last_cycle'] or math.inf:.3g} kWh/t"
+        )
+    else:
+        print(
+            f"Bond work index {wi:.3g}{spread} kWh/t at P100 {args.screen * 1e6:.0f} µm: "
+            f"Gbp {r['gbp_g_per_rev']:.3g} g/rev, F80 {r['f80_m'] * 1e6:.0f} µm, "
+            f"P80 {r['p80_m'] * 1e6:.0f} µm"
+        )
+    if r["given_work_index_kWh_per_t"] and r["ratio_to_given"] is not None:
+        print(
+            f"  the ore's own (bond_work_index): {r['given_work_index_kWh_per_t']:.3g} kWh/t, "
+            f"ratio {r['ratio_to_given']:.3g}"
+        )
+    print(f"written: bond.json, bond.csv, cycles.csv, rates.csv and dem/ in {out}")
+    return 0
+
+
 def _speed_run_args(p: argparse.ArgumentParser, speeds: str, out: str) -> None:
     """Options shared by the commands that run one mill at several speeds."""
     p.add_argument(
@@ -535,6 +586,25 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_grind)
+    p = sub.add_parser("bond", help="the virtual Bond ball-mill grindability test of an ore")
+    p.add_argument("ore", help="a TOML file with the ore's [[materials]] and its breakage law")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument(
+        "--screen", type=_positive_float, default=150e-6, help="the test screen P100 [m]"
+    )
+    p.add_argument(
+        "--duration", type=_positive_float, default=5.0, help="simulated seconds of the mill"
+    )
+    p.add_argument("--seeds", type=_seed_list, default=[1], help="comma list (replicas)")
+    p.add_argument(
+        "--softening", type=_positive_float, default=1.0, help="factor on steel's modulus"
+    )
+    p.add_argument(
+        "--feed-slope", type=_positive_float, default=0.5, help="the feed's (x/top)^slope"
+    )
+    p.add_argument("--workers", type=_positive_int, help="Dask workers (default: the cores)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_bond)
     p = sub.add_parser("sweep", help="run a parameter study on Dask (local or a cluster)")
     p.add_argument("sweep", help="sweep file (TOML): base scenario, [grid], [[cases]], seeds")
     p.add_argument("--out", help="output folder (default results/<sweep name>)")

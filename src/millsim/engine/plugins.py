@@ -52,10 +52,12 @@ def register(plugin: Plugin) -> None:
 
 def needed(scn: Scenario) -> list[str]:
     """The plug-ins the features of ``scn`` need: ``mill`` for a [mill], ``breakage`` for
-    a breakable material."""
+    a breakable material, ``collisions`` for ``[output] record_collisions``."""
     out = ["mill"] if scn.mill is not None else []
     if any(m.breakage is not None for m in scn.materials):
         out.append("breakage")
+    if scn.output.record_collisions:
+        out.append("collisions")
     return out
 
 

@@ -175,7 +175,7 @@ def _contact_scales(
     for k, r in zip(s.mat.tolist(), s.radius.tolist(), strict=True):
         smallest[k] = min(r, smallest.get(k, math.inf))
     for k, mat in enumerate(scn.materials):  # the smallest daughter a breakage can make
-        if mat.breakage is not None and k in smallest:
+        if mat.breakage is not None and mat.breakage.breaks and k in smallest:
             smallest[k] = min(smallest[k], 0.5 * mat.breakage.min_size)
     walls = set(model.wall_mat.tolist())
     shortest = shortest_contact(scn.materials, smallest, walls, speed, *normal_law(scn))

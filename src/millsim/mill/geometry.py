@@ -143,6 +143,8 @@ def place_charge(
         pts = _grid_points(geom, obstacles, radii.max(), pitch, down, side, shift)
         if len(pts) >= len(radii):
             break
+    if len(pts) < len(radii) and radii.min() < TIER * radii.max():
+        return _place_tiers(radii, geom, obstacles, down, side, rng)
     order = np.lexsort((pts @ side, -(pts @ down)))
     if len(order) < len(radii):
         raise ScenarioError(
@@ -152,11 +154,55 @@ def place_charge(
             "placement grid; lower fill_fraction or count",
         )
     pos = pts[order[: len(radii)]]
-    if rng is not None:
-        slack = 0.45 * (pitch - 2.0 * radii.max())
-        ang = rng.uniform(0.0, 2.0 * math.pi, len(pos))
-        rad = slack * np.sqrt(rng.uniform(0.0, 1.0, len(pos)))
-        pos = pos + rad[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+    return _jitter(pos, pitch, radii.max(), rng)
+
+
+TIER = 0.5  # a charge with sizes this far apart may be placed size tier by size tier
+
+
+def _jitter(pos: np.ndarray, pitch: float, r_max: float, rng) -> np.ndarray:
+    """Each point moved by a uniform draw within its grid cell's slack (none without
+    ``rng``)."""
+    if rng is None:
+        return pos
+    slack = 0.45 * (pitch - 2.0 * r_max)
+    ang = rng.uniform(0.0, 2.0 * math.pi, len(pos))
+    rad = slack * np.sqrt(rng.uniform(0.0, 1.0, len(pos)))
+    return pos + rad[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+
+
+def _place_tiers(radii, geom, obstacles, down, side, rng) -> np.ndarray:
+    """A charge of sizes far apart that does not fit on the grid of its largest (balls
+    and fine ore): the sizes in tiers, each within a factor 1/TIER of its largest, the
+    coarsest first on a grid of its own pitch, lowest first; each finer tier on its own
+    finer grid, clear of the particles already placed (the charge then settles, the
+    fine ones into the voids of the coarse)."""
+    order = np.argsort(-radii, kind="stable")
+    pos = np.zeros((len(radii), 2))
+    placed_x, placed_r = np.zeros((0, 2)), np.zeros(0)
+    k = 0
+    while k < len(order):
+        r_top = radii[order[k]]
+        tier = order[k:][radii[order[k:]] >= TIER * r_top]
+        pitch = 2.0 * r_top * 1.02
+        shift = 0.0 if rng is None else float(rng.uniform(0.0, pitch))
+        pts = _grid_points(geom, obstacles, r_top, pitch, down, side, shift)
+        if len(placed_r):
+            d = np.linalg.norm(pts[:, None, :] - placed_x[None, :, :], axis=2)
+            pts = pts[np.all(d > (placed_r[None, :] + r_top) * 1.02 + pitch, axis=1)]
+        if len(pts) < len(tier):
+            raise ScenarioError(
+                "charge",
+                f"{len(radii)} particles",
+                f"the charge does not fit in the mill: room for {len(pts)} of its "
+                f"{len(tier)} particles of {2 * TIER * r_top:.3g}-{2 * r_top:.3g} m on "
+                "their placement grid above the larger ones; lower fill_fraction or count",
+            )
+        sel = pts[np.lexsort((pts @ side, -(pts @ down)))[: len(tier)]]
+        pos[tier] = _jitter(sel, pitch, r_top, rng)
+        placed_x = np.vstack([placed_x, pos[tier]])
+        placed_r = np.concatenate([placed_r, radii[tier]])
+        k += len(tier)
     return pos
 
 

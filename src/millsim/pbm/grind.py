@@ -34,7 +34,8 @@ def predict(rates: Rates, times_s: np.ndarray, feed: np.ndarray | None = None) -
     }
 
 
-def _write_csv(path: Path, header: list[str], rows) -> None:
+def write_csv(path: Path, header: list[str], rows) -> None:
+    """``rows`` under ``header`` into ``path``, whole or not at all (a rename)."""
     tmp = path.with_name(path.name + ".part")
     with open(tmp, "w", newline="") as fh:
         w = csv.writer(fh)
@@ -51,7 +52,7 @@ def write_tables(rates: Rates, curve: dict, out: Path) -> list[Path]:
     sizes = rates.sizes_m
     names = [f"m_{x * 1e3:.4g}mm" for x in sizes]
     paths = [out / "grind.csv", out / "rates.csv", out / "breakage_function.csv"]
-    _write_csv(
+    write_csv(
         paths[0],
         ["time_s", "time_min", "p80_m", "p50_m", "fines", *names],
         (
@@ -68,7 +69,7 @@ def write_tables(rates: Rates, curve: dict, out: Path) -> list[Path]:
     )
     rpm, ci = rates.rate_per_min, rates.ci95_per_min
     austin = 60.0 * rates.austin_rate(sizes / np.sqrt(np.sqrt(2.0)))
-    _write_csv(
+    write_csv(
         paths[1],
         [
             "size_m",
@@ -86,7 +87,7 @@ def write_tables(rates: Rates, curve: dict, out: Path) -> list[Path]:
             )
         ),
     )
-    _write_csv(
+    write_csv(
         paths[2],
         ["size_m", *[f"from_{x * 1e3:.4g}mm" for x in sizes]],
         ([x, *row] for x, row in zip(sizes, rates.b, strict=True)),

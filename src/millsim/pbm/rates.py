@@ -190,9 +190,15 @@ class Window:
         return integrate.trapezoid(self.masses_kg, self.times_s, axis=0)
 
 
-def window(res: Results, until_s: float | None = None, from_s: float | None = None) -> Window:
+def window(
+    res: Results,
+    until_s: float | None = None,
+    from_s: float | None = None,
+    sizes: np.ndarray | None = None,
+) -> Window:
     """The ore of ``res`` from ``from_s`` (default: the first frame) to ``until_s``
-    (default: the last) [s]; ValueError with fewer than two frames in it."""
+    (default: the last) [s] by the classes ``sizes`` (default: √2 classes from its
+    largest particle down to its min_size); ValueError with fewer than two frames."""
     name, rho, min_size = _ore(res)
     frames_t = np.asarray(res.frames.times, float)
     t_last = float(frames_t[-1]) if len(frames_t) else 0.0
@@ -203,8 +209,9 @@ def window(res: Results, until_s: float | None = None, from_s: float | None = No
     ore0 = first.materials == name
     if not ore0.any():
         raise ValueError(f"{res.path}: no {name} particles at {first.time:g} s")
-    top = float(np.cbrt(6.0 * mass0[ore0].max() / (math.pi * rho))) * (1.0 + 1e-9)
-    sizes = size_classes(top, min_size)
+    if sizes is None:
+        top = float(np.cbrt(6.0 * mass0[ore0].max() / (math.pi * rho))) * (1.0 + 1e-9)
+        sizes = size_classes(top, min_size)
     times, masses = _class_masses(res, sizes, name, rho, t0, t1)
     return Window(name, rho, min_size, sizes, times, masses, (t0, t1))
 

@@ -26,6 +26,9 @@ than a collision are not).
 
 from __future__ import annotations
 
+import dataclasses
+import math
+
 import numpy as np
 from scipy import integrate, stats
 
@@ -88,90 +91,138 @@ def hazards(spec: Breakage, pid: np.ndarray, e_k: np.ndarray, size: np.ndarray, 
     return h
 
 
-def _progeny(spec: Breakage, w: Window, j: int, d: np.ndarray, e: np.ndarray, rng) -> np.ndarray:
-    """The mean share of class j's broken parents' mass that goes into each class (the
-    sink's entry: the fines), from PROGENIES draws of the law's progeny of parents of
-    sizes ``d`` and stresses ``e`` (drawn in proportion to their weight before)."""
-    n = len(w.sizes_m)
+def _progeny(spec: Breakage, sizes: np.ndarray, j: int, d: np.ndarray, e: np.ndarray, rng):
+    """The mean share of class j's broken parents' mass that goes into each class of
+    ``sizes`` (the sink's entry: the fines), from draws of the law's progeny of parents
+    of sizes ``d`` [m] broken by stresses ``e`` [J/kg]."""
+    n = len(sizes)
     moved = np.zeros(n)
     law = LAWS[spec.model]
     for x, ek in zip(d.tolist(), e.tolist(), strict=True):
         frac, forced, _ = law.progeny(spec, x, ek, fragment_count(spec, rng), rng)
         dd = x * np.cbrt(frac)
         fine = forced | (dd < spec.min_size)
-        cls = np.where(fine, n - 1, class_of(w.sizes_m, dd))
+        cls = np.where(fine, n - 1, class_of(sizes, dd))
         np.add.at(moved, cls, frac)
     moved[j] = 0.0  # (what stays in the class has not left it)
     return moved / len(d)
 
 
-def fit_spectra(
-    res: Results, until_s: float | None = None, from_s: float | None = None, seed: int = 0
-) -> Rates:
-    """The rates and breakage function of the ore of ``res`` from its recorded stresses
-    over the window [``from_s``, ``until_s``] [s] (module docstring); ValueError for a
-    run that recorded none or whose law has no spectrum."""
+def _stresses(res: Results, w: Window) -> dict[str, np.ndarray]:
+    """The run's recorded stresses in the window's (t0, t1]."""
     ev = res.breakage
     if "stress_time" not in ev or not len(ev["stress_time"]):
         raise ValueError(
             f"{res.path}: it recorded no stresses: run its ore with "
             "[materials.breakage] record_stresses = true (or breaks = false)"
         )
-    w = window(res, until_s, from_s)
-    spec = _spec(res, w.material)
-    (t0, t1), n = w.span_s, len(w.sizes_m)
+    t0, t1 = w.span_s
     t = np.asarray(ev["stress_time"], float)
     sel = (t > t0) & (t <= t1)
-    t = t[sel]
-    pid = np.asarray(ev["stress_particle_id"])[sel]
-    e_k = np.asarray(ev["stress_energy_J_per_kg"], float)[sel]
-    size = np.asarray(ev["stress_size_m"], float)[sel]
-    mass = np.asarray(ev["stress_mass_kg"], float)[sel]
-    h = hazards(spec, pid, e_k, size, seed)
-    cls = class_of(w.sizes_m, size)
-    weight = h * mass  # the mass that breaks, expected [kg]
-    rng = np.random.default_rng([seed, STREAM, 1])
-    b = np.zeros((n, n))
-    out = np.zeros(n)  # f_j: the share of a broken parent's mass that leaves class j
-    for j in range(n - 1):
-        mine = np.flatnonzero((cls == j) & (weight > 0))
-        if not len(mine):
-            continue
-        pick = rng.choice(mine, PROGENIES, p=weight[mine] / weight[mine].sum())
-        moved = _progeny(spec, w, j, size[pick], e_k[pick], rng)
-        out[j] = moved.sum()
-        b[:, j] = moved / out[j] if out[j] > 0 else 0.0
+    return {
+        "t": t[sel],
+        "pid": np.asarray(ev["stress_particle_id"])[sel],
+        "e": np.asarray(ev["stress_energy_J_per_kg"], float)[sel],
+        "size": np.asarray(ev["stress_size_m"], float)[sel],
+        "mass": np.asarray(ev["stress_mass_kg"], float)[sel],
+    }
+
+
+def _spectra_rates(
+    res: Results, w: Window, source: np.ndarray, seed: int, fines_below: float | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(S, its interval, stresses counted, broken mass, b) by class of ``w``: class j
+    from the stresses and exposure of class ``source[j]`` (itself where the run's ore
+    is in it; below the run's sizes, the nearest class that is), the law's hazards and
+    progeny at class j's own sizes (a size drawn log-uniformly between its edges per
+    particle where the stresses are another class's); the progeny's fines: below the
+    law's min_size, or ``fines_below`` [m] where given."""
+    spec = _spec(res, w.material)
+    sizes, n = w.sizes_m, len(w.sizes_m)
+    if fines_below is not None:
+        spec = dataclasses.replace(spec, min_size=fines_below)
+    st = _stresses(res, w)
+    cls = class_of(sizes, st["size"])
     exposure = w.exposure_kg_s
-    broken = np.bincount(cls, weights=weight, minlength=n) * out
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rate = np.where(exposure > 0, broken / exposure, 0.0)
-    ci = _block_interval(w, t, cls, weight * out[cls], rate)
-    count = np.bincount(cls, weights=(h > 0).astype(float), minlength=n)
+    rate, broken, count = np.zeros(n), np.zeros(n), np.zeros(n)
+    ci, b = np.zeros((n, 2)), np.zeros((n, n))
+    rng = np.random.default_rng([seed, STREAM, 1])
+    for j in range(n - 1):
+        src = int(source[j])
+        mine = np.flatnonzero(cls == src)
+        if src < 0 or not len(mine) or exposure[src] <= 0:
+            continue
+        size = st["size"][mine]
+        if src != j:  # (one size per particle: a particle keeps its size)
+            ids, inverse = np.unique(st["pid"][mine], return_inverse=True)
+            lo, hi = math.log(sizes[j + 1]), math.log(sizes[j])
+            size = np.exp(rng.uniform(lo, hi, len(ids)))[inverse]
+        h = hazards(spec, st["pid"][mine], st["e"][mine], size, seed)
+        weight = h * st["mass"][mine]  # the mass that breaks, expected [kg]
+        count[j] = float((h > 0).sum())
+        if weight.sum() <= 0:
+            continue
+        pick = rng.choice(len(mine), PROGENIES, p=weight / weight.sum())
+        moved = _progeny(spec, sizes, j, size[pick], st["e"][mine][pick], rng)
+        f_out = moved.sum()
+        if f_out <= 0:
+            continue
+        b[:, j] = moved / f_out
+        broken[j] = float(weight.sum()) * f_out
+        rate[j] = broken[j] / exposure[src]
+        ci[j] = _block_interval(w, src, st["t"][mine], weight * f_out, rate[j])
+    return rate, ci, count, broken, b
+
+
+def fit_spectra(
+    res: Results, until_s: float | None = None, from_s: float | None = None, seed: int = 0
+) -> Rates:
+    """The rates and breakage function of the ore of ``res`` from its recorded stresses
+    over the window [``from_s``, ``until_s``] [s], each class from its own (module
+    docstring); ValueError for a run that recorded none or whose law has no spectrum."""
+    w = window(res, until_s, from_s)
+    rate, ci, count, broken, b = _spectra_rates(res, w, np.arange(len(w.sizes_m)), seed)
     return rates_record(res, w, rate, ci, count, broken, b, "spectra")
 
 
-def _block_interval(
-    w: Window, t: np.ndarray, cls: np.ndarray, broken: np.ndarray, rate: np.ndarray
-) -> np.ndarray:
-    """Student's 95 % interval (n, 2) of S_i over BLOCKS equal time blocks: each block's
-    broken mass over its own exposure."""
-    n = len(w.sizes_m)
+def carried_rates(
+    res: Results,
+    sizes_m: np.ndarray,
+    until_s: float | None = None,
+    from_s: float | None = None,
+    seed: int = 0,
+) -> Rates:
+    """The rates of the classes ``sizes_m`` (upper sizes, the last the sink) from the
+    stresses of ``res``: a class its run's ore is in from its own; one above or below
+    the run's sizes from those of the nearest class that has ore, the law applied at its
+    own sizes.  The assumption (docs/model.md §7): a class finer than the run's ore
+    takes the same specific energies per unit of its mass and time as the finest the
+    run resolved."""
+    w = window(res, until_s, from_s, sizes=np.asarray(sizes_m, float))
+    have = np.flatnonzero(w.exposure_kg_s[:-1] > 0)
+    if not len(have):
+        raise ValueError(f"{res.path}: no {w.material} in the classes from {sizes_m[0]:g} m")
+    idx = np.arange(len(sizes_m))
+    source = have[np.argmin(np.abs(idx[:, None] - have[None, :]), axis=1)]
+    # (the progeny's fines: what falls below the sink's upper size, not the run's min_size)
+    rate, ci, count, broken, b = _spectra_rates(res, w, source, seed, float(sizes_m[-1]))
+    return rates_record(res, w, rate, ci, count, broken, b, "spectra")
+
+
+def _block_interval(w: Window, src: int, t: np.ndarray, broken: np.ndarray, rate: float):
+    """Student's 95 % interval of a rate over BLOCKS equal time blocks of the window:
+    each block's broken mass over class ``src``'s exposure in it."""
     t0, t1 = w.span_s
     edges = np.linspace(t0, t1, BLOCKS + 1)
-    cum = integrate.cumulative_trapezoid(w.masses_kg, w.times_s, axis=0, initial=0.0)
-    at = np.column_stack([np.interp(edges, w.times_s, cum[:, i]) for i in range(n)])
-    block_exp = np.diff(at, axis=0)  # (BLOCKS, n)
+    cum = integrate.cumulative_trapezoid(w.masses_kg[:, src], w.times_s, initial=0.0)
+    block_exp = np.diff(np.interp(edges, w.times_s, cum))
     blk = np.clip(np.searchsorted(edges, t, side="left") - 1, 0, BLOCKS - 1)
-    mass = np.zeros((BLOCKS, n))
-    np.add.at(mass, (blk, cls), broken)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        per = np.where(block_exp > 0, mass / block_exp, np.nan)
-    ok = np.isfinite(per).sum(axis=0)
-    sd = np.array([np.nanstd(per[:, i], ddof=1) if ok[i] > 1 else 0.0 for i in range(n)])
-    half = np.where(
-        ok > 1, stats.t.ppf(0.975, np.maximum(ok - 1, 1)) * sd / np.sqrt(np.maximum(ok, 1)), 0.0
-    )
-    return np.column_stack([np.maximum(rate - half, 0.0), rate + half])
+    mass = np.bincount(blk, weights=broken, minlength=BLOCKS)
+    per = mass[block_exp > 0] / block_exp[block_exp > 0]
+    if len(per) < 2:
+        return rate, rate
+    half = float(stats.t.ppf(0.975, len(per) - 1) * np.std(per, ddof=1) / math.sqrt(len(per)))
+    return max(rate - half, 0.0), rate + half
 
 
 def fit_route(

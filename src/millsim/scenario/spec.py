@@ -133,11 +133,14 @@ class Particle:
 
 @dataclass
 class OutputSettings:
-    """[output]: frame_interval, series_interval and checkpoint_interval [s]."""
+    """[output]: frame_interval, series_interval and checkpoint_interval [s], and the
+    materials whose particles' collisions are recorded one by one
+    (``record_collisions``: ``mill.collisions``)."""
 
     frame_interval: float | str = "auto"
     series_interval: float | str = "auto"
     checkpoint_interval: float | str = "auto"
+    record_collisions: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -184,7 +187,7 @@ class Scenario:
             ],
             simulation=_simulation(_table(data, "simulation")),
             contact=_contact(_table(data, "contact")),
-            output=_output(_table(data, "output")),
+            output=_output(_table(data, "output"), names),
             mill=_mill(data["mill"], names) if "mill" in data else None,
             charge=[
                 _charge(d, f"charge[{k}]", names)
@@ -889,17 +892,30 @@ def _contact(d: dict) -> ContactSettings:
     )
 
 
-def _output(d: dict) -> OutputSettings:
+def _output(d: dict, materials: list[str]) -> OutputSettings:
     path = "output"
     _check_keys(d, path, tuple(f.name for f in fields(OutputSettings)))
     dflt = OutputSettings()
+    names = d.get("record_collisions", [])
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise ScenarioError(
+            _join(path, "record_collisions"), names, "must be a list of material names"
+        )
+    for n in names:
+        if n not in materials:
+            raise ScenarioError(
+                _join(path, "record_collisions"),
+                n,
+                f"is not a material; the materials: {', '.join(materials)}",
+            )
     return OutputSettings(
         **{
             key: _number(
                 d, key, path, getattr(dflt, key), lo=0.0, lo_open=True, hi=MAX_TIME, allow=("auto",)
             )
             for key in ("frame_interval", "series_interval", "checkpoint_interval")
-        }
+        },
+        record_collisions=list(dict.fromkeys(names)),
     )
 
 
