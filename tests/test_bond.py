@@ -206,3 +206,27 @@ def test_millsim_bond_refuses_a_file_without_one_ore(tmp_path, capsys):
     ore.write_text(ORE.format(law=TAV_TEXT).replace("[materials.breakage]", "[x]"))
     assert main(["bond", str(ore), "--out", str(tmp_path / "b")]) == 2
     assert "exactly one material" in capsys.readouterr().err
+
+
+def test_balls_and_fine_ore_are_placed_size_tier_by_size_tier():
+    """21 balls of 15–44 mm with 300 ore discs of 1.2–3.4 mm do not fit on the grid
+    of the largest size: the ore goes on its own finer grid above the balls, every
+    disc inside the shell and no two overlapping; a charge that fits on the coarse
+    grid is placed as before (one grid)."""
+    from millsim.mill.geometry import place_charge, shell_polygon
+    from millsim.pbm.bond import BALLS_M
+    from millsim.scenario import MillSpec
+
+    rng = np.random.default_rng(3)
+    geom = shell_polygon(MillSpec(diameter=0.305, material="steel", rpm=70.0), 0.6e-3)
+    balls = 0.5 * np.repeat(BALLS_M, [4, 5, 2, 5, 5])
+    ore = 0.5 * rng.uniform(1.2e-3, 3.36e-3, 300)
+    radii = np.concatenate([balls, ore])
+    pos = place_charge(radii, geom, np.array([0.0, -9.81]), rng=np.random.default_rng(1))
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=2)
+    gap = d - (radii[:, None] + radii[None])
+    np.fill_diagonal(gap, 1.0)
+    assert gap.min() > 0
+    assert np.all(np.linalg.norm(pos, axis=1) + radii < 0.305 / 2)
+    one = place_charge(balls, geom, np.array([0.0, -9.81]), rng=np.random.default_rng(1))
+    assert len(one) == len(balls)

@@ -281,3 +281,79 @@ def test_grind_refuses_a_run_without_breakage(tmp_path, capsys):
     assert main(["grind", str(run), "--out", str(tmp_path / "g")]) == 2
     err = capsys.readouterr().err
     assert "no breakage events" in err and not (tmp_path / "g").exists()
+
+
+def small_ore_mill(seed: int, duration: float) -> dict:
+    """A 0.25 m mill at 80 % of critical with 6 lifters, 25 mm balls (J = 0.3) and 30
+    ore particles of 8–12 mm that break often (Vogel & Peukert, f_mat 30, x W_min
+    0.01 J m/kg; softened moduli): a charge that grinds in seconds."""
+    steel = {
+        "density": 7800.0,
+        "youngs_modulus": 2e9,
+        "poisson_ratio": 0.3,
+        "restitution": 0.5,
+        "sliding_friction": 0.3,
+        "rolling_friction": 0.0005,
+    }
+    ore = {
+        **steel,
+        "name": "ore",
+        "density": 2700.0,
+        "youngs_modulus": 5e8,
+        "poisson_ratio": 0.25,
+        "restitution": 0.3,
+        "sliding_friction": 0.5,
+        "breakage": {
+            "model": "vogel-peukert",
+            "f_mat": 30.0,
+            "x_w_min": 0.01,
+            "min_size": 0.003,
+            "split": "random",
+        },
+    }
+    return {
+        "simulation": {"duration": duration, "seed": seed, "integrator": "newmark-iterative"},
+        "contact": {"tangential": "mindlin", "rolling": "constant"},
+        "materials": [{"name": "steel", **steel}, ore, {"name": "liner", **steel}],
+        "mill": {
+            "diameter": 0.25,
+            "speed_fraction": 0.8,
+            "material": "liner",
+            "lifters": {"count": 6, "height": 0.015, "width": 0.015},
+        },
+        "charge": [
+            {"material": "steel", "fill_fraction": 0.3, "diameters": [0.025]},
+            {"material": "ore", "count": 30, "diameter_range": [0.008, 0.012]},
+        ],
+        "output": {"frame_interval": 0.02},
+    }
+
+
+def test_fitted_on_the_first_half_the_balance_predicts_the_second(tmp_path):
+    """Three replicas (seeds) of the small mill for 2.6 s: fitted on the first half of
+    each run's steady window (from the mill's average_from_s), the population balance
+    carries the ore at the midpoint to the run's end; the replicas' mean prediction of
+    the P80 and of the fines lies within two standard deviations of the replicas' own
+    spread of what the runs measured (docs/mill.md: the same on the ore example)."""
+    import millsim
+    from millsim.pbm.grind import predict
+    from millsim.pbm.rates import fit, window
+    from millsim.scenario import Scenario
+
+    pred, meas = [], []
+    for seed in (1, 2, 3):
+        out = tmp_path / f"run{seed}"
+        millsim.run(Scenario.from_dict(small_ore_mill(seed, 2.6)), out=out)
+        res = millsim.results.load(out)
+        t_a, t_e = float(res.summary["average_from_s"]), float(res.frames.times[-1])
+        r = fit(res, until_s=0.5 * (t_a + t_e), from_s=t_a)
+        assert r.events[:-1].sum() >= 10
+        w = window(res, from_s=0.5 * (t_a + t_e), sizes=r.sizes_m)
+        start, end = (w.masses_kg[k] / w.masses_kg[k].sum() for k in (0, -1))
+        c = predict(r, np.array([0.0, w.times_s[-1] - w.times_s[0]]), feed=start)
+        pred.append((c["p80_m"][-1], c["fines"][-1]))
+        meas.append((float(size_passing(r.sizes_m, end, 0.8)), float(end[-1])))
+    pred, meas = np.array(pred), np.array(meas)
+    spread = meas.std(axis=0, ddof=1)
+    assert np.all(np.abs(pred.mean(axis=0) - meas.mean(axis=0)) <= 2.0 * spread), (pred, meas)
+    assert meas[:, 1].mean() > 0.05  # (the second half ground: a test that can fail)

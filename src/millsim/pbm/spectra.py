@@ -26,7 +26,6 @@ than a collision are not).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -129,18 +128,12 @@ def _stresses(res: Results, w: Window) -> dict[str, np.ndarray]:
 
 
 def _spectra_rates(
-    res: Results, w: Window, source: np.ndarray, seed: int, fines_below: float | None = None
+    res: Results, w: Window, seed: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(S, its interval, stresses counted, broken mass, b) by class of ``w``: class j
-    from the stresses and exposure of class ``source[j]`` (itself where the run's ore
-    is in it; below the run's sizes, the nearest class that is), the law's hazards and
-    progeny at class j's own sizes (a size drawn log-uniformly between its edges per
-    particle where the stresses are another class's); the progeny's fines: below the
-    law's min_size, or ``fines_below`` [m] where given."""
+    """(S, its interval, stresses counted, broken mass, b) by class of ``w``, each class
+    from its own particles' stresses and exposure, the law's hazards and progeny."""
     spec = _spec(res, w.material)
     sizes, n = w.sizes_m, len(w.sizes_m)
-    if fines_below is not None:
-        spec = dataclasses.replace(spec, min_size=fines_below)
     st = _stresses(res, w)
     cls = class_of(sizes, st["size"])
     exposure = w.exposure_kg_s
@@ -148,15 +141,10 @@ def _spectra_rates(
     ci, b = np.zeros((n, 2)), np.zeros((n, n))
     rng = np.random.default_rng([seed, STREAM, 1])
     for j in range(n - 1):
-        src = int(source[j])
-        mine = np.flatnonzero(cls == src)
-        if src < 0 or not len(mine) or exposure[src] <= 0:
+        mine = np.flatnonzero(cls == j)
+        if not len(mine) or exposure[j] <= 0:
             continue
         size = st["size"][mine]
-        if src != j:  # (one size per particle: a particle keeps its size)
-            ids, inverse = np.unique(st["pid"][mine], return_inverse=True)
-            lo, hi = math.log(sizes[j + 1]), math.log(sizes[j])
-            size = np.exp(rng.uniform(lo, hi, len(ids)))[inverse]
         h = hazards(spec, st["pid"][mine], st["e"][mine], size, seed)
         weight = h * st["mass"][mine]  # the mass that breaks, expected [kg]
         count[j] = float((h > 0).sum())
@@ -169,8 +157,8 @@ def _spectra_rates(
             continue
         b[:, j] = moved / f_out
         broken[j] = float(weight.sum()) * f_out
-        rate[j] = broken[j] / exposure[src]
-        ci[j] = _block_interval(w, src, st["t"][mine], weight * f_out, rate[j])
+        rate[j] = broken[j] / exposure[j]
+        ci[j] = _block_interval(w, j, st["t"][mine], weight * f_out, rate[j])
     return rate, ci, count, broken, b
 
 
@@ -181,31 +169,7 @@ def fit_spectra(
     over the window [``from_s``, ``until_s``] [s], each class from its own (module
     docstring); ValueError for a run that recorded none or whose law has no spectrum."""
     w = window(res, until_s, from_s)
-    rate, ci, count, broken, b = _spectra_rates(res, w, np.arange(len(w.sizes_m)), seed)
-    return rates_record(res, w, rate, ci, count, broken, b, "spectra")
-
-
-def carried_rates(
-    res: Results,
-    sizes_m: np.ndarray,
-    until_s: float | None = None,
-    from_s: float | None = None,
-    seed: int = 0,
-) -> Rates:
-    """The rates of the classes ``sizes_m`` (upper sizes, the last the sink) from the
-    stresses of ``res``: a class its run's ore is in from its own; one above or below
-    the run's sizes from those of the nearest class that has ore, the law applied at its
-    own sizes.  The assumption (docs/model.md §7): a class finer than the run's ore
-    takes the same specific energies per unit of its mass and time as the finest the
-    run resolved."""
-    w = window(res, until_s, from_s, sizes=np.asarray(sizes_m, float))
-    have = np.flatnonzero(w.exposure_kg_s[:-1] > 0)
-    if not len(have):
-        raise ValueError(f"{res.path}: no {w.material} in the classes from {sizes_m[0]:g} m")
-    idx = np.arange(len(sizes_m))
-    source = have[np.argmin(np.abs(idx[:, None] - have[None, :]), axis=1)]
-    # (the progeny's fines: what falls below the sink's upper size, not the run's min_size)
-    rate, ci, count, broken, b = _spectra_rates(res, w, source, seed, float(sizes_m[-1]))
+    rate, ci, count, broken, b = _spectra_rates(res, w, seed)
     return rates_record(res, w, rate, ci, count, broken, b, "spectra")
 
 
