@@ -284,49 +284,15 @@ def test_grind_refuses_a_run_without_breakage(tmp_path, capsys):
 
 
 def small_ore_mill(seed: int, duration: float) -> dict:
-    """A 0.25 m mill at 80 % of critical with 6 lifters, 25 mm balls (J = 0.3) and 30
-    ore particles of 8–12 mm that break often (Vogel & Peukert, f_mat 30, x W_min
-    0.01 J m/kg; softened moduli): a charge that grinds in seconds."""
-    steel = {
-        "density": 7800.0,
-        "youngs_modulus": 2e9,
-        "poisson_ratio": 0.3,
-        "restitution": 0.5,
-        "sliding_friction": 0.3,
-        "rolling_friction": 0.0005,
-    }
-    ore = {
-        **steel,
-        "name": "ore",
-        "density": 2700.0,
-        "youngs_modulus": 5e8,
-        "poisson_ratio": 0.25,
-        "restitution": 0.3,
-        "sliding_friction": 0.5,
-        "breakage": {
-            "model": "vogel-peukert",
-            "f_mat": 30.0,
-            "x_w_min": 0.01,
-            "min_size": 0.003,
-            "split": "random",
-        },
-    }
-    return {
-        "simulation": {"duration": duration, "seed": seed, "integrator": "newmark-iterative"},
-        "contact": {"tangential": "mindlin", "rolling": "constant"},
-        "materials": [{"name": "steel", **steel}, ore, {"name": "liner", **steel}],
-        "mill": {
-            "diameter": 0.25,
-            "speed_fraction": 0.8,
-            "material": "liner",
-            "lifters": {"count": 6, "height": 0.015, "width": 0.015},
-        },
-        "charge": [
-            {"material": "steel", "fill_fraction": 0.3, "diameters": [0.025]},
-            {"material": "ore", "count": 30, "diameter_range": [0.008, 0.012]},
-        ],
-        "output": {"frame_interval": 0.02},
-    }
+    """examples/small_ore_mill.toml (a 0.25 m mill whose weak ore grinds in seconds)
+    with this seed and duration."""
+    import tomllib
+    from pathlib import Path
+
+    with open(Path(__file__).parent.parent / "examples" / "small_ore_mill.toml", "rb") as fh:
+        d = tomllib.load(fh)
+    d["simulation"].update(seed=seed, duration=duration)
+    return d
 
 
 def test_fitted_on_the_first_half_the_balance_predicts_the_second(tmp_path):
