@@ -486,6 +486,7 @@ def _bond(args: argparse.Namespace) -> int:
         workers=args.workers,
         feed_slope=args.feed_slope,
         progress=not args.quiet,
+        shell_friction=args.shell_friction,
     )
     wi, sd = r["work_index_kWh_per_t"], r["work_index_sd"]
     spread = f" ± {sd:.3g} (sd of {len(r['seeds'])} seeds)" if sd is not None else ""
@@ -506,6 +507,8 @@ def _bond(args: argparse.Namespace) -> int:
             f"  the ore's own (bond_work_index): {r['given_work_index_kWh_per_t']:.3g} kWh/t, "
             f"ratio {r['ratio_to_given']:.3g}"
         )
+    for w in r["warnings"]:
+        print(f"millsim: warning: {w}", file=sys.stderr)
     print(f"written: bond.json, bond.csv, cycles.csv, rates.csv and dem/ in {out}")
     return 0
 
@@ -601,6 +604,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument(
         "--feed-slope", type=_positive_float, default=0.5, help="the feed's (x/top)^slope"
+    )
+    p.add_argument(
+        "--shell-friction",
+        type=_positive_float,
+        default=0.3,
+        help="the smooth shell's sliding friction (steel on steel 0.3)",
     )
     p.add_argument("--workers", type=_positive_int, help="Dask workers (default: the cores)")
     p.add_argument("--quiet", action="store_true")

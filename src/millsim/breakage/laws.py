@@ -171,6 +171,64 @@ def tavares_fractions(
     return fines, (1.0 - fines) * w / w.sum()
 
 
+# ------------------------------------------------------------------ one stress, arrays
+def vogel_peukert_probabilities(spec: Breakage, e: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``vogel_peukert_probability`` of arrays of stresses ``e`` [J/kg] on sizes ``x`` [m]."""
+    e, x = np.broadcast_arrays(np.asarray(e, float), np.asarray(x, float))
+    excess = e - spec.x_w_min / x
+    return np.where(excess > 0, -np.expm1(-spec.f_mat * x * np.maximum(excess, 0.0)), 0.0)
+
+
+def tavares_probabilities(spec: Breakage, e: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``tavares_probability`` of arrays: a fresh particle of size ``x`` [m] broken by
+    one stress of ``e`` [J/kg] (no damage before)."""
+    from scipy import special
+
+    e, x = np.broadcast_arrays(np.asarray(e, float), np.asarray(x, float))
+    e50 = tavares_e50(spec, x)
+    e_max = spec.e_max_ratio * e50
+    with np.errstate(divide="ignore", invalid="ignore"):
+        star = e_max * e / (e_max - e)
+        p = 0.5 * (1.0 + special.erf(np.log(star / e50) / (math.sqrt(2.0) * spec.sigma)))
+    return np.where(e >= e_max, 1.0, np.where(e <= 0, 0.0, p))
+
+
+def tavares_replay(
+    spec: Breakage,
+    pid: np.ndarray,
+    e_k: np.ndarray,
+    size: np.ndarray,
+    rng: np.random.Generator,
+    draws: int = 64,
+) -> np.ndarray:
+    """The breakage probability of each of a set of stresses (time order; particle ids
+    ``pid``, specific energies ``e_k`` [J/kg], sizes [m]) with the damage of the ones
+    before: each particle's stresses replayed for ``draws`` fracture energies, each
+    weakened by those below it (``tavares_damages``), a draw that breaks starting again
+    with a fresh strength; the share of the draws that break at each stress."""
+    e_k, size = np.asarray(e_k, float), np.asarray(size, float)
+    ids, first, inverse = np.unique(pid, return_index=True, return_inverse=True)
+    strength = tavares_strengths(spec, size[first], rng, draws)
+    # the stresses by round: round r holds every particle's r-th stress, so that a
+    # round's particles are replayed together and each in its own order
+    order = np.argsort(inverse, kind="stable")
+    counts = np.bincount(inverse, minlength=len(ids))
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    rank = np.empty(len(pid), np.int64)
+    rank[order] = np.arange(len(pid)) - np.repeat(starts, counts)
+    h = np.zeros(len(pid))
+    for r in range(int(counts.max()) if len(counts) else 0):
+        rows = np.flatnonzero(rank == r)
+        p = inverse[rows]
+        s = strength[p]
+        e = e_k[rows, None]
+        broke = e >= s
+        h[rows] = broke.mean(axis=1)
+        fresh = tavares_strengths(spec, size[rows], rng, draws)
+        strength[p] = np.where(broke, fresh, s * (1.0 - tavares_damages(spec, e / s)))
+    return h
+
+
 # ------------------------------------------------------------------ the registry
 class Stress(NamedTuple):
     """One ended contact of a breakable particle as a law reads it: the contact's
@@ -234,15 +292,35 @@ class Law:
     become fines whatever their size) and the progeny's t10 (NaN if the law has none);
     ``gate(spec) -> (min_energy, min_share)``: below an accumulated energy (in the
     spec's unit) or a share of the contact below min_share × mass / size [J m/kg] the
-    law never breaks, so the time loop need not stop (``engine.events``)."""
+    law never breaks, so the time loop need not stop (``engine.events``).
+
+    For the rates from stresses and collisions (``pbm.spectra``, ``pbm.capture``):
+    ``stress(spec, e, x)``, arrays, the probability that one stress of e [J/kg] breaks
+    a fresh particle of size x [m] (None: the law has none, its probability being of
+    what a particle accumulated); ``replay(spec, pid, e, x, rng)``, where the history
+    matters (damage), the probability of each stress of a sequence of several
+    particles'."""
 
     decide: Callable[[Breakage, Stress, np.random.Generator], tuple[bool, float]]
     progeny: Callable[..., tuple[np.ndarray, np.ndarray, float]]
     gate: Callable[[Breakage], tuple[float, float]]
+    stress: Callable[[Breakage, np.ndarray, np.ndarray], np.ndarray] | None = None
+    replay: Callable[..., np.ndarray] | None = None
 
 
 LAWS: dict[str, Law] = {
     "exponential": Law(_decide_exponential, _split, lambda spec: (spec.min_energy, 0.0)),
-    "vogel-peukert": Law(_decide_vogel_peukert, _split, lambda spec: (0.0, spec.x_w_min)),
-    "tavares": Law(_decide_tavares, _t10_progeny, lambda spec: (0.0, 0.0)),
+    "vogel-peukert": Law(
+        _decide_vogel_peukert,
+        _split,
+        lambda spec: (0.0, spec.x_w_min),
+        stress=vogel_peukert_probabilities,
+    ),
+    "tavares": Law(
+        _decide_tavares,
+        _t10_progeny,
+        lambda spec: (0.0, 0.0),
+        stress=tavares_probabilities,
+        replay=tavares_replay,
+    ),
 }

@@ -31,9 +31,9 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy import special, stats
+from scipy import stats
 
-from millsim.breakage.laws import tavares_e50
+from millsim.breakage.laws import LAWS
 from millsim.pbm.spectra import BLOCKS, PROGENIES, STREAM, _progeny, hazards
 from millsim.scenario.breakage import Breakage
 
@@ -43,23 +43,16 @@ REPLAYED, CAPTURES = 128, 200  # tavares: particles replayed per class, captures
 
 def law_probability(spec: Breakage, e: np.ndarray, x: np.ndarray) -> np.ndarray:
     """P of one stress of specific energy ``e`` [J/kg] on a particle of size ``x`` [m]
-    that has taken none before: Vogel & Peukert's, or Tavares's truncated log-normal
-    (arrays; the exponential law, which accumulates, is refused)."""
-    e, x = np.broadcast_arrays(np.asarray(e, float), np.asarray(x, float))
-    if spec.model == "vogel-peukert":
-        excess = e - spec.x_w_min / x
-        return np.where(excess > 0, -np.expm1(-spec.f_mat * x * np.maximum(excess, 0.0)), 0.0)
-    if spec.model == "tavares":
-        e50 = tavares_e50(spec, x)
-        e_max = spec.e_max_ratio * e50
-        with np.errstate(divide="ignore", invalid="ignore"):
-            star = e_max * e / (e_max - e)
-            p = 0.5 * (1.0 + special.erf(np.log(star / e50) / (math.sqrt(2.0) * spec.sigma)))
-        return np.where(e >= e_max, 1.0, np.where(e <= 0, 0.0, p))
-    raise ValueError(
-        f"the {spec.model} law's probability depends on the energy a particle accumulated, "
-        "not on one stress: it has no capture rates (use vogel-peukert or tavares)"
-    )
+    that has taken none before, by the law's ``stress`` (``breakage.laws.Law``); a law
+    without one (the exponential law, which accumulates) is refused."""
+    law = LAWS[spec.model]
+    if law.stress is None:
+        with_one = ", ".join(k for k, v in LAWS.items() if v.stress is not None)
+        raise ValueError(
+            f"the {spec.model} law's probability depends on the energy a particle "
+            f"accumulated, not on one stress: it has no capture rates (use {with_one})"
+        )
+    return law.stress(spec, e, x)
 
 
 def _renewal_probability(
@@ -132,7 +125,7 @@ def capture_rates(
         x = np.exp(rng.uniform(math.log(sizes[j + 1]), math.log(sizes[j]), (len(t), SIZE_DRAWS)))
         m_c = 2.0 * math.pi * r_star[:, None] * x**2 * (1.0 - porosity) * density
         e = energy[:, None] / m_c
-        if spec.model == "tavares":  # (damage: the particles' sequences of captures)
+        if LAWS[spec.model].replay is not None:  # (damage: sequences of captures)
             broken = m_c * _renewal_probability(spec, e, m_c, x, rng)
         else:
             broken = m_c * law_probability(spec, e, x)  # [kg] per collision and draw

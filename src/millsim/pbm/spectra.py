@@ -31,12 +31,7 @@ import math
 import numpy as np
 from scipy import integrate, stats
 
-from millsim.breakage.laws import (
-    LAWS,
-    fragment_count,
-    tavares_damages,
-    tavares_strengths,
-)
+from millsim.breakage.laws import LAWS, fragment_count
 from millsim.io.results import Results
 from millsim.pbm.rates import Rates, Window, class_of, fit, rates_record, window
 from millsim.scenario.breakage import Breakage
@@ -56,38 +51,19 @@ def _spec(res: Results, name: str) -> Breakage:
 
 def hazards(spec: Breakage, pid: np.ndarray, e_k: np.ndarray, size: np.ndarray, seed: int = 0):
     """The breakage probability h_k of each stress (arrays in time order: the particles'
-    ids, specific energies [J/kg] and sizes [m]) under the law of ``spec``."""
-    e_k, size = np.asarray(e_k, float), np.asarray(size, float)
-    if spec.model == "vogel-peukert":
-        excess = e_k - spec.x_w_min / size
-        return np.where(excess > 0.0, -np.expm1(-spec.f_mat * size * np.maximum(excess, 0)), 0.0)
-    if spec.model != "tavares":
-        raise ValueError(
-            f"the {spec.model} law's probability depends on the energy a particle "
-            "accumulated over all its contacts, not on one contact's: it has no collision "
-            "spectrum (use the events route)"
-        )
-    rng = np.random.default_rng([seed, STREAM])
-    ids, first, inverse = np.unique(pid, return_index=True, return_inverse=True)
-    strength = tavares_strengths(spec, size[first], rng, DRAWS)
-    # the stresses by round: round r holds every particle's r-th stress, so that a
-    # round's particles are replayed together and each in its own order
-    order = np.argsort(inverse, kind="stable")
-    counts = np.bincount(inverse, minlength=len(ids))
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    rank = np.empty(len(pid), np.int64)
-    rank[order] = np.arange(len(pid)) - np.repeat(starts, counts)
-    h = np.zeros(len(pid))
-    for r in range(int(counts.max()) if len(counts) else 0):
-        rows = np.flatnonzero(rank == r)
-        p = inverse[rows]
-        s = strength[p]
-        e = e_k[rows, None]
-        broke = e >= s
-        h[rows] = broke.mean(axis=1)
-        fresh = tavares_strengths(spec, size[rows], rng, DRAWS)
-        strength[p] = np.where(broke, fresh, s * (1.0 - tavares_damages(spec, e / s)))
-    return h
+    ids, specific energies [J/kg] and sizes [m]) under the law of ``spec``: its
+    ``replay`` where its history matters (tavares, DRAWS strengths a particle), else its
+    probability of one ``stress`` (``breakage.laws.Law``)."""
+    law = LAWS[spec.model]
+    if law.replay is not None:
+        return law.replay(spec, pid, e_k, size, np.random.default_rng([seed, STREAM]), DRAWS)
+    if law.stress is not None:
+        return law.stress(spec, e_k, size)
+    raise ValueError(
+        f"the {spec.model} law's probability depends on the energy a particle "
+        "accumulated over all its contacts, not on one contact's: it has no collision "
+        "spectrum (use the events route)"
+    )
 
 
 def _progeny(spec: Breakage, sizes: np.ndarray, j: int, d: np.ndarray, e: np.ndarray, rng):

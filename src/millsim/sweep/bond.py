@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from millsim.breakage.laws import LAWS
 from millsim.errors import ScenarioError
 from millsim.io.jsonfile import strict, write_json
 from millsim.io.outdir import make_out_dir
@@ -25,6 +26,7 @@ from millsim.pbm.bond import (
     FEED_POROSITY,
     FEED_VOLUME_M3,
     MILL_DIAMETER,
+    MILL_RPM,
     ORE_VOIDS_FILLING,
     bond_classes,
     bond_scenario,
@@ -37,6 +39,9 @@ from millsim.pbm.capture import capture_rates
 from millsim.pbm.grind import write_csv
 from millsim.scenario import Scenario, read_toml
 from millsim.scenario.breakage import Breakage
+
+MIN_TURNS = 3  # revolutions of the DEM's window below which the rates are rough
+SCREENS = (20e-6, 1.68e-3)  # m: a screen at least a √2 class below half the feed's top
 
 
 def read_ore(path: str | Path) -> tuple[dict, Breakage]:
@@ -58,12 +63,13 @@ def read_ore(path: str | Path) -> tuple[dict, Breakage]:
     test["materials"].append(ore[0])  # (checked as a scenario's material)
     scn = Scenario.from_dict(test)
     spec = scn.materials[-1].breakage
-    if spec.model not in ("vogel-peukert", "tavares"):
+    if LAWS[spec.model].stress is None:
+        with_one = " or ".join(k for k, v in LAWS.items() if v.stress is not None)
         raise ScenarioError(
             "materials.breakage.model",
             spec.model,
-            "the virtual Bond test needs a law of one stress: vogel-peukert or tavares "
-            "(the exponential law accumulates every contact's energy)",
+            f"the virtual Bond test needs a law of one stress: {with_one} (this one's "
+            "probability is of the energy a particle accumulated over every contact)",
         )
     return ore[0], spec
 
@@ -78,6 +84,7 @@ def run_bond(
     workers: int | None = None,
     feed_slope: float = 0.5,
     progress: bool = True,
+    shell_friction: float = 0.3,
 ) -> dict[str, Any]:
     """Run the virtual Bond test of the ore of ``ore_path`` into ``out`` (module
     docstring); returns what ``out/bond.json`` holds."""
@@ -87,10 +94,20 @@ def run_bond(
 
     ore, spec = read_ore(ore_path)
     out = Path(out)
-    if not (0.0 < screen_m < 3.36e-3 / 2):
-        raise ScenarioError("--screen", screen_m, "must lie in (0, 1.68e-3) m")
+    if not (SCREENS[0] <= screen_m <= SCREENS[1]):
+        raise ScenarioError(
+            "--screen",
+            screen_m,
+            f"must lie in [{SCREENS[0]:g}, {SCREENS[1]:g}] m (the test's screens: 45-600 µm; "
+            "the feed's top is 3.36 mm)",
+        )
     sweep = expand(
-        {"base": bond_scenario(duration=duration, softening=softening), "seeds": list(seeds)},
+        {
+            "base": bond_scenario(
+                duration=duration, softening=softening, shell_friction=shell_friction
+            ),
+            "seeds": list(seeds),
+        },
         Path("."),
     )
     run_sweep(sweep, out / "dem", workers=workers, progress=progress, figures=False)
@@ -100,6 +117,7 @@ def run_bond(
     holdup = FEED_VOLUME_M3 * (1.0 - FEED_POROSITY) * density  # kg
     share = mean_ball_diameter() / MILL_DIAMETER
     rows, cycles, rates_rows = [], [], []
+    warnings: list[str] = []
     for case in sweep.cases:
         res = millsim.results.load(case_dir(out / "dem", case))
         if res.summary.get("status") != "ok":
@@ -107,6 +125,14 @@ def run_bond(
                 "seed", case.seed, f"its DEM run failed: {res.summary.get('error')}"
             )
         t0 = float(res.summary.get("average_from_s") or 0.0)
+        t1 = float(np.max(res.collisions["event_time"]))
+        turns = (t1 - t0) * MILL_RPM / 60.0
+        if turns < MIN_TURNS and not warnings:
+            warnings.append(
+                f"the DEM's window ({t1 - t0:.3g} s from {t0:.3g} s) holds {turns:.2g} "
+                f"revolutions, under {MIN_TURNS}: the rates are rough and the charge may "
+                "still be starting (a longer --duration, 5 s or more)"
+            )
         rates = capture_rates(
             res.collisions,
             spec,
@@ -115,7 +141,7 @@ def run_bond(
             holdup,
             share,
             ORE_VOIDS_FILLING,
-            span_s=(t0, float(np.max(res.collisions["event_time"]))),
+            span_s=(t0, t1),
             seed=case.seed,
         )
         found = {}
@@ -162,6 +188,8 @@ def run_bond(
         for x, r, (lo, hi) in zip(sizes, rates.rate_per_min, 60 * rates.ci95_per_s, strict=True):
             rates_rows.append([case.seed, x, r, lo, hi])
     result = _summary(rows, spec, screen_m, duration, softening, feed_slope)
+    result["shell_friction"] = shell_friction
+    result["warnings"] = warnings
     make_out_dir(out, "--out")
     write_csv(out / "bond.csv", list(rows[0]), [list(r.values()) for r in rows])
     write_csv(
