@@ -1,9 +1,10 @@
 """Grinding over minutes: the population balance against a direct DEM run (issue 34).
 
     python benchmarks/bench_grind.py [--fit 5] [--direct 60] [--seed 1] [--minutes 10]
-                                     [--out /tmp/bench_grind]
+                                     [--f-mat 3] [--out /tmp/bench_grind]
 
-``examples/small_ore_mill.toml`` (its weak ore grinds in seconds) runs ``--fit``
+``examples/small_ore_mill.toml`` with its ore ten times harder (``--f-mat 3``: its P80
+stays above the balance's sink over a minute) runs ``--fit``
 seconds, timed as a user runs it (``millsim run``), then ``millsim grind`` fits its
 rates and predicts ``--minutes`` minutes, timed too; the same seed runs ``--direct``
 seconds, and the prediction at that time is set beside what the direct run measured
@@ -28,11 +29,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def run(seed: int, duration: float, out: Path) -> float:
-    """``millsim run`` of the small mill for ``duration`` s into ``out``; its wall time."""
+def run(seed: int, duration: float, out: Path, f_mat: float) -> float:
+    """``millsim run`` of the small mill for ``duration`` s into ``out`` with the ore's
+    ``f_mat``; its wall time."""
     with open(ROOT / "examples" / "small_ore_mill.toml", "rb") as fh:
         d = tomllib.load(fh)
     d["simulation"].update(seed=seed, duration=duration)
+    d["materials"][1]["breakage"]["f_mat"] = f_mat
     import tomli_w
 
     scn = out.with_suffix(".toml")
@@ -52,6 +55,8 @@ def main() -> None:
     ap.add_argument("--direct", type=float, default=60.0)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--minutes", type=float, default=10.0)
+    # (a tenth of the example's: the ore's P80 stays above the sink over the direct run)
+    ap.add_argument("--f-mat", type=float, default=3.0)
     ap.add_argument("--out", type=Path, default=Path("/tmp/bench_grind"))
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
@@ -60,7 +65,7 @@ def main() -> None:
     from millsim.pbm.grind import predict
     from millsim.pbm.rates import fit, window
 
-    wall_fit = run(a.seed, a.fit, a.out / "fit")
+    wall_fit = run(a.seed, a.fit, a.out / "fit", a.f_mat)
     grind = a.out / "grind"
     shutil.rmtree(grind, ignore_errors=True)
     t = time.perf_counter()
@@ -68,11 +73,11 @@ def main() -> None:
     cmd += ["--minutes", str(a.minutes), "--out", str(grind)]
     subprocess.run(cmd, check=True)
     wall_grind = time.perf_counter() - t
-    wall_direct = run(a.seed, a.direct, a.out / "direct")
+    wall_direct = run(a.seed, a.direct, a.out / "direct", a.f_mat)
     rates = fit(millsim.results.load(a.out / "fit"))
     direct = millsim.results.load(a.out / "direct")
     w = window(direct, from_s=rates.span_s[0], sizes=rates.sizes_m)
-    out = {"fit_s": a.fit, "direct_s": a.direct, "seed": a.seed}
+    out = {"fit_s": a.fit, "direct_s": a.direct, "seed": a.seed, "f_mat": a.f_mat}
     for t_s in (a.fit, 0.5 * (a.fit + a.direct), a.direct):
         k = int(np.argmin(np.abs(w.times_s - t_s)))
         m = w.masses_kg[k] / w.masses_kg[k].sum()
