@@ -78,13 +78,16 @@ def main() -> None:
     direct = millsim.results.load(a.out / "direct")
     w = window(direct, from_s=rates.span_s[0], sizes=rates.sizes_m)
     out = {"fit_s": a.fit, "direct_s": a.direct, "seed": a.seed, "f_mat": a.f_mat}
-    for t_s in (a.fit, 0.5 * (a.fit + a.direct), a.direct):
+    # (the direct run's masses by class include the fines, booked in the sink; a P80 in
+    # the sink is below its upper size: null)
+    for t_s in np.linspace(a.fit, a.direct, 12):
         k = int(np.argmin(np.abs(w.times_s - t_s)))
         m = w.masses_kg[k] / w.masses_kg[k].sum()
         c = predict(rates, np.array([w.times_s[k] - rates.span_s[0]]))
+        p80 = [float(c["p80_m"][0]), float(size_passing(rates.sizes_m, m, 0.8))]
         out[f"at_{w.times_s[k]:.3g}_s"] = {
-            "p80_mm_predicted": float(c["p80_m"][0] * 1e3),
-            "p80_mm_direct": float(size_passing(rates.sizes_m, m, 0.8) * 1e3),
+            "p80_mm_predicted": p80[0] * 1e3 if np.isfinite(p80[0]) else None,
+            "p80_mm_direct": p80[1] * 1e3 if np.isfinite(p80[1]) else None,
             "fines_predicted": float(c["fines"][0]),
             "fines_direct": float(m[-1]),
         }

@@ -197,6 +197,35 @@ def test_rates_and_breakage_function_of_a_run_by_hand(tmp_path):
     assert r.austin is None  # (two classes with events: too few for four parameters)
 
 
+def test_a_frame_without_ore_left_keeps_the_fines_booked(tmp_path):
+    """All the ore ground to fines: the last frame holds no ore particle, and its class
+    masses are the fines in the sink, not zero (bincount of nothing is integer)."""
+    import dataclasses
+
+    from millsim.pbm.rates import _class_masses, size_classes
+
+    res = synthetic_run(tmp_path)
+    last = dataclasses.replace(
+        res.frames[0],
+        time=3.0,
+        ids=np.zeros(0, np.int64),
+        positions=np.zeros((0, 2)),
+        velocities=np.zeros((0, 2)),
+        spins=np.zeros(0),
+        angles=np.zeros(0),
+        radii=np.zeros(0),
+        materials=np.zeros(0, dtype=object),
+        masses=np.zeros(0),
+    )
+    frames = FrameList([*res.frames, last])
+    ev = {**res.breakage, "time": np.array([0.5, 1.5, 2.5])}
+    ev["fines_kg"] = np.array([0.0, 0.124e-3, 8.068e-3])
+    res = dataclasses.replace(res, frames=frames, breakage=ev)
+    sizes = size_classes(0.016 * (1 + 1e-9), 0.004)
+    _, m = _class_masses(res, sizes, "ore", 6000.0 / math.pi, 0.0, 3.0)
+    assert m[-1, -1] == pytest.approx(8.192e-3) and m[-1, :-1].sum() == 0.0
+
+
 @pytest.fixture(scope="module")
 def crowd_run(tmp_path_factory):
     """20 ore balls of 20 mm in a box without gravity for 0.1 s, frames every 5 ms

@@ -112,7 +112,8 @@ def _class_masses(res: Results, sizes, name, rho, t0, t1):
         mass, _ = fr.mass_and_damage({name: rho})
         ore = fr.materials == name
         d = np.cbrt(6.0 * mass[ore] / (math.pi * rho))
-        m = np.bincount(class_of(sizes, d), weights=mass[ore], minlength=len(sizes))
+        # (float: with no ore left bincount gives integers, and the fines would round off)
+        m = np.bincount(class_of(sizes, d), weights=mass[ore], minlength=len(sizes)).astype(float)
         m[-1] += float(fines[ev_t <= fr.time].sum())
         times.append(fr.time)
         masses.append(m)
