@@ -35,6 +35,16 @@ def _positive_int(text: str) -> int:
     return val
 
 
+def _nonnegative_float(text: str) -> float:
+    try:
+        val = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a number ≥ 0") from None
+    if not math.isfinite(val) or val < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number ≥ 0")
+    return val
+
+
 def _positive_float(text: str) -> float:
     try:
         val = float(text)
@@ -428,7 +438,7 @@ def _grind(args: argparse.Namespace) -> int:
     out = Path(args.out)
     check_out_dir(out, "--out")
     try:
-        rates = fit_route(res, args.route, until_s=args.fit_until)
+        rates = fit_route(res, args.route, until_s=args.fit_until, from_s=args.fit_from)
     except ValueError as exc:
         raise ScenarioError("RUN", args.run, str(exc)) from None
     times = np.linspace(0.0, 60.0 * args.minutes, 121)
@@ -445,7 +455,8 @@ def _grind(args: argparse.Namespace) -> int:
         else "stresses that could break a particle"
     )
     print(
-        f"fitted on {t1 - t0:.3g} s of {args.run} by its {rates.route} ({n_ev} {what}, "
+        f"fitted on {t1 - t0:.3g} s of {args.run} from {t0:.3g} s by its {rates.route} "
+        f"({n_ev} {what}, "
         f"{rates.material}, {len(rates.sizes_m)} classes from {rates.sizes_m[0] * 1e3:.3g} mm)"
     )
     for k in np.unique(np.linspace(0, len(times) - 1, 6).round().astype(int)):
@@ -579,6 +590,11 @@ def main(argv: list[str] | None = None) -> int:
         "grind", help="a breakage run's rates carried over minutes by a population balance"
     )
     p.add_argument("run", help="the folder of a run with breakage (millsim run --out)")
+    p.add_argument(
+        "--fit-from",
+        type=_nonnegative_float,
+        help="fit on the run from S seconds (default: a mill's average_from_s, else 0)",
+    )
     p.add_argument("--fit-until", type=_positive_float, help="fit on the run up to S seconds")
     p.add_argument("--minutes", type=_positive_float, default=10.0, help="predict M minutes")
     p.add_argument(

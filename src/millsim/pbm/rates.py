@@ -197,13 +197,18 @@ def window(
     from_s: float | None = None,
     sizes: np.ndarray | None = None,
 ) -> Window:
-    """The ore of ``res`` from ``from_s`` (default: the first frame) to ``until_s``
-    (default: the last) [s] by the classes ``sizes`` (default: √2 classes from its
-    largest particle down to its min_size); ValueError with fewer than two frames."""
+    """The ore of ``res`` from ``from_s`` (default: a mill's ``average_from_s``, the
+    start of its steady window, else the first frame) to ``until_s`` (default: the
+    last) [s] by the classes ``sizes`` (default: √2 classes from its largest particle
+    at ``from_s`` down to its min_size); ValueError with fewer than two frames."""
     name, rho, min_size = _ore(res)
     frames_t = np.asarray(res.frames.times, float)
     t_last = float(frames_t[-1]) if len(frames_t) else 0.0
-    t0 = float(frames_t[0]) if from_s is None and len(frames_t) else float(from_s or 0.0)
+    if from_s is None:  # (a mill's steady window: its start-up breaks at other rates)
+        steady = res.summary.get("average_from_s")
+        first = float(frames_t[0]) if len(frames_t) else 0.0
+        from_s = max(first, float(steady)) if steady is not None else first
+    t0 = float(from_s)
     t1 = t_last if until_s is None else min(float(until_s), t_last)
     first = res.frames[min(int(np.searchsorted(frames_t, t0 - 1e-12)), len(frames_t) - 1)]
     mass0, _ = first.mass_and_damage({name: rho})
@@ -263,8 +268,8 @@ def rates_record(
 
 def fit(res: Results, until_s: float | None = None, from_s: float | None = None) -> Rates:
     """The rates, breakage function and energy-normalised rates of the breakage run
-    ``res`` (``millsim.results.load``) over the window from ``from_s`` (default: the
-    first frame) to ``until_s`` (default: the last frame) [s], from its breakage events.
+    ``res`` (``millsim.results.load``) over the window from ``from_s`` to ``until_s``
+    [s] (``window``'s defaults: a mill's steady window), from its breakage events.
     A run without breakage, without daughter masses (written before they were recorded)
     or with fewer than two frames in the window raises ValueError."""
     ev = res.breakage
