@@ -170,10 +170,10 @@ def test_millsim_bond_runs_the_test(tmp_path, capsys):
     ore = tmp_path / "ore.toml"
     ore.write_text(ORE.format(law=TAV_TEXT))
     out = tmp_path / "bond"
-    args = ["bond", str(ore), "--duration", "0.6", "--softening", "0.1", "--quiet"]
-    assert main([*args, "--workers", "1", "--out", str(out)]) == 0
+    args = ["bond", str(ore), "--duration", "0.6", "--softening", "0.1", "--seeds", "1"]
+    assert main([*args, "--quiet", "--workers", "1", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "Bond work index" in printed and "Gbp" in printed
+    assert "Bond work index" in printed and "Gbp" in printed and "one seed" in printed
     import json
 
     r = json.loads((out / "bond.json").read_text())

@@ -501,6 +501,9 @@ def _bond(args: argparse.Namespace) -> int:
     )
     wi, sd = r["work_index_kWh_per_t"], r["work_index_sd"]
     spread = f" ± {sd:.3g} (sd of {len(r['seeds'])} seeds)" if sd is not None else ""
+    if sd is None and r.get("work_index_interval") and wi is not None:
+        lo, hi = r["work_index_interval"]
+        spread = f" ({lo:.3g}-{hi:.3g} from its rates' intervals; one seed: no spread)"
     if wi is None:
         print(
             f"no Bond work index: {r['undefined']['work_index_kWh_per_t']}; the last "
@@ -614,7 +617,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--duration", type=_positive_float, default=5.0, help="simulated seconds of the mill"
     )
-    p.add_argument("--seeds", type=_seed_list, default=[1], help="comma list (replicas)")
+    p.add_argument(
+        "--seeds",
+        type=_seed_list,
+        default=[1, 2, 3, 4],
+        help="comma list of replicas (default 1,2,3,4: their spread is the uncertainty)",
+    )
     p.add_argument(
         "--softening", type=_positive_float, default=1.0, help="factor on steel's modulus"
     )

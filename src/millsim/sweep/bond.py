@@ -79,7 +79,7 @@ def run_bond(
     out: str | Path,
     screen_m: float = 150e-6,
     duration: float = 5.0,
-    seeds: list[int] | tuple[int, ...] = (1,),
+    seeds: list[int] | tuple[int, ...] = (1, 2, 3, 4),
     softening: float = 1.0,
     workers: int | None = None,
     feed_slope: float = 0.5,
@@ -189,6 +189,8 @@ def run_bond(
             rates_rows.append([case.seed, x, r, lo, hi])
     result = _summary(rows, spec, screen_m, duration, softening, feed_slope)
     result["shell_friction"] = shell_friction
+    ends = [rows[0]["work_index_low"], rows[0]["work_index_high"]]
+    result["work_index_interval"] = ends if all(map(math.isfinite, ends)) else None
     result["warnings"] = warnings
     make_out_dir(out, "--out")
     write_csv(out / "bond.csv", list(rows[0]), [list(r.values()) for r in rows])
