@@ -4,8 +4,11 @@
     m = g.mass_fractions(feed, times_s)       # [len(times), 12]
     p80 = size_passing(g.sizes, m, 0.8)        # [m]
 
-Rates and breakage functions measured from a breakage run, the locked-cycle Bond test
-and ``millsim grind`` build on it (issue 34: not yet here).
+On it: the rates and breakage function of a breakage run from its events
+(``rates.fit``) or its recorded stresses (``spectra.fit_spectra``), from a ball
+charge's collisions by capture (``capture.capture_rates``), the grinding curve and its
+tables (``grind``: ``millsim grind``), and Bond's locked cycles with the Bond mill's
+slice (``bond``: ``millsim bond``, run by ``sweep.bond``).
 """
 
 from millsim.pbm.batch import (

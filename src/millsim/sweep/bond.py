@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from millsim.breakage.laws import LAWS
-from millsim.errors import ScenarioError
+from millsim.errors import ScenarioError, SimulationError
 from millsim.io.jsonfile import strict, write_json
 from millsim.io.outdir import make_out_dir
 from millsim.pbm.batch import BatchGrinding
@@ -41,7 +41,8 @@ from millsim.scenario import Scenario, read_toml
 from millsim.scenario.breakage import Breakage
 
 MIN_TURNS = 3  # revolutions of the DEM's window below which the rates are rough
-SCREENS = (20e-6, 1.68e-3)  # m: a screen at least a √2 class below half the feed's top
+SCREENS = (20e-6, 1.68e-3)
+SOFTENING = (0.01, 1.0)  # m: a screen at least a √2 class below half the feed's top
 
 
 def read_ore(path: str | Path) -> tuple[dict, Breakage]:
@@ -89,7 +90,7 @@ def run_bond(
     """Run the virtual Bond test of the ore of ``ore_path`` into ``out`` (module
     docstring); returns what ``out/bond.json`` holds."""
     import millsim
-    from millsim.sweep.runner import case_dir, run_sweep
+    from millsim.sweep.runner import case_dir, completed, run_sweep
     from millsim.sweep.spec import expand
 
     ore, spec = read_ore(ore_path)
@@ -100,6 +101,13 @@ def run_bond(
             screen_m,
             f"must lie in [{SCREENS[0]:g}, {SCREENS[1]:g}] m (the test's screens: 45-600 µm; "
             "the feed's top is 3.36 mm)",
+        )
+    if not (SOFTENING[0] <= softening <= SOFTENING[1]):
+        raise ScenarioError(
+            "--softening",
+            softening,
+            f"must lie in [{SOFTENING[0]:g}, {SOFTENING[1]:g}] (a factor on steel's modulus: "
+            "softer, the balls' impacts press past the contact law's range)",
         )
     sweep = expand(
         {
@@ -119,11 +127,13 @@ def run_bond(
     rows, cycles, rates_rows = [], [], []
     warnings: list[str] = []
     for case in sweep.cases:
-        res = millsim.results.load(case_dir(out / "dem", case))
-        if res.summary.get("status") != "ok":
-            raise ScenarioError(
-                "seed", case.seed, f"its DEM run failed: {res.summary.get('error')}"
+        done = completed(out / "dem", case) or {}
+        if done.get("status") != "ok":
+            raise SimulationError(
+                f"the Bond mill's DEM run of seed {case.seed} failed "
+                f"({case_dir(out / 'dem', case)}): {done.get('error', 'it did not finish')}"
             )
+        res = millsim.results.load(case_dir(out / "dem", case))
         t0 = float(res.summary.get("average_from_s") or 0.0)
         t1 = float(np.max(res.collisions["event_time"]))
         turns = (t1 - t0) * MILL_RPM / 60.0
