@@ -461,7 +461,8 @@ def _grind(args: argparse.Namespace) -> int:
     )
     for k in np.unique(np.linspace(0, len(times) - 1, 6).round().astype(int)):
         p80 = curve["p80_m"][k]
-        sink = rates.sizes_m[-1] * 1e3
+        # (the sink holds the fines, everything below the breakage's min_size)
+        sink = max(rates.sizes_m[-1], rates.min_size_m) * 1e3
         p80_text = f"{p80 * 1e3:.3g} mm" if np.isfinite(p80) else f"below {sink:.3g} mm"
         print(
             f"  {times[k] / 60.0:6.3g} min: P80 {p80_text}, fines {100 * curve['fines'][k]:.3g} %"

@@ -83,12 +83,15 @@ def _ore(res: Results) -> tuple[str, float, float]:
 
 
 def size_classes(top_m: float, min_size_m: float) -> np.ndarray:
-    """√2 classes from ``top_m`` (a hair above the largest size) down to the first upper
-    size at or below ``min_size_m``, the sink's (what breaks below min_size leaves the
-    run as fines)."""
+    """√2 classes from ``top_m`` (a hair above the largest size) down to min_size, the
+    sink's upper size (what breaks below min_size leaves the run as fines: the sink
+    holds everything below it); the class above the sink is the narrower where
+    min_size is not on the series."""
     # the sink is class k, the first with top / √2^k ≤ min_size (to 1e-6 of a class)
     k = max(1, math.ceil(math.log(top_m / min_size_m) / math.log(SQRT2) - 1e-6))
-    return sqrt2_classes(top_m, k + 1)
+    sizes = sqrt2_classes(top_m, k + 1)
+    sizes[-1] = min(min_size_m, 0.999 * sizes[-2])
+    return sizes
 
 
 def class_of(sizes_m: np.ndarray, d: np.ndarray) -> np.ndarray:
