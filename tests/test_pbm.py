@@ -260,6 +260,35 @@ def test_the_fitted_balance_follows_the_runs_top_class_within_its_interval(crowd
     assert curve["p80_m"][0] > curve["p80_m"][-1] and curve["fines"][-1] >= curve["fines"][0]
 
 
+def test_a_fit_names_the_classes_it_could_not_measure(crowd_run):
+    """Over the crowd's first 20 ms its second class (14.1 mm) holds daughters but none
+    of them broke: the fit says so, with the rate's 95 % upper bound; by 50 ms it had an
+    event and nothing is said.  A box has no revolutions to count."""
+    from millsim.pbm.rates import fit
+
+    early = fit(crowd_run, until_s=0.02)
+    assert early.events[1] == 0 and early.exposure_kg_s[1] > 0
+    (said,) = early.warnings
+    high = 60.0 * early.ci95_per_s[1, 1]
+    assert "no breakage event" in said and f"14.1 mm (up to {high:.2g} /min)" in said
+    assert fit(crowd_run, until_s=0.05).warnings == []
+
+
+def test_millsim_grind_warns_of_a_fit_past_the_run_and_unmeasured_classes(
+    crowd_run, tmp_path, capsys
+):
+    from millsim.cli import main
+
+    args = ["grind", str(crowd_run.path), "--fit-until", "0.02", "--minutes", "0.01"]
+    assert main(args + ["--out", str(tmp_path / "a")]) == 0
+    err = capsys.readouterr().err
+    assert "millsim: warning:" in err and "14.1 mm" in err and "past the run" not in err
+    args[3] = "7"
+    assert main(args + ["--out", str(tmp_path / "b")]) == 0
+    err = capsys.readouterr().err
+    assert "--fit-until 7 s is past the run's end (0.1 s)" in err
+
+
 def test_millsim_grind_writes_its_tables_and_figures(crowd_run, tmp_path, capsys):
     from millsim.cli import main
 
@@ -343,6 +372,8 @@ def test_fitted_on_the_first_half_the_balance_predicts_the_second(tmp_path):
         t_a, t_e = float(res.summary["average_from_s"]), float(res.frames.times[-1])
         r = fit(res, until_s=0.5 * (t_a + t_e), from_s=t_a)
         assert r.events[:-1].sum() >= 10
+        # (half of a 1.8 s window at 71 rpm: about one revolution, and the fit says so)
+        assert any("revolutions of the mill, under 3" in w for w in r.warnings), r.warnings
         w = window(res, from_s=0.5 * (t_a + t_e), sizes=r.sizes_m)
         start, end = (w.masses_kg[k] / w.masses_kg[k].sum() for k in (0, -1))
         c = predict(r, np.array([0.0, w.times_s[-1] - w.times_s[0]]), feed=start)

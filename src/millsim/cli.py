@@ -468,6 +468,12 @@ def _grind(args: argparse.Namespace) -> int:
             f"  {times[k] / 60.0:6.3g} min: P80 {p80_text}, fines {100 * curve['fines'][k]:.3g} %"
         )
     print("written: " + ", ".join(p.name for p in paths) + f" in {out}")
+    warned = list(rates.warnings)
+    t_end = float(np.max(res.frames.times))
+    if args.fit_until is not None and args.fit_until > t_end + 1e-9:
+        warned.insert(0, f"--fit-until {args.fit_until:g} s is past the run's end ({t_end:.3g} s)")
+    for w in warned:
+        print(f"millsim: warning: {w}", file=sys.stderr)
     return 0
 
 

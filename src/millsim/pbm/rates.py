@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import integrate, optimize, stats
@@ -29,6 +29,7 @@ from millsim.io.results import Results
 from millsim.pbm.batch import SQRT2, sqrt2_classes
 
 MIN_AUSTIN_CLASSES = 5  # Austin's law has four parameters: more classes than that
+MIN_TURNS = 3  # revolutions of a mill's fitting window below which the rates are rough
 
 
 @dataclass
@@ -53,6 +54,7 @@ class Rates:
     holdup_kg: float
     austin: dict | None = None  # a [1/s], alpha, mu [m], lam; None: too few classes
     route: str = "events"  # how S_i was measured: "events" or "spectra"
+    warnings: list[str] = field(default_factory=list)  # what the user should know of the fit
 
     @property
     def rate_per_min(self) -> np.ndarray:
@@ -225,6 +227,36 @@ def window(
     return Window(name, rho, min_size, sizes, times, masses, (t0, t1))
 
 
+def _fit_warnings(res: Results, w: Window, ci: np.ndarray, count: np.ndarray, route: str):
+    """What a user should know before trusting a fit: a mill's window of under
+    ``MIN_TURNS`` revolutions, and classes that held ore but had no event (their rate
+    is 0 in the prediction, though their interval's upper end is not)."""
+    out = []
+    t0, t1 = w.span_s
+    rpm = res.summary.get("rpm")
+    if rpm:
+        turns = (t1 - t0) * float(rpm) / 60.0
+        if turns < MIN_TURNS:
+            out.append(
+                f"the fitting window ({t1 - t0:.3g} s from {t0:.3g} s) holds {turns:.2g} "
+                f"revolutions of the mill, under {MIN_TURNS}: the rates are rough "
+                "(a longer run or window)"
+            )
+    held = w.exposure_kg_s[:-1] > 0
+    none = np.flatnonzero(held & (np.asarray(count)[:-1] == 0))
+    if len(none):
+        what = "breakage event" if route == "events" else "stress that could break a particle"
+        classes = ", ".join(
+            f"{w.sizes_m[i] * 1e3:.3g} mm (up to {60.0 * ci[i, 1]:.2g} /min)" for i in none
+        )
+        out.append(
+            f"{len(none)} class(es) held ore but had no {what} in the window, so the "
+            f"prediction grinds them at a rate of 0 (the 95 % upper bounds in brackets): "
+            f"{classes}"
+        )
+    return out
+
+
 def rates_record(
     res: Results,
     w: Window,
@@ -249,6 +281,7 @@ def rates_record(
         else np.full(len(rate), np.nan)
     )
     return Rates(
+        warnings=_fit_warnings(res, w, ci, count, route),
         sizes_m=w.sizes_m,
         rate_per_s=rate,
         ci95_per_s=ci,

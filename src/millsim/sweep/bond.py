@@ -37,10 +37,10 @@ from millsim.pbm.bond import (
 )
 from millsim.pbm.capture import capture_rates
 from millsim.pbm.grind import write_csv
+from millsim.pbm.rates import MIN_TURNS
 from millsim.scenario import Scenario, read_toml
 from millsim.scenario.breakage import Breakage
 
-MIN_TURNS = 3  # revolutions of the DEM's window below which the rates are rough
 SCREENS = (20e-6, 1.68e-3)
 SOFTENING = (0.01, 1.0)  # m: a screen at least a √2 class below half the feed's top
 
