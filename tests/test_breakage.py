@@ -428,9 +428,30 @@ def test_tavares_impacts_below_the_strength_weaken_the_particle():
         d = tavares_damage(spec, 2.0, e_m)
         g = spec.gamma
         assert d == pytest.approx(
-            (2 * g / (5 - 2 * g + 5 * d) * 2.0 / e_m) ** (2 * g / 5), abs=1e-12
+            (2 * g / (2 * g - 5 * d + 5) * 2.0 / e_m) ** (2 * g / 5), abs=1e-12
         )
         assert after == pytest.approx(e_m * (1 - d), rel=1e-12) and 0 < d < 1
+
+
+@pytest.mark.parametrize("gamma,share,impacts_to_break", [(5.0, 0.1, 113), (5.0, 0.05, 450)])
+def test_tavares_damage_needs_the_published_number_of_impacts(gamma, share, impacts_to_break):
+    """Equal impacts, each of a share of the particle's first fracture energy, weaken it
+    by Tavares's damage until one reaches what is left: at γ = 5, the 113th at 10 % and
+    the 450th at 5 % (the counts quoted with the real-ore data the breakage is checked
+    against, for Tavares & King's 2002 law), where summing the energies would break it
+    at the 10th and the 20th."""
+    from millsim.breakage.laws import tavares_damage, tavares_damages
+
+    spec = Breakage(**{**TAVARES, "gamma": gamma})
+    e_m, n = 1.0, 0
+    while True:
+        n += 1
+        if share >= e_m:
+            break
+        d = tavares_damage(spec, share, e_m)
+        assert d == pytest.approx(float(tavares_damages(spec, np.array([share / e_m]))[0]))
+        e_m *= 1.0 - d
+    assert n == impacts_to_break
 
 
 def test_a_run_with_the_tavares_law_keeps_its_books():
@@ -447,7 +468,8 @@ def test_a_run_with_the_tavares_law_keeps_its_books():
 @pytest.mark.parametrize(
     "change,key",
     [
-        ({"gamma": 2.5}, "breakage.gamma"),
+        ({"gamma": 0.0}, "breakage.gamma"),
+        ({"gamma": 25.0}, "breakage.gamma"),
         ({"e_max_ratio": 1.0}, "breakage.e_max_ratio"),
         ({"min_energy": 2.0}, "breakage.min_energy"),
         ({"t10_b": None}, "breakage.t10_b"),

@@ -124,7 +124,7 @@ def tavares_damages(spec: Breakage, ratio: np.ndarray) -> np.ndarray:
     lo, hi = np.zeros_like(r), np.ones_like(r)
     for _ in range(50):
         mid = 0.5 * (lo + hi)
-        below = mid - (2.0 * g / (5.0 - 2.0 * g + 5.0 * mid) * r) ** (2.0 * g / 5.0) < 0.0
+        below = mid - (2.0 * g / (2.0 * g + 5.0 - 5.0 * mid) * r) ** (2.0 * g / 5.0) < 0.0
         lo = np.where(below, mid, lo)
         hi = np.where(below, hi, mid)
     return np.minimum(0.5 * (lo + hi), 1.0 - 1e-12)
@@ -132,14 +132,17 @@ def tavares_damages(spec: Breakage, ratio: np.ndarray) -> np.ndarray:
 
 def tavares_damage(spec: Breakage, e_k: float, e_m: float) -> float:
     """D in [0, 1) of an impact of specific energy e_k below the strength e_m: the root of
-    D = [2γ/(5 − 2γ + 5D) · e_k/e_m]^{2γ/5} (Tavares 2009), by bisection: the right
-    side falls with D, from ≥ 0 at D = 0 to < 1 at D = 1 (γ < 2.5), so the root is one."""
+    D = [2γ/(2γ − 5D + 5) · e_k/e_m]^{2γ/5} (Tavares & King 2002; Tavares 2009), by
+    bisection: D − right side is ≤ 0 at D = 0 and ≥ 0 at D = 1 (e_k ≤ e_m), and changes
+    sign once in between (checked on a grid of γ in (0, 20], e_k/e_m in (0, 1)).  At
+    γ = 5, impacts of a tenth of the fracture energy break the particle at the 113th
+    (a twentieth: the 450th), not the 10th that summing their energies gives."""
     g = spec.gamma
     ratio = min(max(e_k / e_m, 0.0), 1.0)
     lo, hi = 0.0, 1.0
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if mid - (2.0 * g / (5.0 - 2.0 * g + 5.0 * mid) * ratio) ** (2.0 * g / 5.0) < 0.0:
+        if mid - (2.0 * g / (2.0 * g + 5.0 - 5.0 * mid) * ratio) ** (2.0 * g / 5.0) < 0.0:
             lo = mid
         else:
             hi = mid

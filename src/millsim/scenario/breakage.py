@@ -61,7 +61,7 @@ class Breakage:
     E50(d) = ``e_inf`` (1 + (``d0``/d)^``phi``), spread ``sigma``, truncated at
     ``e_max_ratio`` E50; a contact whose specific energy E_k reaches E_m breaks the
     particle, one below weakens it, E_m ← E_m (1 − D) with
-    D = [2γ/(5 − 2γ + 5D) · E_k/E_m]^{2γ/5} (``gamma`` γ); the progeny passes
+    D = [2γ/(2γ − 5D + 5) · E_k/E_m]^{2γ/5} (``gamma`` γ); the progeny passes
     t10 = ``t10_a`` (1 − exp(−``t10_b`` E_k/E50)) at a tenth of the parent's size.
 
     ``breaks`` (default true): false keeps the particles whole, so that a run measures

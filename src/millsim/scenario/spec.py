@@ -534,7 +534,7 @@ def _breakage(d: Any, path: str) -> Breakage:
         phi=num("phi", lo=0.0, hi=10.0),
         sigma=num("sigma", lo=0.0, lo_open=True, hi=10.0),
         e_max_ratio=num("e_max_ratio", lo=1.0, lo_open=True, hi=1e6),
-        gamma=num("gamma", lo=0.0, lo_open=True, hi=2.5, hi_open=True),
+        gamma=num("gamma", lo=0.0, lo_open=True, hi=20.0),
         t10_a=num("t10_a", lo=0.0, lo_open=True, hi=1.0),
         t10_b=num("t10_b", lo=0.0, lo_open=True, hi=1e6),
         fragments_mean=_number(d, "fragments_mean", path, dflt("fragments_mean"), lo=fmin, hi=fmax),
