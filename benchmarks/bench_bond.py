@@ -5,15 +5,17 @@
 
 Runs ``millsim bond`` as a user does, with ``--seeds``, at the defaults (5 s of DEM,
 real moduli, shell friction 0.3) and with one change each: the DEM 2.5 s and 10 s,
-steel's modulus × 0.1, shell friction 0.6 and 1.0; then evaluates the defaults' DEM
-runs again with the capture model's catch probability 0.2 and 1.0 and a bed porosity
-of 0.3 (``pbm.capture``), and prints per variant Wi's mean ± sd over the seeds and
+steel's modulus × 0.1, shell friction 0.3 (steel's own) and 0.6; then evaluates the
+defaults' DEM runs again with the capture model's catch probability 0.2 and 1.0, a bed
+porosity of 0.3 (``pbm.capture``) and the ore's damage coefficient γ at 1, 2, 3 and 7,
+and prints per variant Wi's mean ± sd over the seeds and
 each seed's, with the wall time of each ``millsim bond``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import subprocess
 import sys
@@ -27,8 +29,8 @@ VARIANTS = {
     "dem 2.5 s": ["--duration", "2.5"],
     "dem 10 s": ["--duration", "10"],
     "steel modulus x0.1": ["--softening", "0.1"],
+    "shell friction 0.3": ["--shell-friction", "0.3"],
     "shell friction 0.6": ["--shell-friction", "0.6"],
-    "shell friction 1.0": ["--shell-friction", "1.0"],
 }
 
 
@@ -54,23 +56,26 @@ def capture_variants(ore: str, dem: Path) -> dict[str, list[float]]:
     x = bond_classes(150e-6)
     feed = gaudin_feed(x)
     holdup = FEED_VOLUME_M3 * (1 - FEED_POROSITY) * mat["density"]
-    out: dict[str, list[float]] = {}
-    for name, catch, por in (
-        ("catch 0.2", 0.2, 0.4),
-        ("catch 1.0", 1.0, 0.4),
-        ("bed porosity 0.3", ORE_VOIDS_FILLING, 0.3),
-    ):
+    out: dict[str, list[float | None]] = {}
+    variants = [
+        ("catch 0.2", 0.2, 0.4, spec.gamma),
+        ("catch 1.0", 1.0, 0.4, spec.gamma),
+        ("bed porosity 0.3", ORE_VOIDS_FILLING, 0.3, spec.gamma),
+    ] + [(f"damage gamma {g:g}", ORE_VOIDS_FILLING, 0.4, g) for g in (1.0, 2.0, 3.0, 7.0)]
+    runs = [millsim.results.load(c) for c in sorted((dem / "cases").glob("case-*"))]
+    share = mean_ball_diameter() / MILL_DIAMETER
+    for name, catch, por, gamma in variants:
+        law = dataclasses.replace(spec, gamma=gamma)
         out[name] = []
-        for k, case in enumerate(sorted((dem / "cases").glob("case-*"))):
-            res = millsim.results.load(case)
+        for k, res in enumerate(runs):
             t0 = float(res.summary["average_from_s"])
             t1 = float(res.collisions["event_time"].max())
-            share = mean_ball_diameter() / MILL_DIAMETER
             r = capture_rates(
-                res.collisions, spec, mat["density"], x, holdup, share, catch, por, (t0, t1), k
+                res.collisions, law, mat["density"], x, holdup, share, catch, por, (t0, t1), k
             )
             lc = locked_cycle(BatchGrinding(x, r.rate_per_s, r.b), feed, holdup * 1e3, 150e-6)
-            out[name].append(work_index(150e-6, lc.gbp_g, lc.p80_m, lc.f80_m))
+            wi = work_index(150e-6, lc.gbp_g, lc.p80_m, lc.f80_m) if lc.converged else None
+            out[name].append(wi)
     return out
 
 

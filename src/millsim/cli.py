@@ -639,8 +639,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--shell-friction",
         type=_positive_float,
-        default=0.3,
-        help="the smooth shell's sliding friction (steel on steel 0.3)",
+        default=1.0,
+        help="the slice's shell friction (default 1.0, for the end walls' drag a slice "
+        "lacks; steel on steel 0.3 lets its charge slip)",
     )
     p.add_argument("--workers", type=_positive_int, help="Dask workers (default: the cores)")
     p.add_argument("--quiet", action="store_true")

@@ -39,6 +39,12 @@ FEED_VOLUME_M3 = 700e-6  # the ore's bulk volume
 FEED_POROSITY = 0.4  # of the lightly packed feed (its bulk density: (1 − 0.4) ρ)
 FEED_TOP_M = 3.36e-3  # the feed passes 6 mesh
 CIRCULATING_LOAD = 2.5
+# The slice's shell friction: a 2D slice has no end walls, whose drag lifts the real
+# test's charge; on steel's 0.3 its 21 balls slip on the smooth shell (shoulder 23-85°
+# below the horizontal, almost none in flight) and the collisions are too soft for a
+# steady state.  1.0 stands in for that drag: the charge rises (shoulder -4° to -27°,
+# 4-5 % in flight) and the seeds agree (docs/mill.md, The virtual Bond test).
+SHELL_FRICTION = 1.0
 MAX_REVOLUTIONS = 1e5  # a cycle longer than a day at 70 rpm: the ore is too hard for it
 
 
@@ -157,7 +163,7 @@ def bond_scenario(
     seed: int = 1,
     softening: float = 1.0,
     frame_interval: float = 0.05,
-    shell_friction: float = 0.3,
+    shell_friction: float = SHELL_FRICTION,
 ) -> dict:
     """The scenario (a TOML table) of the Bond mill's 2D slice: the smooth 305 mm shell
     at 70 rpm, the standard charge's ball sizes by mass at its filling (21 balls), the

@@ -28,6 +28,7 @@ from millsim.pbm.bond import (
     MILL_DIAMETER,
     MILL_RPM,
     ORE_VOIDS_FILLING,
+    SHELL_FRICTION,
     bond_classes,
     bond_scenario,
     gaudin_feed,
@@ -85,7 +86,7 @@ def run_bond(
     workers: int | None = None,
     feed_slope: float = 0.5,
     progress: bool = True,
-    shell_friction: float = 0.3,
+    shell_friction: float = SHELL_FRICTION,
 ) -> dict[str, Any]:
     """Run the virtual Bond test of the ore of ``ore_path`` into ``out`` (module
     docstring); returns what ``out/bond.json`` holds."""
