@@ -4,7 +4,7 @@
                                     [--seeds 1,2,3,4] [--workers 2] [--out /tmp/bench_bond]
 
 Runs ``millsim bond`` as a user does, with ``--seeds``, at the defaults (5 s of DEM,
-real moduli, shell friction 0.3) and with one change each: the DEM 2.5 s and 10 s,
+real moduli, shell friction 1.0) and with one change each: the DEM 2.5 s and 10 s,
 steel's modulus × 0.1, shell friction 0.3 (steel's own) and 0.6; then evaluates the
 defaults' DEM runs again with the capture model's catch probability 0.2 and 1.0, a bed
 porosity of 0.3 (``pbm.capture``) and the ore's damage coefficient γ at 1, 2, 3 and 7,
