@@ -116,6 +116,12 @@ def tavares_strengths(
     return star * e_max / (e_max + star)
 
 
+def _damage_gap(d, ratio, g):
+    """D − [2γ/(2γ − 5D + 5) · e_k/e_m]^{2γ/5}: the damage equation whose root
+    ``tavares_damage`` and ``tavares_damages`` bisect (floats or arrays)."""
+    return d - (2.0 * g / (2.0 * g + 5.0 - 5.0 * d) * ratio) ** (2.0 * g / 5.0)
+
+
 def tavares_damages(spec: Breakage, ratio: np.ndarray) -> np.ndarray:
     """``tavares_damage`` of arrays of e_k/e_m at once (the same bisection, elementwise;
     the scalar one stays scalar: it runs at every ended contact of a tavares run)."""
@@ -124,7 +130,7 @@ def tavares_damages(spec: Breakage, ratio: np.ndarray) -> np.ndarray:
     lo, hi = np.zeros_like(r), np.ones_like(r)
     for _ in range(50):
         mid = 0.5 * (lo + hi)
-        below = mid - (2.0 * g / (2.0 * g + 5.0 - 5.0 * mid) * r) ** (2.0 * g / 5.0) < 0.0
+        below = _damage_gap(mid, r, g) < 0.0
         lo = np.where(below, mid, lo)
         hi = np.where(below, hi, mid)
     return np.minimum(0.5 * (lo + hi), 1.0 - 1e-12)
@@ -142,7 +148,7 @@ def tavares_damage(spec: Breakage, e_k: float, e_m: float) -> float:
     lo, hi = 0.0, 1.0
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if mid - (2.0 * g / (2.0 * g + 5.0 - 5.0 * mid) * ratio) ** (2.0 * g / 5.0) < 0.0:
+        if _damage_gap(mid, ratio, g) < 0.0:
             lo = mid
         else:
             hi = mid

@@ -30,18 +30,17 @@ class CollisionRecorder:
     the particle's radius)."""
 
     def __init__(self, sim: Simulation):
-        names = [m.name for m in sim.scenario.materials]
-        chosen = [n in sim.scenario.output.record_collisions for n in names]
+        wanted = sim.scenario.output.record_collisions
+        # by material index: whether its particles' collisions are recorded
+        self.chosen = [m.name in wanted for m in sim.scenario.materials]
         self.rows: dict[str, list[float]] = {k: [] for k in FIELDS}
-        sim.on_contact_end(self.on_contact_end, ContactEndFilter.every(chosen))
+        sim.on_contact_end(self.on_contact_end, ContactEndFilter.every(self.chosen))
 
     def on_contact_end(self, sim: Simulation, ended: dict) -> None:
         s, m = sim.state, sim.model
-        chosen = set(sim.scenario.output.record_collisions)
-        names = [mat.name for mat in sim.scenario.materials]
         seen: set[tuple[int, int]] = set()
         for r, i in enumerate(ended["particle"].tolist()):
-            if names[int(s.mat[i])] not in chosen:
+            if not self.chosen[int(s.mat[i])]:
                 continue  # (another subscriber's)
             j = int(ended["partner"][r])
             a, b = int(s.ids[i]), int(ended["partner_id"][r]) if j >= 0 else -1

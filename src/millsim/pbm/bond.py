@@ -1,7 +1,7 @@
 """The virtual Bond ball-mill grindability test (docs/model.md §7, docs/mill.md "The
 virtual Bond test").
 
-The test (Bond 1961; the standard as in ``BREAKAGE_DATA.md`` §2): a 305 mm × 305 mm mill
+The test (Bond 1961): a 305 mm × 305 mm mill
 with a smooth shell at 70 rpm, 285 balls of 15.5–44.4 mm (20.1 kg), 700 mL of ore
 below 3.36 mm; locked cycles closed by a test screen P100: after each cycle the
 undersize is screened off and replaced by as much fresh feed, and the next cycle's
@@ -12,11 +12,11 @@ index by Bond's formula (metric, Doll & Nikolić):
     Wi = 1.1023 × 44.5 / (P100^0.23 Gbp^0.82 (10/√P80 − 10/√F80))   [kWh/t, µm, g]
 
 Here the mill is a 2D slice (``bond_scenario``): the standard charge's sizes by mass at
-the test's ball filling, the ore as discs of the feed's coarse sizes at the test's
-ore-to-voids ratio, kept whole (``breaks = false``) so that the run measures the
-stresses it takes; the rates of every class come from those stresses and the ore's own
-law (``pbm.spectra.carried_rates``), and ``locked_cycle`` runs the test's cycles on
-the population balance.
+the test's ball filling, the slice as deep as the mean ball, every ball collision
+recorded; the ore is not in it (3.36 mm to 38 µm beside 44 mm balls), its rates by
+class come from those collisions and the ore's own law by the capture model
+(``pbm.capture``), and ``locked_cycle`` runs the test's cycles on the population
+balance (``sweep.bond`` runs it all for ``millsim bond``).
 """
 
 from __future__ import annotations

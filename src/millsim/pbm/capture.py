@@ -31,11 +31,11 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy import stats
 
 from millsim.breakage.laws import LAWS
 from millsim.pbm.spectra import BLOCKS, PROGENIES, STREAM, _progeny, hazards
 from millsim.scenario.breakage import Breakage
+from millsim.stats import over_replicas
 
 SIZE_DRAWS = 8  # sizes drawn per class (log-uniform between its edges) per collision
 REPLAYED, CAPTURES = 128, 200  # tavares: particles replayed per class, captures each
@@ -141,6 +141,6 @@ def capture_rates(
         b[:, j] = moved / f_out
         rate[j] = scale * float(per.sum()) * f_out
         blocks = np.bincount(blk, weights=per, minlength=BLOCKS) * f_out * scale * BLOCKS
-        half = stats.t.ppf(0.975, BLOCKS - 1) * np.std(blocks, ddof=1) / math.sqrt(BLOCKS)
+        half = over_replicas(blocks).ci95
         ci[j] = (max(rate[j] - half, 0.0), rate[j] + half)
     return CaptureRates(sizes, rate, ci, b, int(len(t)), (t0, t1), catch, porosity)

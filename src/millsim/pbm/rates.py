@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from scipy import integrate, optimize, stats
@@ -180,7 +181,7 @@ def _austin(sizes, rate, ci, events) -> dict | None:
 @dataclass(frozen=True)
 class Window:
     """A run's ore over a fitting window: its material, the √2 classes from its largest
-    particle at the window's start, and the frames' class masses (``class_masses``)."""
+    particle at the window's start, and the frames' class masses (``_class_masses``)."""
 
     material: str
     density: float
@@ -190,7 +191,7 @@ class Window:
     masses_kg: np.ndarray
     span_s: tuple[float, float]
 
-    @property
+    @cached_property
     def exposure_kg_s(self) -> np.ndarray:
         """∫ m_i dt over the window [kg s] (trapezoids between the frames)."""
         return integrate.trapezoid(self.masses_kg, self.times_s, axis=0)
@@ -211,8 +212,8 @@ def window(
     t_last = float(frames_t[-1]) if len(frames_t) else 0.0
     if from_s is None:  # (a mill's steady window: its start-up breaks at other rates)
         steady = res.summary.get("average_from_s")
-        first = float(frames_t[0]) if len(frames_t) else 0.0
-        from_s = max(first, float(steady)) if steady is not None else first
+        t_first = float(frames_t[0]) if len(frames_t) else 0.0
+        from_s = max(t_first, float(steady)) if steady is not None else t_first
     t0 = float(from_s)
     t1 = t_last if until_s is None else min(float(until_s), t_last)
     first = res.frames[min(int(np.searchsorted(frames_t, t0 - 1e-12)), len(frames_t) - 1)]

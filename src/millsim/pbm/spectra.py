@@ -26,16 +26,15 @@ than a collision are not).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
-from scipy import integrate, stats
+from scipy import integrate
 
 from millsim.breakage.laws import LAWS, fragment_count
 from millsim.io.results import Results
 from millsim.pbm.rates import Rates, Window, class_of, fit, rates_record, window
 from millsim.scenario.breakage import Breakage
 from millsim.scenario.spec import read_breakage
+from millsim.stats import over_replicas
 
 ROUTES = ("events", "spectra")
 DRAWS = 64  # fracture energies replayed per particle (tavares)
@@ -161,7 +160,7 @@ def _block_interval(w: Window, src: int, t: np.ndarray, broken: np.ndarray, rate
     per = mass[block_exp > 0] / block_exp[block_exp > 0]
     if len(per) < 2:
         return rate, rate
-    half = float(stats.t.ppf(0.975, len(per) - 1) * np.std(per, ddof=1) / math.sqrt(len(per)))
+    half = over_replicas(per).ci95
     return max(rate - half, 0.0), rate + half
 
 

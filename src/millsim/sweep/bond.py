@@ -42,8 +42,8 @@ from millsim.pbm.rates import MIN_TURNS
 from millsim.scenario import Scenario, read_toml
 from millsim.scenario.breakage import Breakage
 
-SCREENS = (20e-6, 1.68e-3)
-SOFTENING = (0.01, 1.0)  # m: a screen at least a √2 class below half the feed's top
+SCREENS = (20e-6, 1.68e-3)  # m: a screen at least a √2 class below half the feed's top
+SOFTENING = (0.01, 1.0)  # the factors on steel's modulus the contact law's range allows
 
 
 def read_ore(path: str | Path) -> tuple[dict, Breakage]:
