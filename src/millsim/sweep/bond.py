@@ -200,8 +200,11 @@ def run_bond(
             rates_rows.append([case.seed, x, r, lo, hi])
     result = _summary(rows, spec, screen_m, duration, softening, feed_slope)
     result["shell_friction"] = shell_friction
+    # (one seed's interval from its rates; several seeds: their spread, each seed's
+    # interval in bond.csv)
     ends = [rows[0]["work_index_low"], rows[0]["work_index_high"]]
-    result["work_index_interval"] = ends if all(map(math.isfinite, ends)) else None
+    one = len(rows) == 1 and all(map(math.isfinite, ends))
+    result["work_index_interval"] = ends if one else None
     result["warnings"] = warnings
     make_out_dir(out, "--out")
     write_csv(out / "bond.csv", list(rows[0]), [list(r.values()) for r in rows])
